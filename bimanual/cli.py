@@ -1,4 +1,4 @@
-"""The command line: ``python -m bimanual {run,benchmark,check,grade}``."""
+"""The command line: ``python -m bimanual {run,benchmark,compare,check,grade}``."""
 
 from __future__ import annotations
 
@@ -51,6 +51,18 @@ def make_parser() -> argparse.ArgumentParser:
     bench.add_argument("--workers", type=_positive_int, default=1, help="worker processes")
     bench.add_argument("--json", type=Path, help="write trials and summary here")
 
+    compare = commands.add_parser("compare", help="run every design on every task it can attempt; table, "
+                                  "results.json and report.html (resumable)")
+    compare.add_argument("--trials", type=_positive_int, default=3, help="trials per cell (default 3)")
+    compare.add_argument("--seed", type=_nonnegative_int, default=0, help="trial i of each cell uses seed + i")
+    compare.add_argument("--workers", type=_positive_int, default=1, help="worker processes")
+    compare.add_argument("--out", type=Path, default=Path("out") / "compare",
+                         help="folder for trials, replays, results.json, report.html; finished trials there are "
+                              "skipped (default out/compare)")
+    compare.add_argument("--designs", nargs="+", metavar="DESIGN", help=f"only these ({', '.join(designs)})")
+    compare.add_argument("--tasks", nargs="+", metavar="TASK", help=f"only these ({', '.join(tasks)})")
+    compare.add_argument("--time-limit", type=float, help="cut every trial short at this many simulated seconds")
+
     commands.add_parser("check", help="verify the install: models offline, station, camera, Meshcat")
 
     grade = commands.add_parser("grade", help="grade an exercise notebook (notebooks/exercises/E*.ipynb)")
@@ -101,6 +113,24 @@ def _benchmark(args: argparse.Namespace) -> int:
     return 0
 
 
+def _compare(args: argparse.Namespace) -> int:
+    """Runs or resumes the comparison; on Ctrl-C says how to resume."""
+    from bimanual.compare import REPORT_FILE, RESULTS_FILE, run_comparison
+    from bimanual.report import format_table
+
+    try:
+        results = run_comparison(args.out, args.trials, args.seed, workers=args.workers, designs=args.designs,
+                                 tasks=args.tasks, time_limit_s=args.time_limit)
+    except KeyboardInterrupt:
+        print(f"\ninterrupted: finished trials are saved in {args.out}; run the same command to resume",
+              file=sys.stderr)
+        return 130
+    print(format_table(results))
+    print(f"results: {(args.out / RESULTS_FILE).resolve()}")
+    print(f"report:  {(args.out / REPORT_FILE).resolve()}")
+    return 0
+
+
 def _check(args: argparse.Namespace) -> int:
     from bimanual.install_check import run_checks
 
@@ -125,4 +155,4 @@ def _grade(args: argparse.Namespace) -> int:
     return 0
 
 
-COMMANDS = {"run": _run, "benchmark": _benchmark, "check": _check, "grade": _grade}
+COMMANDS = {"run": _run, "benchmark": _benchmark, "compare": _compare, "check": _check, "grade": _grade}

@@ -98,14 +98,15 @@ def summarize(results: list[TrialResult]) -> dict:
     Returns:
         {"trials", "success_rate", "success_ci95", "objects_delivered_rate",
         "median_makespan_s", "median_wall_time_s", "median_grasp_compute_s",
-        "p95_grasp_compute_s", "median_idle_time_s", "min_arm_distance_m", "arm_contacts",
-        "failures": {reason: count}}.
+        "p95_grasp_compute_s", "median_plan_compute_s", "p95_plan_compute_s", "median_idle_time_s",
+        "min_arm_distance_m", "arm_contacts", "failures": {reason: count}}.
     """
     if not results:
         raise ValueError("no trial results to summarize")
     n = len(results)
     successes = sum(r.success for r in results)
     grasp_times = [t for r in results for t in r.grasp_compute_s]
+    plan_times = [t for r in results for t in r.plan_compute_s]
     makespans = [r.makespan_s for r in results if r.makespan_s is not None]
     total = sum(r.objects_total for r in results)
     failures: dict[str, int] = {}
@@ -121,6 +122,8 @@ def summarize(results: list[TrialResult]) -> dict:
         "median_wall_time_s": statistics.median(r.wall_time_s for r in results),
         "median_grasp_compute_s": statistics.median(grasp_times) if grasp_times else None,
         "p95_grasp_compute_s": _percentile(grasp_times, 95),
+        "median_plan_compute_s": statistics.median(plan_times) if plan_times else None,
+        "p95_plan_compute_s": _percentile(plan_times, 95),
         "median_idle_time_s": {
             arm: statistics.median(r.idle_time_s.get(arm, 0.0) for r in results) for arm in ("left", "right")
         },
