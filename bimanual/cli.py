@@ -120,7 +120,7 @@ def _compare(args: argparse.Namespace) -> int:
 
     try:
         results = run_comparison(args.out, args.trials, args.seed, workers=args.workers, designs=args.designs,
-                                 tasks=args.tasks, time_limit_s=args.time_limit)
+                                 tasks=args.tasks, time_limit_s=args.time_limit, progress=sys.stderr)
     except KeyboardInterrupt:
         print(f"\ninterrupted: finished trials are saved in {args.out}; run the same command to resume",
               file=sys.stderr)

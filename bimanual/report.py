@@ -1,7 +1,8 @@
 """The comparison's report: a text table for the terminal and report.html with figures and replays.
 
 Both read the dict that ``bimanual.compare.run_comparison`` writes to results.json. The figures
-are matplotlib PNGs embedded in the HTML as base64 ``data:`` URIs, so report.html is one file;
+are matplotlib ``Figure`` objects (no pyplot, so no backend is chosen; notebooks can show them),
+embedded as PNGs in the HTML as base64 ``data:`` URIs, so report.html is one file;
 each attempted cell links its Meshcat replay (``replays/<design>__<task>.html`` beside it).
 """
 
@@ -13,11 +14,7 @@ import io
 import statistics
 from pathlib import Path
 
-import matplotlib
-
-matplotlib.use("Agg")  # headless: the report is written from the command line and tests
-import matplotlib.pyplot as plt  # noqa: E402
-from matplotlib.figure import Figure  # noqa: E402
+from matplotlib.figure import Figure
 
 COLUMNS = ("design", "task", "success (95% CI)", "delivered", "makespan", "idle L / R", "min arm dist",
            "contacts", "grasp compute", "plan compute", "failures")
@@ -104,7 +101,8 @@ def outcome_figure(results: dict) -> Figure:
     """Returns success rates with their Wilson 95% intervals and the share of objects delivered."""
     cells = _attempted(results)
     x = range(len(cells))
-    fig, axes = plt.subplots(1, 2, figsize=(11, 3.8))
+    fig = Figure(figsize=(11, 3.8))
+    axes = fig.subplots(1, 2)
     rates = [c["summary"]["success_rate"] for c in cells]
     errors = [[r - c["summary"]["success_ci95"][0] for r, c in zip(rates, cells)],
               [c["summary"]["success_ci95"][1] - r for r, c in zip(rates, cells)]]
@@ -135,7 +133,8 @@ def _per_trial_plot(ax, results: dict, values, title: str, ylabel: str) -> None:
 
 def time_figure(results: dict) -> Figure:
     """Returns the makespan and the idle time of each arm per trial (bars: medians)."""
-    fig, axes = plt.subplots(1, 3, figsize=(14, 3.8))
+    fig = Figure(figsize=(14, 3.8))
+    axes = fig.subplots(1, 3)
     _per_trial_plot(axes[0], results, lambda t: t["makespan_s"], "makespan (all delivered)", "s")
     _per_trial_plot(axes[1], results, lambda t: t["idle_time_s"].get("left"), "idle time, left arm", "s")
     _per_trial_plot(axes[2], results, lambda t: t["idle_time_s"].get("right"), "idle time, right arm", "s")
@@ -145,7 +144,8 @@ def time_figure(results: dict) -> Figure:
 
 def safety_figure(results: dict) -> Figure:
     """Returns the minimum arm-arm distance and the arm contacts per trial."""
-    fig, axes = plt.subplots(1, 2, figsize=(11, 3.8))
+    fig = Figure(figsize=(11, 3.8))
+    axes = fig.subplots(1, 2)
     _per_trial_plot(axes[0], results, lambda t: t["min_arm_distance_m"], "minimum distance between the arms", "m")
     _per_trial_plot(axes[1], results, lambda t: t["arm_contacts"], "arm-arm contacts", "count")
     fig.tight_layout()
@@ -155,7 +155,8 @@ def safety_figure(results: dict) -> Figure:
 def compute_figure(results: dict) -> Figure:
     """Returns the grasp and planning compute time per call (log scale, every call of every trial)."""
     cells = _attempted(results)
-    fig, axes = plt.subplots(1, 2, figsize=(11, 3.8))
+    fig = Figure(figsize=(11, 3.8))
+    axes = fig.subplots(1, 2)
     for ax, field, title in ((axes[0], "grasp_compute_s", "grasp selection per call"),
                              (axes[1], "plan_compute_s", "path planning per call")):
         for i, cell in enumerate(cells):
@@ -183,10 +184,9 @@ FIGURES = {
 
 
 def png_data_uri(fig: Figure) -> str:
-    """Returns a figure as a base64 PNG ``data:`` URI (and closes it)."""
+    """Returns a figure as a base64 PNG ``data:`` URI."""
     buffer = io.BytesIO()
     fig.savefig(buffer, format="png", dpi=90)
-    plt.close(fig)
     return "data:image/png;base64," + base64.b64encode(buffer.getvalue()).decode("ascii")
 
 
