@@ -143,44 +143,49 @@ def replay_path(out_dir: Path, cell: Cell) -> Path:
 
 
 def load_trial(path: Path, time_limit_s: float | None) -> dict:
-    """Reads a finished trial's record, checking it was run with the same time limit.
+    """Reads a finished trial's file, checking it was run with the same time limit.
 
     Args:
         path: A file written by ``save_trial``.
         time_limit_s: The time limit of this run (None: the task's own).
 
     Returns:
-        The trial's JSON record (``TrialResult.to_json``).
+        {"time_limit_s", "measured": ``provenance()`` of the run that measured it, "trial": the
+        trial's JSON record (``TrialResult.to_json``)}.
 
     Raises:
         ValueError: an unreadable file or another time limit.
     """
     try:
         stored = json.loads(path.read_text())
-        record, stored_limit = stored["trial"], stored["time_limit_s"]
+        stored_limit = stored["time_limit_s"]
+        TrialResult.from_json(stored["trial"])
+        stored["measured"]["git_commit"]
     except (OSError, ValueError, KeyError, TypeError) as error:
-        raise ValueError(f"cannot read finished trial {path} ({error}); delete it to run the trial again") from None
+        raise ValueError(f"cannot read finished trial {path} ({error!r}); delete it to run the trial again") from None
     if stored_limit != time_limit_s:
         raise ValueError(
             f"{path} was run with time limit {stored_limit}, this run asks for {time_limit_s}; "
             "use the same --time-limit or another --out")
-    return record
+    return stored
 
 
-def save_trial(path: Path, record: dict, time_limit_s: float | None) -> Path:
+def save_trial(path: Path, record: dict, time_limit_s: float | None, measured: dict) -> Path:
     """Writes a finished trial atomically (a temporary file renamed), so an interrupt leaves no half file.
 
     Args:
         path: The trial's file (``trial_path``).
         record: The trial's JSON record.
         time_limit_s: The time limit it ran with.
+        measured: ``provenance()`` of the run that measured it (version, commit, date).
 
     Returns:
         The path.
     """
     path.parent.mkdir(parents=True, exist_ok=True)
     temporary = path.with_suffix(".tmp")
-    temporary.write_text(json.dumps({"time_limit_s": time_limit_s, "trial": record}, indent=2) + "\n")
+    stored = {"time_limit_s": time_limit_s, "measured": measured, "trial": record}
+    temporary.write_text(json.dumps(stored, indent=2) + "\n")
     temporary.replace(path)
     return path
 
@@ -225,17 +230,19 @@ def run_job(job: TrialJob) -> dict:
                      time_limit_s=job.time_limit_s).to_json()
 
 
-def run_jobs(out_dir: Path, jobs: list[TrialJob], workers: int, progress: TextIO | None = sys.stderr) -> None:
+def run_jobs(out_dir: Path, jobs: list[TrialJob], workers: int, measured: dict,
+             progress: TextIO | None = sys.stderr) -> None:
     """Runs the jobs and saves each trial as soon as it finishes, printing one line per trial.
 
     Args:
         out_dir: The comparison's folder.
         jobs: The trials to run.
         workers: Worker processes (1 runs the trials in this process).
+        measured: ``provenance()`` of this run, saved with each trial.
         progress: Where the progress lines go (None for none).
     """
     def finish(job: TrialJob, record: dict, done: int) -> None:
-        save_trial(trial_path(out_dir, Cell(job.design, job.task), job.seed), record, job.time_limit_s)
+        save_trial(trial_path(out_dir, Cell(job.design, job.task), job.seed), record, job.time_limit_s, measured)
         _report_progress(progress, TrialResult.from_json(record), done, len(jobs))
 
     if workers == 1:
@@ -280,7 +287,7 @@ def cell_entry(out_dir: Path, cell: Cell, seeds: list[int], time_limit_s: float 
     entry = {"design": cell.design, "task": cell.task, "attempted": cell.attempted, "reason": cell.reason}
     if not cell.attempted:
         return entry
-    results = [TrialResult.from_json(load_trial(trial_path(out_dir, cell, s), time_limit_s)) for s in seeds]
+    results = [TrialResult.from_json(load_trial(trial_path(out_dir, cell, s), time_limit_s)["trial"]) for s in seeds]
     summary = summarize(results)
     summary["objects_delivered"] = sum(r.objects_delivered for r in results)
     summary["objects_total"] = sum(r.objects_total for r in results)
@@ -289,7 +296,7 @@ def cell_entry(out_dir: Path, cell: Cell, seeds: list[int], time_limit_s: float 
 
 
 def provenance() -> dict:
-    """Returns what the numbers were measured with: package and Drake versions, git commit, date."""
+    """Returns what trials run now are measured with: package and Drake versions, git commit, date."""
     root = Path(__file__).resolve().parent.parent
 
     def git(*args: str) -> str | None:
@@ -307,6 +314,25 @@ def provenance() -> dict:
         "git_commit": git("rev-parse", "HEAD"),
         "git_dirty": None if status is None else bool(status),  # uncommitted changes to bimanual/ or data/
         "measured_at": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
+    }
+
+
+def measured_range(stored: list[dict]) -> dict:
+    """Returns when and with which commits the trials were measured (a resumed comparison may span several).
+
+    Args:
+        stored: Finished trials' files (``load_trial``).
+
+    Returns:
+        {"first", "last": ISO dates or None, "git_commits": sorted distinct commits,
+        "git_dirty": whether any trial ran with uncommitted changes}.
+    """
+    dates = sorted(s["measured"]["measured_at"] for s in stored)
+    return {
+        "first": dates[0] if dates else None,
+        "last": dates[-1] if dates else None,
+        "git_commits": sorted({s["measured"]["git_commit"] or "unknown" for s in stored}),
+        "git_dirty": any(bool(s["measured"]["git_dirty"]) for s in stored),
     }
 
 
@@ -344,13 +370,15 @@ def run_comparison(out_dir: str | Path, trials: int, seed: int = 0, workers: int
         attempted = sum(c.attempted for c in cells)
         progress.write(f"compare: {attempted} of {len(cells)} cells attempted, {attempted * trials} trials, "
                        f"{attempted * trials - len(jobs)} already in {out_dir}, {len(jobs)} to run\n")
-    run_jobs(out_dir, jobs, workers, progress)
-    entries = [cell_entry(out_dir, cell, seeds, time_limit_s) for cell in cells]
+    now = provenance()
+    run_jobs(out_dir, jobs, workers, now, progress)
+    stored = [load_trial(trial_path(out_dir, c, s), time_limit_s) for c in cells if c.attempted for s in seeds]
     results = {
-        "metadata": {**provenance(), "seed": seed, "trials": trials, "seeds": seeds, "time_limit_s": time_limit_s,
-                     "designs": sorted({c.design for c in cells}), "tasks": sorted({c.task for c in cells})},
-        "cells": entries,
-        "trials": [load_trial(trial_path(out_dir, c, s), time_limit_s) for c in cells if c.attempted for s in seeds],
+        "metadata": {**now, "seed": seed, "trials": trials, "seeds": seeds, "time_limit_s": time_limit_s,
+                     "designs": sorted({c.design for c in cells}), "tasks": sorted({c.task for c in cells}),
+                     "measured": measured_range(stored)},
+        "cells": [cell_entry(out_dir, cell, seeds, time_limit_s) for cell in cells],
+        "trials": [s["trial"] for s in stored],
     }
     write_json(out_dir / RESULTS_FILE, results)
     from bimanual.report import write_report

@@ -214,8 +214,9 @@ def render_html(results: dict) -> str:
                         f'<td colspan="{len(COLUMNS) - 1}">{esc(row[2])}</td></tr>')
     figures = "".join(f'<h2>{esc(title)}</h2>\n<img alt="{esc(title)}" src="{png_data_uri(make(results))}">\n'
                       for title, make in FIGURES.items() if _attempted(results))
-    commit = meta["git_commit"] or "unknown"
-    dirty = " (with uncommitted changes)" if meta["git_dirty"] else ""
+    measured = meta["measured"]
+    commits = ", ".join(f"<code>{esc(c)}</code>" for c in measured["git_commits"]) or "none"
+    dirty = " (with uncommitted changes)" if measured["git_dirty"] else ""
     limit = "each task's own" if meta["time_limit_s"] is None else f"{meta['time_limit_s']:g} s"
     return f"""<!DOCTYPE html>
 <html lang="en"><head><meta charset="utf-8"><title>bimanual: comparing the designs</title>
@@ -224,7 +225,8 @@ td,th{{border:1px solid #bbb;padding:3px 6px}} tr.not-attempted{{color:#777}} im
 </head><body>
 <h1>Comparing the designs</h1>
 <p>{meta['trials']} trials per attempted cell, seeds {meta['seeds'][0]}..{meta['seeds'][-1]}, time limit {esc(limit)}.
-Measured {esc(meta['measured_at'])} with bimanual {esc(meta['bimanual_version'])}, commit <code>{esc(commit)}</code>{dirty},
+Trials measured {esc(str(measured['first']))} to {esc(str(measured['last']))} at commit {commits}{dirty};
+report written {esc(meta['measured_at'])} with bimanual {esc(meta['bimanual_version'])},
 Drake {esc(meta['drake_version'])}, Python {esc(meta['python_version'])}.
 Makespan, idle and compute times are medians; the minimum arm distance is the minimum over trials; contacts are summed.
 Each replay is a self-contained Meshcat recording of the cell's first trial.</p>

@@ -123,6 +123,7 @@ def test_results_json_holds_trials_summaries_reasons_and_metadata(resumed):
     assert (meta["seed"], meta["trials"], meta["seeds"], meta["time_limit_s"]) == (4, 2, [4, 5], TIME_LIMIT_S)
     assert meta["bimanual_version"] and meta["drake_version"].startswith("1.58")
     assert meta["git_commit"] is None or re.fullmatch(r"[0-9a-f]{40}", meta["git_commit"])
+    assert meta["measured"]["first"] <= meta["measured"]["last"] and len(meta["measured"]["git_commits"]) >= 1
     assert [(t["design"], t["task"], t["seed"]) for t in results["trials"]] == [("geofenced", "shared_bin", 4),
                                                                                ("geofenced", "shared_bin", 5)]
     [cell] = results["cells"]
