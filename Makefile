@@ -3,7 +3,10 @@
 #   make            same as `make test`
 #   make .venv      create/refresh the virtualenv (also: make venv)
 #   make test       unit tests + every notebook under notebooks/ (nbmake)
-#   make demo       python -m bimanual.demo
+#   make demo       compare the designs: every design on every task it can attempt,
+#                   DEMO_TRIALS (2) trials per cell into out/compare (resumable; a few
+#                   minutes), prints the table and where out/compare/report.html is.
+#                   (The hand-over station alone: python -m bimanual.demo.)
 #   make lab        JupyterLab on notebooks/
 #   make bench      run each benchmarks/*.py (each prints JSON)
 #   make lock       re-freeze requirements-lock.txt from .venv
@@ -25,6 +28,7 @@ LOCK := requirements-lock.txt
 # so re-runs skip pip entirely.
 STAMP := $(VENV)/.installed
 PYTEST_ARGS ?= -q
+DEMO_TRIALS ?= 2
 
 .PHONY: test demo lab bench lock lock-upgrade clean venv .venv
 
@@ -57,8 +61,9 @@ test: $(STAMP)
 	if [ $$rc -eq 5 ]; then echo "make test: no tests collected"; rc=0; fi; \
 	exit $$rc
 
+# Extra compare arguments: make demo ARGS='--designs signaling --seed 5'
 demo: $(STAMP)
-	$(PY) -m bimanual.demo $(ARGS)
+	$(PY) -m bimanual compare --trials $(DEMO_TRIALS) --out out/compare $(ARGS)
 
 lab: $(STAMP)
 	@mkdir -p notebooks
