@@ -270,14 +270,14 @@ def _report_progress(stream: TextIO | None, result: TrialResult, done: int, tota
     stream.flush()
 
 
-def cell_entry(out_dir: Path, cell: Cell, seeds: list[int], time_limit_s: float | None) -> dict:
+def cell_entry(out_dir: Path, cell: Cell, seeds: list[int], records: list[dict]) -> dict:
     """Returns a cell's entry of results.json: its reason, or its trials' summary and replay.
 
     Args:
-        out_dir: The comparison's folder (holding the cell's finished trials).
+        out_dir: The comparison's folder.
         cell: The cell.
         seeds: Its trials' seeds.
-        time_limit_s: The time limit of this run.
+        records: Its trials' JSON records (empty when not attempted).
 
     Returns:
         {"design", "task", "attempted", "reason"} and, when attempted, "seeds", "summary" (see
@@ -287,7 +287,7 @@ def cell_entry(out_dir: Path, cell: Cell, seeds: list[int], time_limit_s: float 
     entry = {"design": cell.design, "task": cell.task, "attempted": cell.attempted, "reason": cell.reason}
     if not cell.attempted:
         return entry
-    results = [TrialResult.from_json(load_trial(trial_path(out_dir, cell, s), time_limit_s)["trial"]) for s in seeds]
+    results = [TrialResult.from_json(record) for record in records]
     summary = summarize(results)
     summary["objects_delivered"] = sum(r.objects_delivered for r in results)
     summary["objects_total"] = sum(r.objects_total for r in results)
@@ -372,13 +372,14 @@ def run_comparison(out_dir: str | Path, trials: int, seed: int = 0, workers: int
                        f"{attempted * trials - len(jobs)} already in {out_dir}, {len(jobs)} to run\n")
     now = provenance()
     run_jobs(out_dir, jobs, workers, now, progress)
-    stored = [load_trial(trial_path(out_dir, c, s), time_limit_s) for c in cells if c.attempted for s in seeds]
+    stored = {c: [load_trial(trial_path(out_dir, c, s), time_limit_s) for s in seeds] for c in cells if c.attempted}
+    everything = [s for files in stored.values() for s in files]
     results = {
         "metadata": {**now, "seed": seed, "trials": trials, "seeds": seeds, "time_limit_s": time_limit_s,
                      "designs": sorted({c.design for c in cells}), "tasks": sorted({c.task for c in cells}),
-                     "measured": measured_range(stored)},
-        "cells": [cell_entry(out_dir, cell, seeds, time_limit_s) for cell in cells],
-        "trials": [s["trial"] for s in stored],
+                     "measured": measured_range(everything)},
+        "cells": [cell_entry(out_dir, c, seeds, [s["trial"] for s in stored.get(c, [])]) for c in cells],
+        "trials": [s["trial"] for s in everything],
     }
     write_json(out_dir / RESULTS_FILE, results)
     from bimanual.report import write_report
