@@ -32,8 +32,15 @@ in a waiting mode (wait_carry, aside, wait_return, clear, done)::
 * ``wait_return``: the arm stands still, open, at its drop-off, above the bin it dropped into.
 * ``aside`` / ``clear``: at its park pose (outside both bins), holding its object / empty.
 * ``done``: nothing left to pick; it takes part in the others' joint plans from its park pose.
-* A grasp that closes on nothing is retried; after ``max_attempts`` failures near one spot that
-  object is given up on (the trial's failure reason says so) and the arm goes on with the rest.
+* A grasp that closes on nothing (or never closes) is retried from a fresh cloud; after
+  ``max_attempts`` failures near one spot that object is given up on (the trial's failure
+  reason says so) and the arm goes on with the rest.
+* Own objects only: each arm's source bin is the other arm's destination. When an arm releases
+  an object, the controller compares that bin's cloud just before the fingers open and once
+  the object has fallen (both arms still); the new points near the drop-off are the delivered
+  object, and the bin's owner tracks them from look to look and never grasps them. Grasps are
+  sampled on one own object at a time (segments, the top of a pile first), checked against the
+  whole cloud; an arm is done when no own points are left.
 
 Joint paths (``planner``): ``"qcqp"`` is the paper's Algorithm 2 (``plan_recursive`` with the
 exact QCQP step, depth ``depth``, minimum end-effector distance ``d``); ``"clearance"`` is its
@@ -67,6 +74,7 @@ from __future__ import annotations
 import dataclasses as dc
 
 import numpy as np
+from scipy.spatial import cKDTree
 from pydrake.common.value import AbstractValue
 from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.multibody.plant import MultibodyPlant
@@ -85,9 +93,9 @@ from bimanual.arm_skills import (
     region_cloud_from,
 )
 from bimanual.designs import ControllerStats
-from bimanual.grasping import select_grasp
+from bimanual.grasping import open_gripper, select_grasp
 from bimanual.motion import add_pose_controller, check_reachable
-from bimanual.perception import _subset, camera_pose, region_model_boxes
+from bimanual.perception import camera_pose, region_model_boxes, segment_objects, subset
 from bimanual.qcqp import Geofence, solve_step_exact
 from bimanual.recursive_planner import JointPlan, PlanningError, abruptness, plan_clearance_point, plan_recursive
 from bimanual.scenario import Scenario
@@ -98,6 +106,7 @@ PLANNERS = ("qcqp", "clearance")
 SCHEDULES = ("one_at_a_time", "together")
 WAITING_MODES = ("wait_carry", "aside", "wait_return", "clear", "done")  # joint transitions start from these
 IDLE_MODES = ("start", *WAITING_MODES)  # time spent here is time spent waiting (for the other arm or for nothing)
+JOINT_MODES = ("carry", "aside", "clear", "return", "done")  # modes whose plans are joint plans
 CROSSING_ROUTES = {"left": ("bin_left", "bin_right"), "right": ("bin_right", "bin_left")}
 
 
@@ -144,7 +153,15 @@ class SingleParams:
         survey_z: Height of that survey pose (m).
         lift_z: Height to which a grasped object is first lifted straight up (m).
         settle_s: Wait this long at the start for spawned objects to settle (s).
-        min_object_points: Fewer cloud points than this in a source bin means it is empty.
+        min_object_points: Fewer cloud points of the arm's own objects than this in its source
+            bin means it is done.
+        own_radius: How far a point may move between two looks at a bin and still be the same (m).
+            Objects the other arm delivered are tracked this way from their release, so an arm
+            never takes back what the other brought.
+        delivery_reach: A delivered object lands this close (horizontally) to the drop-off (m).
+        foreign_growth: A point first seen this close to a delivered object's is part of it (m).
+        objects_per_search: Objects (segments of the own cloud, highest first) tried per search.
+        num_candidates: Grasp candidates sampled per object, times (1 + fruitless searches).
         max_attempts: Failed grasps near one spot before that object is given up on.
         max_grasp_searches: Grasp searches in a row that find nothing before the arm stops.
         give_up_radius: Cloud points this close to a given-up spot are ignored (m).
@@ -152,7 +169,8 @@ class SingleParams:
         carry_speed: Speed limit of the joint plans' fastest segment (m/s).
         lift_speed: Speed of the lift (m/s): slow, so the object does not swing.
         max_angular_speed: Gripper angular speed limit (rad/s).
-        release_hold_s: How long the arm stands still while opening at the drop-off (s).
+        release_hold_s: How long the arm stands still while opening at the drop-off (s): the
+            object falls and settles meanwhile (the delivered object is seen at the end).
         period_s: Controller update period (s).
     """
 
@@ -168,7 +186,7 @@ class SingleParams:
     near: RolePose = RolePose(drop_along_normal=0.22, drop_toward_base=0.11, drop_height=0.60,
                               park_along_normal=0.20, park_outward=0.25, park_height=0.50,
                               clearance_along_normal=0.16, clearance_height=0.60)
-    alone: RolePose = RolePose(drop_along_normal=0.19, drop_toward_base=0.06, drop_height=0.60,
+    alone: RolePose = RolePose(drop_along_normal=0.12, drop_toward_base=0.06, drop_height=0.45,
                                park_along_normal=0.30, park_outward=0.30, park_height=0.60,
                                clearance_along_normal=0.16, clearance_height=0.60)
     survey_offset: float = 0.10
@@ -176,6 +194,11 @@ class SingleParams:
     lift_z: float = 0.45
     settle_s: float = 0.5
     min_object_points: int = 40
+    own_radius: float = 0.03
+    delivery_reach: float = 0.2
+    foreign_growth: float = 0.05
+    objects_per_search: int = 3
+    num_candidates: int = 100
     max_attempts: int = 3
     max_grasp_searches: int = 3
     give_up_radius: float = 0.06
@@ -183,7 +206,7 @@ class SingleParams:
     carry_speed: float = 0.3
     lift_speed: float = 0.15
     max_angular_speed: float = 0.8
-    release_hold_s: float = 0.6
+    release_hold_s: float = 1.0
     period_s: float = 0.05
 
     def __post_init__(self) -> None:
@@ -314,6 +337,96 @@ def crossing_layout(station: Diagram, scenario: Scenario, params: SingleParams,
     return CrossingLayout((far, near), fence, p_WB, source, destination, survey, drop, park, clearance)
 
 
+def closed_on_object(wsg_state: np.ndarray, open_margin: float = 0.005) -> bool:
+    """True if fingers told to close stopped on an object: apart (``holds_object``) but not still
+    at the full opening (a finger jammed on a bin wall, or the object pushed away).
+
+    Args:
+        wsg_state: [opening, rate] of the gripper.
+        open_margin: An opening within this of ``WSG_OPEN`` counts as not closed (m).
+    """
+    return holds_object(wsg_state) and float(wsg_state[0]) < WSG_OPEN - open_margin
+
+
+def near(p_WP: np.ndarray, p_WQ: np.ndarray | None, radius: float) -> np.ndarray:
+    """Returns which points of p_WP lie within ``radius`` of a point of p_WQ (none if p_WQ is empty)."""
+    if p_WQ is None or len(p_WQ) == 0 or len(p_WP) == 0:
+        return np.zeros(len(p_WP), dtype=bool)
+    distance, _ = cKDTree(p_WQ).query(p_WP, distance_upper_bound=radius)
+    return distance <= radius
+
+
+def delivered_points(p_WBefore: np.ndarray, p_WAfter: np.ndarray, p_WDrop: np.ndarray, radius: float,
+                     reach: float) -> np.ndarray:
+    """Returns which points of a bin's cloud belong to an object just released into it.
+
+    The two looks are taken with both arms standing still, just before the fingers open and
+    once the object has fallen, so what is new is the object: points near no point of the look
+    before, within ``reach`` (horizontally) of the drop-off.
+
+    Args:
+        p_WBefore: The bin's points before the release, shape (M, 3).
+        p_WAfter: Its points after, shape (N, 3).
+        p_WDrop: The drop-off position.
+        radius: Points this close to a point of the look before are not new (m).
+        reach: How far from the drop-off (horizontally) the object may land (m).
+
+    Returns:
+        A mask over p_WAfter.
+    """
+    new = ~near(p_WAfter, p_WBefore, radius)
+    if len(p_WBefore) == 0:
+        new = np.ones(len(p_WAfter), dtype=bool)
+    return new & (np.linalg.norm(p_WAfter[:, :2] - np.asarray(p_WDrop)[:2], axis=1) <= reach)
+
+
+def foreign_points(p_WP: np.ndarray, p_WSeen: np.ndarray | None, p_WForeign: np.ndarray | None, radius: float,
+                   growth: float) -> np.ndarray:
+    """Returns which points of a bin's cloud belong to delivered objects, tracked from the last look.
+
+    A point is foreign if it is near (``radius``) a foreign point of the last look, or if it is
+    new (near no point of the last look: it was hidden then, e.g. under the releasing arm) and
+    within ``growth`` of a foreign point: the rest of a delivered object, seen only now.
+
+    Args:
+        p_WP: The bin's points now, shape (N, 3).
+        p_WSeen: All its points at the last look, or None before the first.
+        p_WForeign: The foreign ones (including deliveries since), or None.
+        radius: How far a point may move between looks and still be the same (m).
+        growth: How far from a foreign point a newly seen point is taken for the same object (m).
+
+    Returns:
+        A mask over p_WP.
+    """
+    tracked = near(p_WP, p_WForeign, radius)
+    if p_WSeen is None:
+        return tracked
+    return tracked | (~near(p_WP, p_WSeen, radius) & near(p_WP, p_WForeign, growth))
+
+
+def mostly_marked_objects(cloud: PointCloud, marked: np.ndarray, fraction: float = 0.5) -> np.ndarray:
+    """Returns ``marked`` grown to whole objects: every object (``segment_objects``) of which at
+    least ``fraction`` of the points are marked is marked all over.
+
+    Args:
+        cloud: A bin's cloud.
+        marked: A mask over its points.
+        fraction: The share of an object's points that marks all of it.
+
+    Returns:
+        The grown mask.
+    """
+    grown = marked.copy()
+    if not marked.any():
+        return grown
+    tree = cKDTree(cloud.xyzs().T)
+    for segment in segment_objects(cloud):
+        index = tree.query(segment.xyzs().T)[1]
+        if marked[index].mean() >= fraction:
+            grown[index] = True
+    return grown
+
+
 def _horizontal_unit(v: np.ndarray) -> np.ndarray:
     """Returns v projected on the floor plane and normalised."""
     v = np.array([v[0], v[1], 0.0])
@@ -441,6 +554,8 @@ class SingleController(PlanFollowingController):
         events: The state machines' trace, (time, arm, new mode, why).
         plans: One ``plan_record`` per executed joint plan.
         failure: Its own failure reason (the first), or None.
+        max_tracking_error: {arm: its largest gripper position error, measured vs commanded, on
+            joint plans (m)}.
     """
 
     def __init__(self, layout: CrossingLayout, controller_plants: dict[str, MultibodyPlant],
@@ -465,6 +580,7 @@ class SingleController(PlanFollowingController):
         self.gave_up: list[dict] = []
         self.failure: str | None = None
         self.done_time: float | None = None
+        self.max_tracking_error = {arm: 0.0 for arm in arms}
 
     # -- what the controller senses -----------------------------------------------------------
 
@@ -503,19 +619,29 @@ class SingleController(PlanFollowingController):
         keep = np.ones(len(p_WP), dtype=bool)
         for spot in memory.data.get("given_up", []):
             keep &= np.linalg.norm(p_WP - spot, axis=1) > self.params.give_up_radius
-        return _subset(cloud, keep)
+        return subset(cloud, keep)
 
     # -- the state machines -------------------------------------------------------------------
 
     def step(self, context: Context, memories: dict[str, ArmMemory]) -> None:
         t = context.get_time()
+        self._measure_tracking(context, memories, t)
         for arm in self.arms:
-            self._step_arm(context, arm, memories[arm], t)
+            self._step_arm(context, arm, memories, t)
         if all(memory.mode in WAITING_MODES and memory.plan_done(t) for memory in memories.values()):
             self._step_joint(context, memories, t)
 
-    def _step_arm(self, context: Context, arm: str, memory: ArmMemory, t: float) -> None:
-        """The transitions an arm takes on its own."""
+    def _measure_tracking(self, context: Context, memories: dict[str, ArmMemory], t: float) -> None:
+        """Keeps each arm's largest gripper position error (measured vs commanded) on joint plans."""
+        for arm, memory in memories.items():
+            if memory.mode in JOINT_MODES and memory.plan is not None:
+                error = np.linalg.norm(self._X_WG(context, arm).translation() - memory.plan.pose_at(t).translation())
+                self.max_tracking_error[arm] = max(self.max_tracking_error[arm], float(error))
+
+    def _step_arm(self, context: Context, arm: str, memories: dict[str, ArmMemory], t: float) -> None:
+        """The transitions an arm takes on its own (a release also tells the owner of the bin which
+        points are the delivered object)."""
+        memory = memories[arm]
         mode, finished = memory.mode, memory.plan_done(t)
         if mode == "start" and t >= self.params.settle_s:
             self.enter(memory, arm, "choose", t, why="objects settled")
@@ -526,10 +652,15 @@ class SingleController(PlanFollowingController):
         elif mode in ("recover", "return") and finished:
             self.enter(memory, arm, "choose", t, why=f"{mode} done")
         elif mode == "lift" and finished:
+            self._track_own(memory, self._source_cloud(context, memory, arm))
             self.enter(memory, arm, "wait_carry", t, why="lifted; waiting for the other arm")
         elif mode == "carry" and finished:
             self._release(context, arm, memory, t)
+            if memory.data.get("releasing"):
+                memory.data["before_release"] = self._bin_points(context, memories, arm)[1]
         elif mode == "release" and finished:
+            if memory.data.pop("releasing", False):
+                self._mark_delivered(context, memories, arm)
             self.enter(memory, arm, "wait_return", t, why="opened; waiting for the other arm")
 
     def _step_joint(self, context: Context, memories: dict[str, ArmMemory], t: float) -> None:
@@ -541,6 +672,9 @@ class SingleController(PlanFollowingController):
         park pose; when nobody holds anything, all return to their survey poses.
         """
         modes = {arm: memory.mode for arm, memory in memories.items()}
+        for arm in self.arms:  # one_at_a_time: the arm has cleared out (the objects settled meanwhile)
+            if "after_release" in memories[arm].data and (modes[arm] != "wait_return" or self.params.fenced):
+                self._settled_look(context, memories, arm)
         holding = [arm for arm in self.layout.order if modes[arm] in ("wait_carry", "aside")]
         if self.params.schedule == "together":
             if holding and all(m in ("wait_carry", "done") for m in modes.values()):
@@ -601,23 +735,24 @@ class SingleController(PlanFollowingController):
             self.enter(memories[arm], arm, modes.get(arm, memories[arm].mode), t, arm_plan, why=why)
 
     def _choose(self, context: Context, arm: str, memory: ArmMemory, t: float) -> None:
-        """Sees the source bin and picks a reachable grasp, or decides the bin is done."""
+        """Sees the source bin and picks a reachable grasp on one of the arm's own objects, or
+        decides that none is left."""
+        searches = memory.counters.get("searches", 0)
         with self.grasp_watch:
             cloud = self._source_cloud(context, memory, arm)
+            own = self._track_own(memory, cloud)
             X_now = self._commanded(context, memory, arm, t)
-            X_WG, why = None, "the source bin is empty"
-            if cloud.size() >= self.params.min_object_points:
-                grasp = select_grasp(cloud, self._rng, obstacles=self.layout.source[arm].obstacles, prefer="middle")
-                X_WG, why = self._reachable_grasp(context, arm, grasp, X_now)
-        if X_WG is None and why == "the source bin is empty":
+            X_WG, why = None, "none of its objects is left in the source bin"
+            if own.sum() >= self.params.min_object_points:
+                X_WG, why = self._grasp_an_object(context, arm, cloud, subset(cloud, own), X_now, searches)
+        if X_WG is None and own.sum() < self.params.min_object_points:
             self._finish(memory, arm, t, why)
             return
         if X_WG is None:
-            searches = memory.counters.get("searches", 0) + 1
-            memory.counters["searches"] = searches
-            if searches >= self.params.max_grasp_searches:
+            memory.counters["searches"] = searches + 1
+            if searches + 1 >= self.params.max_grasp_searches:
                 self.failure = self.failure or "no grasp found"
-                self._finish(memory, arm, t, f"{searches} searches found no grasp: {why}")
+                self._finish(memory, arm, t, f"{searches + 1} searches found no grasp: {why}")
             return
         memory.counters["searches"] = 0
         memory.data["grasp_at"] = X_WG.translation()
@@ -628,6 +763,57 @@ class SingleController(PlanFollowingController):
             Move("close", X_WG, WSG_CLOSED, hold=0.6),
         ], max_angular_speed=self.params.max_angular_speed)
         self.enter(memory, arm, "pick", t, plan, why=f"grasp at {np.round(X_WG.translation(), 3)}")
+
+    def _track_own(self, memory: ArmMemory, cloud: PointCloud) -> np.ndarray:
+        """Marks the cloud points of the arm's own objects: all but those of the objects the other
+        arm delivered (``data["foreign"]``, updated to this look; ``data["seen"]``: its last look),
+        an object mostly foreign counting as foreign all over.
+
+        Args:
+            memory: The arm's memory.
+            cloud: The source bin's cloud now.
+
+        Returns:
+            Which points of ``cloud`` belong to the arm's own objects, shape (N,).
+        """
+        p_WP = cloud.xyzs().T
+        foreign = foreign_points(p_WP, memory.data.get("seen"), memory.data.get("foreign"),
+                                 self.params.own_radius, self.params.foreign_growth)
+        foreign = mostly_marked_objects(cloud, foreign)
+        memory.data["seen"], memory.data["foreign"] = p_WP, p_WP[foreign]
+        return ~foreign
+
+    def _bin_points(self, context: Context, memories: dict[str, ArmMemory], arm: str) -> tuple[str, np.ndarray]:
+        """Returns (the arm whose source bin this arm drops into, that bin's points now)."""
+        owner = next(other for other in self.arms if self.layout.source[other].name == self.layout.destination[arm].name)
+        return owner, self._source_cloud(context, memories[owner], owner).xyzs().T
+
+    def _grasp_an_object(self, context: Context, arm: str, cloud: PointCloud, own: PointCloud,
+                         X_now: RigidTransform, searches: int) -> tuple[RigidTransform | None, str]:
+        """Tries the arm's own objects from the highest down (the top of a pile first), sampling
+        more candidates after fruitless searches.
+
+        Args:
+            context: The controller's context.
+            arm: The arm.
+            cloud: The whole source bin (every point counts for collisions).
+            own: Its points of the arm's own objects (grasps are sampled on these).
+            X_now: The gripper's commanded pose now.
+            searches: Fruitless searches so far.
+
+        Returns:
+            (the grasp pose, "") or (None, why none).
+        """
+        objects = sorted(segment_objects(own), key=lambda o: -o.xyzs()[2].max()) or [own]
+        why = "no object has enough points"
+        for target in objects[: self.params.objects_per_search]:
+            grasp = select_grasp(cloud, self._rng, self.params.num_candidates * (1 + searches),
+                                 obstacles=self.layout.source[arm].obstacles, prefer="middle",
+                                 gripper=open_gripper(), target=target)
+            X_WG, why = self._reachable_grasp(context, arm, grasp, X_now)
+            if X_WG is not None:
+                return X_WG, ""
+        return None, why
 
     def _reachable_grasp(self, context: Context, arm: str, grasp, X_now: RigidTransform) -> tuple:
         """Returns (the cheapest grasp whose pose and pre-grasp IK reaches, None) or (None, why)."""
@@ -644,7 +830,7 @@ class SingleController(PlanFollowingController):
     def _after_pick(self, context: Context, arm: str, memory: ArmMemory, t: float) -> None:
         """Fingers closed: lift if they hold something, otherwise open, back off and retry."""
         X_grasp = memory.plan.poses[-1]
-        if holds_object(self._wsg(context, arm)):
+        if closed_on_object(self._wsg(context, arm)):
             X_lift = raised(X_grasp, self.params.lift_z)
             plan = plan_moves(X_grasp, WSG_CLOSED, t, [
                 Move("lift", X_lift, WSG_CLOSED),
@@ -670,13 +856,33 @@ class SingleController(PlanFollowingController):
         """At the drop-off: open and stand still while the object falls."""
         X_drop = memory.plan.poses[-1]
         error = float(np.linalg.norm(self._X_WG(context, arm).translation() - X_drop.translation()))
-        holding = holds_object(self._wsg(context, arm))
+        holding = closed_on_object(self._wsg(context, arm))
         if holding:
             memory.counters["released"] = memory.counters.get("released", 0) + 1
+            memory.data["releasing"] = True
         plan = plan_moves(X_drop, WSG_CLOSED, t, [Move("open", X_drop, WSG_OPEN, hold=self.params.release_hold_s)])
         why = (f"released over the destination (arrival error {error:.3f} m)" if holding
                else "arrived empty-handed: the object slipped out")
         self.enter(memory, arm, "release", t, plan, why=why)
+
+    def _mark_delivered(self, context: Context, memories: dict[str, ArmMemory], arm: str) -> None:
+        """The object has fallen: adds its points to the foreign points of the bin's owner."""
+        owner, p_WAfter = self._bin_points(context, memories, arm)
+        p_WDrop = memories[arm].plan.poses[-1].translation()
+        new = delivered_points(memories[arm].data.pop("before_release"), p_WAfter, p_WDrop,
+                               self.params.own_radius, self.params.delivery_reach)
+        data = memories[owner].data
+        data["foreign"] = np.vstack([data.get("foreign", np.zeros((0, 3))), p_WAfter[new]])
+        memories[arm].data["after_release"] = p_WAfter
+
+    def _settled_look(self, context: Context, memories: dict[str, ArmMemory], arm: str) -> None:
+        """A last look at the bin an arm dropped into, once the object has settled (it may roll or
+        slide for seconds): the owner's foreign points follow it (``foreign_points``)."""
+        owner, p_WP = self._bin_points(context, memories, arm)
+        data = memories[owner].data
+        foreign = foreign_points(p_WP, memories[arm].data.pop("after_release"), data.get("foreign"),
+                                 self.params.own_radius, self.params.foreign_growth)
+        data["foreign"] = p_WP[foreign]
 
     def _finish(self, memory: ArmMemory, arm: str, t: float, why: str) -> None:
         """The arm has nothing left to do: it holds where it is until a joint plan parks it."""
@@ -737,6 +943,7 @@ class SingleControllers:
             "planned_min_key_frame_distance_m": min((p["min_key_frame_distance_m"] for p in plans), default=None),
             "peak_acceleration": max((max(p["peak_acceleration"]) for p in plans), default=None),
             "peak_jerk": max((max(p["peak_jerk"]) for p in plans), default=None),
+            "max_tracking_error_m": {arm: round(e, 4) for arm, e in c.max_tracking_error.items()},
             "gave_up": c.gave_up,
             "exempt_objects": [],
         }

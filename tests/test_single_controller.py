@@ -1,6 +1,6 @@
 """Design 3, single: one LeafSystem reads both arms, grippers and bins and drives both arms; the
-geofence comes from the scenario; the joint plans keep the grippers >= d apart; a seeded
-crossing trial delivers without an arm-arm contact."""
+geofence comes from the scenario; the joint plans keep the grippers >= d apart; an arm picks only
+its own objects; a seeded crossing trial succeeds without an arm-arm contact."""
 
 from __future__ import annotations
 
@@ -16,13 +16,18 @@ from bimanual.scenario import load_scenario
 from bimanual.single_controller import (
     SingleController,
     SingleParams,
+    closed_on_object,
     crossing_fence,
     crossing_layout,
+    delivered_points,
+    foreign_points,
+    near,
     plan_joint,
 )
+from bimanual.trajectories import WSG_OPEN
 from bimanual.station import make_station
 
-SEED = 2  # seeds 0-4: no contact in any; this one delivers 3 of 4 (the 4th: no grasp found)
+SEED = 0  # a seed whose crossing trial succeeds (see the README for the 20-trial rate)
 
 
 @pytest.fixture(scope="module")
@@ -121,18 +126,56 @@ def test_bad_params_are_rejected():
         dc.replace(SingleParams(), schedule="sometimes")
 
 
+def test_a_released_object_is_told_from_what_was_in_the_bin():
+    rng = np.random.default_rng(0)
+    block = lambda lo, hi, n: rng.uniform(lo, hi, (n, 3))  # a dense block of points
+    own = block([0.40, 0.20, 0.05], [0.45, 0.25, 0.10], 400)
+    delivered = block([0.60, 0.30, 0.05], [0.65, 0.35, 0.10], 400)  # landed near the drop-off
+    after = np.vstack([own, delivered])
+    new = delivered_points(own, after, np.array([0.62, 0.36, 0.4]), 0.03, 0.2)
+    assert new[400:].all() and not new[:400].any()
+    # a delivery beyond reach of its drop-off is not taken for it
+    assert not delivered_points(own, after, np.array([0.0, 0.0, 0.4]), 0.03, 0.2).any()
+    # later looks: what moved a little is still the same points; an empty memory marks nothing
+    moved = after + [0.01, 0.0, 0.0]
+    assert np.array_equal(near(moved, delivered, 0.03), new)
+    assert not near(moved, None, 0.03).any() and not near(moved, np.zeros((0, 3)), 0.03).any()
+
+
+def test_foreign_points_follow_a_delivered_object_and_take_in_its_hidden_rest():
+    seen = np.array([[0.0, 0.0, 0.1], [0.3, 0.0, 0.1]])  # a delivered point and an own one
+    foreign = seen[:1]
+    now = np.array([[0.01, 0.0, 0.1],    # the delivered object, moved 1 cm
+                    [0.04, 0.0, 0.1],    # first seen now, next to it: its hidden rest
+                    [0.3, 0.0, 0.1],     # own
+                    [0.3, 0.04, 0.12],   # first seen now, next to an own point only
+                    [0.2, 0.2, 0.1]])    # first seen now, far from both
+    np.testing.assert_array_equal(foreign_points(now, seen, foreign, 0.03, 0.05), [1, 1, 0, 0, 0])
+    np.testing.assert_array_equal(foreign_points(now, None, foreign, 0.03, 0.05), [1, 0, 0, 0, 0])
+    assert not foreign_points(now, seen, None, 0.03, 0.05).any()
+
+
+def test_closed_on_object_rejects_empty_and_jammed_fingers():
+    assert closed_on_object(np.array([0.05, 0.0]))
+    assert not closed_on_object(np.array([0.001, 0.0]))  # closed on nothing
+    assert not closed_on_object(np.array([WSG_OPEN + 0.003, 0.0]))  # never closed (a finger on a wall)
+
+
 @pytest.mark.slow
-def test_a_seeded_crossing_trial_delivers_without_arm_contact():
-    """Objects cross into the other arm's bin with no arm-arm contact, on jointly planned paths
-    that keep the grippers d apart. Full success (all four objects) is not asserted: every trial
-    so far is contact-free, but each leaves an object behind (a grasp that slips or finds
-    nothing), so no seed succeeds yet (issue 6 stays open for it)."""
+def test_a_seeded_crossing_trial_succeeds_without_arm_contact():
+    """All four objects cross into the other arm's bin, nothing is dropped, the arms never touch,
+    and the executed grippers stay d apart up to how far the arms lag their commands."""
     from bimanual.runner import run_trial
 
     result = run_trial("single", "crossing", SEED)
-    assert result.arm_contacts == 0 and result.min_arm_distance_m > 0
-    assert result.objects_delivered >= 1, (result.failure, result.details.get("delivered"))
     notes = result.details
-    assert notes["planned_min_key_frame_distance_m"] >= SingleParams().d - 1e-6
+    assert result.success, (result.failure, notes.get("delivered"), notes.get("gave_up"))
+    assert result.objects_delivered == result.objects_total == 4 and result.objects_dropped == 0
+    assert result.arm_contacts == 0 and result.min_arm_distance_m > 0
+    d = SingleParams().d
+    assert notes["planned_min_key_frame_distance_m"] >= d - 1e-6
+    tracking = notes["max_tracking_error_m"]
+    assert set(tracking) == {"left", "right"}
+    assert result.min_ee_distance_m >= d - sum(tracking.values()), (result.min_ee_distance_m, tracking)
     assert result.plan_compute_s and result.grasp_compute_s
     assert set(result.idle_time_s) == {"left", "right"}
