@@ -17,6 +17,7 @@ from pathlib import Path
 
 from bimanual.designs import DESIGNS, Design, register, get_design
 from bimanual.runner import run_benchmark
+from bimanual.single_controller import joint_plan_summary
 
 TOGETHER = "single_together"
 
@@ -36,6 +37,7 @@ def run(trials: int, seed: int) -> dict:
     touched = sum(t["arm_contacts"] > 0 for t in report["trials"])
     report["summary"]["trials_with_arm_contact"] = touched
     report["summary"]["arm_contact_rate"] = round(touched / trials, 3)
+    report["summary"]["joint_plans"] = joint_plan_summary(report)
     return report
 
 

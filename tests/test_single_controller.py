@@ -21,6 +21,7 @@ from bimanual.single_controller import (
     crossing_layout,
     delivered_points,
     foreign_points,
+    joint_plan_summary,
     near,
     plan_joint,
 )
@@ -159,6 +160,22 @@ def test_closed_on_object_rejects_empty_and_jammed_fingers():
     assert closed_on_object(np.array([0.05, 0.0]))
     assert not closed_on_object(np.array([0.001, 0.0]))  # closed on nothing
     assert not closed_on_object(np.array([WSG_OPEN + 0.003, 0.0]))  # never closed (a finger on a wall)
+
+
+def test_joint_plan_summary_reads_a_benchmark_report():
+    plan = lambda acc, jerk, dist: {"peak_acceleration": acc, "peak_jerk": jerk, "min_ee_distance_m": dist,
+                                    "duration_s": 2.0}
+    trial = lambda ok, contacts, plans: {"success": ok, "arm_contacts": contacts, "min_ee_distance_m": 0.3 + contacts,
+                                         "details": {"joint_plans": plans, "max_tracking_error_m": {"left": 0.01}}}
+    report = {"trials": [trial(True, 0, [plan([1.0, 3.0], [10.0, 5.0], 0.26)]),
+                         trial(False, 1, [plan([2.0, 0.5], [40.0, 1.0], 0.25), plan([1.5, 1.0], [2.0, 2.0], 0.3)])]}
+    summary = joint_plan_summary(report)
+    assert summary["trials"] == 2 and summary["successes"] == 1 and summary["trials_with_arm_contact"] == 1
+    assert summary["min_ee_distance_m"] == 0.3 and summary["planned_min_ee_distance_m"] == 0.25
+    assert summary["peak_acceleration"] == {"median": 2.0, "max": 3.0}
+    assert summary["peak_jerk"] == {"median": 10.0, "max": 40.0} and summary["joint_plans"] == 3
+    with pytest.raises(ValueError, match="joint plans"):
+        joint_plan_summary({"trials": []})
 
 
 @pytest.mark.slow
