@@ -22,7 +22,7 @@ COLUMNS = ("design", "task", "success (95% CI)", "delivered", "makespan", "idle 
 
 def _fmt(value: float | None, scale: float = 1.0, unit: str = "", digits: int = 3) -> str:
     """Formats a number (``-`` for None) with ``digits`` significant digits."""
-    return "-" if value is None else f"{value * scale:.{digits}g}{unit}"
+    return "-" if value is None else f"{value * scale + 0.0:.{digits}g}{unit}"  # + 0.0: no "-0"
 
 
 def cell_row(cell: dict) -> list[str]:
