@@ -12,7 +12,7 @@ Each arm's own transitions::
                         ^  ^  |                  |
                         |  |  |                  +--closed on nothing--> recover --+ (retry)
                         |  +--|-------------------------------------------------------+
-                        |     +--source bin empty / no grasp found--> done
+                        |     +--no own object left / no grasp found--> done
                         |
                         +--(return plan done)-- return        carry --arrived--> release --opened--> wait_return
 
@@ -35,12 +35,14 @@ in a waiting mode (wait_carry, aside, wait_return, clear, done)::
 * A grasp that closes on nothing (or never closes) is retried from a fresh cloud; after
   ``max_attempts`` failures near one spot that object is given up on (the trial's failure
   reason says so) and the arm goes on with the rest.
-* Own objects only: each arm's source bin is the other arm's destination. When an arm releases
-  an object, the controller compares that bin's cloud just before the fingers open and once
-  the object has fallen (both arms still); the new points near the drop-off are the delivered
-  object, and the bin's owner tracks them from look to look and never grasps them. Grasps are
-  sampled on one own object at a time (segments, the top of a pile first), checked against the
-  whole cloud; an arm is done when no own points are left.
+* Own objects only: each arm's source bin is the other arm's destination. Once an arm has
+  delivered and cleared out, the controller looks at that bin again: the largest new object
+  near the drop-off since the owner's last look (from its hold pose; the owner has not touched
+  the bin since) is the delivered object, and the owner tracks those points from
+  look to look and never grasps them. Grasps are sampled on one own object at a time (segments,
+  the top of a pile first), checked against the whole cloud; an arm is done when no own points
+  are left. Each delivery goes to the candidate drop-off (``drop_spots``) farthest from what
+  lies in the bin already, released low (``drop_height``) inside the bin's near half.
 
 Joint paths (``planner``): ``"qcqp"`` is the paper's Algorithm 2 (``plan_recursive`` with the
 exact QCQP step, depth ``depth``, minimum end-effector distance ``d``); ``"clearance"`` is its
@@ -148,6 +150,10 @@ class SingleParams:
             between the bins, so both reach the near half of the other's bin (``far_arm``
             reaches little beyond the fence there) and park outside both bins; the geofence is
             not needed to keep them apart and the plans are not fenced.
+        drop_spots: Where an arm may drop off, as (toward its base along the bases' line, into its
+            own side of the fence) offsets from its drop-off pose (m); it takes the one farthest
+            from what lies in the bin already (``SingleController._drop_spot``). None goes nearer
+            the bin's near wall (objects dropped there tip over it).
         survey_offset: How far into its own side of the fence (from the source bin's centre)
             an arm waits to choose a grasp, and holds its object after the lift (m).
         survey_z: Height of that survey pose (m).
@@ -171,6 +177,8 @@ class SingleParams:
         max_angular_speed: Gripper angular speed limit (rad/s).
         release_hold_s: How long the arm stands still while opening at the drop-off (s): the
             object falls and settles meanwhile (the delivered object is seen at the end).
+        release_lower: How far below its drop-off pose the arm lowers the object before it
+            opens (m): a short fall does not topple tall objects onto the others.
         period_s: Controller update period (s).
     """
 
@@ -189,6 +197,8 @@ class SingleParams:
     alone: RolePose = RolePose(drop_along_normal=0.12, drop_toward_base=0.06, drop_height=0.45,
                                park_along_normal=0.30, park_outward=0.30, park_height=0.60,
                                clearance_along_normal=0.16, clearance_height=0.60)
+    drop_spots: tuple[tuple[float, float], ...] = ((0.0, 0.0), (-0.07, 0.0), (0.07, 0.0),
+                                                   (0.0, -0.04), (-0.07, -0.04))
     survey_offset: float = 0.10
     survey_z: float = 0.50
     lift_z: float = 0.45
@@ -207,6 +217,7 @@ class SingleParams:
     lift_speed: float = 0.15
     max_angular_speed: float = 0.8
     release_hold_s: float = 1.0
+    release_lower: float = 0.1
     period_s: float = 0.05
 
     def __post_init__(self) -> None:
@@ -273,6 +284,7 @@ class CrossingLayout:
         source, destination: {arm: the bin it picks from / drops into}.
         survey: {arm: where it waits to choose a grasp, above its source bin}.
         drop: {arm: its drop-off pose, above its destination bin}.
+        drop_offsets: {arm: where else it may drop off, world offsets from ``drop``, shape (K, 3)}.
         park: {arm: where it goes when it has nothing left to do}.
         clearance: {arm: the baseline's clearance point}.
     """
@@ -286,6 +298,12 @@ class CrossingLayout:
     drop: dict[str, RigidTransform]
     park: dict[str, RigidTransform]
     clearance: dict[str, np.ndarray]
+    drop_offsets: dict[str, np.ndarray] = dc.field(default_factory=dict)
+
+    def drop_spots(self, arm: str) -> list[RigidTransform]:
+        """Returns the arm's candidate drop-offs: ``drop`` moved by each of its ``drop_offsets``."""
+        offsets = self.drop_offsets.get(arm, np.zeros((1, 3)))
+        return [RigidTransform(self.drop[arm].rotation(), self.drop[arm].translation() + o) for o in offsets]
 
     def side(self, arm: str) -> float:
         """Returns +1 for the arm on the fence normal's side, -1 for the other."""
@@ -320,7 +338,7 @@ def crossing_layout(station: Diagram, scenario: Scenario, params: SingleParams,
     fence = crossing_fence(p_WB[far], p_WB[near], source[far].center_W(), source[near].center_W(), params.fence_margin)
     n = fence.normal
     p_WM = 0.5 * (source[far].center_W() + source[near].center_W())  # between the bins, on the fence
-    survey, drop, park, clearance = {}, {}, {}, {}
+    survey, drop, park, clearance, drop_offsets = {}, {}, {}, {}, {}
     for arm in arms:
         side = 1.0 if arm == far else -1.0
         role_side = side if params.fenced else -1.0  # unfenced: both reach the near halves
@@ -330,11 +348,12 @@ def crossing_layout(station: Diagram, scenario: Scenario, params: SingleParams,
         survey[arm] = down_pose(_at_height(p_survey, params.survey_z), p_survey - p_WB[arm])
         p_drop = destination[arm].center_W() + role_side * role.drop_along_normal * n + role.drop_toward_base * outward
         drop[arm] = down_pose(_at_height(p_drop, role.drop_height), p_drop - p_WB[arm])
+        drop_offsets[arm] = np.array([a * outward + role_side * b * n for a, b in params.drop_spots])
         p_park = p_WB[arm] + role.park_outward * outward
         p_park += (fence.offset + role_side * role.park_along_normal - n @ p_park) * n
         park[arm] = down_pose(_at_height(p_park, role.park_height), p_park - p_WB[arm])
         clearance[arm] = _at_height(p_WM + side * role.clearance_along_normal * n, role.clearance_height)
-    return CrossingLayout((far, near), fence, p_WB, source, destination, survey, drop, park, clearance)
+    return CrossingLayout((far, near), fence, p_WB, source, destination, survey, drop, park, clearance, drop_offsets)
 
 
 def closed_on_object(wsg_state: np.ndarray, open_margin: float = 0.005) -> bool:
@@ -360,12 +379,14 @@ def delivered_points(p_WBefore: np.ndarray, p_WAfter: np.ndarray, p_WDrop: np.nd
                      reach: float) -> np.ndarray:
     """Returns which points of a bin's cloud belong to an object just released into it.
 
-    The two looks are taken with both arms standing still, just before the fingers open and
-    once the object has fallen, so what is new is the object: points near no point of the look
-    before, within ``reach`` (horizontally) of the drop-off.
+    The two looks are taken before the delivery and once the object has settled, and nothing
+    else touched the bin in between, so what is new is the object: the
+    largest object (``segment_objects``) of the points near no point of the look before, within
+    ``reach`` (horizontally) of the drop-off. (Smaller new pieces are what it knocked, or what an arm
+    hid at the first look.)
 
     Args:
-        p_WBefore: The bin's points before the release, shape (M, 3).
+        p_WBefore: The bin's points before the delivery, shape (M, 3).
         p_WAfter: Its points after, shape (N, 3).
         p_WDrop: The drop-off position.
         radius: Points this close to a point of the look before are not new (m).
@@ -374,10 +395,16 @@ def delivered_points(p_WBefore: np.ndarray, p_WAfter: np.ndarray, p_WDrop: np.nd
     Returns:
         A mask over p_WAfter.
     """
-    new = ~near(p_WAfter, p_WBefore, radius)
-    if len(p_WBefore) == 0:
-        new = np.ones(len(p_WAfter), dtype=bool)
-    return new & (np.linalg.norm(p_WAfter[:, :2] - np.asarray(p_WDrop)[:2], axis=1) <= reach)
+    new = ~near(p_WAfter, p_WBefore, radius) if len(p_WBefore) else np.ones(len(p_WAfter), dtype=bool)
+    new &= np.linalg.norm(p_WAfter[:, :2] - np.asarray(p_WDrop)[:2], axis=1) <= reach
+    index = np.flatnonzero(new)
+    cloud = PointCloud(len(index))
+    cloud.mutable_xyzs()[:] = p_WAfter[index].T
+    objects = segment_objects(cloud)  # largest first
+    largest = np.zeros(len(p_WAfter), dtype=bool)
+    if objects:
+        largest[index[cKDTree(p_WAfter[index]).query(objects[0].xyzs().T)[1]]] = True
+    return largest
 
 
 def foreign_points(p_WP: np.ndarray, p_WSeen: np.ndarray | None, p_WForeign: np.ndarray | None, radius: float,
@@ -656,11 +683,7 @@ class SingleController(PlanFollowingController):
             self.enter(memory, arm, "wait_carry", t, why="lifted; waiting for the other arm")
         elif mode == "carry" and finished:
             self._release(context, arm, memory, t)
-            if memory.data.get("releasing"):
-                memory.data["before_release"] = self._bin_points(context, memories, arm)[1]
         elif mode == "release" and finished:
-            if memory.data.pop("releasing", False):
-                self._mark_delivered(context, memories, arm)
             self.enter(memory, arm, "wait_return", t, why="opened; waiting for the other arm")
 
     def _step_joint(self, context: Context, memories: dict[str, ArmMemory], t: float) -> None:
@@ -672,9 +695,9 @@ class SingleController(PlanFollowingController):
         park pose; when nobody holds anything, all return to their survey poses.
         """
         modes = {arm: memory.mode for arm, memory in memories.items()}
-        for arm in self.arms:  # one_at_a_time: the arm has cleared out (the objects settled meanwhile)
-            if "after_release" in memories[arm].data and (modes[arm] != "wait_return" or self.params.fenced):
-                self._settled_look(context, memories, arm)
+        for arm in self.arms:  # one_at_a_time: once the arm has cleared out (the objects settled meanwhile)
+            if "delivered_at" in memories[arm].data and (modes[arm] != "wait_return" or self.params.fenced):
+                self._delivery_look(context, memories, arm)
         holding = [arm for arm in self.layout.order if modes[arm] in ("wait_carry", "aside")]
         if self.params.schedule == "together":
             if holding and all(m in ("wait_carry", "done") for m in modes.values()):
@@ -715,7 +738,8 @@ class SingleController(PlanFollowingController):
         ends, openings = {}, {}
         for arm in self.arms:
             if arm in modes:
-                ends[arm] = self._targets(modes[arm])[arm]
+                ends[arm] = (self._drop_spot(context, memories, arm) if modes[arm] == "carry"
+                             else self._targets(modes[arm])[arm])
             else:
                 ends[arm] = self.layout.park[arm] if memories[arm].mode == "done" else starts[arm]
             ends[arm] = self._wrist_centered(arm, ends[arm], starts[arm], self._q(context, arm)[-1])
@@ -853,36 +877,54 @@ class SingleController(PlanFollowingController):
         self.enter(memory, arm, "recover", t, plan, why=f"fingers closed on nothing (attempt {attempts})")
 
     def _release(self, context: Context, arm: str, memory: ArmMemory, t: float) -> None:
-        """At the drop-off: open and stand still while the object falls."""
+        """At the drop-off: lower the object, open and stand still while it falls, rise again."""
         X_drop = memory.plan.poses[-1]
         error = float(np.linalg.norm(self._X_WG(context, arm).translation() - X_drop.translation()))
         holding = closed_on_object(self._wsg(context, arm))
         if holding:
             memory.counters["released"] = memory.counters.get("released", 0) + 1
-            memory.data["releasing"] = True
-        plan = plan_moves(X_drop, WSG_CLOSED, t, [Move("open", X_drop, WSG_OPEN, hold=self.params.release_hold_s)])
+            memory.data["delivered_at"] = X_drop.translation()
+        X_low = raised(X_drop, X_drop.translation()[2] - self.params.release_lower)
+        plan = plan_moves(X_drop, WSG_CLOSED, t, [Move("lower", X_low, WSG_CLOSED),
+                                                  Move("open", X_low, WSG_OPEN, hold=self.params.release_hold_s),
+                                                  Move("raise", X_drop, WSG_OPEN)], max_speed=self.params.lift_speed)
         why = (f"released over the destination (arrival error {error:.3f} m)" if holding
                else "arrived empty-handed: the object slipped out")
         self.enter(memory, arm, "release", t, plan, why=why)
 
-    def _mark_delivered(self, context: Context, memories: dict[str, ArmMemory], arm: str) -> None:
-        """The object has fallen: adds its points to the foreign points of the bin's owner."""
-        owner, p_WAfter = self._bin_points(context, memories, arm)
-        p_WDrop = memories[arm].plan.poses[-1].translation()
-        new = delivered_points(memories[arm].data.pop("before_release"), p_WAfter, p_WDrop,
-                               self.params.own_radius, self.params.delivery_reach)
+    def _drop_spot(self, context: Context, memories: dict[str, ArmMemory], arm: str) -> RigidTransform:
+        """Returns the arm's reachable drop-off spot farthest (in the floor plane) from the objects
+        in its destination bin at the owner's last look: the object neither lands on one nor
+        knocks the owner's own objects about. Reachable: inverse kinematics reaches the spot and
+        the spot lowered by ``release_lower``; if none is, the first spot."""
+        owner = next(other for other in self.arms if self.layout.source[other].name == self.layout.destination[arm].name)
         data = memories[owner].data
-        data["foreign"] = np.vstack([data.get("foreign", np.zeros((0, 3))), p_WAfter[new]])
-        memories[arm].data["after_release"] = p_WAfter
+        p_WP = np.vstack([data.get("seen", np.zeros((0, 3))), data.get("foreign", np.zeros((0, 3)))])
+        spots = self.layout.drop_spots(arm)
+        if len(p_WP) == 0:
+            return spots[0]
+        p_WS = np.array([X.translation() for X in spots])
+        clearance, _ = cKDTree(p_WP[:, :2]).query(p_WS[:, :2])
+        q = self._q(context, arm)
+        for index in np.argsort(-clearance, kind="stable"):
+            X = spots[index]
+            X_low = raised(X, X.translation()[2] - self.params.release_lower)
+            if all(check_reachable(self._plants[arm], Y, q) for Y in (X, X_low)):
+                return X
+        return spots[0]
 
-    def _settled_look(self, context: Context, memories: dict[str, ArmMemory], arm: str) -> None:
-        """A last look at the bin an arm dropped into, once the object has settled (it may roll or
-        slide for seconds): the owner's foreign points follow it (``foreign_points``)."""
+    def _delivery_look(self, context: Context, memories: dict[str, ArmMemory], arm: str) -> None:
+        """A look at the bin an arm delivered into, once it has cleared out and the object has
+        settled: what is new since the owner's last look (from its hold pose, and the owner has
+        not touched the bin since) is the delivered object; the owner's
+        foreign points take it in (``delivered_points``) and follow the earlier ones."""
         owner, p_WP = self._bin_points(context, memories, arm)
         data = memories[owner].data
-        foreign = foreign_points(p_WP, memories[arm].data.pop("after_release"), data.get("foreign"),
-                                 self.params.own_radius, self.params.foreign_growth)
-        data["foreign"] = p_WP[foreign]
+        p_WSeen = data.get("seen", np.zeros((0, 3)))
+        new = delivered_points(p_WSeen, p_WP, memories[arm].data.pop("delivered_at"), self.params.own_radius,
+                               self.params.delivery_reach)
+        tracked = foreign_points(p_WP, p_WSeen, data.get("foreign"), self.params.own_radius, self.params.foreign_growth)
+        data["seen"], data["foreign"] = p_WP, p_WP[new | tracked]
 
     def _finish(self, memory: ArmMemory, arm: str, t: float, why: str) -> None:
         """The arm has nothing left to do: it holds where it is until a joint plan parks it."""

@@ -135,6 +135,10 @@ def test_a_released_object_is_told_from_what_was_in_the_bin():
     after = np.vstack([own, delivered])
     new = delivered_points(own, after, np.array([0.62, 0.36, 0.4]), 0.03, 0.2)
     assert new[400:].all() and not new[:400].any()
+    # what the falling object hid before (a smaller new piece of another object) is not taken for it
+    revealed = block([0.52, 0.30, 0.05], [0.54, 0.32, 0.06], 60)
+    with_revealed = delivered_points(own, np.vstack([after, revealed]), np.array([0.62, 0.36, 0.4]), 0.03, 0.2)
+    assert with_revealed[400:800].all() and not with_revealed[:400].any() and not with_revealed[800:].any()
     # a delivery beyond reach of its drop-off is not taken for it
     assert not delivered_points(own, after, np.array([0.0, 0.0, 0.4]), 0.03, 0.2).any()
     # later looks: what moved a little is still the same points; an empty memory marks nothing
