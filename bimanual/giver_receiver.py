@@ -13,11 +13,12 @@ object, and stays up until it has opened and backed away; ``grasped`` is raised 
 RECEIVER once its fingers hold the object, and stays up until it starts carrying it away.
 
 Workspace assumption (like the geofence of design 1): the hand-over pose is agreed in advance.
-The giver's gripper stands at a FIXED pose ``X_WG_handover``: horizontal, approach G_y from the
-giver's base toward the receiver's, G_z up, ``back_offset`` behind the zone centre along -G_y,
-so that an object held by its upper half sticks into the zone centre. Each controller derives
-both arms' hand-over poses from the two bases and the zone, so the receiver knows X_WG_giver
-without being told. It *estimates* the giver's finger opening from the zone cloud: the
+The giver's gripper stands at a FIXED pose ``X_WG_handover`` (``giver_handover_pose``): pointing
+straight down, pads at the zone's centre plus ``pads_offset``, fingers closing across the
+receiver's approach. The giver never tilts what it picked from above: the object hangs below
+its pads, and the receiver takes it by the faces below or beside the giver's fingers. Each
+controller derives both arms' hand-over poses from the two bases and the zone, so the receiver
+knows X_WG_giver without being told. It *estimates* the giver's finger opening from the zone cloud: the
 outermost points along the giver's G_x inside the fingers' slab are the fingers' outer faces
 (``estimate_giver_opening``); when too few points are seen it falls back to the conservative
 ``WSG_OPEN`` (the fingers' widest: the split then treats the most space as the giver's).
@@ -32,7 +33,7 @@ The GIVER's state machine (roles swap after every transfer; ``transfers`` in tot
              |                                                                          |
              |      timeout --> return_object (back to its bin, release) --> done ("timeout")
              |                                                                          |
-             |                                            peer_grasped --> release (open, back off -G_y)
+             |                                            peer_grasped --> release (open, rise along -G_y)
              |                                                                          |
              |                                              retreated: in_position = 0  v
              |                                         transfers left? --yes--> RECEIVER (to_wait)
@@ -43,11 +44,17 @@ The RECEIVER's state machine::
 
     start --settled--> to_wait --at waiting pose--> wait_giver --peer_in_position--> approach
                                                      |   ^                             |
-                             timeout ("timeout") <---+   +--- regrasp (open, back off) <-+ fingers on
-                                 |                           (retries used up:            |  nothing
-                                 v                            "receiver grasp failed")    |
-                                done                                                      | holds
-                                                                                          v
+                             timeout ("timeout") <---+   |                    at the grasp pose?
+                                 |                       |                   yes |        | no, after
+                                 v                       |                       v        | arrival_wait_s
+                                done                     |                    closing     |
+                                                         |                       |        |
+                                                         +-- regrasp (open, <----+--------+
+                                                             back off; retries   | fingers short of the
+                                                             used up: "receiver  | width seen in the cloud
+                                                             grasp failed")      |
+                                                                                 | firm grasp
+                                                                                 v
                         deliver <--peer_in_position = 0-- holding (grasped = 1) --timeout--> done
                           |  (back off, swing about its base until the object is above its bin)
                           v
@@ -93,9 +100,15 @@ from bimanual.grasping import (
     select_grasp,
     wsg_gripper_model,
 )
-from bimanual.handover_grasp import HandoverGraspParams, select_handover_grasp
+from bimanual.handover_grasp import (
+    DEFAULT_PADS_OFFSET,
+    HandoverGraspParams,
+    giver_handover_pose,
+    giver_mask,
+    select_handover_grasp,
+)
 from bimanual.motion import check_reachable
-from bimanual.perception import Box, segment_objects
+from bimanual.perception import Box, segment_objects, subset
 from bimanual.trajectories import GRIP_DURATION, WSG_CLOSED, WSG_OPEN, Move, backed_off, plan_moves, raised
 
 GIVER, RECEIVER = "GIVER", "RECEIVER"
@@ -109,20 +122,29 @@ class HandoverParams:
     Attributes:
         transfers: Hand-overs in total (1: left gives to right; 2: and back again).
         settle_s: Wait this long at the start (and after dropping into a bin) for objects to settle (s).
-        back_offset: The giver's gripper stands this far behind the zone centre along -G_y (m).
-        wait_offset: The receiver waits this far behind the zone centre along -x (m).
-        wait_side: ... and this far from the zone centre toward its own base along y (m).
+        pads_offset: The giver's pads' centre at the hand-over from the zone's centre: along x, along
+            y toward the giver, up (m; ``handover_pads_point``).
+        wait_offset: The receiver's pads wait this far behind the giver's pads along -approach (m),
+        wait_side: ... this far toward its own base along y (m),
+        wait_drop: ... and this far below them (m).
         approach_distance: Pre-grasp distance back along -G_y (m), both roles.
         approach_speed: Speed of the last approach to a grasp (m/s).
         lift_height: The giver's first, slow lift from the bin (m).
         retreat_distance: How far the giver backs off along -G_y after opening (m).
         retreat_speed: Its speed (m/s): slow, so it does not drag the object.
+        carry_height: The giver lifts its gripper this high above its bin's centre before it
+            swings to the hand-over, so that an object hanging below the pads clears the walls (m).
         carry_speed: Speed limit while carrying an object (m/s).
         carry_angular_speed: Angular speed limit while carrying (rad/s).
         hold_still_s: The giver stands still this long at the hand-over pose before it signals (s).
         release_height: Height above its bin's centre where the receiver opens (m).
         open_clearance: The receiver's gripper keeps this clear of the giver's fully opened fingers (m).
         arrival_tolerance: How close to a target the gripper must be (m).
+        grasp_tolerance: How close to their grasp position the receiver's pads must be to close (m).
+        grasp_angle_tolerance: How close to its grasp orientation the receiver's gripper must be (rad).
+        width_tolerance: A firm grasp: the closed fingers stop at most this much short of the opening
+            at which they would touch the object's width between the pads seen in the cloud (m).
+        arrival_wait_s: How long past its plan the receiver waits to get there (s).
         max_pick_attempts: The giver's grasp attempts before "giver grasp failed".
         max_grasp_searches: Grasp searches finding nothing (either role) before it gives up.
         max_receive_attempts: The receiver's grasp attempts (each from a fresh cloud).
@@ -131,6 +153,8 @@ class HandoverParams:
         wait_retreat_s: How long the receiver waits for ``in_position`` to fall (s).
         min_object_points: Fewer bin points than this: the bin is empty.
         min_zone_points: Fewer zone points than this: nothing to grasp yet.
+        own_gripper_margin: The receiver drops the zone points within this of its own gripper (m).
+        grasp_weights: (W1, W2, W3) of the hand-over cost, Eq. 1 (``HandoverGraspParams``).
         estimate_opening: Estimate the giver's opening from the cloud (else assume ``WSG_OPEN``).
         opening_margin: Added to the estimated opening (m).
         objects_per_search: Objects (highest first) the giver's grasp search tries.
@@ -140,20 +164,26 @@ class HandoverParams:
 
     transfers: int = 1
     settle_s: float = 0.5
-    back_offset: float = 0.12
-    wait_offset: float = 0.35
-    wait_side: float = 0.1
+    pads_offset: tuple[float, float, float] = DEFAULT_PADS_OFFSET
+    wait_offset: float = 0.17
+    wait_side: float = 0.03
+    wait_drop: float = 0.1
     approach_distance: float = 0.1
     approach_speed: float = 0.1
     lift_height: float = 0.1
     retreat_distance: float = 0.15
     retreat_speed: float = 0.05
+    carry_height: float = 0.5
     carry_speed: float = 0.3
     carry_angular_speed: float = 0.8
     hold_still_s: float = 0.5
     release_height: float = 0.3
     open_clearance: float = 0.01
     arrival_tolerance: float = 0.05
+    grasp_tolerance: float = 0.01
+    grasp_angle_tolerance: float = 0.1
+    width_tolerance: float = 0.012
+    arrival_wait_s: float = 2.0
     max_pick_attempts: int = 3
     max_grasp_searches: int = 3
     max_receive_attempts: int = 3
@@ -162,6 +192,8 @@ class HandoverParams:
     wait_retreat_s: float = 8.0
     min_object_points: int = 40
     min_zone_points: int = 30
+    own_gripper_margin: float = 0.01
+    grasp_weights: tuple[float, float, float] = (HandoverGraspParams.w1, HandoverGraspParams.w2, HandoverGraspParams.w3)
     estimate_opening: bool = True
     opening_margin: float = 0.005
     objects_per_search: int = 3
@@ -198,34 +230,17 @@ class HandoverWorkspace:
     fallback_W: np.ndarray
 
 
-def handover_pose(p_WB_giver: np.ndarray, p_WB_receiver: np.ndarray, p_WZ: np.ndarray, back_offset: float) -> RigidTransform:
-    """Returns the agreed pose of the giver's gripper at the hand-over.
+def waiting_pose(p_WB: np.ndarray, p_W_peer_pads: np.ndarray, approach_W: np.ndarray,
+                 params: HandoverParams) -> RigidTransform:
+    """Returns the receiver's waiting pose: horizontal along its approach, behind and below
+    where the giver's pads will stand, a little toward its own side.
 
-    Horizontal, approach G_y from the giver's base toward the receiver's, G_z up (so
-    G_x = G_y x G_z), ``back_offset`` behind the zone centre along -G_y.
-
-    Args:
-        p_WB_giver: The giver's base.
-        p_WB_receiver: The receiver's base.
-        p_WZ: The zone's centre.
-        back_offset: Distance from the zone centre back toward the giver (m).
-
-    Returns:
-        X_WG_handover.
-    """
-    d = np.asarray(p_WB_receiver, float) - np.asarray(p_WB_giver, float)
-    Gy = np.array([d[0], d[1], 0.0]) / np.linalg.norm(d[:2])
-    Gz = np.array([0.0, 0.0, 1.0])
-    R_WG = RotationMatrix(np.column_stack([np.cross(Gy, Gz), Gy, Gz]))
-    return RigidTransform(R_WG, np.asarray(p_WZ, float) - back_offset * Gy)
-
-
-def waiting_pose(p_WB: np.ndarray, p_WZ: np.ndarray, approach_W: np.ndarray, params: HandoverParams) -> RigidTransform:
-    """Returns the receiver's waiting pose: behind the zone along -approach, toward its own side.
+    There the receiver already has the posture of its hand-over grasps (which lie below the
+    giver's pads, along the approach), so the last approach is short.
 
     Args:
         p_WB: The receiver's base.
-        p_WZ: The zone's centre.
+        p_W_peer_pads: Where the giver's pads' centre will stand (``handover_pads_point``).
         approach_W: Its approach direction (world, horizontal).
         params: Offsets.
 
@@ -234,9 +249,11 @@ def waiting_pose(p_WB: np.ndarray, p_WZ: np.ndarray, approach_W: np.ndarray, par
     """
     Gy = np.asarray(approach_W, float) / np.linalg.norm(approach_W)
     Gz = np.array([0.0, 0.0, 1.0])
-    side = np.sign(p_WB[1] - p_WZ[1]) or 1.0
-    p = np.asarray(p_WZ, float) - params.wait_offset * Gy + np.array([0.0, side * params.wait_side, 0.0])
-    return RigidTransform(RotationMatrix(np.column_stack([np.cross(Gy, Gz), Gy, Gz])), p)
+    R_WG = RotationMatrix(np.column_stack([np.cross(Gy, Gz), Gy, Gz]))
+    side = np.sign(p_WB[1] - p_W_peer_pads[1]) or 1.0
+    p_W_pads = (np.asarray(p_W_peer_pads, float) - params.wait_offset * Gy
+                + np.array([0.0, side * params.wait_side, -params.wait_drop]))
+    return RigidTransform(R_WG, p_W_pads - R_WG.multiply(wsg_gripper_model(0.0).pad_center_G))
 
 
 def estimate_giver_opening(p_WP: np.ndarray, X_WG_giver: RigidTransform, min_points: int = 10,
@@ -451,8 +468,9 @@ class HandoverArmController(PlanFollowingController):
 
     def _plan(self, X_now: RigidTransform, opening: float, t: float, moves: list[Move], carrying: bool = False):
         with self.plan_watch:
-            if carrying:
-                return plan_moves(X_now, opening, t, moves, self.params.carry_speed, self.params.carry_angular_speed)
+            if carrying:  # smooth: a jolt would swing the object in the grip
+                return plan_moves(X_now, opening, t, moves, self.params.carry_speed, self.params.carry_angular_speed,
+                                  smooth=True)
             return plan_moves(X_now, opening, t, moves)
 
     # -- the state machine --------------------------------------------------------------------
@@ -494,6 +512,8 @@ class HandoverArmController(PlanFollowingController):
         elif mode == "regrasp" and memory.plan_done(t):
             self._go(memory, "wait_giver", t, why="backed off, re-perceiving")
         elif mode == "approach" and memory.plan_done(t):
+            self._close_if_arrived(context, memory, t)
+        elif mode == "closing" and memory.plan_done(t):
             self._after_receive(context, memory, t)
         elif mode == "holding":
             self._holding(context, memory, t)
@@ -562,11 +582,16 @@ class HandoverArmController(PlanFollowingController):
                                                       Move("back_off", backed_off(X_now, 0.1), WSG_OPEN)])
             self._go(memory, "recover", t, plan, why=f"fingers closed on nothing (attempt {attempts})")
             return
-        z_above = self.workspace.own_bin.center_W()[2] + ABOVE_BIN_HEIGHT
-        X_up = raised(X_now, max(z_above, X_now.translation()[2]))
-        X_handover = closest_equivalent_grasp(self.workspace.X_WG_handover, X_up)  # the twin that turns the wrist less
+        z_carry = self.workspace.own_bin.center_W()[2] + self.params.carry_height
+        X_up = raised(X_now, max(z_carry, X_now.translation()[2]))  # what hangs below clears the walls
+        p_GC = wsg_gripper_model(0.0).pad_center_G
+        X_handover = self.workspace.X_WG_handover
+        # Swing about the base (a straight line from the bin passes too close to it), then out.
+        swing = swing_waypoints(X_up, self.workspace.p_WB, X_handover.multiply(p_GC), p_GC)
+        X_handover = closest_equivalent_grasp(X_handover, swing[-1])  # the twin that turns the wrist less
         plan = self._plan(X_now, WSG_CLOSED, t, [
             Move("above_bin", X_up, WSG_CLOSED),
+            *[Move(f"swing_{i}", X, WSG_CLOSED) for i, X in enumerate(swing)],
             Move("handover", X_handover, WSG_CLOSED),
             Move("hold_still", X_handover, WSG_CLOSED, hold=self.params.hold_still_s),
         ], carrying=True)
@@ -651,21 +676,38 @@ class HandoverArmController(PlanFollowingController):
         plan = self._plan(X_now, WSG_OPEN, t, [
             Move("pre_grasp", backed_off(X_WG, self.params.approach_distance), WSG_OPEN),
             Move("grasp", X_WG, WSG_OPEN, hold=self.params.approach_distance / self.params.approach_speed),
-            Move("close", X_WG, WSG_CLOSED, hold=GRIP_DURATION),
         ])
+        memory.data["receive_at"] = X_WG
         self._go(memory, "approach", t, plan, why=f"hand-over grasp at {np.round(X_WG.translation(), 3)}")
+
+    def _close_if_arrived(self, context: Context, memory: ArmMemory, t: float) -> None:
+        """Closes once the gripper is at the grasp pose; an arm that lags gets ``arrival_wait_s``
+        more, then backs off and tries again (closing short of the pose pushes the object)."""
+        X_now, X_WG = self._X_WG(context), memory.data["receive_at"]
+        p_GC = wsg_gripper_model(0.0).pad_center_G
+        off = np.linalg.norm(X_now.multiply(p_GC) - X_WG.multiply(p_GC))
+        turn = X_now.rotation().InvertAndCompose(X_WG.rotation()).ToAngleAxis().angle()
+        if off <= self.params.grasp_tolerance and turn <= self.params.grasp_angle_tolerance:
+            plan = self._plan(X_WG, WSG_OPEN, t, [Move("close", X_WG, WSG_CLOSED, hold=GRIP_DURATION)])
+            self._go(memory, "closing", t, plan, why="at the grasp pose: close")
+        elif t - memory.plan.end_time > self.params.arrival_wait_s:
+            self._retry_receive(context, memory, t, f"did not reach the grasp pose (pads {off * 100:.1f} cm, "
+                                                    f"{np.rad2deg(turn):.0f} deg off)")
 
     def _choose_handover_grasp(self, context: Context, memory: ArmMemory, X_now: RigidTransform) -> RigidTransform | None:
         """Returns a reachable receiver grasp from a fresh zone cloud (Algorithm 1), or None."""
         ws = self.workspace
         with self.grasp_watch, self.handover_watch:
             cloud = self._cloud(context, self._zone_cameras, ws.zone)
+            own = giver_mask(cloud.xyzs().T, X_now, self._wsg(context)[0], margin=self.params.own_gripper_margin)
+            cloud = subset(cloud, ~own)  # its own gripper, waiting in the zone, is not the object
             if cloud.size() < self.params.min_zone_points:
                 return None
             opening = estimate_giver_opening(cloud.xyzs().T, ws.X_WG_peer_handover) if self.params.estimate_opening else None
             self.opening_estimates.append(opening)
             giver_opening = WSG_OPEN if opening is None else min(WSG_OPEN, opening + self.params.opening_margin)
-            params = HandoverGraspParams(approach_W=tuple(ws.approach_W), fallback_W=tuple(ws.fallback_W))
+            w1, w2, w3 = self.params.grasp_weights
+            params = HandoverGraspParams(w1=w1, w2=w2, w3=w3, approach_W=tuple(ws.approach_W), fallback_W=tuple(ws.fallback_W))
             result = select_handover_grasp(cloud, ws.X_WG_peer_handover, giver_opening, self._rng, params)
         if not result.found:
             return None
@@ -673,8 +715,8 @@ class HandoverArmController(PlanFollowingController):
             q = self._q(context)
             opened = opened_giver_boxes(ws.X_WG_peer_handover, self.params.open_clearance)
             tried = 0
-            for index in np.argsort(result.candidate_costs, kind="stable"):
-                if not np.isfinite(result.candidate_costs[index]) or tried >= 5:
+            for index in result.candidate_order:
+                if tried >= 5:
                     break
                 X = result.candidate_X_WG[index]
                 X_WG = closest_equivalent_grasp(RigidTransform(RotationMatrix(X[:3, :3]), X[:3, 3]), X_now)
@@ -683,26 +725,33 @@ class HandoverArmController(PlanFollowingController):
                 tried += 1
                 pre = check_reachable(self._plant, backed_off(X_WG, self.params.approach_distance), q)
                 if pre and check_reachable(self._plant, X_WG, pre.q):
+                    # The fingers' opening at which the pads touch that width (as ``giver_hold``).
+                    pad_inner = wsg_gripper_model(0.0).closing_G[1, 0]
+                    memory.data["receive_width"] = max(0.0, float(result.candidate_widths[index]) - 2.0 * pad_inner)
                     return X_WG
         return None
 
     def _after_receive(self, context: Context, memory: ArmMemory, t: float) -> None:
         """Checks the grip: holds it -> raise ``grasped``; else open, back off and retry."""
-        X_now = self._X_WG(context)
-        if holds_object(self._wsg(context)):
-            self._go(memory, "holding", t, why=f"holding, opening {self._wsg(context)[0]:.3f} m: grasped = 1")
+        opening, expected = self._wsg(context)[0], memory.data.get("receive_width", 0.0)
+        if holds_object(self._wsg(context)) and opening >= expected - self.params.width_tolerance:
+            self._go(memory, "holding", t, why=f"holding, opening {opening:.3f} m: grasped = 1")
             return
+        self._retry_receive(context, memory, t, f"fingers at {opening:.3f} m, expected {expected:.3f} m")
+
+    def _retry_receive(self, context: Context, memory: ArmMemory, t: float, why: str) -> None:
+        """Opens and backs off to grasp again from a fresh cloud, or gives up after the last attempt."""
+        X_now = self._X_WG(context)
         attempts = memory.counters.get("receive_attempts", 0) + 1
         memory.counters["receive_attempts"] = attempts
+        back = backed_off(X_now, self.params.approach_distance)
+        plan = self._plan(X_now, self._wsg(context)[0], t, [Move("open", X_now, WSG_OPEN, hold=GRIP_DURATION),
+                                                            Move("back_off", back, WSG_OPEN)])
         if attempts >= self.params.max_receive_attempts:
             self._fail("receiver grasp failed", t)
-            plan = self._plan(X_now, WSG_CLOSED, t, [Move("open", X_now, WSG_OPEN, hold=GRIP_DURATION),
-                                                      Move("back_off", backed_off(X_now, 0.1), WSG_OPEN)])
-            self._finish(context, memory, t, f"{attempts} hand-over grasps closed on nothing", plan=plan)
+            self._finish(context, memory, t, f"{why} ({attempts} attempts)", plan=plan)
             return
-        plan = self._plan(X_now, WSG_CLOSED, t, [Move("open", X_now, WSG_OPEN, hold=GRIP_DURATION),
-                                                  Move("back_off", backed_off(X_now, self.params.approach_distance), WSG_OPEN)])
-        self._go(memory, "regrasp", t, plan, why=f"fingers closed on nothing (attempt {attempts})")
+        self._go(memory, "regrasp", t, plan, why=f"{why} (attempt {attempts})")
 
     def _holding(self, context: Context, memory: ArmMemory, t: float) -> None:
         """Waits for the giver to back away (``in_position`` falls), then delivers to its bin."""

@@ -68,22 +68,24 @@ Choices the paper leaves open, and what this module does:
 * **Switching them all off** (``approach_distance=0, min_points=0, avoid_giver_boxes=False,
   check_hull=False``) leaves exactly the paper's Collision and IsBetweenFingers.
 
-Default weights (W1, W2, W3) = (1, 1, 2): every term is a (squared) cosine of an angle between
+Default weights (W1, W2, W3) = (1, 1, 0.5): every term is a (squared) cosine of an angle between
 unit vectors, in [0, 1], so unit weights give each term's full swing the same price. W2 cannot
-change the choice (above), and 1 keeps C the paper's plain sum. W3 > W1 decides the one real
-trade-off: when the giver closes vertically, a grasp on the object's top face approaches along
-a (term 1 gains W1) but closes along the giver's axis (term 3 costs W3), while one on the face
-facing a closes perpendicular to the giver but approaches across a; of the two faces the top
-wins iff W1 > W3. W3 = 2 picks the perpendicular grasp: it uses the faces the giver's pads leave
-free, so the two grippers' fingers interleave instead of competing for the same faces, and the
-giver can open without dragging the object along the receiver's closing axis; the approach
-direction is only a preference (in this layout the receiver reaches the zone from -x and from
-its side alike). When the giver closes horizontally across a (``default_giver_pose``), terms 1
-and 3 agree and any positive weights choose the same grasp.
+change the choice (above), and 1 keeps C the paper's plain sum. W3 against W1 decides the one
+real trade-off. The giver points down and closes across a (``giver_handover_pose``), so a grasp
+on the faces the giver pinches (below or beside its fingers) approaches along a (term 1 gains
+W1) but closes along the giver's axis (term 3 costs W3), while one on the faces facing a closes
+perpendicular to the giver but approaches across a: the first wins iff W3 < W1. W3 = 0.5 lets
+the approach win: from its waiting posture the receiver's arm reaches along a, and a grasp
+approached across a (a quarter turn of the wrist and a different elbow posture) was often not
+reached (``benchmarks/handover_ablation.py`` measures it). W3 > 0 still prefers, among grasps
+approached along a, the one perpendicular to the giver: a flat object's flange beside the giver's
+fingers, pinched top and bottom, over the faces the giver's pads already hold.
 
 Ties: Eq. 1 depends only on orientations, so all points of a flat face cost the same. Costs
-within ``tie_tol`` of the least count as equal, and the tie goes to the candidate whose pads sit
-most fully on the object (``pad_offsets``), instead of to whichever was sampled first.
+in the same ``tie_tol``-wide bucket count as equal (``rank``), and the tie goes to the candidate
+whose pads sit most fully on the object (``pad_offsets``) and nearest, horizontally, to the
+object's centre (``levers``: once the giver lets go, the weight hangs on that lever arm),
+instead of to whichever was sampled first.
 """
 
 from __future__ import annotations
@@ -152,7 +154,7 @@ class HandoverGraspParams:
 
     w1: float = 1.0
     w2: float = 1.0
-    w3: float = 2.0
+    w3: float = 0.5
     num_candidates: int = 100
     approach_W: tuple[float, float, float] = (1.0, 0.0, 0.0)
     fallback_W: tuple[float, float, float] = (0.0, 1.0, 0.0)
@@ -204,7 +206,11 @@ class HandoverGraspResult:
         candidate_rejections: Why each is infeasible, {``REJECTIONS`` name: shape (K,)}.
         candidate_points: The sampled points p_WS, shape (K, 3).
         candidate_normals: Their normals N_p, shape (K, 3).
-        candidate_offsets: Their ``pad_offsets`` (the tie-break), shape (K,).
+        candidate_offsets: Their ``pad_offsets``, shape (K,).
+        candidate_levers: Their ``levers``, shape (K,); the tie-break is offset + lever.
+        candidate_widths: The extent along G_x of the object's points between each candidate's
+            pads (what the closed fingers should measure), shape (K,); 0 where none.
+        candidate_order: The feasible candidates' indices, best first (``rank``).
         index: The chosen candidate's index (-1 when not found).
     """
 
@@ -224,6 +230,9 @@ class HandoverGraspResult:
     candidate_points: np.ndarray = dc.field(default_factory=lambda: np.zeros((0, 3)))
     candidate_normals: np.ndarray = dc.field(default_factory=lambda: np.zeros((0, 3)))
     candidate_offsets: np.ndarray = dc.field(default_factory=lambda: np.zeros(0))
+    candidate_levers: np.ndarray = dc.field(default_factory=lambda: np.zeros(0))
+    candidate_widths: np.ndarray = dc.field(default_factory=lambda: np.zeros(0))
+    candidate_order: np.ndarray = dc.field(default_factory=lambda: np.zeros(0, dtype=int))
     index: int = -1
 
     @property
@@ -245,26 +254,29 @@ def giver_boxes(
     X_WG_giver: RigidTransform,
     giver_opening: float,
     gripper: Callable[[float], GripperModel] = wsg_gripper_model,
-    wrist_depth: float = 0.15,
+    wrist_depth: float = 0.6,
+    wrist_half_width: float = 0.4,
 ) -> list[Box]:
-    """Returns the giver's boxes for the split: its palm and fingers, and a wrist box behind the palm.
+    """Returns the giver's boxes for the split: its palm and fingers, and an arm box behind the palm.
 
-    The wrist box (as wide as the palm along G_x and G_z, ``wrist_depth`` back along -G_y from
-    the palm's back face) holds the giver's flange and last link, which a zone's crop may
-    include: nothing held lies behind the palm.
+    The arm box (``wrist_half_width`` either side of the palm along G_x and G_z, from the palm's
+    front face ``wrist_depth`` back along -G_y) holds the giver's flange, wrist and forearm,
+    which reach into the zone's crop when the giver points down: nothing held lies behind the
+    front of the palm.
 
     Args:
         X_WG_giver: The giver gripper's pose.
         giver_opening: Its finger opening (m): right minus left finger joint position.
         gripper: Builds the gripper model from one finger's travel (``wsg_gripper_model``).
-        wrist_depth: Depth of the wrist box (m); 0 for the gripper's boxes only.
+        wrist_depth: Depth of the arm box (m); 0 for the gripper's boxes only.
+        wrist_half_width: Its half width (m).
     """
     model = gripper(0.5 * float(giver_opening))
     boxes = gripper_boxes(X_WG_giver, model)
     if wrist_depth > 0.0:
-        palm = model.boxes_G[0]
-        half = np.abs(palm[:, 0]).max()
-        lower, upper = np.array([-half, palm[0, 1] - wrist_depth, -half]), np.array([half, palm[0, 1], half])
+        palm_front = model.boxes_G[0, 1, 1]
+        lower = np.array([-wrist_half_width, palm_front - wrist_depth, -wrist_half_width])
+        upper = np.array([wrist_half_width, palm_front, wrist_half_width])
         boxes.append(Box(X_WG_giver.multiply(RigidTransform(0.5 * (lower + upper))), upper - lower))
     return boxes
 
@@ -545,16 +557,65 @@ def pad_offsets(
     return np.where(count > 0, np.linalg.norm(in_plane, axis=1), np.inf)
 
 
-def choose(costs: np.ndarray, offsets: np.ndarray, tie_tol: float) -> int:
-    """Returns the index of the least cost; among costs within ``tie_tol`` of it, the least offset.
+def levers(R_WG: np.ndarray, p_WG: np.ndarray, p_WC: np.ndarray, gripper: GripperModel) -> np.ndarray:
+    """Returns the horizontal distance from each candidate's pads' centre to the object's centre.
+
+    Once the giver lets go, the object's weight hangs on the receiver's pads at this lever arm:
+    the shorter, the less the object turns in the grip.
 
     Args:
-        costs: Eq. 1 per candidate, inf where infeasible (at least one finite).
-        offsets: ``pad_offsets`` per candidate.
-        tie_tol: Costs this close to the least count as equal (0: the plain argmin).
+        R_WG: Rotations, shape (M, 3, 3).
+        p_WG: Positions, shape (M, 3).
+        p_WC: The object's estimated centre (``object_center``).
+        gripper: The gripper model.
+
+    Returns:
+        Distances (m), shape (M,).
     """
-    tied = costs <= costs.min() + tie_tol
-    return int(np.argmin(np.where(tied, offsets, np.inf))) if tie_tol > 0 else int(np.argmin(costs))
+    d = np.asarray(p_WC, float) - (p_WG + R_WG @ gripper.pad_center_G)
+    return np.hypot(d[:, 0], d[:, 1])
+
+
+def widths(R_WG: np.ndarray, closing: np.ndarray, p_WP: np.ndarray) -> np.ndarray:
+    """Returns the extent along each candidate's closing axis G_x of the points between its pads.
+
+    Args:
+        R_WG: Rotations, shape (M, 3, 3).
+        closing: Which points lie between the pads, shape (M, N).
+        p_WP: The points, shape (N, 3).
+
+    Returns:
+        Widths (m), shape (M,); 0 where no point lies between the pads.
+    """
+    x = np.einsum("mi,ni->mn", R_WG[:, :, 0], p_WP)
+    upper = np.where(closing, x, -np.inf).max(axis=1, initial=-np.inf)
+    lower = np.where(closing, x, np.inf).min(axis=1, initial=np.inf)
+    return np.where(closing.any(axis=1), upper - lower, 0.0)
+
+
+def object_center(p_WO: np.ndarray, X_WG_giver: RigidTransform) -> np.ndarray:
+    """Returns the centre of the bounding box of the object's points and their mirror images
+    across the giver's closing mid-plane (``mirrored``): an estimate of its centre of mass."""
+    both = np.concatenate([p_WO, mirrored(p_WO, X_WG_giver)])
+    return 0.5 * (both.min(axis=0) + both.max(axis=0))
+
+
+def rank(costs: np.ndarray, tie_break: np.ndarray, tie_tol: float) -> np.ndarray:
+    """Returns the feasible candidates' indices, best first.
+
+    By cost; costs in the same ``tie_tol``-wide bucket (counted from the least) are equal, and
+    among them the least ``tie_break`` goes first. ``tie_tol`` = 0: by cost alone (stable).
+
+    Args:
+        costs: Eq. 1 per candidate, inf where infeasible.
+        tie_break: Per candidate (``pad_offsets`` + ``levers``).
+        tie_tol: Bucket width of equal costs.
+    """
+    feasible = np.flatnonzero(np.isfinite(costs))
+    if len(feasible) == 0 or tie_tol <= 0:
+        return feasible[np.argsort(costs[feasible], kind="stable")]
+    bucket = np.floor((costs[feasible] - costs[feasible].min()) / tie_tol)
+    return feasible[np.lexsort((tie_break[feasible], bucket))]
 
 
 # ---------------------------------------------------------------------------------------------
@@ -597,6 +658,7 @@ def select_handover_grasp(
     giver = gripper_boxes(X_WG_giver, giver_gripper(0.5 * float(giver_opening)))
     rejections, closing = check_handover_candidates(R_WG, p_WG, p_WO, p_WL, X_WG_giver, giver, gripper, params)
     offsets = pad_offsets(R_WG, p_WG, closing, p_WO, gripper)
+    lever = levers(R_WG, p_WG, object_center(p_WO, X_WG_giver), gripper)
     feasible = ~np.any(list(rejections.values()), axis=0)
     terms = cost_terms(R_WG, n_WS, X_WG_giver.rotation(), params.approach_W)
     costs = np.where(feasible, terms @ params.signed_weights(), np.inf)
@@ -612,12 +674,15 @@ def select_handover_grasp(
         candidate_points=p_WS,
         candidate_normals=n_WS,
         candidate_offsets=offsets,
+        candidate_levers=lever,
+        candidate_widths=widths(R_WG, closing, p_WO),
+        candidate_order=rank(costs, offsets + lever, params.tie_tol),
         **sizes,
     )
     if not feasible.any():
         counts = ", ".join(f"{name} {int(mask.sum())}" for name, mask in rejections.items())
         return HandoverGraspResult.none(f"all {params.num_candidates} candidates are infeasible ({counts})", **fields)
-    best = choose(costs, offsets, params.tie_tol)
+    best = int(fields["candidate_order"][0])
     return HandoverGraspResult(
         found=True,
         X_WG=RigidTransform(RotationMatrix(R_WG[best]), p_WG[best]),
@@ -729,21 +794,60 @@ class HandoverScene:
         return receiver_axes(p_WB, self.X_WO.translation())
 
 
-def default_giver_pose(
-    scenario: Scenario, plant: MultibodyPlant, plant_context: Context, giver: str, receiver: str, X_GO: RigidTransform
-) -> RigidTransform:
-    """Returns a giver gripper pose that puts the held object's origin at the zone's centre.
+DEFAULT_PADS_OFFSET = (0.05, 0.08, -0.02)
+"""Where the giver's pads' centre stands at the hand-over, from the zone's centre (m): along
+world x, along world y toward the giver's side, and up. Pointing straight down, the giver
+reaches there with its elbow well bent, and the receiver below and in front of it."""
 
-    The gripper is horizontal, approach G_y pointing from the giver's base toward the receiver's
-    (as ``tests/test_motion.py``'s hand-over work pose), G_z up.
+
+def handover_pads_point(p_WZ: np.ndarray, p_WB_giver: np.ndarray, offset: Sequence[float] = DEFAULT_PADS_OFFSET) -> np.ndarray:
+    """Returns where the giver's pads' centre stands at the hand-over (``DEFAULT_PADS_OFFSET``).
+
+    Args:
+        p_WZ: The zone's centre.
+        p_WB_giver: The giver's base (the y offset points toward its side).
+        offset: (x, y toward the giver, z) from the zone's centre (m).
     """
+    side = np.sign(p_WB_giver[1] - p_WZ[1]) or 1.0
+    return np.asarray(p_WZ, float) + np.array([offset[0], side * offset[1], offset[2]])
+
+
+def giver_handover_pose(p_W_pads: np.ndarray, approach_W: np.ndarray) -> RigidTransform:
+    """Returns the agreed pose of the giver's gripper at the hand-over: pointing straight down.
+
+    The giver keeps the object as it picked it, from above, so the object hangs below its pads
+    and its weight pulls along the fingers. Tilting the gripper horizontal would turn the part
+    of the object below the pads into a lever about the pads' normal, which the pads' friction
+    cannot hold for the heavier objects (that is how boxes slipped out of a horizontal giver).
+    G_z, the fingers' width, points along the receiver's approach a, so the giver closes across
+    a and the receiver, coming along a, finds the object's faces below and beside the giver's
+    fingers free.
+
+    Args:
+        p_W_pads: Where the giver's pads' centre stands (world).
+        approach_W: The receiver's approach a (world; its horizontal part is used).
+
+    Returns:
+        X_WG: G_y = -z (down), G_z = a, G_x = G_y x G_z.
+    """
+    Gy = np.array([0.0, 0.0, -1.0])
+    Gz = _unit(np.array([approach_W[0], approach_W[1], 0.0]))
+    R_WG = RotationMatrix(np.column_stack([np.cross(Gy, Gz), Gy, Gz]))
+    pad_center_G = wsg_gripper_model(0.0).pad_center_G
+    return RigidTransform(R_WG, np.asarray(p_W_pads, float) - R_WG.multiply(pad_center_G))
+
+
+def default_giver_pose(
+    scenario: Scenario, plant: MultibodyPlant, plant_context: Context, giver: str, receiver: str
+) -> RigidTransform:
+    """Returns the agreed hand-over pose (``giver_handover_pose``) of the giver in a scenario:
+    pads at ``handover_pads_point``, fingers closing across the receiver's approach
+    (``receiver_axes``)."""
     zone = scenario.regions[HANDOVER_REGION]
     p_WZ = region_pose(plant, plant_context, zone).multiply(np.asarray(zone.center, dtype=float))
-    d = base_pose(plant, scenario.arms[receiver]).translation() - base_pose(plant, scenario.arms[giver]).translation()
-    Gy = _unit(np.array([d[0], d[1], 0.0]))
-    Gz = np.array([0.0, 0.0, 1.0])
-    R_WG = RotationMatrix(np.column_stack([np.cross(Gy, Gz), Gy, Gz]))
-    return RigidTransform(R_WG, p_WZ - R_WG.multiply(X_GO.translation()))
+    approach_W, _ = receiver_axes(base_pose(plant, scenario.arms[receiver]).translation(), p_WZ)
+    p_W_pads = handover_pads_point(p_WZ, base_pose(plant, scenario.arms[giver]).translation())
+    return giver_handover_pose(p_W_pads, approach_W)
 
 
 def handover_scene(
@@ -784,7 +888,7 @@ def handover_scene(
     plant_context = plant.GetMyMutableContextFromRoot(context)
     X_GO, opening = giver_hold(object_name)
     if X_WG_giver is None:
-        X_WG_giver = default_giver_pose(new, plant, plant_context, giver, receiver, X_GO)
+        X_WG_giver = default_giver_pose(new, plant, plant_context, giver, receiver)
     arm = new.arms[giver]
     iiwa, wsg = plant.GetModelInstanceByName(arm.iiwa), plant.GetModelInstanceByName(arm.wsg)
     controller_plant = arm_controller_plant(station, new, giver)

@@ -87,7 +87,8 @@ class Trial:
         )
 
 
-def build_trial(design_name: str, task_name: str, seed: int, meshcat=None, spawn: Spawn | None = None) -> Trial:
+def build_trial(design_name: str, task_name: str, seed: int, meshcat=None, spawn: Spawn | None = None,
+                design_params=None) -> Trial:
     """Builds one seeded trial: the task's scene, the station, the design's controllers, a monitor.
 
     Args:
@@ -96,6 +97,8 @@ def build_trial(design_name: str, task_name: str, seed: int, meshcat=None, spawn
         seed: The seed (the scene's and the controllers' random choices).
         meshcat: If given, the station draws into it.
         spawn: A scene to use instead of the task's seeded one (e.g. a hand-made failure case).
+        design_params: The design's settings (its ``build``'s ``params``, e.g.
+            ``signaling.SignalingParams``); None for its defaults.
 
     Raises:
         ValueError: unknown design or task, a design that cannot attempt the task, a bad seed.
@@ -107,7 +110,8 @@ def build_trial(design_name: str, task_name: str, seed: int, meshcat=None, spawn
     spawn = spawn or task.spawn(seed)
     builder = DiagramBuilder()
     station = builder.AddSystem(make_station(spawn.scenario, meshcat=meshcat))
-    controllers = design.build_function()(builder, station, spawn.scenario, spawn, np.random.default_rng(seed))
+    options = {} if design_params is None else {"params": design_params}
+    controllers = design.build_function()(builder, station, spawn.scenario, spawn, np.random.default_rng(seed), **options)
     monitor = add_trial_monitor(builder, station, spawn.scenario)
     diagram = builder.Build()
     simulator = Simulator(diagram)
@@ -121,7 +125,7 @@ def build_trial(design_name: str, task_name: str, seed: int, meshcat=None, spawn
 
 
 def run_trial(design_name: str, task_name: str, seed: int, meshcat=None, record: str | Path | None = None,
-              time_limit_s: float | None = None, spawn: Spawn | None = None) -> TrialResult:
+              time_limit_s: float | None = None, spawn: Spawn | None = None, design_params=None) -> TrialResult:
     """Runs one seeded trial and scores it.
 
     Args:
@@ -132,6 +136,7 @@ def run_trial(design_name: str, task_name: str, seed: int, meshcat=None, record:
         record: If given, a self-contained Meshcat replay is written there.
         time_limit_s: Overrides the task's time limit.
         spawn: A scene to use instead of the task's seeded one.
+        design_params: The design's settings (``build_trial``); None for its defaults.
 
     Returns:
         The trial's result.
@@ -144,7 +149,7 @@ def run_trial(design_name: str, task_name: str, seed: int, meshcat=None, record:
 
         meshcat = start_meshcat()
     wall_start = time.perf_counter()
-    trial = build_trial(design_name, task_name, seed, meshcat, spawn)
+    trial = build_trial(design_name, task_name, seed, meshcat, spawn, design_params)
     visualizers = _start_recording(trial.diagram) if record is not None else []
     trial.simulate(time_limit_s)
     if visualizers:
@@ -194,13 +199,14 @@ def trial_seeds(seed: int, trials: int) -> list[int]:
     return list(range(seed, seed + trials))
 
 
-def _run_one(args: tuple[str, str, int]) -> dict:
-    """Worker entry point: runs a trial, returns its JSON (picklable)."""
-    return run_trial(*args).to_json()
+def _run_one(args: tuple) -> dict:
+    """Worker entry point: runs a trial (design, task, seed, design_params), returns its JSON."""
+    design_name, task_name, seed, design_params = args
+    return run_trial(design_name, task_name, seed, design_params=design_params).to_json()
 
 
 def run_benchmark(design_name: str, task_name: str, trials: int, seed: int = 0, workers: int = 1,
-                  executor: futures.Executor | None = None, progress=sys.stderr) -> dict:
+                  executor: futures.Executor | None = None, progress=sys.stderr, design_params=None) -> dict:
     """Runs seeded trials, possibly in parallel, and summarizes them.
 
     Args:
@@ -211,6 +217,7 @@ def run_benchmark(design_name: str, task_name: str, trials: int, seed: int = 0, 
         workers: Worker processes when no executor is given (1 runs in this process).
         executor: Any ``concurrent.futures.Executor`` (its ``submit`` is used).
         progress: Where the progress bar goes (None for none).
+        design_params: The design's settings for every trial (``build_trial``; picklable).
 
     Returns:
         {"design", "task", "seed", "trials": [trial JSON...], "summary": {...}}.
@@ -218,7 +225,7 @@ def run_benchmark(design_name: str, task_name: str, trials: int, seed: int = 0, 
     check_design_can_do(get_design(design_name), get_task(task_name).name)
     if workers < 1:
         raise ValueError(f"workers must be >= 1, got {workers}")
-    jobs = [(design_name, task_name, s) for s in trial_seeds(seed, trials)]
+    jobs = [(design_name, task_name, s, design_params) for s in trial_seeds(seed, trials)]
     records: list[dict] = []
     own = executor is None and workers > 1
     pool = futures.ProcessPoolExecutor(max_workers=workers) if own else executor

@@ -27,10 +27,9 @@ from bimanual.giver_receiver import (
     HandoverArmController,
     HandoverParams,
     HandoverWorkspace,
-    handover_pose,
     waiting_pose,
 )
-from bimanual.handover_grasp import HANDOVER_REGION, receiver_axes
+from bimanual.handover_grasp import HANDOVER_REGION, giver_handover_pose, handover_pads_point, receiver_axes
 from bimanual.motion import add_pose_controller
 from bimanual.perception import camera_pose, region_model_boxes
 from bimanual.scenario import Scenario
@@ -94,9 +93,12 @@ def arm_workspaces(station: Diagram, scenario: Scenario, params: HandoverParams)
             p_WB=p_WB[arm_name],
             own_bin=view(own_bin_name(scenario, arm_name)),
             zone=zone,
-            X_WG_handover=handover_pose(p_WB[arm_name], p_WB[peer], p_WZ, params.back_offset),
-            X_WG_peer_handover=handover_pose(p_WB[peer], p_WB[arm_name], p_WZ, params.back_offset),
-            X_WG_wait=waiting_pose(p_WB[arm_name], p_WZ, approach_W, params),
+            X_WG_handover=giver_handover_pose(handover_pads_point(p_WZ, p_WB[arm_name], params.pads_offset),
+                                              receiver_axes(p_WB[peer], p_WZ)[0]),
+            X_WG_peer_handover=giver_handover_pose(handover_pads_point(p_WZ, p_WB[peer], params.pads_offset),
+                                                   approach_W),
+            X_WG_wait=waiting_pose(p_WB[arm_name], handover_pads_point(p_WZ, p_WB[peer], params.pads_offset),
+                                   approach_W, params),
             approach_W=approach_W,
             fallback_W=fallback_W,
         )

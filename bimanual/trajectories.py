@@ -137,6 +137,24 @@ def raised(X_WG: RigidTransform, z: float) -> RigidTransform:
     return RigidTransform(X_WG.rotation(), p_WG)
 
 
+SMOOTH_PEAK_SPEED = 1.875
+"""Peak over mean speed of the minimum-jerk profile s = 10 u^3 - 15 u^4 + 6 u^5."""
+
+
+def minimum_jerk_time(times: np.ndarray, t: float) -> float:
+    """Maps a time in a key-frame segment to the time at which a constant-speed motion is where
+    a minimum-jerk motion (zero velocity and acceleration at both key frames) is at t.
+
+    Args:
+        times: Key-frame times, increasing.
+        t: A time within [times[0], times[-1]].
+    """
+    i = int(np.clip(np.searchsorted(times, t, side="right") - 1, 0, len(times) - 2))
+    t0, t1 = float(times[i]), float(times[i + 1])
+    u = (t - t0) / (t1 - t0)
+    return t0 + (t1 - t0) * (10 * u**3 - 15 * u**4 + 6 * u**5)
+
+
 @dc.dataclass
 class KeyframePlan:
     """Key frames of a gripper motion: times, gripper poses X_WG, finger openings, labels.
@@ -146,12 +164,16 @@ class KeyframePlan:
         poses: Gripper poses X_WG at the key frames.
         openings: Commanded finger openings (m) at the key frames.
         labels: Key-frame names.
+        smooth: Start and stop at every key frame with a minimum-jerk time scaling
+            (``minimum_jerk_time``) instead of moving at constant speed between them: a jolt at a key
+            frame swings what hangs in the gripper.
     """
 
     times: np.ndarray
     poses: list[RigidTransform]
     openings: np.ndarray
     labels: list[str]
+    smooth: bool = False
 
     def pose_trajectory(self) -> PiecewisePose:
         """Returns the gripper pose trajectory through the key frames."""
@@ -165,7 +187,10 @@ class KeyframePlan:
         """Returns the commanded gripper pose at time t (held before the start and after the end)."""
         if len(self.times) == 1:
             return self.poses[0]
-        return self._trajectory.GetPose(float(np.clip(t, self.times[0], self.times[-1])))
+        t = float(np.clip(t, self.times[0], self.times[-1]))
+        if self.smooth:
+            t = minimum_jerk_time(self.times, t)
+        return self._trajectory.GetPose(t)
 
     @functools.cached_property
     def _trajectory(self) -> PiecewisePose:
@@ -220,6 +245,7 @@ def plan_moves(
     max_speed: float = MAX_SPEED,
     max_angular_speed: float = MAX_ANGULAR_SPEED,
     min_duration: float = MIN_DURATION,
+    smooth: bool = False,
 ) -> KeyframePlan:
     """Returns the key frames from the current pose through ``moves``, each timed by
     ``segment_duration`` (or by its ``hold``).
@@ -232,20 +258,23 @@ def plan_moves(
         max_speed: Translational speed limit (m/s).
         max_angular_speed: Angular speed limit (rad/s).
         min_duration: Shortest timed move (s).
+        smooth: Minimum-jerk segments (``KeyframePlan.smooth``); timed moves are stretched by
+            ``SMOOTH_PEAK_SPEED`` so that the peak speed stays within the limits.
 
     Returns:
         A plan whose first key frame, labelled ``start``, is the current pose.
     """
     times, poses, openings, labels = [t_start], [X_WG_start], [opening_start], ["start"]
+    stretch = SMOOTH_PEAK_SPEED if smooth else 1.0
     for move in moves:
-        duration = move.hold if move.hold is not None else segment_duration(
+        duration = move.hold if move.hold is not None else stretch * segment_duration(
             poses[-1], move.pose, max_speed, max_angular_speed, min_duration
         )
         times.append(times[-1] + max(duration, _SHORTEST_SEGMENT))
         poses.append(move.pose)
         openings.append(move.opening)
         labels.append(move.label)
-    return KeyframePlan(np.array(times), poses, np.array(openings), labels)
+    return KeyframePlan(np.array(times), poses, np.array(openings), labels, smooth)
 
 
 def pick_and_place(

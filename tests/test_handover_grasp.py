@@ -22,11 +22,16 @@ from bimanual.handover_grasp import (
     candidate_frames,
     cost_terms,
     giver_boxes,
+    giver_mask,
     handover_cost,
     handover_scene,
+    levers,
+    mirrored,
+    rank,
     receiver_axes,
     select_handover_grasp,
     split_cloud,
+    widths,
 )
 from bimanual.perception import Box, points_in_boxes
 
@@ -225,14 +230,18 @@ def test_synthetic_grasp_is_clear_and_the_argmin(synthetic):
         costs[k] = -params.w1 * a @ R[:, 1] - params.w2 * (n @ R[:, 0]) ** 2 + params.w3 * (R[:, 0] @ g) ** 2
     least = min(costs.values())
     assert result.cost == pytest.approx(least) and result.index in costs
-    # Ties (within tie_tol) go to the pads sitting most fully on the object: brute force too.
+    # Ties (the least cost's tie_tol bucket) go to the pads sitting most fully on the object and
+    # nearest (horizontally) to the object's centre: brute force too.
     p_object = split_cloud(synthetic["cloud"], X_WG_GIVER, GIVER_OPENING)[0].xyzs().T.astype(float)
+    both = np.concatenate([p_object, mirrored(p_object, X_WG_GIVER)])
+    p_WC = 0.5 * (both.min(axis=0) + both.max(axis=0))
     offsets = {}
-    for k in (k for k, c in costs.items() if c <= least + params.tie_tol):
+    for k in (k for k, c in costs.items() if c < least + params.tie_tol):
         X = pose(result.candidate_X_WG[k])
         between = p_object[points_in_boxes(p_object, [closing_box(X)])]
         p_GC = X.inverse().multiply(between.mean(axis=0)) - open_gripper().pad_center_G
-        offsets[k] = np.hypot(p_GC[1], p_GC[2])
+        lever = (p_WC - X.multiply(open_gripper().pad_center_G))[:2]
+        offsets[k] = np.hypot(p_GC[1], p_GC[2]) + np.hypot(*lever)
     assert len(offsets) > 1  # the flat faces tie
     best = min(offsets, key=offsets.get)
     assert result.index == best
@@ -325,7 +334,8 @@ def test_station_handover_grasp(station_scene):
         for X in result.candidate_X_WG[result.candidate_feasible]:
             assert_clear(pose(X), p_cloud, p_giver)
         assert fingers_straddle(result.X_WG, scene.object_box(), open_gripper())  # the true object
-        assert result.terms["approach"] > 0.95 and result.terms["giver_parallel"] < 0.05
+        # The giver points down and closes across a; with W3 < W1 the approach along a wins.
+        assert result.terms["approach"] > 0.9, result.terms
     assert found == 5
     # Rendered, the object's far side is unseen: only the hull check rejects some candidates.
     hull_only = result.candidate_rejections["object_hull"].copy()
@@ -345,3 +355,37 @@ def test_extra_checks_only_remove_candidates(synthetic):
     assert bare.num_feasible >= full.num_feasible
     for name in ("few_points", "scene", "object_hull"):
         assert not bare.candidate_rejections[name].any()
+
+
+# ---------------------------------------------------------------------------------------------
+# Ranking, widths, levers and the giver's arm
+
+
+def test_rank_orders_by_cost_then_tie_break_within_a_bucket():
+    costs = np.array([0.2002, 0.2006, np.inf, -1.0, -0.9995, 0.5])
+    tie_break = np.array([0.1, 0.05, 0.0, 0.2, 0.1, 0.0])
+    order = rank(costs, tie_break, tie_tol=1e-3)
+    assert list(order) == [4, 3, 1, 0, 5]  # infeasible (inf) left out
+    assert list(rank(costs, tie_break, tie_tol=0.0)) == [3, 4, 0, 1, 5]
+
+
+def test_widths_and_levers_of_a_box_between_the_pads():
+    gripper = open_gripper()
+    R = RotationMatrix.MakeZRotation(0.0).matrix()[None]  # G_x = W_x
+    p_WG = np.array([[0.0, -gripper.pad_center_G[1], 0.0]])  # pads' centre at the origin
+    rng = np.random.default_rng(0)
+    p_WP = rng.uniform([-0.02, -0.01, -0.01], [0.02, 0.01, 0.01], size=(200, 3))  # 4 cm across G_x
+    closing = np.ones((1, len(p_WP)), dtype=bool)
+    assert widths(R, closing, p_WP)[0] == pytest.approx(0.04, abs=1e-3)
+    assert widths(R, np.zeros_like(closing), p_WP)[0] == 0.0
+    assert levers(R, p_WG, np.array([0.03, 0.04, 0.5]), gripper)[0] == pytest.approx(0.05)  # horizontal only
+
+
+def test_the_split_gives_the_givers_arm_behind_its_palm_to_the_giver(station_scene):
+    scene, _ = station_scene
+    X = scene.X_WG_giver
+    palm_front = open_gripper().boxes_G[0, 1, 1]
+    behind = X.multiply(np.array([[0.2, palm_front - 0.3, 0.1], [-0.3, palm_front - 0.05, -0.2]]).T).T
+    in_front = X.multiply(np.array([[0.0, palm_front + 0.08, 0.0]]).T).T
+    mask = giver_mask(np.vstack([behind, in_front]), X, scene.giver_opening)
+    assert list(mask) == [True, True, False]

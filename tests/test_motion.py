@@ -22,10 +22,13 @@ from bimanual.scenario import load_scenario
 from bimanual.station import connect_constant_commands, default_commands, make_station, region_pose, station_plant
 from bimanual.trajectories import (
     PICK_PLACE_LABELS,
+    SMOOTH_PEAK_SPEED,
     WSG_CLOSED,
     WSG_OPEN,
+    Move,
     gripper_trajectory,
     pick_and_place,
+    plan_moves,
     pose_trajectory,
     segment_duration,
 )
@@ -222,3 +225,20 @@ def test_pick_and_place_key_frames_and_timing():
     for t, X, opening in zip(plan.times, plan.poses, plan.openings):
         assert poses.GetPose(t).IsNearlyEqualTo(X, 1e-9)
         assert gripper.value(t)[0, 0] == pytest.approx(opening)
+
+
+def test_smooth_plans_stop_at_every_key_frame_within_the_speed_limit():
+    moves = [Move("a", RigidTransform([0.3, 0.0, 0.0]), 0.1), Move("b", RigidTransform([0.3, 0.2, 0.0]), 0.1)]
+    linear = plan_moves(RigidTransform(), 0.1, 0.0, moves, max_speed=0.3)
+    smooth = plan_moves(RigidTransform(), 0.1, 0.0, moves, max_speed=0.3, smooth=True)
+    np.testing.assert_allclose(np.diff(smooth.times), SMOOTH_PEAK_SPEED * np.diff(linear.times))
+    dt = 1e-3
+    t = np.arange(smooth.times[0], smooth.times[-1] - dt, dt)
+    p = np.array([smooth.pose_at(ti).translation() for ti in t])
+    speed = np.linalg.norm(np.diff(p, axis=0), axis=1) / dt
+    assert speed.max() <= 0.3 * 1.001  # the peak of the minimum-jerk profile is the limit
+    for key in smooth.times[1:-1]:  # at rest at each key frame (the linear plan moves on at 0.3 m/s)
+        i = int(round((key - t[0]) / dt))
+        assert speed[i - 1] < 0.01 and speed[i] < 0.01
+    for key, X in zip(smooth.times, smooth.poses):  # and still through the key frames on time
+        np.testing.assert_allclose(smooth.pose_at(key).translation(), X.translation(), atol=1e-9)

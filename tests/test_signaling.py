@@ -11,7 +11,9 @@ from pydrake.math import RigidTransform, RotationMatrix
 
 from bimanual import signaling
 from bimanual.designs import input_sources
-from bimanual.giver_receiver import HandoverParams, estimate_giver_opening, handover_pose
+from bimanual.giver_receiver import HandoverParams, estimate_giver_opening, waiting_pose
+from bimanual.grasping import wsg_gripper_model
+from bimanual.handover_grasp import giver_handover_pose, handover_pads_point
 from bimanual.results import FAILURES
 from bimanual.runner import build_trial, run_trial
 
@@ -47,12 +49,27 @@ def test_the_channel_carries_only_the_two_signals(trial):
             assert output.split(".")[0] in (arm.iiwa, arm.wsg, *arm.cameras), f"{arm_name}.{port} <- {output}"
 
 
-def test_the_agreed_pose_is_horizontal_toward_the_receiver():
-    X = handover_pose(np.array([0, 0.5, 0]), np.array([0, -0.5, 0]), np.array([0.55, 0, 0.45]), 0.12)
+def test_the_agreed_pose_points_down_and_closes_across_the_receivers_approach():
+    p_WZ = np.array([0.5, 0.0, 0.42])
+    p_pads = handover_pads_point(p_WZ, np.array([0.0, 0.5, 0.0]), (0.05, 0.08, -0.02))
+    np.testing.assert_allclose(p_pads, [0.55, 0.08, 0.40])  # toward the giver's side
+    np.testing.assert_allclose(handover_pads_point(p_WZ, np.array([0.0, -0.5, 0.0]), (0.05, 0.08, -0.02)),
+                               [0.55, -0.08, 0.40])
+    X = giver_handover_pose(p_pads, np.array([1.0, 0.0, 0.0]))
     R = X.rotation().matrix()
-    np.testing.assert_allclose(R[:, 1], [0, -1, 0], atol=1e-12)  # G_y toward the receiver
-    np.testing.assert_allclose(R[:, 2], [0, 0, 1], atol=1e-12)  # G_z up
-    np.testing.assert_allclose(X.translation(), [0.55, 0.12, 0.45])
+    np.testing.assert_allclose(R[:, 1], [0, 0, -1], atol=1e-12)  # G_y down: the object hangs
+    np.testing.assert_allclose(R[:, 2], [1, 0, 0], atol=1e-12)  # G_z along the receiver's approach
+    np.testing.assert_allclose(abs(R[:, 0] @ [0, 1, 0]), 1.0, atol=1e-12)  # closes across it
+    np.testing.assert_allclose(X.multiply(wsg_gripper_model(0.0).pad_center_G), p_pads, atol=1e-12)
+
+
+def test_the_receiver_waits_behind_and_below_the_givers_pads():
+    p_pads = np.array([0.55, 0.08, 0.40])
+    params = HandoverParams()
+    X = waiting_pose(np.array([0.0, -0.5, 0.0]), p_pads, np.array([1.0, 0.0, 0.0]), params)
+    np.testing.assert_allclose(X.rotation().matrix()[:, 1], [1, 0, 0], atol=1e-12)  # horizontal, along +x
+    p_wait = X.multiply(wsg_gripper_model(0.0).pad_center_G)
+    np.testing.assert_allclose(p_wait, p_pads + [-params.wait_offset, -params.wait_side, -params.wait_drop], atol=1e-12)
 
 
 def test_the_giver_opening_is_read_off_its_fingers_outer_faces():

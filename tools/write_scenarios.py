@@ -148,13 +148,13 @@ def write(name, desc, arms, bins, objects, camsets, extra_regions=(), arm_camera
 # handover: bins far apart on the outside, the hand-over zone in front between the arms.
 hb = {"bin_left": cams("camera_bin_left", [0.1, 1.05], 0.6, 0.8, [80, 200, 320], 0.05),
       "bin_right": cams("camera_bin_right", [0.1, -1.05], 0.6, 0.8, [-80, -200, -320], 0.05),
-      "handover_zone": cams("camera_handover", [0.55, 0], 0.7, 0.8, [0, 70, -70], 0.45)}
+      "handover_zone": cams("camera_handover", [0.5, 0], 0.7, 0.8, [0, 70, -70], 0.4)}
 write("handover",
       "Hand-over: the left arm picks from bin_left and passes the object in mid-air, in the\n# handover_zone, to the right arm, which places it in bin_right. Each bin is out of the\n# other arm's reach; the zone is within both arms' reach.",
       [("left", [0, 0.5, 0], 0), ("right", [0, -0.5, 0], 0)],
       [("bin_left", [0.1, 1.05, 0], 0), ("bin_right", [0.1, -1.05, 0], 0)],
       [("foam_brick", "061_foam_brick", "base_link", [0.1, 0.95, 0.03])],
-      hb, [("handover_zone", [0.55, 0, 0.45], [0.3, 0.4, 0.3])],
+      hb, [("handover_zone", [0.5, 0, 0.42], [0.4, 0.4, 0.36])],
       arm_cameras={"left": ["bin_left", "handover_zone"], "right": ["bin_right", "handover_zone"]})
 
 # crossing: two bins side by side in front of both arms; each arm moves objects to the other bin.

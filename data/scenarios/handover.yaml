@@ -81,11 +81,11 @@ directives:
 - add_model: {name: camera_bin_right_2, file: package://bimanual/models/camera/camera_box.sdf}
 - add_weld: {parent: world, child: camera_bin_right_2::base, X_PC: {translation: [0.56, -0.664, 0.8], rotation: !Rpy {deg: [-141.3, 0, 130]}}}
 - add_model: {name: camera_handover_0, file: package://bimanual/models/camera/camera_box.sdf}
-- add_weld: {parent: world, child: camera_handover_0::base, X_PC: {translation: [1.25, 0, 0.8], rotation: !Rpy {deg: [-116.6, 0, 90]}}}
+- add_weld: {parent: world, child: camera_handover_0::base, X_PC: {translation: [1.2, 0, 0.8], rotation: !Rpy {deg: [-119.7, 0, 90]}}}
 - add_model: {name: camera_handover_1, file: package://bimanual/models/camera/camera_box.sdf}
-- add_weld: {parent: world, child: camera_handover_1::base, X_PC: {translation: [0.789, 0.658, 0.8], rotation: !Rpy {deg: [-116.6, 0, 160]}}}
+- add_weld: {parent: world, child: camera_handover_1::base, X_PC: {translation: [0.739, 0.658, 0.8], rotation: !Rpy {deg: [-119.7, 0, 160]}}}
 - add_model: {name: camera_handover_2, file: package://bimanual/models/camera/camera_box.sdf}
-- add_weld: {parent: world, child: camera_handover_2::base, X_PC: {translation: [0.789, -0.658, 0.8], rotation: !Rpy {deg: [-116.6, 0, 20]}}}
+- add_weld: {parent: world, child: camera_handover_2::base, X_PC: {translation: [0.739, -0.658, 0.8], rotation: !Rpy {deg: [-119.7, 0, 20]}}}
 cameras:
 # The first camera sets the shared settings (&camera); the others merge them (<<: *camera).
 - &camera
@@ -139,6 +139,6 @@ regions:
     cameras: [camera_bin_right_0, camera_bin_right_1, camera_bin_right_2]
   handover_zone:
     frame: world
-    center: [0.55, 0, 0.45]
-    size: [0.3, 0.4, 0.3]
+    center: [0.5, 0, 0.42]
+    size: [0.4, 0.4, 0.36]
     cameras: [camera_handover_0, camera_handover_1, camera_handover_2]

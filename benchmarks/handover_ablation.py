@@ -1,0 +1,75 @@
+"""Benchmark: the hand-over cost (Eq. 1) with one term dropped at a time.
+
+Runs the ``signaling`` design on the ``handover`` task with the receiver's weights
+(W1, W2, W3) at their defaults and with each weight set to zero in turn, on the same seeds
+(seed S, S+1, ...: the handover task cycles through the seven objects), and prints JSON: per
+variant the success rate with its Wilson interval, the failure reasons and the hand-over
+grasp's compute time.
+
+    .venv/bin/python benchmarks/handover_ablation.py [--trials 14] [--seed 0] [--workers 1] [--out FILE]
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses as dc
+import json
+import logging
+import time
+from pathlib import Path
+
+from bimanual.giver_receiver import HandoverParams
+from bimanual.runner import run_benchmark
+from bimanual.signaling import SignalingParams
+
+
+def variants(defaults: tuple[float, float, float]) -> dict[str, tuple[float, float, float]]:
+    """Returns {name: (W1, W2, W3)}: the defaults, then each weight dropped to zero."""
+    out = {"all terms": defaults}
+    for i, term in enumerate(("W1 (approach)", "W2 (normal)", "W3 (giver)")):
+        weights = list(defaults)
+        weights[i] = 0.0
+        out[f"no {term}"] = tuple(weights)
+    return out
+
+
+def run(trials: int, seed: int, workers: int) -> dict:
+    """Runs every variant on the same seeds; returns the JSON-ready summary."""
+    start = time.perf_counter()
+    rows = {}
+    for name, weights in variants(HandoverParams().grasp_weights).items():
+        params = SignalingParams(arm=dc.replace(HandoverParams(), grasp_weights=weights))
+        report = run_benchmark("signaling", "handover", trials, seed, workers, progress=None, design_params=params)
+        summary = report["summary"]
+        rows[name] = {
+            "weights": list(weights),
+            "successes": sum(r["success"] for r in report["trials"]),
+            "trials": summary["trials"],
+            "success_rate": summary["success_rate"],
+            "success_ci95": summary["success_ci95"],
+            "failures": summary["failures"],
+            "handover_grasp_s": [t for r in report["trials"] for t in r["details"].get("handover_grasp_s", [])],
+        }
+    return {"benchmark": "handover_ablation", "seed": seed, "trials": trials, "variants": rows,
+            "wall_s": round(time.perf_counter() - start, 1)}
+
+
+def main(argv: list[str] | None = None) -> dict:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--trials", type=int, default=14, help="trials per variant (seeds S..S+N-1)")
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--workers", type=int, default=1)
+    parser.add_argument("--out", type=Path, help="also write the JSON here")
+    args = parser.parse_args(argv)
+    logging.getLogger("drake").setLevel(logging.ERROR)
+    result = run(args.trials, args.seed, args.workers)
+    text = json.dumps(result, indent=2)
+    print(text)
+    if args.out:
+        args.out.parent.mkdir(parents=True, exist_ok=True)
+        args.out.write_text(text + "\n")
+    return result
+
+
+if __name__ == "__main__":
+    main()
