@@ -91,6 +91,7 @@ from bimanual.arm_skills import (
 )
 from bimanual.grasp_execution import ABOVE_BIN_HEIGHT, LIFT_SPEED, reachable_grasp
 from bimanual.grasping import (
+    GraspParams,
     GraspResult,
     GripperModel,
     closest_equivalent_grasp,
@@ -134,6 +135,7 @@ class HandoverParams:
         retreat_speed: Its speed (m/s): slow, so it does not drag the object.
         carry_height: The giver lifts its gripper this high above its bin's centre before it
             swings to the hand-over, so that an object hanging below the pads clears the walls (m).
+        offer_approach_height: The giver comes down onto its hand-over pose from this high above (m).
         carry_speed: Speed limit while carrying an object (m/s).
         carry_angular_speed: Angular speed limit while carrying (rad/s).
         hold_still_s: The giver stands still this long at the hand-over pose before it signals (s).
@@ -147,6 +149,7 @@ class HandoverParams:
         arrival_wait_s: How long past its plan the receiver waits to get there (s).
         max_pick_attempts: The giver's grasp attempts before "giver grasp failed".
         max_grasp_searches: Grasp searches finding nothing (either role) before it gives up.
+        search_interval_s: The receiver's searches that found nothing are this far apart (s).
         max_receive_attempts: The receiver's grasp attempts (each from a fresh cloud).
         wait_in_position_s: How long the receiver waits for the giver's ``in_position`` (s).
         wait_grasped_s: How long the giver waits for the receiver's ``grasped`` (s).
@@ -158,6 +161,9 @@ class HandoverParams:
         estimate_opening: Estimate the giver's opening from the cloud (else assume ``WSG_OPEN``).
         opening_margin: Added to the estimated opening (m).
         objects_per_search: Objects (highest first) the giver's grasp search tries.
+        pick_params: The giver's grasp selection (``bimanual.grasping``): the object hangs from its
+            pads all the way to the hand-over, so a closing axis off the object's centroid (which
+            lets it swing about the axis and slip) costs more than in a plain pick.
         stuck: Test double: this controller never moves and never signals (a peer that never answers).
         period_s: Controller update period (s).
     """
@@ -173,7 +179,8 @@ class HandoverParams:
     lift_height: float = 0.1
     retreat_distance: float = 0.15
     retreat_speed: float = 0.05
-    carry_height: float = 0.5
+    carry_height: float = 0.4
+    offer_approach_height: float = 0.03
     carry_speed: float = 0.3
     carry_angular_speed: float = 0.8
     hold_still_s: float = 0.5
@@ -186,6 +193,7 @@ class HandoverParams:
     arrival_wait_s: float = 2.0
     max_pick_attempts: int = 3
     max_grasp_searches: int = 3
+    search_interval_s: float = 0.5
     max_receive_attempts: int = 3
     wait_in_position_s: float = 40.0
     wait_grasped_s: float = 20.0
@@ -197,6 +205,7 @@ class HandoverParams:
     estimate_opening: bool = True
     opening_margin: float = 0.005
     objects_per_search: int = 3
+    pick_params: GraspParams = GraspParams(w_balance=3.0)
     stuck: bool = False
     period_s: float = 0.05
 
@@ -563,7 +572,8 @@ class HandoverArmController(PlanFollowingController):
         grasp = GraspResult.none("no object has enough points")
         for target in objects[: self.params.objects_per_search]:
             grasp = select_grasp(cloud, self._rng, obstacles=self.workspace.own_bin.obstacles,
-                                 gripper=open_gripper(), target=target, prefer="upper_half")
+                                 gripper=open_gripper(), target=target, prefer="upper_half",
+                                 params=self.params.pick_params)
             if grasp.found:
                 break
         return grasp
@@ -586,8 +596,10 @@ class HandoverArmController(PlanFollowingController):
         X_up = raised(X_now, max(z_carry, X_now.translation()[2]))  # what hangs below clears the walls
         p_GC = wsg_gripper_model(0.0).pad_center_G
         X_handover = self.workspace.X_WG_handover
-        # Swing about the base (a straight line from the bin passes too close to it), then out.
+        # Swing about the base (a straight line from the bin passes too close to it), then out and
+        # down to just above the hand-over pose: out at the carry height the elbow would straighten.
         swing = swing_waypoints(X_up, self.workspace.p_WB, X_handover.multiply(p_GC), p_GC)
+        swing[-1] = raised(swing[-1], X_handover.translation()[2] + self.params.offer_approach_height)
         X_handover = closest_equivalent_grasp(X_handover, swing[-1])  # the twin that turns the wrist less
         plan = self._plan(X_now, WSG_CLOSED, t, [
             Move("above_bin", X_up, WSG_CLOSED),
@@ -663,11 +675,14 @@ class HandoverArmController(PlanFollowingController):
                 self._fail("timeout", t)
                 self._finish(context, memory, t, f"no in_position signal in {self.params.wait_in_position_s:.0f} s")
             return
+        if t < memory.data.get("next_search", 0.0):
+            return
         X_now = self._X_WG(context)
         X_WG = self._choose_handover_grasp(context, memory, X_now)
-        if X_WG is None:
+        if X_WG is None:  # look again a little later: a swinging object looks different
             searches = memory.counters.get("searches", 0) + 1
             memory.counters["searches"] = searches
+            memory.data["next_search"] = t + self.params.search_interval_s
             if searches >= self.params.max_grasp_searches:
                 self._fail("receiver grasp failed", t)
                 self._finish(context, memory, t, f"{searches} hand-over grasp searches found nothing")

@@ -148,8 +148,9 @@ class HandoverGraspParams:
         mirror_hull: Add the points' mirror images across the giver's closing mid-plane to the
             hull (the unseen far side of an object centred between the giver's pads).
         hull_margin: A gripper sample point this deep inside the hull (m) counts.
-        tie_tol: Costs within this of the least tie; the tie goes to the candidate whose pads
-            sit most fully on the object (``pad_offsets``). 0: the plain argmin.
+        tie_tol: Costs in a bucket this wide tie (``rank``); the tie goes to the candidate whose pads
+            sit most fully on the object and nearest its centre (``pad_offsets`` + ``levers``).
+            0: the plain argmin.
     """
 
     w1: float = 1.0
@@ -169,7 +170,7 @@ class HandoverGraspParams:
     check_hull: bool = True
     mirror_hull: bool = True
     hull_margin: float = 0.002
-    tie_tol: float = 1e-3
+    tie_tol: float = 0.01
 
     def __post_init__(self) -> None:
         a, b = _unit(np.asarray(self.approach_W, float)), _unit(np.asarray(self.fallback_W, float))
