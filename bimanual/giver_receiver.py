@@ -23,6 +23,11 @@ outermost points along the giver's G_x inside the fingers' slab are the fingers'
 (``estimate_giver_opening``); when too few points are seen it falls back to the conservative
 ``WSG_OPEN`` (the fingers' widest: the split then treats the most space as the giver's).
 
+The giver's carry: straight up to ``carry_height`` above its bin (what hangs below clears the
+walls), a swing about its own base (a straight line would pass too close to it), then out and
+down to ``offer_approach_height`` above the hand-over pose and onto it, every move with a
+minimum-jerk time scaling (a jolt swings the hanging object and it slips).
+
 The GIVER's state machine (roles swap after every transfer; ``transfers`` in total)::
 
     start --settled--> choose --grasp found--> pick --holds--> carry --arrived, holds--> offer
@@ -104,7 +109,6 @@ from bimanual.grasping import (
 from bimanual.handover_grasp import (
     DEFAULT_PADS_OFFSET,
     HandoverGraspParams,
-    giver_handover_pose,
     giver_mask,
     select_handover_grasp,
 )
@@ -222,7 +226,7 @@ class HandoverWorkspace:
         zone: The hand-over zone.
         X_WG_handover: Its own gripper pose when it offers the object (as GIVER).
         X_WG_peer_handover: The other arm's offering pose (as RECEIVER, X_WG_giver).
-        X_WG_wait: Its waiting pose as RECEIVER (behind the zone, approach +x).
+        X_WG_wait: Its waiting pose as RECEIVER (``waiting_pose``: behind and below the giver's pads).
         approach_W: The receiver's preferred approach (``receiver_axes``).
         fallback_W: The receiver's fallback approach.
     """
