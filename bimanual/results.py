@@ -8,6 +8,8 @@ import math
 import statistics
 from pathlib import Path
 
+from bimanual.models import OBJECTS
+
 # A failed trial names one of these (the first thing that went wrong).
 FAILURES = (
     "no grasp found",  # perception found nothing graspable for an object it had to move
@@ -99,7 +101,8 @@ def summarize(results: list[TrialResult]) -> dict:
         {"trials", "success_rate", "success_ci95", "objects_delivered_rate",
         "median_makespan_s", "median_wall_time_s", "median_grasp_compute_s",
         "p95_grasp_compute_s", "median_plan_compute_s", "p95_plan_compute_s", "median_idle_time_s",
-        "min_arm_distance_m", "arm_contacts", "failures": {reason: count}}.
+        "min_arm_distance_m", "arm_contacts", "failures": {reason: count}, "per_object": see
+        ``per_object``}.
     """
     if not results:
         raise ValueError("no trial results to summarize")
@@ -130,7 +133,36 @@ def summarize(results: list[TrialResult]) -> dict:
         "min_arm_distance_m": min(r.min_arm_distance_m for r in results),
         "arm_contacts": sum(r.arm_contacts for r in results),
         "failures": failures,
+        "per_object": per_object(results),
     }
+
+
+def per_object(results: list[TrialResult]) -> dict[str, dict[str, int]]:
+    """Returns, per bundled object (``bimanual.models.OBJECTS``), how the trials that required it went.
+
+    A trial's required objects are its ``details["required"]`` instance names; each names the
+    bundled object it contains (``object_003_cracker_box`` -> ``003_cracker_box``).
+
+    Returns:
+        {object: {"trials": trials requiring it, "successes": of those, the successful ones,
+        "required": copies required, "delivered": copies delivered}}, in ``OBJECTS`` order.
+    """
+    def model(instance: str) -> str | None:
+        return next((name for name in OBJECTS if name in instance), None)
+
+    table = {name: {"trials": 0, "successes": 0, "required": 0, "delivered": 0} for name in OBJECTS}
+    for r in results:
+        required = [model(i) for i in r.details.get("required", [])]
+        for name in set(required) - {None}:
+            table[name]["trials"] += 1
+            table[name]["successes"] += int(r.success)
+        for name in required:
+            if name is not None:
+                table[name]["required"] += 1
+        for name in (model(i) for i in r.details.get("delivered", [])):
+            if name is not None:
+                table[name]["delivered"] += 1
+    return {name: row for name, row in table.items() if row["trials"]}
 
 
 def write_json(path: str | Path, data: dict) -> Path:

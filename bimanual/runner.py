@@ -293,6 +293,8 @@ def format_summary(report: dict) -> str:
         ("min arm distance", fmt(s["min_arm_distance_m"], 1, " m")),
         ("arm contacts", str(s["arm_contacts"])),
         ("failures", ", ".join(f"{k}: {v}" for k, v in s["failures"].items()) or "none"),
+        ("per object (succeeded/trials)", ", ".join(
+            f"{name} {row['successes']}/{row['trials']}" for name, row in s.get("per_object", {}).items()) or "-"),
     ]
     width = max(len(k) for k, _ in rows)
     title = f"{report['design']} on {report['task']} (seeds {report['seed']}..{report['seed'] + s['trials'] - 1})"

@@ -49,6 +49,20 @@ def test_summary_counts_rates_and_failures():
     assert summary["median_makespan_s"] == 28.0
 
 
+def test_summary_per_object_counts_the_trials_that_required_each_object():
+    def handover(seed: int, name: str, success: bool):
+        r = _result(success, seed, failure=None if success else "dropped in transfer")
+        r.details = {"required": [f"object_{name}"], "delivered": [f"object_{name}"] if success else []}
+        return r
+
+    results = [handover(0, "003_cracker_box", True), handover(7, "003_cracker_box", False),
+               handover(1, "004_sugar_box", True)]
+    table = summarize(results)["per_object"]
+    assert list(table) == ["003_cracker_box", "004_sugar_box"]  # only objects some trial required
+    assert table["003_cracker_box"] == {"trials": 2, "successes": 1, "required": 2, "delivered": 1}
+    assert table["004_sugar_box"] == {"trials": 1, "successes": 1, "required": 1, "delivered": 1}
+
+
 def test_monitor_sees_a_commanded_arm_collision():
     """Both crossing arms swing inward into each other: the monitor must report contact and a
     negative arm distance, while objects stay in their bins and off the floor."""
