@@ -175,7 +175,24 @@ def plan_recursive(
     return JointPlan(times, _poses(X_start1, X_end1, times, p1), _poses(X_start2, X_end2, times, p2))
 
 
-def _as_pose(clearance: np.ndarray | RigidTransform, X_a: RigidTransform, X_b: RigidTransform) -> RigidTransform:
+WAIT_TOL = 1e-6  # start and end positions this close (m): the arm waits
+
+
+def waits(X_start: RigidTransform, X_end: RigidTransform, tol: float = WAIT_TOL) -> bool:
+    """Returns whether an arm waits in a joint plan: its start and end positions coincide.
+
+    Both planners keep a waiting arm where it is (it may still turn in place): Algorithm 2's
+    step leaves it at its midpoint, its own position, unless the distance constraint pushes it;
+    the baseline does not send it through its clearance point.
+    """
+    return bool(np.linalg.norm(X_end.translation() - X_start.translation()) <= tol)
+
+
+def _mid_pose(clearance: np.ndarray | RigidTransform, X_a: RigidTransform, X_b: RigidTransform) -> RigidTransform:
+    """Returns an arm's mid key frame in the baseline: where it stands if it ``waits``, else its
+    clearance pose X_WC or point p_WC (orientation: the slerp half way from X_a to X_b)."""
+    if waits(X_a, X_b):
+        clearance = X_a.translation()
     if isinstance(clearance, RigidTransform):
         return clearance
     return RigidTransform(_slerp(X_a, X_b, np.array([0.5]))[0], np.asarray(clearance, dtype=float))
@@ -186,12 +203,15 @@ def plan_clearance_point(
     clearance1: np.ndarray | RigidTransform, clearance2: np.ndarray | RigidTransform,
     t_start: float, t_end: float,
 ) -> JointPlan:
-    """The paper's baseline: each arm passes through a hand-designed clearance point.
+    """The paper's baseline: each moving arm passes through a hand-designed clearance point.
+
+    An arm that ``waits`` (start and end at the same position) stays there, as under Algorithm 2:
+    sent through its clearance point, it would meet the moving arm on its way.
 
     Args:
         X_start1, X_start2, X_end1, X_end2: Start and end gripper poses X_WG.
         clearance1, clearance2: Each arm's clearance point p_WC (orientation: the slerp half way)
-            or a full pose X_WC.
+            or a full pose X_WC; ignored for an arm that waits.
         t_start, t_end: Start and end time (s); both arms reach their clearance point at the
             mid time.
 
@@ -202,8 +222,8 @@ def plan_clearance_point(
     times = np.array([t_start, 0.5 * (t_start + t_end), t_end])
     return JointPlan(
         times,
-        [X_start1, _as_pose(clearance1, X_start1, X_end1), X_end1],
-        [X_start2, _as_pose(clearance2, X_start2, X_end2), X_end2],
+        [X_start1, _mid_pose(clearance1, X_start1, X_end1), X_end1],
+        [X_start2, _mid_pose(clearance2, X_start2, X_end2), X_end2],
     )
 
 

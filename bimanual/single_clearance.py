@@ -1,7 +1,7 @@
 """Design ``single_clearance``: the single controller with the paper's baseline planner.
 
 The same controller as ``bimanual.single_controller`` (state machine, grasps, timing), but its
-joint paths pass each arm through a hand-designed clearance point (``plan_clearance_point``)
+joint paths pass each moving arm through a hand-designed clearance point (``plan_clearance_point``)
 instead of Algorithm 2, so the two can be benchmarked side by side from the command line.
 """
 

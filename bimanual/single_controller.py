@@ -46,11 +46,11 @@ in a waiting mode (wait_carry, aside, wait_return, clear, done)::
 
 Joint paths (``planner``): ``"qcqp"`` is the paper's Algorithm 2 (``plan_recursive`` with the
 exact QCQP step, depth ``depth``, minimum end-effector distance ``d``); ``"clearance"`` is its
-baseline, each arm passing a hand-designed clearance point (``plan_clearance_point``). Both
+baseline, each moving arm passing a hand-designed clearance point (``plan_clearance_point``). Both
 plan positions only; orientations are slerped between the ends. Key frames are equally spaced
 in time (as in Algorithm 2); the duration is the shortest that keeps every segment within
-the speed limit. An arm that stays put is part of the plan too (its start = its end; the QCQP
-may push it aside).
+the speed limit. An arm that stays put is part of the plan too (its start = its end): both
+planners keep it there (``waits``), though the QCQP may push it aside.
 
 The geofence (``crossing_fence``) is the paper's "vertical plane splitting the boxes by half
 along the symmetric axis", computed from the scenario: the vertical plane through the two bin

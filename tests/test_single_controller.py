@@ -120,6 +120,27 @@ def test_joint_plans_share_times_and_qcqp_keeps_the_grippers_apart(station, sche
         assert all(np.isfinite(peaks.acceleration)) and all(np.isfinite(peaks.jerk))
 
 
+@pytest.mark.parametrize("planner", ["qcqp", "clearance"])
+def test_a_waiting_arm_stays_at_its_pose_in_a_joint_plan(station, planner):
+    station, scenario = station
+    params = SingleParams(planner=planner)
+    layout = crossing_layout(station, scenario, params)
+    far, near = layout.order
+    for waiting, moving in ((far, near), (near, far)):  # one at a time: the other waits at its park pose
+        starts = {waiting: layout.park[waiting], moving: layout.park[moving]}
+        ends = {waiting: layout.park[waiting], moving: layout.drop[moving]}
+        plan = plan_joint(starts, ends, 3.0, layout, params)
+        trajectories = dict(zip(layout.order, plan.trajectories()))
+        t = np.linspace(plan.times[0], plan.times[-1], 200)
+        p_waiting = trajectories[waiting].get_position_trajectory().vector_values(t)
+        np.testing.assert_allclose(p_waiting.T, np.tile(layout.park[waiting].translation(), (len(t), 1)), atol=1e-9)
+        p_moving = trajectories[moving].get_position_trajectory().vector_values(t)
+        assert np.linalg.norm(p_moving[:, -1] - p_moving[:, 0]) > 0.1  # the other arm does move
+        if planner == "clearance":  # ... through its clearance point, at the mid time
+            np.testing.assert_allclose(trajectories[moving].GetPose(plan.times[1]).translation(),
+                                       layout.clearance[moving], atol=1e-9)
+
+
 def test_bad_params_are_rejected():
     with pytest.raises(ValueError, match="planner"):
         SingleParams(planner="rrt")
