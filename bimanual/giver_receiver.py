@@ -104,6 +104,7 @@ from bimanual.grasping import (
     gripper_overlaps,
     open_gripper,
     select_grasp,
+    touching_opening,
     wsg_gripper_model,
 )
 from bimanual.handover_grasp import (
@@ -682,8 +683,8 @@ class HandoverArmController(PlanFollowingController):
         if t < memory.data.get("next_search", 0.0):
             return
         X_now = self._X_WG(context)
-        X_WG = self._choose_handover_grasp(context, memory, X_now)
-        if X_WG is None:  # look again a little later: a swinging object looks different
+        choice = self._choose_handover_grasp(context, X_now)
+        if choice is None:  # look again a little later: a swinging object looks different
             searches = memory.counters.get("searches", 0) + 1
             memory.counters["searches"] = searches
             memory.data["next_search"] = t + self.params.search_interval_s
@@ -692,6 +693,7 @@ class HandoverArmController(PlanFollowingController):
                 self._finish(context, memory, t, f"{searches} hand-over grasp searches found nothing")
             return
         memory.counters["searches"] = 0
+        X_WG, memory.data["receive_opening"] = choice
         plan = self._plan(X_now, WSG_OPEN, t, [
             Move("pre_grasp", backed_off(X_WG, self.params.approach_distance), WSG_OPEN),
             Move("grasp", X_WG, WSG_OPEN, hold=self.params.approach_distance / self.params.approach_speed),
@@ -713,8 +715,9 @@ class HandoverArmController(PlanFollowingController):
             self._retry_receive(context, memory, t, f"did not reach the grasp pose (pads {off * 100:.1f} cm, "
                                                     f"{np.rad2deg(turn):.0f} deg off)")
 
-    def _choose_handover_grasp(self, context: Context, memory: ArmMemory, X_now: RigidTransform) -> RigidTransform | None:
-        """Returns a reachable receiver grasp from a fresh zone cloud (Algorithm 1), or None."""
+    def _choose_handover_grasp(self, context: Context, X_now: RigidTransform) -> tuple[RigidTransform, float] | None:
+        """Returns a reachable receiver grasp from a fresh zone cloud (Algorithm 1) and the finger
+        opening at which its pads touch the width seen between them, or None."""
         ws = self.workspace
         with self.grasp_watch, self.handover_watch:
             cloud = self._cloud(context, self._zone_cameras, ws.zone)
@@ -744,15 +747,12 @@ class HandoverArmController(PlanFollowingController):
                 tried += 1
                 pre = check_reachable(self._plant, backed_off(X_WG, self.params.approach_distance), q)
                 if pre and check_reachable(self._plant, X_WG, pre.q):
-                    # The fingers' opening at which the pads touch that width (as ``giver_hold``).
-                    pad_inner = wsg_gripper_model(0.0).closing_G[1, 0]
-                    memory.data["receive_width"] = max(0.0, float(result.candidate_widths[index]) - 2.0 * pad_inner)
-                    return X_WG
+                    return X_WG, touching_opening(result.candidate_widths[index])
         return None
 
     def _after_receive(self, context: Context, memory: ArmMemory, t: float) -> None:
         """Checks the grip: holds it -> raise ``grasped``; else open, back off and retry."""
-        opening, expected = self._wsg(context)[0], memory.data.get("receive_width", 0.0)
+        opening, expected = self._wsg(context)[0], memory.data.get("receive_opening", 0.0)
         if holds_object(self._wsg(context)) and opening >= expected - self.params.width_tolerance:
             self._go(memory, "holding", t, why=f"holding, opening {opening:.3f} m: grasped = 1")
             return

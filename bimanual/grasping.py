@@ -166,6 +166,12 @@ class GraspResult:
         return cls(found=False, reason=reason, num_candidates=num_candidates)
 
 
+def touching_opening(width: float) -> float:
+    """Returns the WSG's finger opening (right minus left finger joint, m) at which both pads
+    touch an object ``width`` across (0 for anything thinner than the closed pads' gap)."""
+    return max(0.0, float(width) - wsg_gripper_model(0.0).opening)
+
+
 @functools.lru_cache(maxsize=4)
 def wsg_gripper_model(finger_position: float = 0.055) -> GripperModel:
     """Builds the gripper's box model from the WSG 50 model file.

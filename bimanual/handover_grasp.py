@@ -50,8 +50,8 @@ Choices the paper leaves open, and what this module does:
   from a horizontal position"). G_y is the direction the gripper moves in while approaching, so
   a must point *from the receiver toward the object*. The paper's a = +x suits a receiver
   standing at -x of the zone. In the ``handover`` scenario both arms stand at x = 0 and the
-  zone is at x = 0.55, so +x is right for either arm as receiver: no flip between left and
-  right. A receiver beyond the zone (x > 0.55) needs a = -x; ``receiver_axes`` derives a (and
+  zone is at x = 0.5, so +x is right for either arm as receiver: no flip between left and
+  right. A receiver beyond the zone (x > 0.5) needs a = -x; ``receiver_axes`` derives a (and
   the fallback, toward the giver) from where the receiver stands.
 * **The second term is constant under Algorithm 1.** With G_x = N_p, |N_p^T R_Gx|^2 = 1 for
   every candidate, so W2 shifts all costs equally and never changes the choice; the term is
@@ -109,6 +109,7 @@ from bimanual.grasping import (
     gripper_boxes,
     open_gripper,
     scene_free,
+    touching_opening,
     wsg_gripper_model,
 )
 from bimanual.motion import arm_controller_plant, check_reachable, gripper_pose
@@ -739,8 +740,7 @@ def giver_hold(object_name: str, palm_gap: float = 0.015) -> tuple[RigidTransfor
     y_center = max(closed.pad_center_G[1] + 0.25 * size[long], palm_top + palm_gap + 0.5 * size[long])
     p_GC = np.array([closed.pad_center_G[0], y_center, closed.pad_center_G[2]])
     X_GO = RigidTransform(RotationMatrix(R_GO), p_GC - R_GO @ (0.5 * (lower + upper)))
-    finger = 0.5 * size[thin] - closed.closing_G[1, 0]  # the pads' inner faces touch the sides
-    return X_GO, 2.0 * finger
+    return X_GO, touching_opening(size[thin])  # the pads' inner faces touch the sides
 
 
 @dc.dataclass
