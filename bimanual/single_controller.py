@@ -16,22 +16,34 @@ Each arm's own transitions::
                         |
                         +--(return plan done)-- return        carry --arrived--> release --opened--> wait_return
 
-The joint transitions (both arms at once, one joint plan), taken when every arm stands still
-in a waiting mode (wait_carry, aside, wait_return, clear, done)::
+The joint transitions (both arms at once, one joint plan; ``next_joint_move``), taken when every
+arm stands still in a waiting mode (wait_carry, aside, wait_return, clear, done)::
 
     schedule "together" (the paper):
         all holding arms in wait_carry           ==> carry  (lift -> drop-off), done arms -> park
         all arms in wait_return                  ==> return (drop-off -> survey)
     schedule "one_at_a_time" (the default, see below):
-        an arm in wait_return (at its drop-off)  ==> clear  (-> its park pose; the other holds still)
+        an arm in wait_return (at its drop-off)  ==> clear  (-> its waiting pose; the other holds still)
         else an arm holds an object              ==> carry for the first of them (far arm first),
-                                                     aside (-> park pose, still holding) for the others
-        else arms in clear                       ==> return (park -> survey)
+                                                     aside (-> its waiting pose, still holding) for the others
+        else arms in clear                       ==> return (waiting pose -> survey)
 
 * ``wait_carry``: the arm holds its object at its hold pose, above the bin it grasped from.
 * ``wait_return``: the arm stands still, open, at its drop-off, above the bin it dropped into.
-* ``aside`` / ``clear``: at its park pose (outside both bins), holding its object / empty.
-* ``done``: nothing left to pick; it takes part in the others' joint plans from its park pose.
+* ``aside`` / ``clear``: at its waiting pose (``Layout.wait``), holding its object / empty. As in
+  Fig. 5, the arm that finishes first waits above the bin it is about to use: after a drop,
+  its source bin (it grasps there next); after a grasp, the bin it grasped from (the bin it
+  carries to next is the one the other arm is leaving: going there at once is the swap that
+  makes the links collide, see below). In ``crossing`` that bin is the one the other arm is
+  delivering into, so the waiting pose is high (``wait_z``) over the footprint's corner on the
+  arm's own side nearest the bases (``waiting_pose``), at least ``d`` from the other arm's
+  drop-off spots. Measured statically (inverse kinematics of both arms, SceneGraph distance of
+  all link and gripper geometry), the other arm's drop-offs then keep 0.086-0.20 m from the
+  waiting arm (0.11-0.21 m from the park pose, which was the waiting pose before); the
+  monitor measures it in every trial.
+* ``done``: nothing left to pick; it takes part in the others' joint plans from its park pose
+  (outside both bins: it uses no bin any more). The ``together`` schedule has no waits of this
+  kind (both arms move at once).
 * A grasp that closes on nothing (or never closes) is retried from a fresh cloud; after
   ``max_attempts`` failures near one spot that object is given up on (the trial's failure
   reason says so) and the arm goes on with the rest.
@@ -66,7 +78,8 @@ two links' top-view lines must cross, and at the crossing the far arm's forearm 
 the near arm's wrist: with inverse kinematics, no pair of reachable drop-off poses keeps the
 arms more than ~3 cm apart, and sampled joint paths between the hold and drop-off poses bring
 the links 8-11 cm into each other. The single controller knows both arms, so it takes turns
-in the shared space (the other arm waits at its park pose); ``schedule="together"`` keeps the
+in the shared space (the other arm waits above its own bin, high and in the corner away from
+the other's drop-offs); ``schedule="together"`` keeps the
 paper's simultaneous swap for measuring that. The trial monitor measures the whole-arm
 distance either way; nothing here hides a contact.
 """
@@ -139,7 +152,7 @@ class SingleParams:
     Attributes:
         planner: ``"qcqp"`` (Algorithm 2) or ``"clearance"`` (the hand-designed baseline).
         schedule: ``"one_at_a_time"``: one arm at a time reaches into the other's bin while the
-            other stands aside at its park pose; ``"together"``: both swap bins at once, as in
+            other waits above its own (``Layout.wait``); ``"together"``: both swap bins at once, as in
             the paper (in ``crossing`` the links then touch, see the module docstring).
         depth: Algorithm 2's recursion depth (2^depth + 1 key frames).
         d: Minimum end-effector distance at the planned key frames (m): the gripper's size.
@@ -148,7 +161,7 @@ class SingleParams:
         far, near: Drop-off, park and clearance poses of the far and the near arm (``together``).
         alone: Those of either arm with ``one_at_a_time``: the arms never share the space
             between the bins, so both reach the near half of the other's bin (``far_arm``
-            reaches little beyond the fence there) and park outside both bins; the geofence is
+            reaches little beyond the fence there) and park outside both bins when done; the geofence is
             not needed to keep them apart and the plans are not fenced.
         drop_spots: Where an arm may drop off, as (toward its base along the bases' line, into its
             own side of the fence) offsets from its drop-off pose (m); it takes the one farthest
@@ -157,6 +170,10 @@ class SingleParams:
         survey_offset: How far into its own side of the fence (from the source bin's centre)
             an arm waits to choose a grasp, and holds its object after the lift (m).
         survey_z: Height of that survey pose (m).
+        wait_inset: How far inside the bin's walls (in the floor plane) an arm waits above the
+            bin it will use next (``Layout.wait``) (m).
+        wait_z: Height of that waiting pose (m): high, so that the other arm's forearm passes
+            below the waiting arm's links when it delivers into the same bin.
         lift_z: Height to which a grasped object is first lifted straight up (m).
         settle_s: Wait this long at the start for spawned objects to settle (s).
         min_object_points: Fewer cloud points of the arm's own objects than this in its source
@@ -201,6 +218,8 @@ class SingleParams:
                                                    (0.0, -0.04), (-0.07, -0.04))
     survey_offset: float = 0.10
     survey_z: float = 0.50
+    wait_inset: float = 0.02
+    wait_z: float = 0.75
     lift_z: float = 0.45
     settle_s: float = 0.5
     min_object_points: int = 40
@@ -287,6 +306,9 @@ class CrossingLayout:
         drop_offsets: {arm: where else it may drop off, world offsets from ``drop``, shape (K, 3)}.
         park: {arm: where it goes when it has nothing left to do}.
         clearance: {arm: the baseline's clearance point}.
+        wait: {arm: where it waits for the other arm (``one_at_a_time``): above its source bin,
+            the bin it grasps from next, over the footprint's corner on its own side nearest
+            the bases (``waiting_pose``)}.
     """
 
     order: tuple[str, str]
@@ -299,6 +321,7 @@ class CrossingLayout:
     park: dict[str, RigidTransform]
     clearance: dict[str, np.ndarray]
     drop_offsets: dict[str, np.ndarray] = dc.field(default_factory=dict)
+    wait: dict[str, RigidTransform] = dc.field(default_factory=dict)
 
     def drop_spots(self, arm: str) -> list[RigidTransform]:
         """Returns the arm's candidate drop-offs: ``drop`` moved by each of its ``drop_offsets``."""
@@ -338,7 +361,8 @@ def crossing_layout(station: Diagram, scenario: Scenario, params: SingleParams,
     fence = crossing_fence(p_WB[far], p_WB[near], source[far].center_W(), source[near].center_W(), params.fence_margin)
     n = fence.normal
     p_WM = 0.5 * (source[far].center_W() + source[near].center_W())  # between the bins, on the fence
-    survey, drop, park, clearance, drop_offsets = {}, {}, {}, {}, {}
+    survey, drop, park, clearance, drop_offsets, wait = {}, {}, {}, {}, {}, {}
+    p_WMid = 0.5 * (p_WB[far] + p_WB[near])
     for arm in arms:
         side = 1.0 if arm == far else -1.0
         role_side = side if params.fenced else -1.0  # unfenced: both reach the near halves
@@ -353,7 +377,46 @@ def crossing_layout(station: Diagram, scenario: Scenario, params: SingleParams,
         p_park += (fence.offset + role_side * role.park_along_normal - n @ p_park) * n
         park[arm] = down_pose(_at_height(p_park, role.park_height), p_park - p_WB[arm])
         clearance[arm] = _at_height(p_WM + side * role.clearance_along_normal * n, role.clearance_height)
-    return CrossingLayout((far, near), fence, p_WB, source, destination, survey, drop, park, clearance, drop_offsets)
+        wait[arm] = waiting_pose(source[arm], p_WB[arm], outward, p_WMid, params.wait_inset, params.wait_z)
+    return CrossingLayout((far, near), fence, p_WB, source, destination, survey, drop, park, clearance, drop_offsets,
+                          wait)
+
+
+def footprint_half_extents(view: RegionView) -> np.ndarray:
+    """Returns a region's half extents along the world axes (its box turned into world), shape (3,)."""
+    R_WR = view.X_WR.rotation().matrix()
+    return 0.5 * np.abs(R_WR) @ np.asarray(view.region.size, dtype=float)
+
+
+def waiting_pose(view: RegionView, p_WB: np.ndarray, outward: np.ndarray, p_WMid: np.ndarray, inset: float,
+                 z: float) -> RigidTransform:
+    """Returns where an arm waits above a bin while the other arm works in or near it.
+
+    The pose is above the corner of the bin's footprint on the arm's own side (along
+    ``outward``) and nearest the bases, ``inset`` inside the walls, at height ``z``, pointing
+    down: as far from the other arm's drop-offs and paths as the bin allows.
+
+    Args:
+        view: The bin.
+        p_WB: The arm's base position.
+        outward: Unit horizontal direction from the other arm's base toward this arm's.
+        p_WMid: The midpoint of the two bases.
+        inset: Distance from the walls (m).
+        z: World height of the gripper frame (m).
+
+    Returns:
+        X_WG of the waiting pose.
+    """
+    p_WC = view.center_W()
+    half = footprint_half_extents(view)
+    toward = p_WMid - p_WC
+    toward[2] = 0.0
+    toward -= (toward @ outward) * outward  # toward the bases, across the arms' line
+    toward = toward / np.linalg.norm(toward) if np.linalg.norm(toward) > 1e-9 else np.zeros(3)
+    reach = lambda u: float(half @ np.abs(u)) - inset  # how far the box extends along u, less the inset
+    p_WG = p_WC + reach(outward) * outward + (reach(toward) * toward if toward.any() else 0.0)
+    p_WG = _at_height(p_WG, z)
+    return down_pose(p_WG, p_WG - p_WB)
 
 
 def closed_on_object(wsg_state: np.ndarray, open_margin: float = 0.005) -> bool:
@@ -565,6 +628,57 @@ def _wrist_sign(plant: MultibodyPlant, plant_context: Context) -> float:
     return float(np.sign(approach_turn(X_a, X_b)))
 
 
+def next_joint_move(modes: dict[str, str], order: tuple[str, str], schedule: str) -> tuple[str, dict[str, str]] | None:
+    """Returns the joint transition to take when every arm stands still in a waiting mode.
+
+    ``together``: all holding arms carry at once, then all return at once.
+    ``one_at_a_time``: an arm at its drop-off first clears out (to its waiting pose above the
+    bin it grasps from next, ``Layout.wait``); then the next holding arm (``order[0]`` first)
+    carries while every other holding arm waits aside (above the bin it grasped from); when
+    nobody holds anything, the arms that cleared out return to their survey poses.
+
+    Args:
+        modes: {arm: its mode}.
+        order: The arms, in turn order (``Layout.order``).
+        schedule: ``"one_at_a_time"`` or ``"together"``.
+
+    Returns:
+        (the joint plan's kind, {arm: its next mode} for the arms that move on), or None.
+    """
+    holding = [arm for arm in order if modes[arm] in ("wait_carry", "aside")]
+    if schedule == "together":
+        if holding and all(m in ("wait_carry", "done") for m in modes.values()):
+            return "carry", {arm: "carry" for arm in holding}
+        if "wait_return" in modes.values() and all(m in ("wait_return", "done") for m in modes.values()):
+            return "return", {arm: "return" for arm in order if modes[arm] == "wait_return"}
+        return None
+    at_drop = [arm for arm in order if modes[arm] == "wait_return"]
+    if at_drop:
+        return "clear", {arm: "clear" for arm in at_drop}
+    if holding:
+        aside = {arm: "aside" for arm in holding[1:] if modes[arm] == "wait_carry"}
+        return "carry", {holding[0]: "carry", **aside}
+    if "clear" in modes.values():
+        return "return", {arm: "return" for arm in order if modes[arm] == "clear"}
+    return None
+
+
+def joint_targets(layout: CrossingLayout, mode: str, schedule: str) -> dict[str, RigidTransform]:
+    """Returns {arm: where it goes on entering ``mode``} (``carry``: the first drop-off spot).
+
+    ``aside`` and ``clear`` (``one_at_a_time``): its waiting pose above its source bin
+    (``Layout.wait``), the bin it grasped from and grasps from next; ``together`` (where
+    these modes do not occur) and a done arm: the park pose.
+
+    Args:
+        layout: The layout.
+        mode: ``carry``, ``return``, ``aside`` or ``clear``.
+        schedule: The schedule.
+    """
+    waiting = layout.wait if schedule == "one_at_a_time" and layout.wait else layout.park
+    return {"carry": layout.drop, "return": layout.survey, "aside": waiting, "clear": waiting}[mode]
+
+
 # --- The controller --------------------------------------------------------------------------
 
 
@@ -687,40 +801,20 @@ class SingleController(PlanFollowingController):
             self.enter(memory, arm, "wait_return", t, why="opened; waiting for the other arm")
 
     def _step_joint(self, context: Context, memories: dict[str, ArmMemory], t: float) -> None:
-        """The joint transitions, taken when every arm stands still in a waiting mode.
-
-        ``together``: all holding arms carry at once, then all return at once.
-        ``one_at_a_time``: an arm at its drop-off first clears out to its park pose; then the
-        next holding arm (far arm first) carries while every other arm stands aside at its
-        park pose; when nobody holds anything, all return to their survey poses.
-        """
+        """The joint transitions, taken when every arm stands still in a waiting mode
+        (``next_joint_move``); first, the look at each bin delivered into by an arm that has
+        cleared out (the objects settled meanwhile)."""
         modes = {arm: memory.mode for arm, memory in memories.items()}
-        for arm in self.arms:  # one_at_a_time: once the arm has cleared out (the objects settled meanwhile)
+        for arm in self.arms:
             if "delivered_at" in memories[arm].data and (modes[arm] != "wait_return" or self.params.fenced):
                 self._delivery_look(context, memories, arm)
-        holding = [arm for arm in self.layout.order if modes[arm] in ("wait_carry", "aside")]
-        if self.params.schedule == "together":
-            if holding and all(m in ("wait_carry", "done") for m in modes.values()):
-                self._move_together(context, memories, t, "carry", {arm: "carry" for arm in holding})
-            elif "wait_return" in modes.values() and all(m in ("wait_return", "done") for m in modes.values()):
-                self._move_together(context, memories, t, "return",
-                                    {arm: "return" for arm in self.arms if modes[arm] == "wait_return"})
-            return
-        at_drop = [arm for arm in self.arms if modes[arm] == "wait_return"]
-        if at_drop:
-            self._move_together(context, memories, t, "clear", {arm: "clear" for arm in at_drop})
-        elif holding:
-            turn = holding[0]
-            aside = {arm: "aside" for arm in holding[1:] if modes[arm] == "wait_carry"}
-            self._move_together(context, memories, t, "carry", {turn: "carry", **aside})
-        elif "clear" in modes.values():
-            self._move_together(context, memories, t, "return",
-                                {arm: "return" for arm in self.arms if modes[arm] == "clear"})
+        move = next_joint_move(modes, self.layout.order, self.params.schedule)
+        if move is not None:
+            self._move_together(context, memories, t, *move)
 
     def _targets(self, mode: str) -> dict[str, RigidTransform]:
-        """Where an arm entering ``mode`` goes."""
-        layout = self.layout
-        return {"carry": layout.drop, "return": layout.survey, "aside": layout.park, "clear": layout.park}[mode]
+        """Where an arm entering ``mode`` goes (``carry``: see ``_drop_spot``)."""
+        return joint_targets(self.layout, mode, self.params.schedule)
 
     def _move_together(self, context: Context, memories: dict[str, ArmMemory], t: float, kind: str,
                        modes: dict[str, str]) -> None:

@@ -22,7 +22,9 @@ from bimanual.single_controller import (
     delivered_points,
     foreign_points,
     joint_plan_summary,
+    joint_targets,
     near,
+    next_joint_move,
     plan_joint,
 )
 from bimanual.trajectories import WSG_OPEN
@@ -96,8 +98,10 @@ def test_joint_plans_share_times_and_qcqp_keeps_the_grippers_apart(station, sche
     legs = [(layout.survey, layout.drop), (layout.drop, layout.survey)]
     if schedule == "one_at_a_time":
         far, near = layout.order
-        legs = [({far: layout.survey[far], near: layout.survey[near]}, {far: layout.drop[far], near: layout.park[near]}),
-                ({far: layout.park[far], near: layout.park[near]}, {far: layout.park[far], near: layout.drop[near]})]
+        wait = layout.wait  # the other arm waits above its source bin
+        legs = [({far: layout.survey[far], near: layout.survey[near]}, {far: layout.drop[far], near: wait[near]}),
+                ({far: layout.drop[far], near: wait[near]}, wait),
+                (wait, {far: wait[far], near: layout.drop[near]})]
     for starts, ends in legs:
         plan = plan_joint(starts, ends, 3.0, layout, params)
         assert plan.times[0] == 3.0 and np.all(np.diff(plan.times) > 0)
@@ -126,19 +130,54 @@ def test_a_waiting_arm_stays_at_its_pose_in_a_joint_plan(station, planner):
     params = SingleParams(planner=planner)
     layout = crossing_layout(station, scenario, params)
     far, near = layout.order
-    for waiting, moving in ((far, near), (near, far)):  # one at a time: the other waits at its park pose
-        starts = {waiting: layout.park[waiting], moving: layout.park[moving]}
-        ends = {waiting: layout.park[waiting], moving: layout.drop[moving]}
+    for waiting, moving in ((far, near), (near, far)):  # one at a time: the other waits above its source bin
+        starts = {waiting: layout.wait[waiting], moving: layout.wait[moving]}
+        ends = {waiting: layout.wait[waiting], moving: layout.drop[moving]}
         plan = plan_joint(starts, ends, 3.0, layout, params)
         trajectories = dict(zip(layout.order, plan.trajectories()))
         t = np.linspace(plan.times[0], plan.times[-1], 200)
         p_waiting = trajectories[waiting].get_position_trajectory().vector_values(t)
-        np.testing.assert_allclose(p_waiting.T, np.tile(layout.park[waiting].translation(), (len(t), 1)), atol=1e-9)
+        np.testing.assert_allclose(p_waiting.T, np.tile(layout.wait[waiting].translation(), (len(t), 1)), atol=1e-9)
         p_moving = trajectories[moving].get_position_trajectory().vector_values(t)
         assert np.linalg.norm(p_moving[:, -1] - p_moving[:, 0]) > 0.1  # the other arm does move
         if planner == "clearance":  # ... through its clearance point, at the mid time
             np.testing.assert_allclose(trajectories[moving].GetPose(plan.times[1]).translation(),
                                        layout.clearance[moving], atol=1e-9)
+
+
+def _above_footprint(view, p_W: np.ndarray, clearance: float = 0.1) -> bool:
+    """True if p_W lies over a bin region's footprint and ``clearance`` above its top (the walls)."""
+    p_R = view.X_WR.inverse().multiply(p_W)
+    center, half = np.asarray(view.region.center), 0.5 * np.asarray(view.region.size)
+    return bool(np.all(np.abs(p_R[:2] - center[:2]) <= half[:2]) and p_W[2] >= view.X_WR.multiply(center + half)[2] + clearance)
+
+
+def test_an_arm_that_finishes_first_waits_above_the_bin_it_uses_next(station):
+    """Fig. 5: after a grasp or a drop, the arm that finishes first waits above the bin it is about
+    to use (its source bin: it grasped there and grasps there next), not at the park pose."""
+    station, scenario = station
+    layout = crossing_layout(station, scenario, SingleParams())
+    far, near = layout.order
+    cases = [  # (modes, the arm that waits, its waiting mode)
+        ({far: "wait_carry", near: "wait_carry"}, near, "aside"),   # both grasped: far carries, near waits
+        ({far: "wait_return", near: "aside"}, far, "clear"),       # far dropped first: it clears out
+        ({far: "clear", near: "wait_return"}, near, "clear"),      # near dropped: it clears out too
+    ]
+    for modes, waiter, mode in cases:
+        kind, moves = next_joint_move(modes, layout.order, "one_at_a_time")
+        assert moves.get(waiter, modes[waiter]) == mode, (modes, kind, moves)
+        X_wait = joint_targets(layout, mode, "one_at_a_time")[waiter]
+        assert _above_footprint(layout.source[waiter], X_wait.translation()), X_wait.translation()
+        assert not _above_footprint(layout.source[waiter], layout.park[waiter].translation())  # not the park pose
+    # the next moves: the holding arm carries while the other stays put; then both return to their bins
+    assert next_joint_move({far: "clear", near: "aside"}, layout.order, "one_at_a_time") == ("carry", {near: "carry"})
+    assert next_joint_move({far: "clear", near: "clear"}, layout.order, "one_at_a_time") == (
+        "return", {far: "return", near: "return"})
+    assert next_joint_move({far: "done", near: "done"}, layout.order, "one_at_a_time") is None
+    # the waiting pose keeps the grippers >= d from every drop-off spot of the other arm into that bin
+    for waiter, mover in ((near, far), (far, near)):
+        for X_drop in layout.drop_spots(mover):
+            assert np.linalg.norm(X_drop.translation() - layout.wait[waiter].translation()) >= SingleParams().d
 
 
 def test_bad_params_are_rejected():
