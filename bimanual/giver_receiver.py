@@ -23,6 +23,14 @@ outermost points along the giver's G_x inside the fingers' slab are the fingers'
 (``estimate_giver_opening``); when too few points are seen it falls back to the conservative
 ``WSG_OPEN`` (the fingers' widest: the split then treats the most space as the giver's).
 
+The receiver's moves to its waiting pose and to a pre-grasp follow straight lines in joint
+space (``joint_path_poses``) to inverse-kinematics solutions, of the grasp or its
+finger-swapped twin, whichever needs less joint travel (``least_travel_grasp``); a
+candidate further than ``max_approach_travel`` is passed over. Differential IK along the
+straight task-space line ran joint 5 into its limit on the way to grasps a quarter turn from
+the waiting posture, which is why the waiting pose is rolled half way between the two
+families of grasps (``waiting_pose``).
+
 The giver's carry: straight up to ``carry_height`` above its bin (what hangs below clears the
 walls), a swing about its own base (a straight line would pass too close to it), then out and
 down to ``offer_approach_height`` above the hand-over pose and onto it, every move with a
@@ -63,7 +71,7 @@ The RECEIVER's state machine::
                         deliver <--peer_in_position = 0-- holding (grasped = 1) --timeout--> done
                           |  (back off, swing about its base until the object is above its bin)
                           v
-                        drop (release, rise) --not above the bin--> done ("unreachable")
+                        drop (release, back out, rise) --not above the bin--> done ("unreachable")
                           |
                           v
                    transfers left? --yes--> GIVER (settle, then choose)  --no--> done
@@ -94,7 +102,7 @@ from bimanual.arm_skills import (
     holds_object,
     region_cloud_from,
 )
-from bimanual.grasp_execution import ABOVE_BIN_HEIGHT, LIFT_SPEED, reachable_grasp
+from bimanual.grasp_execution import ABOVE_BIN_HEIGHT, LIFT_SPEED, least_travel_grasp, reachable_grasp
 from bimanual.grasping import (
     GraspParams,
     GraspResult,
@@ -113,7 +121,7 @@ from bimanual.handover_grasp import (
     giver_mask,
     select_handover_grasp,
 )
-from bimanual.motion import check_reachable
+from bimanual.motion import joint_path_poses
 from bimanual.perception import Box, segment_objects, subset
 from bimanual.trajectories import GRIP_DURATION, WSG_CLOSED, WSG_OPEN, Move, backed_off, plan_moves, raised
 
@@ -132,7 +140,8 @@ class HandoverParams:
             y toward the giver, up (m; ``handover_pads_point``).
         wait_offset: The receiver's pads wait this far behind the giver's pads along -approach (m),
         wait_side: ... this far toward its own base along y (m),
-        wait_drop: ... and this far below them (m).
+        wait_drop: ... and this far below them (m),
+        wait_roll: ... turned this much about its approach (rad; ``waiting_pose``).
         approach_distance: Pre-grasp distance back along -G_y (m), both roles.
         approach_speed: Speed of the last approach to a grasp (m/s).
         lift_height: The giver's first, slow lift from the bin (m).
@@ -156,6 +165,12 @@ class HandoverParams:
         max_grasp_searches: Grasp searches finding nothing (either role) before it gives up.
         search_interval_s: The receiver's searches that found nothing are this far apart (s).
         max_receive_attempts: The receiver's grasp attempts (each from a fresh cloud).
+        max_reach_checks: Candidates (best first) the receiver checks for reachability per search.
+        max_approach_travel: The receiver takes a candidate only if its pre-grasp lies within
+            this joint travel of where it stands (rad, largest joint): a longer joint move would
+            sweep its arm through the giver's.
+        approach_joint_speed: The receiver moves its joints to the pre-grasp along a straight
+            joint-space line (``joint_path_poses``) at this speed (rad/s, largest joint).
         wait_in_position_s: How long the receiver waits for the giver's ``in_position`` (s).
         wait_grasped_s: How long the giver waits for the receiver's ``grasped`` (s).
         wait_retreat_s: How long the receiver waits for ``in_position`` to fall (s).
@@ -179,6 +194,7 @@ class HandoverParams:
     wait_offset: float = 0.17
     wait_side: float = 0.03
     wait_drop: float = 0.1
+    wait_roll: float = np.pi / 4
     approach_distance: float = 0.1
     approach_speed: float = 0.1
     lift_height: float = 0.1
@@ -200,6 +216,9 @@ class HandoverParams:
     max_grasp_searches: int = 3
     search_interval_s: float = 0.5
     max_receive_attempts: int = 3
+    max_reach_checks: int = 8
+    max_approach_travel: float = 1.2
+    approach_joint_speed: float = 0.6
     wait_in_position_s: float = 40.0
     wait_grasped_s: float = 20.0
     wait_retreat_s: float = 8.0
@@ -247,10 +266,13 @@ class HandoverWorkspace:
 def waiting_pose(p_WB: np.ndarray, p_W_peer_pads: np.ndarray, approach_W: np.ndarray,
                  params: HandoverParams) -> RigidTransform:
     """Returns the receiver's waiting pose: horizontal along its approach, behind and below
-    where the giver's pads will stand, a little toward its own side.
+    where the giver's pads will stand, a little toward its own side, turned ``wait_roll``
+    about the approach.
 
     There the receiver already has the posture of its hand-over grasps (which lie below the
-    giver's pads, along the approach), so the last approach is short.
+    giver's pads, along the approach), so the last approach is short. The hanging object's
+    faces give grasps closing across (roll 0) or up and down (roll 90 degrees); rolled half
+    way, the wrist is within about 45 degrees of joint travel of either.
 
     Args:
         p_WB: The receiver's base.
@@ -259,11 +281,11 @@ def waiting_pose(p_WB: np.ndarray, p_W_peer_pads: np.ndarray, approach_W: np.nda
         params: Offsets.
 
     Returns:
-        X_WG_wait, approach G_y = approach_W, G_z up.
+        X_WG_wait, approach G_y = approach_W, G_z up before the roll.
     """
     Gy = np.asarray(approach_W, float) / np.linalg.norm(approach_W)
     Gz = np.array([0.0, 0.0, 1.0])
-    R_WG = RotationMatrix(np.column_stack([np.cross(Gy, Gz), Gy, Gz]))
+    R_WG = RotationMatrix(np.column_stack([np.cross(Gy, Gz), Gy, Gz])) @ RotationMatrix.MakeYRotation(params.wait_roll)
     side = np.sign(p_WB[1] - p_W_peer_pads[1]) or 1.0
     p_W_pads = (np.asarray(p_W_peer_pads, float) - params.wait_offset * Gy
                 + np.array([0.0, side * params.wait_side, -params.wait_drop]))
@@ -277,8 +299,10 @@ def estimate_giver_opening(p_WP: np.ndarray, X_WG_giver: RigidTransform, min_poi
     In the giver's frame, the points in the fingers' slab (the pads' extent along G_y and
     G_z) whose |G_x| is within the fingers' reach are the object (inner) and the fingers
     (outer): the outermost |G_x| on each side is a finger's outer face, which lies a fixed
-    distance beyond half the opening (the WSG's fingers are symmetric). The larger of the two
-    sides' estimates is returned (a side a camera does not see reads smaller).
+    distance beyond half the opening (the WSG's fingers are symmetric). With both sides seen,
+    the opening is the distance between the two outer faces, less the fingers: the giver's
+    real pose may sit off the agreed one along G_x, which shifts both faces alike. With one
+    side seen, it is twice that side's half.
 
     Args:
         p_WP: Zone points in world, shape (N, 3).
@@ -296,15 +320,16 @@ def estimate_giver_opening(p_WP: np.ndarray, X_WG_giver: RigidTransform, min_poi
     in_slab = ((p_GP[:, 1] >= pad[0, 1]) & (p_GP[:, 1] <= pad[1, 1])
                & (p_GP[:, 2] >= pad[0, 2]) & (p_GP[:, 2] <= pad[1, 2])
                & (np.abs(p_GP[:, 0]) <= 0.5 * WSG_OPEN + outer + 0.005))
-    estimates = []
+    faces = []  # each side's outer face, |G_x|
     for sign in (-1.0, 1.0):
         x = sign * p_GP[in_slab, 0]
         x = x[x > 0]
         if len(x) >= min_points:
-            estimates.append(2.0 * (np.percentile(x, percentile) - outer))
-    if not estimates:
+            faces.append(float(np.percentile(x, percentile)))
+    if not faces:
         return None
-    return float(np.clip(max(estimates), 0.0, WSG_OPEN))
+    span = sum(faces) if len(faces) == 2 else 2.0 * faces[0]
+    return float(np.clip(span - 2.0 * outer, 0.0, WSG_OPEN))
 
 
 def opened_giver_boxes(X_WG_giver: RigidTransform, clearance: float) -> list[Box]:
@@ -666,9 +691,13 @@ class HandoverArmController(PlanFollowingController):
     # -- RECEIVER -------------------------------------------------------------------------------
 
     def _to_wait(self, context: Context, memory: ArmMemory, t: float, why: str = "objects settled") -> None:
-        X_now = self._X_WG(context)
-        X_wait = closest_equivalent_grasp(self.workspace.X_WG_wait, X_now)
-        plan = self._plan(X_now, WSG_OPEN, t, [Move("wait_pose", X_wait, WSG_OPEN)])
+        X_now, q = self._X_WG(context), self._q(context)
+        reach = least_travel_grasp(self._plant, self.workspace.X_WG_wait, q, approach_distance=0.0)
+        if reach is None:  # no IK solution: let differential IK get as close as it can
+            moves = [Move("wait_pose", closest_equivalent_grasp(self.workspace.X_WG_wait, X_now), WSG_OPEN)]
+        else:  # along the joint-space line: the wait posture is the one IK chose
+            moves = [*self._joint_moves(q, reach[1], WSG_OPEN, "to_wait"), Move("wait_pose", reach[0], WSG_OPEN)]
+        plan = self._plan(X_now, WSG_OPEN, t, moves)
         memory.counters["receive_attempts"] = 0
         memory.counters["searches"] = 0
         self._go(memory, "to_wait", t, plan, why=why)
@@ -693,8 +722,9 @@ class HandoverArmController(PlanFollowingController):
                 self._finish(context, memory, t, f"{searches} hand-over grasp searches found nothing")
             return
         memory.counters["searches"] = 0
-        X_WG, memory.data["receive_opening"] = choice
+        X_WG, memory.data["receive_opening"], q_pre = choice
         plan = self._plan(X_now, WSG_OPEN, t, [
+            *self._joint_moves(self._q(context), q_pre, WSG_OPEN, "to_pre_grasp"),
             Move("pre_grasp", backed_off(X_WG, self.params.approach_distance), WSG_OPEN),
             Move("grasp", X_WG, WSG_OPEN, hold=self.params.approach_distance / self.params.approach_speed),
         ])
@@ -715,9 +745,11 @@ class HandoverArmController(PlanFollowingController):
             self._retry_receive(context, memory, t, f"did not reach the grasp pose (pads {off * 100:.1f} cm, "
                                                     f"{np.rad2deg(turn):.0f} deg off)")
 
-    def _choose_handover_grasp(self, context: Context, X_now: RigidTransform) -> tuple[RigidTransform, float] | None:
-        """Returns a reachable receiver grasp from a fresh zone cloud (Algorithm 1) and the finger
-        opening at which its pads touch the width seen between them, or None."""
+    def _choose_handover_grasp(self, context: Context,
+                               X_now: RigidTransform) -> tuple[RigidTransform, float, np.ndarray] | None:
+        """Returns a reachable receiver grasp from a fresh zone cloud (Algorithm 1), the finger
+        opening at which its pads touch the width seen between them and the joints of its
+        pre-grasp pose (inverse kinematics), or None."""
         ws = self.workspace
         with self.grasp_watch, self.handover_watch:
             cloud = self._cloud(context, self._zone_cameras, ws.zone)
@@ -738,17 +770,26 @@ class HandoverArmController(PlanFollowingController):
             opened = opened_giver_boxes(ws.X_WG_peer_handover, self.params.open_clearance)
             tried = 0
             for index in result.candidate_order:
-                if tried >= 5:
+                if tried >= self.params.max_reach_checks:
                     break
                 X = result.candidate_X_WG[index]
-                X_WG = closest_equivalent_grasp(RigidTransform(RotationMatrix(X[:3, :3]), X[:3, 3]), X_now)
+                X_WG = RigidTransform(RotationMatrix(X[:3, :3]), X[:3, 3])
                 if clashes_with_opened_giver(X_WG, opened):
                     continue
                 tried += 1
-                pre = check_reachable(self._plant, backed_off(X_WG, self.params.approach_distance), q)
-                if pre and check_reachable(self._plant, X_WG, pre.q):
-                    return X_WG, touching_opening(result.candidate_widths[index])
+                reach = least_travel_grasp(self._plant, X_WG, q, self.params.approach_distance,
+                                           self.params.max_approach_travel)
+                if reach is not None:
+                    return reach[0], touching_opening(result.candidate_widths[index]), reach[1]
         return None
+
+    def _joint_moves(self, q_from: np.ndarray, q_to: np.ndarray, opening: float, label: str) -> list[Move]:
+        """Returns key frames along the joint-space line from ``q_from`` to ``q_to`` (the last
+        one excluded: the caller ends on its exact pose), timed by ``approach_joint_speed``."""
+        poses = joint_path_poses(self._plant, q_from, q_to)
+        step = float(np.max(np.abs(np.asarray(q_to) - q_from))) / len(poses)
+        hold = max(step / self.params.approach_joint_speed, 0.05)
+        return [Move(f"{label}_{i}", X, opening, hold=hold) for i, X in enumerate(poses[:-1])]
 
     def _after_receive(self, context: Context, memory: ArmMemory, t: float) -> None:
         """Checks the grip: holds it -> raise ``grasped``; else open, back off and retry."""
@@ -806,9 +847,13 @@ class HandoverArmController(PlanFollowingController):
             self._fail("unreachable", t)
             self._finish(context, memory, t, f"did not get above its bin ({np.round(X_now.translation(), 3)})", park=False)
             return
+        # Back out along -G_y before rising: a grasp closing up and down leaves the object
+        # lying on the lower finger once open, and rising straight up would lift it again.
+        X_back = backed_off(X_now, self.params.approach_distance)
         plan = self._plan(X_now, WSG_CLOSED, t, [
             Move("release", X_now, WSG_OPEN, hold=GRIP_DURATION),
-            Move("rise", raised(X_now, X_now.translation()[2] + 0.1), WSG_OPEN),
+            Move("back_off", X_back, WSG_OPEN),
+            Move("rise", raised(X_back, X_back.translation()[2] + 0.1), WSG_OPEN),
         ])
         self._go(memory, "drop", t, plan, why="above its bin: release")
 

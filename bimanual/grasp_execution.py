@@ -4,7 +4,8 @@
 bin (``spawning.object_scene``), the bin's cameras give the cloud, ``grasping.select_grasp``
 chooses, and the arm's pose controller (``bimanual.motion``) goes above the bin, to the
 pre-grasp and the grasp, closes, lifts slowly and holds. ``reachable_grasp`` (the cheapest
-candidate the arm can reach) is what the designs' controllers use too.
+candidate the arm can reach) is what the designs' controllers use too; ``least_travel_grasp``
+picks, of a grasp and its finger-swapped twin, the one the joints reach with less travel.
 """
 
 from __future__ import annotations
@@ -22,6 +23,7 @@ from pydrake.systems.framework import Context, Diagram, DiagramBuilder
 from bimanual.grasping import (
     GraspResult,
     closest_equivalent_grasp,
+    flipped_grasp,
     object_between_fingers,
     open_gripper,
     select_grasp,
@@ -131,6 +133,44 @@ def reachable_grasp(
         if pre_grasp and check_reachable(controller_plant, X_WG, pre_grasp.q):
             return X_WG
     return None
+
+
+def least_travel_grasp(
+    controller_plant: MultibodyPlant,
+    X_WG: RigidTransform,
+    q_start: np.ndarray,
+    approach_distance: float = 0.1,
+    max_travel: float = np.inf,
+) -> tuple[RigidTransform, np.ndarray] | None:
+    """Returns the grasp, as given or finger-swapped, whose pre-grasp the joints reach with the
+    least travel from ``q_start``, and the pre-grasp's joints.
+
+    The two twins hold the object alike, but one may need the wrist turned far round, or past
+    a joint limit, where the other needs little: the choice is made in joint space (inverse
+    kinematics for each), not by the gripper's rotation.
+
+    Args:
+        controller_plant: The arm's controller plant.
+        X_WG: A grasp (or any) pose.
+        q_start: The arm's joints now (the IK seed).
+        approach_distance: The pre-grasp lies this far back along -G_y (m); both it and X_WG
+            must be reachable. 0: X_WG alone.
+        max_travel: Largest joint travel allowed to the pre-grasp (rad, largest joint).
+
+    Returns:
+        (X_WG or its twin, joints at its pre-grasp), or None if neither is reachable within
+        ``max_travel``.
+    """
+    q_start = np.asarray(q_start, dtype=float)
+    best = None
+    for X in (X_WG, flipped_grasp(X_WG)):
+        pre = check_reachable(controller_plant, backed_off(X, approach_distance), q_start)
+        if not pre or (approach_distance > 0.0 and not check_reachable(controller_plant, X, pre.q)):
+            continue
+        travel = float(np.max(np.abs(pre.q - q_start)))
+        if travel <= max_travel and (best is None or travel < best[2]):
+            best = (X, pre.q, travel)
+    return None if best is None else best[:2]
 
 
 def grasp_and_lift_plan(

@@ -65,8 +65,11 @@ Choices the paper leaves open, and what this module does:
   finger placed *inside* the object can touch no observed point. The hull also holds the
   points' mirror images across the giver's closing mid-plane (``mirror_hull``): parallel jaws
   centre what they hold, so that is where the unseen side is.
+  Last, the pads must lie within ``max_lever`` (horizontally) of the object's estimated
+  centre (``levers``): a grip at the tip of a box holds it while the giver does too, and lets
+  it turn out once the giver opens.
 * **Switching them all off** (``approach_distance=0, min_points=0, avoid_giver_boxes=False,
-  check_hull=False``) leaves exactly the paper's Collision and IsBetweenFingers.
+  check_hull=False, max_lever=None``) leaves exactly the paper's Collision and IsBetweenFingers.
 
 Default weights (W1, W2, W3) = (1, 1, 0.5): every term is a (squared) cosine of an angle between
 unit vectors, in [0, 1], so unit weights give each term's full swing the same price. W2 cannot
@@ -121,7 +124,7 @@ from bimanual.visualization import draw_triad
 
 TERMS = ("approach", "normal", "giver_parallel")
 """Eq. 1's terms, unweighted: a . G_y, (N_p . G_x)^2, (G_x . G_x^GIVER)^2."""
-REJECTIONS = ("collision", "between_fingers", "few_points", "scene", "object_hull")
+REJECTIONS = ("collision", "between_fingers", "few_points", "scene", "object_hull", "lever")
 """Why a candidate is infeasible (``HandoverGraspResult.candidate_rejections``)."""
 HANDOVER_REGION = "handover_zone"
 
@@ -141,7 +144,10 @@ class HandoverGraspParams:
         finger_clearance: Gap (m) between the sampled point and the right pad's inner face.
         approach_distance: How far back along -G_y (m) the gripper's path is checked.
         min_points: Fewest object points between the pads (0: no such check).
-        split_margin: Growth (m) of the giver's boxes when splitting the cloud.
+        split_margin: Growth (m) of the giver's boxes when splitting the cloud. The giver stands
+            up to about a centimetre off its agreed pose (tracking error); with less margin its
+            fingers' points count as the object's, and the object's hull then fills the space
+            between the fingers, which rejects every grasp but the shallowest.
         avoid_giver_boxes: Also keep the gripper clear of the giver's boxes (not only its points).
         scene_margin: Clearance (m) from the giver's boxes and the floor.
         floor_z: Floor height the gripper stays above (None: none).
@@ -149,6 +155,10 @@ class HandoverGraspParams:
         mirror_hull: Add the points' mirror images across the giver's closing mid-plane to the
             hull (the unseen far side of an object centred between the giver's pads).
         hull_margin: A gripper sample point this deep inside the hull (m) counts.
+        max_lever: Reject pads whose centre lies farther than this (m, horizontally) from the
+            object's estimated centre (``levers``): once the giver lets go, the object's weight
+            turns it about the pads with that arm, and a grip at the tip of a box lets go of it
+            (None: no such check).
         tie_tol: Costs in a bucket this wide tie (``rank``); the tie goes to the candidate whose pads
             sit most fully on the object and nearest its centre (``pad_offsets`` + ``levers``).
             0: the plain argmin.
@@ -164,13 +174,14 @@ class HandoverGraspParams:
     finger_clearance: float = 0.008
     approach_distance: float = 0.1
     min_points: int = 8
-    split_margin: float = 0.005
+    split_margin: float = 0.012
     avoid_giver_boxes: bool = True
     scene_margin: float = 0.003
     floor_z: float | None = 0.0
     check_hull: bool = True
     mirror_hull: bool = True
     hull_margin: float = 0.002
+    max_lever: float | None = 0.05
     tie_tol: float = 0.01
 
     def __post_init__(self) -> None:
@@ -661,6 +672,7 @@ def select_handover_grasp(
     rejections, closing = check_handover_candidates(R_WG, p_WG, p_WO, p_WL, X_WG_giver, giver, gripper, params)
     offsets = pad_offsets(R_WG, p_WG, closing, p_WO, gripper)
     lever = levers(R_WG, p_WG, object_center(p_WO, X_WG_giver), gripper)
+    rejections["lever"] = lever > (np.inf if params.max_lever is None else params.max_lever)
     feasible = ~np.any(list(rejections.values()), axis=0)
     terms = cost_terms(R_WG, n_WS, X_WG_giver.rotation(), params.approach_W)
     costs = np.where(feasible, terms @ params.signed_weights(), np.inf)

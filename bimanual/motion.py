@@ -226,6 +226,35 @@ def check_reachable(
     return best
 
 
+def joint_path_poses(controller_plant: MultibodyPlant, q_from: np.ndarray, q_to: np.ndarray,
+                     max_step: float = 0.15) -> list[RigidTransform]:
+    """Returns gripper poses along the straight joint-space line from ``q_from`` to ``q_to``.
+
+    Differential IK follows a straight line in *task* space, which can run a joint into its
+    limit although both ends are reachable (the IK solution of the end lies elsewhere). Both
+    ends lie inside the joint limits, a box, so the joint-space line does too; commanding its
+    poses as key frames lets differential IK follow a path the arm can take.
+
+    Args:
+        controller_plant: The arm's controller plant.
+        q_from: Joint positions at the start (7).
+        q_to: Joint positions at the end (7), e.g. ``check_reachable(...).q``.
+        max_step: Largest joint change between consecutive poses (rad).
+
+    Returns:
+        X_WG at each intermediate sample and at the end (the start is left out).
+    """
+    q_from, q_to = np.asarray(q_from, dtype=float), np.asarray(q_to, dtype=float)
+    steps = max(1, int(np.ceil(np.max(np.abs(q_to - q_from)) / max_step)))
+    G = gripper_frame(controller_plant)
+    context = controller_plant.CreateDefaultContext()
+    poses = []
+    for s in np.linspace(0.0, 1.0, steps + 1)[1:]:
+        controller_plant.SetPositions(context, (1 - s) * q_from + s * q_to)
+        poses.append(G.CalcPoseInWorld(context))
+    return poses
+
+
 def _seeds(controller_plant: MultibodyPlant, p_WT: np.ndarray, q_seed: np.ndarray) -> list[np.ndarray]:
     """Returns IK seeds: q_seed, and q_seed with joint 1 turned toward the target point."""
     context = controller_plant.CreateDefaultContext()

@@ -337,16 +337,19 @@ def test_station_handover_grasp(station_scene):
         # The giver points down and closes across a; with W3 < W1 the approach along a wins.
         assert result.terms["approach"] > 0.9, result.terms
     assert found == 5
-    # Rendered, the object's far side is unseen: only the hull check rejects some candidates.
-    hull_only = result.candidate_rejections["object_hull"].copy()
-    for name in ("collision", "between_fingers", "few_points", "scene"):
-        hull_only &= ~result.candidate_rejections[name]
-    assert hull_only.any()
+    # The split keeps the object's points and nothing of the giver's fingers: every object point
+    # lies on the true object (its box grown by the depth cameras' noise), so its hull is the
+    # object's and not the space between the giver's fingers.
+    object_cloud, _ = split_cloud(cloud, scene.X_WG_giver, scene.giver_opening)
+    box = scene.object_box()
+    grown = Box(box.X_WB, np.asarray(box.size) + 2 * 0.005)
+    assert points_in_boxes(object_cloud.xyzs().T, [grown]).mean() > 0.99
 
 
 def test_extra_checks_only_remove_candidates(synthetic):
     """Switched off, the extra checks leave the paper's Collision and IsBetweenFingers alone."""
-    paper = HandoverGraspParams(approach_distance=0.0, min_points=0, avoid_giver_boxes=False, check_hull=False)
+    paper = HandoverGraspParams(approach_distance=0.0, min_points=0, avoid_giver_boxes=False, check_hull=False,
+                                max_lever=None)
     rng = (np.random.default_rng(4) for _ in range(2))
     full, bare = (select_handover_grasp(synthetic["cloud"], X_WG_GIVER, GIVER_OPENING, next(rng), p)
                   for p in (HandoverGraspParams(), paper))
@@ -379,6 +382,20 @@ def test_widths_and_levers_of_a_box_between_the_pads():
     assert widths(R, closing, p_WP)[0] == pytest.approx(0.04, abs=1e-3)
     assert widths(R, np.zeros_like(closing), p_WP)[0] == 0.0
     assert levers(R, p_WG, np.array([0.03, 0.04, 0.5]), gripper)[0] == pytest.approx(0.05)  # horizontal only
+
+
+def test_pads_far_from_the_objects_centre_are_rejected(station_scene):
+    scene, cloud = station_scene
+    loose = HandoverGraspParams(max_lever=None)
+    strict = HandoverGraspParams(max_lever=0.03)
+    rng = (np.random.default_rng(2) for _ in range(2))
+    bare, checked = (select_handover_grasp(cloud, scene.X_WG_giver, scene.giver_opening, next(rng), p)
+                     for p in (loose, strict))
+    assert np.array_equal(bare.candidate_points, checked.candidate_points)
+    np.testing.assert_array_equal(checked.candidate_rejections["lever"], checked.candidate_levers > 0.03)
+    assert not bare.candidate_rejections["lever"].any()
+    assert checked.num_feasible < bare.num_feasible  # some feasible grasps held the object at its tip
+    assert np.all(checked.candidate_levers[checked.candidate_feasible] <= 0.03)
 
 
 def test_the_split_gives_the_givers_arm_behind_its_palm_to_the_giver(station_scene):

@@ -14,8 +14,11 @@ from bimanual.motion import (
     add_gripper_trajectory_source,
     add_pose_controller,
     add_pose_trajectory_source,
+    arm_controller_plant,
     check_reachable,
+    gripper_frame,
     gripper_pose,
+    joint_path_poses,
     pose_error,
 )
 from bimanual.scenario import load_scenario
@@ -242,3 +245,39 @@ def test_smooth_plans_stop_at_every_key_frame_within_the_speed_limit():
         assert speed[i - 1] < 0.01 and speed[i] < 0.01
     for key, X in zip(smooth.times, smooth.poses):  # and still through the key frames on time
         np.testing.assert_allclose(smooth.pose_at(key).translation(), X.translation(), atol=1e-9)
+
+
+def test_joint_path_poses_follow_the_joint_space_line():
+    scenario = load_scenario("handover")
+    station = make_station(scenario)
+    plant = arm_controller_plant(station, scenario, "right")
+    q_from = np.array([0.0, 0.1, 0.0, -1.2, 0.0, 1.6, 0.0])
+    q_to = np.array([1.2, 0.8, 0.2, -1.6, -1.0, 1.2, 1.4])
+    poses = joint_path_poses(plant, q_from, q_to, max_step=0.15)
+    assert len(poses) == int(np.ceil(1.4 / 0.15))  # the largest joint change sets the count
+    context = plant.CreateDefaultContext()
+    G = gripper_frame(plant)
+    for k, X in enumerate(poses, start=1):
+        plant.SetPositions(context, q_from + (q_to - q_from) * k / len(poses))
+        np.testing.assert_allclose(X.GetAsMatrix4(), G.CalcPoseInWorld(context).GetAsMatrix4(), atol=1e-12)
+    plant.SetPositions(context, q_to)
+    assert pose_error(poses[-1], G.CalcPoseInWorld(context))[0] < 1e-12
+
+
+def test_the_grasp_twin_with_less_joint_travel_is_taken():
+    from bimanual.grasp_execution import least_travel_grasp
+    from bimanual.grasping import flipped_grasp
+
+    scenario = load_scenario("handover")
+    station = make_station(scenario)
+    plant = arm_controller_plant(station, scenario, "right")
+    q = np.array([0.4, 0.6, 0.0, -1.4, 0.0, 1.0, 1.2])  # joint 7 well past the middle
+    context = plant.CreateDefaultContext()
+    plant.SetPositions(context, q)
+    X_now = gripper_frame(plant).CalcPoseInWorld(context)
+    # a grasp a little ahead, turned 100 degrees about the approach: its twin is 80 degrees away
+    X = X_now.multiply(RigidTransform(RotationMatrix.MakeYRotation(np.deg2rad(100.0)), [0.0, 0.05, 0.0]))
+    X_chosen, q_pre = least_travel_grasp(plant, X, q, approach_distance=0.05)
+    np.testing.assert_allclose(X_chosen.GetAsMatrix4(), flipped_grasp(X).GetAsMatrix4(), atol=1e-12)
+    assert np.max(np.abs(q_pre - q)) < np.deg2rad(90.0)
+    assert least_travel_grasp(plant, X, q, approach_distance=0.05, max_travel=0.2) is None

@@ -67,7 +67,10 @@ def test_the_receiver_waits_behind_and_below_the_givers_pads():
     p_pads = np.array([0.55, 0.08, 0.40])
     params = HandoverParams()
     X = waiting_pose(np.array([0.0, -0.5, 0.0]), p_pads, np.array([1.0, 0.0, 0.0]), params)
-    np.testing.assert_allclose(X.rotation().matrix()[:, 1], [1, 0, 0], atol=1e-12)  # horizontal, along +x
+    R = X.rotation().matrix()
+    np.testing.assert_allclose(R[:, 1], [1, 0, 0], atol=1e-12)  # horizontal, along +x
+    # rolled half way between closing across (G_x horizontal) and up and down (G_x vertical)
+    np.testing.assert_allclose(abs(R[2, 0]), np.sin(params.wait_roll), atol=1e-12)
     p_wait = X.multiply(wsg_gripper_model(0.0).pad_center_G)
     np.testing.assert_allclose(p_wait, p_pads + [-params.wait_offset, -params.wait_side, -params.wait_drop], atol=1e-12)
 
@@ -85,6 +88,13 @@ def test_the_giver_opening_is_read_off_its_fingers_outer_faces():
     p_WP = X_WG.multiply(np.vstack(points).T).T
     assert estimate_giver_opening(p_WP, X_WG) == pytest.approx(opening, abs=0.006)
     assert estimate_giver_opening(p_WP[:3], X_WG) is None
+    # the giver really stands 1 cm off the agreed pose along G_x: both faces shift alike
+    X_off = X_WG.multiply(RigidTransform([0.01, 0.0, 0.0]))
+    p_WP_off = X_off.multiply(np.vstack(points).T).T
+    assert estimate_giver_opening(p_WP_off, X_WG) == pytest.approx(opening, abs=0.006)
+    # one finger hidden from the cameras: twice the seen side
+    right = X_WG.multiply(points[1].T).T
+    assert estimate_giver_opening(right, X_WG) == pytest.approx(opening, abs=0.006)
 
 
 def _lonely_build(stuck: str):
