@@ -123,13 +123,15 @@ register(Design(
 
 
 _SINGLE_CANNOT = {
-    "shared_bin": "not yet: its state machine and drop-off poses are laid out for two bins swapped crossways (issue 7)",
-    "handover": "not yet: its joint plans keep the grippers apart, a hand-over brings them together (issue 7)",
+    "handover": ("its state machine only picks from a bin and drops into a bin: it has no hand-over modes (offer the "
+                 "object in the zone, take it with the hand-over grasp of Eq. 1, let go once the other arm holds it), "
+                 "it reads no hand-over zone camera, and its joint plans keep the grippers at least d = 0.25 m apart "
+                 "where a hand-over must bring them together"),
 }
 register(Design(
     name="single",
     summary="one controller for both arms: joint state machine, QCQP joint paths (Algorithm 2)",
-    tasks=("crossing",),
+    tasks=("crossing", "shared_bin"),
     cannot=_SINGLE_CANNOT,
     module="bimanual.single_controller",
 ))
@@ -137,7 +139,13 @@ register(Design(
     name="single_clearance",
     summary="the single controller with the paper's baseline joint paths: hand-designed clearance points",
     tasks=("crossing",),
-    cannot=_SINGLE_CANNOT,
+    cannot={
+        **_SINGLE_CANNOT,
+        "shared_bin": ("its clearance points are hand-designed for moves between two bins side by side: in shared_bin "
+                       "one joint plan carries one arm from the bin in front to the bin behind while the other enters "
+                       "the source bin, and the baseline sends every moving arm through its clearance point between "
+                       "the bases, both at once, with nothing keeping them apart"),
+    },
     module="bimanual.single_clearance",
 ))
 register(Design(

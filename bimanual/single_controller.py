@@ -47,7 +47,7 @@ arm stands still in a waiting mode (wait_carry, aside, wait_return, clear, done)
 * A grasp that closes on nothing (or never closes) is retried from a fresh cloud; after
   ``max_attempts`` failures near one spot that object is given up on (the trial's failure
   reason says so) and the arm goes on with the rest.
-* Own objects only: each arm's source bin is the other arm's destination. Once an arm has
+* Own objects only (``crossing``): each arm's source bin is the other arm's destination. Once an arm has
   delivered and cleared out, the controller looks at that bin again: the largest new object
   near the drop-off since the owner's last look (from its hold pose; the owner has not touched
   the bin since) is the delivered object, and the owner tracks those points from
@@ -82,6 +82,33 @@ in the shared space (the other arm waits above its own bin, high and in the corn
 the other's drop-offs); ``schedule="together"`` keeps the
 paper's simultaneous swap for measuring that. The trial monitor measures the whole-arm
 distance either way; nothing here hides a contact.
+
+Tasks: one layout (``layout_for``) for every task, from each arm's route (source bin ->
+destination bin, ``SCENARIO_ROUTES``). In ``crossing`` each arm has its own source bin, the
+other's destination. In ``shared_bin`` both arms clear ``bin_source`` into ``bin_destination``
+with no dead band:
+
+* In its turn an arm tries first the objects it reaches best (``_grasp_order``: centre nearer
+  its base than the other's), then the others, anywhere in the bin, the middle strip included,
+  which design 1 never touches; each grasp is checked for reach (see below).
+* One arm at a time in each bin (``bins_in_use``). The first arm in ``order`` picks first; the
+  other waits at its park pose meanwhile: the one wait that stays at the park pose, because the
+  picking arm may reach anywhere in the bin, also below the corner where the waiting pose is.
+  After that the work is pipelined: as one arm carries out of the source bin, the other returns
+  into it (one joint plan) and picks while the first releases; the first clears out (to its
+  waiting pose above the source bin's corner on its own side) once the second holds its object
+  above the bin, and the second carries as the first returns.
+* The destination is no arm's source, so nobody looks into it: each delivery goes to the
+  drop-off spot farthest from the earlier drop-offs into it (``_bin_contents``).
+
+In every task an object that slips out during the lift is seen at once (the fingers close on
+nothing) and the arm chooses again instead of carrying nothing. In ``shared_bin`` each carry
+swings the arm around its base to the bin behind it (``Layout.swings``), which an arm at a far,
+nearly straight reach cannot do: the differential IK flips the elbow there and stalls. So such
+an arm only takes grasps it reaches from above with the elbow bent (``min_elbow_bend``), and an
+arm that ends a lift or a carry more than ``arrival_tolerance`` from its target could not
+follow its plan (its links are not where the joint plans assume): both arms stop (failure
+``unreachable``).
 """
 
 from __future__ import annotations
@@ -111,6 +138,7 @@ from bimanual.designs import ControllerStats
 from bimanual.grasping import open_gripper, select_grasp
 from bimanual.motion import add_pose_controller, check_reachable
 from bimanual.perception import camera_pose, region_model_boxes, segment_objects, subset
+from bimanual.geofence import geofence_between
 from bimanual.qcqp import Geofence, solve_step_exact
 from bimanual.recursive_planner import JointPlan, PlanningError, abruptness, plan_clearance_point, plan_recursive
 from bimanual.scenario import Scenario
@@ -122,23 +150,24 @@ SCHEDULES = ("one_at_a_time", "together")
 WAITING_MODES = ("wait_carry", "aside", "wait_return", "clear", "done")  # joint transitions start from these
 IDLE_MODES = ("start", *WAITING_MODES)  # time spent here is time spent waiting (for the other arm or for nothing)
 JOINT_MODES = ("carry", "aside", "clear", "return", "done")  # modes whose plans are joint plans
-CROSSING_ROUTES = {"left": ("bin_left", "bin_right"), "right": ("bin_right", "bin_left")}
+ELBOW = 3  # index of the iiwa's elbow joint (joint 4) in an arm's positions
 
 
 @dc.dataclass(frozen=True)
 class RolePose:
-    """Where an arm drops off, parks and passes its clearance point, by its side of the fence.
+    """Where an arm drops off, parks and passes its clearance point (``layout_for``).
 
-    Distances ``*_along_normal`` go into the arm's own side of the fence, measured from the
-    destination bin's centre (drop-off), from the fence (park) or from the midpoint of the bin
-    centres (clearance point); ``drop_toward_base`` and ``park_outward`` go along the bases' line,
+    ``drop_along_normal`` goes from the destination bin's centre into the arm's own side of the
+    fence (``together``) or toward the bases (``one_at_a_time``); ``clearance_along_normal`` into
+    its own side of the fence from the midpoint of its source and destination bins; ``park_ahead`` from its base
+    toward the source bins; ``drop_toward_base`` and ``park_outward`` go along the bases' line,
     toward the arm's own base side; heights are world heights of the gripper frame (m).
     """
 
     drop_along_normal: float
     drop_toward_base: float
     drop_height: float
-    park_along_normal: float
+    park_ahead: float
     park_outward: float
     park_height: float
     clearance_along_normal: float
@@ -192,6 +221,12 @@ class SingleParams:
         carry_speed: Speed limit of the joint plans' fastest segment (m/s).
         lift_speed: Speed of the lift (m/s): slow, so the object does not swing.
         max_angular_speed: Gripper angular speed limit (rad/s).
+        arrival_tolerance: An arm farther than this from its target at the end of a lift or a
+            carry did not follow its plan: both arms stop (failure ``unreachable``) (m).
+        min_elbow_bend: The least elbow bend (joint 4, rad, the default posture's way) of a grasp
+            of an arm whose carry swings around its base (``SingleController._reachable_grasp``).
+        swing_angle: A carry swings around the base if the source and destination bins lie this
+            far apart in bearing from the base (rad; ``Layout.swings``).
         release_hold_s: How long the arm stands still while opening at the drop-off (s): the
             object falls and settles meanwhile (the delivered object is seen at the end).
         release_lower: How far below its drop-off pose the arm lowers the object before it
@@ -206,13 +241,13 @@ class SingleParams:
     fence_margin: float = 0.03
     far_arm: str = "right"
     far: RolePose = RolePose(drop_along_normal=0.06, drop_toward_base=0.08, drop_height=0.30,
-                             park_along_normal=0.05, park_outward=0.35, park_height=0.30,
+                             park_ahead=0.60, park_outward=0.35, park_height=0.30,
                              clearance_along_normal=0.12, clearance_height=0.40)
     near: RolePose = RolePose(drop_along_normal=0.22, drop_toward_base=0.11, drop_height=0.60,
-                              park_along_normal=0.20, park_outward=0.25, park_height=0.50,
+                              park_ahead=0.35, park_outward=0.25, park_height=0.50,
                               clearance_along_normal=0.16, clearance_height=0.60)
     alone: RolePose = RolePose(drop_along_normal=0.12, drop_toward_base=0.06, drop_height=0.45,
-                               park_along_normal=0.30, park_outward=0.30, park_height=0.60,
+                               park_ahead=0.25, park_outward=0.30, park_height=0.60,
                                clearance_along_normal=0.16, clearance_height=0.60)
     drop_spots: tuple[tuple[float, float], ...] = ((0.0, 0.0), (-0.07, 0.0), (0.07, 0.0),
                                                    (0.0, -0.04), (-0.07, -0.04))
@@ -235,6 +270,9 @@ class SingleParams:
     carry_speed: float = 0.3
     lift_speed: float = 0.15
     max_angular_speed: float = 0.8
+    arrival_tolerance: float = 0.05
+    min_elbow_bend: float = 0.3
+    swing_angle: float = np.pi / 2
     release_hold_s: float = 1.0
     release_lower: float = 0.1
     period_s: float = 0.05
@@ -293,19 +331,24 @@ def crossing_fence(p_WB1: np.ndarray, p_WB2: np.ndarray, p_WC1: np.ndarray, p_WC
 
 
 @dc.dataclass(frozen=True)
-class CrossingLayout:
+class Layout:
     """What the single controller knows of the workspace, all derived from the scenario.
 
+    One layout for every task the design attempts: each arm has a route (source bin ->
+    destination bin); in ``crossing`` the routes are swapped, in ``shared_bin`` both arms share
+    both bins (``shares``).
+
     Attributes:
-        order: (arm 1, arm 2) of the joint plans: arm 1 is the fence normal's (far) side.
-        fence: The geofence of the planned mid-points.
+        order: (arm 1, arm 2) of the joint plans, also the turn order: arm 1 is on the fence
+            normal's (far) side.
+        fence: The geofence of the planned mid-points (``layout_fence``).
         p_WB: {arm: base position}.
         source, destination: {arm: the bin it picks from / drops into}.
         survey: {arm: where it waits to choose a grasp, above its source bin}.
         drop: {arm: its drop-off pose, above its destination bin}.
-        drop_offsets: {arm: where else it may drop off, world offsets from ``drop``, shape (K, 3)}.
-        park: {arm: where it goes when it has nothing left to do}.
+        park: {arm: where it goes when it has nothing left to do, outside every bin}.
         clearance: {arm: the baseline's clearance point}.
+        drop_offsets: {arm: where else it may drop off, world offsets from ``drop``, shape (K, 3)}.
         wait: {arm: where it waits for the other arm (``one_at_a_time``): above its source bin,
             the bin it grasps from next, over the footprint's corner on its own side nearest
             the bases (``waiting_pose``)}.
@@ -332,20 +375,76 @@ class CrossingLayout:
         """Returns +1 for the arm on the fence normal's side, -1 for the other."""
         return 1.0 if arm == self.order[0] else -1.0
 
+    def routes(self) -> dict[str, tuple[str, str]]:
+        """Returns {arm: (source bin name, destination bin name)}."""
+        return {arm: (self.source[arm].name, self.destination[arm].name) for arm in self.order}
 
-def crossing_layout(station: Diagram, scenario: Scenario, params: SingleParams,
-                    routes: dict[str, tuple[str, str]] = CROSSING_ROUTES) -> CrossingLayout:
-    """Derives the fence and the arms' survey, drop-off, park and clearance poses from the scenario.
+    def owner(self, bin_name: str) -> str | None:
+        """Returns the arm whose source bin ``bin_name`` is, if it is one arm's only (else None)."""
+        owners = [arm for arm in self.order if self.source[arm].name == bin_name]
+        return owners[0] if len(owners) == 1 else None
+
+    def swings(self, arm: str, angle: float = np.pi / 2) -> bool:
+        """True if the arm's source and destination bins lie more than ``angle`` apart in bearing
+        from its base: its carries swing around the base (``shared_bin``: to the bin behind)."""
+        bearing = [np.arctan2(*(view.center_W() - self.p_WB[arm])[1::-1]) for view in (self.source[arm], self.destination[arm])]
+        return abs((bearing[1] - bearing[0] + np.pi) % (2 * np.pi) - np.pi) > angle
+
+    def shares(self, arm: str) -> bool:
+        """True if another arm picks from the arm's source bin too (``shared_bin``)."""
+        return any(other != arm and self.source[other].name == self.source[arm].name for other in self.order)
+
+
+SCENARIO_ROUTES: dict[str, dict[str, tuple[str, str]]] = {
+    "crossing": {"left": ("bin_left", "bin_right"), "right": ("bin_right", "bin_left")},
+    "shared_bin": {"left": ("bin_source", "bin_destination"), "right": ("bin_source", "bin_destination")},
+}
+CROSSING_ROUTES = SCENARIO_ROUTES["crossing"]
+
+
+def layout_fence(p_WB1: np.ndarray, p_WB2: np.ndarray, p_WS1: np.ndarray, p_WS2: np.ndarray,
+                 margin: float = 0.0) -> Geofence:
+    """Returns the geofence of a layout: the plane through the two source bins (``crossing_fence``)
+    when the arms have a source bin each, else (one shared source bin) the plane halfway
+    between the bases, design 1's geofence, normal toward arm 1.
+
+    Args:
+        p_WB1, p_WB2: The arm bases (arm 1 first).
+        p_WS1, p_WS2: Their source bins' centres.
+        margin: Each planned mid-point stays this far from the plane (m).
+    """
+    if np.linalg.norm(np.asarray(p_WS1, dtype=float) - np.asarray(p_WS2, dtype=float)) > 1e-9:
+        return crossing_fence(p_WB1, p_WB2, p_WS1, p_WS2, margin)
+    plane = geofence_between(p_WB1, p_WB2)
+    return Geofence(plane.normal, plane.offset, margin)
+
+
+def layout_for(station: Diagram, scenario: Scenario, params: SingleParams,
+               routes: dict[str, tuple[str, str]] | None = None) -> Layout:
+    """Derives the fence and the arms' survey, drop-off, park, waiting and clearance poses from the scenario.
+
+    Directions (all horizontal): ``outward`` from the other arm's base toward the arm's own;
+    ``toward`` a bin, from its centre toward the bases (``toward_bases``), which is "the near
+    half" of a bin in ``crossing``; ``ahead`` from the bases toward the source bins. Unfenced
+    (``one_at_a_time``), drop-offs lie toward the bases from the destination's centre; fenced
+    (``together``), on the arm's own side of the fence.
 
     Args:
         station: The station.
         scenario: Its scenario (two arms, the bins named in ``routes``).
         params: The design's settings.
-        routes: {arm: (source bin, destination bin)}.
+        routes: {arm: (source bin, destination bin)}; None: ``SCENARIO_ROUTES[scenario.name]``.
 
     Returns:
         The layout.
+
+    Raises:
+        ValueError: no routes are known for the scenario.
     """
+    if routes is None:
+        if scenario.name not in SCENARIO_ROUTES:
+            raise ValueError(f"no routes for scenario '{scenario.name}'; known: {', '.join(SCENARIO_ROUTES)}")
+        routes = SCENARIO_ROUTES[scenario.name]
     plant = station_plant(station)
     context = station.CreateDefaultContext()
     plant_context = plant.GetMyContextFromRoot(context)
@@ -358,28 +457,27 @@ def crossing_layout(station: Diagram, scenario: Scenario, params: SingleParams,
     destination = {arm: views[routes[arm][1]] for arm in arms}
     far = params.far_arm
     near = next(arm for arm in arms if arm != far)
-    fence = crossing_fence(p_WB[far], p_WB[near], source[far].center_W(), source[near].center_W(), params.fence_margin)
+    fence = layout_fence(p_WB[far], p_WB[near], source[far].center_W(), source[near].center_W(), params.fence_margin)
     n = fence.normal
-    p_WM = 0.5 * (source[far].center_W() + source[near].center_W())  # between the bins, on the fence
-    survey, drop, park, clearance, drop_offsets, wait = {}, {}, {}, {}, {}, {}
     p_WMid = 0.5 * (p_WB[far] + p_WB[near])
+    survey, drop, park, clearance, drop_offsets, wait = {}, {}, {}, {}, {}, {}
     for arm in arms:
         side = 1.0 if arm == far else -1.0
-        role_side = side if params.fenced else -1.0  # unfenced: both reach the near halves
         outward = _horizontal_unit(p_WB[arm] - p_WB[near if arm == far else far])
+        into = side * n if params.fenced else toward_bases(destination[arm], p_WMid, outward)
+        ahead = -toward_bases(source[arm], p_WMid, outward)
         role = params.role(arm)
         p_survey = source[arm].center_W() + side * params.survey_offset * n
         survey[arm] = down_pose(_at_height(p_survey, params.survey_z), p_survey - p_WB[arm])
-        p_drop = destination[arm].center_W() + role_side * role.drop_along_normal * n + role.drop_toward_base * outward
+        p_drop = destination[arm].center_W() + role.drop_along_normal * into + role.drop_toward_base * outward
         drop[arm] = down_pose(_at_height(p_drop, role.drop_height), p_drop - p_WB[arm])
-        drop_offsets[arm] = np.array([a * outward + role_side * b * n for a, b in params.drop_spots])
-        p_park = p_WB[arm] + role.park_outward * outward
-        p_park += (fence.offset + role_side * role.park_along_normal - n @ p_park) * n
+        drop_offsets[arm] = np.array([a * outward + b * into for a, b in params.drop_spots])
+        p_park = p_WB[arm] + role.park_outward * outward + role.park_ahead * ahead
         park[arm] = down_pose(_at_height(p_park, role.park_height), p_park - p_WB[arm])
+        p_WM = 0.5 * (source[arm].center_W() + destination[arm].center_W())  # between its bins
         clearance[arm] = _at_height(p_WM + side * role.clearance_along_normal * n, role.clearance_height)
         wait[arm] = waiting_pose(source[arm], p_WB[arm], outward, p_WMid, params.wait_inset, params.wait_z)
-    return CrossingLayout((far, near), fence, p_WB, source, destination, survey, drop, park, clearance, drop_offsets,
-                          wait)
+    return Layout((far, near), fence, p_WB, source, destination, survey, drop, park, clearance, drop_offsets, wait)
 
 
 def footprint_half_extents(view: RegionView) -> np.ndarray:
@@ -388,13 +486,33 @@ def footprint_half_extents(view: RegionView) -> np.ndarray:
     return 0.5 * np.abs(R_WR) @ np.asarray(view.region.size, dtype=float)
 
 
+def toward_bases(view: RegionView, p_WMid: np.ndarray, outward: np.ndarray) -> np.ndarray:
+    """Returns the horizontal unit direction from a bin's centre toward the bases, across the
+    bases' line (its component along ``outward`` removed).
+
+    Args:
+        view: The bin.
+        p_WMid: The midpoint of the two bases.
+        outward: Unit horizontal direction along the bases' line.
+
+    Raises:
+        ValueError: the bin's centre lies on the bases' line.
+    """
+    toward = np.asarray(p_WMid, dtype=float) - view.center_W()
+    toward[2] = 0.0
+    toward -= (toward @ outward) * outward
+    if np.linalg.norm(toward) < 1e-9:
+        raise ValueError(f"bin '{view.name}' lies on the line joining the bases: no side of it faces them")
+    return toward / np.linalg.norm(toward)
+
+
 def waiting_pose(view: RegionView, p_WB: np.ndarray, outward: np.ndarray, p_WMid: np.ndarray, inset: float,
                  z: float) -> RigidTransform:
     """Returns where an arm waits above a bin while the other arm works in or near it.
 
     The pose is above the corner of the bin's footprint on the arm's own side (along
-    ``outward``) and nearest the bases, ``inset`` inside the walls, at height ``z``, pointing
-    down: as far from the other arm's drop-offs and paths as the bin allows.
+    ``outward``) and nearest the bases (``toward_bases``), ``inset`` inside the walls, at height
+    ``z``, pointing down: as far from the other arm's drop-offs and paths as the bin allows.
 
     Args:
         view: The bin.
@@ -407,15 +525,10 @@ def waiting_pose(view: RegionView, p_WB: np.ndarray, outward: np.ndarray, p_WMid
     Returns:
         X_WG of the waiting pose.
     """
-    p_WC = view.center_W()
     half = footprint_half_extents(view)
-    toward = p_WMid - p_WC
-    toward[2] = 0.0
-    toward -= (toward @ outward) * outward  # toward the bases, across the arms' line
-    toward = toward / np.linalg.norm(toward) if np.linalg.norm(toward) > 1e-9 else np.zeros(3)
-    reach = lambda u: float(half @ np.abs(u)) - inset  # how far the box extends along u, less the inset
-    p_WG = p_WC + reach(outward) * outward + (reach(toward) * toward if toward.any() else 0.0)
-    p_WG = _at_height(p_WG, z)
+    toward = toward_bases(view, p_WMid, outward)
+    reach = lambda u: float(half @ np.abs(u)) - inset  # noqa: E731  (how far the box extends along u, less the inset)
+    p_WG = _at_height(view.center_W() + reach(outward) * outward + reach(toward) * toward, z)
     return down_pose(p_WG, p_WG - p_WB)
 
 
@@ -532,7 +645,7 @@ def _at_height(p_W: np.ndarray, z: float) -> np.ndarray:
 
 
 def plan_joint(starts: dict[str, RigidTransform], ends: dict[str, RigidTransform], t_start: float,
-               layout: CrossingLayout, params: SingleParams) -> JointPlan:
+               layout: Layout, params: SingleParams) -> JointPlan:
     """Plans both arms' synchronised key frames from ``starts`` to ``ends`` with the chosen planner.
 
     Orientations are slerped from each start to its end (the caller picks which of the two
@@ -628,19 +741,37 @@ def _wrist_sign(plant: MultibodyPlant, plant_context: Context) -> float:
     return float(np.sign(approach_turn(X_a, X_b)))
 
 
-def next_joint_move(modes: dict[str, str], order: tuple[str, str], schedule: str) -> tuple[str, dict[str, str]] | None:
+def bins_in_use(mode: str, route: tuple[str, str]) -> set[str]:
+    """Returns the bins an arm in ``mode`` works in or over (its route: (source, destination)).
+
+    Picking, holding above the source and returning to it use the source; carrying, releasing
+    and standing at the drop-off use the destination; waiting (``aside``, ``clear``), ``start``
+    and ``done`` use none.
+    """
+    if mode in ("choose", "pick", "recover", "lift", "wait_carry", "return"):
+        return {route[0]}
+    if mode in ("carry", "release", "wait_return"):
+        return {route[1]}
+    return set()
+
+
+def next_joint_move(modes: dict[str, str], order: tuple[str, str], schedule: str,
+                    routes: dict[str, tuple[str, str]]) -> tuple[str, dict[str, str]] | None:
     """Returns the joint transition to take when every arm stands still in a waiting mode.
 
     ``together``: all holding arms carry at once, then all return at once.
     ``one_at_a_time``: an arm at its drop-off first clears out (to its waiting pose above the
     bin it grasps from next, ``Layout.wait``); then the next holding arm (``order[0]`` first)
-    carries while every other holding arm waits aside (above the bin it grasped from); when
-    nobody holds anything, the arms that cleared out return to their survey poses.
+    carries while every other holding arm waits aside (above the bin it grasped from). An arm
+    that cleared out returns to its survey pose once no other arm uses its source bin
+    (``bins_in_use``, after this move): in the same plan as a carry out of that bin (a shared
+    source bin: the other arm picks while this one delivers), and one arm per bin.
 
     Args:
         modes: {arm: its mode}.
         order: The arms, in turn order (``Layout.order``).
         schedule: ``"one_at_a_time"`` or ``"together"``.
+        routes: {arm: (source bin, destination bin)} (``Layout.routes``).
 
     Returns:
         (the joint plan's kind, {arm: its next mode} for the arms that move on), or None.
@@ -655,15 +786,21 @@ def next_joint_move(modes: dict[str, str], order: tuple[str, str], schedule: str
     at_drop = [arm for arm in order if modes[arm] == "wait_return"]
     if at_drop:
         return "clear", {arm: "clear" for arm in at_drop}
+    moves = {}
     if holding:
-        aside = {arm: "aside" for arm in holding[1:] if modes[arm] == "wait_carry"}
-        return "carry", {holding[0]: "carry", **aside}
-    if "clear" in modes.values():
-        return "return", {arm: "return" for arm in order if modes[arm] == "clear"}
-    return None
+        moves = {holding[0]: "carry", **{arm: "aside" for arm in holding[1:] if modes[arm] == "wait_carry"}}
+    for arm in order:
+        if modes[arm] != "clear":
+            continue
+        used = set().union(*(bins_in_use(moves.get(other, modes[other]), routes[other]) for other in order if other != arm))
+        if routes[arm][0] not in used:
+            moves[arm] = "return"
+    if not moves:
+        return None
+    return ("carry" if holding else "return"), moves
 
 
-def joint_targets(layout: CrossingLayout, mode: str, schedule: str) -> dict[str, RigidTransform]:
+def joint_targets(layout: Layout, mode: str, schedule: str) -> dict[str, RigidTransform]:
     """Returns {arm: where it goes on entering ``mode``} (``carry``: the first drop-off spot).
 
     ``aside`` and ``clear`` (``one_at_a_time``): its waiting pose above its source bin
@@ -699,7 +836,7 @@ class SingleController(PlanFollowingController):
             joint plans (m)}.
     """
 
-    def __init__(self, layout: CrossingLayout, controller_plants: dict[str, MultibodyPlant],
+    def __init__(self, layout: Layout, controller_plants: dict[str, MultibodyPlant],
                  cameras: dict[str, list[CameraView]], rng: np.random.Generator,
                  params: SingleParams = SingleParams()):
         arms = tuple(layout.source)
@@ -785,18 +922,32 @@ class SingleController(PlanFollowingController):
         memory = memories[arm]
         mode, finished = memory.mode, memory.plan_done(t)
         if mode == "start" and t >= self.params.settle_s:
-            self.enter(memory, arm, "choose", t, why="objects settled")
+            first = next(a for a in self.layout.order if self.layout.source[a].name == self.layout.source[arm].name)
+            if first == arm:
+                self.enter(memory, arm, "choose", t, why="objects settled")
+            else:  # a shared source bin: one arm at a time in it; the other may pick anywhere, also below the corner
+                X_now = self._commanded(context, memory, arm, t)
+                X_park = self._wrist_centered(arm, self.layout.park[arm], X_now, self._q(context, arm)[-1])
+                plan = plan_moves(X_now, WSG_OPEN, t, [Move("park", X_park, WSG_OPEN)],
+                                  max_angular_speed=self.params.max_angular_speed)
+                self.enter(memory, arm, "clear", t, plan, why=f"objects settled; {first} picks first from the shared bin")
         elif mode == "choose":
-            self._choose(context, arm, memory, t)
+            self._choose(context, arm, memory, t, self._shares_with_busy_arm(arm, memories))
         elif mode == "pick" and finished:
             self._after_pick(context, arm, memory, t)
         elif mode in ("recover", "return") and finished:
             self.enter(memory, arm, "choose", t, why=f"{mode} done")
+        elif mode == "lift" and finished and not self._followed(context, memories, arm, t):
+            pass
+        elif mode == "lift" and finished and not closed_on_object(self._wsg(context, arm)):
+            X_now = memory.plan.poses[-1]
+            plan = plan_moves(X_now, WSG_CLOSED, t, [Move("open", X_now, WSG_OPEN, hold=0.4)])
+            self.enter(memory, arm, "recover", t, plan, why="the object slipped out during the lift")
         elif mode == "lift" and finished:
             self._track_own(memory, self._source_cloud(context, memory, arm))
             self.enter(memory, arm, "wait_carry", t, why="lifted; waiting for the other arm")
         elif mode == "carry" and finished:
-            self._release(context, arm, memory, t)
+            self._release(context, arm, memories, t)
         elif mode == "release" and finished:
             self.enter(memory, arm, "wait_return", t, why="opened; waiting for the other arm")
 
@@ -808,7 +959,7 @@ class SingleController(PlanFollowingController):
         for arm in self.arms:
             if "delivered_at" in memories[arm].data and (modes[arm] != "wait_return" or self.params.fenced):
                 self._delivery_look(context, memories, arm)
-        move = next_joint_move(modes, self.layout.order, self.params.schedule)
+        move = next_joint_move(modes, self.layout.order, self.params.schedule, self.layout.routes())
         if move is not None:
             self._move_together(context, memories, t, *move)
 
@@ -852,9 +1003,23 @@ class SingleController(PlanFollowingController):
             why = f"joint {kind} plan, {len(plan.times)} key frames, {plan.times[-1] - t:.2f} s"
             self.enter(memories[arm], arm, modes.get(arm, memories[arm].mode), t, arm_plan, why=why)
 
-    def _choose(self, context: Context, arm: str, memory: ArmMemory, t: float) -> None:
+    def _shares_with_busy_arm(self, arm: str, memories: dict[str, ArmMemory]) -> bool:
+        """True if another arm that is not done picks from the arm's source bin too."""
+        return any(other != arm and memories[other].mode != "done"
+                   and self.layout.source[other].name == self.layout.source[arm].name for other in self.arms)
+
+    def _choose(self, context: Context, arm: str, memory: ArmMemory, t: float, shared: bool = False) -> None:
         """Sees the source bin and picks a reachable grasp on one of the arm's own objects, or
-        decides that none is left."""
+        decides that none is left.
+
+        Args:
+            context: The controller's context.
+            arm: The arm.
+            memory: Its memory.
+            t: Now (s).
+            shared: Whether another arm still picks from the same bin: then the arm tries the
+                objects it reaches best first (``_grasp_order``).
+        """
         searches = memory.counters.get("searches", 0)
         with self.grasp_watch:
             cloud = self._source_cloud(context, memory, arm)
@@ -862,7 +1027,7 @@ class SingleController(PlanFollowingController):
             X_now = self._commanded(context, memory, arm, t)
             X_WG, why = None, "none of its objects is left in the source bin"
             if own.sum() >= self.params.min_object_points:
-                X_WG, why = self._grasp_an_object(context, arm, cloud, subset(cloud, own), X_now, searches)
+                X_WG, why = self._grasp_an_object(context, arm, cloud, subset(cloud, own), X_now, searches, shared)
         if X_WG is None and own.sum() < self.params.min_object_points:
             self._finish(memory, arm, t, why)
             return
@@ -901,15 +1066,11 @@ class SingleController(PlanFollowingController):
         memory.data["seen"], memory.data["foreign"] = p_WP, p_WP[foreign]
         return ~foreign
 
-    def _bin_points(self, context: Context, memories: dict[str, ArmMemory], arm: str) -> tuple[str, np.ndarray]:
-        """Returns (the arm whose source bin this arm drops into, that bin's points now)."""
-        owner = next(other for other in self.arms if self.layout.source[other].name == self.layout.destination[arm].name)
-        return owner, self._source_cloud(context, memories[owner], owner).xyzs().T
-
     def _grasp_an_object(self, context: Context, arm: str, cloud: PointCloud, own: PointCloud,
-                         X_now: RigidTransform, searches: int) -> tuple[RigidTransform | None, str]:
-        """Tries the arm's own objects from the highest down (the top of a pile first), sampling
-        more candidates after fruitless searches.
+                         X_now: RigidTransform, searches: int, shared: bool = False) -> tuple[RigidTransform | None, str]:
+        """Tries the arm's own objects from the highest down (the top of a pile first; in a shared
+        bin those it reaches best first, ``_grasp_order``), sampling more candidates after
+        fruitless searches.
 
         Args:
             context: The controller's context.
@@ -918,11 +1079,12 @@ class SingleController(PlanFollowingController):
             own: Its points of the arm's own objects (grasps are sampled on these).
             X_now: The gripper's commanded pose now.
             searches: Fruitless searches so far.
+            shared: Whether another arm still picks from the same bin.
 
         Returns:
             (the grasp pose, "") or (None, why none).
         """
-        objects = sorted(segment_objects(own), key=lambda o: -o.xyzs()[2].max()) or [own]
+        objects = sorted(segment_objects(own), key=lambda o: self._grasp_order(arm, o, shared)) or [own]
         why = "no object has enough points"
         for target in objects[: self.params.objects_per_search]:
             grasp = select_grasp(cloud, self._rng, self.params.num_candidates * (1 + searches),
@@ -933,17 +1095,47 @@ class SingleController(PlanFollowingController):
                 return X_WG, ""
         return None, why
 
+    def _grasp_order(self, arm: str, target: PointCloud, shared: bool) -> tuple[bool, float]:
+        """Returns an object's sort key for the grasp search: the top of a pile first; in a shared
+        bin (``shared``), first the objects the arm reaches best, i.e. whose centre is nearer its
+        base than the other's (in the floor plane), anywhere in the bin: there is no dead band,
+        and the other arm takes what this one cannot reach.
+
+        Args:
+            arm: The arm.
+            target: The object's points.
+            shared: Whether another arm still picks from the same bin.
+        """
+        p_WO = target.xyzs().T
+        top = -float(p_WO[:, 2].max())
+        if not shared:
+            return False, top
+        distance = {a: float(np.linalg.norm((p_WO.mean(axis=0) - p_WB)[:2])) for a, p_WB in self.layout.p_WB.items()}
+        return distance[arm] > min(distance.values()), top
+
     def _reachable_grasp(self, context: Context, arm: str, grasp, X_now: RigidTransform) -> tuple:
-        """Returns (the cheapest grasp whose pose and pre-grasp IK reaches, None) or (None, why)."""
+        """Returns (the cheapest grasp whose pose and pre-grasp IK reaches, None) or (None, why).
+
+        An arm whose carry swings around its base (``Layout.swings``) must also reach the poses
+        above the grasp (the approach at ``survey_z``, the lift at ``lift_z``), all with the elbow
+        bent by ``min_elbow_bend`` the default way: at a far, nearly straight reach the
+        differential IK flips the elbow and cannot fold the arm again on the way to the bin
+        behind it (in ``shared_bin`` trials it stalled there, and the other arm met its links)."""
         if not grasp.found:
             return None, grasp.reason
         order = np.argsort(grasp.candidate_costs)[: self.params.reach_checks]
         q = self._q(context, arm)
+        swings = self.layout.swings(arm, self.params.swing_angle)
         for index in order:
             X_WG = self._wrist_centered(arm, RigidTransform(grasp.candidate_X_WG[index]), X_now, q[-1])
-            if all(check_reachable(self._plants[arm], X, q) for X in (X_WG, backed_off(X_WG, 0.1))):
+            poses = [X_WG, backed_off(X_WG, 0.1)]
+            if swings:
+                poses += [raised(X_WG, self.params.survey_z), raised(X_WG, self.params.lift_z)]
+            reach = [check_reachable(self._plants[arm], X, q) for X in poses]
+            if all(reach) and (not swings or all(r.q[ELBOW] <= -self.params.min_elbow_bend for r in reach)):
                 return X_WG, ""
-        return None, f"none of the {len(order)} cheapest grasps is reachable"
+        return None, f"none of the {len(order)} cheapest grasps is reachable" + (
+            f" from above with the elbow bent by {self.params.min_elbow_bend} rad" if swings else "")
 
     def _after_pick(self, context: Context, arm: str, memory: ArmMemory, t: float) -> None:
         """Fingers closed: lift if they hold something, otherwise open, back off and retry."""
@@ -970,14 +1162,34 @@ class SingleController(PlanFollowingController):
                                                    Move("back_off", raised(X_grasp, self.params.survey_z), WSG_OPEN)])
         self.enter(memory, arm, "recover", t, plan, why=f"fingers closed on nothing (attempt {attempts})")
 
-    def _release(self, context: Context, arm: str, memory: ArmMemory, t: float) -> None:
-        """At the drop-off: lower the object, open and stand still while it falls, rise again."""
+    def _followed(self, context: Context, memories: dict[str, ArmMemory], arm: str, t: float) -> bool:
+        """True if the arm ended its plan within ``arrival_tolerance`` of the plan's last pose, or
+        its carries do not swing around its base (``Layout.swings``: there an arm that stalls is
+        in the other's way); if not, it could not follow (its links are not where the joint
+        plans assume), so both arms stop (failure ``unreachable``)."""
+        error = float(np.linalg.norm(self._X_WG(context, arm).translation() - memories[arm].plan.poses[-1].translation()))
+        if error <= self.params.arrival_tolerance or not self.layout.swings(arm, self.params.swing_angle):
+            return True
+        self.failure = self.failure or "unreachable"
+        mode = memories[arm].mode
+        for other in self.arms:
+            self._finish(memories[other], other, t, f"{arm} ended its {mode} plan {error:.3f} m from its target")
+        return False
+
+    def _release(self, context: Context, arm: str, memories: dict[str, ArmMemory], t: float) -> None:
+        """At the drop-off: lower the object, open and stand still while it falls, rise again.
+        An arm that arrives more than ``arrival_tolerance`` short (it could not follow the plan)
+        stops both arms: its links are not where the joint plan thinks."""
+        memory = memories[arm]
         X_drop = memory.plan.poses[-1]
         error = float(np.linalg.norm(self._X_WG(context, arm).translation() - X_drop.translation()))
+        if not self._followed(context, memories, arm, t):
+            return
         holding = closed_on_object(self._wsg(context, arm))
         if holding:
             memory.counters["released"] = memory.counters.get("released", 0) + 1
             memory.data["delivered_at"] = X_drop.translation()
+            memory.data["dropped_at"] = [*memory.data.get("dropped_at", []), X_drop.translation()]
         X_low = raised(X_drop, X_drop.translation()[2] - self.params.release_lower)
         plan = plan_moves(X_drop, WSG_CLOSED, t, [Move("lower", X_low, WSG_CLOSED),
                                                   Move("open", X_low, WSG_OPEN, hold=self.params.release_hold_s),
@@ -986,14 +1198,24 @@ class SingleController(PlanFollowingController):
                else "arrived empty-handed: the object slipped out")
         self.enter(memory, arm, "release", t, plan, why=why)
 
+    def _bin_contents(self, memories: dict[str, ArmMemory], bin_name: str) -> np.ndarray:
+        """Returns where things lie in a bin, as the controller knows it, shape (N, 3): the owner's
+        last look if the bin is one arm's source, else (a bin only delivered into, which the
+        controller does not watch) the drop-offs of every delivery into it so far."""
+        owner = self.layout.owner(bin_name)
+        if owner is not None:
+            data = memories[owner].data
+            return np.vstack([data.get("seen", np.zeros((0, 3))), data.get("foreign", np.zeros((0, 3)))])
+        drops = [p for arm in self.arms if self.layout.destination[arm].name == bin_name
+                 for p in memories[arm].data.get("dropped_at", [])]
+        return np.array(drops).reshape(-1, 3)
+
     def _drop_spot(self, context: Context, memories: dict[str, ArmMemory], arm: str) -> RigidTransform:
-        """Returns the arm's reachable drop-off spot farthest (in the floor plane) from the objects
-        in its destination bin at the owner's last look: the object neither lands on one nor
+        """Returns the arm's reachable drop-off spot farthest (in the floor plane) from what lies
+        in its destination bin (``_bin_contents``): the object neither lands on one nor
         knocks the owner's own objects about. Reachable: inverse kinematics reaches the spot and
         the spot lowered by ``release_lower``; if none is, the first spot."""
-        owner = next(other for other in self.arms if self.layout.source[other].name == self.layout.destination[arm].name)
-        data = memories[owner].data
-        p_WP = np.vstack([data.get("seen", np.zeros((0, 3))), data.get("foreign", np.zeros((0, 3)))])
+        p_WP = self._bin_contents(memories, self.layout.destination[arm].name)
         spots = self.layout.drop_spots(arm)
         if len(p_WP) == 0:
             return spots[0]
@@ -1011,8 +1233,13 @@ class SingleController(PlanFollowingController):
         """A look at the bin an arm delivered into, once it has cleared out and the object has
         settled: what is new since the owner's last look (from its hold pose, and the owner has
         not touched the bin since) is the delivered object; the owner's
-        foreign points take it in (``delivered_points``) and follow the earlier ones."""
-        owner, p_WP = self._bin_points(context, memories, arm)
+        foreign points take it in (``delivered_points``) and follow the earlier ones. A bin that
+        is no arm's source (``shared_bin``'s destination) needs no look: nobody picks there."""
+        owner = self.layout.owner(self.layout.destination[arm].name)
+        if owner is None:
+            memories[arm].data.pop("delivered_at")
+            return
+        p_WP = self._source_cloud(context, memories[owner], owner).xyzs().T
         data = memories[owner].data
         p_WSeen = data.get("seen", np.zeros((0, 3)))
         new = delivered_points(p_WSeen, p_WP, memories[arm].data.pop("delivered_at"), self.params.own_radius,
@@ -1139,7 +1366,7 @@ def build(builder: DiagramBuilder, station: Diagram, scenario: Scenario, spawn, 
     Args:
         builder: The builder holding the station.
         station: The station.
-        scenario: Its scenario (``crossing`` or one laid out like it).
+        scenario: Its scenario (one of ``SCENARIO_ROUTES``: ``crossing``, ``shared_bin``).
         spawn: The trial's scene (unused: the controller sees the bins through its cameras).
         rng: The trial's random generator (grasp sampling).
         params: The design's settings (e.g. ``SingleParams(planner="clearance")``).
@@ -1147,7 +1374,7 @@ def build(builder: DiagramBuilder, station: Diagram, scenario: Scenario, spawn, 
     Returns:
         The controllers, for the runner.
     """
-    layout = crossing_layout(station, scenario, params)
+    layout = layout_for(station, scenario, params)
     plant = station_plant(station)
     plant_context = plant.CreateDefaultContext()
     pose_controllers = {arm: add_pose_controller(builder, station, scenario, arm) for arm in layout.source}

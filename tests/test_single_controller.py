@@ -9,7 +9,7 @@ import dataclasses as dc
 import numpy as np
 import pytest
 
-from bimanual.designs import get_design, input_sources
+from bimanual.designs import check_design_can_do, get_design, input_sources
 from bimanual.recursive_planner import abruptness
 from bimanual.runner import build_trial
 from bimanual.scenario import load_scenario
@@ -18,7 +18,7 @@ from bimanual.single_controller import (
     SingleParams,
     closed_on_object,
     crossing_fence,
-    crossing_layout,
+    layout_for,
     delivered_points,
     foreign_points,
     joint_plan_summary,
@@ -64,7 +64,7 @@ def test_one_system_reads_both_arms_grippers_and_bins(trial):
 
 def test_the_state_machine_starts_both_arms_and_the_design_is_registered(trial):
     design = get_design("single")
-    assert design.tasks == ("crossing",) and set(design.cannot) == {"shared_bin", "handover"}
+    assert design.tasks == ("crossing", "shared_bin") and set(design.cannot) == {"handover"}
     trial.simulate(0.6)
     modes = {arm: m.mode for arm, m in trial.controllers.controller.memories(
         trial.controllers.controller.GetMyContextFromRoot(trial.simulator.get_context())).items()}
@@ -74,7 +74,7 @@ def test_the_state_machine_starts_both_arms_and_the_design_is_registered(trial):
 
 def test_the_fence_is_the_plane_through_the_bin_centres_parallel_to_the_bases(station):
     station, scenario = station
-    fence = crossing_layout(station, scenario, SingleParams()).fence
+    fence = layout_for(station, scenario, SingleParams()).fence
     np.testing.assert_allclose(fence.normal, [1, 0, 0], atol=1e-12)  # crossing: bins at x = 0.55
     assert fence.offset == pytest.approx(0.55)
     # derived, not hard-coded: a layout moved and turned gives the moved and turned plane
@@ -94,7 +94,7 @@ def test_the_fence_is_the_plane_through_the_bin_centres_parallel_to_the_bases(st
 def test_joint_plans_share_times_and_qcqp_keeps_the_grippers_apart(station, schedule, planner):
     station, scenario = station
     params = SingleParams(planner=planner, schedule=schedule)
-    layout = crossing_layout(station, scenario, params)
+    layout = layout_for(station, scenario, params)
     legs = [(layout.survey, layout.drop), (layout.drop, layout.survey)]
     if schedule == "one_at_a_time":
         far, near = layout.order
@@ -128,7 +128,7 @@ def test_joint_plans_share_times_and_qcqp_keeps_the_grippers_apart(station, sche
 def test_a_waiting_arm_stays_at_its_pose_in_a_joint_plan(station, planner):
     station, scenario = station
     params = SingleParams(planner=planner)
-    layout = crossing_layout(station, scenario, params)
+    layout = layout_for(station, scenario, params)
     far, near = layout.order
     for waiting, moving in ((far, near), (near, far)):  # one at a time: the other waits above its source bin
         starts = {waiting: layout.wait[waiting], moving: layout.wait[moving]}
@@ -156,28 +156,56 @@ def test_an_arm_that_finishes_first_waits_above_the_bin_it_uses_next(station):
     """Fig. 5: after a grasp or a drop, the arm that finishes first waits above the bin it is about
     to use (its source bin: it grasped there and grasps there next), not at the park pose."""
     station, scenario = station
-    layout = crossing_layout(station, scenario, SingleParams())
+    layout = layout_for(station, scenario, SingleParams())
     far, near = layout.order
+    routes = layout.routes()
     cases = [  # (modes, the arm that waits, its waiting mode)
         ({far: "wait_carry", near: "wait_carry"}, near, "aside"),   # both grasped: far carries, near waits
         ({far: "wait_return", near: "aside"}, far, "clear"),       # far dropped first: it clears out
         ({far: "clear", near: "wait_return"}, near, "clear"),      # near dropped: it clears out too
     ]
     for modes, waiter, mode in cases:
-        kind, moves = next_joint_move(modes, layout.order, "one_at_a_time")
+        kind, moves = next_joint_move(modes, layout.order, "one_at_a_time", routes)
         assert moves.get(waiter, modes[waiter]) == mode, (modes, kind, moves)
         X_wait = joint_targets(layout, mode, "one_at_a_time")[waiter]
         assert _above_footprint(layout.source[waiter], X_wait.translation()), X_wait.translation()
         assert not _above_footprint(layout.source[waiter], layout.park[waiter].translation())  # not the park pose
     # the next moves: the holding arm carries while the other stays put; then both return to their bins
-    assert next_joint_move({far: "clear", near: "aside"}, layout.order, "one_at_a_time") == ("carry", {near: "carry"})
-    assert next_joint_move({far: "clear", near: "clear"}, layout.order, "one_at_a_time") == (
+    assert next_joint_move({far: "clear", near: "aside"}, layout.order, "one_at_a_time", routes) == ("carry", {near: "carry"})
+    assert next_joint_move({far: "clear", near: "clear"}, layout.order, "one_at_a_time", routes) == (
         "return", {far: "return", near: "return"})
-    assert next_joint_move({far: "done", near: "done"}, layout.order, "one_at_a_time") is None
+    assert next_joint_move({far: "done", near: "done"}, layout.order, "one_at_a_time", routes) is None
     # the waiting pose keeps the grippers >= d from every drop-off spot of the other arm into that bin
     for waiter, mover in ((near, far), (far, near)):
         for X_drop in layout.drop_spots(mover):
             assert np.linalg.norm(X_drop.translation() - layout.wait[waiter].translation()) >= SingleParams().d
+
+
+def test_shared_bin_is_attempted_with_one_layout_and_turns_in_the_shared_bin():
+    """shared_bin: both arms clear bin_source into bin_destination; the layout is the same code as
+    crossing's (the fence is design 1's plane between the bases, but nothing is fenced); one arm
+    at a time works in each bin, and the other enters the source bin as the first carries out."""
+    check_design_can_do(get_design("single"), "shared_bin")  # no longer refused
+    scenario = load_scenario("shared_bin")
+    layout = layout_for(make_station(scenario), scenario, SingleParams())
+    far, near = layout.order
+    routes = layout.routes()
+    assert routes == {far: ("bin_source", "bin_destination"), near: ("bin_source", "bin_destination")}
+    assert layout.shares(far) and layout.shares(near) and layout.owner("bin_source") is None
+    np.testing.assert_allclose(layout.fence.normal, [0, -1, 0], atol=1e-12)  # toward the far (right) arm
+    for arm in layout.order:  # each arm surveys, drops and waits on its own side; parks outside both bins
+        for X in (layout.survey[arm], layout.drop[arm], layout.wait[arm], layout.park[arm]):
+            assert layout.side(arm) * layout.fence.signed_distance(X.translation()) > 0
+        assert _above_footprint(layout.source[arm], layout.wait[arm].translation())
+        assert _above_footprint(layout.destination[arm], layout.drop[arm].translation())
+        assert not any(_above_footprint(v, layout.park[arm].translation()) for v in (layout.source[arm], layout.destination[arm]))
+    # far picks first; as it carries out, near returns into the source bin (pipelined), never both in one bin
+    move = lambda modes: next_joint_move(modes, layout.order, "one_at_a_time", routes)  # noqa: E731
+    assert move({far: "wait_carry", near: "clear"}) == ("carry", {far: "carry", near: "return"})
+    assert move({far: "wait_return", near: "wait_carry"}) == ("clear", {far: "clear"})
+    assert move({far: "clear", near: "wait_carry"}) == ("carry", {near: "carry", far: "return"})
+    assert move({far: "clear", near: "clear"}) == ("return", {far: "return"})  # one arm at a time in the bin
+    assert move({far: "done", near: "clear"}) == ("return", {near: "return"})
 
 
 def test_bad_params_are_rejected():
