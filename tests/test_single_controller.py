@@ -288,3 +288,25 @@ def test_a_seeded_crossing_trial_succeeds_without_arm_contact():
     assert result.min_ee_distance_m >= d - sum(tracking.values()), (result.min_ee_distance_m, tracking)
     assert result.plan_compute_s and result.grasp_compute_s
     assert set(result.idle_time_s) == {"left", "right"}
+
+
+SHARED_SEED = 0  # a shared_bin seed whose first two deliveries (one per arm) come within SHARED_TIME_S
+
+
+SHARED_TIME_S = 28.0
+
+
+@pytest.mark.slow
+def test_a_seeded_shared_bin_trial_delivers_with_both_arms_and_no_arm_contact():
+    """shared_bin with no dead band: the right arm delivers first, the left arm picks meanwhile
+    (it entered the source bin as the right carried out) and delivers next; nothing is dropped and
+    the arms never touch. Cut at SHARED_TIME_S to keep the test short (the full trial takes ~2 min)."""
+    from bimanual.runner import run_trial
+
+    result = run_trial("single", "shared_bin", SHARED_SEED, time_limit_s=SHARED_TIME_S)
+    assert set(result.details["delivered"]) == {"object2_006_mustard_bottle", "object4_005_tomato_soup_can"}, (
+        result.details["delivered"], result.failure)
+    assert result.objects_dropped == 0 and result.arm_contacts == 0 and result.min_arm_distance_m > 0.1
+    kinds = [plan["kind"] for plan in result.details["joint_plans"]]
+    assert kinds[:3] == ["carry", "clear", "carry"], kinds  # right carries (left enters), right clears, left carries
+    assert result.details["planned_min_key_frame_distance_m"] >= SingleParams().d - 1e-6
