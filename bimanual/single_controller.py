@@ -105,10 +105,11 @@ In every task an object that slips out during the lift is seen at once (the fing
 nothing) and the arm chooses again instead of carrying nothing. In ``shared_bin`` each carry
 swings the arm around its base to the bin behind it (``Layout.swings``), which an arm at a far,
 nearly straight reach cannot do: the differential IK flips the elbow there and stalls. So such
-an arm only takes grasps it reaches from above with the elbow bent (``min_elbow_bend``), and an
-arm that ends a lift or a carry more than ``arrival_tolerance`` from its target could not
-follow its plan (its links are not where the joint plans assume): both arms stop (failure
-``unreachable``).
+an arm only takes grasps within ``max_reach`` of its base that it reaches from above with the
+elbow bent (``min_elbow_bend``); an arm that lags its command by more than ``stall_tolerance``
+(``_stalled``) or ends a lift or a carry more than ``arrival_tolerance`` from its target could
+not follow its plan (its links are not where the joint plans assume): both arms stop where they
+stand (failure ``unreachable``).
 """
 
 from __future__ import annotations
@@ -225,6 +226,9 @@ class SingleParams:
             carry did not follow its plan: both arms stop (failure ``unreachable``) (m).
         min_elbow_bend: The least elbow bend (joint 4, rad, the default posture's way) of a grasp
             of an arm whose carry swings around its base (``SingleController._reachable_grasp``).
+        max_reach: The farthest (horizontally, from its base) such an arm grasps (m).
+        stall_tolerance: Such an arm lagging its commanded pose by more than this stops both
+            arms (``SingleController._stalled``) (m).
         swing_angle: A carry swings around the base if the source and destination bins lie this
             far apart in bearing from the base (rad; ``Layout.swings``).
         release_hold_s: How long the arm stands still while opening at the drop-off (s): the
@@ -272,6 +276,8 @@ class SingleParams:
     max_angular_speed: float = 0.8
     arrival_tolerance: float = 0.05
     min_elbow_bend: float = 0.3
+    max_reach: float = 0.72
+    stall_tolerance: float = 0.1
     swing_angle: float = np.pi / 2
     release_hold_s: float = 1.0
     release_lower: float = 0.1
@@ -904,6 +910,8 @@ class SingleController(PlanFollowingController):
     def step(self, context: Context, memories: dict[str, ArmMemory]) -> None:
         t = context.get_time()
         self._measure_tracking(context, memories, t)
+        if self._stalled(context, memories, t):
+            return
         for arm in self.arms:
             self._step_arm(context, arm, memories, t)
         if all(memory.mode in WAITING_MODES and memory.plan_done(t) for memory in memories.values()):
@@ -915,6 +923,31 @@ class SingleController(PlanFollowingController):
             if memory.mode in JOINT_MODES and memory.plan is not None:
                 error = np.linalg.norm(self._X_WG(context, arm).translation() - memory.plan.pose_at(t).translation())
                 self.max_tracking_error[arm] = max(self.max_tracking_error[arm], float(error))
+
+    def _stalled(self, context: Context, memories: dict[str, ArmMemory], t: float) -> bool:
+        """Stops both arms where they stand (failure ``unreachable``) once an arm whose carries swing
+        around its base (``Layout.swings``) lags its commanded pose by more than
+        ``stall_tolerance``: it cannot follow (a flipped elbow at a far reach), so its links are
+        not where the plans assume and the other arm must not move on. Returns whether it stopped
+        them (now or before)."""
+        if any(memory.data.get("stopped") for memory in memories.values()):
+            return True
+        for arm, memory in memories.items():
+            if memory.plan is None or not self.layout.swings(arm, self.params.swing_angle):
+                continue
+            X_now = self._X_WG(context, arm)
+            error = float(np.linalg.norm(X_now.translation() - memory.plan.pose_at(t).translation()))
+            if error <= self.params.stall_tolerance:
+                continue
+            self.failure = self.failure or "unreachable"
+            for other, other_memory in memories.items():
+                X_hold = self._X_WG(context, other)
+                opening = other_memory.plan.opening_at(t) if other_memory.plan is not None else WSG_OPEN
+                plan = plan_moves(X_hold, opening, t, [Move("stop", X_hold, opening, hold=0.4)])
+                self.enter(other_memory, other, "done", t, plan, why=f"{arm} lags its command by {error:.3f} m: both stop")
+                other_memory.data["stopped"] = True
+            return True
+        return False
 
     def _step_arm(self, context: Context, arm: str, memories: dict[str, ArmMemory], t: float) -> None:
         """The transitions an arm takes on its own (a release also tells the owner of the bin which
@@ -1116,9 +1149,9 @@ class SingleController(PlanFollowingController):
     def _reachable_grasp(self, context: Context, arm: str, grasp, X_now: RigidTransform) -> tuple:
         """Returns (the cheapest grasp whose pose and pre-grasp IK reaches, None) or (None, why).
 
-        An arm whose carry swings around its base (``Layout.swings``) must also reach the poses
-        above the grasp (the approach at ``survey_z``, the lift at ``lift_z``), all with the elbow
-        bent by ``min_elbow_bend`` the default way: at a far, nearly straight reach the
+        An arm whose carry swings around its base (``Layout.swings``) grasps within ``max_reach``
+        of its base and must also reach the poses above the grasp (the approach at ``survey_z``,
+        the lift at ``lift_z``), all with the elbow bent by ``min_elbow_bend`` the default way: at a far, nearly straight reach the
         differential IK flips the elbow and cannot fold the arm again on the way to the bin
         behind it (in ``shared_bin`` trials it stalled there, and the other arm met its links)."""
         if not grasp.found:
@@ -1131,6 +1164,8 @@ class SingleController(PlanFollowingController):
             poses = [X_WG, backed_off(X_WG, 0.1)]
             if swings:
                 poses += [raised(X_WG, self.params.survey_z), raised(X_WG, self.params.lift_z)]
+                if np.linalg.norm((X_WG.translation() - self.layout.p_WB[arm])[:2]) > self.params.max_reach:
+                    continue
             reach = [check_reachable(self._plants[arm], X, q) for X in poses]
             if all(reach) and (not swings or all(r.q[ELBOW] <= -self.params.min_elbow_bend for r in reach)):
                 return X_WG, ""
