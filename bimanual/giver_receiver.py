@@ -69,9 +69,10 @@ The RECEIVER's state machine::
                                                                                  | firm grasp
                                                                                  v
                         deliver <--peer_in_position = 0-- holding (grasped = 1) --timeout--> done
-                          |  (back off, swing about its base until the object is above its bin)
+                          |  (back off, rise, swing about its base until the object is above its
+                          |   bin, turn top-down)
                           v
-                        drop (release, back out, rise) --not above the bin--> done ("unreachable")
+                        drop (release, rise) --not above the bin--> done ("unreachable")
                           |
                           v
                    transfers left? --yes--> GIVER (settle, then choose)  --no--> done
@@ -121,7 +122,7 @@ from bimanual.handover_grasp import (
     giver_mask,
     select_handover_grasp,
 )
-from bimanual.motion import joint_path_poses
+from bimanual.motion import check_reachable, joint_path_poses
 from bimanual.perception import Box, segment_objects, subset
 from bimanual.trajectories import GRIP_DURATION, WSG_CLOSED, WSG_OPEN, Move, backed_off, plan_moves, raised
 
@@ -171,6 +172,7 @@ class HandoverParams:
             sweep its arm through the giver's.
         approach_joint_speed: The receiver moves its joints to the pre-grasp along a straight
             joint-space line (``joint_path_poses``) at this speed (rad/s, largest joint).
+        carry_joint_speed: ... and from the hand-over to above its bin, holding the object.
         wait_in_position_s: How long the receiver waits for the giver's ``in_position`` (s).
         wait_grasped_s: How long the giver waits for the receiver's ``grasped`` (s).
         wait_retreat_s: How long the receiver waits for ``in_position`` to fall (s).
@@ -219,6 +221,7 @@ class HandoverParams:
     max_reach_checks: int = 8
     max_approach_travel: float = 1.2
     approach_joint_speed: float = 0.6
+    carry_joint_speed: float = 0.5
     wait_in_position_s: float = 40.0
     wait_grasped_s: float = 20.0
     wait_retreat_s: float = 8.0
@@ -783,12 +786,38 @@ class HandoverArmController(PlanFollowingController):
                     return reach[0], touching_opening(result.candidate_widths[index]), reach[1]
         return None
 
-    def _joint_moves(self, q_from: np.ndarray, q_to: np.ndarray, opening: float, label: str) -> list[Move]:
+    def _swing_joints(self, X_lift: RigidTransform, X_swung: RigidTransform, X_over: RigidTransform,
+                      q_now: np.ndarray) -> tuple[np.ndarray, np.ndarray, RigidTransform] | None:
+        """Returns joints for the carry from the hand-over to above its bin: (at ``X_lift``, after
+        the swing, and the final pose), or None without an IK solution.
+
+        The swing about the base is joint 1 alone, the rest of the posture kept (differential IK
+        following the swing in task space drifted into postures it could not leave); where
+        joint 1 would pass its limit, a straight joint-space line to an IK solution of
+        ``X_over`` instead (``least_travel_grasp``).
+        """
+        at_lift = check_reachable(self._plant, X_lift, q_now)
+        if not at_lift:
+            return None
+        p_WB, p_GC = self.workspace.p_WB, wsg_gripper_model(0.0).pad_center_G
+        heading = lambda X: float(np.arctan2(*(X.multiply(p_GC) - p_WB)[1::-1]))  # noqa: E731
+        sweep = (heading(X_swung) - heading(X_lift) + np.pi) % (2 * np.pi) - np.pi
+        q_swung = at_lift.q.copy()
+        q_swung[0] += sweep
+        lower, upper = self._plant.GetPositionLowerLimits(), self._plant.GetPositionUpperLimits()
+        if lower[0] <= q_swung[0] <= upper[0]:
+            return at_lift.q, q_swung, X_over
+        over = least_travel_grasp(self._plant, X_over, at_lift.q, approach_distance=0.0)
+        return None if over is None else (at_lift.q, over[1], over[0])
+
+    def _joint_moves(self, q_from: np.ndarray, q_to: np.ndarray, opening: float, label: str,
+                     speed: float | None = None) -> list[Move]:
         """Returns key frames along the joint-space line from ``q_from`` to ``q_to`` (the last
-        one excluded: the caller ends on its exact pose), timed by ``approach_joint_speed``."""
+        one excluded: the caller ends on its exact pose), timed by ``speed`` (rad/s, largest
+        joint; default ``approach_joint_speed``)."""
         poses = joint_path_poses(self._plant, q_from, q_to)
         step = float(np.max(np.abs(np.asarray(q_to) - q_from))) / len(poses)
-        hold = max(step / self.params.approach_joint_speed, 0.05)
+        hold = max(step / (speed or self.params.approach_joint_speed), 0.05)
         return [Move(f"{label}_{i}", X, opening, hold=hold) for i, X in enumerate(poses[:-1])]
 
     def _after_receive(self, context: Context, memory: ArmMemory, t: float) -> None:
@@ -826,14 +855,31 @@ class HandoverArmController(PlanFollowingController):
             self._fail("knocked out while retreating", t)
             self._finish(context, memory, t, "lost the object while the giver retreated")
             return
+        p_GC = wsg_gripper_model(0.0).pad_center_G
         X_back = backed_off(X_now, self.params.approach_distance)
-        p_target = self.workspace.own_bin.center_W()
-        swing = swing_waypoints(X_back, self.workspace.p_WB, p_target, wsg_gripper_model(0.0).pad_center_G)
-        plan = self._plan(X_now, WSG_CLOSED, t, [
-            Move("back_off", X_back, WSG_CLOSED, hold=self.params.approach_distance / self.params.approach_speed),
-            *[Move(f"swing_{i}", X, WSG_CLOSED) for i, X in enumerate(swing[:-1])],
-            Move("over_bin", swing[-1], WSG_CLOSED),
-        ], carrying=True)
+        z_release = self.workspace.own_bin.center_W()[2] + self.params.release_height  # the pads' height
+        X_lift = RigidTransform(X_back.rotation(), X_back.translation()
+                                + [0.0, 0.0, max(0.0, z_release - X_back.multiply(p_GC)[2])])
+        swing = swing_waypoints(X_lift, self.workspace.p_WB, self.workspace.own_bin.center_W(), p_GC)
+        # Over the bin it turns top-down, the object below its pads: its wrist stays above the
+        # bin's walls, and once open it rises away along -G_y, the object falling free.
+        p_W_over = self.workspace.own_bin.center_W() + [0.0, 0.0, self.params.release_height + p_GC[1]]
+        X_over = down_pose_near(p_W_over, swing[-1])
+        lift = [Move("back_off", X_back, WSG_CLOSED, hold=self.params.approach_distance / self.params.approach_speed),
+                Move("lift", X_lift, WSG_CLOSED)]
+        joints = self._swing_joints(X_lift, swing[-1], X_over, self._q(context))
+        if joints is None:  # no IK solution: swing in task space and let differential IK follow
+            plan = self._plan(X_now, WSG_CLOSED, t, [
+                *lift, *[Move(f"swing_{i}", X, WSG_CLOSED) for i, X in enumerate(swing)],
+                Move("over_bin", X_over, WSG_CLOSED)], carrying=True)
+        else:
+            q_lift, q_swung, X_end = joints
+            plan = self._plan(X_now, WSG_CLOSED, t, [
+                *lift,
+                *self._joint_moves(q_lift, q_swung, WSG_CLOSED, "swing", self.params.carry_joint_speed),
+                Move("swung", joint_path_poses(self._plant, q_swung, q_swung)[-1], WSG_CLOSED, hold=0.5),
+                Move("over_bin", X_end, WSG_CLOSED),
+            ])
         self._go(memory, "deliver", t, plan, why="giver clear (in_position = 0): carry to its bin, grasped = 0")
 
     def _drop(self, context: Context, memory: ArmMemory, t: float) -> None:
@@ -843,17 +889,15 @@ class HandoverArmController(PlanFollowingController):
         p_RG = bin_view.X_WR.inverse().multiply(X_now.multiply(wsg_gripper_model(0.0).pad_center_G))
         inside = np.all(np.abs(p_RG[:2] - np.asarray(bin_view.region.center)[:2])
                         <= 0.5 * np.asarray(bin_view.region.size)[:2] - 0.05)
+        if not inside and t - memory.plan.end_time <= self.params.arrival_wait_s:
+            return  # the arm may lag behind its plan: give it a little longer
         if not inside:
             self._fail("unreachable", t)
             self._finish(context, memory, t, f"did not get above its bin ({np.round(X_now.translation(), 3)})", park=False)
             return
-        # Back out along -G_y before rising: a grasp closing up and down leaves the object
-        # lying on the lower finger once open, and rising straight up would lift it again.
-        X_back = backed_off(X_now, self.params.approach_distance)
         plan = self._plan(X_now, WSG_CLOSED, t, [
             Move("release", X_now, WSG_OPEN, hold=GRIP_DURATION),
-            Move("back_off", X_back, WSG_OPEN),
-            Move("rise", raised(X_back, X_back.translation()[2] + 0.1), WSG_OPEN),
+            Move("rise", raised(X_now, X_now.translation()[2] + 0.1), WSG_OPEN),
         ])
         self._go(memory, "drop", t, plan, why="above its bin: release")
 

@@ -149,7 +149,8 @@ class HandoverGraspParams:
             fingers' points count as the object's, and the object's hull then fills the space
             between the fingers, which rejects every grasp but the shallowest.
         avoid_giver_boxes: Also keep the gripper clear of the giver's boxes (not only its points).
-        scene_margin: Clearance (m) from the giver's boxes and the floor.
+        scene_margin: Clearance (m) from the giver's boxes and the floor: the giver stands up to
+            about a centimetre off its agreed pose, so less lets the fingers meet.
         floor_z: Floor height the gripper stays above (None: none).
         check_hull: Reject grippers reaching into the object points' convex hull.
         mirror_hull: Add the points' mirror images across the giver's closing mid-plane to the
@@ -176,7 +177,7 @@ class HandoverGraspParams:
     min_points: int = 8
     split_margin: float = 0.012
     avoid_giver_boxes: bool = True
-    scene_margin: float = 0.003
+    scene_margin: float = 0.01
     floor_z: float | None = 0.0
     check_hull: bool = True
     mirror_hull: bool = True

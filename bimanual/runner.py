@@ -14,10 +14,11 @@ import logging
 import sys
 import time
 from pathlib import Path
+from typing import Callable
 
 import numpy as np
 from pydrake.systems.analysis import Simulator
-from pydrake.systems.framework import Diagram, DiagramBuilder, EventStatus
+from pydrake.systems.framework import Context, Diagram, DiagramBuilder, EventStatus
 
 from bimanual.designs import Controllers, Design, check_design_can_do, get_design
 from bimanual.monitors import TrialMonitor, add_trial_monitor
@@ -87,6 +88,26 @@ class Trial:
         )
 
 
+SETTLE_AFTER_FINISH_S = 1.0
+"""The simulation runs on this long after the controllers finish, so that an object just let go
+of lands before the trial is scored."""
+
+
+def _stop_after_settling(diagram: Diagram, controllers) -> Callable[[Context], EventStatus]:
+    """Returns a Simulator monitor that ends the simulation ``SETTLE_AFTER_FINISH_S`` after the
+    controllers first report that they are finished."""
+    finished_at: list[float] = []
+
+    def monitor(root: Context) -> EventStatus:
+        if not finished_at and controllers.finished(root):
+            finished_at.append(root.get_time())
+        if finished_at and root.get_time() >= finished_at[0] + SETTLE_AFTER_FINISH_S:
+            return EventStatus.ReachedTermination(diagram, "controllers finished, objects settled")
+        return EventStatus.Succeeded()
+
+    return monitor
+
+
 def build_trial(design_name: str, task_name: str, seed: int, meshcat=None, spawn: Spawn | None = None,
                 design_params=None) -> Trial:
     """Builds one seeded trial: the task's scene, the station, the design's controllers, a monitor.
@@ -119,8 +140,7 @@ def build_trial(design_name: str, task_name: str, seed: int, meshcat=None, spawn
     plant_context = plant.GetMyMutableContextFromRoot(simulator.get_mutable_context())
     for name, X_WO in spawn.object_poses.items():
         set_object_pose(plant, plant_context, name, X_WO)
-    simulator.set_monitor(lambda root: EventStatus.ReachedTermination(diagram, "controllers finished")
-                          if controllers.finished(root) else EventStatus.Succeeded())
+    simulator.set_monitor(_stop_after_settling(diagram, controllers))
     return Trial(design, task, seed, spawn, diagram, simulator, station, controllers, monitor)
 
 
