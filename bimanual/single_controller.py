@@ -927,9 +927,10 @@ class SingleController(PlanFollowingController):
     def _stalled(self, context: Context, memories: dict[str, ArmMemory], t: float) -> bool:
         """Stops both arms where they stand (failure ``unreachable``) once an arm whose carries swing
         around its base (``Layout.swings``) lags its commanded pose by more than
-        ``stall_tolerance``: it cannot follow (a flipped elbow at a far reach), so its links are
-        not where the plans assume and the other arm must not move on. Returns whether it stopped
-        them (now or before)."""
+        ``stall_tolerance``: it cannot follow (a nearly straight or flipped elbow at a far reach),
+        so its links are not where the plans assume and the other arm must not move on. An arm
+        that lags on its way to a grasp (in its own bin, alone) instead holds where it is and
+        chooses again (the grasp counts as failed). Returns whether it stopped them (now or before)."""
         if any(memory.data.get("stopped") for memory in memories.values()):
             return True
         for arm, memory in memories.items():
@@ -938,6 +939,11 @@ class SingleController(PlanFollowingController):
             X_now = self._X_WG(context, arm)
             error = float(np.linalg.norm(X_now.translation() - memory.plan.pose_at(t).translation()))
             if error <= self.params.stall_tolerance:
+                continue
+            if memory.mode == "pick":  # on its way to a grasp: give up this grasp and choose again from here
+                self._count_failed_grasp(arm, memory, t)
+                plan = plan_moves(X_now, WSG_OPEN, t, [Move("hold", X_now, WSG_OPEN, hold=0.4)])
+                self.enter(memory, arm, "recover", t, plan, why=f"lags its grasp approach by {error:.3f} m")
                 continue
             self.failure = self.failure or "unreachable"
             for other, other_memory in memories.items():
@@ -1184,15 +1190,7 @@ class SingleController(PlanFollowingController):
             ], max_speed=self.params.lift_speed)
             self.enter(memory, arm, "lift", t, plan, why=f"holding, opening {self._wsg(context, arm)[0]:.3f} m")
             return
-        spot = np.asarray(memory.data["grasp_at"])
-        failed = [*memory.data.get("failed_at", []), spot]
-        memory.data["failed_at"] = failed
-        attempts = sum(np.linalg.norm(f - spot) <= self.params.give_up_radius for f in failed)
-        if attempts >= self.params.max_attempts:
-            memory.data["failed_at"] = [f for f in failed if np.linalg.norm(f - spot) > self.params.give_up_radius]
-            memory.data["given_up"] = [*memory.data.get("given_up", []), spot]
-            self.gave_up.append({"arm": arm, "at": np.round(spot, 3).tolist(), "t": round(t, 2)})
-            self.failure = self.failure or f"gave up on an object after {attempts} failed grasps"
+        attempts = self._count_failed_grasp(arm, memory, t)
         plan = plan_moves(X_grasp, WSG_CLOSED, t, [Move("open", X_grasp, WSG_OPEN, hold=0.4),
                                                    Move("back_off", raised(X_grasp, self.params.survey_z), WSG_OPEN)])
         self.enter(memory, arm, "recover", t, plan, why=f"fingers closed on nothing (attempt {attempts})")
@@ -1210,6 +1208,20 @@ class SingleController(PlanFollowingController):
         for other in self.arms:
             self._finish(memories[other], other, t, f"{arm} ended its {mode} plan {error:.3f} m from its target")
         return False
+
+    def _count_failed_grasp(self, arm: str, memory: ArmMemory, t: float) -> int:
+        """Records a failed grasp at the arm's last grasp spot; after ``max_attempts`` near one spot
+        the arm gives up on that object. Returns the failed attempts near the spot."""
+        spot = np.asarray(memory.data["grasp_at"])
+        failed = [*memory.data.get("failed_at", []), spot]
+        memory.data["failed_at"] = failed
+        attempts = sum(np.linalg.norm(f - spot) <= self.params.give_up_radius for f in failed)
+        if attempts >= self.params.max_attempts:
+            memory.data["failed_at"] = [f for f in failed if np.linalg.norm(f - spot) > self.params.give_up_radius]
+            memory.data["given_up"] = [*memory.data.get("given_up", []), spot]
+            self.gave_up.append({"arm": arm, "at": np.round(spot, 3).tolist(), "t": round(t, 2)})
+            self.failure = self.failure or f"gave up on an object after {attempts} failed grasps"
+        return attempts
 
     def _release(self, context: Context, arm: str, memories: dict[str, ArmMemory], t: float) -> None:
         """At the drop-off: lower the object, open and stand still while it falls, rise again.
