@@ -69,8 +69,8 @@ The RECEIVER's state machine::
                                                                                  | firm grasp
                                                                                  v
                         deliver <--peer_in_position = 0-- holding (grasped = 1) --timeout--> done
-                          |  (back off, rise, swing about its base until the object is above its
-                          |   bin, turn top-down)
+                          |  (back off, swing about its base until the object is above its bin,
+                          |   rise and turn top-down)
                           v
                         drop (release, rise) --not above the bin--> done ("unreachable")
                           |
@@ -163,6 +163,10 @@ class HandoverParams:
             at which they would touch the object's width between the pads seen in the cloud (m).
         arrival_wait_s: How long past its plan the receiver waits to get there (s).
         max_pick_attempts: The giver's grasp attempts before "giver grasp failed".
+        still_interval_s: Before each pick the giver looks at its bin, again and again this far
+            apart (s),
+        still_tolerance: ... until the points' centroid moved less than this between looks (m),
+        max_still_wait_s: ... or once it has waited this long (s).
         max_grasp_searches: Grasp searches finding nothing (either role) before it gives up.
         search_interval_s: The receiver's searches that found nothing are this far apart (s).
         max_receive_attempts: The receiver's grasp attempts (each from a fresh cloud).
@@ -215,6 +219,9 @@ class HandoverParams:
     width_tolerance: float = 0.012
     arrival_wait_s: float = 2.0
     max_pick_attempts: int = 3
+    still_interval_s: float = 0.3
+    still_tolerance: float = 0.003
+    max_still_wait_s: float = 10.0
     max_grasp_searches: int = 3
     search_interval_s: float = 0.5
     max_receive_attempts: int = 3
@@ -568,8 +575,13 @@ class HandoverArmController(PlanFollowingController):
 
     def _choose(self, context: Context, memory: ArmMemory, t: float) -> None:
         """Picks a grasp on the highest object in its bin (upper half) and plans the pick."""
+        if t < memory.data.get("next_look", 0.0):
+            return
         with self.grasp_watch:
             cloud = self._cloud(context, self._bin_cameras, self.workspace.own_bin)
+            if not self._still(memory, cloud, t):  # a can lying on its side rolls: wait for it
+                memory.data["next_look"] = t + self.params.still_interval_s
+                return
             grasp = self._grasp_an_object(cloud) if cloud.size() >= self.params.min_object_points else None
         if grasp is None or not grasp.found:
             searches = memory.counters.get("searches", 0) + 1
@@ -598,6 +610,22 @@ class HandoverArmController(PlanFollowingController):
         ])
         memory.data["grasp_at"] = X_WG.translation()
         self._go(memory, "pick", t, plan, why=f"grasp at {np.round(X_WG.translation(), 3)}, cost {grasp.cost:.2f}")
+
+    def _still(self, memory: ArmMemory, cloud: PointCloud, t: float) -> bool:
+        """True once the bin's points have stopped moving: their centroid moved less than
+        ``still_tolerance`` since the last look (or the wait ran past ``max_still_wait_s``, or
+        the bin looks empty). The first look of a pick only records."""
+        if cloud.size() < self.params.min_object_points:
+            return True
+        p_centroid = cloud.xyzs().mean(axis=1)
+        last = memory.data.pop("last_centroid", None)
+        memory.data.setdefault("still_since", t)
+        if last is not None and (np.linalg.norm(p_centroid - last) <= self.params.still_tolerance
+                                 or t - memory.data["still_since"] > self.params.max_still_wait_s):
+            memory.data.pop("still_since")
+            return True
+        memory.data["last_centroid"] = p_centroid
+        return False
 
     def _grasp_an_object(self, cloud: PointCloud) -> GraspResult:
         """Tries the objects in the cloud from the highest down, grasping each by its upper half."""
@@ -786,29 +814,29 @@ class HandoverArmController(PlanFollowingController):
                     return reach[0], touching_opening(result.candidate_widths[index]), reach[1]
         return None
 
-    def _swing_joints(self, X_lift: RigidTransform, X_swung: RigidTransform, X_over: RigidTransform,
-                      q_now: np.ndarray) -> tuple[np.ndarray, np.ndarray, RigidTransform] | None:
-        """Returns joints for the carry from the hand-over to above its bin: (at ``X_lift``, after
-        the swing, and the final pose), or None without an IK solution.
+    def _carry_joints(self, X_back: RigidTransform, X_swung: RigidTransform, X_over: RigidTransform,
+                      q_now: np.ndarray) -> tuple[list[np.ndarray], RigidTransform] | None:
+        """Returns the joint way points of the carry from the hand-over to above its bin and its
+        final pose, or None without an IK solution.
 
-        The swing about the base is joint 1 alone, the rest of the posture kept (differential IK
-        following the swing in task space drifted into postures it could not leave); where
-        joint 1 would pass its limit, a straight joint-space line to an IK solution of
-        ``X_over`` instead (``least_travel_grasp``).
+        First the swing about its base, at the hand-over's height, by joint 1 alone with the
+        rest of the posture kept (differential IK following the swing in task space drifted into
+        postures it could not leave); then a straight joint-space line to the top-down pose over
+        the bin (``least_travel_grasp``). Where joint 1 would pass its limit, the joint-space
+        line goes straight from the hand-over.
         """
-        at_lift = check_reachable(self._plant, X_lift, q_now)
-        if not at_lift:
+        at_back = check_reachable(self._plant, X_back, q_now)
+        if not at_back:
             return None
         p_WB, p_GC = self.workspace.p_WB, wsg_gripper_model(0.0).pad_center_G
         heading = lambda X: float(np.arctan2(*(X.multiply(p_GC) - p_WB)[1::-1]))  # noqa: E731
-        sweep = (heading(X_swung) - heading(X_lift) + np.pi) % (2 * np.pi) - np.pi
-        q_swung = at_lift.q.copy()
+        sweep = (heading(X_swung) - heading(X_back) + np.pi) % (2 * np.pi) - np.pi
+        q_swung = at_back.q.copy()
         q_swung[0] += sweep
         lower, upper = self._plant.GetPositionLowerLimits(), self._plant.GetPositionUpperLimits()
-        if lower[0] <= q_swung[0] <= upper[0]:
-            return at_lift.q, q_swung, X_over
-        over = least_travel_grasp(self._plant, X_over, at_lift.q, approach_distance=0.0)
-        return None if over is None else (at_lift.q, over[1], over[0])
+        waypoints = [at_back.q, q_swung] if lower[0] <= q_swung[0] <= upper[0] else [at_back.q]
+        over = least_travel_grasp(self._plant, X_over, waypoints[-1], approach_distance=0.0)
+        return None if over is None else ([*waypoints, over[1]], over[0])
 
     def _joint_moves(self, q_from: np.ndarray, q_to: np.ndarray, opening: float, label: str,
                      speed: float | None = None) -> list[Move]:
@@ -857,29 +885,26 @@ class HandoverArmController(PlanFollowingController):
             return
         p_GC = wsg_gripper_model(0.0).pad_center_G
         X_back = backed_off(X_now, self.params.approach_distance)
-        z_release = self.workspace.own_bin.center_W()[2] + self.params.release_height  # the pads' height
-        X_lift = RigidTransform(X_back.rotation(), X_back.translation()
-                                + [0.0, 0.0, max(0.0, z_release - X_back.multiply(p_GC)[2])])
-        swing = swing_waypoints(X_lift, self.workspace.p_WB, self.workspace.own_bin.center_W(), p_GC)
+        swing = swing_waypoints(X_back, self.workspace.p_WB, self.workspace.own_bin.center_W(), p_GC)
         # Over the bin it turns top-down, the object below its pads: its wrist stays above the
         # bin's walls, and once open it rises away along -G_y, the object falling free.
         p_W_over = self.workspace.own_bin.center_W() + [0.0, 0.0, self.params.release_height + p_GC[1]]
         X_over = down_pose_near(p_W_over, swing[-1])
-        lift = [Move("back_off", X_back, WSG_CLOSED, hold=self.params.approach_distance / self.params.approach_speed),
-                Move("lift", X_lift, WSG_CLOSED)]
-        joints = self._swing_joints(X_lift, swing[-1], X_over, self._q(context))
-        if joints is None:  # no IK solution: swing in task space and let differential IK follow
+        back = Move("back_off", X_back, WSG_CLOSED, hold=self.params.approach_distance / self.params.approach_speed)
+        carry = self._carry_joints(X_back, swing[-1], X_over, self._q(context))
+        if carry is None:  # no IK solution: swing in task space and let differential IK follow
             plan = self._plan(X_now, WSG_CLOSED, t, [
-                *lift, *[Move(f"swing_{i}", X, WSG_CLOSED) for i, X in enumerate(swing)],
+                back, *[Move(f"swing_{i}", X, WSG_CLOSED) for i, X in enumerate(swing)],
                 Move("over_bin", X_over, WSG_CLOSED)], carrying=True)
         else:
-            q_lift, q_swung, X_end = joints
-            plan = self._plan(X_now, WSG_CLOSED, t, [
-                *lift,
-                *self._joint_moves(q_lift, q_swung, WSG_CLOSED, "swing", self.params.carry_joint_speed),
-                Move("swung", joint_path_poses(self._plant, q_swung, q_swung)[-1], WSG_CLOSED, hold=0.5),
-                Move("over_bin", X_end, WSG_CLOSED),
-            ])
+            waypoints, X_end = carry
+            moves = [back]
+            for i, (q_a, q_b) in enumerate(zip(waypoints[:-1], waypoints[1:])):
+                moves += self._joint_moves(q_a, q_b, WSG_CLOSED, f"carry{i}", self.params.carry_joint_speed)
+                moves.append(Move(f"carry{i}_end", joint_path_poses(self._plant, q_b, q_b)[-1], WSG_CLOSED,
+                                  hold=0.3))
+            moves.append(Move("over_bin", X_end, WSG_CLOSED, hold=0.3))
+            plan = self._plan(X_now, WSG_CLOSED, t, moves)
         self._go(memory, "deliver", t, plan, why="giver clear (in_position = 0): carry to its bin, grasped = 0")
 
     def _drop(self, context: Context, memory: ArmMemory, t: float) -> None:
