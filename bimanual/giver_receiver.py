@@ -31,6 +31,14 @@ straight task-space line ran joint 5 into its limit on the way to grasps a quart
 the waiting posture, which is why the waiting pose is rolled half way between the two
 families of grasps (``waiting_pose``).
 
+Before each pick the giver looks at its bin until two looks ``still_interval_s`` apart agree
+(the cloud's centroid moved less than ``still_tolerance``; at most ``max_still_wait_s``): a can
+lying on its side rolls across the bin for seconds, and a grasp planned on it closes on nothing.
+The receiver's carry to its bin: back off along -G_y, swing about its base by joint 1 alone
+(the rest of its posture kept), then along a joint-space line to a top-down pose over its bin
+(``_carry_joints``), so that its wrist stays above the bin's walls and the opened fingers let
+the object fall instead of carrying it on the lower finger.
+
 The giver's carry: straight up to ``carry_height`` above its bin (what hangs below clears the
 walls), a swing about its own base (a straight line would pass too close to it), then out and
 down to ``offer_approach_height`` above the hand-over pose and onto it, every move with a

@@ -8,9 +8,12 @@ import functools
 import numpy as np
 import pytest
 from pydrake.math import RigidTransform, RotationMatrix
+from pydrake.perception import PointCloud
 
 from bimanual import signaling
 from bimanual.designs import input_sources
+import bimanual.giver_receiver as gr
+from bimanual.arm_skills import ArmMemory
 from bimanual.giver_receiver import HandoverParams, estimate_giver_opening, waiting_pose
 from bimanual.grasping import wsg_gripper_model
 from bimanual.handover_grasp import giver_handover_pose, handover_pads_point
@@ -95,6 +98,50 @@ def test_the_giver_opening_is_read_off_its_fingers_outer_faces():
     # one finger hidden from the cameras: twice the seen side
     right = X_WG.multiply(points[1].T).T
     assert estimate_giver_opening(right, X_WG) == pytest.approx(opening, abs=0.006)
+
+
+def _cloud_at(p_W: np.ndarray, count: int = 100) -> PointCloud:
+    cloud = PointCloud(count)
+    cloud.mutable_xyzs()[:] = (np.asarray(p_W, float)[:, None] + 0.01 * np.random.default_rng(0).standard_normal((3, count)))
+    return cloud
+
+
+def test_the_giver_picks_only_once_its_bin_is_still(trial):
+    giver = trial.controllers.controllers["left"]
+    memory = ArmMemory()
+    p = np.array([0.1, 0.95, 0.05])
+    assert not giver._still(memory, _cloud_at(p), 1.0)  # the first look only records
+    assert not giver._still(memory, _cloud_at(p + [0.0, 0.01, 0.0]), 1.3)  # rolling 1 cm in 0.3 s
+    assert giver._still(memory, _cloud_at(p + [0.0, 0.011, 0.0]), 1.6)  # 1 mm: still
+    memory = ArmMemory()  # a can that never stops: picked after max_still_wait_s anyway
+    looks = [giver._still(memory, _cloud_at(p + [0.0, 0.01 * k, 0.0]), 1.0 + 0.3 * k) for k in range(40)]
+    first = looks.index(True)
+    assert 0.3 * first > giver.params.max_still_wait_s and not any(looks[:first])
+
+
+def test_the_receiver_carries_by_a_swing_of_joint_1_then_top_down_over_its_bin(trial):
+    from bimanual.grasp_execution import least_travel_grasp
+    from bimanual.motion import gripper_frame
+    from bimanual.trajectories import backed_off
+
+    receiver = trial.controllers.controllers["right"]
+    ws, plant = receiver.workspace, receiver._plant
+    X_grasp = ws.X_WG_wait.multiply(RigidTransform([0.0, 0.1, 0.0]))  # a grasp ahead of the waiting pose
+    _, q_now = least_travel_grasp(plant, X_grasp, np.array([1.3, 0.9, 0.0, -1.5, -1.7, 1.5, 0.8]), approach_distance=0.0)
+    X_back = backed_off(X_grasp, receiver.params.approach_distance)
+    p_GC = wsg_gripper_model(0.0).pad_center_G
+    swing = gr.swing_waypoints(X_back, ws.p_WB, ws.own_bin.center_W(), p_GC)
+    p_over = ws.own_bin.center_W() + [0.0, 0.0, receiver.params.release_height + p_GC[1]]
+    waypoints, X_end = receiver._carry_joints(X_back, swing[-1], gr.down_pose_near(p_over, swing[-1]), q_now)
+    assert len(waypoints) == 3  # at the hand-over, swung, over the bin
+    np.testing.assert_allclose(waypoints[1][1:], waypoints[0][1:])  # the swing turns joint 1 alone
+    assert abs(waypoints[1][0] - waypoints[0][0]) > np.deg2rad(90)
+    np.testing.assert_allclose(X_end.rotation().matrix()[:, 1], [0, 0, -1], atol=1e-9)  # top-down
+    np.testing.assert_allclose(X_end.multiply(p_GC)[:2], ws.own_bin.center_W()[:2], atol=1e-9)
+    context = plant.CreateDefaultContext()
+    plant.SetPositions(context, waypoints[-1])
+    X_reached = gripper_frame(plant).CalcPoseInWorld(context)
+    assert np.linalg.norm(X_reached.translation() - X_end.translation()) < 0.005
 
 
 def _lonely_build(stuck: str):
