@@ -562,3 +562,20 @@ def test_wsg_holds_an_object_against_gravity(contact_model, name, width):
     simulator.AdvanceTo(0.5)
     assert body.EvalPoseInWorld(context).translation()[2] == pytest.approx(z0, abs=0.002)
     assert np.linalg.norm(body.EvalSpatialVelocityInWorld(context).translational()) < 0.005
+
+
+def test_the_iiwa_wrist_links_do_not_collide_with_one_another():
+    """Links 5-7's bounding boxes overlap at large joint-6 angles where the real shells do not;
+    the model filters those pairs (and only those: the wrist still collides with the upper arm)."""
+    plant, scene_graph, instance = load(models.BUNDLED_MODELS["iiwa7"], weld="iiwa_link_0")
+    inspector = scene_graph.model_inspector()
+
+    def geometries(link: str):
+        body = plant.GetBodyByName(link, instance)
+        return inspector.GetGeometries(plant.GetBodyFrameIdOrThrow(body.index()), Role.kProximity)
+
+    def filtered(a: str, b: str) -> bool:
+        return all(inspector.CollisionFiltered(g, h) for g in geometries(a) for h in geometries(b))
+
+    assert filtered("iiwa_link_5", "iiwa_link_7")
+    assert not filtered("iiwa_link_3", "iiwa_link_7")
