@@ -18,6 +18,7 @@ import logging
 import time
 from pathlib import Path
 
+from bimanual.compare import provenance
 from bimanual.giver_receiver import HandoverParams
 from bimanual.runner import run_benchmark
 from bimanual.signaling import SignalingParams
@@ -51,7 +52,7 @@ def run(trials: int, seed: int, workers: int) -> dict:
             "handover_grasp_s": [t for r in report["trials"] for t in r["details"].get("handover_grasp_s", [])],
         }
     return {"benchmark": "handover_ablation", "seed": seed, "trials": trials, "variants": rows,
-            "wall_s": round(time.perf_counter() - start, 1)}
+            "wall_s": round(time.perf_counter() - start, 1), "measured": provenance()}
 
 
 def main(argv: list[str] | None = None) -> dict:

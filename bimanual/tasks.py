@@ -230,6 +230,8 @@ def score(spawn: Spawn, log: TrialLog, exempt: set[str] = frozenset(), failure: 
         reason = "collision"
     elif spawn.scenario.name == "handover":
         reason = handover_outcome(spawn, log, failure=failure)  # the strict check (all of it)
+        if timed_out and failure is None and reason in ("giver grasp failed", "receiver grasp failed"):
+            reason = "timeout"  # cut short before that step, not failed at it
     elif dropped:
         reason = "dropped"
     elif all_delivered:

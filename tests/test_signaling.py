@@ -144,6 +144,11 @@ def test_the_receiver_carries_by_a_swing_of_joint_1_then_top_down_over_its_bin(t
     assert np.linalg.norm(X_reached.translation() - X_end.translation()) < 0.005
 
 
+def test_a_handover_cut_short_is_scored_as_a_timeout():
+    result = run_trial("signaling", "handover", seed=SUCCESS_SEED, time_limit_s=1.0)
+    assert not result.success and result.failure == "timeout"  # not the step it had not reached yet
+
+
 def _lonely_build(stuck: str):
     params = signaling.SignalingParams(
         arm=HandoverParams(wait_in_position_s=3.0, wait_grasped_s=3.0, wait_retreat_s=3.0), stuck=(stuck,))
