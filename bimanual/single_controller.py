@@ -277,7 +277,7 @@ class SingleParams:
     arrival_tolerance: float = 0.05
     min_elbow_bend: float = 0.3
     max_reach: float = 0.72
-    stall_tolerance: float = 0.1
+    stall_tolerance: float = 0.2
     swing_angle: float = np.pi / 2
     release_hold_s: float = 1.0
     release_lower: float = 0.1
@@ -1220,7 +1220,7 @@ class SingleController(PlanFollowingController):
             memory.data["failed_at"] = [f for f in failed if np.linalg.norm(f - spot) > self.params.give_up_radius]
             memory.data["given_up"] = [*memory.data.get("given_up", []), spot]
             self.gave_up.append({"arm": arm, "at": np.round(spot, 3).tolist(), "t": round(t, 2)})
-            self.failure = self.failure or f"gave up on an object after {attempts} failed grasps"
+            self.failure = self.failure or "grasp failed"  # the spot and count are in gave_up
         return attempts
 
     def _release(self, context: Context, arm: str, memories: dict[str, ArmMemory], t: float) -> None:

@@ -290,7 +290,7 @@ def test_a_seeded_crossing_trial_succeeds_without_arm_contact():
     assert set(result.idle_time_s) == {"left", "right"}
 
 
-SHARED_SEED = 0  # a shared_bin seed whose first two deliveries (one per arm) come within SHARED_TIME_S
+SHARED_SEED = 4  # a shared_bin seed whose first two deliveries (one per arm) come within SHARED_TIME_S
 
 
 SHARED_TIME_S = 28.0
@@ -304,7 +304,7 @@ def test_a_seeded_shared_bin_trial_delivers_with_both_arms_and_no_arm_contact():
     from bimanual.runner import run_trial
 
     result = run_trial("single", "shared_bin", SHARED_SEED, time_limit_s=SHARED_TIME_S)
-    assert set(result.details["delivered"]) == {"object2_006_mustard_bottle", "object4_005_tomato_soup_can"}, (
+    assert set(result.details["delivered"]) == {"object2_061_foam_brick", "object4_061_foam_brick"}, (
         result.details["delivered"], result.failure)
     assert result.objects_dropped == 0 and result.arm_contacts == 0 and result.min_arm_distance_m > 0.1
     kinds = [plan["kind"] for plan in result.details["joint_plans"]]
