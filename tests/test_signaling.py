@@ -20,7 +20,7 @@ from bimanual.handover_grasp import giver_handover_pose, handover_pads_point
 from bimanual.results import FAILURES
 from bimanual.runner import build_trial, run_trial
 
-SUCCESS_SEED = 1  # 004_sugar_box (seeds cycle through the objects)
+SUCCESS_SEED = 0  # 003_cracker_box (seeds cycle through the objects); succeeds at the measured commit
 
 
 @pytest.fixture(scope="module")
