@@ -162,7 +162,8 @@ class HandoverParams:
         carry_speed: Speed limit while carrying an object (m/s).
         carry_angular_speed: Angular speed limit while carrying (rad/s).
         hold_still_s: The giver stands still this long at the hand-over pose before it signals (s).
-        release_height: Height above its bin's centre where the receiver opens (m).
+        release_height: Height above its bin's centre where the receiver opens, of its pads (m;
+            when the giver returns an object, of its gripper frame).
         open_clearance: The receiver's gripper keeps this clear of the giver's fully opened fingers (m).
         arrival_tolerance: How close to a target the gripper must be (m).
         grasp_tolerance: How close to their grasp position the receiver's pads must be to close (m).
@@ -909,7 +910,7 @@ class HandoverArmController(PlanFollowingController):
             moves = [back]
             for i, (q_a, q_b) in enumerate(zip(waypoints[:-1], waypoints[1:])):
                 moves += self._joint_moves(q_a, q_b, WSG_CLOSED, f"carry{i}", self.params.carry_joint_speed)
-                moves.append(Move(f"carry{i}_end", joint_path_poses(self._plant, q_b, q_b)[-1], WSG_CLOSED,
+                moves.append(Move(f"carry{i}_end", gripper_pose(self._plant, self._plant_context, q_b), WSG_CLOSED,
                                   hold=0.3))
             moves.append(Move("over_bin", X_end, WSG_CLOSED, hold=0.3))
             plan = self._plan(X_now, WSG_CLOSED, t, moves)
