@@ -39,10 +39,14 @@ The receiver's carry to its bin: back off along -G_y, swing about its base by jo
 (``_carry_joints``), so that its wrist stays above the bin's walls and the opened fingers let
 the object fall instead of carrying it on the lower finger.
 
-The giver's carry: straight up to ``carry_height`` above its bin (what hangs below clears the
-walls), a swing about its own base (a straight line would pass too close to it), then out and
-down to ``offer_approach_height`` above the hand-over pose and onto it, every move with a
-minimum-jerk time scaling (a jolt swings the hanging object and it slips).
+The giver's carry: up to ``carry_height`` above its bin's centre (what hangs below clears the
+walls; over a far corner the arm would be stretched straight), a swing about its own base by
+joint 1 alone, then a joint-space line to ``offer_approach_height`` above the hand-over pose
+(``_carry_joints``, as the receiver's carry; differential IK following the swing in task space
+ran the wrist into a joint limit) and down onto it. Every stretch has a minimum-jerk time
+scaling (a jolt swings the hanging object and it slips); the samples of a joint-space line
+are passed through (``Move.through``), not stopped at. The hand-over pose leaves the giver's
+elbow bent (``DEFAULT_PADS_OFFSET``), so that it can back away along -G_y within reach.
 
 The GIVER's state machine (roles swap after every transfer; ``transfers`` in total)::
 
@@ -132,7 +136,16 @@ from bimanual.handover_grasp import (
 )
 from bimanual.motion import check_reachable, joint_path_poses
 from bimanual.perception import Box, segment_objects, subset
-from bimanual.trajectories import GRIP_DURATION, WSG_CLOSED, WSG_OPEN, Move, backed_off, plan_moves, raised
+from bimanual.trajectories import (
+    GRIP_DURATION,
+    SMOOTH_PEAK_SPEED,
+    WSG_CLOSED,
+    WSG_OPEN,
+    Move,
+    backed_off,
+    plan_moves,
+    raised,
+)
 
 GIVER, RECEIVER = "GIVER", "RECEIVER"
 WAIT_MODES = ("wait_giver", "offer", "holding")  # modes spent waiting on the channel (idle time)
@@ -171,6 +184,9 @@ class HandoverParams:
         width_tolerance: A firm grasp: the closed fingers stop at most this much short of the opening
             at which they would touch the object's width between the pads seen in the cloud (m).
         arrival_wait_s: How long past its plan the receiver waits to get there (s).
+        grip_still_rate: A firm grasp: the closed fingers have stopped, opening or closing slower
+            than this (m/s),
+        grip_settle_s: ... within this long after the closing plan ends (s).
         max_pick_attempts: The giver's grasp attempts before "giver grasp failed".
         still_interval_s: Before each pick the giver looks at its bin, again and again this far
             apart (s),
@@ -227,6 +243,8 @@ class HandoverParams:
     grasp_angle_tolerance: float = 0.1
     width_tolerance: float = 0.012
     arrival_wait_s: float = 2.0
+    grip_still_rate: float = 0.005
+    grip_settle_s: float = 1.0
     max_pick_attempts: int = 3
     still_interval_s: float = 0.3
     still_tolerance: float = 0.003
@@ -662,22 +680,37 @@ class HandoverArmController(PlanFollowingController):
                                                       Move("back_off", backed_off(X_now, 0.1), WSG_OPEN)])
             self._go(memory, "recover", t, plan, why=f"fingers closed on nothing (attempt {attempts})")
             return
-        z_carry = self.workspace.own_bin.center_W()[2] + self.params.carry_height
-        X_up = raised(X_now, max(z_carry, X_now.translation()[2]))  # what hangs below clears the walls
         p_GC = wsg_gripper_model(0.0).pad_center_G
+        X_up = self._over_bin_centre(X_now, p_GC)
         X_handover = self.workspace.X_WG_handover
         # Swing about the base (a straight line from the bin passes too close to it), then out and
         # down to just above the hand-over pose: out at the carry height the elbow would straighten.
         swing = swing_waypoints(X_up, self.workspace.p_WB, X_handover.multiply(p_GC), p_GC)
-        swing[-1] = raised(swing[-1], X_handover.translation()[2] + self.params.offer_approach_height)
-        X_handover = closest_equivalent_grasp(X_handover, swing[-1])  # the twin that turns the wrist less
-        plan = self._plan(X_now, WSG_CLOSED, t, [
-            Move("above_bin", X_up, WSG_CLOSED),
-            *[Move(f"swing_{i}", X, WSG_CLOSED) for i, X in enumerate(swing)],
-            Move("handover", X_handover, WSG_CLOSED),
-            Move("hold_still", X_handover, WSG_CLOSED, hold=self.params.hold_still_s),
-        ], carrying=True)
+        X_above = raised(X_handover, X_handover.translation()[2] + self.params.offer_approach_height)
+        lift = Move("above_bin", X_up, WSG_CLOSED)
+        hold_still = Move("hold_still", X_handover, WSG_CLOSED, hold=self.params.hold_still_s)
+        carry = self._carry_joints(X_up, swing[-1], X_above, self._q(context))
+        if carry is None:  # no IK solution: swing in task space and let differential IK follow
+            swing[-1] = raised(swing[-1], X_above.translation()[2])
+            X_handover = closest_equivalent_grasp(X_handover, swing[-1])  # the twin that turns the wrist less
+            moves = [lift, *[Move(f"swing_{i}", X, WSG_CLOSED) for i, X in enumerate(swing)]]
+        else:
+            waypoints, X_above = carry
+            X_handover = closest_equivalent_grasp(X_handover, X_above)  # the twin IK chose above it
+            moves = [lift, *self._joint_waypoint_moves(waypoints, WSG_CLOSED, "carry")]
+        plan = self._plan(X_now, WSG_CLOSED, t, [*moves, Move("handover", X_handover, WSG_CLOSED), hold_still],
+                          carrying=True)
         self._go(memory, "carry", t, plan, why=f"holding, opening {self._wsg(context)[0]:.3f} m")
+
+    def _over_bin_centre(self, X_WG: RigidTransform, p_GC: np.ndarray) -> RigidTransform:
+        """Returns X_WG moved up to ``carry_height`` above its bin's centre (what hangs below the
+        pads clears the walls), the pads over the centre: at the carry height over a far corner
+        of the bin the arm would be stretched straight, its wrist at a joint limit."""
+        p_WBin = self.workspace.own_bin.center_W()
+        shift = p_WBin - X_WG.multiply(p_GC)
+        p_WG = X_WG.translation() + [shift[0], shift[1], 0.0]
+        p_WG[2] = max(p_WBin[2] + self.params.carry_height, p_WG[2])
+        return RigidTransform(X_WG.rotation(), p_WG)
 
     def _arrive(self, context: Context, memory: ArmMemory, t: float) -> None:
         """At the hand-over pose: offer (raise ``in_position``) if it still holds the object."""
@@ -825,14 +858,16 @@ class HandoverArmController(PlanFollowingController):
 
     def _carry_joints(self, X_back: RigidTransform, X_swung: RigidTransform, X_over: RigidTransform,
                       q_now: np.ndarray) -> tuple[list[np.ndarray], RigidTransform] | None:
-        """Returns the joint way points of the carry from the hand-over to above its bin and its
-        final pose, or None without an IK solution.
+        """Returns the joint way points of a carry and its final pose, or None without an IK solution.
 
-        First the swing about its base, at the hand-over's height, by joint 1 alone with the
-        rest of the posture kept (differential IK following the swing in task space drifted into
-        postures it could not leave); then a straight joint-space line to the top-down pose over
-        the bin (``least_travel_grasp``). Where joint 1 would pass its limit, the joint-space
-        line goes straight from the hand-over.
+        Both roles carry this way: the receiver from the hand-over to above its bin, the giver
+        from above its bin to above the hand-over pose. First the swing about its base from
+        ``X_back``, by joint 1 alone with the rest of the posture kept, to the heading of
+        ``X_swung`` (differential IK following the swing in task space drifted into postures it
+        could not leave, or ran the wrist into a joint limit); then a straight joint-space line
+        to ``X_over`` or its finger-swapped twin, whichever is less joint travel
+        (``least_travel_grasp``). Where joint 1 would pass its limit, the joint-space line goes
+        straight from ``X_back``.
         """
         at_back = check_reachable(self._plant, X_back, q_now)
         if not at_back:
@@ -848,19 +883,48 @@ class HandoverArmController(PlanFollowingController):
         return None if over is None else ([*waypoints, over[1]], over[0])
 
     def _joint_moves(self, q_from: np.ndarray, q_to: np.ndarray, opening: float, label: str,
-                     speed: float | None = None) -> list[Move]:
+                     speed: float | None = None, through: bool = False) -> list[Move]:
         """Returns key frames along the joint-space line from ``q_from`` to ``q_to`` (the last
         one excluded: the caller ends on its exact pose), timed by ``speed`` (rad/s, largest
-        joint; default ``approach_joint_speed``)."""
+        joint; default ``approach_joint_speed``), passed ``through`` in a smooth plan."""
         poses = joint_path_poses(self._plant, q_from, q_to)
         step = float(np.max(np.abs(np.asarray(q_to) - q_from))) / len(poses)
         hold = max(step / (speed or self.params.approach_joint_speed), 0.05)
-        return [Move(f"{label}_{i}", X, opening, hold=hold) for i, X in enumerate(poses[:-1])]
+        return [Move(f"{label}_{i}", X, opening, hold=hold, through=through) for i, X in enumerate(poses[:-1])]
+
+    def _joint_waypoint_moves(self, waypoints: list[np.ndarray], opening: float, label: str,
+                              end_hold: float | None = None) -> list[Move]:
+        """Returns key frames along joint-space lines through ``waypoints`` at ``carry_joint_speed``,
+        ending on the exact pose of each way point after the first.
+
+        Args:
+            waypoints: Joint positions (7 each), the first where the arm stands.
+            opening: Finger opening all along (m).
+            label: Key-frame label prefix.
+            end_hold: How long to take over the last step onto each way point (s); None: a smooth
+                carry, the samples passed through (``Move.through``) with one minimum-jerk time
+                scaling from way point to way point, the peak joint speed ``carry_joint_speed``.
+        """
+        smooth = end_hold is None
+        speed = self.params.carry_joint_speed / (SMOOTH_PEAK_SPEED if smooth else 1.0)
+        moves = []
+        for i, (q_a, q_b) in enumerate(zip(waypoints[:-1], waypoints[1:])):
+            steps = self._joint_moves(q_a, q_b, opening, f"{label}{i}", speed, through=smooth)
+            last = end_hold if end_hold is not None else (steps[0].hold if steps else 0.3)
+            moves += [*steps, Move(f"{label}{i}_end", gripper_pose(self._plant, self._plant_context, q_b), opening,
+                                   hold=last)]
+        return moves
 
     def _after_receive(self, context: Context, memory: ArmMemory, t: float) -> None:
-        """Checks the grip: holds it -> raise ``grasped``; else open, back off and retry."""
-        opening, expected = self._wsg(context)[0], memory.data.get("receive_opening", 0.0)
-        if holds_object(self._wsg(context)) and opening >= expected - self.params.width_tolerance:
+        """Checks the grip once the fingers have stopped: holds it -> raise ``grasped``; else open,
+        back off and retry. Fingers still closing after ``GRIP_DURATION`` are pushing the object
+        round in the giver's grip with one pad (or closing on nothing): they are given at most
+        ``grip_settle_s`` more to stop."""
+        (opening, rate), expected = self._wsg(context)[:2], memory.data.get("receive_opening", 0.0)
+        if abs(rate) > self.params.grip_still_rate and t - memory.plan.end_time < self.params.grip_settle_s:
+            return
+        if (abs(rate) <= self.params.grip_still_rate and holds_object(self._wsg(context))
+                and opening >= expected - self.params.width_tolerance):
             self._go(memory, "holding", t, why=f"holding, opening {opening:.3f} m: grasped = 1")
             return
         self._retry_receive(context, memory, t, f"fingers at {opening:.3f} m, expected {expected:.3f} m")
@@ -907,12 +971,8 @@ class HandoverArmController(PlanFollowingController):
                 Move("over_bin", X_over, WSG_CLOSED)], carrying=True)
         else:
             waypoints, X_end = carry
-            moves = [back]
-            for i, (q_a, q_b) in enumerate(zip(waypoints[:-1], waypoints[1:])):
-                moves += self._joint_moves(q_a, q_b, WSG_CLOSED, f"carry{i}", self.params.carry_joint_speed)
-                moves.append(Move(f"carry{i}_end", gripper_pose(self._plant, self._plant_context, q_b), WSG_CLOSED,
-                                  hold=0.3))
-            moves.append(Move("over_bin", X_end, WSG_CLOSED, hold=0.3))
+            moves = [back, *self._joint_waypoint_moves(waypoints, WSG_CLOSED, "carry", end_hold=0.3),
+                     Move("over_bin", X_end, WSG_CLOSED, hold=0.3)]
             plan = self._plan(X_now, WSG_CLOSED, t, moves)
         self._go(memory, "deliver", t, plan, why="giver clear (in_position = 0): carry to its bin, grasped = 0")
 

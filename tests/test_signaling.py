@@ -144,6 +144,79 @@ def test_the_receiver_carries_by_a_swing_of_joint_1_then_top_down_over_its_bin(t
     assert np.linalg.norm(X_reached.translation() - X_end.translation()) < 0.005
 
 
+@pytest.mark.parametrize("giver", ["left", "right"])
+def test_the_giver_can_back_away_from_the_handover_pose(trial, giver):
+    """Every pose of the giver's retreat along -G_y is reachable with the elbow still bent: at
+    the old pose (10 cm further out) the arm was straight after 6 cm and its elbow sank."""
+    from bimanual.motion import check_reachable
+    from bimanual.trajectories import backed_off
+
+    controller = trial.controllers.controllers[giver]
+    X_handover, params = controller.workspace.X_WG_handover, controller.params
+    q = np.array([-0.5, 0.9, -0.4, -1.0, 0.3, 1.7, 2.4]) * (1 if giver == "left" else [-1, 1, -1, 1, -1, 1, -1])
+    for h in np.linspace(0.0, params.retreat_distance, 6):
+        reach = check_reachable(controller._plant, backed_off(X_handover, h), q)
+        assert reach, f"{giver} cannot back {h:.2f} m away from its hand-over pose"
+        assert abs(reach.q[3]) > 0.3, f"{giver}'s elbow is nearly straight ({reach.q[3]:.2f} rad) {h:.2f} m up"
+        q = reach.q
+
+
+def test_the_giver_carries_from_a_far_corner_of_its_bin_by_joints(trial):
+    """Over the far corner of its bin the giver's arm is nearly straight: it lifts over the bin's
+    centre and goes to above the hand-over pose by joint-space lines (differential IK along the
+    task-space swing ran the wrist into its limit there)."""
+    from bimanual.motion import check_reachable
+
+    giver = trial.controllers.controllers["left"]
+    ws, plant = giver.workspace, giver._plant
+    p_GC = wsg_gripper_model(0.0).pad_center_G
+    q_now = np.array([1.55, 1.04, -0.21, -0.8, 0.19, 1.31, 2.91])  # seed 44, lifted from the far corner
+    X_pick = gr.gripper_pose(plant, plant.CreateDefaultContext(), q_now)
+    assert np.linalg.norm(X_pick.multiply(p_GC)[:2] - ws.own_bin.center_W()[:2]) > 0.1
+    z_carry = ws.own_bin.center_W()[2] + giver.params.carry_height
+    assert not check_reachable(plant, gr.raised(X_pick, z_carry), q_now)  # straight up: out of reach
+    X_up = giver._over_bin_centre(X_pick, p_GC)
+    np.testing.assert_allclose(X_up.multiply(p_GC)[:2], ws.own_bin.center_W()[:2], atol=1e-9)
+    assert X_up.translation()[2] >= ws.own_bin.center_W()[2] + giver.params.carry_height - 1e-9
+    X_above = gr.raised(ws.X_WG_handover, ws.X_WG_handover.translation()[2] + giver.params.offer_approach_height)
+    swing = gr.swing_waypoints(X_up, ws.p_WB, ws.X_WG_handover.multiply(p_GC), p_GC)
+    carry = giver._carry_joints(X_up, swing[-1], X_above, q_now)
+    assert carry is not None
+    waypoints, X_end = carry
+    np.testing.assert_allclose(X_end.translation(), X_above.translation(), atol=1e-9)
+    moves = giver._joint_waypoint_moves(waypoints, gr.WSG_CLOSED, "carry")
+    plan = gr.plan_moves(X_up, gr.WSG_CLOSED, 0.0, moves, smooth=True)
+    assert plan.stops.sum() == len(waypoints)  # it stops at the way points only
+    assert sum(move.through for move in moves) == len(moves) - (len(waypoints) - 1)
+
+
+def test_the_receiver_judges_its_grip_only_once_its_fingers_have_stopped(trial):
+    """Fingers still closing after the closing plan push the object round in the giver's grip
+    with one pad (seed 137 before this check: "holding" at 5 mm, then the object fell): the receiver
+    waits for them to stop, and fingers that never stop are a failed grasp."""
+    from bimanual.trajectories import plan_moves
+
+    receiver = trial.controllers.controllers["right"]
+    params = receiver.params
+    context = receiver.CreateDefaultContext()
+    receiver.GetInputPort("iiwa_state").FixValue(context, np.zeros(14))
+    for port in ("peer_in_position", "peer_grasped"):
+        receiver.GetInputPort(port).FixValue(context, [1.0])
+
+    def judged(opening: float, rate: float, t: float) -> str:
+        receiver.GetInputPort("wsg_state").FixValue(context, [opening, rate])
+        memory = ArmMemory()
+        memory.enter("closing", 0.0, plan_moves(RigidTransform(), 0.0, 0.0, [gr.Move("close", RigidTransform(), 0.0, hold=1.0)]))
+        memory.data["receive_opening"] = 0.02
+        receiver._after_receive(context, memory, t)
+        return memory.mode
+
+    assert judged(0.02, -0.03, 1.2) == "closing"  # still closing: wait
+    assert judged(0.02, -0.03, 1.0 + params.grip_settle_s + 0.1) == "regrasp"  # never stopped
+    assert judged(0.02, 0.0, 1.2) == "holding"  # stopped on the width seen in the cloud
+    assert judged(0.005, 0.0, 1.2) == "regrasp"  # stopped well short of it
+
+
 def test_a_handover_cut_short_is_scored_as_a_timeout():
     result = run_trial("signaling", "handover", seed=SUCCESS_SEED, time_limit_s=1.0)
     assert not result.success and result.failure == "timeout"  # not the step it had not reached yet
