@@ -4,29 +4,38 @@ One ``LeafSystem`` (``SingleController``) reads both arms' states, both grippers
 cameras of both bins, and commands both grippers' poses and openings. It runs the joint state
 machine of the paper's Fig. 5: each arm picks on its own, but after every grasp and every drop
 the arm that finishes first waits for the other; then both move on one jointly planned path
-(key frames at shared times).
+(key frames at shared times), together whenever a whole-arm check of that path says the links
+keep clear of each other, else taking turns (schedule ``checked``, below).
 
 Each arm's own transitions::
 
     start --settled--> choose --grasp found--> pick --holds--> lift --at the hold pose--> wait_carry
-                        ^  ^  |                  |
-                        |  |  |                  +--closed on nothing--> recover --+ (retry)
-                        |  +--|-------------------------------------------------------+
-                        |     +--no own object left / no grasp found--> done
+                        ^  ^  |  |               |               |
+                        |  |  |  |               |               +--slipped out--------> recover --+
+                        |  |  |  |               +--closed on nothing------------------> recover --+
+                        |  |  |  +--no grasp yet (pause, look again)-------------------> recover --+
+                        |  +--|------------------------------------------------------(retry)-------+
+                        |     +--no own object left / max_grasp_searches found no grasp--> done
                         |
                         +--(return plan done)-- return        carry --arrived--> release --opened--> wait_return
 
 The joint transitions (both arms at once, one joint plan; ``next_joint_move``), taken when every
 arm stands still in a waiting mode (wait_carry, aside, wait_return, clear, done)::
 
-    schedule "together" (the paper):
+    schedule "together" (the paper, unchecked):
         all holding arms in wait_carry           ==> carry  (lift -> drop-off), done arms -> park
         all arms in wait_return                  ==> return (drop-off -> survey)
-    schedule "one_at_a_time" (the default, see below):
+    schedule "one_at_a_time" (taking turns):
         an arm in wait_return (at its drop-off)  ==> clear  (-> its waiting pose; the other holds still)
         else an arm holds an object              ==> carry for the first of them (far arm first),
                                                      aside (-> its waiting pose, still holding) for the others
         else arms in clear                       ==> return (waiting pose -> survey)
+    schedule "checked" (the default): first the together moves (``together_moves``), each
+    planned with d, then with each larger ``retry_d``, and taken if the predicted whole-arm
+    distance along it keeps ``clearance``; if none passes, the "one_at_a_time" move:
+        all holding arms in wait_carry           ==> carry for all (the paper's swap)
+        an arm in wait_return, another holding   ==> clear for the first while the second carries
+        otherwise (or no together move passes)   ==> as "one_at_a_time"
 
 * ``wait_carry``: the arm holds its object at its hold pose, above the bin it grasped from.
 * ``wait_return``: the arm stands still, open, at its drop-off, above the bin it dropped into.
@@ -44,14 +53,19 @@ arm stands still in a waiting mode (wait_carry, aside, wait_return, clear, done)
 * ``done``: nothing left to pick; it takes part in the others' joint plans from its park pose
   (outside both bins: it uses no bin any more). The ``together`` schedule has no waits of this
   kind (both arms move at once).
-* A grasp that closes on nothing (or never closes) is retried from a fresh cloud; after
+* A grasp that closes on nothing (or never closes), or whose object slips out during the lift,
+  is retried from a fresh cloud, grasps like the failed ones last (``same_grasp``); after
   ``max_attempts`` failures near one spot that object is given up on (the trial's failure
-  reason says so) and the arm goes on with the rest.
+  reason says so) and the arm goes on with the rest. A search that finds no grasp is repeated
+  after a pause (``search_pause_s``), up to ``max_grasp_searches`` in a row.
 * Own objects only (``crossing``): each arm's source bin is the other arm's destination. Once an arm has
-  delivered and cleared out, the controller looks at that bin again: the largest new object
-  near the drop-off since the owner's last look (from its hold pose; the owner has not touched
-  the bin since) is the delivered object, and the owner tracks those points from
-  look to look and never grasps them. Grasps are sampled on one own object at a time (segments,
+  delivered and cleared out, the controller looks at that bin again: of the new objects near the
+  drop-off since the owner's last look (from its hold pose; the owner has not touched the bin
+  since), the one with the carried object's colour (else the largest) is the delivered object,
+  grown to all its points of that colour (a delivery that knocks an own object aside and lands
+  where it lay is mostly not new; ``delivered_points``), and the owner tracks those points from
+  look to look and never grasps them; an own object that has not moved stays own even when a
+  delivered one touches it (``mostly_marked_objects``). Grasps are sampled on one own object at a time (segments,
   the top of a pile first), checked against the whole cloud; an arm is done when no own points
   are left. Each delivery goes to the candidate drop-off (``drop_spots``) farthest from what
   lies in the bin already, released low (``drop_height``) inside the bin's near half.
@@ -72,16 +86,24 @@ x = 0.55: ``far_arm`` keeps to the far halves of the bins, the other arm to the 
 Only the planned mid-points are fenced (Eq. (2)); survey, drop-off, park and clearance poses
 are placed on the arm's own side.
 
-Why ``one_at_a_time``: only the end effectors are planned, as in the paper, and in ``crossing``
-the links cannot get past each other when both arms reach into the other's bin at once. The
-two links' top-view lines must cross, and at the crossing the far arm's forearm is as high as
-the near arm's wrist: with inverse kinematics, no pair of reachable drop-off poses keeps the
-arms more than ~3 cm apart, and sampled joint paths between the hold and drop-off poses bring
-the links 8-11 cm into each other. The single controller knows both arms, so it takes turns
-in the shared space (the other arm waits above its own bin, high and in the corner away from
-the other's drop-offs); ``schedule="together"`` keeps the
-paper's simultaneous swap for measuring that. The trial monitor measures the whole-arm
-distance either way; nothing here hides a contact.
+Why the check (``checked``): only the end effectors are planned, as in the paper, and in
+``crossing`` the links cannot get past each other when both arms reach into the other's bin at
+once. The two links' top-view lines must cross, and at the crossing the far arm's forearm is as
+high as the near arm's wrist: with inverse kinematics, no pair of reachable drop-off poses keeps
+the arms more than ~3 cm apart, and sampled joint paths between the hold and drop-off poses
+bring the links 8-11 cm into each other (``schedule="together"`` keeps the paper's unchecked
+swap for measuring that: the links touched in 3 of 3 trials). The single controller knows both
+arms, so before every joint move it predicts where both arms' links will be along the planned
+path (``single_together.ArmClearance``: the pose controllers' differential IK stepped along the
+plan, SceneGraph's signed distance between the two arms' link and gripper geometry every 0.1 s)
+and moves the arms together only when they keep ``clearance`` apart. In ``crossing`` the swap
+never passes (the links would interpenetrate by 9-16 cm), so the arms take turns reaching into
+the other's bin (the other waits above its own bin, high and in the corner away from the
+other's drop-offs); but the arm that has delivered clears out while the other carries, in one
+plan, when the check passes (it does at d = 0.25 or the retry's 0.35 m). The returns to the
+bins and the carry with the other arm going aside are joint moves of both arms anyway. Every
+executed plan's predicted whole-arm distance is in the notes (``move_counts``); the trial
+monitor measures the real one either way; nothing here hides a contact.
 
 Tasks: one layout (``layout_for``) for every task, from each arm's route (source bin ->
 destination bin, ``SCENARIO_ROUTES``). In ``crossing`` each arm has its own source bin, the
@@ -143,11 +165,12 @@ from bimanual.geofence import geofence_between
 from bimanual.qcqp import Geofence, solve_step_exact
 from bimanual.recursive_planner import JointPlan, PlanningError, abruptness, plan_clearance_point, plan_recursive
 from bimanual.scenario import Scenario
+from bimanual.single_together import ArmClearance
 from bimanual.station import base_pose, region_pose, station_plant
 from bimanual.trajectories import WSG_CLOSED, WSG_OPEN, KeyframePlan, Move, backed_off, plan_moves, pose_distance, raised
 
 PLANNERS = ("qcqp", "clearance")
-SCHEDULES = ("one_at_a_time", "together")
+SCHEDULES = ("checked", "one_at_a_time", "together")
 WAITING_MODES = ("wait_carry", "aside", "wait_return", "clear", "done")  # joint transitions start from these
 IDLE_MODES = ("start", *WAITING_MODES)  # time spent here is time spent waiting (for the other arm or for nothing)
 JOINT_MODES = ("carry", "aside", "clear", "return", "done")  # modes whose plans are joint plans
@@ -181,22 +204,33 @@ class SingleParams:
 
     Attributes:
         planner: ``"qcqp"`` (Algorithm 2) or ``"clearance"`` (the hand-designed baseline).
-        schedule: ``"one_at_a_time"``: one arm at a time reaches into the other's bin while the
-            other waits above its own (``Layout.wait``); ``"together"``: both swap bins at once, as in
-            the paper (in ``crossing`` the links then touch, see the module docstring).
+        schedule: ``"checked"``: every joint move is first tried with the arms moving together
+            (``together_moves``) and taken so if the predicted whole-arm distance along it keeps
+            ``clearance`` (``single_together.ArmClearance``), else the arms take turns as in
+            ``one_at_a_time``; ``"one_at_a_time"``: one arm at a time reaches into the other's bin
+            while the other waits above its own (``Layout.wait``); ``"together"``: both swap bins
+            at once, as in the paper, unchecked (in ``crossing`` the links then touch, see the
+            module docstring).
         depth: Algorithm 2's recursion depth (2^depth + 1 key frames).
         d: Minimum end-effector distance at the planned key frames (m): the gripper's size.
+        retry_d: Larger ``d`` a together move is planned with again when its plan with ``d``
+            fails the whole-arm check (``checked``) (m).
+        clearance: The least predicted whole-arm distance along a together move (``checked``) (m):
+            the predicted distance is that of the arms following the plan exactly (differential
+            IK, as the pose controllers), and the arms lag by up to ~5 cm on the real plant.
         fence_margin: How far from the geofence each planned mid-point stays (m).
         far_arm: The arm that keeps to the side of the fence away from the bases.
         far, near: Drop-off, park and clearance poses of the far and the near arm (``together``).
-        alone: Those of either arm with ``one_at_a_time``: the arms never share the space
+        alone: Those of either arm with ``one_at_a_time`` and ``checked``: the arms never share the space
             between the bins, so both reach the near half of the other's bin (``far_arm``
             reaches little beyond the fence there) and park outside both bins when done; the geofence is
             not needed to keep them apart and the plans are not fenced.
         drop_spots: Where an arm may drop off, as (toward its base along the bases' line, into its
             own side of the fence) offsets from its drop-off pose (m); it takes the one farthest
             from what lies in the bin already (``SingleController._drop_spot``). None goes nearer
-            the bin's near wall (objects dropped there tip over it).
+            the bin's near wall (objects dropped there tip over it), nor within ~9 cm of the wall
+            between the bins (in ``crossing``; a can dropped 6.5 cm from it came to rest on its
+            rim, outside the bin).
         survey_offset: How far into its own side of the fence (from the source bin's centre)
             an arm waits to choose a grasp, and holds its object after the lift (m).
         survey_z: Height of that survey pose (m).
@@ -213,12 +247,24 @@ class SingleParams:
             never takes back what the other brought.
         delivery_reach: A delivered object lands this close (horizontally) to the drop-off (m).
         foreign_growth: A point first seen this close to a delivered object's is part of it (m).
+        colour_tolerance: Largest distance of a point's colour (``chromaticity``) from the carried
+            object's, seen at its grasp, for the point to be part of it after its delivery
+            (``delivered_points``). The objects' colours lie >= 0.15 apart but for the sugar box
+            and the soup can (0.04).
+        still_radius: An own point of the last look this close to a point now: that object has not
+            moved, and stays the arm's own even if a delivered object touches it
+            (``mostly_marked_objects``) (m).
         objects_per_search: Objects (segments of the own cloud, highest first) tried per search.
         num_candidates: Grasp candidates sampled per object, times (1 + fruitless searches).
         max_attempts: Failed grasps near one spot before that object is given up on.
         max_grasp_searches: Grasp searches in a row that find nothing before the arm stops.
         give_up_radius: Cloud points this close to a given-up spot are ignored (m).
         reach_checks: Grasp candidates (cheapest first) checked for reachability by IK.
+        reach_rolls: Rolls about the closing axis tried for a candidate whose spot the arm reaches
+            but not its orientation, each both ways (rad; ``SingleController._reachable_grasp``).
+        search_pause_s: How long an arm waits after a grasp search that found nothing before it
+            looks again (s): the objects settle (one that just slipped out may still roll).
+        slip_settle_s: How long an arm stands open after its object slipped out in the lift (s).
         carry_speed: Speed limit of the joint plans' fastest segment (m/s).
         lift_speed: Speed of the lift (m/s): slow, so the object does not swing.
         max_angular_speed: Gripper angular speed limit (rad/s).
@@ -239,9 +285,11 @@ class SingleParams:
     """
 
     planner: str = "qcqp"
-    schedule: str = "one_at_a_time"
+    schedule: str = "checked"
     depth: int = 4
     d: float = 0.25
+    retry_d: tuple[float, ...] = (0.35, 0.45)
+    clearance: float = 0.06
     fence_margin: float = 0.03
     far_arm: str = "right"
     far: RolePose = RolePose(drop_along_normal=0.06, drop_toward_base=0.08, drop_height=0.30,
@@ -253,7 +301,7 @@ class SingleParams:
     alone: RolePose = RolePose(drop_along_normal=0.12, drop_toward_base=0.06, drop_height=0.45,
                                park_ahead=0.25, park_outward=0.30, park_height=0.60,
                                clearance_along_normal=0.16, clearance_height=0.60)
-    drop_spots: tuple[tuple[float, float], ...] = ((0.0, 0.0), (-0.07, 0.0), (0.07, 0.0),
+    drop_spots: tuple[tuple[float, float], ...] = ((0.0, 0.0), (-0.07, 0.0), (0.04, 0.0),
                                                    (0.0, -0.04), (-0.07, -0.04))
     survey_offset: float = 0.10
     survey_z: float = 0.50
@@ -265,12 +313,17 @@ class SingleParams:
     own_radius: float = 0.03
     delivery_reach: float = 0.2
     foreign_growth: float = 0.05
+    colour_tolerance: float = 0.1
+    still_radius: float = 0.01
     objects_per_search: int = 3
     num_candidates: int = 100
     max_attempts: int = 3
     max_grasp_searches: int = 3
     give_up_radius: float = 0.06
     reach_checks: int = 8
+    reach_rolls: tuple[float, ...] = (0.2, 0.4)
+    search_pause_s: float = 0.5
+    slip_settle_s: float = 1.0
     carry_speed: float = 0.3
     lift_speed: float = 0.15
     max_angular_speed: float = 0.8
@@ -291,7 +344,7 @@ class SingleParams:
 
     def role(self, arm: str) -> RolePose:
         """Returns the drop-off, park and clearance offsets of an arm."""
-        if self.schedule == "one_at_a_time":
+        if self.schedule != "together":
             return self.alone
         return self.far if arm == self.far_arm else self.near
 
@@ -538,6 +591,22 @@ def waiting_pose(view: RegionView, p_WB: np.ndarray, outward: np.ndarray, p_WMid
     return down_pose(p_WG, p_WG - p_WB)
 
 
+def rolled(X_WG: RigidTransform, angle: float, p_GC: np.ndarray) -> RigidTransform:
+    """Returns X_WG turned by ``angle`` about its closing axis G_x through the point p_GC (the
+    pads' centre): the pads touch the same points, the approach G_y tilts."""
+    X_GC = RigidTransform(np.asarray(p_GC, dtype=float))
+    return X_WG @ X_GC @ RigidTransform(RotationMatrix.MakeXRotation(angle), np.zeros(3)) @ X_GC.inverse()
+
+
+def same_grasp(X_a: RigidTransform, X_b: RigidTransform, distance: float = 0.02, angle: float = 0.35) -> bool:
+    """True if two gripper poses grasp alike: within ``distance`` (m) of each other and their
+    closing axes G_x within ``angle`` (rad) of parallel (either way: the grip is symmetric)."""
+    if np.linalg.norm(X_a.translation() - X_b.translation()) > distance:
+        return False
+    cosine = abs(float(X_a.rotation().matrix()[:, 0] @ X_b.rotation().matrix()[:, 0]))
+    return cosine >= np.cos(angle)
+
+
 def closed_on_object(wsg_state: np.ndarray, open_margin: float = 0.005) -> bool:
     """True if fingers told to close stopped on an object: apart (``holds_object``) but not still
     at the full opening (a finger jammed on a bin wall, or the object pushed away).
@@ -557,15 +626,50 @@ def near(p_WP: np.ndarray, p_WQ: np.ndarray | None, radius: float) -> np.ndarray
     return distance <= radius
 
 
+def chromaticity(rgbs: np.ndarray) -> np.ndarray:
+    """Returns the points' colours with the brightness divided out, r, g, b / (r + g + b), shape
+    (N, 3), from a cloud's ``rgbs()`` (shape (3, N)): shading scales all three alike."""
+    rgb = np.asarray(rgbs, dtype=float).T
+    return rgb / np.maximum(rgb.sum(axis=1, keepdims=True), 1.0)
+
+
+def object_colour(cloud: PointCloud, samples: int = 200, seed: int = 0) -> np.ndarray | None:
+    """Returns an object's colours: the ``chromaticity`` of up to ``samples`` of its points, shape
+    (K, 3) (an object may have several: the mustard bottle's cap is red), or None without RGBs."""
+    if not cloud.has_rgbs() or cloud.size() == 0:
+        return None
+    colours = chromaticity(cloud.rgbs())
+    if len(colours) > samples:
+        colours = colours[np.random.default_rng(seed).choice(len(colours), samples, replace=False)]
+    return colours
+
+
+def of_colour(colours: np.ndarray, colour: np.ndarray, tolerance: float, share: float = 0.1) -> np.ndarray:
+    """Returns which points (``chromaticity``, shape (N, 3)) have one of an object's colours: within
+    ``tolerance`` of at least ``share`` of its colour samples (``object_colour``, shape (K, 3);
+    one colour, shape (3,), counts as one sample): a colour only a few of its points have (edges,
+    highlights) does not count."""
+    samples = np.atleast_2d(colour)
+    close = np.linalg.norm(colours[:, None, :] - samples[None, :, :], axis=2) <= tolerance
+    return close.mean(axis=1) >= share
+
+
 def delivered_points(p_WBefore: np.ndarray, p_WAfter: np.ndarray, p_WDrop: np.ndarray, radius: float,
-                     reach: float) -> np.ndarray:
+                     reach: float, colours: np.ndarray | None = None, colour: np.ndarray | None = None,
+                     colour_tolerance: float = 0.1) -> np.ndarray:
     """Returns which points of a bin's cloud belong to an object just released into it.
 
     The two looks are taken before the delivery and once the object has settled, and nothing
-    else touched the bin in between, so what is new is the object: the
-    largest object (``segment_objects``) of the points near no point of the look before, within
-    ``reach`` (horizontally) of the drop-off. (Smaller new pieces are what it knocked, or what an arm
-    hid at the first look.)
+    else touched the bin in between, so what is new is the object. With the carried object's
+    ``colour``: of the pieces (``segment_objects``) of the points of its colours (``of_colour``,
+    within ``colour_tolerance``), the one with the most points near no point of the look before within
+    ``reach`` (horizontally) of the drop-off, all of it, new or not, wherever it rolled (a can
+    came to rest 21 cm from its drop-off, partly beyond ``reach``): a delivery that knocks an own
+    object aside and lands where that one lay has few new points (most are near the old ones),
+    the object it pushed away is all new, and touching it, the two are one segment. Without a
+    colour (or no piece of it with ``MIN_NEW_POINTS`` new points): the largest object of the new
+    points. (The other new pieces are what it knocked, or what an arm hid at the first look.) The
+    piece of its colour is grown by ``EDGE_HOPS`` hops to its edges and highlights.
 
     Args:
         p_WBefore: The bin's points before the delivery, shape (M, 3).
@@ -573,29 +677,58 @@ def delivered_points(p_WBefore: np.ndarray, p_WAfter: np.ndarray, p_WDrop: np.nd
         p_WDrop: The drop-off position.
         radius: Points this close to a point of the look before are not new (m).
         reach: How far from the drop-off (horizontally) the object may land (m).
+        colours: The ``chromaticity`` of p_WAfter's points, shape (N, 3), or None.
+        colour: The carried object's colours (``object_colour`` of its points at the grasp), or None.
+        colour_tolerance: Largest colour distance (chromaticity) of a point of the object.
 
     Returns:
         A mask over p_WAfter.
     """
     new = ~near(p_WAfter, p_WBefore, radius) if len(p_WBefore) else np.ones(len(p_WAfter), dtype=bool)
-    new &= np.linalg.norm(p_WAfter[:, :2] - np.asarray(p_WDrop)[:2], axis=1) <= reach
+    within = np.linalg.norm(p_WAfter[:, :2] - np.asarray(p_WDrop)[:2], axis=1) <= reach
+    new &= within
     index = np.flatnonzero(new)
     cloud = PointCloud(len(index))
     cloud.mutable_xyzs()[:] = p_WAfter[index].T
-    objects = segment_objects(cloud)  # largest first
-    largest = np.zeros(len(p_WAfter), dtype=bool)
+    found = np.zeros(len(p_WAfter), dtype=bool)
+    if colours is not None and colour is not None:  # the pieces of its colour, new or not; the one most new
+        alike = np.flatnonzero(of_colour(colours, colour, colour_tolerance))
+        pieces = [alike[cKDTree(p_WAfter[alike]).query(piece.xyzs().T)[1]] for piece in _segments(p_WAfter[alike])]
+        if pieces and max(new[piece].sum() for piece in pieces) >= MIN_NEW_POINTS:
+            found[max(pieces, key=lambda piece: new[piece].sum())] = True
+            for _ in range(EDGE_HOPS):  # its edges and highlights, whose colours stray
+                found |= near(p_WAfter, p_WAfter[found], EDGE_HOP_M)
+            return found
+    objects = [index[cKDTree(p_WAfter[index]).query(o.xyzs().T)[1]] for o in segment_objects(cloud)]  # largest first
     if objects:
-        largest[index[cKDTree(p_WAfter[index]).query(objects[0].xyzs().T)[1]]] = True
-    return largest
+        found[objects[0]] = True
+    return found
+
+
+MIN_NEW_POINTS = 20
+"""Fewest new points of a piece of the carried object's colour for ``delivered_points`` to take it."""
+EDGE_HOPS, EDGE_HOP_M = 2, 0.01
+"""``delivered_points`` grows the piece of the carried object's colour by this many hops of this
+length (m): ~5-12% of an object's points (edges, where voxels mix colours, and highlights) stray
+more than ``colour_tolerance`` from its colour."""
+
+
+def _segments(p_WP: np.ndarray) -> list[PointCloud]:
+    """Returns ``segment_objects`` of bare points, shape (N, 3)."""
+    cloud = PointCloud(len(p_WP))
+    cloud.mutable_xyzs()[:] = p_WP.T
+    return segment_objects(cloud)
 
 
 def foreign_points(p_WP: np.ndarray, p_WSeen: np.ndarray | None, p_WForeign: np.ndarray | None, radius: float,
                    growth: float) -> np.ndarray:
     """Returns which points of a bin's cloud belong to delivered objects, tracked from the last look.
 
-    A point is foreign if it is near (``radius``) a foreign point of the last look, or if it is
-    new (near no point of the last look: it was hidden then, e.g. under the releasing arm) and
-    within ``growth`` of a foreign point: the rest of a delivered object, seen only now.
+    A point is foreign if the nearest point of the last look, within ``radius``, was foreign (each
+    point keeps its nearest old point's label: an own object touching a delivered one is not
+    eaten into look by look), or if it is new (near no point of the last look: it was hidden
+    then, e.g. under the releasing arm) and within ``growth`` of a foreign point: the rest of a
+    delivered object, seen only now. Without a last look: near (``radius``) a foreign point.
 
     Args:
         p_WP: The bin's points now, shape (N, 3).
@@ -607,20 +740,35 @@ def foreign_points(p_WP: np.ndarray, p_WSeen: np.ndarray | None, p_WForeign: np.
     Returns:
         A mask over p_WP.
     """
-    tracked = near(p_WP, p_WForeign, radius)
-    if p_WSeen is None:
-        return tracked
-    return tracked | (~near(p_WP, p_WSeen, radius) & near(p_WP, p_WForeign, growth))
+    if p_WSeen is None or len(p_WSeen) == 0:
+        return near(p_WP, p_WForeign, radius)
+    distance, nearest = cKDTree(p_WSeen).query(p_WP)
+    seen = distance <= radius
+    was_foreign = near(p_WSeen, p_WForeign, 1e-6)  # the foreign points are some of the seen ones
+    return (seen & was_foreign[nearest]) | (~seen & near(p_WP, p_WForeign, growth))
 
 
-def mostly_marked_objects(cloud: PointCloud, marked: np.ndarray, fraction: float = 0.5) -> np.ndarray:
+def mostly_marked_objects(cloud: PointCloud, marked: np.ndarray, fraction: float = 0.5,
+                          kept: np.ndarray | None = None, min_points: int = 40, min_share: float = 0.1) -> np.ndarray:
     """Returns ``marked`` grown to whole objects: every object (``segment_objects``) of which at
-    least ``fraction`` of the points are marked is marked all over.
+    least ``fraction`` of the points are marked is marked all over, but for the pieces of
+    ``kept`` points in it with at least ``min_points`` points, if they make ``min_share`` of it.
+
+    ``kept`` are points known not to be marked (the arm's own objects that have not moved since
+    the last look): an object delivered against one of them joins it into one segment, and
+    without them the whole pile would be taken for the delivered object (the own object was
+    then never picked: the trial ended with it left in its bin). A smaller piece of kept points
+    is a sliver where the two touch, or a few points of a delivered object that were taken for
+    own at an earlier look (a 61-point piece of a 1764-point mustard bottle was grasped for
+    one), and goes with the segment.
 
     Args:
         cloud: A bin's cloud.
         marked: A mask over its points.
         fraction: The share of an object's points that marks all of it.
+        kept: A mask over its points that stay unmarked in large enough pieces; None: none.
+        min_points: The smallest piece of ``kept`` points that stays unmarked.
+        min_share: The least share of an object that its kept pieces make for them to stay unmarked.
 
     Returns:
         The grown mask.
@@ -629,10 +777,16 @@ def mostly_marked_objects(cloud: PointCloud, marked: np.ndarray, fraction: float
     if not marked.any():
         return grown
     tree = cKDTree(cloud.xyzs().T)
+    keep = np.zeros(len(grown), dtype=bool)
+    if kept is not None and kept.any():
+        index = np.flatnonzero(kept)
+        for piece in segment_objects(subset(cloud, kept), min_points=min_points):
+            keep[index[cKDTree(cloud.xyzs().T[index]).query(piece.xyzs().T)[1]]] = True
     for segment in segment_objects(cloud):
         index = tree.query(segment.xyzs().T)[1]
         if marked[index].mean() >= fraction:
-            grown[index] = True
+            kept_here = keep[index] if keep[index].mean() >= min_share else np.zeros(len(index), dtype=bool)
+            grown[index[~kept_here]] = True
     return grown
 
 
@@ -766,8 +920,8 @@ def next_joint_move(modes: dict[str, str], order: tuple[str, str], schedule: str
     """Returns the joint transition to take when every arm stands still in a waiting mode.
 
     ``together``: all holding arms carry at once, then all return at once.
-    ``one_at_a_time``: an arm at its drop-off first clears out (to its waiting pose above the
-    bin it grasps from next, ``Layout.wait``); then the next holding arm (``order[0]`` first)
+    ``one_at_a_time`` (and ``checked``, which tries ``together_moves`` first): an arm at its
+    drop-off first clears out (to its waiting pose above the bin it grasps from next, ``Layout.wait``); then the next holding arm (``order[0]`` first)
     carries while every other holding arm waits aside (above the bin it grasped from). An arm
     that cleared out returns to its survey pose once no other arm uses its source bin
     (``bins_in_use``, after this move): in the same plan as a carry out of that bin (a shared
@@ -776,7 +930,7 @@ def next_joint_move(modes: dict[str, str], order: tuple[str, str], schedule: str
     Args:
         modes: {arm: its mode}.
         order: The arms, in turn order (``Layout.order``).
-        schedule: ``"one_at_a_time"`` or ``"together"``.
+        schedule: ``"checked"``, ``"one_at_a_time"`` or ``"together"``.
         routes: {arm: (source bin, destination bin)} (``Layout.routes``).
 
     Returns:
@@ -806,10 +960,46 @@ def next_joint_move(modes: dict[str, str], order: tuple[str, str], schedule: str
     return ("carry" if holding else "return"), moves
 
 
+def together_moves(modes: dict[str, str], order: tuple[str, str],
+                   routes: dict[str, tuple[str, str]]) -> list[tuple[str, dict[str, str]]]:
+    """Returns the joint moves the ``checked`` schedule tries first, best first: those in which
+    more arms move on at once than ``next_joint_move``'s ``one_at_a_time`` move would let.
+
+    * Every arm holds its object above its source bin (``wait_carry``; done arms park): all carry
+      at once, the paper's swap.
+    * An arm stands at its drop-off (``wait_return``) while another holds its object: the first
+      clears out (to its waiting pose) while the second carries, instead of one after the other.
+
+    None when the arms share a source bin (``shared_bin``): there the turns already overlap (one
+    returns into the source bin as the other carries out of it). Each move is taken only if the
+    whole-arm check passes (``SingleController._move_together``); otherwise the arms take turns.
+
+    Args:
+        modes: {arm: its mode}, every arm in a waiting mode.
+        order: The arms, in turn order (``Layout.order``).
+        routes: {arm: (source bin, destination bin)}.
+
+    Returns:
+        A list of (the joint plan's kind, {arm: its next mode}), possibly empty.
+    """
+    if len({routes[arm][0] for arm in order}) < len(order):
+        return []
+    holding = [arm for arm in order if modes[arm] in ("wait_carry", "aside")]
+    at_drop = [arm for arm in order if modes[arm] == "wait_return"]
+    if len(holding) >= 2 and all(modes[arm] in ("wait_carry", "done") for arm in order):
+        return [("carry", {arm: "carry" for arm in holding})]
+    if at_drop and holding:
+        moves = {arm: "clear" for arm in at_drop}
+        moves[holding[0]] = "carry"
+        moves.update({arm: "aside" for arm in holding[1:] if modes[arm] == "wait_carry"})
+        return [("carry", moves)]
+    return []
+
+
 def joint_targets(layout: Layout, mode: str, schedule: str) -> dict[str, RigidTransform]:
     """Returns {arm: where it goes on entering ``mode``} (``carry``: the first drop-off spot).
 
-    ``aside`` and ``clear`` (``one_at_a_time``): its waiting pose above its source bin
+    ``aside`` and ``clear`` (``one_at_a_time``, ``checked``): its waiting pose above its source bin
     (``Layout.wait``), the bin it grasped from and grasps from next; ``together`` (where
     these modes do not occur) and a done arm: the park pose.
 
@@ -818,7 +1008,7 @@ def joint_targets(layout: Layout, mode: str, schedule: str) -> dict[str, RigidTr
         mode: ``carry``, ``return``, ``aside`` or ``clear``.
         schedule: The schedule.
     """
-    waiting = layout.wait if schedule == "one_at_a_time" and layout.wait else layout.park
+    waiting = layout.wait if schedule != "together" and layout.wait else layout.park
     return {"carry": layout.drop, "return": layout.survey, "aside": waiting, "clear": waiting}[mode]
 
 
@@ -840,14 +1030,19 @@ class SingleController(PlanFollowingController):
         failure: Its own failure reason (the first), or None.
         max_tracking_error: {arm: its largest gripper position error, measured vs commanded, on
             joint plans (m)}.
+        clearance: The whole-arm check of joint plans (``single_together.ArmClearance``): it
+            decides the ``checked`` schedule's together moves and predicts every plan's
+            whole-arm distance for the notes; None: no check (``checked`` then takes turns).
     """
 
     def __init__(self, layout: Layout, controller_plants: dict[str, MultibodyPlant],
                  cameras: dict[str, list[CameraView]], rng: np.random.Generator,
-                 params: SingleParams = SingleParams()):
+                 params: SingleParams = SingleParams(), clearance: ArmClearance | None = None):
         arms = tuple(layout.source)
         super().__init__(arms, params.period_s)
         self.layout, self.params, self._rng = layout, params, rng
+        self.clearance = clearance
+        self._planning_error: PlanningError | None = None
         self.arms = arms
         self._plants = controller_plants
         self._plant_contexts = {arm: plant.CreateDefaultContext() for arm, plant in controller_plants.items()}
@@ -979,9 +1174,10 @@ class SingleController(PlanFollowingController):
         elif mode == "lift" and finished and not self._followed(context, memories, arm, t):
             pass
         elif mode == "lift" and finished and not closed_on_object(self._wsg(context, arm)):
+            attempts = self._count_failed_grasp(arm, memory, t)
             X_now = memory.plan.poses[-1]
-            plan = plan_moves(X_now, WSG_CLOSED, t, [Move("open", X_now, WSG_OPEN, hold=0.4)])
-            self.enter(memory, arm, "recover", t, plan, why="the object slipped out during the lift")
+            plan = plan_moves(X_now, WSG_CLOSED, t, [Move("open", X_now, WSG_OPEN, hold=self.params.slip_settle_s)])
+            self.enter(memory, arm, "recover", t, plan, why=f"the object slipped out during the lift (attempt {attempts})")
         elif mode == "lift" and finished:
             self._track_own(memory, self._source_cloud(context, memory, arm))
             self.enter(memory, arm, "wait_carry", t, why="lifted; waiting for the other arm")
@@ -992,31 +1188,57 @@ class SingleController(PlanFollowingController):
 
     def _step_joint(self, context: Context, memories: dict[str, ArmMemory], t: float) -> None:
         """The joint transitions, taken when every arm stands still in a waiting mode
-        (``next_joint_move``); first, the look at each bin delivered into by an arm that has
-        cleared out (the objects settled meanwhile)."""
+        (``next_joint_move``; with ``checked``, ``together_moves`` first); first, the look at each
+        bin delivered into by an arm that has cleared out (the objects settled meanwhile)."""
         modes = {arm: memory.mode for arm, memory in memories.items()}
         for arm in self.arms:
             if "delivered_at" in memories[arm].data and (modes[arm] != "wait_return" or self.params.fenced):
                 self._delivery_look(context, memories, arm)
         move = next_joint_move(modes, self.layout.order, self.params.schedule, self.layout.routes())
-        if move is not None:
-            self._move_together(context, memories, t, *move)
+        if move is None:
+            return
+        rejected = []
+        if self.params.schedule == "checked" and self.clearance is not None:
+            for kind, moves in together_moves(modes, self.layout.order, self.layout.routes()):
+                for d in (self.params.d, *self.params.retry_d):
+                    planned = self._plan_move(context, memories, t, moves, d)
+                    if planned is None:
+                        continue
+                    check = self._check(context, memories, planned, t)
+                    if check.min_distance_m >= self.params.clearance:
+                        self._start_move(memories, t, kind, moves, planned, d, check, rejected, together=True)
+                        return
+                    rejected.append({"modes": dict(moves), "d": d,
+                                     "predicted_min_arm_distance_m": round(check.min_distance_m, 4)})
+        kind, moves = move
+        planned = self._plan_move(context, memories, t, moves, self.params.d)
+        if planned is None:
+            self.failure = self.failure or "planning failed"
+            for arm in self.arms:
+                self._finish(memories[arm], arm, t, f"joint {kind} plan failed: {self._planning_error}")
+            return
+        check = self._check(context, memories, planned, t) if self.clearance is not None else None
+        self._start_move(memories, t, kind, moves, planned, self.params.d, check, rejected)
 
     def _targets(self, mode: str) -> dict[str, RigidTransform]:
         """Where an arm entering ``mode`` goes (``carry``: see ``_drop_spot``)."""
         return joint_targets(self.layout, mode, self.params.schedule)
 
-    def _move_together(self, context: Context, memories: dict[str, ArmMemory], t: float, kind: str,
-                       modes: dict[str, str]) -> None:
-        """Plans both arms' paths at once and starts them; a planning failure stops both arms.
+    def _plan_move(self, context: Context, memories: dict[str, ArmMemory], t: float, modes: dict[str, str],
+                   d: float) -> tuple[JointPlan, dict[str, float]] | None:
+        """Plans both arms' paths at once for a joint move; None if a QCQP step has no solution
+        (the error is kept in ``_planning_error``).
 
         Args:
             context: The controller's context.
             memories: Both arms' memories.
             t: Now (s).
-            kind: The joint plan's name (for the notes).
             modes: {arm: its next mode} for the arms that move on; the others (waiting, done)
                 stay where they are (or go to their park pose, when done), in the same plan.
+            d: The planned minimum end-effector distance (m).
+
+        Returns:
+            (the plan, {arm: its finger opening along it}) or None.
         """
         starts = {arm: self._commanded(context, memories[arm], arm, t) for arm in self.arms}
         ends, openings = {}, {}
@@ -1031,15 +1253,46 @@ class SingleController(PlanFollowingController):
             openings[arm] = WSG_CLOSED if holds else WSG_OPEN
         try:
             with self.plan_watch:
-                plan = plan_joint(starts, ends, t, self.layout, self.params)
+                plan = plan_joint(starts, ends, t, self.layout, dc.replace(self.params, d=d))
         except PlanningError as error:
-            self.failure = self.failure or "planning failed"
-            for arm in self.arms:
-                self._finish(memories[arm], arm, t, f"joint {kind} plan failed: {error}")
-            return
-        self.plans.append(plan_record(plan, kind, self.params.planner, self.plan_watch.durations[-1]))
+            self._planning_error = error
+            return None
+        return plan, openings
+
+    def _check(self, context: Context, memories: dict[str, ArmMemory], planned: tuple[JointPlan, dict[str, float]],
+               t: float):
+        """Predicts the whole-arm distance along a planned joint move (``ArmClearance.check``)
+        from both arms' measured joints."""
+        plan, openings = planned
+        arm_plan = arm_plans(plan, self.layout.order, openings, "check")
+        holding = frozenset(arm for arm in self.arms if openings[arm] == WSG_CLOSED)
+        return self.clearance.check({arm: self._q(context, arm) for arm in self.arms},
+                                    {arm: arm_plan[arm].pose_at for arm in self.arms}, t, float(plan.times[-1]), holding)
+
+    def _start_move(self, memories: dict[str, ArmMemory], t: float, kind: str, modes: dict[str, str],
+                    planned: tuple[JointPlan, dict[str, float]], d: float, check, rejected: list[dict],
+                    together: bool = False) -> None:
+        """Starts a planned joint move and records it (``plan_record``, plus which arms move, the
+        ``d`` it was planned with, the predicted whole-arm distance, whether it is a together move
+        that passed the check and the together moves tried before it that failed the check)."""
+        plan, openings = planned
+        record = plan_record(plan, kind, self.params.planner, self.plan_watch.durations[-1])
+        record["moving"] = [arm for arm, poses in zip(self.layout.order, (plan.poses1, plan.poses2))
+                            if pose_distance(poses[0], poses[-1])[0] > 1e-3]
+        record["d_m"] = d
+        record["modes"] = dict(modes)
+        if check is not None:
+            record["predicted_min_arm_distance_m"] = round(check.min_distance_m, 4)
+            record["check_compute_s"] = round(check.compute_s, 4)
+        record["together"] = together
+        record["rejected"] = rejected
+        self.plans.append(record)
         for arm, arm_plan in arm_plans(plan, self.layout.order, openings, kind).items():
             why = f"joint {kind} plan, {len(plan.times)} key frames, {plan.times[-1] - t:.2f} s"
+            if together:
+                why += f" (together: predicted arm distance {check.min_distance_m:.3f} m)"
+            elif rejected:
+                why += f" (taking turns: together, the arms would come {rejected[-1]['predicted_min_arm_distance_m']:.3f} m close)"
             self.enter(memories[arm], arm, modes.get(arm, memories[arm].mode), t, arm_plan, why=why)
 
     def _shares_with_busy_arm(self, arm: str, memories: dict[str, ArmMemory]) -> bool:
@@ -1064,9 +1317,10 @@ class SingleController(PlanFollowingController):
             cloud = self._source_cloud(context, memory, arm)
             own = self._track_own(memory, cloud)
             X_now = self._commanded(context, memory, arm, t)
-            X_WG, why = None, "none of its objects is left in the source bin"
+            X_WG, why, target = None, "none of its objects is left in the source bin", None
             if own.sum() >= self.params.min_object_points:
-                X_WG, why = self._grasp_an_object(context, arm, cloud, subset(cloud, own), X_now, searches, shared)
+                X_WG, why, target = self._grasp_an_object(context, arm, cloud, subset(cloud, own), X_now, searches, shared,
+                                                  memory.data.get("failed_grasps", []))
         if X_WG is None and own.sum() < self.params.min_object_points:
             self._finish(memory, arm, t, why)
             return
@@ -1075,9 +1329,14 @@ class SingleController(PlanFollowingController):
             if searches + 1 >= self.params.max_grasp_searches:
                 self.failure = self.failure or "no grasp found"
                 self._finish(memory, arm, t, f"{searches + 1} searches found no grasp: {why}")
+                return
+            plan = plan_moves(X_now, WSG_OPEN, t, [Move("pause", X_now, WSG_OPEN, hold=self.params.search_pause_s)])
+            self.enter(memory, arm, "recover", t, plan, why=f"search {searches + 1} found no grasp ({why}): looks again")
             return
         memory.counters["searches"] = 0
         memory.data["grasp_at"] = X_WG.translation()
+        memory.data["grasp_X_WG"] = X_WG
+        memory.data["carried_colour"] = object_colour(target)
         plan = plan_moves(X_now, WSG_OPEN, t, [
             Move("above", raised(X_WG, max(self.params.survey_z, X_now.translation()[2])), WSG_OPEN),
             Move("pre_grasp", backed_off(X_WG, 0.1), WSG_OPEN),
@@ -1089,7 +1348,9 @@ class SingleController(PlanFollowingController):
     def _track_own(self, memory: ArmMemory, cloud: PointCloud) -> np.ndarray:
         """Marks the cloud points of the arm's own objects: all but those of the objects the other
         arm delivered (``data["foreign"]``, updated to this look; ``data["seen"]``: its last look),
-        an object mostly foreign counting as foreign all over.
+        an object mostly foreign counting as foreign all over, but for the own points of the
+        last look that have not moved (``still_radius``): an own object that a delivery landed
+        against stays the arm's own.
 
         Args:
             memory: The arm's memory.
@@ -1099,14 +1360,18 @@ class SingleController(PlanFollowingController):
             Which points of ``cloud`` belong to the arm's own objects, shape (N,).
         """
         p_WP = cloud.xyzs().T
-        foreign = foreign_points(p_WP, memory.data.get("seen"), memory.data.get("foreign"),
-                                 self.params.own_radius, self.params.foreign_growth)
-        foreign = mostly_marked_objects(cloud, foreign)
+        p_WSeen, p_WForeign = memory.data.get("seen"), memory.data.get("foreign")
+        foreign = foreign_points(p_WP, p_WSeen, p_WForeign, self.params.own_radius, self.params.foreign_growth)
+        kept = None
+        if p_WSeen is not None:  # own points of the last look that are still where they were
+            kept = near(p_WP, p_WSeen[~near(p_WSeen, p_WForeign, 1e-6)], self.params.still_radius) & ~foreign
+        foreign = mostly_marked_objects(cloud, foreign, kept=kept, min_points=self.params.min_object_points)
         memory.data["seen"], memory.data["foreign"] = p_WP, p_WP[foreign]
         return ~foreign
 
     def _grasp_an_object(self, context: Context, arm: str, cloud: PointCloud, own: PointCloud,
-                         X_now: RigidTransform, searches: int, shared: bool = False) -> tuple[RigidTransform | None, str]:
+                         X_now: RigidTransform, searches: int, shared: bool = False,
+                         failed: list[RigidTransform] = ()) -> tuple[RigidTransform | None, str, PointCloud | None]:
         """Tries the arm's own objects from the highest down (the top of a pile first; in a shared
         bin those it reaches best first, ``_grasp_order``), sampling more candidates after
         fruitless searches.
@@ -1119,9 +1384,10 @@ class SingleController(PlanFollowingController):
             X_now: The gripper's commanded pose now.
             searches: Fruitless searches so far.
             shared: Whether another arm still picks from the same bin.
+            failed: The arm's grasps that failed so far (``_reachable_grasp``).
 
         Returns:
-            (the grasp pose, "") or (None, why none).
+            (the grasp pose, "", the object's points) or (None, why none, None).
         """
         objects = sorted(segment_objects(own), key=lambda o: self._grasp_order(arm, o, shared)) or [own]
         why = "no object has enough points"
@@ -1129,10 +1395,10 @@ class SingleController(PlanFollowingController):
             grasp = select_grasp(cloud, self._rng, self.params.num_candidates * (1 + searches),
                                  obstacles=self.layout.source[arm].obstacles, prefer="middle",
                                  gripper=open_gripper(), target=target)
-            X_WG, why = self._reachable_grasp(context, arm, grasp, X_now)
+            X_WG, why = self._reachable_grasp(context, arm, grasp, X_now, failed)
             if X_WG is not None:
-                return X_WG, ""
-        return None, why
+                return X_WG, "", target
+        return None, why, None
 
     def _grasp_order(self, arm: str, target: PointCloud, shared: bool) -> tuple[bool, float]:
         """Returns an object's sort key for the grasp search: the top of a pile first; in a shared
@@ -1152,8 +1418,14 @@ class SingleController(PlanFollowingController):
         distance = {a: float(np.linalg.norm((p_WO.mean(axis=0) - p_WB)[:2])) for a, p_WB in self.layout.p_WB.items()}
         return distance[arm] > min(distance.values()), top
 
-    def _reachable_grasp(self, context: Context, arm: str, grasp, X_now: RigidTransform) -> tuple:
+    def _reachable_grasp(self, context: Context, arm: str, grasp, X_now: RigidTransform,
+                         failed: list[RigidTransform] = ()) -> tuple:
         """Returns (the cheapest grasp whose pose and pre-grasp IK reaches, None) or (None, why).
+
+        Candidates like a grasp that failed before (``failed``, ``same_grasp``) go last. An arm
+        that reaches a candidate's spot but not its orientation (near its base, pointing
+        straight down is out of reach) tries it rolled about the closing axis G_x through the
+        pads' centre by ``reach_rolls`` (the same contacts, the approach tilted).
 
         An arm whose carry swings around its base (``Layout.swings``) grasps within ``max_reach``
         of its base and must also reach the poses above the grasp (the approach at ``survey_z``,
@@ -1162,19 +1434,28 @@ class SingleController(PlanFollowingController):
         behind it (in ``shared_bin`` trials it stalled there, and the other arm met its links)."""
         if not grasp.found:
             return None, grasp.reason
-        order = np.argsort(grasp.candidate_costs)[: self.params.reach_checks]
+        costs = np.asarray(grasp.candidate_costs, dtype=float).copy()
+        for index in range(len(costs)):  # a grasp like one that failed (slipped, closed on nothing) goes last
+            if any(same_grasp(RigidTransform(grasp.candidate_X_WG[index]), X) for X in failed):
+                costs[index] += 1e6
+        order = np.argsort(costs, kind="stable")[: self.params.reach_checks]
         q = self._q(context, arm)
         swings = self.layout.swings(arm, self.params.swing_angle)
+        p_GC = open_gripper().pad_center_G
         for index in order:
-            X_WG = self._wrist_centered(arm, RigidTransform(grasp.candidate_X_WG[index]), X_now, q[-1])
-            poses = [X_WG, backed_off(X_WG, 0.1)]
-            if swings:
-                poses += [raised(X_WG, self.params.survey_z), raised(X_WG, self.params.lift_z)]
-                if np.linalg.norm((X_WG.translation() - self.layout.p_WB[arm])[:2]) > self.params.max_reach:
-                    continue
-            reach = [check_reachable(self._plants[arm], X, q) for X in poses]
-            if all(reach) and (not swings or all(r.q[ELBOW] <= -self.params.min_elbow_bend for r in reach)):
-                return X_WG, ""
+            X_base = RigidTransform(grasp.candidate_X_WG[index])
+            for roll in (0.0, *[sign * r for r in self.params.reach_rolls for sign in (1.0, -1.0)]):
+                X_WG = self._wrist_centered(arm, rolled(X_base, roll, p_GC), X_now, q[-1])
+                poses = [X_WG, backed_off(X_WG, 0.1)]
+                if swings:
+                    poses += [raised(X_WG, self.params.survey_z), raised(X_WG, self.params.lift_z)]
+                    if np.linalg.norm((X_WG.translation() - self.layout.p_WB[arm])[:2]) > self.params.max_reach:
+                        continue
+                reach = [check_reachable(self._plants[arm], X, q) for X in poses]
+                if all(reach) and (not swings or all(r.q[ELBOW] <= -self.params.min_elbow_bend for r in reach)):
+                    return X_WG, ""
+                if swings or not reach[0] and reach[0].position_error > 0.01:
+                    break  # rolls help an arm that reaches the spot but not the orientation
         return None, f"none of the {len(order)} cheapest grasps is reachable" + (
             f" from above with the elbow bent by {self.params.min_elbow_bend} rad" if swings else "")
 
@@ -1213,6 +1494,8 @@ class SingleController(PlanFollowingController):
         """Records a failed grasp at the arm's last grasp spot; after ``max_attempts`` near one spot
         the arm gives up on that object. Returns the failed attempts near the spot."""
         spot = np.asarray(memory.data["grasp_at"])
+        if "grasp_X_WG" in memory.data:
+            memory.data["failed_grasps"] = [*memory.data.get("failed_grasps", []), memory.data["grasp_X_WG"]]
         failed = [*memory.data.get("failed_at", []), spot]
         memory.data["failed_at"] = failed
         attempts = sum(np.linalg.norm(f - spot) <= self.params.give_up_radius for f in failed)
@@ -1236,6 +1519,7 @@ class SingleController(PlanFollowingController):
         if holding:
             memory.counters["released"] = memory.counters.get("released", 0) + 1
             memory.data["delivered_at"] = X_drop.translation()
+            memory.data["delivered_colour"] = memory.data.get("carried_colour")
             memory.data["dropped_at"] = [*memory.data.get("dropped_at", []), X_drop.translation()]
         X_low = raised(X_drop, X_drop.translation()[2] - self.params.release_lower)
         plan = plan_moves(X_drop, WSG_CLOSED, t, [Move("lower", X_low, WSG_CLOSED),
@@ -1286,11 +1570,14 @@ class SingleController(PlanFollowingController):
         if owner is None:
             memories[arm].data.pop("delivered_at")
             return
-        p_WP = self._source_cloud(context, memories[owner], owner).xyzs().T
+        cloud = self._source_cloud(context, memories[owner], owner)
+        p_WP = cloud.xyzs().T
         data = memories[owner].data
         p_WSeen = data.get("seen", np.zeros((0, 3)))
+        colours = chromaticity(cloud.rgbs()) if cloud.has_rgbs() else None
         new = delivered_points(p_WSeen, p_WP, memories[arm].data.pop("delivered_at"), self.params.own_radius,
-                               self.params.delivery_reach)
+                               self.params.delivery_reach, colours, memories[arm].data.pop("delivered_colour", None),
+                               self.params.colour_tolerance)
         tracked = foreign_points(p_WP, p_WSeen, data.get("foreign"), self.params.own_radius, self.params.foreign_growth)
         data["seen"], data["foreign"] = p_WP, p_WP[new | tracked]
 
@@ -1362,6 +1649,28 @@ def joint_plan_summary(report: dict) -> dict:
     }
 
 
+def move_counts(plans: list[dict]) -> dict:
+    """Returns how a trial's joint moves went (from its ``plan_record``s):
+
+    * ``together_moves``: plans on which both arms moved; ``turn_moves``: one arm moved, the
+      other stood still;
+    * ``checked_together``: together moves (``together_moves``) taken after passing the
+      whole-arm check; ``checked_turns``: moves on which the arms took turns because every
+      together move failed it; ``checks``: together plans checked (each ``d`` tried counts);
+    * ``predicted_min_arm_distance_m``: the smallest predicted whole-arm distance of the
+      executed plans (m).
+    """
+    predicted = [p["predicted_min_arm_distance_m"] for p in plans if "predicted_min_arm_distance_m" in p]
+    return {
+        "together_moves": sum(len(p.get("moving", [])) > 1 for p in plans),
+        "turn_moves": sum(len(p.get("moving", [])) == 1 for p in plans),
+        "checked_together": sum(bool(p.get("together")) for p in plans),
+        "checked_turns": sum(bool(p.get("rejected")) and not p.get("together") for p in plans),
+        "checks": sum(len(p.get("rejected", [])) + bool(p.get("together")) for p in plans),
+        "predicted_min_arm_distance_m": min(predicted, default=None),
+    }
+
+
 class SingleControllers:
     """The single controller of a trial, as the runner sees it."""
 
@@ -1394,6 +1703,8 @@ class SingleControllers:
             "peak_jerk": max((max(p["peak_jerk"]) for p in plans), default=None),
             "max_tracking_error_m": {arm: round(e, 4) for arm, e in c.max_tracking_error.items()},
             "gave_up": c.gave_up,
+            "schedule": c.params.schedule,
+            **move_counts(plans),
             "exempt_objects": [],
         }
         return ControllerStats(
@@ -1428,9 +1739,10 @@ def build(builder: DiagramBuilder, station: Diagram, scenario: Scenario, spawn, 
     cameras = {arm: [CameraView(c, camera_pose(plant, plant_context, scenario.camera(c)).translation())
                      for c in layout.source[arm].region.cameras]
                for arm in layout.source}
+    controller_plants = {arm: pc.controller_plant() for arm, pc in pose_controllers.items()}
     controller = builder.AddSystem(SingleController(
-        layout, {arm: pc.controller_plant() for arm, pc in pose_controllers.items()}, cameras,
-        np.random.default_rng(rng.integers(2**32)), params))
+        layout, controller_plants, cameras, np.random.default_rng(rng.integers(2**32)), params,
+        ArmClearance(station, scenario, controller_plants)))
     controller.set_name("single_controller")
     for arm, pose_controller in pose_controllers.items():
         config = scenario.arms[arm]

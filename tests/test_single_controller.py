@@ -21,12 +21,20 @@ from bimanual.single_controller import (
     layout_for,
     delivered_points,
     foreign_points,
+    arm_plans,
+    chromaticity,
     joint_plan_summary,
     joint_targets,
+    mostly_marked_objects,
+    move_counts,
     near,
     next_joint_move,
     plan_joint,
+    rolled,
+    same_grasp,
+    together_moves,
 )
+from bimanual.single_together import ArmClearance
 from bimanual.trajectories import WSG_OPEN
 from bimanual.station import make_station
 
@@ -181,6 +189,78 @@ def test_an_arm_that_finishes_first_waits_above_the_bin_it_uses_next(station):
             assert np.linalg.norm(X_drop.translation() - layout.wait[waiter].translation()) >= SingleParams().d
 
 
+def test_the_checked_schedule_tries_moving_together_first():
+    """``checked`` (the default) first tries the moves on which more arms move at once: the paper's
+    swap when both hold their objects, and a clear-out together with the other arm's carry; the
+    fallback is the one-at-a-time move. In a shared source bin nothing more is tried."""
+    assert SingleParams().schedule == "checked"
+    order = ("right", "left")
+    routes = {"left": ("bin_left", "bin_right"), "right": ("bin_right", "bin_left")}
+    assert together_moves({"right": "wait_carry", "left": "wait_carry"}, order, routes) == [
+        ("carry", {"right": "carry", "left": "carry"})]
+    assert next_joint_move({"right": "wait_carry", "left": "wait_carry"}, order, "checked", routes) == (
+        "carry", {"right": "carry", "left": "aside"})  # what it falls back to
+    assert together_moves({"right": "wait_return", "left": "aside"}, order, routes) == [
+        ("carry", {"right": "clear", "left": "carry"})]
+    assert next_joint_move({"right": "wait_return", "left": "aside"}, order, "checked", routes) == (
+        "clear", {"right": "clear"})
+    for modes in ({"right": "clear", "left": "clear"}, {"right": "clear", "left": "wait_return"},
+                  {"right": "done", "left": "wait_carry"}):
+        assert together_moves(modes, order, routes) == []  # the turns already move every arm that can
+    shared = {"left": ("bin_source", "bin_destination"), "right": ("bin_source", "bin_destination")}
+    assert together_moves({"right": "wait_carry", "left": "wait_carry"}, order, shared) == []
+
+
+def _joint_move(layout, params, starts, ends):
+    plan = plan_joint(starts, ends, 0.0, layout, params)
+    poses = arm_plans(plan, layout.order, {arm: 0.0 for arm in layout.order}, "check")
+    return plan, {arm: poses[arm].pose_at for arm in layout.order}
+
+
+def test_the_whole_arm_check_sees_the_links_that_end_effector_planning_does_not(station):
+    """The paper's swap keeps the grippers d apart at every key frame, yet the predicted links
+    interpenetrate; one arm delivering while the other waits above its own bin keeps the
+    clearance; an arm clearing out while the other carries keeps it once planned with the larger
+    ``retry_d``. The predicted joints follow the plan (differential IK, as the pose controllers)."""
+    from bimanual.motion import arm_controller_plant, check_reachable
+    from bimanual.station import station_plant
+
+    station, scenario = station
+    params = SingleParams()
+    layout = layout_for(station, scenario, params)
+    far, near = layout.order
+    plants = {arm: arm_controller_plant(station, scenario, arm) for arm in layout.order}
+    clearance = ArmClearance(station, scenario, plants)
+    plant = station_plant(station)
+    q_default = {arm: plant.GetDefaultPositions(plant.GetModelInstanceByName(scenario.arms[arm].iiwa)) for arm in plants}
+    q_at = lambda poses: {arm: check_reachable(plants[arm], poses[arm], q_default[arm]).q for arm in plants}  # noqa: E731
+
+    plan, pose_at = _joint_move(layout, params, layout.survey, layout.drop)  # the swap
+    assert plan.key_frame_distances().min() >= params.d - 1e-8
+    swap = clearance.check(q_at(layout.survey), pose_at, 0.0, float(plan.times[-1]))
+    assert swap.min_distance_m < 0.0, swap  # the links would interpenetrate
+    assert swap.max_lag_m < 0.02  # the prediction follows the plan
+
+    starts = {far: layout.survey[far], near: layout.wait[near]}
+    plan, pose_at = _joint_move(layout, params, starts, {far: layout.drop[far], near: layout.wait[near]})
+    turn = clearance.check(q_at(starts), pose_at, 0.0, float(plan.times[-1]))
+    assert turn.min_distance_m >= params.clearance, turn
+
+    starts = {far: layout.drop[far], near: layout.wait[near]}
+    ends = {far: layout.wait[far], near: layout.drop[near]}
+    checks = []
+    for d in (params.d, *params.retry_d):
+        plan, pose_at = _joint_move(layout, dc.replace(params, d=d), starts, ends)
+        checks.append(clearance.check(q_at(starts), pose_at, 0.0, float(plan.times[-1])).min_distance_m)
+    assert max(checks) >= params.clearance, checks
+    assert checks[-1] > checks[0]  # a larger d keeps the links farther apart here
+    # the static distance is SceneGraph's: the arms at their default posture are far apart; a held
+    # object (a ball at the pads' centre) only brings the other arm nearer
+    q = q_at(ends)
+    assert 0.1 < clearance.distance(q_default) <= clearance.max_distance
+    assert clearance.distance(q, frozenset({near})) <= clearance.distance(q)
+
+
 def test_shared_bin_is_attempted_with_one_layout_and_turns_in_the_shared_bin():
     """shared_bin: both arms clear bin_source into bin_destination; the layout is the same code as
     crossing's (the fence is design 1's plane between the bases, but nothing is fenced); one arm
@@ -233,6 +313,76 @@ def test_a_released_object_is_told_from_what_was_in_the_bin():
     moved = after + [0.01, 0.0, 0.0]
     assert np.array_equal(near(moved, delivered, 0.03), new)
     assert not near(moved, None, 0.03).any() and not near(moved, np.zeros((0, 3)), 0.03).any()
+
+
+def test_a_delivery_that_takes_an_own_objects_place_is_told_by_its_colour():
+    """A delivered (blue) object knocks the own (grey) one aside and lands where it lay: the
+    largest new piece is the own object, pushed away; with the carried object's colour the
+    delivered one is found, all of it, also its points near where the own one lay."""
+    rng = np.random.default_rng(1)
+    block = lambda lo, hi, n: rng.uniform(lo, hi, (n, 3))  # noqa: E731
+    own_before = block([0.40, 0.20, 0.05], [0.45, 0.25, 0.10], 400)
+    delivered = block([0.40, 0.20, 0.05], [0.50, 0.27, 0.10], 800)  # mostly where the own one lay
+    own_after = block([0.55, 0.30, 0.05], [0.60, 0.35, 0.10], 400)  # pushed aside: all new
+    after = np.vstack([delivered, own_after])
+    new = ~near(after, own_before, 0.03)
+    assert new[800:].all() and 0 < new[:800].sum() < 400  # fewer of the delivered points are new
+    grey, blue = np.array([200, 200, 210]), np.array([40, 80, 210])
+    rgbs = np.vstack([np.tile(blue, (800, 1)), np.tile(grey, (400, 1))]).T * rng.uniform(0.7, 1.0, 1200)
+    colours = chromaticity(rgbs)
+    drop = np.array([0.45, 0.25, 0.4])
+    by_size = delivered_points(own_before, after, drop, 0.03, 0.2)
+    assert by_size[800:].all() and not by_size[:800].any()  # without colour: the wrong one
+    carried = np.median(chromaticity(np.tile(blue, (10, 1)).T * 0.9), axis=0)
+    by_colour = delivered_points(own_before, after, drop, 0.03, 0.2, colours, carried)
+    assert by_colour[:800].all() and not by_colour[800:].any()
+    # an object of two colours (a blue body, a red cap) is found with both, from its samples
+    red_cap = rng.uniform([0.40, 0.27, 0.08], [0.43, 0.30, 0.12], (120, 3))
+    after2 = np.vstack([after, red_cap])
+    rgbs2 = np.hstack([rgbs, np.tile([220, 30, 20], (120, 1)).T])
+    samples = chromaticity(np.hstack([np.tile(blue, (170, 1)).T, np.tile([220, 30, 20], (30, 1)).T]))
+    both = delivered_points(own_before, after2, drop, 0.03, 0.2, chromaticity(rgbs2), samples)
+    assert both[:800].all() and both[1200:].all() and not both[800:1200].any()
+    # a colour no new piece has: back to the largest
+    red = np.median(chromaticity(np.array([[220, 20, 20]]).T), axis=0)
+    assert np.array_equal(delivered_points(own_before, after, drop, 0.03, 0.2, colours, red), by_size)
+
+
+def test_an_own_object_that_a_delivery_touches_stays_own():
+    """A delivered object lying against an own one makes one segment, mostly foreign: the own
+    object's points that have not moved stay own; a small piece of them goes with the segment."""
+    from pydrake.perception import PointCloud
+
+    rng = np.random.default_rng(2)
+    own = rng.uniform([0.40, 0.20, 0.05], [0.45, 0.25, 0.10], (300, 3))
+    delivered = rng.uniform([0.452, 0.20, 0.05], [0.55, 0.30, 0.10], (900, 3))  # touching it
+    p = np.vstack([own, delivered])
+    cloud = PointCloud(len(p))
+    cloud.mutable_xyzs()[:] = p.T
+    marked = np.r_[np.zeros(300, dtype=bool), np.ones(900, dtype=bool)]
+    assert mostly_marked_objects(cloud, marked).all()  # without what is kept: all foreign
+    kept = ~marked
+    grown = mostly_marked_objects(cloud, marked, kept=kept, min_points=40)
+    assert np.array_equal(grown, marked)
+    sliver = kept & (p[:, 0] > 0.445)  # fewer than min_points: goes with the segment
+    assert 0 < sliver.sum() < 40 and mostly_marked_objects(cloud, marked, kept=sliver, min_points=40).all()
+    few = kept & (p[:, 0] > 0.435)  # at least min_points, but a small share of the segment: goes with it too
+    assert few.sum() >= 40 and few.sum() < 0.1 * len(p)
+    assert mostly_marked_objects(cloud, marked, kept=few, min_points=40).all()
+
+
+def test_a_grasp_rolled_about_its_closing_axis_keeps_its_pads_and_failed_grasps_are_recognised():
+    from pydrake.math import RigidTransform, RotationMatrix
+
+    X = RigidTransform(RotationMatrix.MakeZRotation(0.3), [0.4, -0.2, 0.2])
+    p_GC = np.array([0.0, 0.11, 0.0])
+    Y = rolled(X, 0.3, p_GC)
+    np.testing.assert_allclose(Y.multiply(p_GC), X.multiply(p_GC), atol=1e-12)  # the pads' centre stays
+    np.testing.assert_allclose(Y.rotation().matrix()[:, 0], X.rotation().matrix()[:, 0], atol=1e-12)  # G_x too
+    assert np.isclose(Y.rotation().matrix()[:, 1] @ X.rotation().matrix()[:, 1], np.cos(0.3))  # G_y tilts
+    assert same_grasp(X, X) and same_grasp(X, X @ RigidTransform(RotationMatrix.MakeYRotation(np.pi), np.zeros(3)))
+    assert not same_grasp(X, X @ RigidTransform(RotationMatrix.MakeYRotation(np.pi / 2), np.zeros(3)))
+    assert not same_grasp(X, RigidTransform(X.rotation(), X.translation() + [0.05, 0, 0]))
 
 
 def test_foreign_points_follow_a_delivered_object_and_take_in_its_hidden_rest():
@@ -288,6 +438,17 @@ def test_a_seeded_crossing_trial_succeeds_without_arm_contact():
     assert result.min_ee_distance_m >= d - sum(tracking.values()), (result.min_ee_distance_m, tracking)
     assert result.plan_compute_s and result.grasp_compute_s
     assert set(result.idle_time_s) == {"left", "right"}
+    # checked schedule: the swap was tried and refused (its links would meet); the arms moved together
+    # on the moves that passed the whole-arm check, and took turns on the others
+    params, plans = SingleParams(), notes["joint_plans"]
+    assert notes["schedule"] == "checked" and notes["together_moves"] >= 1 and notes["turn_moves"] >= 1
+    assert notes["checked_turns"] >= 1 and plans[0]["rejected"] and plans[0]["modes"] == {"right": "carry", "left": "aside"}
+    for plan in plans:
+        assert all(r["predicted_min_arm_distance_m"] < params.clearance for r in plan["rejected"])
+        if plan["together"]:
+            assert len(plan["moving"]) == 2 and plan["predicted_min_arm_distance_m"] >= params.clearance
+    # the prediction is what the monitor measured (within the arms' lag behind their commands)
+    assert abs(notes["predicted_min_arm_distance_m"] - result.min_arm_distance_m) <= sum(tracking.values())
 
 
 SHARED_SEED = 4  # a shared_bin seed whose first two deliveries (one per arm) come within SHARED_TIME_S
