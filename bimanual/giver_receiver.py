@@ -39,14 +39,14 @@ The receiver's carry to its bin: back off along -G_y, swing about its base by jo
 (``_carry_joints``), so that its wrist stays above the bin's walls and the opened fingers let
 the object fall instead of carrying it on the lower finger.
 
-The giver's carry: up to ``carry_height`` above its bin's centre (what hangs below clears the
-walls; over a far corner the arm would be stretched straight), a swing about its own base by
-joint 1 alone, then a joint-space line to ``offer_approach_height`` above the hand-over pose
-(``_carry_joints``, as the receiver's carry; differential IK following the swing in task space
-ran the wrist into a joint limit) and down onto it. Every stretch has a minimum-jerk time
-scaling (a jolt swings the hanging object and it slips); the samples of a joint-space line
-are passed through (``Move.through``), not stopped at. The hand-over pose leaves the giver's
-elbow bent (``DEFAULT_PADS_OFFSET``), so that it can back away along -G_y within reach.
+The giver's carry: straight up to ``carry_height`` above its bin (what hangs below clears the
+walls; over the bin's centre instead where straight up is out of reach, ``_carry_start``), a
+swing about its own base (a straight line would pass too close to it), then out and down to
+``offer_approach_height`` above the hand-over pose and onto it, every move with a minimum-jerk
+time scaling (a jolt swings the hanging object and it slips). After the hand-over it backs
+away along -G_y only as far as its arm reaches with the elbow still bent
+(``_retreat_distance``): at the agreed pose the arm is nearly straight, and straining for the
+full ``retreat_distance`` its elbow sank onto the receiver's forearm.
 
 The GIVER's state machine (roles swap after every transfer; ``transfers`` in total)::
 
@@ -136,16 +136,7 @@ from bimanual.handover_grasp import (
 )
 from bimanual.motion import check_reachable, joint_path_poses
 from bimanual.perception import Box, segment_objects, subset
-from bimanual.trajectories import (
-    GRIP_DURATION,
-    SMOOTH_PEAK_SPEED,
-    WSG_CLOSED,
-    WSG_OPEN,
-    Move,
-    backed_off,
-    plan_moves,
-    raised,
-)
+from bimanual.trajectories import GRIP_DURATION, WSG_CLOSED, WSG_OPEN, Move, backed_off, plan_moves, raised
 
 GIVER, RECEIVER = "GIVER", "RECEIVER"
 WAIT_MODES = ("wait_giver", "offer", "holding")  # modes spent waiting on the channel (idle time)
@@ -167,7 +158,10 @@ class HandoverParams:
         approach_distance: Pre-grasp distance back along -G_y (m), both roles.
         approach_speed: Speed of the last approach to a grasp (m/s).
         lift_height: The giver's first, slow lift from the bin (m).
-        retreat_distance: How far the giver backs off along -G_y after opening (m).
+        retreat_distance: How far the giver backs off along -G_y after opening (m), or less, down to
+        min_retreat_distance: ... this (m), where the arm would not reach (``_retreat_distance``)
+            or would have its elbow (joint 4)
+        min_elbow_bend: ... straighter than this (rad).
         retreat_speed: Its speed (m/s): slow, so it does not drag the object.
         carry_height: The giver lifts its gripper this high above its bin's centre before it
             swings to the hand-over, so that an object hanging below the pads clears the walls (m).
@@ -230,6 +224,8 @@ class HandoverParams:
     approach_speed: float = 0.1
     lift_height: float = 0.1
     retreat_distance: float = 0.15
+    min_retreat_distance: float = 0.06
+    min_elbow_bend: float = 0.3
     retreat_speed: float = 0.05
     carry_height: float = 0.4
     offer_approach_height: float = 0.03
@@ -681,36 +677,42 @@ class HandoverArmController(PlanFollowingController):
             self._go(memory, "recover", t, plan, why=f"fingers closed on nothing (attempt {attempts})")
             return
         p_GC = wsg_gripper_model(0.0).pad_center_G
-        X_up = self._over_bin_centre(X_now, p_GC)
+        X_up = self._carry_start(X_now, p_GC, self._q(context))
         X_handover = self.workspace.X_WG_handover
         # Swing about the base (a straight line from the bin passes too close to it), then out and
         # down to just above the hand-over pose: out at the carry height the elbow would straighten.
         swing = swing_waypoints(X_up, self.workspace.p_WB, X_handover.multiply(p_GC), p_GC)
-        X_above = raised(X_handover, X_handover.translation()[2] + self.params.offer_approach_height)
-        lift = Move("above_bin", X_up, WSG_CLOSED)
-        hold_still = Move("hold_still", X_handover, WSG_CLOSED, hold=self.params.hold_still_s)
-        carry = self._carry_joints(X_up, swing[-1], X_above, self._q(context))
-        if carry is None:  # no IK solution: swing in task space and let differential IK follow
-            swing[-1] = raised(swing[-1], X_above.translation()[2])
-            X_handover = closest_equivalent_grasp(X_handover, swing[-1])  # the twin that turns the wrist less
-            moves = [lift, *[Move(f"swing_{i}", X, WSG_CLOSED) for i, X in enumerate(swing)]]
-        else:
-            waypoints, X_above = carry
-            X_handover = closest_equivalent_grasp(X_handover, X_above)  # the twin IK chose above it
-            moves = [lift, *self._joint_waypoint_moves(waypoints, WSG_CLOSED, "carry")]
-        plan = self._plan(X_now, WSG_CLOSED, t, [*moves, Move("handover", X_handover, WSG_CLOSED), hold_still],
-                          carrying=True)
+        swing[-1] = raised(swing[-1], X_handover.translation()[2] + self.params.offer_approach_height)
+        X_handover = closest_equivalent_grasp(X_handover, swing[-1])  # the twin that turns the wrist less
+        plan = self._plan(X_now, WSG_CLOSED, t, [
+            Move("above_bin", X_up, WSG_CLOSED),
+            *[Move(f"swing_{i}", X, WSG_CLOSED) for i, X in enumerate(swing)],
+            Move("handover", X_handover, WSG_CLOSED),
+            Move("hold_still", X_handover, WSG_CLOSED, hold=self.params.hold_still_s),
+        ], carrying=True)
         self._go(memory, "carry", t, plan, why=f"holding, opening {self._wsg(context)[0]:.3f} m")
 
-    def _over_bin_centre(self, X_WG: RigidTransform, p_GC: np.ndarray) -> RigidTransform:
-        """Returns X_WG moved up to ``carry_height`` above its bin's centre (what hangs below the
-        pads clears the walls), the pads over the centre: at the carry height over a far corner
-        of the bin the arm would be stretched straight, its wrist at a joint limit."""
+    def _carry_start(self, X_WG: RigidTransform, p_GC: np.ndarray, q: np.ndarray) -> RigidTransform:
+        """Returns where the carry starts: ``carry_height`` above its bin's centre (what hangs below
+        the pads clears the walls), straight above X_WG if the arm reaches there, else with the
+        pads over the bin's centre (over a far corner the arm would be stretched straight, and
+        the swing that follows ran its wrist into a joint limit)."""
         p_WBin = self.workspace.own_bin.center_W()
+        X_up = raised(X_WG, max(p_WBin[2] + self.params.carry_height, X_WG.translation()[2]))
+        if check_reachable(self._plant, X_up, q):
+            return X_up
         shift = p_WBin - X_WG.multiply(p_GC)
-        p_WG = X_WG.translation() + [shift[0], shift[1], 0.0]
-        p_WG[2] = max(p_WBin[2] + self.params.carry_height, p_WG[2])
-        return RigidTransform(X_WG.rotation(), p_WG)
+        return RigidTransform(X_up.rotation(), X_up.translation() + [shift[0], shift[1], 0.0])
+
+    def _retreat_distance(self, X_WG: RigidTransform, q: np.ndarray) -> float:
+        """Returns how far the giver backs away along -G_y from X_WG: ``retreat_distance``, or less
+        where that is out of reach or leaves its elbow within ``min_elbow_bend`` of straight
+        (straining for a pose out of reach, the arm's elbow sank onto the receiver's forearm)."""
+        for distance in np.linspace(self.params.retreat_distance, self.params.min_retreat_distance, 5):
+            reach = check_reachable(self._plant, backed_off(X_WG, distance), q)
+            if reach and abs(reach.q[3]) >= self.params.min_elbow_bend:
+                return float(distance)
+        return self.params.min_retreat_distance
 
     def _arrive(self, context: Context, memory: ArmMemory, t: float) -> None:
         """At the hand-over pose: offer (raise ``in_position``) if it still holds the object."""
@@ -729,12 +731,12 @@ class HandoverArmController(PlanFollowingController):
         """Waits for the receiver's ``grasped``; then opens and backs off along -G_y."""
         if self._peer(context, "peer_grasped"):
             X_now = memory.plan.poses[-1]
+            distance = self._retreat_distance(X_now, self._q(context))
             plan = self._plan(X_now, WSG_CLOSED, t, [
                 Move("open", X_now, WSG_OPEN, hold=GRIP_DURATION),
-                Move("retreat", backed_off(X_now, self.params.retreat_distance), WSG_OPEN,
-                     hold=self.params.retreat_distance / self.params.retreat_speed),
+                Move("retreat", backed_off(X_now, distance), WSG_OPEN, hold=distance / self.params.retreat_speed),
             ])
-            self._go(memory, "release", t, plan, why="peer grasped: open and back off")
+            self._go(memory, "release", t, plan, why=f"peer grasped: open and back off {distance:.2f} m")
         elif t - memory.mode_since > self.params.wait_grasped_s:
             self._fail("timeout", t)
             self._return_object(context, memory, t, f"no grasped signal in {self.params.wait_grasped_s:.0f} s")
@@ -858,16 +860,14 @@ class HandoverArmController(PlanFollowingController):
 
     def _carry_joints(self, X_back: RigidTransform, X_swung: RigidTransform, X_over: RigidTransform,
                       q_now: np.ndarray) -> tuple[list[np.ndarray], RigidTransform] | None:
-        """Returns the joint way points of a carry and its final pose, or None without an IK solution.
+        """Returns the joint way points of the carry from the hand-over to above its bin and its
+        final pose, or None without an IK solution.
 
-        Both roles carry this way: the receiver from the hand-over to above its bin, the giver
-        from above its bin to above the hand-over pose. First the swing about its base from
-        ``X_back``, by joint 1 alone with the rest of the posture kept, to the heading of
-        ``X_swung`` (differential IK following the swing in task space drifted into postures it
-        could not leave, or ran the wrist into a joint limit); then a straight joint-space line
-        to ``X_over`` or its finger-swapped twin, whichever is less joint travel
-        (``least_travel_grasp``). Where joint 1 would pass its limit, the joint-space line goes
-        straight from ``X_back``.
+        First the swing about its base, at the hand-over's height, by joint 1 alone with the
+        rest of the posture kept (differential IK following the swing in task space drifted into
+        postures it could not leave); then a straight joint-space line to the top-down pose over
+        the bin (``least_travel_grasp``). Where joint 1 would pass its limit, the joint-space
+        line goes straight from the hand-over.
         """
         at_back = check_reachable(self._plant, X_back, q_now)
         if not at_back:
@@ -883,37 +883,14 @@ class HandoverArmController(PlanFollowingController):
         return None if over is None else ([*waypoints, over[1]], over[0])
 
     def _joint_moves(self, q_from: np.ndarray, q_to: np.ndarray, opening: float, label: str,
-                     speed: float | None = None, through: bool = False) -> list[Move]:
+                     speed: float | None = None) -> list[Move]:
         """Returns key frames along the joint-space line from ``q_from`` to ``q_to`` (the last
         one excluded: the caller ends on its exact pose), timed by ``speed`` (rad/s, largest
-        joint; default ``approach_joint_speed``), passed ``through`` in a smooth plan."""
+        joint; default ``approach_joint_speed``)."""
         poses = joint_path_poses(self._plant, q_from, q_to)
         step = float(np.max(np.abs(np.asarray(q_to) - q_from))) / len(poses)
         hold = max(step / (speed or self.params.approach_joint_speed), 0.05)
-        return [Move(f"{label}_{i}", X, opening, hold=hold, through=through) for i, X in enumerate(poses[:-1])]
-
-    def _joint_waypoint_moves(self, waypoints: list[np.ndarray], opening: float, label: str,
-                              end_hold: float | None = None) -> list[Move]:
-        """Returns key frames along joint-space lines through ``waypoints`` at ``carry_joint_speed``,
-        ending on the exact pose of each way point after the first.
-
-        Args:
-            waypoints: Joint positions (7 each), the first where the arm stands.
-            opening: Finger opening all along (m).
-            label: Key-frame label prefix.
-            end_hold: How long to take over the last step onto each way point (s); None: a smooth
-                carry, the samples passed through (``Move.through``) with one minimum-jerk time
-                scaling from way point to way point, the peak joint speed ``carry_joint_speed``.
-        """
-        smooth = end_hold is None
-        speed = self.params.carry_joint_speed / (SMOOTH_PEAK_SPEED if smooth else 1.0)
-        moves = []
-        for i, (q_a, q_b) in enumerate(zip(waypoints[:-1], waypoints[1:])):
-            steps = self._joint_moves(q_a, q_b, opening, f"{label}{i}", speed, through=smooth)
-            last = end_hold if end_hold is not None else (steps[0].hold if steps else 0.3)
-            moves += [*steps, Move(f"{label}{i}_end", gripper_pose(self._plant, self._plant_context, q_b), opening,
-                                   hold=last)]
-        return moves
+        return [Move(f"{label}_{i}", X, opening, hold=hold) for i, X in enumerate(poses[:-1])]
 
     def _after_receive(self, context: Context, memory: ArmMemory, t: float) -> None:
         """Checks the grip once the fingers have stopped: holds it -> raise ``grasped``; else open,
@@ -971,8 +948,12 @@ class HandoverArmController(PlanFollowingController):
                 Move("over_bin", X_over, WSG_CLOSED)], carrying=True)
         else:
             waypoints, X_end = carry
-            moves = [back, *self._joint_waypoint_moves(waypoints, WSG_CLOSED, "carry", end_hold=0.3),
-                     Move("over_bin", X_end, WSG_CLOSED, hold=0.3)]
+            moves = [back]
+            for i, (q_a, q_b) in enumerate(zip(waypoints[:-1], waypoints[1:])):
+                moves += self._joint_moves(q_a, q_b, WSG_CLOSED, f"carry{i}", self.params.carry_joint_speed)
+                moves.append(Move(f"carry{i}_end", gripper_pose(self._plant, self._plant_context, q_b), WSG_CLOSED,
+                                  hold=0.3))
+            moves.append(Move("over_bin", X_end, WSG_CLOSED, hold=0.3))
             plan = self._plan(X_now, WSG_CLOSED, t, moves)
         self._go(memory, "deliver", t, plan, why="giver clear (in_position = 0): carry to its bin, grasped = 0")
 

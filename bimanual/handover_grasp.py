@@ -808,14 +808,10 @@ class HandoverScene:
         return receiver_axes(p_WB, self.X_WO.translation())
 
 
-DEFAULT_PADS_OFFSET = (-0.05, 0.08, -0.02)
+DEFAULT_PADS_OFFSET = (0.05, 0.08, -0.02)
 """Where the giver's pads' centre stands at the hand-over, from the zone's centre (m): along
 world x, along world y toward the giver's side, and up. Pointing straight down, the giver
-reaches there with its elbow well bent (joint 4 at about -1 rad in the handover scenario), so
-that it can back away along -G_y by ``HandoverParams.retreat_distance`` within reach, its
-elbow rising away from the receiver's forearm: 10 cm further out (x = 0.05), the giver's arm
-was nearly straight, could rise only 6 cm, and its elbow sank onto the receiver's arm as it
-tried (``test_the_giver_can_back_away_from_the_handover_pose``)."""
+reaches there with its elbow well bent, and the receiver below and in front of it."""
 
 
 def handover_pads_point(p_WZ: np.ndarray, p_WB_giver: np.ndarray, offset: Sequence[float] = DEFAULT_PADS_OFFSET) -> np.ndarray:

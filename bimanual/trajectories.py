@@ -167,9 +167,6 @@ class KeyframePlan:
         smooth: Start and stop at every key frame with a minimum-jerk time scaling
             (``minimum_jerk_time``) instead of moving at constant speed between them: a jolt at a key
             frame swings what hangs in the gripper.
-        stops: With ``smooth``, which key frames it stops at (default: all); it passes through
-            the others, one minimum-jerk time scaling spanning the key frames between two stops
-            (e.g. the samples of a joint-space line, ``Move.through``).
     """
 
     times: np.ndarray
@@ -177,7 +174,6 @@ class KeyframePlan:
     openings: np.ndarray
     labels: list[str]
     smooth: bool = False
-    stops: np.ndarray | None = None
 
     def pose_trajectory(self) -> PiecewisePose:
         """Returns the gripper pose trajectory through the key frames."""
@@ -193,8 +189,7 @@ class KeyframePlan:
             return self.poses[0]
         t = float(np.clip(t, self.times[0], self.times[-1]))
         if self.smooth:
-            stops = self.times if self.stops is None else self.times[np.asarray(self.stops, bool)]
-            t = minimum_jerk_time(stops, t)
+            t = minimum_jerk_time(self.times, t)
         return self._trajectory.GetPose(t)
 
     @functools.cached_property
@@ -234,15 +229,12 @@ class Move:
         opening: The finger opening commanded at that key frame (m).
         hold: If given, the key frame comes this long after the previous one (s), whatever the
             distance (e.g. standing still while the fingers close).
-        through: In a smooth plan, pass through this key frame without stopping
-            (``KeyframePlan.stops``).
     """
 
     label: str
     pose: RigidTransform
     opening: float
     hold: float | None = None
-    through: bool = False
 
 
 def plan_moves(
@@ -282,9 +274,7 @@ def plan_moves(
         poses.append(move.pose)
         openings.append(move.opening)
         labels.append(move.label)
-    stops = np.array([True, *(not move.through for move in moves)])
-    stops[-1] = True
-    return KeyframePlan(np.array(times), poses, np.array(openings), labels, smooth, stops)
+    return KeyframePlan(np.array(times), poses, np.array(openings), labels, smooth)
 
 
 def pick_and_place(

@@ -247,27 +247,6 @@ def test_smooth_plans_stop_at_every_key_frame_within_the_speed_limit():
         np.testing.assert_allclose(smooth.pose_at(key).translation(), X.translation(), atol=1e-9)
 
 
-def test_smooth_plans_pass_through_key_frames_marked_through():
-    """One minimum-jerk stretch spans the key frames passed through: the motion comes to rest at
-    the stops only, and passes the other key frames in order on that profile's schedule."""
-    moves = [Move(f"s{i}", RigidTransform([0.05 * (i + 1), 0.0, 0.0]), 0.1, hold=0.25, through=True) for i in range(5)]
-    moves.append(Move("end", RigidTransform([0.3, 0.0, 0.0]), 0.1, hold=0.25))
-    plan = plan_moves(RigidTransform(), 0.1, 0.0, moves, smooth=True)
-    assert plan.stops.tolist() == [True, False, False, False, False, False, True]
-    dt = 1e-3
-    t = np.arange(plan.times[0], plan.times[-1] - dt, dt)
-    x = np.array([plan.pose_at(ti).translation()[0] for ti in t])
-    speed = np.diff(x) / dt
-    assert np.all(speed >= -1e-9)  # forward all the way, no stop and go
-    for key in plan.times[1:-1]:  # moving through the samples (a stop-at-every-frame plan is at rest there)
-        assert speed[int(round((key - t[0]) / dt))] > 0.05
-    np.testing.assert_allclose(speed.max(), SMOOTH_PEAK_SPEED * 0.3 / 1.5, rtol=0.01)  # one profile over 1.5 s
-    # the key frames are passed on the minimum-jerk profile's schedule (not on the linear one)
-    u = (plan.times[3] - plan.times[0]) / (plan.times[-1] - plan.times[0])
-    np.testing.assert_allclose(plan.pose_at(plan.times[3]).translation()[0],
-                               0.3 * (10 * u**3 - 15 * u**4 + 6 * u**5), atol=1e-9)
-
-
 def test_joint_path_poses_follow_the_joint_space_line():
     scenario = load_scenario("handover")
     station = make_station(scenario)

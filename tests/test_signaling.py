@@ -145,49 +145,48 @@ def test_the_receiver_carries_by_a_swing_of_joint_1_then_top_down_over_its_bin(t
 
 
 @pytest.mark.parametrize("giver", ["left", "right"])
-def test_the_giver_can_back_away_from_the_handover_pose(trial, giver):
-    """Every pose of the giver's retreat along -G_y is reachable with the elbow still bent: at
-    the old pose (10 cm further out) the arm was straight after 6 cm and its elbow sank."""
+def test_the_giver_backs_away_only_as_far_as_it_reaches_with_its_elbow_bent(trial, giver):
+    """At the agreed pose the giver's arm is nearly straight: the full ``retreat_distance`` is out
+    of reach (straining for it, its elbow sank onto the receiver's forearm), so it backs away
+    less, and every pose on the way is reachable."""
     from bimanual.motion import check_reachable
     from bimanual.trajectories import backed_off
 
     controller = trial.controllers.controllers[giver]
     X_handover, params = controller.workspace.X_WG_handover, controller.params
-    q = np.array([-0.5, 0.9, -0.4, -1.0, 0.3, 1.7, 2.4]) * (1 if giver == "left" else [-1, 1, -1, 1, -1, 1, -1])
-    for h in np.linspace(0.0, params.retreat_distance, 6):
+    q = np.array([-0.5, 0.9, -0.4, -0.5, 0.3, 1.8, 2.4]) * (1 if giver == "left" else [-1, 1, -1, 1, -1, 1, -1])
+    q = check_reachable(controller._plant, X_handover, q).q
+    full = check_reachable(controller._plant, backed_off(X_handover, params.retreat_distance), q)
+    assert not full or abs(full.q[3]) < params.min_elbow_bend  # the full retreat strains the arm
+    distance = controller._retreat_distance(X_handover, q)
+    assert params.min_retreat_distance <= distance < params.retreat_distance
+    for h in np.linspace(0.0, distance, 4):
         reach = check_reachable(controller._plant, backed_off(X_handover, h), q)
         assert reach, f"{giver} cannot back {h:.2f} m away from its hand-over pose"
-        assert abs(reach.q[3]) > 0.3, f"{giver}'s elbow is nearly straight ({reach.q[3]:.2f} rad) {h:.2f} m up"
         q = reach.q
 
 
-def test_the_giver_carries_from_a_far_corner_of_its_bin_by_joints(trial):
-    """Over the far corner of its bin the giver's arm is nearly straight: it lifts over the bin's
-    centre and goes to above the hand-over pose by joint-space lines (differential IK along the
-    task-space swing ran the wrist into its limit there)."""
+def test_the_giver_starts_its_carry_over_its_bins_centre_when_straight_up_is_out_of_reach(trial):
+    """Over a far corner of its bin the giver's arm is nearly straight: straight up to the carry
+    height is out of reach (seed 44 at b4f8209: the swing that followed ran the wrist into a
+    joint limit), so it rises to above the bin's centre; elsewhere it rises straight up."""
     from bimanual.motion import check_reachable
 
     giver = trial.controllers.controllers["left"]
     ws, plant = giver.workspace, giver._plant
     p_GC = wsg_gripper_model(0.0).pad_center_G
-    q_now = np.array([1.55, 1.04, -0.21, -0.8, 0.19, 1.31, 2.91])  # seed 44, lifted from the far corner
-    X_pick = gr.gripper_pose(plant, plant.CreateDefaultContext(), q_now)
-    assert np.linalg.norm(X_pick.multiply(p_GC)[:2] - ws.own_bin.center_W()[:2]) > 0.1
     z_carry = ws.own_bin.center_W()[2] + giver.params.carry_height
-    assert not check_reachable(plant, gr.raised(X_pick, z_carry), q_now)  # straight up: out of reach
-    X_up = giver._over_bin_centre(X_pick, p_GC)
+    q_far = np.array([1.55, 1.04, -0.21, -0.8, 0.19, 1.31, 2.91])  # seed 44, lifted from the far corner
+    X_far = gr.gripper_pose(plant, plant.CreateDefaultContext(), q_far)
+    assert np.linalg.norm(X_far.multiply(p_GC)[:2] - ws.own_bin.center_W()[:2]) > 0.1
+    assert not check_reachable(plant, gr.raised(X_far, z_carry), q_far)
+    X_up = giver._carry_start(X_far, p_GC, q_far)
     np.testing.assert_allclose(X_up.multiply(p_GC)[:2], ws.own_bin.center_W()[:2], atol=1e-9)
-    assert X_up.translation()[2] >= ws.own_bin.center_W()[2] + giver.params.carry_height - 1e-9
-    X_above = gr.raised(ws.X_WG_handover, ws.X_WG_handover.translation()[2] + giver.params.offer_approach_height)
-    swing = gr.swing_waypoints(X_up, ws.p_WB, ws.X_WG_handover.multiply(p_GC), p_GC)
-    carry = giver._carry_joints(X_up, swing[-1], X_above, q_now)
-    assert carry is not None
-    waypoints, X_end = carry
-    np.testing.assert_allclose(X_end.translation(), X_above.translation(), atol=1e-9)
-    moves = giver._joint_waypoint_moves(waypoints, gr.WSG_CLOSED, "carry")
-    plan = gr.plan_moves(X_up, gr.WSG_CLOSED, 0.0, moves, smooth=True)
-    assert plan.stops.sum() == len(waypoints)  # it stops at the way points only
-    assert sum(move.through for move in moves) == len(moves) - (len(waypoints) - 1)
+    assert X_up.translation()[2] == pytest.approx(z_carry)
+    assert check_reachable(plant, X_up, q_far)
+    X_near = RigidTransform(X_far.rotation(), X_far.translation() + np.r_[ws.own_bin.center_W()[:2] - X_far.multiply(p_GC)[:2], 0.0])
+    X_straight = giver._carry_start(X_near, p_GC, q_far)  # over the centre already: straight up
+    np.testing.assert_allclose(X_straight.translation()[:2], X_near.translation()[:2], atol=1e-9)
 
 
 def test_the_receiver_judges_its_grip_only_once_its_fingers_have_stopped(trial):
