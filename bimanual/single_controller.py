@@ -321,7 +321,7 @@ class SingleParams:
     max_grasp_searches: int = 3
     give_up_radius: float = 0.06
     reach_checks: int = 8
-    reach_rolls: tuple[float, ...] = (0.2, 0.4)
+    reach_rolls: tuple[float, ...] = (0.2, 0.4, 0.6)
     search_pause_s: float = 0.5
     slip_settle_s: float = 1.0
     carry_speed: float = 0.3
@@ -656,7 +656,8 @@ def of_colour(colours: np.ndarray, colour: np.ndarray, tolerance: float, share: 
 
 def delivered_points(p_WBefore: np.ndarray, p_WAfter: np.ndarray, p_WDrop: np.ndarray, radius: float,
                      reach: float, colours: np.ndarray | None = None, colour: np.ndarray | None = None,
-                     colour_tolerance: float = 0.1) -> np.ndarray:
+                     colour_tolerance: float = 0.1, colours_before: np.ndarray | None = None,
+                     still_radius: float = 0.01) -> np.ndarray:
     """Returns which points of a bin's cloud belong to an object just released into it.
 
     The two looks are taken before the delivery and once the object has settled, and nothing
@@ -669,7 +670,10 @@ def delivered_points(p_WBefore: np.ndarray, p_WAfter: np.ndarray, p_WDrop: np.nd
     the object it pushed away is all new, and touching it, the two are one segment. Without a
     colour (or no piece of it with ``MIN_NEW_POINTS`` new points): the largest object of the new
     points. (The other new pieces are what it knocked, or what an arm hid at the first look.) The
-    piece of its colour is grown by ``EDGE_HOPS`` hops to its edges and highlights.
+    piece of its colour is grown by ``EDGE_HOPS`` hops to its edges and highlights. With the
+    look before's colours, points within ``still_radius`` of a point of the same colour before
+    are left out: an own object of the delivered one's colour (two soup cans) that it touches
+    but did not move.
 
     Args:
         p_WBefore: The bin's points before the delivery, shape (M, 3).
@@ -680,6 +684,8 @@ def delivered_points(p_WBefore: np.ndarray, p_WAfter: np.ndarray, p_WDrop: np.nd
         colours: The ``chromaticity`` of p_WAfter's points, shape (N, 3), or None.
         colour: The carried object's colours (``object_colour`` of its points at the grasp), or None.
         colour_tolerance: Largest colour distance (chromaticity) of a point of the object.
+        colours_before: The ``chromaticity`` of p_WBefore's points, shape (M, 3), or None.
+        still_radius: How near a point of the same colour before a point is unmoved (m).
 
     Returns:
         A mask over p_WAfter.
@@ -692,12 +698,17 @@ def delivered_points(p_WBefore: np.ndarray, p_WAfter: np.ndarray, p_WDrop: np.nd
     cloud.mutable_xyzs()[:] = p_WAfter[index].T
     found = np.zeros(len(p_WAfter), dtype=bool)
     if colours is not None and colour is not None:  # the pieces of its colour, new or not; the one most new
-        alike = np.flatnonzero(of_colour(colours, colour, colour_tolerance))
+        unmoved = np.zeros(len(p_WAfter), dtype=bool)  # what lay there before, in the same colour
+        if colours_before is not None and len(p_WBefore):
+            distance, nearest = cKDTree(p_WBefore).query(p_WAfter)
+            unmoved = (distance <= still_radius) & (np.linalg.norm(colours - colours_before[nearest], axis=1)
+                                                    <= colour_tolerance)
+        alike = np.flatnonzero(of_colour(colours, colour, colour_tolerance) & ~unmoved)
         pieces = [alike[cKDTree(p_WAfter[alike]).query(piece.xyzs().T)[1]] for piece in _segments(p_WAfter[alike])]
         if pieces and max(new[piece].sum() for piece in pieces) >= MIN_NEW_POINTS:
             found[max(pieces, key=lambda piece: new[piece].sum())] = True
             for _ in range(EDGE_HOPS):  # its edges and highlights, whose colours stray
-                found |= near(p_WAfter, p_WAfter[found], EDGE_HOP_M)
+                found |= near(p_WAfter, p_WAfter[found], EDGE_HOP_M) & ~unmoved
             return found
     objects = [index[cKDTree(p_WAfter[index]).query(o.xyzs().T)[1]] for o in segment_objects(cloud)]  # largest first
     if objects:
@@ -1367,6 +1378,7 @@ class SingleController(PlanFollowingController):
             kept = near(p_WP, p_WSeen[~near(p_WSeen, p_WForeign, 1e-6)], self.params.still_radius) & ~foreign
         foreign = mostly_marked_objects(cloud, foreign, kept=kept, min_points=self.params.min_object_points)
         memory.data["seen"], memory.data["foreign"] = p_WP, p_WP[foreign]
+        memory.data["seen_colours"] = chromaticity(cloud.rgbs()) if cloud.has_rgbs() else None
         return ~foreign
 
     def _grasp_an_object(self, context: Context, arm: str, cloud: PointCloud, own: PointCloud,
@@ -1575,11 +1587,15 @@ class SingleController(PlanFollowingController):
         data = memories[owner].data
         p_WSeen = data.get("seen", np.zeros((0, 3)))
         colours = chromaticity(cloud.rgbs()) if cloud.has_rgbs() else None
+        colours_seen = data.get("seen_colours")
         new = delivered_points(p_WSeen, p_WP, memories[arm].data.pop("delivered_at"), self.params.own_radius,
                                self.params.delivery_reach, colours, memories[arm].data.pop("delivered_colour", None),
-                               self.params.colour_tolerance)
+                               self.params.colour_tolerance,
+                               colours_seen if colours_seen is not None and len(colours_seen) == len(p_WSeen) else None,
+                               self.params.still_radius)
         tracked = foreign_points(p_WP, p_WSeen, data.get("foreign"), self.params.own_radius, self.params.foreign_growth)
         data["seen"], data["foreign"] = p_WP, p_WP[new | tracked]
+        data["seen_colours"] = colours
 
     def _finish(self, memory: ArmMemory, arm: str, t: float, why: str) -> None:
         """The arm has nothing left to do: it holds where it is until a joint plan parks it."""

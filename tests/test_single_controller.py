@@ -343,6 +343,16 @@ def test_a_delivery_that_takes_an_own_objects_place_is_told_by_its_colour():
     samples = chromaticity(np.hstack([np.tile(blue, (170, 1)).T, np.tile([220, 30, 20], (30, 1)).T]))
     both = delivered_points(own_before, after2, drop, 0.03, 0.2, chromaticity(rgbs2), samples)
     assert both[:800].all() and both[1200:].all() and not both[800:1200].any()
+    # a delivery of the same colour as an own object it lands against (two soup cans): with the look
+    # before's colours, the unmoved own one is left out
+    twin = block([0.451, 0.20, 0.05], [0.50, 0.25, 0.10], 400)  # touching own_before, all new
+    after3 = np.vstack([own_before, twin])
+    grey3 = chromaticity(np.tile(grey, (800, 1)).T * rng.uniform(0.8, 1.0, 800))
+    grey_carried = chromaticity(np.tile(grey, (5, 1)).T)
+    merged = delivered_points(own_before, after3, drop, 0.03, 0.2, grey3, grey_carried)
+    assert merged.all()  # one piece of that colour: both taken
+    apart = delivered_points(own_before, after3, drop, 0.03, 0.2, grey3, grey_carried, colours_before=grey3[:400])
+    assert apart[400:].mean() > 0.75 and apart[:400].mean() < 0.15  # the unmoved own one stays (up to the strip where they touch)
     # a colour no new piece has: back to the largest
     red = np.median(chromaticity(np.array([[220, 20, 20]]).T), axis=0)
     assert np.array_equal(delivered_points(own_before, after, drop, 0.03, 0.2, colours, red), by_size)
