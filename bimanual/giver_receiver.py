@@ -45,8 +45,9 @@ swing about its own base (a straight line would pass too close to it), then out 
 ``offer_approach_height`` above the hand-over pose and onto it, every move with a minimum-jerk
 time scaling (a jolt swings the hanging object and it slips). After the hand-over it backs
 away along -G_y only as far as its arm reaches with the elbow still bent
-(``_retreat_distance``): at the agreed pose the arm is nearly straight, and straining for the
-full ``retreat_distance`` its elbow sank onto the receiver's forearm.
+(``_retreat_distance``): 15 cm straight up from the agreed pose is beyond its reach, and
+straining for it (with the pose 5 cm further out, as it was) its elbow sank onto the receiver's
+forearm.
 
 The GIVER's state machine (roles swap after every transfer; ``transfers`` in total)::
 

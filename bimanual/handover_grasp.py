@@ -808,10 +808,13 @@ class HandoverScene:
         return receiver_axes(p_WB, self.X_WO.translation())
 
 
-DEFAULT_PADS_OFFSET = (0.05, 0.08, -0.02)
+DEFAULT_PADS_OFFSET = (0.0, 0.08, -0.02)
 """Where the giver's pads' centre stands at the hand-over, from the zone's centre (m): along
 world x, along world y toward the giver's side, and up. Pointing straight down, the giver
-reaches there with its elbow well bent, and the receiver below and in front of it."""
+reaches there with its elbow bent (joint 4 at about -0.8 rad in the handover scenario), the
+receiver below and in front of it. 5 cm further out (x = 0.05, before 654a468) the giver's
+arm was nearly straight and could back away only 6 cm (``HandoverArmController._retreat_distance``);
+10 cm nearer (x = -0.05) the receiver found no grasp on some boxes held that close to the giver."""
 
 
 def handover_pads_point(p_WZ: np.ndarray, p_WB_giver: np.ndarray, offset: Sequence[float] = DEFAULT_PADS_OFFSET) -> np.ndarray:

@@ -146,9 +146,9 @@ def test_the_receiver_carries_by_a_swing_of_joint_1_then_top_down_over_its_bin(t
 
 @pytest.mark.parametrize("giver", ["left", "right"])
 def test_the_giver_backs_away_only_as_far_as_it_reaches_with_its_elbow_bent(trial, giver):
-    """At the agreed pose the giver's arm is nearly straight: the full ``retreat_distance`` is out
-    of reach (straining for it, its elbow sank onto the receiver's forearm), so it backs away
-    less, and every pose on the way is reachable."""
+    """The full ``retreat_distance`` straight up from the agreed pose is out of the giver's reach
+    (straining for it, its elbow sank onto the receiver's forearm), so it backs away less, and
+    every pose on the way is reachable."""
     from bimanual.motion import check_reachable
     from bimanual.trajectories import backed_off
 
