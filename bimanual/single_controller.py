@@ -97,10 +97,10 @@ arms, so before every joint move it predicts where both arms' links will be alon
 path (``single_together.ArmClearance``: the pose controllers' differential IK stepped along the
 plan, SceneGraph's signed distance between the two arms' link and gripper geometry every 0.1 s)
 and moves the arms together only when they keep ``clearance`` apart. In ``crossing`` the swap
-never passes (the links would interpenetrate by 9-16 cm), so the arms take turns reaching into
+never passes (the links would interpenetrate by 9-17 cm), so the arms take turns reaching into
 the other's bin (the other waits above its own bin, high and in the corner away from the
 other's drop-offs); but the arm that has delivered clears out while the other carries, in one
-plan, when the check passes (it does at d = 0.25 or the retry's 0.35 m). The returns to the
+plan, when the check passes (about half the time, at d or a retry's larger d). The returns to the
 bins and the carry with the other arm going aside are joint moves of both arms anyway. Every
 executed plan's predicted whole-arm distance is in the notes (``move_counts``); the trial
 monitor measures the real one either way; nothing here hides a contact.
