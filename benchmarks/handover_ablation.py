@@ -3,8 +3,8 @@
 Runs the ``signaling`` design on the ``handover`` task with the receiver's weights
 (W1, W2, W3) at their defaults and with each weight set to zero in turn, on the same seeds
 (seed S, S+1, ...: the handover task cycles through the seven objects), and prints JSON: per
-variant the success rate with its Wilson interval, the failure reasons and the hand-over
-grasp's compute time.
+variant the success rate with its Wilson interval, the failure reasons, each seed's outcome
+and the hand-over grasp's compute time.
 
     .venv/bin/python benchmarks/handover_ablation.py [--trials 14] [--seed 0] [--workers 1] [--out FILE]
 """
@@ -49,6 +49,7 @@ def run(trials: int, seed: int, workers: int) -> dict:
             "success_rate": summary["success_rate"],
             "success_ci95": summary["success_ci95"],
             "failures": summary["failures"],
+            "outcomes": {str(r["seed"]): r["failure"] or "success" for r in report["trials"]},
             "handover_grasp_s": [t for r in report["trials"] for t in r["details"].get("handover_grasp_s", [])],
         }
     return {"benchmark": "handover_ablation", "seed": seed, "trials": trials, "variants": rows,
