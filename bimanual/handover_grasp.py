@@ -814,7 +814,7 @@ world x, along world y toward the giver's side, and up. Pointing straight down, 
 reaches there with its elbow bent (joint 4 at about -0.8 rad in the handover scenario), the
 receiver below and in front of it. 5 cm further out (x = 0.05, before 654a468) the giver's
 arm was nearly straight and could back away only 6 cm (``HandoverArmController._retreat_distance``);
-10 cm nearer (x = -0.05) the receiver found no grasp on some boxes held that close to the giver."""
+10 cm nearer (x = -0.05) the receiver failed to take boxes it takes here (seed 7, a cracker box)."""
 
 
 def handover_pads_point(p_WZ: np.ndarray, p_WB_giver: np.ndarray, offset: Sequence[float] = DEFAULT_PADS_OFFSET) -> np.ndarray:
