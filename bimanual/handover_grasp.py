@@ -65,9 +65,10 @@ Choices the paper leaves open, and what this module does:
   finger placed *inside* the object can touch no observed point. The hull also holds the
   points' mirror images across the giver's closing mid-plane (``mirror_hull``): parallel jaws
   centre what they hold, so that is where the unseen side is.
-  Last, the pads must lie within ``max_lever`` (horizontally) of the object's estimated
-  centre (``levers``): a grip at the tip of a box holds it while the giver does too, and lets
-  it turn out once the giver opens.
+  Last, the pads' lever on the object's estimated centre must be at most ``max_lever``
+  (``levers``: the horizontal distance, and how far the centre stands above the pads): a grip
+  at the tip of a box, or under its centre, holds it while the giver does too, and lets it turn
+  out once the giver opens.
 * **Switching them all off** (``approach_distance=0, min_points=0, avoid_giver_boxes=False,
   check_hull=False, max_lever=None``) leaves exactly the paper's Collision and IsBetweenFingers.
 
@@ -87,8 +88,8 @@ fingers, pinched top and bottom, over the faces the giver's pads already hold.
 Ties: Eq. 1 depends only on orientations, so all points of a flat face cost the same. Costs
 in the same ``tie_tol``-wide bucket count as equal (``rank``), and the tie goes to the candidate
 whose pads sit most fully on the object (``pad_offsets``) and nearest, horizontally, to the
-object's centre (``levers``: once the giver lets go, the weight hangs on that lever arm),
-instead of to whichever was sampled first.
+object's centre (``levers``: once the giver lets go, the weight hangs on that lever arm, and
+a centre standing above the pads tips over), instead of to whichever was sampled first.
 """
 
 from __future__ import annotations
@@ -156,10 +157,10 @@ class HandoverGraspParams:
         mirror_hull: Add the points' mirror images across the giver's closing mid-plane to the
             hull (the unseen far side of an object centred between the giver's pads).
         hull_margin: A gripper sample point this deep inside the hull (m) counts.
-        max_lever: Reject pads whose centre lies farther than this (m, horizontally) from the
-            object's estimated centre (``levers``): once the giver lets go, the object's weight
-            turns it about the pads with that arm, and a grip at the tip of a box lets go of it
-            (None: no such check).
+        max_lever: Reject pads whose lever on the object's estimated centre (``levers``: the
+            horizontal distance, and the height of the centre above the pads) is longer than
+            this (m): once the giver lets go, the object's weight turns it about the pads, and a
+            grip at the tip of a box, or under its centre, lets go of it (None: no such check).
         tie_tol: Costs in a bucket this wide tie (``rank``); the tie goes to the candidate whose pads
             sit most fully on the object and nearest its centre (``pad_offsets`` + ``levers``).
             0: the plain argmin.
@@ -572,10 +573,15 @@ def pad_offsets(
 
 
 def levers(R_WG: np.ndarray, p_WG: np.ndarray, p_WC: np.ndarray, gripper: GripperModel) -> np.ndarray:
-    """Returns the horizontal distance from each candidate's pads' centre to the object's centre.
+    """Returns each candidate's lever: how far its grip lets the object turn once the giver lets go.
 
-    Once the giver lets go, the object's weight hangs on the receiver's pads at this lever arm:
-    the shorter, the less the object turns in the grip.
+    Two parts, combined as a hypotenuse. The weight's arm: the horizontal distance from the pads'
+    centre to the object's centre (the torque of gravity about the pads is the weight times it).
+    The tip height: how far the centre stands *above* the line through the pads' centre along
+    their normal G_x. Held below its centre the object is an inverted pendulum about that line;
+    once the giver opens it swings over until it hangs, and slides out on the way (seed 1 of
+    the 140-trial run: a sugar box held 3.7 cm below its centre turned 110 degrees in half a
+    second, at 40 N and at 80 N of grip alike). A centre below the pads hangs: no tip height.
 
     Args:
         R_WG: Rotations, shape (M, 3, 3).
@@ -586,8 +592,10 @@ def levers(R_WG: np.ndarray, p_WG: np.ndarray, p_WC: np.ndarray, gripper: Grippe
     Returns:
         Distances (m), shape (M,).
     """
-    d = np.asarray(p_WC, float) - (p_WG + R_WG @ gripper.pad_center_G)
-    return np.hypot(d[:, 0], d[:, 1])
+    r = np.asarray(p_WC, float) - (p_WG + R_WG @ gripper.pad_center_G)
+    normal = R_WG[:, :, 0]
+    across = r - np.einsum("mi,mi->m", r, normal)[:, None] * normal  # r perpendicular to G_x
+    return np.hypot(np.hypot(r[:, 0], r[:, 1]), np.maximum(across[:, 2], 0.0))
 
 
 def widths(R_WG: np.ndarray, closing: np.ndarray, p_WP: np.ndarray) -> np.ndarray:

@@ -381,7 +381,22 @@ def test_widths_and_levers_of_a_box_between_the_pads():
     closing = np.ones((1, len(p_WP)), dtype=bool)
     assert widths(R, closing, p_WP)[0] == pytest.approx(0.04, abs=1e-3)
     assert widths(R, np.zeros_like(closing), p_WP)[0] == 0.0
-    assert levers(R, p_WG, np.array([0.03, 0.04, 0.5]), gripper)[0] == pytest.approx(0.05)  # horizontal only
+    assert levers(R, p_WG, np.array([0.03, 0.04, -0.5]), gripper)[0] == pytest.approx(0.05)  # hangs below
+
+
+def test_a_centre_above_the_pads_is_a_lever_unless_it_lies_along_their_normal():
+    gripper = open_gripper()
+    p_WG = np.array([[0.0, -gripper.pad_center_G[1], 0.0]])  # pads' centre at the origin (G = W)
+    side = RotationMatrix.MakeZRotation(0.0).matrix()[None]  # normal G_x = W_x, horizontal
+    assert levers(side, p_WG, np.array([0.0, 0.0, 0.04]), gripper)[0] == pytest.approx(0.04)  # tips over
+    assert levers(side, p_WG, np.array([0.0, 0.03, 0.04]), gripper)[0] == pytest.approx(0.05)
+    assert levers(side, p_WG, np.array([0.0, 0.0, -0.04]), gripper)[0] == pytest.approx(0.0, abs=1e-6)  # hangs
+    # pads top and bottom (G_x = W_z): a centre straight above them presses on the lower pad
+    X_WG = RigidTransform(RotationMatrix.MakeYRotation(-np.pi / 2), [0.0, 0.0, 0.0])
+    top_bottom = X_WG.rotation().matrix()[None]
+    assert top_bottom[0, :, 0] == pytest.approx([0.0, 0.0, 1.0])
+    p_WG = (X_WG.translation() - top_bottom[0] @ gripper.pad_center_G)[None]
+    assert levers(top_bottom, p_WG, np.array([0.0, 0.0, 0.04]), gripper)[0] == pytest.approx(0.0, abs=1e-6)
 
 
 def test_pads_far_from_the_objects_centre_are_rejected(station_scene):
