@@ -17,6 +17,7 @@ from bimanual.monitors import TrialLog
 from bimanual.scenario import Region, Scenario, load_scenario
 from bimanual.spawning import object_bounds, random_object_pose, scenario_with_objects
 from bimanual.station import make_station, region_pose, station_plant
+from bimanual.trajectories import WSG_OPEN
 
 DELIVERY_MARGIN_M = 0.02  # an object counts as in a bin if within this of the bin's inside box
 
@@ -252,6 +253,7 @@ def score(spawn: Spawn, log: TrialLog, exempt: set[str] = frozenset(), failure: 
 
 
 HANDOVER_HOLD_S = 0.25  # s: the receiver must hold the object alone this long for a hand-over to count
+OPEN_TOLERANCE = 0.003  # m: fingers commanded open (WSG_OPEN) stand at least this near it
 
 
 def handover_outcome(spawn: Spawn, log: TrialLog, arms: tuple[str, str] = ("left", "right"),
@@ -260,8 +262,9 @@ def handover_outcome(spawn: Spawn, log: TrialLog, arms: tuple[str, str] = ("left
 
     Success: the object ends in its destination (the receiver's bin); at some moment (for
     ``HANDOVER_HOLD_S``) the receiver's fingers touched it while the giver's did not and the
-    giver's fingers were open wider than when it held it, with the object above the zone's
-    bottom (in the air); and it never touched the floor.
+    giver's fingers were open wider than when it held it (or fully open,
+    ``WSG_OPEN - OPEN_TOLERANCE``, when it held something nearly as wide as the gripper), with the
+    object above the zone's bottom (in the air); and it never touched the floor.
 
     Args:
         spawn: The trial's scene (one object, from the giver's bin to the receiver's).
@@ -286,7 +289,9 @@ def handover_outcome(spawn: Spawn, log: TrialLog, arms: tuple[str, str] = ("left
     held_by_giver = contact[:, giver] & (p_WO[:, 2] > p_WO[0, 2] + 0.05)  # lifted from its bin
     if not held_by_giver.any():
         return "giver grasp failed"
-    giver_open = opening[:, giver] > np.median(opening[held_by_giver, giver]) + 0.01  # wider than its grip
+    # wider than its grip, or as open as it opens (a grip nearly as wide as the gripper: seed 100)
+    wider = min(np.median(opening[held_by_giver, giver]) + 0.01, WSG_OPEN - OPEN_TOLERANCE)
+    giver_open = opening[:, giver] > wider
     alone = contact[:, receiver] & ~contact[:, giver] & giver_open & aloft
     samples = max(1, int(round(HANDOVER_HOLD_S / max(np.median(np.diff(log.times)), 1e-6)))) if len(log.times) > 1 else 1
     runs = np.convolve(alone.astype(int), np.ones(samples, dtype=int), mode="valid") >= samples
