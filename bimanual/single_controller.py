@@ -158,7 +158,7 @@ from bimanual.arm_skills import (
     region_cloud_from,
 )
 from bimanual.designs import ControllerStats
-from bimanual.grasping import open_gripper, select_grasp
+from bimanual.grasping import flipped_grasp, open_gripper, select_grasp
 from bimanual.motion import add_pose_controller, check_reachable
 from bimanual.perception import camera_pose, region_model_boxes, segment_objects, subset
 from bimanual.geofence import geofence_between
@@ -888,11 +888,6 @@ def plan_record(plan: JointPlan, kind: str, planner: str, compute_s: float) -> d
     }
 
 
-def flipped(X_WG: RigidTransform) -> RigidTransform:
-    """Returns X_WG turned half a turn about its approach axis G_y (the same grip)."""
-    return X_WG @ RigidTransform(RotationMatrix.MakeYRotation(np.pi), np.zeros(3))
-
-
 def approach_turn(X_a: RigidTransform, X_b: RigidTransform) -> float:
     """Returns the signed angle (rad) of the short rotation from X_a to X_b about G_y.
 
@@ -1091,7 +1086,7 @@ class SingleController(PlanFollowingController):
         """Returns X_target or X_target turned half a turn about its approach axis (they grip the
         same way), whichever leaves joint 7 nearer the middle of its range after the slerp from
         X_from (the slerp turns the short way, so joint 7 turns by that angle)."""
-        candidates = (X_target, flipped(X_target))
+        candidates = (X_target, flipped_grasp(X_target))
         return min(candidates, key=lambda X: abs(q7 + self._q7_sign[arm] * approach_turn(X_from, X)))
 
     def initial_pose(self, context: Context, arm: str) -> RigidTransform:
