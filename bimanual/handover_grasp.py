@@ -68,9 +68,11 @@ Choices the paper leaves open, and what this module does:
   Last, the pads' lever on the object's estimated centre must be at most ``max_lever``
   (``levers``: the horizontal distance, and how far the centre stands above the pads): a grip
   at the tip of a box, or under its centre, holds it while the giver does too, and lets it turn
-  out once the giver opens.
+  out once the giver opens. Where the points between the pads span less than ``min_seen_width``
+  along the closing axis, only the face at the sampled pad was seen and the far pad's contact is
+  a guess: the lever may then be at most ``max_unseen_lever``.
 * **Switching them all off** (``approach_distance=0, min_points=0, avoid_giver_boxes=False,
-  check_hull=False, max_lever=None``) leaves exactly the paper's Collision and IsBetweenFingers.
+  check_hull=False, max_lever=None, max_unseen_lever=None``) leaves exactly the paper's Collision and IsBetweenFingers.
 
 Default weights (W1, W2, W3) = (1, 1, 0.5): every term is a (squared) cosine of an angle between
 unit vectors, in [0, 1], so unit weights give each term's full swing the same price. W2 cannot
@@ -161,6 +163,13 @@ class HandoverGraspParams:
             horizontal distance, and the height of the centre above the pads) is longer than
             this (m): once the giver lets go, the object's weight turns it about the pads, and a
             grip at the tip of a box, or under its centre, lets go of it (None: no such check).
+        min_seen_width: A candidate whose object points between the pads span less than this
+            along G_x (``widths``) has seen only the face at its sampled pad: where the far pad
+            lands (a face, an edge, the giver's side of the object) is a guess,
+        max_unseen_lever: ... so its lever may be at most this (m; None: as ``max_lever``). Such
+            grips hold objects by their centre, not by a corner (seeds 88 and 109 of the 140:
+            a gelatin box pinched at its bottom edge, 3.8 cm from its centre, fell as the giver
+            let go).
         tie_tol: Costs in a bucket this wide tie (``rank``); the tie goes to the candidate whose pads
             sit most fully on the object and nearest its centre (``pad_offsets`` + ``levers``).
             0: the plain argmin.
@@ -184,6 +193,8 @@ class HandoverGraspParams:
     mirror_hull: bool = True
     hull_margin: float = 0.002
     max_lever: float | None = 0.05
+    min_seen_width: float = 0.01
+    max_unseen_lever: float | None = 0.03
     tie_tol: float = 0.01
 
     def __post_init__(self) -> None:
@@ -615,6 +626,19 @@ def widths(R_WG: np.ndarray, closing: np.ndarray, p_WP: np.ndarray) -> np.ndarra
     return np.where(closing.any(axis=1), upper - lower, 0.0)
 
 
+def lever_limits(width: np.ndarray, params: HandoverGraspParams) -> np.ndarray:
+    """Returns each candidate's longest allowed lever (m): ``max_lever``, or ``max_unseen_lever``
+    where the points between its pads span less than ``min_seen_width`` (the far side unseen).
+
+    Args:
+        width: ``widths`` per candidate, shape (M,).
+        params: The settings.
+    """
+    seen = np.inf if params.max_lever is None else params.max_lever
+    unseen = seen if params.max_unseen_lever is None else min(seen, params.max_unseen_lever)
+    return np.where(np.asarray(width) < params.min_seen_width, unseen, seen)
+
+
 def object_center(p_WO: np.ndarray, X_WG_giver: RigidTransform) -> np.ndarray:
     """Returns the centre of the bounding box of the object's points and their mirror images
     across the giver's closing mid-plane (``mirrored``): an estimate of its centre of mass."""
@@ -681,7 +705,8 @@ def select_handover_grasp(
     rejections, closing = check_handover_candidates(R_WG, p_WG, p_WO, p_WL, X_WG_giver, giver, gripper, params)
     offsets = pad_offsets(R_WG, p_WG, closing, p_WO, gripper)
     lever = levers(R_WG, p_WG, object_center(p_WO, X_WG_giver), gripper)
-    rejections["lever"] = lever > (np.inf if params.max_lever is None else params.max_lever)
+    width = widths(R_WG, closing, p_WO)
+    rejections["lever"] = lever > lever_limits(width, params)
     feasible = ~np.any(list(rejections.values()), axis=0)
     terms = cost_terms(R_WG, n_WS, X_WG_giver.rotation(), params.approach_W)
     costs = np.where(feasible, terms @ params.signed_weights(), np.inf)
@@ -698,7 +723,7 @@ def select_handover_grasp(
         candidate_normals=n_WS,
         candidate_offsets=offsets,
         candidate_levers=lever,
-        candidate_widths=widths(R_WG, closing, p_WO),
+        candidate_widths=width,
         candidate_order=rank(costs, offsets + lever, params.tie_tol),
         **sizes,
     )

@@ -25,6 +25,7 @@ from bimanual.handover_grasp import (
     giver_mask,
     handover_cost,
     handover_scene,
+    lever_limits,
     levers,
     mirrored,
     rank,
@@ -349,14 +350,14 @@ def test_station_handover_grasp(station_scene):
 def test_extra_checks_only_remove_candidates(synthetic):
     """Switched off, the extra checks leave the paper's Collision and IsBetweenFingers alone."""
     paper = HandoverGraspParams(approach_distance=0.0, min_points=0, avoid_giver_boxes=False, check_hull=False,
-                                max_lever=None)
+                                max_lever=None, max_unseen_lever=None)
     rng = (np.random.default_rng(4) for _ in range(2))
     full, bare = (select_handover_grasp(synthetic["cloud"], X_WG_GIVER, GIVER_OPENING, next(rng), p)
                   for p in (HandoverGraspParams(), paper))
     assert np.array_equal(full.candidate_points, bare.candidate_points)
     assert np.all(bare.candidate_feasible[full.candidate_feasible])
     assert bare.num_feasible >= full.num_feasible
-    for name in ("few_points", "scene", "object_hull"):
+    for name in ("few_points", "scene", "object_hull", "lever"):
         assert not bare.candidate_rejections[name].any()
 
 
@@ -401,7 +402,7 @@ def test_a_centre_above_the_pads_is_a_lever_unless_it_lies_along_their_normal():
 
 def test_pads_far_from_the_objects_centre_are_rejected(station_scene):
     scene, cloud = station_scene
-    loose = HandoverGraspParams(max_lever=None)
+    loose = HandoverGraspParams(max_lever=None, max_unseen_lever=None)
     strict = HandoverGraspParams(max_lever=0.03)
     rng = (np.random.default_rng(2) for _ in range(2))
     bare, checked = (select_handover_grasp(cloud, scene.X_WG_giver, scene.giver_opening, next(rng), p)
@@ -411,6 +412,21 @@ def test_pads_far_from_the_objects_centre_are_rejected(station_scene):
     assert not bare.candidate_rejections["lever"].any()
     assert checked.num_feasible < bare.num_feasible  # some feasible grasps held the object at its tip
     assert np.all(checked.candidate_levers[checked.candidate_feasible] <= 0.03)
+
+
+def test_grips_whose_far_side_is_unseen_may_only_hold_near_the_centre(station_scene):
+    params = HandoverGraspParams(max_lever=0.05, min_seen_width=0.01, max_unseen_lever=0.02)
+    np.testing.assert_allclose(lever_limits(np.array([0.0, 0.009, 0.01, 0.04]), params), [0.02, 0.02, 0.05, 0.05])
+    assert np.all(lever_limits(np.zeros(2), HandoverGraspParams(max_lever=None, max_unseen_lever=None)) == np.inf)
+    scene, cloud = station_scene
+    rng = (np.random.default_rng(2) for _ in range(2))
+    loose, strict = (select_handover_grasp(cloud, scene.X_WG_giver, scene.giver_opening, next(rng), p)
+                     for p in (HandoverGraspParams(max_unseen_lever=None), HandoverGraspParams(max_unseen_lever=0.0)))
+    assert np.array_equal(loose.candidate_points, strict.candidate_points)
+    unseen = strict.candidate_widths < HandoverGraspParams().min_seen_width
+    assert np.all(strict.candidate_rejections["lever"][unseen & (strict.candidate_levers > 0.0)])
+    assert np.array_equal(strict.candidate_rejections["lever"][~unseen], loose.candidate_rejections["lever"][~unseen])
+    assert strict.num_feasible <= loose.num_feasible
 
 
 def test_the_split_gives_the_givers_arm_behind_its_palm_to_the_giver(station_scene):
