@@ -72,7 +72,8 @@ Choices the paper leaves open, and what this module does:
   along the closing axis, only the face at the sampled pad was seen and the far pad's contact is
   a guess: the lever may then be at most ``max_unseen_lever``.
 * **Switching them all off** (``approach_distance=0, min_points=0, avoid_giver_boxes=False,
-  check_hull=False, max_lever=None, max_unseen_lever=None``) leaves exactly the paper's Collision and IsBetweenFingers.
+  check_hull=False, max_lever=None, max_unseen_lever=None``) leaves exactly the paper's
+  Collision and IsBetweenFingers.
 
 Default weights (W1, W2, W3) = (1, 1, 0.5): every term is a (squared) cosine of an angle between
 unit vectors, in [0, 1], so unit weights give each term's full swing the same price. W2 cannot
@@ -167,8 +168,8 @@ class HandoverGraspParams:
             along G_x (``widths``) has seen only the face at its sampled pad: where the far pad
             lands (a face, an edge, the giver's side of the object) is a guess,
         max_unseen_lever: ... so its lever may be at most this (m; None: as ``max_lever``). Such
-            grips hold objects by their centre, not by a corner (seeds 88 and 109 of the 140:
-            a gelatin box pinched at its bottom edge, 3.8 cm from its centre, fell as the giver
+            grips hold objects by their centre, not by a corner (seed 88 of the 140 trials: a
+            gelatin box pinched at its bottom edge, 3.8 cm from its centre, fell as the giver
             let go).
         tie_tol: Costs in a bucket this wide tie (``rank``); the tie goes to the candidate whose pads
             sit most fully on the object and nearest its centre (``pad_offsets`` + ``levers``).
