@@ -168,9 +168,9 @@ class HandoverGraspParams:
             along G_x (``widths``) has seen only the face at its sampled pad: where the far pad
             lands (a face, an edge, the giver's side of the object) is a guess,
         max_unseen_lever: ... so its lever may be at most this (m; None: as ``max_lever``). Such
-            grips hold objects by their centre, not by a corner (seed 88 of the 140 trials: a
-            gelatin box pinched at its bottom edge, 3.8 cm from its centre, fell as the giver
-            let go).
+            grips hold objects by their centre, not by a corner (seed 109 of the 140 trials,
+            traced: a gelatin box pinched where only its bottom face was seen, 3.8 cm from its
+            centre, fell as the giver let go).
         tie_tol: Costs in a bucket this wide tie (``rank``); the tie goes to the candidate whose pads
             sit most fully on the object and nearest its centre (``pad_offsets`` + ``levers``).
             0: the plain argmin.
@@ -592,8 +592,9 @@ def levers(R_WG: np.ndarray, p_WG: np.ndarray, p_WC: np.ndarray, gripper: Grippe
     The tip height: how far the centre stands *above* the line through the pads' centre along
     their normal G_x. Held below its centre the object is an inverted pendulum about that line;
     once the giver opens it swings over until it hangs, and slides out on the way (seed 1 of
-    the 140-trial run: a sugar box held 3.7 cm below its centre turned 110 degrees in half a
-    second, at 40 N and at 80 N of grip alike). A centre below the pads hangs: no tip height.
+    the 140-trial run: a sugar box held 3.7 cm below its centre turned about 110 degrees in
+    under a second, and fell out at 40 N and at 80 N of grip alike). A centre below the pads
+    hangs: no tip height.
 
     Args:
         R_WG: Rotations, shape (M, 3, 3).
