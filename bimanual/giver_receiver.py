@@ -176,6 +176,12 @@ class HandoverParams:
         arrival_tolerance: How close to a target the gripper must be (m).
         grasp_tolerance: How close to their grasp position the receiver's pads must be to close (m).
         grasp_angle_tolerance: How close to its grasp orientation the receiver's gripper must be (rad).
+        max_wider: A firm grasp: where the cloud saw the object's width between the pads (at least
+            ``HandoverGraspParams.min_seen_width``), the closed fingers stop at most this much wider
+            than the opening at which they would touch it: much wider, the object has moved (the
+            approaching finger bumped it round in the giver's grip: seed 71 of the 140 trials, a
+            sugar box seen 3.8 cm across, was held at 9.4 cm and fell during the carry) and the
+            pads hold it across another, unplanned width (m).
         width_tolerance: A firm grasp: the closed fingers stop at most this much short of the opening
             at which they would touch the object's width between the pads seen in the cloud (m).
         arrival_wait_s: How long past its plan the receiver waits to get there (s).
@@ -239,6 +245,7 @@ class HandoverParams:
     grasp_tolerance: float = 0.01
     grasp_angle_tolerance: float = 0.1
     width_tolerance: float = 0.012
+    max_wider: float = 0.04
     arrival_wait_s: float = 2.0
     grip_still_rate: float = 0.005
     grip_settle_s: float = 1.0
@@ -798,7 +805,7 @@ class HandoverArmController(PlanFollowingController):
                 self._finish(context, memory, t, f"{searches} hand-over grasp searches found nothing")
             return
         memory.counters["searches"] = 0
-        X_WG, memory.data["receive_opening"], q_pre = choice
+        X_WG, memory.data["receive_opening"], memory.data["receive_widest"], q_pre = choice
         plan = self._plan(X_now, WSG_OPEN, t, [
             *self._joint_moves(self._q(context), q_pre, WSG_OPEN, "to_pre_grasp"),
             Move("pre_grasp", backed_off(X_WG, self.params.approach_distance), WSG_OPEN),
@@ -822,9 +829,10 @@ class HandoverArmController(PlanFollowingController):
                                                     f"{np.rad2deg(turn):.0f} deg off)")
 
     def _choose_handover_grasp(self, context: Context,
-                               X_now: RigidTransform) -> tuple[RigidTransform, float, np.ndarray] | None:
+                               X_now: RigidTransform) -> tuple[RigidTransform, float, float, np.ndarray] | None:
         """Returns a reachable receiver grasp from a fresh zone cloud (Algorithm 1), the finger
-        opening at which its pads touch the width seen between them and the joints of its
+        opening at which its pads touch the width seen between them, the widest opening at which
+        they may stop (``max_wider``; inf where the width was not seen) and the joints of its
         pre-grasp pose (inverse kinematics), or None."""
         ws = self.workspace
         with self.grasp_watch, self.handover_watch:
@@ -856,7 +864,10 @@ class HandoverArmController(PlanFollowingController):
                 reach = least_travel_grasp(self._plant, X_WG, q, self.params.approach_distance,
                                            self.params.max_approach_travel)
                 if reach is not None:
-                    return reach[0], touching_opening(result.candidate_widths[index]), reach[1]
+                    width = result.candidate_widths[index]
+                    touching = touching_opening(width)
+                    widest = touching + self.params.max_wider if width >= params.min_seen_width else np.inf
+                    return reach[0], touching, widest, reach[1]
         return None
 
     def _carry_joints(self, X_back: RigidTransform, X_swung: RigidTransform, X_over: RigidTransform,
@@ -901,11 +912,13 @@ class HandoverArmController(PlanFollowingController):
         (opening, rate), expected = self._wsg(context)[:2], memory.data.get("receive_opening", 0.0)
         if abs(rate) > self.params.grip_still_rate and t - memory.plan.end_time < self.params.grip_settle_s:
             return
+        widest = memory.data.get("receive_widest", np.inf)
         if (abs(rate) <= self.params.grip_still_rate and holds_object(self._wsg(context))
-                and opening >= expected - self.params.width_tolerance):
+                and expected - self.params.width_tolerance <= opening <= widest):
             self._go(memory, "holding", t, why=f"holding, opening {opening:.3f} m: grasped = 1")
             return
-        self._retry_receive(context, memory, t, f"fingers at {opening:.3f} m, expected {expected:.3f} m")
+        self._retry_receive(context, memory, t, f"fingers at {opening:.3f} m, expected {expected:.3f} m "
+                                                f"to {widest:.3f} m")
 
     def _retry_receive(self, context: Context, memory: ArmMemory, t: float, why: str) -> None:
         """Opens and backs off to grasp again from a fresh cloud, or gives up after the last attempt."""

@@ -70,9 +70,14 @@ Choices the paper leaves open, and what this module does:
   at the tip of a box, or under its centre, holds it while the giver does too, and lets it turn
   out once the giver opens. Where the points between the pads span less than ``min_seen_width``
   along the closing axis, only the face at the sampled pad was seen and the far pad's contact is
-  a guess: the lever may then be at most ``max_unseen_lever``.
+  a guess: the lever may then be at most ``max_unseen_lever``. And the pad must land on a face:
+  of the object points around the sampled point, at least ``min_face_share`` must have normals
+  like its own (``face_shares``); near an edge the cloud's normals blend the two faces', and
+  G_x = N_p would close diagonally across the object with a pad half off it (unless only edge
+  candidates are left). Along the approach the object must cover the pads to within
+  ``max_pad_gap`` of both their ends (``pad_gaps``): pads only half on an object's rim lose it.
 * **Switching them all off** (``approach_distance=0, min_points=0, avoid_giver_boxes=False,
-  check_hull=False, max_lever=None, max_unseen_lever=None``) leaves exactly the paper's
+  check_hull=False, max_lever=None, max_unseen_lever=None, max_pad_gap=None, min_face_share=0``) leaves exactly the paper's
   Collision and IsBetweenFingers.
 
 Default weights (W1, W2, W3) = (1, 1, 0.5): every term is a (squared) cosine of an angle between
@@ -128,7 +133,7 @@ from bimanual.visualization import draw_triad
 
 TERMS = ("approach", "normal", "giver_parallel")
 """Eq. 1's terms, unweighted: a . G_y, (N_p . G_x)^2, (G_x . G_x^GIVER)^2."""
-REJECTIONS = ("collision", "between_fingers", "few_points", "scene", "object_hull", "lever")
+REJECTIONS = ("collision", "between_fingers", "few_points", "scene", "object_hull", "lever", "shallow", "edge")
 """Why a candidate is infeasible (``HandoverGraspResult.candidate_rejections``)."""
 HANDOVER_REGION = "handover_zone"
 
@@ -171,6 +176,23 @@ class HandoverGraspParams:
             grips hold objects by their centre, not by a corner (seed 109 of the 140 trials,
             traced: a gelatin box pinched where only its bottom face was seen, 3.8 cm from its
             centre, fell as the giver let go).
+        max_pad_gap: Along the approach G_y, the object's points between the pads must reach within
+            this (m) of each end of the pads (``pad_gaps``; None: no such check): pads that only
+            half reach onto the object's near end hold it by its rim, and the giver, standing up
+            to a centimetre off its agreed pose, can move it out of them (seed 109 of the 140
+            trials: a gelatin box's end covered the front 1.6 cm of the 2.4 cm pads; in every
+            other trial of seeds 0-59 the points reached within 3 mm of both ends).
+        face_radius: The object points within this of a sampled point (m) lie under the pad
+            placed on it (the WSG's pads are 2.4 x 2.2 cm),
+        face_angle: ... and those whose normals are within this of its normal (rad) are on its face;
+        min_face_share: ... a candidate needs at least this share of them on its face (0: no such
+            check). Near an edge the cloud's normals blend the two faces' (a point on a bottle's
+            edge had a normal 45 degrees off both), G_x = N_p then closes diagonally across the
+            object, and a pad half off its face holds it by the edge (seeds 45, 109 and 116 of
+            the 140 trials: shares 0.21, 0.67 and 0.88; each was dropped or knocked out). Where
+            every otherwise feasible candidate is on an edge, the edge candidates stay feasible:
+            an edge grip is a last resort, not none (seed 43: both feasible candidates were near
+            the edges of a sugar box's 3.8 cm face; the one taken held).
         tie_tol: Costs in a bucket this wide tie (``rank``); the tie goes to the candidate whose pads
             sit most fully on the object and nearest its centre (``pad_offsets`` + ``levers``).
             0: the plain argmin.
@@ -196,6 +218,10 @@ class HandoverGraspParams:
     max_lever: float | None = 0.05
     min_seen_width: float = 0.01
     max_unseen_lever: float | None = 0.03
+    max_pad_gap: float | None = 0.006
+    face_radius: float = 0.01
+    face_angle: float = np.deg2rad(25.0)
+    min_face_share: float = 0.9
     tie_tol: float = 0.01
 
     def __post_init__(self) -> None:
@@ -584,6 +610,29 @@ def pad_offsets(
     return np.where(count > 0, np.linalg.norm(in_plane, axis=1), np.inf)
 
 
+def pad_gaps(R_WG: np.ndarray, p_WG: np.ndarray, closing: np.ndarray, p_WP: np.ndarray,
+             gripper: GripperModel) -> np.ndarray:
+    """Returns how far short of the pads' ends, along the approach G_y, the points between them
+    stop: the larger of the gaps at the back (palm side) and at the front (fingertips).
+
+    Args:
+        R_WG: Rotations, shape (M, 3, 3).
+        p_WG: Positions, shape (M, 3).
+        closing: Which points lie between the pads, shape (M, N).
+        p_WP: The points, shape (N, 3).
+        gripper: The gripper model (its ``closing_G`` spans the pads along y).
+
+    Returns:
+        Gaps (m), shape (M,); the pads' length where no point lies between them.
+    """
+    y = np.einsum("mnj,mj->mn", p_WP[None, :, :] - p_WG[:, None, :], R_WG[:, :, 1])  # (M, N) along G_y
+    back, front = gripper.closing_G[:, 1]
+    lowest = np.where(closing, y, np.inf).min(axis=1, initial=np.inf)
+    highest = np.where(closing, y, -np.inf).max(axis=1, initial=-np.inf)
+    gaps = np.maximum(lowest - back, front - highest)
+    return np.where(closing.any(axis=1), gaps, front - back)
+
+
 def levers(R_WG: np.ndarray, p_WG: np.ndarray, p_WC: np.ndarray, gripper: GripperModel) -> np.ndarray:
     """Returns each candidate's lever: how far its grip lets the object turn once the giver lets go.
 
@@ -639,6 +688,28 @@ def lever_limits(width: np.ndarray, params: HandoverGraspParams) -> np.ndarray:
     seen = np.inf if params.max_lever is None else params.max_lever
     unseen = seen if params.max_unseen_lever is None else min(seen, params.max_unseen_lever)
     return np.where(np.asarray(width) < params.min_seen_width, unseen, seen)
+
+
+def face_shares(p_WS: np.ndarray, n_WS: np.ndarray, p_WO: np.ndarray, n_WO: np.ndarray, radius: float,
+                angle: float) -> np.ndarray:
+    """Returns, for each sampled point, the share of the object points within ``radius`` of it whose
+    normals lie within ``angle`` of its normal: 1 in the middle of a face, less near an edge.
+
+    Args:
+        p_WS: Sampled points, shape (K, 3).
+        n_WS: Their unit normals, shape (K, 3).
+        p_WO: The object's points, shape (N, 3).
+        n_WO: Their unit normals, shape (N, 3).
+        radius: Neighbourhood radius (m).
+        angle: Largest angle between normals on one face (rad).
+
+    Returns:
+        Shares in [0, 1], shape (K,) (1 for a point with no neighbours but itself).
+    """
+    near = np.linalg.norm(p_WS[:, None, :] - p_WO[None, :, :], axis=2) <= radius  # (K, N)
+    alike = (n_WS @ n_WO.T) >= np.cos(angle)
+    count = near.sum(axis=1)
+    return np.where(count > 0, (near & alike).sum(axis=1) / np.maximum(count, 1), 1.0)
 
 
 def object_center(p_WO: np.ndarray, X_WG_giver: RigidTransform) -> np.ndarray:
@@ -709,6 +780,11 @@ def select_handover_grasp(
     lever = levers(R_WG, p_WG, object_center(p_WO, X_WG_giver), gripper)
     width = widths(R_WG, closing, p_WO)
     rejections["lever"] = lever > lever_limits(width, params)
+    gaps = pad_gaps(R_WG, p_WG, closing, p_WO, gripper)
+    rejections["shallow"] = np.zeros(len(gaps), bool) if params.max_pad_gap is None else gaps > params.max_pad_gap
+    edge = face_shares(p_WS, n_WS, p_WO, n_WO, params.face_radius, params.face_angle) < params.min_face_share
+    others = ~np.any(list(rejections.values()), axis=0)
+    rejections["edge"] = edge if (others & ~edge).any() else np.zeros_like(edge)  # edges: a last resort
     feasible = ~np.any(list(rejections.values()), axis=0)
     terms = cost_terms(R_WG, n_WS, X_WG_giver.rotation(), params.approach_W)
     costs = np.where(feasible, terms @ params.signed_weights(), np.inf)

@@ -21,6 +21,7 @@ from bimanual.handover_grasp import (
     HandoverGraspParams,
     candidate_frames,
     cost_terms,
+    face_shares,
     giver_boxes,
     giver_mask,
     handover_cost,
@@ -28,6 +29,7 @@ from bimanual.handover_grasp import (
     lever_limits,
     levers,
     mirrored,
+    pad_gaps,
     rank,
     receiver_axes,
     select_handover_grasp,
@@ -385,6 +387,30 @@ def test_widths_and_levers_of_a_box_between_the_pads():
     assert levers(R, p_WG, np.array([0.03, 0.04, -0.5]), gripper)[0] == pytest.approx(0.05)  # hangs below
 
 
+def test_pad_gaps_measure_how_far_the_object_falls_short_of_the_pads_ends():
+    gripper = open_gripper()
+    R = np.eye(3)[None]  # G = W
+    p_WG = np.array([[0.0, -gripper.pad_center_G[1], 0.0]])  # pads' centre at the origin
+    back, front = gripper.closing_G[:, 1] - gripper.pad_center_G[1]  # the pads' ends along G_y
+    y = np.linspace(-0.05, 0.05, 101)
+    p_WP = np.stack([np.zeros_like(y), y, np.zeros_like(y)], axis=1)  # a rod along the approach
+    covered = (np.abs(p_WP[:, 1]) <= front)[None]
+    assert pad_gaps(R, p_WG, covered, p_WP, gripper)[0] == pytest.approx(0.0, abs=1e-3)
+    rim = (covered & (p_WP[:, 1] >= back + 0.008))  # the object's near end 8 mm into the pads
+    assert pad_gaps(R, p_WG, rim, p_WP, gripper)[0] == pytest.approx(0.008, abs=1e-3)
+    assert pad_gaps(R, p_WG, np.zeros_like(covered), p_WP, gripper)[0] == pytest.approx(front - back)
+
+
+def test_shallow_candidates_are_rejected(station_scene):
+    scene, cloud = station_scene
+    rng = (np.random.default_rng(4) for _ in range(2))
+    loose, strict = (select_handover_grasp(cloud, scene.X_WG_giver, scene.giver_opening, next(rng), p)
+                     for p in (HandoverGraspParams(max_pad_gap=None), HandoverGraspParams(max_pad_gap=-0.001)))  # no pad is over-covered
+    assert np.array_equal(loose.candidate_points, strict.candidate_points)
+    assert not loose.candidate_rejections["shallow"].any() and strict.candidate_rejections["shallow"].all()
+    assert not strict.found
+
+
 def test_a_centre_above_the_pads_is_a_lever_unless_it_lies_along_their_normal():
     gripper = open_gripper()
     p_WG = np.array([[0.0, -gripper.pad_center_G[1], 0.0]])  # pads' centre at the origin (G = W)
@@ -427,6 +453,33 @@ def test_grips_whose_far_side_is_unseen_may_only_hold_near_the_centre(station_sc
     assert np.all(strict.candidate_rejections["lever"][unseen & (strict.candidate_levers > 0.0)])
     assert np.array_equal(strict.candidate_rejections["lever"][~unseen], loose.candidate_rejections["lever"][~unseen])
     assert strict.num_feasible <= loose.num_feasible
+
+
+def test_pads_on_a_face_pass_and_pads_on_an_edge_do_not():
+    box = Box(RigidTransform(), np.array([0.09, 0.06, 0.04]))
+    p, n = box_surface(box)
+    # the middle of the +x face, 4 mm from its +y edge, on that edge with a blended normal
+    p_S = np.array([[0.045, 0.0, 0.0], [0.045, 0.026, 0.0], [0.045, 0.03, 0.0]])
+    n_S = np.array([[1.0, 0.0, 0.0], [1.0, 0.0, 0.0], [np.sqrt(0.5), np.sqrt(0.5), 0.0]])
+    share = face_shares(p_S, n_S, p, n, radius=0.01, angle=np.deg2rad(25.0))
+    assert share[0] == 1.0
+    assert 0.5 < share[1] < 0.9  # the pad would hang over the edge
+    assert share[2] == 0.0  # no point near it has its normal: G_x would close diagonally
+    assert face_shares(p_S[:1] + 1.0, n_S[:1], p, n, 0.01, 0.4)[0] == 1.0  # no neighbours: no evidence
+
+
+def test_edge_candidates_are_rejected_and_nothing_else_changes(station_scene):
+    scene, cloud = station_scene
+    rng = (np.random.default_rng(3) for _ in range(2))
+    loose, strict = (select_handover_grasp(cloud, scene.X_WG_giver, scene.giver_opening, next(rng), p)
+                     for p in (HandoverGraspParams(min_face_share=0.0), HandoverGraspParams()))
+    assert np.array_equal(loose.candidate_points, strict.candidate_points)
+    assert not loose.candidate_rejections["edge"].any()
+    edge = strict.candidate_rejections["edge"]
+    assert edge.any() and not edge.all()
+    others = ~np.any([m for k, m in strict.candidate_rejections.items() if k != "edge"], axis=0)
+    np.testing.assert_array_equal(strict.candidate_feasible, others & ~edge)
+    assert strict.found and not edge[strict.index]
 
 
 def test_the_split_gives_the_givers_arm_behind_its_palm_to_the_giver(station_scene):

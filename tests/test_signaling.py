@@ -202,11 +202,12 @@ def test_the_receiver_judges_its_grip_only_once_its_fingers_have_stopped(trial):
     for port in ("peer_in_position", "peer_grasped"):
         receiver.GetInputPort(port).FixValue(context, [1.0])
 
-    def judged(opening: float, rate: float, t: float) -> str:
+    def judged(opening: float, rate: float, t: float, widest: float = np.inf) -> str:
         receiver.GetInputPort("wsg_state").FixValue(context, [opening, rate])
         memory = ArmMemory()
         memory.enter("closing", 0.0, plan_moves(RigidTransform(), 0.0, 0.0, [gr.Move("close", RigidTransform(), 0.0, hold=1.0)]))
         memory.data["receive_opening"] = 0.02
+        memory.data["receive_widest"] = widest
         receiver._after_receive(context, memory, t)
         return memory.mode
 
@@ -214,6 +215,10 @@ def test_the_receiver_judges_its_grip_only_once_its_fingers_have_stopped(trial):
     assert judged(0.02, -0.03, 1.0 + params.grip_settle_s + 0.1) == "regrasp"  # never stopped
     assert judged(0.02, 0.0, 1.2) == "holding"  # stopped on the width seen in the cloud
     assert judged(0.005, 0.0, 1.2) == "regrasp"  # stopped well short of it
+    widest = 0.02 + params.max_wider
+    assert judged(widest - 0.001, 0.0, 1.2, widest) == "holding"
+    assert judged(widest + 0.01, 0.0, 1.2, widest) == "regrasp"  # far wider: the object has moved
+    assert judged(0.09, 0.0, 1.2) == "holding"  # the width was not seen: no upper limit
 
 
 def test_a_handover_cut_short_is_scored_as_a_timeout():
