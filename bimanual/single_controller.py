@@ -55,9 +55,10 @@ arm stands still in a waiting mode (wait_carry, aside, wait_return, clear, done)
   kind (both arms move at once).
 * A grasp that closes on nothing (or never closes), or whose object slips out during the lift,
   is retried from a fresh cloud, grasps like the failed ones last (``same_grasp``); after
-  ``max_attempts`` failures near one spot that object is given up on (the trial's failure
-  reason says so) and the arm goes on with the rest. A search that finds no grasp is repeated
-  after a pause (``search_pause_s``), up to ``max_grasp_searches`` in a row.
+  ``max_attempts`` failures near one spot (where the pads closed) that object is given up on,
+  all of it (``given_up_points``; the trial's failure reason says so), and the arm goes on with
+  the rest. A search that finds no grasp is repeated after a pause (``search_pause_s``), up to
+  ``max_grasp_searches`` in a row.
 * Own objects only (``crossing``): each arm's source bin is the other arm's destination. Once an arm has
   delivered and cleared out, the controller looks at that bin again: of the new objects near the
   drop-off since the owner's last look (from its hold pose; the owner has not touched the bin
@@ -158,7 +159,7 @@ from bimanual.arm_skills import (
     region_cloud_from,
 )
 from bimanual.designs import ControllerStats
-from bimanual.grasping import flipped_grasp, open_gripper, select_grasp
+from bimanual.grasping import flipped_grasp, open_gripper, select_grasp, wsg_gripper_model
 from bimanual.motion import add_pose_controller, check_reachable
 from bimanual.perception import camera_pose, region_model_boxes, segment_objects, subset
 from bimanual.geofence import geofence_between
@@ -258,7 +259,8 @@ class SingleParams:
         num_candidates: Grasp candidates sampled per object, times (1 + fruitless searches).
         max_attempts: Failed grasps near one spot before that object is given up on.
         max_grasp_searches: Grasp searches in a row that find nothing before the arm stops.
-        give_up_radius: Cloud points this close to a given-up spot are ignored (m).
+        give_up_radius: Cloud points this close to a given-up spot are ignored, with the rest of
+            their object (``given_up_points``) (m).
         reach_checks: Grasp candidates (cheapest first) checked for reachability by IK.
         reach_rolls: Rolls about the closing axis tried for a candidate whose spot the arm reaches
             but not its orientation, each both ways (rad; ``SingleController._reachable_grasp``).
@@ -724,6 +726,32 @@ length (m): ~5-12% of an object's points (edges, where voxels mix colours, and h
 more than ``colour_tolerance`` from its colour."""
 
 
+def given_up_points(cloud: PointCloud, p_WSpots: np.ndarray, radius: float) -> np.ndarray:
+    """Returns which points belong to given-up objects: those within ``radius`` of a given-up
+    spot, and every object (``segment_objects``) with such a point. A radius alone kept the far
+    end of a cracker box that lay flat, too wide to grasp from above, and the arm tried it at one
+    spot after another until the time limit while the other arm waited, holding its object.
+
+    Args:
+        cloud: A bin's cloud.
+        p_WSpots: The spots given up on, shape (S, 3).
+        radius: How near a spot a point is part of it (m).
+
+    Returns:
+        A mask over the cloud's points.
+    """
+    p_WP = cloud.xyzs().T
+    marked = near(p_WP, p_WSpots, radius)
+    if not marked.any():
+        return marked
+    tree = cKDTree(p_WP)
+    for piece in segment_objects(cloud):
+        index = tree.query(piece.xyzs().T)[1]
+        if marked[index].any():
+            marked[index] = True
+    return marked
+
+
 def _segments(p_WP: np.ndarray) -> list[PointCloud]:
     """Returns ``segment_objects`` of bare points, shape (N, 3)."""
     cloud = PointCloud(len(p_WP))
@@ -1096,15 +1124,13 @@ class SingleController(PlanFollowingController):
         return WSG_OPEN
 
     def _source_cloud(self, context: Context, memory: ArmMemory, arm: str) -> PointCloud:
-        """The arm's source bin's cloud, walls removed, minus the spots it gave up on."""
+        """The arm's source bin's cloud, walls removed, minus the objects it gave up on."""
         cameras = self._cameras[arm]
         clouds = [self.GetInputPort(f"{c.name}.point_cloud").Eval(context) for c in cameras]
         cloud = region_cloud_from(clouds, cameras, self.layout.source[arm])
-        p_WP = cloud.xyzs().T
-        keep = np.ones(len(p_WP), dtype=bool)
-        for spot in memory.data.get("given_up", []):
-            keep &= np.linalg.norm(p_WP - spot, axis=1) > self.params.give_up_radius
-        return subset(cloud, keep)
+        given_up = memory.data.get("given_up", [])
+        return cloud if not given_up else subset(cloud, ~given_up_points(cloud, np.array(given_up),
+                                                                            self.params.give_up_radius))
 
     # -- the state machines -------------------------------------------------------------------
 
@@ -1324,6 +1350,8 @@ class SingleController(PlanFollowingController):
             own = self._track_own(memory, cloud)
             X_now = self._commanded(context, memory, arm, t)
             X_WG, why, target = None, "none of its objects is left in the source bin", None
+            if memory.data.get("given_up"):
+                why += f" but the {len(memory.data['given_up'])} it gave up on"
             if own.sum() >= self.params.min_object_points:
                 X_WG, why, target = self._grasp_an_object(context, arm, cloud, subset(cloud, own), X_now, searches, shared,
                                                   memory.data.get("failed_grasps", []))
@@ -1340,7 +1368,7 @@ class SingleController(PlanFollowingController):
             self.enter(memory, arm, "recover", t, plan, why=f"search {searches + 1} found no grasp ({why}): looks again")
             return
         memory.counters["searches"] = 0
-        memory.data["grasp_at"] = X_WG.translation()
+        memory.data["grasp_at"] = X_WG.multiply(wsg_gripper_model(0.0).pad_center_G)  # where the pads close, on the object
         memory.data["grasp_X_WG"] = X_WG
         memory.data["carried_colour"] = object_colour(target)
         plan = plan_moves(X_now, WSG_OPEN, t, [
@@ -1498,7 +1526,7 @@ class SingleController(PlanFollowingController):
         return False
 
     def _count_failed_grasp(self, arm: str, memory: ArmMemory, t: float) -> int:
-        """Records a failed grasp at the arm's last grasp spot; after ``max_attempts`` near one spot
+        """Records a failed grasp at the arm's last grasp spot (its pads' centre); after ``max_attempts`` near one spot
         the arm gives up on that object. Returns the failed attempts near the spot."""
         spot = np.asarray(memory.data["grasp_at"])
         if "grasp_X_WG" in memory.data:

@@ -21,12 +21,12 @@ from bimanual.single_controller import (
     layout_for,
     delivered_points,
     foreign_points,
+    given_up_points,
     arm_plans,
     chromaticity,
     joint_plan_summary,
     joint_targets,
     mostly_marked_objects,
-    move_counts,
     near,
     next_joint_move,
     plan_joint,
@@ -313,6 +313,28 @@ def test_a_released_object_is_told_from_what_was_in_the_bin():
     moved = after + [0.01, 0.0, 0.0]
     assert np.array_equal(near(moved, delivered, 0.03), new)
     assert not near(moved, None, 0.03).any() and not near(moved, np.zeros((0, 3)), 0.03).any()
+
+
+def test_an_object_given_up_on_is_left_out_whole():
+    """A cracker box lying flat is too wide to grasp from above: after the failures near one spot
+    its far end, beyond the radius, must go too (else the arm tries it spot by spot)."""
+    from pydrake.perception import PointCloud
+
+    def grid(lo, hi):  # points 1 cm apart filling a box
+        axes = [np.arange(a, b + 1e-9, 0.01) for a, b in zip(lo, hi)]
+        return np.stack([g.ravel() for g in np.meshgrid(*axes, indexing="ij")], axis=1)
+
+    box = grid([0.40, 0.20, 0.0], [0.61, 0.36, 0.06])  # 21 x 16 x 6 cm, flat
+    other = grid([0.70, 0.20, 0.0], [0.75, 0.25, 0.10])  # another object, apart
+    n = len(box)
+    p_WP = np.vstack([box, other])
+    cloud = PointCloud(len(p_WP))
+    cloud.mutable_xyzs()[:] = p_WP.T
+    spot = np.array([[0.45, 0.28, 0.03]])  # where the pads closed, at one end
+    marked = given_up_points(cloud, spot, 0.06)
+    assert marked[:n].all() and not marked[n:].any()
+    assert not near(box, spot, 0.06).all()  # the radius alone leaves the far end
+    assert not given_up_points(cloud, np.array([[0.0, 0.0, 1.0]]), 0.06).any()
 
 
 def test_a_delivery_that_takes_an_own_objects_place_is_told_by_its_colour():
