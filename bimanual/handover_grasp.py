@@ -180,8 +180,9 @@ class HandoverGraspParams:
             this (m) of each end of the pads (``pad_gaps``; None: no such check): pads that only
             half reach onto the object's near end hold it by its rim, and the giver, standing up
             to a centimetre off its agreed pose, can move it out of them (seed 109 of the 140
-            trials: a gelatin box's end covered the front 1.6 cm of the 2.4 cm pads; in every
-            other trial of seeds 0-59 the points reached within 3 mm of both ends).
+            trials: a gelatin box's end covered the front 1.6 cm of the 2.4 cm pads; in the other
+            59 traced trials, seeds 0-59 but 19 plus seeds 71 and 116, the points reached within
+            3 mm of both ends).
         face_radius: The object points within this of a sampled point (m) lie under the pad
             placed on it (the WSG's pads are 2.4 x 2.2 cm),
         face_angle: ... and those whose normals are within this of its normal (rad) are on its face;
@@ -781,7 +782,7 @@ def select_handover_grasp(
     width = widths(R_WG, closing, p_WO)
     rejections["lever"] = lever > lever_limits(width, params)
     gaps = pad_gaps(R_WG, p_WG, closing, p_WO, gripper)
-    rejections["shallow"] = np.zeros(len(gaps), bool) if params.max_pad_gap is None else gaps > params.max_pad_gap
+    rejections["shallow"] = gaps > (np.inf if params.max_pad_gap is None else params.max_pad_gap)
     edge = face_shares(p_WS, n_WS, p_WO, n_WO, params.face_radius, params.face_angle) < params.min_face_share
     others = ~np.any(list(rejections.values()), axis=0)
     rejections["edge"] = edge if (others & ~edge).any() else np.zeros_like(edge)  # edges: a last resort

@@ -728,7 +728,7 @@ more than ``colour_tolerance`` from its colour."""
 
 def given_up_points(cloud: PointCloud, p_WSpots: np.ndarray, radius: float) -> np.ndarray:
     """Returns which points belong to given-up objects: those within ``radius`` of a given-up
-    spot, and every object (``segment_objects``) with such a point. A radius alone kept the far
+    spot, and every object with such a point (``mostly_marked_objects`` at any share). A radius alone kept the far
     end of a cracker box that lay flat, too wide to grasp from above, and the arm tried it at one
     spot after another until the time limit while the other arm waited, holding its object.
 
@@ -740,16 +740,8 @@ def given_up_points(cloud: PointCloud, p_WSpots: np.ndarray, radius: float) -> n
     Returns:
         A mask over the cloud's points.
     """
-    p_WP = cloud.xyzs().T
-    marked = near(p_WP, p_WSpots, radius)
-    if not marked.any():
-        return marked
-    tree = cKDTree(p_WP)
-    for piece in segment_objects(cloud):
-        index = tree.query(piece.xyzs().T)[1]
-        if marked[index].any():
-            marked[index] = True
-    return marked
+    marked = near(cloud.xyzs().T, p_WSpots, radius)
+    return mostly_marked_objects(cloud, marked, fraction=np.finfo(float).tiny) if marked.any() else marked
 
 
 def _segments(p_WP: np.ndarray) -> list[PointCloud]:
