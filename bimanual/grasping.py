@@ -94,6 +94,10 @@ class GraspParams:
         num_rolls: Roll angles tried about G_x per sampled point.
         max_roll: The rolls span [-max_roll, max_roll] about the preferred approach (rad).
         finger_clearance: Gap between the sampled point and its pad at placement (m).
+        slides: Further placements tried, in order, when none of a point's rolls is feasible:
+            the gripper slid this far (m) along G_x towards the point's face, so the point sits
+            deeper between the pads and the housing moves off a bin wall beyond the object's
+            far side. ``(0.0,)`` places the point at its pad only.
         min_points: Fewest cloud points between the pads for a feasible grasp.
         approach_distance: How far back along -G_y the gripper's path is checked (m).
         scene_margin: Clearance kept from scene boxes and the floor (m).
@@ -111,6 +115,7 @@ class GraspParams:
     num_rolls: int = 7
     max_roll: float = np.pi / 3
     finger_clearance: float = 0.008
+    slides: tuple[float, ...] = (0.0,)
     min_points: int = 8
     approach_distance: float = 0.1
     scene_margin: float = 0.003
@@ -322,7 +327,8 @@ def sample_candidates(
     params: GraspParams,
     approach_W: np.ndarray | None,
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Samples candidate gripper poses: a random point at a pad, G_x along its normal, rolls.
+    """Samples candidate gripper poses: a random point at a pad, G_x along its normal, rolls
+    (and slides: ``GraspParams.slides``).
 
     Args:
         p_WP: Cloud points, shape (N, 3).
@@ -334,7 +340,8 @@ def sample_candidates(
         approach_W: Preferred approach direction (unit), or None.
 
     Returns:
-        (R_WG, p_WG): rotations, shape (K, R, 3, 3), and positions, shape (K, R, 3).
+        (R_WG, p_WG): rotations, shape (K, S * R, 3, 3), and positions, shape (K, S * R, 3),
+        for S slides and R rolls: every roll at the first slide, then at the next.
     """
     index = rng.integers(len(p_WP), size=num_candidates)
     side = rng.choice([-1.0, 1.0], size=num_candidates)  # -1: the point at the left pad
@@ -347,10 +354,12 @@ def sample_candidates(
     Gz = c * Gz0[:, None] - s * Gy0[:, None]
     R_WG = np.stack([np.broadcast_to(Gx[:, None], Gy.shape), Gy, Gz], axis=-1)
     inner = gripper.closing_G[:, 0]  # the pads' inner faces along x: [left, right]
-    x_S = np.where(side < 0, inner[0] + params.finger_clearance, inner[1] - params.finger_clearance)
+    depth = params.finger_clearance + np.asarray(params.slides, dtype=float)  # (S,)
+    x_S = np.where(side[:, None] < 0, inner[0] + depth, inner[1] - depth)  # (K, S)
     p_GS = np.stack([x_S, np.full_like(x_S, gripper.pad_center_G[1]), np.zeros_like(x_S)], axis=-1)
-    p_WG = p_WP[index][:, None] - np.einsum("krij,kj->kri", R_WG, p_GS)
-    return R_WG, p_WG
+    p_WG = p_WP[index][:, None, None] - np.einsum("krij,ksj->ksri", R_WG, p_GS)  # (K, S, R, 3)
+    S = len(depth)
+    return np.tile(R_WG, (1, S, 1, 1)), p_WG.reshape(len(index), S * len(roll), 3)
 
 
 def roll_angles(params: GraspParams) -> np.ndarray:
@@ -381,7 +390,7 @@ def first_feasible_rolls(
     obstacles: Sequence[Box] = (),
     floor_z: float | None = 0.0,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Finds each candidate's first feasible roll, trying the rolls in order.
+    """Finds each candidate's first feasible roll (placement), trying them in order.
 
     The scene is checked for every pose at once; the cloud, one roll at a time, only for the
     candidates still without a feasible roll.

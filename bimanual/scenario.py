@@ -26,7 +26,7 @@ from pathlib import Path
 
 import numpy as np
 from pydrake.common.yaml import yaml_load_file, yaml_load_typed
-from pydrake.manipulation import IiwaDriver
+from pydrake.manipulation import IiwaDriver, SchunkWsgDriver
 from pydrake.multibody.parsing import ModelDirective
 from pydrake.multibody.plant import MultibodyPlantConfig
 from pydrake.systems.sensors import CameraConfig
@@ -55,6 +55,10 @@ class ArmConfig:
         driver: pydrake's ``IiwaDriver`` settings (``control_mode``, gains, filter).
         cameras: The cameras this arm's own controller may read (separate-controller designs
             give each arm only these).
+        wsg_driver: pydrake's ``SchunkWsgDriver`` settings: ``pid_gains`` [kp, ki, kd] are the
+            finger controller's gains on the commanded opening (pydrake's default, kp = 7200 N/m,
+            puts the fingers at the force limit once they lag the command by 5.6 mm, so a
+            closed command squeezes any object wider than that at the limit).
         wsg_force_limit: The gripper's default grip force limit (N) when nothing drives the
             station's ``<wsg>.force_limit`` input (the WSG 50 grips with up to 80 N).
 
@@ -65,6 +69,7 @@ class ArmConfig:
     wsg: str = ""
     driver: IiwaDriver = dc.field(default_factory=_default_iiwa_driver)
     cameras: list[str] = dc.field(default_factory=list)
+    wsg_driver: SchunkWsgDriver = dc.field(default_factory=SchunkWsgDriver)
     wsg_force_limit: float = 40.0
 
 

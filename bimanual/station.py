@@ -200,6 +200,10 @@ def make_controller_plant(
 def add_wsg_driver(builder: DiagramBuilder, plant: MultibodyPlant, arm: ArmConfig) -> SchunkWsgPositionController:
     """Adds pydrake's SchunkWsgPositionController for one gripper and exports its ports.
 
+    The controller takes the arm's ``wsg_driver`` gains. (The controller's own default,
+    kp = 200 N/m, squeezes with only 200 N/m times the object's width when commanded closed:
+    5 N on a 2.8 cm gelatin box, which slid out of the fingers as they lifted.)
+
     Exports ``<wsg>.position`` (desired finger opening, m), ``<wsg>.force_limit`` (optional,
     N), ``<wsg>.state_measured`` ([opening, opening rate]) and ``<wsg>.force_measured``.
 
@@ -207,7 +211,9 @@ def add_wsg_driver(builder: DiagramBuilder, plant: MultibodyPlant, arm: ArmConfi
         The controller system.
     """
     wsg = plant.GetModelInstanceByName(arm.wsg)
-    controller = builder.AddSystem(SchunkWsgPositionController(default_force_limit=arm.wsg_force_limit))
+    kp, _, kd = arm.wsg_driver.pid_gains
+    controller = builder.AddSystem(
+        SchunkWsgPositionController(kp_command=kp, kd_command=kd, default_force_limit=arm.wsg_force_limit))
     controller.set_name(f"{arm.wsg}.controller")
     builder.Connect(plant.get_state_output_port(wsg), controller.GetInputPort("state"))
     builder.Connect(controller.GetOutputPort("generalized_force"), plant.get_actuation_input_port(wsg))

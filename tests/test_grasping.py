@@ -7,11 +7,13 @@ from pydrake.math import RigidTransform, RollPitchYaw
 from pydrake.perception import BaseField, Fields, PointCloud
 
 from bimanual.grasping import (
+    GraspParams,
     GraspResult,
     boxes_overlap,
     fingers_straddle,
     gripper_boxes,
     gripper_overlaps,
+    open_gripper,
     remove_gripper_points,
     select_grasp,
     wsg_gripper_model,
@@ -90,6 +92,25 @@ def test_box_on_the_floor_is_grasped_from_above_across_its_narrow_side():
     assert abs(result.X_WG.rotation().col(0) @ X_WB.rotation().col(0)) > 0.95  # across the 5 cm side
     assert abs(result.width - 0.05) < 0.006
     assert set(result.terms) == {"antipodal", "orientation", "preference", "centering", "balance"}
+
+
+def test_slides_reach_a_slim_box_standing_by_two_walls():
+    # A 2.8 cm slab stands 6.6 cm from one wall and 2.5 cm from another; the wall-side face is
+    # unseen. Placed at a pad, every sampled point puts the 14.6 cm housing into a wall; slid
+    # along G_x off the wall, the gripper fits.
+    size = np.array([0.028, 0.09, 0.075])
+    X_WB = RigidTransform([-0.015, 0.0, 0.0375])
+    cloud = box_surface_cloud(size, X_WB, faces=("+x", "+y", "-y", "+z"))
+    walls = [Box(RigidTransform([-0.12, 0.0, 0.105]), np.array([0.05, 0.63, 0.21])),
+             Box(RigidTransform([0.1, 0.095, 0.105]), np.array([0.39, 0.05, 0.21]))]
+    placed = select_grasp(cloud, np.random.default_rng(0), obstacles=walls, gripper=open_gripper())
+    assert not placed.found, placed.X_WG
+    slid = select_grasp(cloud, np.random.default_rng(0), obstacles=walls, gripper=open_gripper(),
+                        params=GraspParams(slides=(0.0, 0.02, 0.04)))
+    assert slid.found, slid.reason
+    assert fingers_straddle(slid.X_WG, Box(X_WB, size), open_gripper())
+    assert not any(gripper_overlaps(slid.X_WG, wall, open_gripper()) for wall in walls)
+    assert abs(slid.X_WG.rotation().col(0)[0]) > 0.95  # across the slab's 2.8 cm
 
 
 def test_same_seed_same_grasp_and_seeds_differ():

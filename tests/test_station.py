@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 from pydrake.geometry import QueryObject
+from pydrake.manipulation import SchunkWsgDriver
 from pydrake.multibody.parsing import GetScopedFrameByName
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
@@ -77,6 +78,26 @@ def test_holding_the_default_posture_for_two_seconds(built):
     for instance in instances:
         drift = np.abs(plant.GetPositions(plant_context, instance) - q0[instance])
         assert drift.max() < 1e-3, f"{plant.GetModelInstanceName(instance)} drifted {drift.max():.2e}"
+
+
+def _grip_force(scenario, width: float) -> float:
+    """The left gripper's grip force (N) commanded closed with its fingers ``width`` apart."""
+    station = make_station(scenario)
+    context = station.CreateDefaultContext()
+    plant = station_plant(station)
+    wsg = plant.GetModelInstanceByName(scenario.arms["left"].wsg)
+    plant.SetPositions(plant.GetMyContextFromRoot(context), wsg, [-width / 2, width / 2])
+    station.GetInputPort("wsg_left.position").FixValue(context, [0.0])
+    return float(station.GetOutputPort("wsg_left.force_measured").Eval(context)[0])
+
+
+def test_a_closed_gripper_squeezes_a_thin_object_at_its_force_limit():
+    scenario = load_scenario("handover")
+    for width in (0.01, 0.028, 0.08):  # thinner than the gelatin box's 2.8 cm up to a wide box
+        assert _grip_force(scenario, width) == pytest.approx(scenario.arms["left"].wsg_force_limit)
+    # The controller's own default gain (200 N/m) would squeeze a 2.8 cm box with 5.6 N.
+    scenario.arms["left"].wsg_driver = SchunkWsgDriver(pid_gains=[200.0, 0.0, 5.0])
+    assert _grip_force(scenario, 0.028) == pytest.approx(5.6)
 
 
 def _world_cloud(station, context, camera: str) -> np.ndarray:
