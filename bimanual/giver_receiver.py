@@ -216,9 +216,7 @@ class HandoverParams:
         objects_per_search: Objects (highest first) the giver's grasp search tries.
         pick_params: The giver's grasp selection (``bimanual.grasping``): the object hangs from its
             pads all the way to the hand-over, so a closing axis off the object's centroid (which
-            lets it swing about the axis and slip) costs more than in a plain pick; and a slim
-            object standing by a bin wall is reached by sliding the open gripper off the wall
-            (``slides``), as the wide housing would otherwise touch it.
+            lets it swing about the axis and slip) costs more than in a plain pick.
         stuck: Test double: this controller never moves and never signals (a peer that never answers).
         period_s: Controller update period (s).
     """
@@ -273,7 +271,7 @@ class HandoverParams:
     estimate_opening: bool = True
     opening_margin: float = 0.005
     objects_per_search: int = 3
-    pick_params: GraspParams = GraspParams(w_balance=3.0, slides=(0.0, 0.02, 0.04))
+    pick_params: GraspParams = GraspParams(w_balance=3.0)
     stuck: bool = False
     period_s: float = 0.05
 

@@ -115,7 +115,7 @@ class GraspParams:
     num_rolls: int = 7
     max_roll: float = np.pi / 3
     finger_clearance: float = 0.008
-    slides: tuple[float, ...] = (0.0,)
+    slides: tuple[float, ...] = (0.0, 0.02, 0.04)
     min_points: int = 8
     approach_distance: float = 0.1
     scene_margin: float = 0.003

@@ -103,10 +103,10 @@ def test_slides_reach_a_slim_box_standing_by_two_walls():
     cloud = box_surface_cloud(size, X_WB, faces=("+x", "+y", "-y", "+z"))
     walls = [Box(RigidTransform([-0.12, 0.0, 0.105]), np.array([0.05, 0.63, 0.21])),
              Box(RigidTransform([0.1, 0.095, 0.105]), np.array([0.39, 0.05, 0.21]))]
-    placed = select_grasp(cloud, np.random.default_rng(0), obstacles=walls, gripper=open_gripper())
+    placed = select_grasp(cloud, np.random.default_rng(0), obstacles=walls, gripper=open_gripper(),
+                          params=GraspParams(slides=(0.0,)))
     assert not placed.found, placed.X_WG
-    slid = select_grasp(cloud, np.random.default_rng(0), obstacles=walls, gripper=open_gripper(),
-                        params=GraspParams(slides=(0.0, 0.02, 0.04)))
+    slid = select_grasp(cloud, np.random.default_rng(0), obstacles=walls, gripper=open_gripper())
     assert slid.found, slid.reason
     assert fingers_straddle(slid.X_WG, Box(X_WB, size), open_gripper())
     assert not any(gripper_overlaps(slid.X_WG, wall, open_gripper()) for wall in walls)
