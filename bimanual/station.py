@@ -201,8 +201,9 @@ def add_wsg_driver(builder: DiagramBuilder, plant: MultibodyPlant, arm: ArmConfi
     """Adds pydrake's SchunkWsgPositionController for one gripper and exports its ports.
 
     The controller takes the arm's ``wsg_driver`` gains. (The controller's own default,
-    kp = 200 N/m, squeezes with only 200 N/m times the object's width when commanded closed:
-    5 N on a 2.8 cm gelatin box, which slid out of the fingers as they lifted.)
+    kp = 200 N/m, squeezes with only 200 N/m times the fingers' opening when commanded closed:
+    6.6 N on a sugar box, 3.3 cm between the fingers, which then turned in the receiver's grip
+    and fell in hand-over seeds 57, 92, 155 and 190.)
 
     Exports ``<wsg>.position`` (desired finger opening, m), ``<wsg>.force_limit`` (optional,
     N), ``<wsg>.state_measured`` ([opening, opening rate]) and ``<wsg>.force_measured``.
