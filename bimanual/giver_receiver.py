@@ -197,6 +197,12 @@ class HandoverParams:
         max_grasp_searches: Grasp searches finding nothing (either role) before it gives up.
         search_interval_s: The receiver's searches that found nothing are this far apart (s).
         max_receive_attempts: The receiver's grasp attempts (each from a fresh cloud).
+        giver_force_limit: The grip force (N) of the arm in the role GIVER (its bin pick and carry),
+        receiver_force_limit: ... and in the role RECEIVER. Its first finger to touch the object
+            pushes it, in the giver's grip, with the whole force until the other finger arrives;
+            at 40 N the pushed object moved the giver's pads into the receiver's finger (seeds 18
+            and 39 of the 140 trials). 15 N still holds a sugar box swinging from a grip 6 cm off
+            its centre (seeds 57 and 92, which fell at the 6.6 N of a weaker finger controller).
         max_reach_checks: Candidates (best first) the receiver checks for reachability per search.
         max_approach_travel: The receiver takes a candidate only if its pre-grasp lies within
             this joint travel of where it stands (rad, largest joint): a longer joint move would
@@ -257,6 +263,8 @@ class HandoverParams:
     max_grasp_searches: int = 3
     search_interval_s: float = 0.5
     max_receive_attempts: int = 3
+    giver_force_limit: float = 40.0
+    receiver_force_limit: float = 15.0
     max_reach_checks: int = 8
     max_approach_travel: float = 1.2
     approach_joint_speed: float = 0.6
@@ -456,7 +464,8 @@ class HandoverArmController(PlanFollowingController):
     Input ports: ``iiwa_state`` (its arm's [q, v]), ``wsg_state`` ([opening, rate]),
     ``peer_in_position`` and ``peer_grasped`` (1-vectors, 0/1, from the other controller) and one
     ``<camera>.point_cloud`` per camera of its own (its bin's and the zone's). Output ports:
-    ``X_WG_desired``, ``wsg_position``, ``in_position`` and ``grasped`` (1-vectors, 0/1).
+    ``X_WG_desired``, ``wsg_position``, ``wsg_force_limit`` (N, by role: ``giver_force_limit`` or
+    ``receiver_force_limit``), ``in_position`` and ``grasped`` (1-vectors, 0/1).
     """
 
     def __init__(self, workspace: HandoverWorkspace, controller_plant, bin_cameras: list[CameraView],
@@ -476,6 +485,7 @@ class HandoverArmController(PlanFollowingController):
         state_only = {self.all_state_ticket()}  # no feedthrough: the channel forms no algebraic loop
         self.DeclareVectorOutputPort("in_position", 1, self._calc_in_position, prerequisites_of_calc=state_only)
         self.DeclareVectorOutputPort("grasped", 1, self._calc_grasped, prerequisites_of_calc=state_only)
+        self.DeclareVectorOutputPort("wsg_force_limit", 1, self._calc_force_limit, prerequisites_of_calc=state_only)
         self.grasp_watch, self.plan_watch, self.handover_watch = Stopwatch(), Stopwatch(), Stopwatch()
         self.idle_s = 0.0
         self.done_time: float | None = None
@@ -496,6 +506,10 @@ class HandoverArmController(PlanFollowingController):
 
     def _calc_grasped(self, context: Context, out: BasicVector) -> None:
         out.SetAtIndex(0, self._signal(context, RECEIVER, ("holding",)))
+
+    def _calc_force_limit(self, context: Context, out: BasicVector) -> None:
+        role = self.memories(context)[self.arm].data.get("role", self.workspace.first_role)
+        out.SetAtIndex(0, self.params.receiver_force_limit if role == RECEIVER else self.params.giver_force_limit)
 
     def _peer(self, context: Context, port: str) -> bool:
         return bool(self.GetInputPort(port).Eval(context)[0] > 0.5)

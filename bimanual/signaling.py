@@ -184,6 +184,7 @@ def build(builder: DiagramBuilder, station: Diagram, scenario: Scenario, spawn, 
                             controller.GetInputPort(f"{camera.name}.point_cloud"))
         builder.Connect(controller.GetOutputPort("X_WG_desired"), pose_controller.GetInputPort("X_WG_desired"))
         builder.Connect(controller.GetOutputPort("wsg_position"), station.GetInputPort(f"{arm.wsg}.position"))
+        builder.Connect(controller.GetOutputPort("wsg_force_limit"), station.GetInputPort(f"{arm.wsg}.force_limit"))
         controllers[arm_name] = controller
     left, right = controllers["left"], controllers["right"]
     for a, b in ((left, right), (right, left)):

@@ -7,15 +7,18 @@ must go); ``score(...)`` turns what the monitor saw into the trial's outcome.
 from __future__ import annotations
 
 import dataclasses as dc
-from typing import Callable
+from typing import Callable, Sequence
 
 import numpy as np
 from pydrake.math import RigidTransform
 
+from bimanual.grasping import boxes_overlap
 from bimanual.models import OBJECTS
 from bimanual.monitors import TrialLog
+from bimanual.perception import Box, region_model_boxes
 from bimanual.scenario import Region, Scenario, load_scenario
 from bimanual.spawning import object_bounds, random_object_pose, scenario_with_objects
+from bimanual.spawning import object_box as posed_object_box
 from bimanual.station import make_station, region_pose, station_plant
 from bimanual.trajectories import WSG_OPEN
 
@@ -86,14 +89,15 @@ class Task:
         placement = placement or {}
         rng = np.random.default_rng(seed)
         base = load_scenario(self.scenario)
-        X_WR = region_poses(base)
+        X_WR, fixtures = region_frames(base)
         chosen = self.place_objects(rng, seed)  # {instance: (model, source, destination)}
         scenario = scenario_with_objects(base, {name: model for name, (model, _, _) in chosen.items()})
         footprints: dict[str, list[np.ndarray]] = {}
         poses = {}
         for name, (model, source, _) in chosen.items():
             region = placement.get(source, base.regions[source])
-            poses[name] = place_apart(model, region, X_WR[source], footprints.setdefault(source, []), rng)
+            poses[name] = place_apart(model, region, X_WR[source], footprints.setdefault(source, []), rng,
+                                      fixtures=fixtures[source])
         return Spawn(scenario, poses, {n: s for n, (_, s, _) in chosen.items()},
                      {n: d for n, (_, _, d) in chosen.items()}, X_WR)
 
@@ -108,8 +112,10 @@ def object_box(object_name: str, X_WO: RigidTransform) -> np.ndarray:
 
 
 def place_apart(object_name: str, region: Region, X_WR: RigidTransform, taken: list[np.ndarray],
-                rng: np.random.Generator, gap: float = 0.01, tries: int = 300) -> RigidTransform:
-    """Samples a resting pose in a bin whose footprint keeps ``gap`` from the objects ``taken``.
+                rng: np.random.Generator, gap: float = 0.01, tries: int = 300,
+                fixtures: Sequence[Box] = ()) -> RigidTransform:
+    """Samples a resting pose in a bin whose footprint keeps ``gap`` from the objects ``taken``
+    and whose bounding box stays out of the bin's own geometry (``fixtures``: its ramp).
 
     When no free spot turns up in ``tries`` samples the object is stacked: it starts just above
     the objects its footprint overlaps and falls onto them (a cluttered bin).
@@ -122,16 +128,28 @@ def place_apart(object_name: str, region: Region, X_WR: RigidTransform, taken: l
         rng: Random generator.
         gap: Clearance between footprints (m).
         tries: Samples before stacking.
+        fixtures: Boxes the object must not start inside (``region_frames``). An object started
+            inside the ramp was pressed into it with kilonewtons and stuck there (hand-over
+            seeds 179 and 256); 82 of the first 420 hand-over seeds started that way.
 
     Returns:
         X_WO.
+
+    Raises:
+        ValueError: No sample keeps out of the fixtures (the region does not fit the object).
     """
+    found = False
     for _ in range(tries):
         X_WO = random_object_pose(object_name, region, X_WR, rng, clearance=0.02)
-        box = object_box(object_name, X_WO)
+        if inside_fixtures(posed_object_box(object_name, X_WO), fixtures):
+            continue
+        found, X_found, box = True, X_WO, object_box(object_name, X_WO)
         below = [other for other in taken if _overlap(box[:, :2], other[:, :2], gap)]
         if not below:
             break
+    if not found:
+        raise ValueError(f"{object_name}: none of {tries} poses in the region keeps out of the bin's geometry")
+    X_WO = X_found
     if below:
         lift = max(other[1, 2] for other in below) + 0.01 - box[0, 2]
         X_WO = RigidTransform(X_WO.rotation(), X_WO.translation() + [0.0, 0.0, lift])
@@ -145,12 +163,21 @@ def _overlap(a: np.ndarray, b: np.ndarray, gap: float) -> bool:
     return bool(np.all(a[0] < b[1] + gap) and np.all(b[0] < a[1] + gap))
 
 
-def region_poses(scenario: Scenario) -> dict[str, RigidTransform]:
-    """Returns {region name: X_WR} for a scenario (regions are on welded frames)."""
+def inside_fixtures(box: Box, fixtures: Sequence[Box]) -> bool:
+    """True if an object's posed bounding box overlaps any of the fixture boxes."""
+    return any(boxes_overlap(box.X_WB.rotation().matrix(), box.X_WB.translation(), 0.5 * np.asarray(box.size),
+                             f.X_WB.rotation().matrix(), f.X_WB.translation(), 0.5 * np.asarray(f.size))
+               for f in fixtures)
+
+
+def region_frames(scenario: Scenario) -> tuple[dict[str, RigidTransform], dict[str, list[Box]]]:
+    """Returns {region name: X_WR} (regions are on welded frames) and {region name: the collision
+    boxes of the model it lies in} (a bin's floor, walls and ramp; none for a world region)."""
     station = make_station(scenario)
-    plant = station_plant(station)
-    context = plant.CreateDefaultContext()
-    return {name: region_pose(plant, context, region) for name, region in scenario.regions.items()}
+    context = station.CreateDefaultContext()
+    plant_context = station_plant(station).GetMyContextFromRoot(context)
+    poses = {name: region_pose(station_plant(station), plant_context, region) for name, region in scenario.regions.items()}
+    return poses, {name: region_model_boxes(station, context, region) for name, region in scenario.regions.items()}
 
 
 def _random_objects(rng: np.random.Generator, count: int, prefix: str) -> list[tuple[str, str]]:

@@ -22,6 +22,7 @@ from bimanual.grasp_execution import lift_trial, select_bin_grasp
 from bimanual.models import BUNDLED_MODELS, OBJECTS
 from bimanual.perception import Box
 from bimanual.scenario import load_scenario
+from bimanual.tasks import inside_fixtures, place_apart, region_frames
 from bimanual.spawning import (
     object_bounds,
     object_box,
@@ -190,6 +191,20 @@ def test_spawned_poses_rest_in_the_bin_centre_and_repeat_with_the_seed():
     assert lying_flat and not [p for p in resting_poses("003_cracker_box") if p.size_W[2] < 0.07]
     np.testing.assert_allclose(object_bounds("003_cracker_box")[1] - object_bounds("003_cracker_box")[0],
                                [0.159, 0.211, 0.061], atol=1e-6)
+
+
+def test_task_spawns_keep_objects_out_of_the_bins_ramp():
+    scenario = load_scenario("handover")
+    X_WR, fixtures = region_frames(scenario)
+    assert len(fixtures["bin_left"]) == 6 and fixtures["handover_zone"] == []  # floor, 4 walls, ramp
+    inside = {True: 0, False: 0}
+    for with_fixtures in (True, False):
+        for seed in range(60):
+            name = OBJECTS[seed % len(OBJECTS)]
+            X_WO = place_apart(name, scenario.regions["bin_left"], X_WR["bin_left"], [], np.random.default_rng(seed),
+                               fixtures=fixtures["bin_left"] if with_fixtures else ())
+            inside[with_fixtures] += inside_fixtures(object_box(name, X_WO), fixtures["bin_left"])
+    assert inside[True] == 0 and inside[False] > 5  # without the check, about one in five starts in the ramp
 
 
 def test_scenario_with_objects_replaces_the_objects():

@@ -248,6 +248,21 @@ def test_a_controller_whose_peer_never_answers_times_out_cleanly(monkeypatch, st
 
 
 @pytest.mark.slow
+def test_the_grip_force_follows_the_role(trial):
+    """The GIVER squeezes at ``giver_force_limit``, the RECEIVER at ``receiver_force_limit``: each
+    controller drives its own gripper's force limit."""
+    params, context = HandoverParams(), trial.simulator.get_context()
+    assert params.receiver_force_limit < params.giver_force_limit
+    station_inputs = {(sink.get_name(), sink.get_input_port(i).get_name()): (source.get_name(), source.get_output_port(o).get_name())
+                      for (sink, i), (source, o) in trial.diagram.connection_map().items() if sink is trial.station}
+    for arm_name, expected in (("left", params.giver_force_limit), ("right", params.receiver_force_limit)):
+        controller = trial.controllers.controllers[arm_name]
+        wsg = trial.spawn.scenario.arms[arm_name].wsg
+        assert station_inputs[(trial.station.get_name(), f"{wsg}.force_limit")] == (controller.get_name(), "wsg_force_limit")
+        force = controller.GetOutputPort("wsg_force_limit").Eval(controller.GetMyContextFromRoot(context))[0]
+        assert force == expected, arm_name
+
+
 def test_a_seeded_handover_succeeds():
     result = run_trial("signaling", "handover", seed=SUCCESS_SEED)
     assert result.success, (result.failure, result.details)
