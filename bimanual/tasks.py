@@ -130,7 +130,8 @@ def place_apart(object_name: str, region: Region, X_WR: RigidTransform, taken: l
         tries: Samples before stacking.
         fixtures: Boxes the object must not start inside (``region_frames``). An object started
             inside the ramp was pressed into it with kilonewtons and stuck there (hand-over
-            seeds 179 and 256); 82 of the first 420 hand-over seeds started that way.
+            seeds 179 and 256); before this check, 82 of the first 420 hand-over seeds started
+            their object inside one of the bin's collision boxes.
 
     Returns:
         X_WO.
@@ -175,8 +176,9 @@ def region_frames(scenario: Scenario) -> tuple[dict[str, RigidTransform], dict[s
     boxes of the model it lies in} (a bin's floor, walls and ramp; none for a world region)."""
     station = make_station(scenario)
     context = station.CreateDefaultContext()
-    plant_context = station_plant(station).GetMyContextFromRoot(context)
-    poses = {name: region_pose(station_plant(station), plant_context, region) for name, region in scenario.regions.items()}
+    plant = station_plant(station)
+    plant_context = plant.GetMyContextFromRoot(context)
+    poses = {name: region_pose(plant, plant_context, region) for name, region in scenario.regions.items()}
     return poses, {name: region_model_boxes(station, context, region) for name, region in scenario.regions.items()}
 
 
