@@ -194,6 +194,13 @@ class HandoverGraspParams:
             every otherwise feasible candidate is on an edge, the edge candidates stay feasible:
             an edge grip is a last resort, not none (seed 43: both feasible candidates were near
             the edges of a sugar box's 3.8 cm face; the one taken held).
+        center: Move each candidate along G_x so that the object points seen between its pads
+            sit midway between them, where they span at least ``min_seen_width`` and the moved
+            pose is feasible (``centered_positions``). Placed with its sampled point at one pad, a
+            thin object sits up to 3.6 cm off the gripper's centre: the first pad to touch pushes
+            it, in the giver's grip, until the other arrives, and at a gentle force the other
+            never arrives (seed 284 of the held-out trials: fingers stopped 7.1 cm apart on a
+            2.8 cm gelatin box, one pad touching).
         tie_tol: Costs in a bucket this wide tie (``rank``); the tie goes to the candidate whose pads
             sit most fully on the object and nearest its centre (``pad_offsets`` + ``levers``).
             0: the plain argmin.
@@ -223,6 +230,7 @@ class HandoverGraspParams:
     face_radius: float = 0.01
     face_angle: float = np.deg2rad(25.0)
     min_face_share: float = 0.9
+    center: bool = True
     tie_tol: float = 0.01
 
     def __post_init__(self) -> None:
@@ -713,6 +721,29 @@ def face_shares(p_WS: np.ndarray, n_WS: np.ndarray, p_WO: np.ndarray, n_WO: np.n
     return np.where(count > 0, (near & alike).sum(axis=1) / np.maximum(count, 1), 1.0)
 
 
+def centered_positions(R_WG: np.ndarray, p_WG: np.ndarray, closing: np.ndarray, p_WO: np.ndarray,
+                       min_width: float) -> tuple[np.ndarray, np.ndarray]:
+    """Returns candidate positions moved along G_x to centre the object points between the pads.
+
+    Args:
+        R_WG: Candidate rotations, shape (K, 3, 3).
+        p_WG: Their positions, shape (K, 3).
+        closing: Which object points lie between each candidate's pads, shape (K, N).
+        p_WO: The object points, shape (N, 3).
+        min_width: Only candidates whose points span at least this along G_x move (m): where
+            only the sampled face was seen, the object's far side is a guess.
+
+    Returns:
+        (p_WC, moved): the positions, shape (K, 3), and which moved, shape (K,).
+    """
+    x = np.einsum("kj,knj->kn", R_WG[:, :, 0], p_WO[None] - p_WG[:, None])  # along each G_x
+    lo = np.where(closing, x, np.inf).min(axis=1)
+    hi = np.where(closing, x, -np.inf).max(axis=1)
+    moved = np.isfinite(lo) & (hi - lo >= min_width)
+    shift = np.where(moved, 0.5 * (lo + hi), 0.0)
+    return p_WG + shift[:, None] * R_WG[:, :, 0], moved
+
+
 def object_center(p_WO: np.ndarray, X_WG_giver: RigidTransform) -> np.ndarray:
     """Returns the centre of the bounding box of the object's points and their mirror images
     across the giver's closing mid-plane (``mirrored``): an estimate of its centre of mass."""
@@ -777,6 +808,12 @@ def select_handover_grasp(
     R_WG, p_WG = candidate_poses(p_WS, n_WS, gripper, params)
     giver = gripper_boxes(X_WG_giver, giver_gripper(0.5 * float(giver_opening)))
     rejections, closing = check_handover_candidates(R_WG, p_WG, p_WO, p_WL, X_WG_giver, giver, gripper, params)
+    if params.center:
+        p_WC, moved = centered_positions(R_WG, p_WG, closing, p_WO, params.min_seen_width)
+        rejections_C, closing_C = check_handover_candidates(R_WG, p_WC, p_WO, p_WL, X_WG_giver, giver, gripper, params)
+        keep = moved & ~np.any(list(rejections_C.values()), axis=0)
+        p_WG, closing = np.where(keep[:, None], p_WC, p_WG), np.where(keep[:, None], closing_C, closing)
+        rejections = {name: np.where(keep, rejections_C[name], mask) for name, mask in rejections.items()}
     offsets = pad_offsets(R_WG, p_WG, closing, p_WO, gripper)
     lever = levers(R_WG, p_WG, object_center(p_WO, X_WG_giver), gripper)
     width = widths(R_WG, closing, p_WO)

@@ -20,6 +20,7 @@ from bimanual.handover_grasp import (
     TERMS,
     HandoverGraspParams,
     candidate_frames,
+    centered_positions,
     cost_terms,
     face_shares,
     giver_boxes,
@@ -385,6 +386,37 @@ def test_widths_and_levers_of_a_box_between_the_pads():
     assert widths(R, closing, p_WP)[0] == pytest.approx(0.04, abs=1e-3)
     assert widths(R, np.zeros_like(closing), p_WP)[0] == 0.0
     assert levers(R, p_WG, np.array([0.03, 0.04, -0.5]), gripper)[0] == pytest.approx(0.05)  # hangs below
+
+
+def test_candidates_move_to_centre_the_object_seen_between_their_pads():
+    R = np.stack([np.eye(3), np.eye(3)])  # G_x = W_x
+    p_WG = np.array([[-0.036, 0.0, 0.0], [0.0, 0.0, 0.0]])
+    rng = np.random.default_rng(0)
+    p_WP = rng.uniform([-0.014, -0.01, -0.01], [0.014, 0.01, 0.01], size=(200, 3))  # 2.8 cm across G_x
+    face = np.abs(p_WP[:, 0] - 0.014) < 0.002  # the second candidate saw only one face
+    closing = np.stack([np.ones(len(p_WP), dtype=bool), face])
+    p_WC, moved = centered_positions(R, p_WG, closing, p_WP, min_width=0.01)
+    assert moved.tolist() == [True, False]
+    np.testing.assert_allclose(p_WC[0], [0.0, 0.0, 0.0], atol=1e-3)  # the box's mid-plane at the pads' centre
+    np.testing.assert_array_equal(p_WC[1], p_WG[1])
+
+
+def test_the_chosen_grasp_centres_the_object_between_its_pads(station_scene):
+    scene, cloud = station_scene
+    object_cloud, _ = split_cloud(cloud, scene.X_WG_giver, scene.giver_opening)
+    p_WO = object_cloud.xyzs().T
+    for center, limit in ((True, 0.004), (False, np.inf)):
+        params = HandoverGraspParams(center=center)
+        result = select_handover_grasp(cloud, scene.X_WG_giver, scene.giver_opening, np.random.default_rng(0), params)
+        assert result.found, result.reason
+        X_GW = result.X_WG.inverse()
+        p_GO = X_GW.multiply(p_WO.T).T
+        between = (np.abs(p_GO[:, 1] - open_gripper().pad_center_G[1]) < 0.012) & (np.abs(p_GO[:, 2]) < 0.011)
+        between &= np.abs(p_GO[:, 0]) < 0.058
+        mid = 0.5 * (p_GO[between, 0].min() + p_GO[between, 0].max())
+        assert abs(mid) < limit, (center, mid)
+        if not center:
+            assert abs(mid) > 0.01  # placed at one pad, the object sits off the gripper's centre
 
 
 def test_pad_gaps_measure_how_far_the_object_falls_short_of_the_pads_ends():
