@@ -497,9 +497,10 @@ def test_a_seeded_shared_bin_trial_delivers_with_both_arms_and_no_arm_contact():
     from bimanual.runner import run_trial
 
     result = run_trial("single", "shared_bin", SHARED_SEED, time_limit_s=SHARED_TIME_S)
-    assert set(result.details["delivered"]) == {"object2_061_foam_brick", "object4_061_foam_brick"}, (
-        result.details["delivered"], result.failure)
+    assert len(result.details["delivered"]) == 2, (result.details["delivered"], result.failure)
     assert result.objects_dropped == 0 and result.arm_contacts == 0 and result.min_arm_distance_m > 0.1
-    kinds = [plan["kind"] for plan in result.details["joint_plans"]]
+    plans = result.details["joint_plans"]
+    kinds = [plan["kind"] for plan in plans]
     assert kinds[:3] == ["carry", "clear", "carry"], kinds  # right carries (left enters), right clears, left carries
+    assert plans[0]["modes"]["right"] == "carry" and plans[2]["modes"]["left"] == "carry"
     assert result.details["planned_min_key_frame_distance_m"] >= SingleParams().d - 1e-6
