@@ -682,6 +682,24 @@ def deepen_candidates(
     return p_out, closing_out
 
 
+def closing_extent(R_WG: np.ndarray, p_WG: np.ndarray, closing: np.ndarray,
+                   p_WP: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Returns where the points between each pose's pads begin and end along its G_x.
+
+    Args:
+        R_WG: Rotations, shape (M, 3, 3).
+        p_WG: Positions, shape (M, 3).
+        closing: Which points lie between the pads, shape (M, N).
+        p_WP: The points, shape (N, 3).
+
+    Returns:
+        (lo, hi): gripper-frame x of the nearest and farthest such point, shape (M,) each
+        (inf and -inf where none lies between the pads).
+    """
+    x = np.einsum("mj,mnj->mn", R_WG[:, :, 0], p_WP[None] - p_WG[:, None])
+    return np.where(closing, x, np.inf).min(axis=1), np.where(closing, x, -np.inf).max(axis=1)
+
+
 def center_candidates(
     R_WG: np.ndarray,
     p_WG: np.ndarray,
@@ -706,9 +724,7 @@ def center_candidates(
     Returns:
         (p_WG, closing) after centring.
     """
-    x = np.einsum("nj,fj->nf", p_WP, R_WG[:, :, 0]) - np.einsum("fj,fj->f", p_WG, R_WG[:, :, 0])  # (N, F)
-    lo = np.where(closing.T, x, np.inf).min(axis=0)
-    hi = np.where(closing.T, x, -np.inf).max(axis=0)
+    lo, hi = closing_extent(R_WG, p_WG, closing, p_WP)
     shifted = p_WG + (0.5 * (lo + hi) - gripper.pad_center_G[0])[:, None] * R_WG[:, :, 0]
     ok, closing_shifted = check_candidates(R_WG, shifted, p_WP, gripper, params, obstacles, floor_z)
     return np.where(ok[:, None], shifted, p_WG), np.where(ok[:, None], closing_shifted, closing)

@@ -117,6 +117,7 @@ from bimanual.grasping import (
     GraspParams,
     GripperModel,
     _cloud_arrays,
+    closing_extent,
     cloud_feasible,
     gripper_boxes,
     open_gripper,
@@ -680,9 +681,7 @@ def widths(R_WG: np.ndarray, closing: np.ndarray, p_WP: np.ndarray) -> np.ndarra
     Returns:
         Widths (m), shape (M,); 0 where no point lies between the pads.
     """
-    x = np.einsum("mi,ni->mn", R_WG[:, :, 0], p_WP)
-    upper = np.where(closing, x, -np.inf).max(axis=1, initial=-np.inf)
-    lower = np.where(closing, x, np.inf).min(axis=1, initial=np.inf)
+    lower, upper = closing_extent(R_WG, np.zeros((len(R_WG), 3)), closing, p_WP)
     return np.where(closing.any(axis=1), upper - lower, 0.0)
 
 
@@ -736,9 +735,7 @@ def centered_positions(R_WG: np.ndarray, p_WG: np.ndarray, closing: np.ndarray, 
     Returns:
         (p_WC, moved): the positions, shape (K, 3), and which moved, shape (K,).
     """
-    x = np.einsum("kj,knj->kn", R_WG[:, :, 0], p_WO[None] - p_WG[:, None])  # along each G_x
-    lo = np.where(closing, x, np.inf).min(axis=1)
-    hi = np.where(closing, x, -np.inf).max(axis=1)
+    lo, hi = closing_extent(R_WG, p_WG, closing, p_WO)
     moved = np.isfinite(lo) & (hi - lo >= min_width)
     shift = np.where(moved, 0.5 * (lo + hi), 0.0)
     return p_WG + shift[:, None] * R_WG[:, :, 0], moved
@@ -810,10 +807,13 @@ def select_handover_grasp(
     rejections, closing = check_handover_candidates(R_WG, p_WG, p_WO, p_WL, X_WG_giver, giver, gripper, params)
     if params.center:
         p_WC, moved = centered_positions(R_WG, p_WG, closing, p_WO, params.min_seen_width)
-        rejections_C, closing_C = check_handover_candidates(R_WG, p_WC, p_WO, p_WL, X_WG_giver, giver, gripper, params)
-        keep = moved & ~np.any(list(rejections_C.values()), axis=0)
-        p_WG, closing = np.where(keep[:, None], p_WC, p_WG), np.where(keep[:, None], closing_C, closing)
-        rejections = {name: np.where(keep, rejections_C[name], mask) for name, mask in rejections.items()}
+        m = np.flatnonzero(moved)  # only the moved ones need checking again
+        rejections_m, closing_m = check_handover_candidates(R_WG[m], p_WC[m], p_WO, p_WL, X_WG_giver, giver, gripper, params)
+        keep = m[~np.any(list(rejections_m.values()), axis=0)]
+        kept = np.isin(m, keep)
+        p_WG[keep], closing[keep] = p_WC[keep], closing_m[kept]
+        for name, mask in rejections.items():
+            mask[keep] = rejections_m[name][kept]
     offsets = pad_offsets(R_WG, p_WG, closing, p_WO, gripper)
     lever = levers(R_WG, p_WG, object_center(p_WO, X_WG_giver), gripper)
     width = widths(R_WG, closing, p_WO)

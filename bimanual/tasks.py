@@ -129,8 +129,8 @@ def place_apart(object_name: str, region: Region, X_WR: RigidTransform, taken: l
         gap: Clearance between footprints (m).
         tries: Samples before stacking.
         fixtures: Boxes the object must not start inside (``region_frames``). An object started
-            inside the ramp was pressed into it with kilonewtons and stuck there (hand-over
-            seeds 179 and 256); before this check, 82 of the first 420 hand-over seeds started
+            inside the ramp was pressed into it with about 5 kN and stuck there (hand-over
+            seed 256); before this check, 82 of the first 420 hand-over seeds started
             their object inside one of the bin's collision boxes.
 
     Returns:
