@@ -116,7 +116,9 @@ register(Design(
     tasks=("shared_bin",),
     cannot={
         "handover": "its controllers share nothing, so one cannot know when the other holds the object",
-        "crossing": "each arm must cross into the other's half, which the geofence forbids",
+        "crossing": ("its workspace is one source bin that the geofence splits between the arms, and one destination; "
+                     "in crossing each arm has a source bin of its own and delivers into the other arm's, which its "
+                     "controllers were not written for"),
     },
     module="bimanual.geofenced",
 ))

@@ -19,14 +19,17 @@ typo gives an error naming the file, the key and what was expected.
 
 # No "from __future__ import annotations" here: pydrake's YAML loader reads the dataclass
 # field types at run time and needs real types, not strings.
+import copy
 import dataclasses as dc
 import types
 import typing
 from pathlib import Path
 
 import numpy as np
+from pydrake.common.schema import Transform
 from pydrake.common.yaml import yaml_load_file, yaml_load_typed
 from pydrake.manipulation import IiwaDriver, SchunkWsgDriver
+from pydrake.math import RigidTransform, RollPitchYaw
 from pydrake.multibody.parsing import ModelDirective
 from pydrake.multibody.plant import MultibodyPlantConfig
 from pydrake.systems.sensors import CameraConfig
@@ -305,6 +308,34 @@ def _check_frame(frame: str, instances: dict[str, str], key: str) -> None:
             f"{key}: '{frame}' names model instance '{instance}', which the directives do not add; "
             f"expected one of {', '.join(sorted(instances))}"
         )
+
+
+def with_arm_bases(scenario: Scenario, bases: dict[str, tuple[list[float], float]]) -> Scenario:
+    """Returns a copy of a scenario with some arms' bases welded elsewhere on the floor.
+
+    Args:
+        scenario: The scenario.
+        bases: {arm name: (base translation in world [x, y, z] (m), yaw about z (degrees))}.
+
+    Returns:
+        The new scenario (the original is unchanged).
+
+    Raises:
+        ScenarioError: an arm is not in the scenario, or its iiwa is not welded to the world.
+    """
+    new = copy.deepcopy(scenario)
+    for arm, (p_WB, yaw_deg) in bases.items():
+        if arm not in new.arms:
+            raise ScenarioError(f"{scenario.name}: no arm '{arm}' to move; arms: {', '.join(new.arms)}")
+        iiwa = new.arms[arm].iiwa
+        welds = [d.add_weld for d in new.directives if d.add_weld and d.add_weld.parent == "world"
+                 and d.add_weld.child.startswith(f"{iiwa}::")]
+        if len(welds) != 1:
+            raise ScenarioError(f"{scenario.name}: arms.{arm}: expected one add_weld of '{iiwa}' to the world, "
+                                f"found {len(welds)}")
+        X_WB = RigidTransform(RollPitchYaw(0.0, 0.0, np.radians(yaw_deg)), np.asarray(p_WB, dtype=float))
+        welds[0].X_PC = Transform(X_WB)
+    return new
 
 
 def region_corners(region: Region) -> np.ndarray:

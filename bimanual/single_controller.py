@@ -5,7 +5,8 @@ cameras of both bins, and commands both grippers' poses and openings. It runs th
 machine of the paper's Fig. 5: each arm picks on its own, but after every grasp and every drop
 the arm that finishes first waits for the other; then both move on one jointly planned path
 (key frames at shared times), together whenever a whole-arm check of that path says the links
-keep clear of each other, else taking turns (schedule ``checked``, below).
+keep clear of each other, else taking turns (schedule ``checked``, below). In ``crossing`` the
+check passes every time: both arms swap bins at once, as in the paper, and return at once.
 
 Each arm's own transitions::
 
@@ -34,22 +35,19 @@ arm stands still in a waiting mode (wait_carry, aside, wait_return, clear, done)
     planned with d, then with each larger ``retry_d``, and taken if the predicted whole-arm
     distance along it keeps ``clearance``; if none passes, the "one_at_a_time" move:
         all holding arms in wait_carry           ==> carry for all (the paper's swap)
+        all arms in wait_return                  ==> return for all
         an arm in wait_return, another holding   ==> clear for the first while the second carries
         otherwise (or no together move passes)   ==> as "one_at_a_time"
 
 * ``wait_carry``: the arm holds its object at its hold pose, above the bin it grasped from.
 * ``wait_return``: the arm stands still, open, at its drop-off, above the bin it dropped into.
-* ``aside`` / ``clear``: at its waiting pose (``Layout.wait``), holding its object / empty. As in
+* ``aside`` / ``clear``: at its waiting pose (``Layout.wait``), holding its object / empty: the
+  turns of ``one_at_a_time``, and of ``checked`` when a together move fails its check. As in
   Fig. 5, the arm that finishes first waits above the bin it is about to use: after a drop,
-  its source bin (it grasps there next); after a grasp, the bin it grasped from (the bin it
-  carries to next is the one the other arm is leaving: going there at once is the swap that
-  makes the links collide, see below). In ``crossing`` that bin is the one the other arm is
-  delivering into, so the waiting pose is high (``wait_z``) over the footprint's corner on the
-  arm's own side nearest the bases (``waiting_pose``), at least ``d`` from the other arm's
-  drop-off spots. Measured statically (inverse kinematics of both arms, SceneGraph distance of
-  all link and gripper geometry), the other arm's drop-offs then keep 0.086-0.20 m from the
-  waiting arm (0.11-0.21 m from the park pose, which was the waiting pose before); the
-  monitor measures it in every trial.
+  its source bin (it grasps there next); after a grasp, the bin it grasped from (where the
+  swap would collide, the bin it carries to is the one the other arm is still leaving). The
+  waiting pose is high (``wait_z``) over the corner of that bin's footprint on the arm's own
+  side (``waiting_pose``), at least ``d`` from the other arm's drop-off spots.
 * ``done``: nothing left to pick; it takes part in the others' joint plans from its park pose
   (outside both bins: it uses no bin any more). The ``together`` schedule has no waits of this
   kind (both arms move at once).
@@ -60,16 +58,19 @@ arm stands still in a waiting mode (wait_carry, aside, wait_return, clear, done)
   the rest. A search that finds no grasp is repeated after a pause (``search_pause_s``), up to
   ``max_grasp_searches`` in a row.
 * Own objects only (``crossing``): each arm's source bin is the other arm's destination. Once an arm has
-  delivered and cleared out, the controller looks at that bin again: of the new objects near the
+  delivered and left the drop-off (cleared out, or returned with the other arm; at the latest
+  just before the owner chooses again), the controller looks at that bin again: of the new objects near the
   drop-off since the owner's last look (from its hold pose; the owner has not touched the bin
   since), the one with the carried object's colour (else the largest) is the delivered object,
   grown to all its points of that colour (a delivery that knocks an own object aside and lands
   where it lay is mostly not new; ``delivered_points``), and the owner tracks those points from
   look to look and never grasps them; an own object that has not moved stays own even when a
-  delivered one touches it (``mostly_marked_objects``). Grasps are sampled on one own object at a time (segments,
+  delivered one touches it (``mostly_marked_objects``). With the arms facing each other across
+  the fence (``Layout.facing``), nothing more than ``fence_reach`` beyond the fence is an arm's
+  own: its objects start on its side, and the other arm delivers into the other half. Grasps are sampled on one own object at a time (segments,
   the top of a pile first), checked against the whole cloud; an arm is done when no own points
   are left. Each delivery goes to the candidate drop-off (``drop_spots``) farthest from what
-  lies in the bin already, released low (``drop_height``) inside the bin's near half.
+  lies in the bin already, released low (``drop_height``) inside the arm's own half of the bin.
 
 Joint paths (``planner``): ``"qcqp"`` is the paper's Algorithm 2 (``plan_recursive`` with the
 exact QCQP step, depth ``depth``, minimum end-effector distance ``d``); ``"clearance"`` is its
@@ -81,30 +82,29 @@ planners keep it there (``waits``), though the QCQP may push it aside.
 
 The geofence (``crossing_fence``) is the paper's "vertical plane splitting the boxes by half
 along the symmetric axis", computed from the scenario: the vertical plane through the two bin
-centres, parallel to the line joining the two arm bases (the perpendicular bisector of the
-bases would separate the bins, so each arm would have to cross it). In ``crossing`` it is
-x = 0.55: ``far_arm`` keeps to the far halves of the bins, the other arm to the near halves.
-Only the planned mid-points are fenced (Eq. (2)); survey, drop-off, park and clearance poses
-are placed on the arm's own side.
+centres. In ``crossing`` the arms face each other across the bins, so this plane (x = 0.55) is
+also the bisector of the bases (the paper's symmetric axis; ``straddles``): every pose of an arm
+lies on its own side, in the halves of both bins nearer its base (``facing_layout``; its
+objects start there), and the joint plans are fenced (Eq. (2): the planned mid-points keep
+``fence_margin`` from the plane). With both bases on one side of the bins (side by side),
+the normal points away from the bases, ``far_arm`` keeps to the far halves and the other arm
+to the near halves, and only the ``together`` schedule fences the plans.
 
-Why the check (``checked``): only the end effectors are planned, as in the paper, and in
-``crossing`` the links cannot get past each other when both arms reach into the other's bin at
-once. The two links' top-view lines must cross, and at the crossing the far arm's forearm is as
-high as the near arm's wrist: with inverse kinematics, no pair of reachable drop-off poses keeps
-the arms more than ~3 cm apart, and sampled joint paths between the hold and drop-off poses
-bring the links 8-11 cm into each other (``schedule="together"`` keeps the paper's unchecked
-swap for measuring that: the links touched in 3 of 3 trials). The single controller knows both
-arms, so before every joint move it predicts where both arms' links will be along the planned
-path (``single_together.ArmClearance``: the pose controllers' differential IK stepped along the
-plan, SceneGraph's signed distance between the two arms' link and gripper geometry every 0.1 s)
-and moves the arms together only when they keep ``clearance`` apart. In ``crossing`` the swap
-never passes (the links would interpenetrate by 9-17 cm), so the arms take turns reaching into
-the other's bin (the other waits above its own bin, high and in the corner away from the
-other's drop-offs); but the arm that has delivered clears out while the other carries, in one
-plan, when the check passes (about half the time, at d or a retry's larger d). The returns to the
-bins and the carry with the other arm going aside are joint moves of both arms anyway. Every
-executed plan's predicted whole-arm distance is in the notes (``move_counts``); the trial
-monitor measures the real one either way; nothing here hides a contact.
+Why the check (``checked``): only the end effectors are planned, as in the paper, so the links
+can still meet. The single controller knows both arms, so before every joint move it predicts
+where both arms' links will be along the planned path (``single_together.ArmClearance``: the
+pose controllers' differential IK stepped along the plan, SceneGraph's signed distance between
+the two arms' link and gripper geometry every 0.1 s) and moves the arms together only when
+they keep ``clearance`` apart. In ``crossing`` each arm's links stay on its own side of the
+fence and every swap passes (predicted 0.08 m; the monitor measures the same within the arms'
+tracking error). With the bases side by side (both arms at x = 0, as in ``shared_bin``), each
+arm would reach over the other into the far half of its bin: the two links' top-view lines
+cross, at the crossing the far arm's forearm is as high as the near arm's wrist, and the
+predicted links interpenetrate by 9-17 cm, so the swap never passes and the arms take turns
+(the test builds that layout; ``schedule="together"`` keeps the paper's unchecked swap for
+measuring such contacts). Every executed plan's predicted whole-arm distance is in the notes
+(``move_counts``); the trial monitor measures the real one either way; nothing here hides a
+contact.
 
 Tasks: one layout (``layout_for``) for every task, from each arm's route (source bin ->
 destination bin, ``SCENARIO_ROUTES``). In ``crossing`` each arm has its own source bin, the
@@ -186,7 +186,10 @@ class RolePose:
     fence (``together``) or toward the bases (``one_at_a_time``); ``clearance_along_normal`` into
     its own side of the fence from the midpoint of its source and destination bins; ``park_ahead`` from its base
     toward the source bins; ``drop_toward_base`` and ``park_outward`` go along the bases' line,
-    toward the arm's own base side; heights are world heights of the gripper frame (m).
+    toward the arm's own base side; heights are world heights of the gripper frame (m). With
+    the arms facing each other across the fence (``facing_layout``), ``drop_along_normal`` and
+    ``clearance_along_normal`` go into the arm's own side, ``drop_toward_base`` away from the
+    other bin, ``park_ahead`` from the base toward the fence, and ``park_outward`` is unused.
     """
 
     drop_along_normal: float
@@ -220,14 +223,21 @@ class SingleParams:
             the predicted distance is that of the arms following the plan exactly (differential
             IK, as the pose controllers), and the arms lag by up to ~5 cm on the real plant.
         fence_margin: How far from the geofence each planned mid-point stays (m).
-        far_arm: The arm that keeps to the side of the fence away from the bases.
-        far, near: Drop-off, park and clearance poses of the far and the near arm (``together``).
-        alone: Those of either arm with ``one_at_a_time`` and ``checked``: the arms never share the space
-            between the bins, so both reach the near half of the other's bin (``far_arm``
-            reaches little beyond the fence there) and park outside both bins when done; the geofence is
-            not needed to keep them apart and the plans are not fenced.
+        fence_reach: With the arms facing each other across the fence (``Layout.facing``), an arm
+            takes as its own only points at most this far beyond the fence, on the other arm's
+            side (m): what lies farther over is the other arm's delivery.
+        far_arm: Arm 1 of the joint plans, on the fence normal's side: with the bases side by
+            side, the arm that keeps to the far halves of the bins.
+        far, near: Drop-off, park and clearance poses of the far and the near arm (``together``,
+            bases side by side).
+        alone: Those of either arm otherwise. In ``crossing`` (arms facing each other) every
+            schedule uses them, on the arm's own side of the fence. With the bases side by side,
+            ``one_at_a_time`` and ``checked`` use them: both arms reach the near half of the
+            other's bin (``far_arm`` reaches little beyond the fence there) and park outside
+            both bins when done; the plans are not fenced there.
         drop_spots: Where an arm may drop off, as (toward its base along the bases' line, into its
-            own side of the fence) offsets from its drop-off pose (m); it takes the one farthest
+            own side of the fence; facing: away from the other bin, into its own half) offsets
+            from its drop-off pose (m); it takes the one farthest
             from what lies in the bin already (``SingleController._drop_spot``). None goes nearer
             the bin's near wall (objects dropped there tip over it), nor within ~9 cm of the wall
             between the bins (in ``crossing``; a can dropped 6.5 cm from it came to rest on its
@@ -293,6 +303,7 @@ class SingleParams:
     retry_d: tuple[float, ...] = (0.35, 0.45)
     clearance: float = 0.06
     fence_margin: float = 0.03
+    fence_reach: float = 0.03
     far_arm: str = "right"
     far: RolePose = RolePose(drop_along_normal=0.06, drop_toward_base=0.08, drop_height=0.30,
                              park_ahead=0.60, park_outward=0.35, park_height=0.30,
@@ -361,34 +372,46 @@ class SingleParams:
 
 def crossing_fence(p_WB1: np.ndarray, p_WB2: np.ndarray, p_WC1: np.ndarray, p_WC2: np.ndarray,
                    margin: float = 0.0) -> Geofence:
-    """Returns the vertical plane through two bin centres, parallel to the line joining the bases.
+    """Returns the vertical plane through two bin centres: the paper's plane "splitting the boxes
+    by half along the symmetric axis".
 
-    This is the paper's plane "splitting the boxes by half along the symmetric axis". Its normal
-    points away from the bases (toward the bins): arm 1 of a plan on this fence keeps to the far
-    side. With the bin centres not on one line parallel to the bases, the plane passes through
-    their midpoint.
+    Its normal points to arm 1's side. With the bases on opposite sides of the plane (``straddles``:
+    the arms face each other across the bins, the layout the paper's fence implies), that is the side of
+    arm 1's base: each arm keeps to the halves of both bins nearer its own base. With both bases
+    on one side, it points away from the bases: arm 1 keeps to the far halves.
 
     Args:
-        p_WB1, p_WB2: The two arm bases in world.
+        p_WB1, p_WB2: The two arm bases in world (arm 1 first).
         p_WC1, p_WC2: The two bin centres in world.
         margin: Each planned mid-point stays this far from the plane (m).
 
     Returns:
-        The fence (normal toward the far side).
+        The fence (normal toward arm 1's side).
 
     Raises:
-        ValueError: the bases coincide in the floor plane, or the bins lie on the bases' line.
+        ValueError: the bin centres coincide in the floor plane, or both bases lie on the plane.
     """
-    u = np.asarray(p_WB1, dtype=float) - np.asarray(p_WB2, dtype=float)
-    u[2] = 0.0
-    if np.linalg.norm(u) < 1e-9:
-        raise ValueError("the arm bases coincide in the floor plane: no line joins them")
-    n = np.cross(u / np.linalg.norm(u), [0.0, 0.0, 1.0])
-    p_WC = 0.5 * (np.asarray(p_WC1, dtype=float) + np.asarray(p_WC2, dtype=float))
-    ahead = n @ (p_WC - 0.5 * (np.asarray(p_WB1, dtype=float) + np.asarray(p_WB2, dtype=float)))
+    p_WB1, p_WB2, p_WC1, p_WC2 = (np.asarray(p, dtype=float) for p in (p_WB1, p_WB2, p_WC1, p_WC2))
+    along = p_WC1 - p_WC2
+    along[2] = 0.0
+    if np.linalg.norm(along) < 1e-9:
+        raise ValueError("the two bin centres coincide in the floor plane: no plane passes through both")
+    n = np.cross(along / np.linalg.norm(along), [0.0, 0.0, 1.0])
+    p_WC = 0.5 * (p_WC1 + p_WC2)
+    s1, s2 = n @ (p_WB1 - p_WC), n @ (p_WB2 - p_WC)
+    if s1 * s2 < 0:  # the bases straddle the plane: arm 1's side is its base's
+        return Geofence.through(p_WC, np.sign(s1) * n, margin)
+    ahead = -(s1 + s2)  # both on one side: the normal points away from them
     if abs(ahead) < 1e-9:
-        raise ValueError("the bins lie on the line joining the bases: no plane splits them along it")
+        raise ValueError("both arm bases lie on the plane through the bins: no side of it is either arm's")
     return Geofence.through(p_WC, np.sign(ahead) * n, margin)
+
+
+def straddles(fence: Geofence, p_WB1: np.ndarray, p_WB2: np.ndarray) -> bool:
+    """True if arm 1's base lies on the fence's normal side and arm 2's on the other: the arms
+    face each other across the fence, and each can work on its own side of it with all its links."""
+    n = fence.normal
+    return bool(n @ np.asarray(p_WB1, dtype=float) > fence.offset > n @ np.asarray(p_WB2, dtype=float))
 
 
 @dc.dataclass(frozen=True)
@@ -401,7 +424,8 @@ class Layout:
 
     Attributes:
         order: (arm 1, arm 2) of the joint plans, also the turn order: arm 1 is on the fence
-            normal's (far) side.
+            normal's side (its base's side when the arms face each other; with the bases side by
+            side, the far side).
         fence: The geofence of the planned mid-points (``layout_fence``).
         p_WB: {arm: base position}.
         source, destination: {arm: the bin it picks from / drops into}.
@@ -412,7 +436,10 @@ class Layout:
         drop_offsets: {arm: where else it may drop off, world offsets from ``drop``, shape (K, 3)}.
         wait: {arm: where it waits for the other arm (``one_at_a_time``): above its source bin,
             the bin it grasps from next, over the footprint's corner on its own side nearest
-            the bases (``waiting_pose``)}.
+            the bases, or nearest the other bin when the arms face each other (``waiting_pose``)}.
+        fenced: Whether the joint plans keep to the fence (Eq. 2): with the ``together`` schedule,
+            and in a layout whose bases straddle the fence (``straddles``), where every pose of an
+            arm lies on its own side.
     """
 
     order: tuple[str, str]
@@ -426,11 +453,16 @@ class Layout:
     clearance: dict[str, np.ndarray]
     drop_offsets: dict[str, np.ndarray] = dc.field(default_factory=dict)
     wait: dict[str, RigidTransform] = dc.field(default_factory=dict)
+    fenced: bool = False
 
     def drop_spots(self, arm: str) -> list[RigidTransform]:
         """Returns the arm's candidate drop-offs: ``drop`` moved by each of its ``drop_offsets``."""
         offsets = self.drop_offsets.get(arm, np.zeros((1, 3)))
         return [RigidTransform(self.drop[arm].rotation(), self.drop[arm].translation() + o) for o in offsets]
+
+    def facing(self) -> bool:
+        """True if the arms face each other across the fence (``straddles``): each works on its own side."""
+        return straddles(self.fence, self.p_WB[self.order[0]], self.p_WB[self.order[1]])
 
     def side(self, arm: str) -> float:
         """Returns +1 for the arm on the fence normal's side, -1 for the other."""
@@ -519,6 +551,8 @@ def layout_for(station: Diagram, scenario: Scenario, params: SingleParams,
     far = params.far_arm
     near = next(arm for arm in arms if arm != far)
     fence = layout_fence(p_WB[far], p_WB[near], source[far].center_W(), source[near].center_W(), params.fence_margin)
+    if straddles(fence, p_WB[far], p_WB[near]):
+        return facing_layout(params, (far, near), fence, p_WB, source, destination)
     n = fence.normal
     p_WMid = 0.5 * (p_WB[far] + p_WB[near])
     survey, drop, park, clearance, drop_offsets, wait = {}, {}, {}, {}, {}, {}
@@ -538,7 +572,54 @@ def layout_for(station: Diagram, scenario: Scenario, params: SingleParams,
         p_WM = 0.5 * (source[arm].center_W() + destination[arm].center_W())  # between its bins
         clearance[arm] = _at_height(p_WM + side * role.clearance_along_normal * n, role.clearance_height)
         wait[arm] = waiting_pose(source[arm], p_WB[arm], outward, p_WMid, params.wait_inset, params.wait_z)
-    return Layout((far, near), fence, p_WB, source, destination, survey, drop, park, clearance, drop_offsets, wait)
+    return Layout((far, near), fence, p_WB, source, destination, survey, drop, park, clearance, drop_offsets, wait,
+                  params.fenced)
+
+
+def facing_layout(params: SingleParams, order: tuple[str, str], fence: Geofence, p_WB: dict[str, np.ndarray],
+                  source: dict[str, RegionView], destination: dict[str, RegionView]) -> Layout:
+    """Returns the layout of two arms that face each other across the fence (``crossing``).
+
+    Every pose of an arm lies on its own side of the fence (``own``: the horizontal fence normal
+    toward its base), so each arm works in the halves of both bins nearer its base and the joint
+    plans are fenced (Eq. 2). Drop-offs go ``drop_along_normal`` into the arm's own half of the
+    destination and ``drop_toward_base`` away from the other bin (``away``); the park pose is
+    ``park_ahead`` in front of the base, between the bins; the waiting pose is above the source
+    bin's corner on the arm's own side nearest the other bin (``waiting_pose``). Offsets are
+    those of ``params.alone``. At the drop-off the fingers close along ``away``, parallel to the
+    fence: a can released lying on its side rolls along its closing axis, so it rolls along the
+    arm's own half and not across the fence into the owner's (a soup can dropped with the fingers
+    closing toward the fence rolled 33 cm, into the other half, and was taken back).
+
+    Args:
+        params: The design's settings.
+        order: (arm 1, arm 2): arm 1's base is on the fence normal's side.
+        fence: The fence (``crossing_fence``).
+        p_WB: {arm: base position}.
+        source, destination: {arm: its source / destination bin}.
+
+    Returns:
+        The layout, with ``fenced`` True.
+    """
+    role = params.alone
+    p_WMid = 0.5 * (p_WB[order[0]] + p_WB[order[1]])
+    survey, drop, park, clearance, drop_offsets, wait = {}, {}, {}, {}, {}, {}
+    for arm in order:
+        own = (1.0 if arm == order[0] else -1.0) * _horizontal_unit(fence.normal)
+        away = destination[arm].center_W() - source[arm].center_W()
+        away = _horizontal_unit(away - (away @ own) * own)
+        p_survey = source[arm].center_W() + params.survey_offset * own
+        survey[arm] = down_pose(_at_height(p_survey, params.survey_z), p_survey - p_WB[arm])
+        p_drop = destination[arm].center_W() + role.drop_along_normal * own + role.drop_toward_base * away
+        drop[arm] = down_pose(_at_height(p_drop, role.drop_height), away)  # a can rolls along the fence, not over it
+        drop_offsets[arm] = np.array([a * away + b * own for a, b in params.drop_spots])
+        p_park = p_WB[arm] - role.park_ahead * own
+        park[arm] = down_pose(_at_height(p_park, role.park_height), p_park - p_WB[arm])
+        p_WM = 0.5 * (source[arm].center_W() + destination[arm].center_W())
+        clearance[arm] = _at_height(p_WM + role.clearance_along_normal * own, role.clearance_height)
+        wait[arm] = waiting_pose(source[arm], p_WB[arm], own, p_WMid, params.wait_inset, params.wait_z)
+    return Layout(order, fence, p_WB, source, destination, survey, drop, park, clearance, drop_offsets, wait,
+                  fenced=True)
 
 
 def footprint_half_extents(view: RegionView) -> np.ndarray:
@@ -667,7 +748,9 @@ def delivered_points(p_WBefore: np.ndarray, p_WAfter: np.ndarray, p_WDrop: np.nd
     ``colour``: of the pieces (``segment_objects``) of the points of its colours (``of_colour``,
     within ``colour_tolerance``), the one with the most points near no point of the look before within
     ``reach`` (horizontally) of the drop-off, all of it, new or not, wherever it rolled (a can
-    came to rest 21 cm from its drop-off, partly beyond ``reach``): a delivery that knocks an own
+    came to rest 21 cm from its drop-off, partly beyond ``reach``); if no piece has enough new
+    points there, the one with the most new points anywhere (a can rolled 33 cm, across the
+    bin, before the look): a delivery that knocks an own
     object aside and lands where that one lay has few new points (most are near the old ones),
     the object it pushed away is all new, and touching it, the two are one segment. Without a
     colour (or no piece of it with ``MIN_NEW_POINTS`` new points): the largest object of the new
@@ -692,9 +775,9 @@ def delivered_points(p_WBefore: np.ndarray, p_WAfter: np.ndarray, p_WDrop: np.nd
     Returns:
         A mask over p_WAfter.
     """
-    new = ~near(p_WAfter, p_WBefore, radius) if len(p_WBefore) else np.ones(len(p_WAfter), dtype=bool)
+    fresh = ~near(p_WAfter, p_WBefore, radius) if len(p_WBefore) else np.ones(len(p_WAfter), dtype=bool)
     within = np.linalg.norm(p_WAfter[:, :2] - np.asarray(p_WDrop)[:2], axis=1) <= reach
-    new &= within
+    new = fresh & within
     index = np.flatnonzero(new)
     cloud = PointCloud(len(index))
     cloud.mutable_xyzs()[:] = p_WAfter[index].T
@@ -707,11 +790,12 @@ def delivered_points(p_WBefore: np.ndarray, p_WAfter: np.ndarray, p_WDrop: np.nd
                                                     <= colour_tolerance)
         alike = np.flatnonzero(of_colour(colours, colour, colour_tolerance) & ~unmoved)
         pieces = [alike[cKDTree(p_WAfter[alike]).query(piece.xyzs().T)[1]] for piece in _segments(p_WAfter[alike])]
-        if pieces and max(new[piece].sum() for piece in pieces) >= MIN_NEW_POINTS:
-            found[max(pieces, key=lambda piece: new[piece].sum())] = True
-            for _ in range(EDGE_HOPS):  # its edges and highlights, whose colours stray
-                found |= near(p_WAfter, p_WAfter[found], EDGE_HOP_M) & ~unmoved
-            return found
+        for counted in (new, fresh):  # new near the drop-off first; else new anywhere (it rolled beyond reach)
+            if pieces and max(counted[piece].sum() for piece in pieces) >= MIN_NEW_POINTS:
+                found[max(pieces, key=lambda piece: counted[piece].sum())] = True
+                for _ in range(EDGE_HOPS):  # its edges and highlights, whose colours stray
+                    found |= near(p_WAfter, p_WAfter[found], EDGE_HOP_M) & ~unmoved
+                return found
     objects = [index[cKDTree(p_WAfter[index]).query(o.xyzs().T)[1]] for o in segment_objects(cloud)]  # largest first
     if objects:
         found[objects[0]] = True
@@ -860,7 +944,7 @@ def plan_joint(starts: dict[str, RigidTransform], ends: dict[str, RigidTransform
     X_s1, X_s2 = starts[a1], starts[a2]
     X_e1, X_e2 = ends[a1], ends[a2]
     if params.planner == "qcqp":
-        fence = layout.fence if params.fenced else None
+        fence = layout.fence if layout.fenced else None
         unit = plan_recursive(X_s1, X_s2, X_e1, X_e2, params.depth, 0.0, 1.0, params.d, fence, solve_step_exact)
     else:
         unit = plan_clearance_point(X_s1, X_s2, X_e1, X_e2, layout.clearance[a1], layout.clearance[a2], 0.0, 1.0)
@@ -1014,6 +1098,8 @@ def together_moves(modes: dict[str, str], order: tuple[str, str],
     at_drop = [arm for arm in order if modes[arm] == "wait_return"]
     if len(holding) >= 2 and all(modes[arm] in ("wait_carry", "done") for arm in order):
         return [("carry", {arm: "carry" for arm in holding})]
+    if len(at_drop) >= 2 and all(modes[arm] in ("wait_return", "done") for arm in order):
+        return [("return", {arm: "return" for arm in at_drop})]
     if at_drop and holding:
         moves = {arm: "clear" for arm in at_drop}
         moves[holding[0]] = "carry"
@@ -1190,6 +1276,7 @@ class SingleController(PlanFollowingController):
                                   max_angular_speed=self.params.max_angular_speed)
                 self.enter(memory, arm, "clear", t, plan, why=f"objects settled; {first} picks first from the shared bin")
         elif mode == "choose":
+            self._look_at_deliveries(context, memories, arm)
             self._choose(context, arm, memory, t, self._shares_with_busy_arm(arm, memories))
         elif mode == "pick" and finished:
             self._after_pick(context, arm, memory, t)
@@ -1216,8 +1303,10 @@ class SingleController(PlanFollowingController):
         bin delivered into by an arm that has cleared out (the objects settled meanwhile)."""
         modes = {arm: memory.mode for arm, memory in memories.items()}
         for arm in self.arms:
-            if "delivered_at" in memories[arm].data and (modes[arm] != "wait_return" or self.params.fenced):
+            if "delivered_at" in memories[arm].data and modes[arm] != "wait_return":
                 self._delivery_look(context, memories, arm)
+        if self._park_alone(context, memories, t):
+            return
         move = next_joint_move(modes, self.layout.order, self.params.schedule, self.layout.routes())
         if move is None:
             return
@@ -1243,6 +1332,22 @@ class SingleController(PlanFollowingController):
             return
         check = self._check(context, memories, planned, t) if self.clearance is not None else None
         self._start_move(memories, t, kind, moves, planned, self.params.d, check, rejected)
+
+    def _park_alone(self, context: Context, memories: dict[str, ArmMemory], t: float) -> bool:
+        """Sends each done arm that is not at its park pose there, while the other arms hold still
+        (joint plan ``park``): a done arm may have stopped anywhere (deep in its bin, after giving
+        up on an object), and parking it in the same plan as the other arm's carry can cross that
+        carry. True if it started such a move."""
+        unparked = [arm for arm in self.arms if memories[arm].mode == "done" and np.linalg.norm(
+            self._commanded(context, memories[arm], arm, t).translation() - self.layout.park[arm].translation()) > 0.01]
+        if not unparked or all(memories[arm].mode == "done" for arm in self.arms):
+            return False
+        planned = self._plan_move(context, memories, t, {}, self.params.d)
+        if planned is None:
+            return False
+        check = self._check(context, memories, planned, t) if self.clearance is not None else None
+        self._start_move(memories, t, "park", {}, planned, self.params.d, check, [])
+        return True
 
     def _targets(self, mode: str) -> dict[str, RigidTransform]:
         """Where an arm entering ``mode`` goes (``carry``: see ``_drop_spot``)."""
@@ -1340,6 +1445,8 @@ class SingleController(PlanFollowingController):
         with self.grasp_watch:
             cloud = self._source_cloud(context, memory, arm)
             own = self._track_own(memory, cloud)
+            if self.layout.facing():  # each arm works on its own side: beyond the fence is the other's
+                own &= self.layout.side(arm) * self.layout.fence.signed_distance(cloud.xyzs().T) > -self.params.fence_reach
             X_now = self._commanded(context, memory, arm, t)
             X_WG, why, target = None, "none of its objects is left in the source bin", None
             if memory.data.get("given_up"):
@@ -1586,6 +1693,17 @@ class SingleController(PlanFollowingController):
             if all(check_reachable(self._plants[arm], Y, q) for Y in (X, X_low)):
                 return X
         return spots[0]
+
+    def _look_at_deliveries(self, context: Context, memories: dict[str, ArmMemory], owner: str) -> None:
+        """Before an arm chooses a grasp: the look at each delivery into its source bin not looked
+        at yet, by an arm that has left the drop-off (``_delivery_look``). Arms that return
+        together from their drop-offs (the swap) are looked at here, with the delivering arm away
+        above its own bin, not while its gripper still hangs over the delivered object."""
+        for arm in self.arms:
+            if (arm != owner and "delivered_at" in memories[arm].data
+                    and self.layout.destination[arm].name == self.layout.source[owner].name
+                    and memories[arm].mode not in ("carry", "release", "wait_return")):
+                self._delivery_look(context, memories, arm)
 
     def _delivery_look(self, context: Context, memories: dict[str, ArmMemory], arm: str) -> None:
         """A look at the bin an arm delivered into, once it has cleared out and the object has

@@ -20,8 +20,10 @@ tried with all ready arms moving at once, and taken so only if the predicted dis
 
 The design variant ``single_together`` (``build`` here) is the paper's unchecked simultaneous
 swap, ``schedule="together"``: both arms carry at once along the jointly planned (fenced) QCQP
-paths, and return at once. In ``crossing`` the links then touch, which end-effector planning
-cannot see; ``benchmarks/single_schedule.py`` measures how often. It is not registered as a
+paths, and return at once, whatever the links do. In ``crossing`` the arms face each other
+across the bins and the check passes anyway, so ``checked`` moves them the same way; with the
+bases side by side the links would meet, which end-effector planning cannot see.
+``benchmarks/single_schedule.py`` measures how often they touch. It is not registered as a
 design of its own (the benchmark registers it in its process), so the command line lists the two
 designs the README compares.
 """

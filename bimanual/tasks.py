@@ -77,6 +77,7 @@ class Task:
     scenario: str
     time_limit_s: float
     place_objects: Callable[[np.random.Generator, int], dict[str, tuple[str, str, str]]]
+    start_regions: dict[str, str] = dc.field(default_factory=dict)  # {source region: the part of it objects start in}
 
     def spawn(self, seed: int, placement: dict[str, Region] | None = None) -> Spawn:
         """Returns the seeded scene of one trial: which objects, where, and where they must go.
@@ -86,9 +87,9 @@ class Task:
             placement: Optional {source region name: a smaller box (in the same frame) to spawn
                 its objects in}, e.g. one half of a bin to make an uneven distribution.
         """
-        placement = placement or {}
         rng = np.random.default_rng(seed)
         base = load_scenario(self.scenario)
+        placement = {**self.start_placement(base), **(placement or {})}
         X_WR, fixtures = region_frames(base)
         chosen = self.place_objects(rng, seed)  # {instance: (model, source, destination)}
         scenario = scenario_with_objects(base, {name: model for name, (model, _, _) in chosen.items()})
@@ -100,6 +101,24 @@ class Task:
                                       fixtures=fixtures[source])
         return Spawn(scenario, poses, {n: s for n, (_, s, _) in chosen.items()},
                      {n: d for n, (_, _, d) in chosen.items()}, X_WR)
+
+    def start_placement(self, scenario: Scenario) -> dict[str, Region]:
+        """Returns {source region name: the region its objects start in} (``start_regions``).
+
+        Raises:
+            ValueError: a start region is not in the scenario, or not in its source region's frame.
+        """
+        placement = {}
+        for source, start in self.start_regions.items():
+            if start not in scenario.regions:
+                raise ValueError(f"task '{self.name}': start region '{start}' (for '{source}') is not a region of "
+                                 f"scenario '{scenario.name}'; regions: {', '.join(scenario.regions)}")
+            if scenario.regions[start].frame != scenario.regions[source].frame:
+                raise ValueError(f"task '{self.name}': start region '{start}' is in frame "
+                                 f"'{scenario.regions[start].frame}', expected the frame of '{source}' "
+                                 f"('{scenario.regions[source].frame}')")
+            placement[source] = scenario.regions[start]
+        return placement
 
 
 def object_box(object_name: str, X_WO: RigidTransform) -> np.ndarray:
@@ -211,7 +230,7 @@ TASKS: dict[str, Task] = {
     "handover": Task("handover", "the left arm passes one object in mid-air to the right arm", "handover", 60.0,
                      _handover_objects),
     "crossing": Task("crossing", "each arm moves its bin's objects into the other arm's bin", "crossing", 90.0,
-                     _crossing_objects),
+                     _crossing_objects, {"bin_left": "start_left", "bin_right": "start_right"}),
 }
 
 

@@ -64,14 +64,14 @@ def test_summary_per_object_counts_the_trials_that_required_each_object():
 
 
 def test_monitor_sees_a_commanded_arm_collision():
-    """Both crossing arms swing inward into each other: the monitor must report contact and a
+    """Both crossing arms (facing each other) swing to the middle and reach out into each other: the monitor must report contact and a
     negative arm distance, while objects stay in their bins and off the floor."""
     scenario = load_scenario("crossing")
     builder = DiagramBuilder()
     station = builder.AddSystem(make_station(scenario))
     commands = default_commands(station, scenario)
-    commands["iiwa_left.position"] = commands["iiwa_left.position"] + [-0.9, 0.5, 0, 0.3, 0, 0, 0]
-    commands["iiwa_right.position"] = commands["iiwa_right.position"] + [0.9, 0.5, 0, 0.3, 0, 0, 0]
+    commands["iiwa_left.position"] = commands["iiwa_left.position"] + [-0.5, 0.6, 0, 0.5, 0, 0, 0]
+    commands["iiwa_right.position"] = commands["iiwa_right.position"] + [-0.5, 0.6, 0, 0.5, 0, 0, 0]
     connect_constant_commands(builder, station, commands)
     monitor = add_trial_monitor(builder, station, scenario, period_s=0.05)
     Simulator(builder.Build()).AdvanceTo(2.0)

@@ -4,7 +4,7 @@ from pathlib import Path
 
 import pytest
 
-from bimanual.scenario import SCENARIO_NAMES, SCENARIOS_DIR, ScenarioError, load_scenario, scenario_path
+from bimanual.scenario import SCENARIO_NAMES, SCENARIOS_DIR, ScenarioError, load_scenario, scenario_path, with_arm_bases
 
 
 @pytest.mark.parametrize("name", SCENARIO_NAMES)
@@ -105,3 +105,19 @@ def test_arm_with_an_unknown_camera(tmp_path):
     path = _variant(tmp_path, "wsg: wsg_left, cameras: [camera_bin_left_0,", "wsg: wsg_left, cameras: [camera_bin_lft_0,")
     with pytest.raises(ScenarioError, match=r"arms\.left\.cameras: 'camera_bin_lft_0' is not a camera"):
         load_scenario(path)
+
+
+def test_arm_bases_can_be_moved_in_a_copy():
+    import numpy as np
+
+    from bimanual.station import base_pose, make_station, station_plant
+
+    scenario = load_scenario("crossing")
+    moved = with_arm_bases(scenario, {"right": ([0.0, -0.3, 0.0], 0.0)})
+    plant = station_plant(make_station(moved))
+    np.testing.assert_allclose(base_pose(plant, moved.arms["right"]).translation(), [0, -0.3, 0], atol=1e-12)
+    original = station_plant(make_station(scenario))
+    np.testing.assert_allclose(base_pose(original, scenario.arms["right"]).translation(), [1.1, 0, 0], atol=1e-12)
+    assert np.allclose(base_pose(plant, moved.arms["left"]).translation(), base_pose(original, scenario.arms["left"]).translation())
+    with pytest.raises(ScenarioError, match="no arm 'middle'"):
+        with_arm_bases(scenario, {"middle": ([0, 0, 0], 0.0)})

@@ -19,6 +19,7 @@ from bimanual.single_controller import (
     closed_on_object,
     crossing_fence,
     layout_for,
+    straddles,
     delivered_points,
     foreign_points,
     given_up_points,
@@ -34,6 +35,7 @@ from bimanual.single_controller import (
     same_grasp,
     together_moves,
 )
+from bimanual.geofence import geofence_between
 from bimanual.single_together import ArmClearance
 from bimanual.trajectories import WSG_OPEN
 from bimanual.station import make_station
@@ -80,21 +82,43 @@ def test_the_state_machine_starts_both_arms_and_the_design_is_registered(trial):
     assert all(mode in ("choose", "pick", "done") for mode in modes.values()), modes
 
 
-def test_the_fence_is_the_plane_through_the_bin_centres_parallel_to_the_bases(station):
+def test_the_fence_is_the_plane_through_the_bin_centres_and_each_arm_keeps_to_its_side(station):
+    """crossing: the arms face each other across the bins, so the plane through the bin centres is
+    also the bisector of the bases (the paper's "symmetric axis"); every pose of an arm lies on
+    its own side and the joint plans are fenced."""
     station, scenario = station
-    fence = layout_for(station, scenario, SingleParams()).fence
-    np.testing.assert_allclose(fence.normal, [1, 0, 0], atol=1e-12)  # crossing: bins at x = 0.55
-    assert fence.offset == pytest.approx(0.55)
+    layout = layout_for(station, scenario, SingleParams())
+    fence = layout.fence
+    np.testing.assert_allclose(fence.normal, [1, 0, 0], atol=1e-12)  # toward arm 1 (right, base at x = 1.1)
+    assert fence.offset == pytest.approx(0.55) and layout.order == ("right", "left")
+    bisector = geofence_between(layout.p_WB["right"], layout.p_WB["left"])
+    np.testing.assert_allclose(bisector.normal, fence.normal, atol=1e-12)
+    assert bisector.offset == pytest.approx(fence.offset)
+    assert layout.fenced and straddles(fence, layout.p_WB["right"], layout.p_WB["left"])
+    for arm in layout.order:
+        poses = (layout.survey[arm], layout.drop[arm], layout.wait[arm], layout.park[arm], *layout.drop_spots(arm))
+        for X in poses:
+            assert layout.side(arm) * fence.signed_distance(X.translation()) > 0.05, (arm, X.translation())
+        assert _above_footprint(layout.destination[arm], layout.drop[arm].translation())
     # derived, not hard-coded: a layout moved and turned gives the moved and turned plane
     R = np.array([[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]])  # 90 deg about z
     shift = np.array([2.0, -1.0, 0.0])
-    p = [R @ np.array(v) + shift for v in ([0, 0.3, 0], [0, -0.3, 0], [0.55, 0.28, 0.1], [0.55, -0.28, 0.1])]
-    moved = crossing_fence(*p)
+    bins = [R @ np.array(v) + shift for v in ([0.55, 0.28, 0.1], [0.55, -0.28, 0.1])]
+    facing = [R @ np.array(v) + shift for v in ([1.1, 0, 0], [0, 0, 0])]
+    moved = crossing_fence(*facing, *bins)
     np.testing.assert_allclose(moved.normal, R @ [1, 0, 0], atol=1e-12)
-    assert moved.signed_distance(0.5 * (p[2] + p[3])) == pytest.approx(0.0)
-    assert moved.signed_distance(p[0]) < 0 and moved.signed_distance(p[1]) < 0  # bases on the near side
+    assert moved.signed_distance(0.5 * (bins[0] + bins[1])) == pytest.approx(0.0)
+    assert moved.signed_distance(facing[0]) > 0 > moved.signed_distance(facing[1])  # arm 1's side is its base's
+    # both bases on one side of the bins (side by side): the normal points away from them
+    side_by_side = [R @ np.array(v) + shift for v in ([0, 0.3, 0], [0, -0.3, 0])]
+    beside = crossing_fence(*side_by_side, *bins)
+    np.testing.assert_allclose(beside.normal, R @ [1, 0, 0], atol=1e-12)
+    assert beside.signed_distance(side_by_side[0]) < 0 and beside.signed_distance(side_by_side[1]) < 0
+    assert not straddles(beside, *side_by_side)
     with pytest.raises(ValueError, match="coincide"):
-        crossing_fence(p[0], p[0], p[2], p[3])
+        crossing_fence(*facing, bins[0], bins[0])
+    with pytest.raises(ValueError, match="lie on the plane"):
+        crossing_fence(R @ [0.55, 0.6, 0] + shift, R @ [0.55, -0.6, 0] + shift, *bins)
 
 
 @pytest.mark.parametrize("schedule", ["one_at_a_time", "together"])
@@ -124,7 +148,7 @@ def test_joint_plans_share_times_and_qcqp_keeps_the_grippers_apart(station, sche
             assert distance.min() >= params.d - 0.01  # linear interpolation dips by < 1 cm here
         else:
             assert len(plan.times) == 3
-        if params.fenced and planner == "qcqp":
+        if layout.fenced and planner == "qcqp":
             q1, q2 = plan.positions()
             assert np.all(layout.fence.signed_distance(q1[1:-1]) >= layout.fence.margin - 1e-8)
             assert np.all(layout.fence.signed_distance(q2[1:-1]) <= -layout.fence.margin + 1e-8)
@@ -191,7 +215,8 @@ def test_an_arm_that_finishes_first_waits_above_the_bin_it_uses_next(station):
 
 def test_the_checked_schedule_tries_moving_together_first():
     """``checked`` (the default) first tries the moves on which more arms move at once: the paper's
-    swap when both hold their objects, and a clear-out together with the other arm's carry; the
+    swap when both hold their objects, both returning at once when both dropped off, and a
+    clear-out together with the other arm's carry; the
     fallback is the one-at-a-time move. In a shared source bin nothing more is tried."""
     assert SingleParams().schedule == "checked"
     order = ("right", "left")
@@ -200,6 +225,8 @@ def test_the_checked_schedule_tries_moving_together_first():
         ("carry", {"right": "carry", "left": "carry"})]
     assert next_joint_move({"right": "wait_carry", "left": "wait_carry"}, order, "checked", routes) == (
         "carry", {"right": "carry", "left": "aside"})  # what it falls back to
+    assert together_moves({"right": "wait_return", "left": "wait_return"}, order, routes) == [
+        ("return", {"right": "return", "left": "return"})]  # both dropped off: both return at once
     assert together_moves({"right": "wait_return", "left": "aside"}, order, routes) == [
         ("carry", {"right": "clear", "left": "carry"})]
     assert next_joint_move({"right": "wait_return", "left": "aside"}, order, "checked", routes) == (
@@ -217,48 +244,53 @@ def _joint_move(layout, params, starts, ends):
     return plan, {arm: poses[arm].pose_at for arm in layout.order}
 
 
-def test_the_whole_arm_check_sees_the_links_that_end_effector_planning_does_not(station):
-    """The paper's swap keeps the grippers d apart at every key frame, yet the predicted links
-    interpenetrate; one arm delivering while the other waits above its own bin keeps the
-    clearance; an arm clearing out while the other carries keeps it once planned with the larger
-    ``retry_d``. The predicted joints follow the plan (differential IK, as the pose controllers)."""
+def _side_by_side_crossing():
+    """The crossing scenario with both bases on one side of the bins (at y = +-0.3, facing +x, as
+    in shared_bin and handover): each arm must reach over to the far half of the other's bin."""
+    from bimanual.scenario import with_arm_bases
+
+    return with_arm_bases(load_scenario("crossing"), {"left": ([0, 0.3, 0], 0.0), "right": ([0, -0.3, 0], 0.0)})
+
+
+def _swap_check(station, scenario, params):
+    """Plans the swap (both arms from their survey poses to their drop-offs at once) and predicts
+    the whole-arm distance along it; returns (the plan, the check)."""
     from bimanual.motion import arm_controller_plant, check_reachable
     from bimanual.station import station_plant
 
-    station, scenario = station
-    params = SingleParams()
     layout = layout_for(station, scenario, params)
-    far, near = layout.order
     plants = {arm: arm_controller_plant(station, scenario, arm) for arm in layout.order}
-    clearance = ArmClearance(station, scenario, plants)
     plant = station_plant(station)
     q_default = {arm: plant.GetDefaultPositions(plant.GetModelInstanceByName(scenario.arms[arm].iiwa)) for arm in plants}
-    q_at = lambda poses: {arm: check_reachable(plants[arm], poses[arm], q_default[arm]).q for arm in plants}  # noqa: E731
+    q_survey = {arm: check_reachable(plants[arm], layout.survey[arm], q_default[arm]).q for arm in plants}
+    plan, pose_at = _joint_move(layout, params, layout.survey, layout.drop)
+    clearance = ArmClearance(station, scenario, plants)
+    return plan, clearance.check(q_survey, pose_at, 0.0, float(plan.times[-1])), clearance, q_default
 
-    plan, pose_at = _joint_move(layout, params, layout.survey, layout.drop)  # the swap
+
+def test_the_whole_arm_check_sees_the_links_that_end_effector_planning_does_not(station):
+    """The paper's swap keeps the grippers d apart at every key frame in both layouts. With the
+    arms facing each other across the bins (crossing), the predicted links keep the clearance too;
+    with both bases on one side, each arm reaches over the other and the links interpenetrate,
+    which only the whole-arm check sees. The predicted joints follow the plan (differential IK,
+    as the pose controllers)."""
+    station, scenario = station
+    params = SingleParams()
+    plan, facing, clearance, q_default = _swap_check(station, scenario, params)
     assert plan.key_frame_distances().min() >= params.d - 1e-8
-    swap = clearance.check(q_at(layout.survey), pose_at, 0.0, float(plan.times[-1]))
-    assert swap.min_distance_m < 0.0, swap  # the links would interpenetrate
-    assert swap.max_lag_m < 0.02  # the prediction follows the plan
+    assert facing.min_distance_m >= params.clearance, facing
+    assert facing.max_lag_m < 0.02  # the prediction follows the plan
 
-    starts = {far: layout.survey[far], near: layout.wait[near]}
-    plan, pose_at = _joint_move(layout, params, starts, {far: layout.drop[far], near: layout.wait[near]})
-    turn = clearance.check(q_at(starts), pose_at, 0.0, float(plan.times[-1]))
-    assert turn.min_distance_m >= params.clearance, turn
-
-    starts = {far: layout.drop[far], near: layout.wait[near]}
-    ends = {far: layout.wait[far], near: layout.drop[near]}
-    checks = []
-    for d in (params.d, *params.retry_d):
-        plan, pose_at = _joint_move(layout, dc.replace(params, d=d), starts, ends)
-        checks.append(clearance.check(q_at(starts), pose_at, 0.0, float(plan.times[-1])).min_distance_m)
-    assert max(checks) >= params.clearance, checks
-    assert checks[-1] > checks[0]  # a larger d keeps the links farther apart here
+    side_scenario = _side_by_side_crossing()
+    side_station = make_station(side_scenario)
+    assert not layout_for(side_station, side_scenario, params).fenced  # the old layout: unfenced turns
+    plan, beside, _, _ = _swap_check(side_station, side_scenario, params)
+    assert plan.key_frame_distances().min() >= params.d - 1e-8
+    assert beside.min_distance_m < 0.0, beside  # the links would interpenetrate
     # the static distance is SceneGraph's: the arms at their default posture are far apart; a held
     # object (a ball at the pads' centre) only brings the other arm nearer
-    q = q_at(ends)
     assert 0.1 < clearance.distance(q_default) <= clearance.max_distance
-    assert clearance.distance(q, frozenset({near})) <= clearance.distance(q)
+    assert clearance.distance(q_default, frozenset({"left"})) <= clearance.distance(q_default)
 
 
 def test_shared_bin_is_attempted_with_one_layout_and_turns_in_the_shared_bin():
@@ -286,6 +318,33 @@ def test_shared_bin_is_attempted_with_one_layout_and_turns_in_the_shared_bin():
     assert move({far: "clear", near: "wait_carry"}) == ("carry", {near: "carry", far: "return"})
     assert move({far: "clear", near: "clear"}) == ("return", {far: "return"})  # one arm at a time in the bin
     assert move({far: "done", near: "clear"}) == ("return", {near: "return"})
+
+
+def test_a_done_arm_parks_alone_while_the_other_holds_still():
+    """An arm that is done may have stopped deep in its bin (it gave up on an object); it goes to
+    its park pose in a joint plan of its own, the other arm holding still, before the other arm's
+    carry (in one plan, the park could cross that carry: seed 2 once touched so)."""
+    from bimanual.arm_skills import ArmMemory, down_pose
+    from bimanual.trajectories import Move, plan_moves
+
+    trial = build_trial("single", "crossing", seed=0)
+    controller = trial.controllers.controller
+    context = controller.GetMyContextFromRoot(trial.simulator.get_context())
+    layout = controller.layout
+    X_low = down_pose(np.array([0.58, -0.34, 0.11]), [1.0, 0.0, 0.0])  # deep in its bin, by the fence
+    hold = lambda X: plan_moves(X, WSG_OPEN, 0.0, [Move("hold", X, WSG_OPEN, hold=0.1)])  # noqa: E731
+    memories = {"right": ArmMemory(mode="done", plan=hold(X_low)),
+                "left": ArmMemory(mode="wait_carry", plan=hold(layout.survey["left"]))}
+    controller._step_joint(context, memories, 1.0)
+    record = controller.plans[-1]
+    assert record["kind"] == "park" and record["moving"] == ["right"], record
+    assert memories["right"].mode == "done" and memories["left"].mode == "wait_carry"
+    np.testing.assert_allclose(memories["right"].plan.poses[-1].translation(), layout.park["right"].translation(), atol=1e-9)
+    np.testing.assert_allclose(memories["left"].plan.poses[-1].translation(), layout.survey["left"].translation(), atol=1e-9)
+    # parked: the next joint move is the other arm's carry
+    memories["right"] = ArmMemory(mode="done", plan=hold(layout.park["right"]))
+    controller._step_joint(context, memories, 5.0)
+    assert controller.plans[-1]["kind"] == "carry" and controller.plans[-1]["moving"] == ["left"]
 
 
 def test_bad_params_are_rejected():
@@ -378,6 +437,13 @@ def test_a_delivery_that_takes_an_own_objects_place_is_told_by_its_colour():
     # a colour no new piece has: back to the largest
     red = np.median(chromaticity(np.array([[220, 20, 20]]).T), axis=0)
     assert np.array_equal(delivered_points(own_before, after, drop, 0.03, 0.2, colours, red), by_size)
+    # the delivered object rolled beyond reach before the look: its colour finds it anywhere
+    rolled = block([0.05, -0.30, 0.05], [0.10, -0.25, 0.10], 300)  # 0.6 m from the drop-off
+    after4 = np.vstack([own_before, rolled])
+    colours4 = chromaticity(np.vstack([np.tile(grey, (400, 1)), np.tile(blue, (300, 1))]).T * rng.uniform(0.7, 1.0, 700))
+    far = delivered_points(own_before, after4, drop, 0.03, 0.2, colours4, carried)
+    assert far[400:].all() and not far[:400].any()
+    assert not delivered_points(own_before, after4, drop, 0.03, 0.2).any()  # without its colour: nothing new near the drop
 
 
 def test_an_own_object_that_a_delivery_touches_stays_own():
@@ -470,15 +536,15 @@ def test_a_seeded_crossing_trial_succeeds_without_arm_contact():
     assert result.min_ee_distance_m >= d - sum(tracking.values()), (result.min_ee_distance_m, tracking)
     assert result.plan_compute_s and result.grasp_compute_s
     assert set(result.idle_time_s) == {"left", "right"}
-    # checked schedule: the swap was tried and refused (its links would meet); the arms moved together
-    # on the moves that passed the whole-arm check, and took turns on the others
+    # checked schedule: every joint move passed the whole-arm check, so both arms moved at once on
+    # every one (the paper's swap, then the return), and none was refused
     params, plans = SingleParams(), notes["joint_plans"]
-    assert notes["schedule"] == "checked" and notes["together_moves"] >= 1 and notes["turn_moves"] >= 1
-    assert notes["checked_turns"] >= 1 and plans[0]["rejected"] and plans[0]["modes"] == {"right": "carry", "left": "aside"}
+    assert notes["schedule"] == "checked" and notes["turn_moves"] == 0 and notes["checked_turns"] == 0
+    assert [plan["kind"] for plan in plans] == ["carry", "return"] * 2
     for plan in plans:
-        assert all(r["predicted_min_arm_distance_m"] < params.clearance for r in plan["rejected"])
-        if plan["together"]:
-            assert len(plan["moving"]) == 2 and plan["predicted_min_arm_distance_m"] >= params.clearance
+        assert plan["together"] and set(plan["moving"]) == {"left", "right"} and not plan["rejected"]
+        assert set(plan["modes"].values()) == {plan["kind"]}
+        assert plan["predicted_min_arm_distance_m"] >= params.clearance
     # the prediction is what the monitor measured (within the arms' lag behind their commands)
     assert abs(notes["predicted_min_arm_distance_m"] - result.min_arm_distance_m) <= sum(tracking.values())
 

@@ -20,17 +20,18 @@ def look_at_rpy(eye, target):
     """Returns the roll-pitch-yaw (degrees) of a camera at eye looking at target."""
     return np.rad2deg(RollPitchYaw(look_at(eye, target).rotation()).vector())
 
-def num(x):
-    s = f"{x:.3f}".rstrip('0').rstrip('.')
+def num(x, places=3):
+    s = f"{x:.{places}f}".rstrip('0').rstrip('.')
     return "0" if s in ("-0", "") else s
-def vec(v): return "[" + ", ".join(num(x) for x in v) + "]"
+def vec(v, places=3): return "[" + ", ".join(num(x, places) for x in v) + "]"
 def deg(v): return "[" + ", ".join(num(round(x, 1)) for x in v) + "]"
 
 Q0 = "{iiwa_joint_1: [%s], iiwa_joint_2: [0.1], iiwa_joint_3: [0], iiwa_joint_4: [-1.2], iiwa_joint_5: [0], iiwa_joint_6: [1.6], iiwa_joint_7: [0]}"
 
-def arm(side, xyz, yaw, q1=0.0):
-    return f"""# The {side} arm: an iiwa 7 on the floor and a parallel-jaw gripper on its flange.
-- add_model:
+ARM_COMMENT = "# The {side} arm: an iiwa 7 on the floor and a parallel-jaw gripper on its flange.\n"
+
+def arm(side, xyz, yaw, q1=0.0, comment=None):
+    return (comment or ARM_COMMENT.format(side=side)) + f"""- add_model:
     name: iiwa_{side}
     file: package://bimanual/models/iiwa7/iiwa7.sdf
     default_joint_positions: {Q0 % num(q1)}
@@ -70,6 +71,10 @@ def cams(prefix, center, radius, height, azimuths, aim_z):
         eye = np.array([center[0] + radius*np.cos(a), center[1] + radius*np.sin(a), height])
         out.append((f"{prefix}_{k}", eye, look_at_rpy(eye, [center[0], center[1], aim_z])))
     return out
+
+def cams_at(prefix, eyes, target):
+    """Cameras at the given eyes, all aimed at one target."""
+    return [(f"{prefix}_{k}", np.array(eye, dtype=float), look_at_rpy(eye, target)) for k, eye in enumerate(eyes)]
 
 def cam_directives(camlist):
     s = "# Camera bodies (visual only); each camera's optical frame is its body frame (+z forward, +y down).\n"
@@ -122,12 +127,12 @@ arms:
 """
 
 def region(name, frame, center, size, cams):
-    return f"  {name}:\n    frame: {frame}\n    center: {vec(center)}\n    size: {vec(size)}\n    cameras: [{', '.join(c[0] for c in cams)}]\n"
+    return f"  {name}:\n    frame: {frame}\n    center: {vec(center, 4)}\n    size: {vec(size)}\n    cameras: [{', '.join(c[0] for c in cams)}]\n"
 
 BIN_INNER = [0.39, 0.53, 0.19]   # bin interior (x, y, z) in bin_base, above the floor top
 BIN_CENTER = [0, 0, 0.11]
 
-def write(name, desc, arms, bins, objects, camsets, extra_regions=(), arm_cameras=None):
+def write(name, desc, arms, bins, objects, camsets, extra_regions=(), arm_cameras=None, bin_regions=()):
     names = {side: ", ".join(c[0] for region in regions for c in camsets[region])
              for side, regions in arm_cameras.items()}
     s = HEADER.format(name=name, desc=desc, left_cameras=names["left"], right_cameras=names["right"])
@@ -143,6 +148,8 @@ def write(name, desc, arms, bins, objects, camsets, extra_regions=(), arm_camera
         s += region(b[0], f"{b[0]}::bin_base", BIN_CENTER, BIN_INNER, camsets[b[0]])
     for r in extra_regions:
         s += region(r[0], "world", r[1], r[2], camsets[r[0]])
+    for name_, bin_name, center, size, comment in bin_regions:  # parts of a bin, in its frame
+        s += comment + region(name_, f"{bin_name}::bin_base", center, size, camsets[bin_name])
     (SCENARIOS / f"{name}.yaml").write_text(s)
 
 # handover: bins far apart on the outside, the hand-over zone in front between the arms.
@@ -157,18 +164,32 @@ write("handover",
       hb, [("handover_zone", [0.5, 0, 0.42], [0.4, 0.4, 0.36])],
       arm_cameras={"left": ["bin_left", "handover_zone"], "right": ["bin_right", "handover_zone"]})
 
-# crossing: two bins side by side in front of both arms; each arm moves objects to the other bin.
-cb = {"bin_left": cams("camera_bin_left", [0.55, 0.28], 0.55, 0.85, [-30, 50, 110], 0.05),
-      "bin_right": cams("camera_bin_right", [0.55, -0.28], 0.55, 0.85, [30, -50, -110], 0.05)}
+# crossing: the arms face each other across two bins; the plane halfway between the bases
+# (x = 0.55) passes through both bin centres and splits each bin between the arms. Each bin's
+# cameras: one high between the bins, two on the bin's outer side.
+cb = {"bin_left": cams_at("camera_bin_left", [[0.55, -0.03, 1.15], [0.98, 0.8, 0.9], [0.12, 0.8, 0.9]], [0.55, 0.28, 0.11]),
+      "bin_right": cams_at("camera_bin_right", [[0.55, 0.03, 1.15], [0.98, -0.8, 0.9], [0.12, -0.8, 0.9]], [0.55, -0.28, 0.11])}
+HALF = [0.39, 0.265, 0.19]  # half a bin's interior: its y (world x) split at the bin centre
 write("crossing",
-      "Crossing: the left arm moves the objects of bin_left into bin_right while the right arm\n# moves those of bin_right into bin_left, at the same time: the straight paths cross.",
-      [("left", [0, 0.3, 0], 0), ("right", [0, -0.3, 0], 0)],
+      "Crossing: the left arm moves the objects of bin_left into bin_right while the right arm\n"
+      "# moves those of bin_right into bin_left, at the same time: the arms pass each other between\n"
+      "# the bins. The arms face each other across the bins, the layout the paper's geofence implies\n"
+      "# (computed from the bases, it splits both boxes in half): the plane halfway between the bases\n"
+      "# (x = 0.55) passes through both bin centres, and each arm works in the halves on its own side\n"
+      "# (its objects start there: regions start_left, start_right).",
+      [("left", [0, 0, 0], 0, 0.5, "# The left arm: an iiwa 7 on the floor at x = 0, facing +x, and a parallel-jaw gripper on its\n"
+                                   "# flange; joint 1 starts turned toward bin_left.\n"),
+       ("right", [1.1, 0, 0], 180, 0.5, "# The right arm: the same, at x = 1.1 facing -x, joint 1 turned toward bin_right.\n")],
       [("bin_left", [0.55, 0.28, 0], 90), ("bin_right", [0.55, -0.28, 0], 90)],
       [("foam_brick", "061_foam_brick", "base_link", [0.5, 0.23, 0.03]),
        ("gelatin_box", "009_gelatin_box", "base_link_gelatin", [0.63, 0.34, 0.03]),
        ("potted_meat_can", "010_potted_meat_can", "base_link_meat", [0.5, -0.28, 0.06], (90, 0, 0)),
        ("tomato_soup_can", "005_tomato_soup_can", "base_link_soup", [0.65, -0.23, 0.07], (90, 0, 0))],
-      cb, arm_cameras={"left": ["bin_left", "bin_right"], "right": ["bin_left", "bin_right"]})
+      cb, arm_cameras={"left": ["bin_left", "bin_right"], "right": ["bin_left", "bin_right"]},
+      bin_regions=[("start_left", "bin_left", [0, 0.1325, 0.11], HALF,
+                    "  # Where each bin's objects start: the half of the bin on its owner's side of the plane\n"
+                    "  # through the two bin centres (the owner reaches no farther).\n"),
+                   ("start_right", "bin_right", [0, -0.1325, 0.11], HALF, "")])
 
 # shared_bin: one source bin in front that both arms reach, a destination bin behind.
 sb = {"bin_source": cams("camera_bin_source", [0.55, 0], 0.55, 0.85, [0, 60, -60], 0.05),

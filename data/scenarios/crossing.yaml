@@ -1,6 +1,10 @@
 # Scenario 'crossing' of the bimanual course package.
 # Crossing: the left arm moves the objects of bin_left into bin_right while the right arm
-# moves those of bin_right into bin_left, at the same time: the straight paths cross.
+# moves those of bin_right into bin_left, at the same time: the arms pass each other between
+# the bins. The arms face each other across the bins, the layout the paper's geofence implies
+# (computed from the bases, it splits both boxes in half): the plane halfway between the bases
+# (x = 0.55) passes through both bin centres, and each arm works in the halves on its own side
+# (its objects start there: regions start_left, start_right).
 # Units: metres and degrees. World frame: z up, floor top at z = 0.
 # Each camera body sits at the translation given and looks at the centre of the region it
 # covers: bimanual.geometry.look_at(p_WC, p_WT) computes such a pose.
@@ -16,15 +20,16 @@ arms:
 directives:
 - add_model: {name: floor, file: package://bimanual/models/table/floor.sdf}
 - add_weld: {parent: world, child: floor::floor}
-# The left arm: an iiwa 7 on the floor and a parallel-jaw gripper on its flange.
+# The left arm: an iiwa 7 on the floor at x = 0, facing +x, and a parallel-jaw gripper on its
+# flange; joint 1 starts turned toward bin_left.
 - add_model:
     name: iiwa_left
     file: package://bimanual/models/iiwa7/iiwa7.sdf
-    default_joint_positions: {iiwa_joint_1: [0], iiwa_joint_2: [0.1], iiwa_joint_3: [0], iiwa_joint_4: [-1.2], iiwa_joint_5: [0], iiwa_joint_6: [1.6], iiwa_joint_7: [0]}
+    default_joint_positions: {iiwa_joint_1: [0.5], iiwa_joint_2: [0.1], iiwa_joint_3: [0], iiwa_joint_4: [-1.2], iiwa_joint_5: [0], iiwa_joint_6: [1.6], iiwa_joint_7: [0]}
 - add_weld:
     parent: world
     child: iiwa_left::iiwa_link_0
-    X_PC: {translation: [0, 0.3, 0], rotation: !Rpy {deg: [0, 0, 0]}}
+    X_PC: {translation: [0, 0, 0], rotation: !Rpy {deg: [0, 0, 0]}}
 - add_model:
     name: wsg_left
     file: package://bimanual/models/wsg50/wsg50.sdf
@@ -33,15 +38,15 @@ directives:
     parent: iiwa_left::iiwa_link_7
     child: wsg_left::body
     X_PC: {translation: [0, 0, 0.09], rotation: !Rpy {deg: [90, 0, 90]}}
-# The right arm: an iiwa 7 on the floor and a parallel-jaw gripper on its flange.
+# The right arm: the same, at x = 1.1 facing -x, joint 1 turned toward bin_right.
 - add_model:
     name: iiwa_right
     file: package://bimanual/models/iiwa7/iiwa7.sdf
-    default_joint_positions: {iiwa_joint_1: [0], iiwa_joint_2: [0.1], iiwa_joint_3: [0], iiwa_joint_4: [-1.2], iiwa_joint_5: [0], iiwa_joint_6: [1.6], iiwa_joint_7: [0]}
+    default_joint_positions: {iiwa_joint_1: [0.5], iiwa_joint_2: [0.1], iiwa_joint_3: [0], iiwa_joint_4: [-1.2], iiwa_joint_5: [0], iiwa_joint_6: [1.6], iiwa_joint_7: [0]}
 - add_weld:
     parent: world
     child: iiwa_right::iiwa_link_0
-    X_PC: {translation: [0, -0.3, 0], rotation: !Rpy {deg: [0, 0, 0]}}
+    X_PC: {translation: [1.1, 0, 0], rotation: !Rpy {deg: [0, 0, 180]}}
 - add_model:
     name: wsg_right
     file: package://bimanual/models/wsg50/wsg50.sdf
@@ -80,17 +85,17 @@ directives:
     default_free_body_pose: {base_link_soup: {translation: [0.65, -0.23, 0.07], rotation: !Rpy {deg: [90, 0, 0]}}}
 # Camera bodies (visual only); each camera's optical frame is its body frame (+z forward, +y down).
 - add_model: {name: camera_bin_left_0, file: package://bimanual/models/camera/camera_box.sdf}
-- add_weld: {parent: world, child: camera_bin_left_0::base, X_PC: {translation: [1.026, 0.005, 0.85], rotation: !Rpy {deg: [-145.5, 0, 60]}}}
+- add_weld: {parent: world, child: camera_bin_left_0::base, X_PC: {translation: [0.55, -0.03, 1.15], rotation: !Rpy {deg: [-163.4, 0, 0]}}}
 - add_model: {name: camera_bin_left_1, file: package://bimanual/models/camera/camera_box.sdf}
-- add_weld: {parent: world, child: camera_bin_left_1::base, X_PC: {translation: [0.904, 0.701, 0.85], rotation: !Rpy {deg: [-145.5, 0, 140]}}}
+- add_weld: {parent: world, child: camera_bin_left_1::base, X_PC: {translation: [0.98, 0.8, 0.9], rotation: !Rpy {deg: [-139.5, 0, 140.4]}}}
 - add_model: {name: camera_bin_left_2, file: package://bimanual/models/camera/camera_box.sdf}
-- add_weld: {parent: world, child: camera_bin_left_2::base, X_PC: {translation: [0.362, 0.797, 0.85], rotation: !Rpy {deg: [-145.5, 0, -160]}}}
+- add_weld: {parent: world, child: camera_bin_left_2::base, X_PC: {translation: [0.12, 0.8, 0.9], rotation: !Rpy {deg: [-139.5, 0, -140.4]}}}
 - add_model: {name: camera_bin_right_0, file: package://bimanual/models/camera/camera_box.sdf}
-- add_weld: {parent: world, child: camera_bin_right_0::base, X_PC: {translation: [1.026, -0.005, 0.85], rotation: !Rpy {deg: [-145.5, 0, 120]}}}
+- add_weld: {parent: world, child: camera_bin_right_0::base, X_PC: {translation: [0.55, 0.03, 1.15], rotation: !Rpy {deg: [-163.4, 0, 180]}}}
 - add_model: {name: camera_bin_right_1, file: package://bimanual/models/camera/camera_box.sdf}
-- add_weld: {parent: world, child: camera_bin_right_1::base, X_PC: {translation: [0.904, -0.701, 0.85], rotation: !Rpy {deg: [-145.5, 0, 40]}}}
+- add_weld: {parent: world, child: camera_bin_right_1::base, X_PC: {translation: [0.98, -0.8, 0.9], rotation: !Rpy {deg: [-139.5, 0, 39.6]}}}
 - add_model: {name: camera_bin_right_2, file: package://bimanual/models/camera/camera_box.sdf}
-- add_weld: {parent: world, child: camera_bin_right_2::base, X_PC: {translation: [0.362, -0.797, 0.85], rotation: !Rpy {deg: [-145.5, 0, -20]}}}
+- add_weld: {parent: world, child: camera_bin_right_2::base, X_PC: {translation: [0.12, -0.8, 0.9], rotation: !Rpy {deg: [-139.5, 0, -39.6]}}}
 cameras:
 # The first camera sets the shared settings (&camera); the others merge them (<<: *camera).
 - &camera
@@ -132,4 +137,16 @@ regions:
     frame: bin_right::bin_base
     center: [0, 0, 0.11]
     size: [0.39, 0.53, 0.19]
+    cameras: [camera_bin_right_0, camera_bin_right_1, camera_bin_right_2]
+  # Where each bin's objects start: the half of the bin on its owner's side of the plane
+  # through the two bin centres (the owner reaches no farther).
+  start_left:
+    frame: bin_left::bin_base
+    center: [0, 0.1325, 0.11]
+    size: [0.39, 0.265, 0.19]
+    cameras: [camera_bin_left_0, camera_bin_left_1, camera_bin_left_2]
+  start_right:
+    frame: bin_right::bin_base
+    center: [0, -0.1325, 0.11]
+    size: [0.39, 0.265, 0.19]
     cameras: [camera_bin_right_0, camera_bin_right_1, camera_bin_right_2]
