@@ -438,8 +438,11 @@ class Layout:
             the bin it grasps from next, over the footprint's corner on its own side nearest
             the bases, or nearest the other bin when the arms face each other (``waiting_pose``)}.
         fenced: Whether the joint plans keep to the fence (Eq. 2): with the ``together`` schedule,
-            and in a layout whose bases straddle the fence (``straddles``), where every pose of an
-            arm lies on its own side.
+            and in a ``facing`` layout, where every pose of an arm lies on its own side.
+        facing: Whether each arm has a source bin of its own and the bases straddle the plane
+            through the bins (``straddles``): the arms face each other across it and each works
+            on its own side (``facing_layout``; ``crossing``). Not in ``shared_bin``, where the
+            fence is the plane between the bases and an arm may pick anywhere in the shared bin.
     """
 
     order: tuple[str, str]
@@ -454,15 +457,12 @@ class Layout:
     drop_offsets: dict[str, np.ndarray] = dc.field(default_factory=dict)
     wait: dict[str, RigidTransform] = dc.field(default_factory=dict)
     fenced: bool = False
+    facing: bool = False
 
     def drop_spots(self, arm: str) -> list[RigidTransform]:
         """Returns the arm's candidate drop-offs: ``drop`` moved by each of its ``drop_offsets``."""
         offsets = self.drop_offsets.get(arm, np.zeros((1, 3)))
         return [RigidTransform(self.drop[arm].rotation(), self.drop[arm].translation() + o) for o in offsets]
-
-    def facing(self) -> bool:
-        """True if the arms face each other across the fence (``straddles``): each works on its own side."""
-        return straddles(self.fence, self.p_WB[self.order[0]], self.p_WB[self.order[1]])
 
     def side(self, arm: str) -> float:
         """Returns +1 for the arm on the fence normal's side, -1 for the other."""
@@ -551,7 +551,7 @@ def layout_for(station: Diagram, scenario: Scenario, params: SingleParams,
     far = params.far_arm
     near = next(arm for arm in arms if arm != far)
     fence = layout_fence(p_WB[far], p_WB[near], source[far].center_W(), source[near].center_W(), params.fence_margin)
-    if straddles(fence, p_WB[far], p_WB[near]):
+    if source[far].name != source[near].name and straddles(fence, p_WB[far], p_WB[near]):
         return facing_layout(params, (far, near), fence, p_WB, source, destination)
     n = fence.normal
     p_WMid = 0.5 * (p_WB[far] + p_WB[near])
@@ -599,7 +599,7 @@ def facing_layout(params: SingleParams, order: tuple[str, str], fence: Geofence,
         source, destination: {arm: its source / destination bin}.
 
     Returns:
-        The layout, with ``fenced`` True.
+        The layout, with ``fenced`` and ``facing`` True.
     """
     role = params.alone
     p_WMid = 0.5 * (p_WB[order[0]] + p_WB[order[1]])
@@ -619,7 +619,7 @@ def facing_layout(params: SingleParams, order: tuple[str, str], fence: Geofence,
         clearance[arm] = _at_height(p_WM + role.clearance_along_normal * own, role.clearance_height)
         wait[arm] = waiting_pose(source[arm], p_WB[arm], own, p_WMid, params.wait_inset, params.wait_z)
     return Layout(order, fence, p_WB, source, destination, survey, drop, park, clearance, drop_offsets, wait,
-                  fenced=True)
+                  fenced=True, facing=True)
 
 
 def footprint_half_extents(view: RegionView) -> np.ndarray:
@@ -1445,7 +1445,7 @@ class SingleController(PlanFollowingController):
         with self.grasp_watch:
             cloud = self._source_cloud(context, memory, arm)
             own = self._track_own(memory, cloud)
-            if self.layout.facing():  # each arm works on its own side: beyond the fence is the other's
+            if self.layout.facing:  # each arm works on its own side: beyond the fence is the other's
                 own &= self.layout.side(arm) * self.layout.fence.signed_distance(cloud.xyzs().T) > -self.params.fence_reach
             X_now = self._commanded(context, memory, arm, t)
             X_WG, why, target = None, "none of its objects is left in the source bin", None

@@ -94,7 +94,7 @@ def test_the_fence_is_the_plane_through_the_bin_centres_and_each_arm_keeps_to_it
     bisector = geofence_between(layout.p_WB["right"], layout.p_WB["left"])
     np.testing.assert_allclose(bisector.normal, fence.normal, atol=1e-12)
     assert bisector.offset == pytest.approx(fence.offset)
-    assert layout.fenced and straddles(fence, layout.p_WB["right"], layout.p_WB["left"])
+    assert layout.fenced and layout.facing and straddles(fence, layout.p_WB["right"], layout.p_WB["left"])
     for arm in layout.order:
         poses = (layout.survey[arm], layout.drop[arm], layout.wait[arm], layout.park[arm], *layout.drop_spots(arm))
         for X in poses:
@@ -304,6 +304,7 @@ def test_shared_bin_is_attempted_with_one_layout_and_turns_in_the_shared_bin():
     routes = layout.routes()
     assert routes == {far: ("bin_source", "bin_destination"), near: ("bin_source", "bin_destination")}
     assert layout.shares(far) and layout.shares(near) and layout.owner("bin_source") is None
+    assert not layout.facing and not layout.fenced  # the plane between the bases: an arm may pick anywhere
     np.testing.assert_allclose(layout.fence.normal, [0, -1, 0], atol=1e-12)  # toward the far (right) arm
     for arm in layout.order:  # each arm surveys, drops and waits on its own side; parks outside both bins
         for X in (layout.survey[arm], layout.drop[arm], layout.wait[arm], layout.park[arm]):
