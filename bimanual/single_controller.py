@@ -6,7 +6,8 @@ machine of the paper's Fig. 5: each arm picks on its own, but after every grasp 
 the arm that finishes first waits for the other; then both move on one jointly planned path
 (key frames at shared times), together whenever a whole-arm check of that path says the links
 keep clear of each other, else taking turns (schedule ``checked``, below). In ``crossing`` the
-check passes every time: both arms swap bins at once, as in the paper, and return at once.
+check passed on every joint move measured (60 trials): both arms swap bins at once, as in the
+paper, and return at once.
 
 Each arm's own transitions::
 
@@ -587,9 +588,11 @@ def facing_layout(params: SingleParams, order: tuple[str, str], fence: Geofence,
     ``park_ahead`` in front of the base, between the bins; the waiting pose is above the source
     bin's corner on the arm's own side nearest the other bin (``waiting_pose``). Offsets are
     those of ``params.alone``. At the drop-off the fingers close along ``away``, parallel to the
-    fence: a can released lying on its side rolls along its closing axis, so it rolls along the
-    arm's own half and not across the fence into the owner's (a soup can dropped with the fingers
-    closing toward the fence rolled 33 cm, into the other half, and was taken back).
+    fence: a can released lying on its side rolls along its closing axis, so along the arm's own
+    half rather than across the fence into the owner's (a soup can dropped with the fingers
+    closing toward the fence rolled 33 cm, into the other half, and was taken back). A can that
+    tips over as it lands may still roll across (seed 19's did); ``delivered_points`` then finds
+    it by its colour.
 
     Args:
         params: The design's settings.

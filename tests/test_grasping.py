@@ -231,3 +231,23 @@ def test_chosen_grasp_lifts_each_object_10_cm(object_name):
     assert result.grasp.found and result.X_WG is not None, result.reason
     assert result.success, result.reason
     assert result.rise >= 0.09 and result.between_fingers
+
+
+def test_crossing_objects_start_in_their_owners_half_of_the_bin():
+    """crossing: each bin's objects start in its start region, the half on its owner's side of the
+    plane x = 0.55 between the facing bases (the left arm's base at x = 0, the right arm's at 1.1)."""
+    import dataclasses as dc
+
+    from bimanual.tasks import get_task
+
+    task = get_task("crossing")
+    for seed in range(10):
+        spawn = task.spawn(seed)
+        for name, X_WO in spawn.object_poses.items():
+            x = X_WO.translation()[0]
+            assert (x < 0.55) if spawn.sources[name] == "bin_left" else (x > 0.55), (seed, name, x)
+            assert spawn.inside(spawn.sources[name], X_WO.translation())[0]
+    with pytest.raises(ValueError, match="start region 'nowhere'.*is not a region"):
+        dc.replace(task, start_regions={"bin_left": "nowhere"}).spawn(0)
+    with pytest.raises(ValueError, match="expected the frame of 'bin_left'"):
+        dc.replace(task, start_regions={"bin_left": "start_right"}).spawn(0)
