@@ -6,7 +6,7 @@
 #   make demo       compare the designs: every design on every task it can attempt,
 #                   DEMO_TRIALS (2) trials per cell into out/compare (resumable; a few
 #                   minutes), prints the table and where out/compare/report.html is.
-#                   (The hand-over station alone: python -m bimanual.demo.)
+#                   (The hand-over station alone: python -m bimanual.course.demo.)
 #   make lab        JupyterLab on notebooks/
 #   make bench      run each benchmarks/*.py (each prints JSON)
 #   make lock       re-freeze requirements-lock.txt from .venv

@@ -5,7 +5,7 @@ Two clouds, each fused from its region's three cameras with normals (``region_cl
 * bin: one object settled at a seeded pose in ``bin_left`` (walls and floor removed; the
   bin's boxes are the obstacles);
 * hand-over: the left gripper posed in the hand-over zone (inverse kinematics) holding an
-  object between its pads (``bimanual.handover_grasp.handover_scene``); the receiver's grasp is
+  object between its pads (``bimanual.skills.handover_grasp.handover_scene``); the receiver's grasp is
   ``select_handover_grasp`` (the paper's Algorithm 1 with Eq. 1: split, candidates, checks, cost).
 
 Each selection uses a different seed. Prints JSON: ``median_s``/``p95_s`` (bin) and
@@ -23,11 +23,11 @@ import time
 
 import numpy as np
 
-from bimanual.grasp_execution import bin_grasp_inputs
-from bimanual.grasping import open_gripper, select_grasp
-from bimanual.handover_grasp import HandoverGraspResult, handover_scene, select_handover_grasp
-from bimanual.models import OBJECTS
-from bimanual.spawning import object_scene
+from bimanual.skills.picking import bin_grasp_inputs
+from bimanual.skills.grasping import open_gripper, select_grasp
+from bimanual.skills.handover_grasp import HandoverGraspResult, handover_scene, select_handover_grasp
+from bimanual.station.models import OBJECTS
+from bimanual.station.spawning import object_scene
 
 
 def time_calls(call, repeats: int) -> dict:
@@ -53,7 +53,7 @@ def bin_case(object_name: str, repeats: int) -> dict:
 
 
 # ---------------------------------------------------------------------------------------------
-# Hand-over: the receiver's grasp (bimanual.handover_grasp, Algorithm 1 and Eq. 1)
+# Hand-over: the receiver's grasp (bimanual.skills.handover_grasp, Algorithm 1 and Eq. 1)
 
 
 def handover_case(object_name: str, repeats: int) -> dict:

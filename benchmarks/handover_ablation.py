@@ -18,10 +18,10 @@ import logging
 import time
 from pathlib import Path
 
-from bimanual.compare import provenance
-from bimanual.giver_receiver import HandoverParams
-from bimanual.runner import run_benchmark
-from bimanual.signaling import SignalingParams
+from bimanual.evaluation.compare import provenance
+from bimanual.designs.signaling.arm_controller import HandoverParams
+from bimanual.evaluation.runner import run_benchmark
+from bimanual.designs.signaling.design import SignalingParams
 
 
 def variants(defaults: tuple[float, float, float]) -> dict[str, tuple[float, float, float]]:

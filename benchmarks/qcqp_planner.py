@@ -20,8 +20,8 @@ from collections.abc import Callable
 import numpy as np
 from pydrake.math import RigidTransform, RollPitchYaw
 
-from bimanual.qcqp import Geofence, compare_solvers, default_solver, random_step, solve_step_exact, solve_step_program
-from bimanual.recursive_planner import plan_recursive
+from bimanual.planning.qcqp import Geofence, compare_solvers, default_solver, random_step, solve_step_exact, solve_step_program
+from bimanual.planning.recursive_planner import plan_recursive
 
 D = 0.2  # m, minimum end-effector distance
 P_BIN_LEFT = np.array([0.55, 0.28, 0.68])  # crossing: bin centres at the default gripper height

@@ -21,11 +21,12 @@ from pathlib import Path
 
 import numpy as np
 
-from bimanual.compare import measured_range
-from bimanual.designs import DESIGNS, Design, register, get_design
-from bimanual.results import TrialResult, summarize
-from bimanual.runner import run_benchmark
-from bimanual.single_controller import joint_plan_summary
+from bimanual.evaluation.compare import measured_range
+from bimanual.designs.registry import DESIGNS, Design, register, get_design
+from bimanual.evaluation.results import TrialResult, summarize
+from bimanual.evaluation.runner import run_benchmark
+from bimanual.designs.single import together
+from bimanual.designs.single.controller import joint_plan_summary
 
 TOGETHER = "single_together"
 MOVE_KEYS = ("together_moves", "turn_moves", "checked_together", "checked_turns", "checks")
@@ -36,7 +37,7 @@ def register_together() -> None:
     if TOGETHER not in DESIGNS:
         single = get_design("single")
         register(Design(name=TOGETHER, summary="the single controller, both arms swapping bins at once",
-                        tasks=single.tasks, cannot=single.cannot, module="bimanual.single_together"))
+                        tasks=single.tasks, cannot=single.cannot, build=together.build))
 
 
 def add_schedule_summary(report: dict) -> dict:

@@ -18,8 +18,8 @@ import time
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 
-from bimanual.scenario import load_scenario
-from bimanual.station import connect_constant_commands, default_commands, make_station
+from bimanual.station.scenario import load_scenario
+from bimanual.station.builder import connect_constant_commands, default_commands, make_station
 
 
 def time_build(scenario) -> float:

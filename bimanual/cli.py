@@ -28,8 +28,8 @@ def _positive_int(text: str) -> int:
 
 def make_parser() -> argparse.ArgumentParser:
     """Returns the argument parser of ``python -m bimanual``."""
-    from bimanual.designs import DESIGNS
-    from bimanual.tasks import TASKS
+    from bimanual.designs.registry import DESIGNS
+    from bimanual.evaluation.tasks import TASKS
 
     designs, tasks = sorted(DESIGNS), sorted(TASKS)
     parser = argparse.ArgumentParser(prog="python -m bimanual", description="Dual-arm controller designs in Drake.")
@@ -83,12 +83,12 @@ def main(argv: list[str] | None = None) -> int:
 
 
 def _run(args: argparse.Namespace) -> int:
-    from bimanual.results import write_json
-    from bimanual.runner import format_trial, run_trial
+    from bimanual.evaluation.results import write_json
+    from bimanual.evaluation.runner import format_trial, run_trial
 
     meshcat = None
     if args.meshcat or args.record:
-        from bimanual.visualization import start_meshcat
+        from bimanual.station.visualization import start_meshcat
 
         meshcat = start_meshcat()
         if args.meshcat:
@@ -103,8 +103,8 @@ def _run(args: argparse.Namespace) -> int:
 
 
 def _benchmark(args: argparse.Namespace) -> int:
-    from bimanual.results import write_json
-    from bimanual.runner import format_summary, run_benchmark
+    from bimanual.evaluation.results import write_json
+    from bimanual.evaluation.runner import format_summary, run_benchmark
 
     report = run_benchmark(args.design, args.task, args.trials, args.seed, workers=args.workers)
     print(format_summary(report))
@@ -115,8 +115,8 @@ def _benchmark(args: argparse.Namespace) -> int:
 
 def _compare(args: argparse.Namespace) -> int:
     """Runs or resumes the comparison; on Ctrl-C says how to resume."""
-    from bimanual.compare import REPORT_FILE, RESULTS_FILE, run_comparison
-    from bimanual.report import format_table
+    from bimanual.evaluation.compare import REPORT_FILE, RESULTS_FILE, run_comparison
+    from bimanual.evaluation.report import format_table
 
     try:
         results = run_comparison(args.out, args.trials, args.seed, workers=args.workers, designs=args.designs,
@@ -132,7 +132,7 @@ def _compare(args: argparse.Namespace) -> int:
 
 
 def _check(args: argparse.Namespace) -> int:
-    from bimanual.install_check import run_checks
+    from bimanual.course.install_check import run_checks
 
     results = run_checks()
     for result in results:
@@ -142,7 +142,7 @@ def _check(args: argparse.Namespace) -> int:
 
 def _grade(args: argparse.Namespace) -> int:
     """Prints the score per test; 0 even for low scores, 1 if the notebook cannot be graded."""
-    from bimanual.grading import GradingError, grade_notebook, write_results
+    from bimanual.course.grading import GradingError, grade_notebook, write_results
 
     try:
         report = grade_notebook(args.notebook, timeout_s=args.timeout)

@@ -30,7 +30,7 @@ import numpy as np
 import pytest
 from matplotlib.image import imread
 
-from bimanual import demo
+from bimanual.course import demo
 
 CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser") or shutil.which("google-chrome")
 BASH = shutil.which("bash") or "/bin/bash"
@@ -56,7 +56,7 @@ CHROMIUM_FLAGS = [
     f"--window-size={WIDTH},{HEIGHT}",
 ]
 TIMEOUT_S = 25  # per step (start, load, scene), generous for a loaded 2-core machine
-# The replay's screenshot (camera of bimanual.demo) measures variance ~0.02 and ~0.9 % orange
+# The replay's screenshot (camera of bimanual.course.demo) measures variance ~0.02 and ~0.9 % orange
 # pixels; a blank page 0, and a page whose WebGL fails draws no orange at all.
 MIN_VARIANCE = 0.005
 MIN_ORANGE = 0.002

@@ -6,7 +6,7 @@ import sys
 import pytest
 
 from bimanual.cli import main
-from bimanual.runner import trial_seeds
+from bimanual.evaluation.runner import trial_seeds
 
 
 def test_check_passes_offline():

@@ -10,12 +10,12 @@ import re
 
 import pytest
 
-from bimanual import compare
+from bimanual.evaluation import compare
 from bimanual.cli import main
-from bimanual.compare import Cell, comparison_matrix, run_comparison, trial_path
-from bimanual.designs import DESIGNS
-from bimanual.report import COLUMNS, cell_row, format_table
-from bimanual.tasks import TASKS
+from bimanual.evaluation.compare import Cell, comparison_matrix, run_comparison, trial_path
+from bimanual.designs.registry import DESIGNS
+from bimanual.evaluation.report import COLUMNS, cell_row, format_table
+from bimanual.evaluation.tasks import TASKS
 
 # The cheapest real cell, cut short: a few seconds per trial.
 CELL = {"designs": ["geofenced"], "tasks": ["shared_bin"]}

@@ -6,12 +6,12 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from bimanual.designs import input_sources
-from bimanual.geofence import geofence_between, in_own_half, virtual_wall
-from bimanual.geofenced import GeofenceParams, arm_workspaces
-from bimanual.runner import build_trial
-from bimanual.scenario import load_scenario
-from bimanual.station import make_station
+from bimanual.designs.base import input_sources
+from bimanual.planning.geofence import geofence_between, in_own_half, virtual_wall
+from bimanual.designs.geofenced.controller import GeofenceParams, arm_workspaces
+from bimanual.evaluation.runner import build_trial
+from bimanual.station.scenario import load_scenario
+from bimanual.station.builder import make_station
 
 
 @pytest.fixture(scope="module")

@@ -1,4 +1,4 @@
-"""The exercise autograder (``bimanual.grading``) and the exercise notebooks.
+"""The exercise autograder (``bimanual.course.grading``) and the exercise notebooks.
 
 Notebooks are executed in-process here (``exec_notebook``: the same cell handling as the
 grader's subprocess, sharing this process's imports, so the whole file runs in seconds); one
@@ -17,8 +17,8 @@ import nbformat
 import numpy as np
 import pytest
 
-from bimanual import grading
-from bimanual.grading import Case, exec_notebook, grade_namespace, notebook_exercise, run_case
+from bimanual.course import grading
+from bimanual.course.grading import Case, exec_notebook, grade_namespace, notebook_exercise, run_case
 
 REPO_ROOT = Path(__file__).resolve().parent.parent
 EXERCISES = REPO_ROOT / "notebooks" / "exercises"
@@ -56,7 +56,7 @@ def _score(exercise: str, ns: dict) -> dict[str, float]:
 
 
 def test_wrong_qcqp_answer_loses_the_points():
-    from bimanual.qcqp import solve_step_exact
+    from bimanual.planning.qcqp import solve_step_exact
 
     def midpoints(s1, e1, s2, e2, d, geofence=None):  # ignores |p1 - p2| >= d
         return 0.5 * (s1 + e1), 0.5 * (s2 + e2)
@@ -76,7 +76,7 @@ def test_wrong_qcqp_answer_loses_the_points():
 
 
 def test_wrong_geofence_cost_machine_and_design_lose_points():
-    from bimanual.geofence import geofence_between, in_own_half
+    from bimanual.planning.geofence import geofence_between, in_own_half
 
     frame_only = lambda X, own, other, band: bool(in_own_half(geofence_between(own, other), X.translation(), band))  # noqa: E731
     assert _score("E1", {"grasp_in_own_half": frame_only})["E1.2"] == 0

@@ -6,7 +6,7 @@ from pydrake.geometry.optimization import HPolyhedron
 from pydrake.math import RigidTransform, RollPitchYaw
 from pydrake.perception import BaseField, Fields, PointCloud
 
-from bimanual.grasping import (
+from bimanual.skills.grasping import (
     GraspParams,
     GraspResult,
     boxes_overlap,
@@ -18,12 +18,12 @@ from bimanual.grasping import (
     select_grasp,
     wsg_gripper_model,
 )
-from bimanual.grasp_execution import lift_trial, select_bin_grasp
-from bimanual.models import BUNDLED_MODELS, OBJECTS
-from bimanual.perception import Box
-from bimanual.scenario import load_scenario
-from bimanual.tasks import inside_fixtures, place_apart, region_frames
-from bimanual.spawning import (
+from bimanual.skills.picking import lift_trial, select_bin_grasp
+from bimanual.station.models import BUNDLED_MODELS, OBJECTS
+from bimanual.station.geometry import Box
+from bimanual.station.scenario import load_scenario
+from bimanual.evaluation.tasks import inside_fixtures, place_apart, region_frames
+from bimanual.station.spawning import (
     object_bounds,
     object_box,
     object_scene,
@@ -238,7 +238,7 @@ def test_crossing_objects_start_in_their_owners_half_of_the_bin():
     plane x = 0.55 between the facing bases (the left arm's base at x = 0, the right arm's at 1.1)."""
     import dataclasses as dc
 
-    from bimanual.tasks import get_task
+    from bimanual.evaluation.tasks import get_task
 
     task = get_task("crossing")
     for seed in range(10):

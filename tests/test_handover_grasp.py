@@ -14,8 +14,8 @@ import pytest
 from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.perception import BaseField, Fields, PointCloud
 
-from bimanual.grasping import fingers_straddle, gripper_boxes, open_gripper, wsg_gripper_model
-from bimanual.handover_grasp import (
+from bimanual.skills.grasping import fingers_straddle, gripper_boxes, open_gripper, wsg_gripper_model
+from bimanual.skills.handover_grasp import (
     REJECTIONS,
     TERMS,
     HandoverGraspParams,
@@ -37,7 +37,8 @@ from bimanual.handover_grasp import (
     split_cloud,
     widths,
 )
-from bimanual.perception import Box, points_in_boxes
+from bimanual.station.geometry import Box
+from bimanual.skills.perception import points_in_boxes
 
 X_WG_GIVER = RigidTransform(RotationMatrix.MakeZRotation(np.pi), [0.55, 0.15, 0.45])
 SIZE_G = np.array([0.039, 0.176, 0.09])  # the object's box along G_x (across the fingers), G_y, G_z

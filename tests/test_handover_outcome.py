@@ -3,9 +3,9 @@
 import numpy as np
 import pytest
 
-from bimanual.monitors import TrialLog
-from bimanual.tasks import get_task, handover_outcome
-from bimanual.trajectories import WSG_OPEN
+from bimanual.evaluation.monitors import TrialLog
+from bimanual.evaluation.tasks import get_task, handover_outcome
+from bimanual.skills.trajectories import WSG_OPEN
 
 DT = 0.05
 

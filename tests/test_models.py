@@ -1,4 +1,4 @@
-"""Tests of the bundled models and of bimanual.models (model resolution).
+"""Tests of the bundled models and of bimanual.station.models (model resolution).
 
 The comparisons with Drake's canonical models use the read-only copy of
 ``drake_models`` beside the repository and skip when it is absent.
@@ -27,7 +27,7 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource
 
-from bimanual import models
+from bimanual.station import models
 
 IIWA_LINKS = [f"iiwa_link_{i}" for i in range(8)]
 IIWA_JOINTS = [f"iiwa_joint_{i}" for i in range(1, 8)]
@@ -240,7 +240,7 @@ def test_every_bundled_model_parses_strictly_into_one_plant():
 def test_bundled_models_parse_offline_with_empty_cache(tmp_path):
     script = textwrap.dedent("""
         from pydrake.multibody.plant import MultibodyPlant
-        from bimanual import models
+        from bimanual.station import models
         for uri in models.BUNDLED_MODELS.values():
             plant = MultibodyPlant(time_step=0.001)
             parser = models.make_parser(plant)

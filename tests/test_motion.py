@@ -8,7 +8,7 @@ from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 
-from bimanual.motion import (
+from bimanual.skills.motion import (
     PoseTrajectorySource,
     UnreachableError,
     add_gripper_trajectory_source,
@@ -21,9 +21,9 @@ from bimanual.motion import (
     joint_path_poses,
     pose_error,
 )
-from bimanual.scenario import load_scenario
-from bimanual.station import connect_constant_commands, default_commands, make_station, region_pose, station_plant
-from bimanual.trajectories import (
+from bimanual.station.scenario import load_scenario
+from bimanual.station.builder import connect_constant_commands, default_commands, make_station, region_pose, station_plant
+from bimanual.skills.trajectories import (
     PICK_PLACE_LABELS,
     SMOOTH_PEAK_SPEED,
     WSG_CLOSED,
@@ -265,8 +265,8 @@ def test_joint_path_poses_follow_the_joint_space_line():
 
 
 def test_the_grasp_twin_with_less_joint_travel_is_taken():
-    from bimanual.grasp_execution import least_travel_grasp
-    from bimanual.grasping import flipped_grasp
+    from bimanual.skills.picking import least_travel_grasp
+    from bimanual.skills.grasping import flipped_grasp
 
     scenario = load_scenario("handover")
     station = make_station(scenario)

@@ -4,9 +4,9 @@ import numpy as np
 from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.perception import BaseField, Fields, PointCloud
 
-from bimanual.perception import crop_to_region, fuse_clouds
-from bimanual.scenario import Region, load_scenario
-from bimanual.station import make_station, region_pose, station_plant
+from bimanual.skills.perception import crop_to_region, fuse_clouds
+from bimanual.station.scenario import Region, load_scenario
+from bimanual.station.builder import make_station, region_pose, station_plant
 
 
 def _cloud(p: np.ndarray) -> PointCloud:

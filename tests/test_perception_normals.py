@@ -5,7 +5,7 @@ import pytest
 from pydrake.math import RigidTransform
 from pydrake.perception import BaseField, Fields, PointCloud
 
-from bimanual.perception import (
+from bimanual.skills.perception import (
     Box,
     camera_pose,
     points_in_boxes,
@@ -13,8 +13,8 @@ from bimanual.perception import (
     region_model_boxes,
     remove_bin_walls,
 )
-from bimanual.scenario import Region
-from bimanual.spawning import object_bounds, object_body, object_scene
+from bimanual.station.scenario import Region
+from bimanual.station.spawning import object_bounds, object_body, object_scene
 
 SUGAR = "004_sugar_box"
 

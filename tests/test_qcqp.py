@@ -1,4 +1,4 @@
-"""One QCQP step (bimanual.qcqp: exact and MathematicalProgram) and Algorithm 2 (recursive_planner)."""
+"""One QCQP step (bimanual.planning.qcqp: exact and MathematicalProgram) and Algorithm 2 (recursive_planner)."""
 
 from __future__ import annotations
 
@@ -9,7 +9,7 @@ import pytest
 from pydrake.math import RigidTransform, RollPitchYaw
 from pydrake.solvers import SnoptSolver
 
-from bimanual.qcqp import (
+from bimanual.planning.qcqp import (
     Geofence,
     Plane,
     build_step_program,
@@ -22,7 +22,7 @@ from bimanual.qcqp import (
     solve_step_program,
     step_cost,
 )
-from bimanual.recursive_planner import (
+from bimanual.planning.recursive_planner import (
     PlanningError,
     abruptness,
     plan_clearance_point,

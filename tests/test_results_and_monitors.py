@@ -8,10 +8,10 @@ from scipy.stats import binomtest
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 
-from bimanual.monitors import add_trial_monitor
-from bimanual.results import FAILURES, TrialResult, summarize, wilson_interval
-from bimanual.scenario import load_scenario
-from bimanual.station import connect_constant_commands, default_commands, make_station
+from bimanual.evaluation.monitors import add_trial_monitor
+from bimanual.evaluation.results import FAILURES, TrialResult, summarize, wilson_interval
+from bimanual.station.scenario import load_scenario
+from bimanual.station.builder import connect_constant_commands, default_commands, make_station
 
 
 def _result(success: bool, seed: int = 0, failure=None, grasp=(0.01,)) -> TrialResult:

@@ -4,7 +4,7 @@ from pathlib import Path
 
 import pytest
 
-from bimanual.scenario import SCENARIO_NAMES, SCENARIOS_DIR, ScenarioError, load_scenario, scenario_path, with_arm_bases
+from bimanual.station.scenario import SCENARIO_NAMES, SCENARIOS_DIR, ScenarioError, load_scenario, scenario_path, with_arm_bases
 
 
 @pytest.mark.parametrize("name", SCENARIO_NAMES)
@@ -110,7 +110,7 @@ def test_arm_with_an_unknown_camera(tmp_path):
 def test_arm_bases_can_be_moved_in_a_copy():
     import numpy as np
 
-    from bimanual.station import base_pose, make_station, station_plant
+    from bimanual.station.builder import base_pose, make_station, station_plant
 
     scenario = load_scenario("crossing")
     moved = with_arm_bases(scenario, {"right": ([0.0, -0.3, 0.0], 0.0)})

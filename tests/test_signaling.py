@@ -10,15 +10,15 @@ import pytest
 from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.perception import PointCloud
 
-from bimanual import signaling
-from bimanual.designs import input_sources
-import bimanual.giver_receiver as gr
-from bimanual.arm_skills import ArmMemory
-from bimanual.giver_receiver import HandoverParams, estimate_giver_opening, waiting_pose
-from bimanual.grasping import wsg_gripper_model
-from bimanual.handover_grasp import giver_handover_pose, handover_pads_point
-from bimanual.results import FAILURES
-from bimanual.runner import build_trial, run_trial
+from bimanual.designs.signaling import design as signaling
+from bimanual.designs.base import input_sources
+import bimanual.designs.signaling.arm_controller as gr
+from bimanual.skills.controller import ArmMemory
+from bimanual.designs.signaling.arm_controller import HandoverParams, estimate_giver_opening, waiting_pose
+from bimanual.skills.grasping import wsg_gripper_model
+from bimanual.skills.handover_grasp import giver_handover_pose, handover_pads_point
+from bimanual.evaluation.results import FAILURES
+from bimanual.evaluation.runner import build_trial, run_trial
 
 SUCCESS_SEED = 0  # 003_cracker_box (seeds cycle through the objects); succeeds at the measured commit
 
@@ -79,7 +79,7 @@ def test_the_receiver_waits_behind_and_below_the_givers_pads():
 
 
 def test_the_giver_opening_is_read_off_its_fingers_outer_faces():
-    from bimanual.grasping import wsg_gripper_model
+    from bimanual.skills.grasping import wsg_gripper_model
 
     X_WG = RigidTransform(RotationMatrix.MakeZRotation(0.3), [0.5, 0.1, 0.4])
     opening = 0.05
@@ -120,9 +120,9 @@ def test_the_giver_picks_only_once_its_bin_is_still(trial):
 
 
 def test_the_receiver_carries_by_a_swing_of_joint_1_then_top_down_over_its_bin(trial):
-    from bimanual.grasp_execution import least_travel_grasp
-    from bimanual.motion import gripper_frame
-    from bimanual.trajectories import backed_off
+    from bimanual.skills.picking import least_travel_grasp
+    from bimanual.skills.motion import gripper_frame
+    from bimanual.skills.trajectories import backed_off
 
     receiver = trial.controllers.controllers["right"]
     ws, plant = receiver.workspace, receiver._plant
@@ -149,8 +149,8 @@ def test_the_giver_backs_away_only_as_far_as_it_reaches_with_its_elbow_bent(tria
     """The full ``retreat_distance`` straight up from the agreed pose is out of the giver's reach
     (straining for it, its elbow sank onto the receiver's forearm), so it backs away less, and
     every pose on the way is reachable."""
-    from bimanual.motion import check_reachable
-    from bimanual.trajectories import backed_off
+    from bimanual.skills.motion import check_reachable
+    from bimanual.skills.trajectories import backed_off
 
     controller = trial.controllers.controllers[giver]
     X_handover, params = controller.workspace.X_WG_handover, controller.params
@@ -170,7 +170,7 @@ def test_the_giver_starts_its_carry_over_its_bins_centre_when_straight_up_is_out
     """Over a far corner of its bin the giver's arm is nearly straight: straight up to the carry
     height is out of reach (seed 44 at b4f8209: the swing that followed ran the wrist into a
     joint limit), so it rises to above the bin's centre; elsewhere it rises straight up."""
-    from bimanual.motion import check_reachable
+    from bimanual.skills.motion import check_reachable
 
     giver = trial.controllers.controllers["left"]
     ws, plant = giver.workspace, giver._plant
@@ -193,7 +193,7 @@ def test_the_receiver_judges_its_grip_only_once_its_fingers_have_stopped(trial):
     """Fingers still closing after the closing plan push the object round in the giver's grip
     with one pad (seed 137 before this check: "holding" at 5 mm, then the object fell): the receiver
     waits for them to stop, and fingers that never stop are a failed grasp."""
-    from bimanual.trajectories import plan_moves
+    from bimanual.skills.trajectories import plan_moves
 
     receiver = trial.controllers.controllers["right"]
     params = receiver.params

@@ -9,11 +9,12 @@ import dataclasses as dc
 import numpy as np
 import pytest
 
-from bimanual.designs import check_design_can_do, get_design, input_sources
-from bimanual.recursive_planner import abruptness
-from bimanual.runner import build_trial
-from bimanual.scenario import load_scenario
-from bimanual.single_controller import (
+from bimanual.designs.base import input_sources
+from bimanual.designs.registry import check_design_can_do, get_design
+from bimanual.planning.recursive_planner import abruptness
+from bimanual.evaluation.runner import build_trial
+from bimanual.station.scenario import load_scenario
+from bimanual.designs.single.controller import (
     SingleController,
     SingleParams,
     closed_on_object,
@@ -35,10 +36,10 @@ from bimanual.single_controller import (
     same_grasp,
     together_moves,
 )
-from bimanual.geofence import geofence_between
-from bimanual.single_together import ArmClearance
-from bimanual.trajectories import WSG_OPEN
-from bimanual.station import make_station
+from bimanual.planning.geofence import geofence_between
+from bimanual.planning.clearance import ArmClearance
+from bimanual.skills.trajectories import WSG_OPEN
+from bimanual.station.builder import make_station
 
 SEED = 0  # a seed whose crossing trial succeeds (see the README for the 20-trial rate)
 
@@ -247,7 +248,7 @@ def _joint_move(layout, params, starts, ends):
 def _side_by_side_crossing():
     """The crossing scenario with both bases on one side of the bins (at y = +-0.3, facing +x, as
     in shared_bin and handover): each arm must reach over to the far half of the other's bin."""
-    from bimanual.scenario import with_arm_bases
+    from bimanual.station.scenario import with_arm_bases
 
     return with_arm_bases(load_scenario("crossing"), {"left": ([0, 0.3, 0], 0.0), "right": ([0, -0.3, 0], 0.0)})
 
@@ -255,8 +256,8 @@ def _side_by_side_crossing():
 def _swap_check(station, scenario, params):
     """Plans the swap (both arms from their survey poses to their drop-offs at once) and predicts
     the whole-arm distance along it; returns (the plan, the check)."""
-    from bimanual.motion import arm_controller_plant, check_reachable
-    from bimanual.station import station_plant
+    from bimanual.skills.motion import arm_controller_plant, check_reachable
+    from bimanual.station.builder import station_plant
 
     layout = layout_for(station, scenario, params)
     plants = {arm: arm_controller_plant(station, scenario, arm) for arm in layout.order}
@@ -325,8 +326,8 @@ def test_a_done_arm_parks_alone_while_the_other_holds_still():
     """An arm that is done may have stopped deep in its bin (it gave up on an object); it goes to
     its park pose in a joint plan of its own, the other arm holding still, before the other arm's
     carry (in one plan, the park could cross that carry: seed 2 once touched so)."""
-    from bimanual.arm_skills import ArmMemory, down_pose
-    from bimanual.trajectories import Move, plan_moves
+    from bimanual.skills.controller import ArmMemory, down_pose
+    from bimanual.skills.trajectories import Move, plan_moves
 
     trial = build_trial("single", "crossing", seed=0)
     controller = trial.controllers.controller
@@ -523,7 +524,7 @@ def test_joint_plan_summary_reads_a_benchmark_report():
 def test_a_seeded_crossing_trial_succeeds_without_arm_contact():
     """All four objects cross into the other arm's bin, nothing is dropped, the arms never touch,
     and the executed grippers stay d apart up to how far the arms lag their commands."""
-    from bimanual.runner import run_trial
+    from bimanual.evaluation.runner import run_trial
 
     result = run_trial("single", "crossing", SEED)
     notes = result.details
@@ -561,7 +562,7 @@ def test_a_seeded_shared_bin_trial_delivers_with_both_arms_and_no_arm_contact():
     """shared_bin with no dead band: the right arm delivers first, the left arm picks meanwhile
     (it entered the source bin as the right carried out) and delivers next; nothing is dropped and
     the arms never touch. Cut at SHARED_TIME_S to keep the test short (the full trial takes ~2 min)."""
-    from bimanual.runner import run_trial
+    from bimanual.evaluation.runner import run_trial
 
     result = run_trial("single", "shared_bin", SHARED_SEED, time_limit_s=SHARED_TIME_S)
     assert len(result.details["delivered"]) == 2, (result.details["delivered"], result.failure)

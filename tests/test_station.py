@@ -10,8 +10,8 @@ from pydrake.multibody.parsing import GetScopedFrameByName
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 
-from bimanual.scenario import SCENARIO_NAMES, load_scenario, region_corners
-from bimanual.station import (
+from bimanual.station.scenario import SCENARIO_NAMES, load_scenario, region_corners
+from bimanual.station.builder import (
     connect_constant_commands,
     default_commands,
     make_station,
@@ -172,7 +172,7 @@ def test_point_clouds_lie_on_known_geometry(built):
 @pytest.mark.parametrize("name", SCENARIO_NAMES)
 def test_default_mode_uses_only_bundled_models(name):
     """Nothing in a default-mode station comes from (or could download) package://drake_models:
-    the parser's package map has no drake_models (bimanual.models removes it), every model file
+    the parser's package map has no drake_models (bimanual.station.models removes it), every model file
     is bundled, and the tests run with an empty Drake cache (tests/conftest.py)."""
     scenario = load_scenario(name)
     assert all(uri.startswith("package://bimanual/") for uri in scenario.model_files().values())

@@ -12,10 +12,10 @@ from pydrake.math import RigidTransform
 from pydrake.multibody.meshcat import JointSliders
 from pydrake.systems.framework import DiagramBuilder
 
-from bimanual import demo
-from bimanual.scenario import load_scenario
-from bimanual.station import connect_constant_commands, default_commands, make_station, station_plant
-from bimanual.visualization import (
+from bimanual.course import demo
+from bimanual.station.scenario import load_scenario
+from bimanual.station.builder import connect_constant_commands, default_commands, make_station, station_plant
+from bimanual.station.visualization import (
     SHORT_MODE_ENV,
     add_joint_sliders,
     draw_triad,

@@ -11,7 +11,7 @@ from pathlib import Path
 import numpy as np
 from pydrake.math import RollPitchYaw
 
-from bimanual.geometry import look_at
+from bimanual.station.geometry import look_at
 
 SCENARIOS = Path(__file__).resolve().parent.parent / "data" / "scenarios"
 
@@ -114,7 +114,7 @@ HEADER = """# Scenario '{name}' of the bimanual course package.
 # {desc}
 # Units: metres and degrees. World frame: z up, floor top at z = 0.
 # Each camera body sits at the translation given and looks at the centre of the region it
-# covers: bimanual.geometry.look_at(p_WC, p_WT) computes such a pose.
+# covers: bimanual.station.geometry.look_at(p_WC, p_WT) computes such a pose.
 name: {name}
 plant_config:
   time_step: 0.002

@@ -7,7 +7,7 @@
 # (its objects start there: regions start_left, start_right).
 # Units: metres and degrees. World frame: z up, floor top at z = 0.
 # Each camera body sits at the translation given and looks at the centre of the region it
-# covers: bimanual.geometry.look_at(p_WC, p_WT) computes such a pose.
+# covers: bimanual.station.geometry.look_at(p_WC, p_WT) computes such a pose.
 name: crossing
 plant_config:
   time_step: 0.002

@@ -4,7 +4,7 @@
 # other arm's reach; the zone is within both arms' reach.
 # Units: metres and degrees. World frame: z up, floor top at z = 0.
 # Each camera body sits at the translation given and looks at the centre of the region it
-# covers: bimanual.geometry.look_at(p_WC, p_WT) computes such a pose.
+# covers: bimanual.station.geometry.look_at(p_WC, p_WT) computes such a pose.
 name: handover
 plant_config:
   time_step: 0.002

@@ -3,7 +3,7 @@
 # (behind, between them). Each arm works in its own half (y > 0: left, y < 0: right).
 # Units: metres and degrees. World frame: z up, floor top at z = 0.
 # Each camera body sits at the translation given and looks at the centre of the region it
-# covers: bimanual.geometry.look_at(p_WC, p_WT) computes such a pose.
+# covers: bimanual.station.geometry.look_at(p_WC, p_WT) computes such a pose.
 name: shared_bin
 plant_config:
   time_step: 0.002

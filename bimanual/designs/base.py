@@ -1,0 +1,50 @@
+"""What every design's ``build`` returns: the controllers' interface to the trial runner.
+
+A design adds its controllers to a builder that already holds the station and returns a
+``Controllers`` object, which the runner asks whether the work is finished and, afterwards, for
+the controllers' own measurements (``ControllerStats``).
+"""
+
+from __future__ import annotations
+
+import dataclasses as dc
+from typing import Protocol
+
+from pydrake.systems.framework import Context, Diagram
+
+
+@dc.dataclass
+class ControllerStats:
+    """What a design's controllers measured about themselves during a trial."""
+
+    idle_time_s: dict[str, float] = dc.field(default_factory=lambda: {"left": 0.0, "right": 0.0})
+    grasp_compute_s: list[float] = dc.field(default_factory=list)
+    plan_compute_s: list[float] = dc.field(default_factory=list)
+    failure: str | None = None  # the controllers' own reason when they gave up
+    finish_time_s: float | None = None  # when the controllers declared the work done
+    notes: dict = dc.field(default_factory=dict)
+
+
+class Controllers(Protocol):
+    """What a design's ``build`` returns."""
+
+    def finished(self, root_context: Context) -> bool:
+        """True once every controller has nothing left to do (the runner then stops)."""
+
+    def stats(self) -> ControllerStats:
+        """The controllers' own measurements, read after the simulation."""
+
+
+
+def input_sources(diagram: Diagram, system) -> dict[str, tuple[str, str]]:
+    """Returns what feeds each input port of a system inside a diagram.
+
+    Used to check what a design's controllers can know: {input port name: (source system name,
+    source output port name)}; unconnected inputs are absent.
+    """
+    sources = {}
+    for (sink, input_index), (source, output_index) in diagram.connection_map().items():
+        if sink is system:
+            sources[system.get_input_port(input_index).get_name()] = (
+                source.get_name(), source.get_output_port(output_index).get_name())
+    return sources

@@ -1,0 +1,1 @@
+"""Design 1, ``geofenced``: separate controllers that share nothing but workspace assumptions."""

@@ -1,0 +1,1 @@
+"""Design 2, ``signaling``: GIVER and RECEIVER controllers joined by two binary signals."""

@@ -1,0 +1,662 @@
+"""One step of the paper's recursive bimanual planner: the QCQP of Eq. (2), with a geofence.
+
+Given the start and end positions s1, e1 of arm 1's end effector and s2, e2 of arm 2's, find
+mid-points p1, p2 that
+
+    minimise   |p1 - s1|^2 + |p1 - e1|^2 + |p2 - s2|^2 + |p2 - e2|^2
+    subject to |p1 - s1|^2 = |p1 - e1|^2,   |p2 - s2|^2 = |p2 - e2|^2,   |p1 - p2| >= d,
+               n.p1 >= c + margin,   n.p2 <= c - margin          (optional geofence)
+
+Two solvers return the same ``StepResult``:
+
+* ``solve_step_program`` writes the problem as it reads in a Drake ``MathematicalProgram`` and
+  hands it to SNOPT (IPOPT when SNOPT is not in the build): a local nonlinear solver.
+* ``solve_step_exact`` solves it from its structure. Each equality is the perpendicular
+  bisector plane of s_i, e_i (the quadratic terms cancel; Drake's parser notices too and adds
+  a ``LinearEqualityConstraint``). In that plane |p - s|^2 + |p - e|^2 = 2|p - m|^2 + |s - e|^2/2
+  with m the midpoint, so the unconstrained optimum is the pair of midpoints. The geofence adds
+  half-spaces (still convex); only the distance constraint is non-convex. The solver enumerates
+  the geofence's active sets; in each, the distance-free optimum is a closed-form projection
+  and, where it is too close, every KKT point on the sphere |p1 - p2| = d comes from a 1-D
+  "secular" equation (as in the trust-region subproblem) solved by bracketing, including the
+  degenerate ("hard") cases where whole circles of points tie. The best feasible candidate is
+  the global optimum.
+
+The geofence is any ``bimanual.planning.geofence.Plane`` (e.g. ``geofence_between`` of the two arm
+bases, re-exported here) or a ``Geofence``, the same plane with a margin; None means no fence.
+
+Notation: p_W... positions in world; a geofence's normal points to arm 1's side.
+"""
+
+from __future__ import annotations
+
+import dataclasses as dc
+import functools
+import math
+from collections.abc import Callable, Iterator
+
+import numpy as np
+from pydrake.solvers import (
+    IpoptSolver,
+    MathematicalProgram,
+    NloptSolver,
+    SnoptSolver,
+    SolverInterface,
+    SolverOptions,
+)
+
+from bimanual.planning.geofence import Plane, geofence_between
+
+__all__ = [
+    "Geofence", "Plane", "StepResult", "geofence_between", "solve_step_exact", "solve_step_program",
+    "build_step_program", "constraint_violations", "step_cost", "default_solver", "initial_guess",
+    "random_step", "compare_solvers", "Agreement",
+]
+
+EXACT = "exact"
+FEASIBILITY_TOL = 1e-8  # every feasible exact result satisfies all constraints this well
+_ACCEPT_TOL = 1e-10  # candidate acceptance inside the exact solver
+_DEGENERATE = 1e-12  # |e - s| below this: the equality constraint is vacuous
+_HARD_TOL = 1e-9  # |component of the midpoint gap| below this: treated as the hard case
+
+
+@dc.dataclass(frozen=True)
+class Geofence(Plane):
+    """A geofence plane n.p = offset (``bimanual.planning.geofence.Plane``) with a margin.
+
+    Arm 1 keeps n.p1 >= offset + margin, arm 2 keeps n.p2 <= offset - margin. The normal is
+    normalised on construction (any ``Plane`` works as a geofence too, with margin 0).
+
+    Attributes:
+        normal: Unit normal n, pointing to arm 1's side.
+        offset: c in n.p = c (m).
+        margin: Each end effector keeps at least this distance from the plane (m, >= 0).
+    """
+
+    margin: float = 0.0
+
+    def __post_init__(self) -> None:
+        n, c, margin = _fence_terms(self)
+        object.__setattr__(self, "normal", n)
+        object.__setattr__(self, "offset", c)
+        object.__setattr__(self, "margin", margin)
+
+    @classmethod
+    def of(cls, plane: Plane, margin: float = 0.0) -> Geofence:
+        """Returns the plane (e.g. from ``geofence_between``) with a margin."""
+        return cls(plane.normal, plane.offset, margin)
+
+    @classmethod
+    def through(cls, p_WP: np.ndarray, n_W: np.ndarray, margin: float = 0.0) -> Geofence:
+        """Returns the plane through p_WP with normal n_W (towards arm 1's side)."""
+        n_W = np.asarray(n_W, dtype=float)
+        return cls(n_W, float(n_W @ np.asarray(p_WP, dtype=float)), margin)
+
+
+def _fence_terms(geofence: Plane) -> tuple[np.ndarray, float, float]:
+    """Returns (n, c, margin) of a geofence, n a unit vector (margin 0 for a plain Plane)."""
+    normal = np.asarray(geofence.normal, dtype=float).reshape(3)
+    length = float(np.linalg.norm(normal))
+    margin = float(getattr(geofence, "margin", 0.0))
+    if not math.isfinite(length) or length < 1e-12:
+        raise ValueError(f"geofence: normal {geofence.normal} is not a finite non-zero vector")
+    if not (math.isfinite(geofence.offset) and math.isfinite(margin)) or margin < 0:
+        raise ValueError(f"geofence: offset {geofence.offset} and margin {margin} must be finite, margin >= 0")
+    return normal / length, float(geofence.offset) / length, margin
+
+
+@dc.dataclass
+class StepResult:
+    """The mid-points of one step, or why there are none.
+
+    Attributes:
+        p1, p2: Mid-points of arm 1 and arm 2 (NaN when infeasible).
+        cost: The objective of Eq. (2) at (p1, p2) (inf when infeasible).
+        feasible: Whether (p1, p2) satisfies every constraint.
+        reason: Why not, when ``feasible`` is False.
+        solver: ``"exact"`` or the MathematicalProgram solver's name (e.g. ``"SNOPT"``).
+    """
+
+    p1: np.ndarray
+    p2: np.ndarray
+    cost: float
+    feasible: bool
+    reason: str | None
+    solver: str
+
+
+def _infeasible(reason: str, solver: str) -> StepResult:
+    nan = np.full(3, np.nan)
+    return StepResult(nan, nan.copy(), math.inf, False, reason, solver)
+
+
+def step_cost(p1: np.ndarray, p2: np.ndarray, s1: np.ndarray, e1: np.ndarray, s2: np.ndarray, e2: np.ndarray) -> float:
+    """Returns the objective of Eq. (2) at (p1, p2)."""
+    terms = np.array([p1 - s1, p1 - e1, p2 - s2, p2 - e2])
+    return float(np.sum(terms * terms))
+
+
+def constraint_violations(
+    p1: np.ndarray, p2: np.ndarray, s1: np.ndarray, e1: np.ndarray, s2: np.ndarray, e2: np.ndarray,
+    d: float, geofence: Plane | None = None,
+) -> dict[str, float]:
+    """Returns how much (p1, p2) violates each constraint, in the form Eq. (2) writes it.
+
+    Returns:
+        {"equal1", "equal2": | |p-s|^2 - |p-e|^2 | (m^2), "distance": max(0, d^2 - |p1-p2|^2)
+        (m^2), "fence1", "fence2": how far past its margin each arm is (m, 0 without a fence)}.
+    """
+    p1, p2 = np.asarray(p1, dtype=float), np.asarray(p2, dtype=float)
+    sq = lambda v: float(v @ v)  # noqa: E731
+    out = {
+        "equal1": abs(sq(p1 - s1) - sq(p1 - e1)),
+        "equal2": abs(sq(p2 - s2) - sq(p2 - e2)),
+        "distance": max(0.0, d * d - sq(p1 - p2)),
+        "fence1": 0.0,
+        "fence2": 0.0,
+    }
+    if geofence is not None:
+        n, c, margin = _fence_terms(geofence)
+        out["fence1"] = max(0.0, c + margin - float(n @ p1))
+        out["fence2"] = max(0.0, float(n @ p2) - c + margin)
+    return out
+
+
+def _check_inputs(s1, e1, s2, e2, d) -> tuple[np.ndarray, ...]:
+    points = tuple(np.asarray(p, dtype=float).reshape(3) for p in (s1, e1, s2, e2))
+    if not all(np.isfinite(p).all() for p in points):
+        raise ValueError(f"step: start and end points must be finite, got {points}")
+    if not (math.isfinite(d) and d >= 0):
+        raise ValueError(f"step: the minimum distance d must be finite and >= 0, got {d}")
+    return points
+
+
+# --- The MathematicalProgram version -------------------------------------------------------
+
+
+def default_solver() -> SolverInterface:
+    """Returns SNOPT if this Drake build has it, else IPOPT, else NLopt.
+
+    Eq. (2) is a small smooth non-convex NLP: it needs a nonlinear (SQP or interior-point)
+    solver. SNOPT's active-set SQP lands exactly on the active constraints and is fast on
+    tiny dense problems; IPOPT is the open-source fallback. (The convex solvers in the build,
+    e.g. Clarabel or OSQP, refuse the non-convex ``|p1 - p2|^2 >= d^2``.)
+    """
+    for solver in (SnoptSolver(), IpoptSolver(), NloptSolver()):
+        if solver.available() and solver.enabled():
+            return solver
+    raise RuntimeError("no nonlinear solver (SNOPT, IPOPT, NLopt) is available in this Drake build")
+
+
+def _tight_options(solver: SolverInterface) -> SolverOptions:
+    options = SolverOptions()
+    if solver.solver_id() == SnoptSolver.id():
+        options.SetOption(SnoptSolver.id(), "Major optimality tolerance", 1e-7)
+        options.SetOption(SnoptSolver.id(), "Major feasibility tolerance", 1e-11)
+    elif solver.solver_id() == IpoptSolver.id():
+        options.SetOption(IpoptSolver.id(), "tol", 1e-9)
+        options.SetOption(IpoptSolver.id(), "bound_relax_factor", 0.0)  # no relaxed constraints
+    return options
+
+
+def initial_guess(
+    s1: np.ndarray, e1: np.ndarray, s2: np.ndarray, e2: np.ndarray, d: float, geofence: Plane | None = None
+) -> np.ndarray:
+    """Returns [p1; p2]: the midpoints, nudged apart within their planes when closer than d.
+
+    The push is along the midpoints' difference projected on each arm's plane; when that
+    vanishes (e.g. the arms swap places: equal midpoints), along the geofence normal (arm 1 to
+    its side), else along any in-plane direction.
+    """
+    arm1, arm2 = _Arm.of(s1, e1), _Arm.of(s2, e2)
+    gap = arm1.m - arm2.m
+    if np.linalg.norm(gap) >= d:
+        return np.concatenate([arm1.m, arm2.m])
+    directions = [gap] + ([_fence_terms(geofence)[0]] if geofence is not None else []) + [arm1.B[:, 0], arm2.B[:, 0]]
+    for u in directions:
+        u1, u2 = arm1.B @ (arm1.B.T @ u), arm2.B @ (arm2.B.T @ u)  # u projected on each plane
+        if np.linalg.norm(u1 + u2) > 1e-9 * max(np.linalg.norm(u), 1e-300):
+            break
+    alpha = (d - np.linalg.norm(gap)) / np.linalg.norm(u1 + u2)  # the gap grows by about d - |gap|
+    return np.concatenate([arm1.m + alpha * u1, arm2.m - alpha * u2])
+
+
+def build_step_program(
+    s1: np.ndarray, e1: np.ndarray, s2: np.ndarray, e2: np.ndarray, d: float, geofence: Plane | None = None
+) -> tuple[MathematicalProgram, np.ndarray, np.ndarray]:
+    """Writes Eq. (2) (and the geofence) in a MathematicalProgram, term by term.
+
+    Returns:
+        (prog, p1, p2): the program and its two 3-vectors of decision variables.
+    """
+    prog = MathematicalProgram()
+    p1 = prog.NewContinuousVariables(3, "p1")
+    p2 = prog.NewContinuousVariables(3, "p2")
+    sq = lambda v: v.dot(v)  # noqa: E731
+    # numpy's object loops report stale floating-point flags as "invalid value": not ours.
+    with np.errstate(invalid="ignore"):
+        prog.AddQuadraticCost(sq(p1 - s1) + sq(p1 - e1) + sq(p2 - s2) + sq(p2 - e2), is_convex=True)
+        prog.AddConstraint(sq(p1 - s1) == sq(p1 - e1))  # Drake parses these into linear equalities
+        prog.AddConstraint(sq(p2 - s2) == sq(p2 - e2))
+        prog.AddConstraint(sq(p1 - p2) >= d**2)  # a non-convex QuadraticConstraint
+        if geofence is not None:
+            n, c, margin = _fence_terms(geofence)
+            prog.AddLinearConstraint(n.dot(p1) >= c + margin)
+            prog.AddLinearConstraint(n.dot(p2) <= c - margin)
+    return prog, p1, p2
+
+
+def solve_step_program(
+    s1: np.ndarray, e1: np.ndarray, s2: np.ndarray, e2: np.ndarray, d: float,
+    geofence: Plane | None = None, solver: SolverInterface | None = None,
+) -> StepResult:
+    """Solves one step with a nonlinear solver on Drake's MathematicalProgram.
+
+    Args:
+        s1, e1, s2, e2: Start and end positions of arm 1's and arm 2's end effector (m).
+        d: Minimum distance between the end effectors (m).
+        geofence: Optional plane arm 1 stays on the positive side of, arm 2 on the other.
+        solver: A Drake solver (default: ``default_solver()``, SNOPT in this build).
+
+    Returns:
+        The solver's point if it reports success and satisfies every constraint within 1e-6;
+        otherwise ``feasible=False`` with the solver's result code or the violation.
+    """
+    s1, e1, s2, e2 = _check_inputs(s1, e1, s2, e2, d)
+    solver = solver or default_solver()
+    name = solver.solver_id().name()
+    prog, p1, p2 = build_step_program(s1, e1, s2, e2, d, geofence)
+    result = solver.Solve(prog, initial_guess(s1, e1, s2, e2, d, geofence), _tight_options(solver))
+    if not result.is_success():
+        return _infeasible(f"{name}: {result.get_solution_result().name}", name)
+    q1, q2 = result.GetSolution(p1), result.GetSolution(p2)
+    violation = max(constraint_violations(q1, q2, s1, e1, s2, e2, d, geofence).values())
+    if violation > 1e-6:
+        return _infeasible(f"{name} reported success but violates a constraint by {violation:.2e}", name)
+    return StepResult(q1, q2, step_cost(q1, q2, s1, e1, s2, e2), True, None, name)
+
+
+# --- The exact solver ----------------------------------------------------------------------
+
+
+def _plane_basis(u: np.ndarray) -> np.ndarray:
+    """Returns a 3x2 orthonormal basis of the plane normal to the unit vector u."""
+    x, y, z = u
+    a = np.array([0.0, z, -y]) if abs(x) < 0.9 else np.array([-z, 0.0, x])  # u x e_x or u x e_y
+    a /= math.sqrt(a @ a)
+    b = np.array([y * a[2] - z * a[1], z * a[0] - x * a[2], x * a[1] - y * a[0]])  # u x a
+    return np.column_stack([a, b])
+
+
+def _complement(q: np.ndarray) -> np.ndarray:
+    """Returns a k x (k-1) orthonormal basis of the vectors normal to q (Householder)."""
+    k = q.size
+    v = q / np.linalg.norm(q)
+    v[0] += 1.0 if v[0] >= 0 else -1.0
+    H = np.eye(k) - 2.0 * np.outer(v, v) / (v @ v)  # H e_0 = -+q/|q|, so H's other columns are normal to q
+    return H[:, 1:]
+
+
+@dc.dataclass
+class _Arm:
+    """One arm's equal-distance set {p : |p - s| = |p - e|} = {m + B x}."""
+
+    m: np.ndarray  # midpoint
+    B: np.ndarray  # 3x2 basis of the bisector plane, or I (3x3) when s == e
+
+    @classmethod
+    def of(cls, s: np.ndarray, e: np.ndarray) -> _Arm:
+        u = np.asarray(e, dtype=float) - s
+        length = np.linalg.norm(u)
+        B = np.eye(3) if length <= _DEGENERATE else _plane_basis(u / length)
+        return cls(0.5 * (np.asarray(s, dtype=float) + e), B)
+
+
+@dc.dataclass
+class _Row:
+    """One arm's geofence row q.x >= b in the reduced coordinates (q is zero off its block)."""
+
+    q: np.ndarray  # full length k
+    b: float
+    block: slice  # the arm's coordinates in x
+    x0: np.ndarray  # the point of q.x = b nearest the origin, b q / |q|^2
+
+    @functools.cached_property
+    def C(self) -> np.ndarray:
+        """Orthonormal basis of the block's directions along the row's plane."""
+        return _complement(self.q[self.block])
+
+
+@dc.dataclass
+class _Reduced:
+    """The step in coordinates x = [x1; x2] (p_i = m_i + B_i x_i): min |x|^2 subject to the
+    geofence rows and |D + M x| >= d, where D = m1 - m2 and M = [B1, -B2]."""
+
+    arm1: _Arm
+    arm2: _Arm
+    D: np.ndarray
+    M: np.ndarray
+    rows: list[_Row]  # one per arm whose geofence row is not constant
+    d: float
+
+    def points(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        k1 = self.arm1.B.shape[1]
+        return self.arm1.m + self.arm1.B @ x[:k1], self.arm2.m + self.arm2.B @ x[k1:]
+
+    def feasible(self, x: np.ndarray, skip: tuple[int, ...] = ()) -> bool:
+        r = self.D + self.M @ x
+        if r @ r < self.d * self.d - _ACCEPT_TOL:
+            return False
+        return all(row.q @ x >= row.b - _ACCEPT_TOL for j, row in enumerate(self.rows) if j not in skip)
+
+
+def _reduce(s1, e1, s2, e2, d, geofence: Plane | None) -> _Reduced | str:
+    """Returns the step in reduced coordinates, or why the geofence is infeasible."""
+    arm1, arm2 = _Arm.of(s1, e1), _Arm.of(s2, e2)
+    k1, k2 = arm1.B.shape[1], arm2.B.shape[1]
+    reduced = _Reduced(arm1, arm2, arm1.m - arm2.m, np.hstack([arm1.B, -arm2.B]), [], d)
+    if geofence is None:
+        return reduced
+    n, c, margin = _fence_terms(geofence)
+    blocks = [  # arm 1: n.p1 >= c + margin; arm 2: -n.p2 >= -c + margin
+        (slice(0, k1), arm1.B.T @ n, c + margin - n @ arm1.m),
+        (slice(k1, k1 + k2), -(arm2.B.T @ n), margin - c + n @ arm2.m),
+    ]
+    for arm, (block, q_block, b) in enumerate(blocks, start=1):
+        if q_block @ q_block > _DEGENERATE**2:
+            q = np.zeros(k1 + k2)
+            q[block] = q_block
+            reduced.rows.append(_Row(q, float(b), block, b * q / (q @ q)))
+        elif b > _ACCEPT_TOL:  # the arm's plane is parallel to the fence, on the wrong side
+            return (
+                f"arm {arm}'s equal-distance plane is parallel to the geofence and lies "
+                f"{b:.4g} m on the wrong side of its margin"
+            )
+    return reduced
+
+
+def _active_subspace(red: _Reduced, active: tuple[int, ...]) -> tuple[np.ndarray, np.ndarray]:
+    """Returns (x0, N): {x : q_j.x = b_j, j in active} = {x0 + N z}, x0 normal to range(N)."""
+    k = red.M.shape[1]
+    if not active:
+        return np.zeros(k), np.eye(k)
+    x0 = sum(red.rows[j].x0 for j in active)  # rows on different blocks: orthogonal
+    N = np.zeros((k, k - len(active)))
+    row, col = 0, 0
+    for j, r in enumerate(red.rows):
+        start = r.block.start
+        if start > row:  # a block without an active row (arm 1 when only arm 2's row exists)
+            N[row:start, col:col + start - row] = np.eye(start - row)
+            col += start - row
+        if j in active:
+            N[r.block, col:col + r.C.shape[1]] = r.C
+            col += r.C.shape[1]
+        else:
+            width = r.block.stop - r.block.start
+            N[r.block, col:col + width] = np.eye(width)
+            col += width
+        row = r.block.stop
+    if row < k:
+        N[row:, col:] = np.eye(k - row)
+    return x0, N
+
+
+def _face_bound(red: _Reduced, active: tuple[int, ...]) -> float:
+    """Returns |x0|^2 of a face: no point of that face costs less."""
+    return sum(red.rows[j].b ** 2 / (red.rows[j].q @ red.rows[j].q) for j in active)
+
+
+def _find_root(
+    f: Callable[[float], float], df: Callable[[float], float], lo: float, hi: float, f_lo_negative: bool
+) -> float:
+    """Returns the root of f in (lo, hi), where f changes sign once: Newton kept in a bracket."""
+    x = 0.5 * (lo + hi)
+    for _ in range(200):
+        fx = f(x)
+        if fx == 0.0:
+            return x
+        if (fx < 0) == f_lo_negative:
+            lo = x
+        else:
+            hi = x
+        slope = df(x)
+        step = fx / slope if slope != 0.0 else math.inf
+        if abs(step) <= 1e-15 * abs(x):  # converged (checked before the bracket test)
+            return x
+        x_new = x - step
+        if not lo < x_new < hi:  # Newton left the bracket: bisect
+            x_new = 0.5 * (lo + hi)
+            if not lo < x_new < hi:
+                return x
+        x = x_new
+    return x
+
+
+def _secular_roots(c0: float, s: list[float], A: list[float], d2: float) -> list[float]:
+    """Returns every mu > 0 with c0 + sum_g A_g mu^2 / (mu - s_g)^2 = d2 (s sorted descending).
+
+    The left side is convex between consecutive poles s_g, decreasing above the largest and
+    increasing below the smallest, so each interval holds at most two roots.
+    """
+    terms = list(zip(A, s))
+    phi = lambda mu: c0 + sum(a * (mu / (mu - sg)) ** 2 for a, sg in terms) - d2  # noqa: E731
+    dphi = lambda mu: -2.0 * sum(a * sg * mu / (mu - sg) ** 3 for a, sg in terms)  # noqa: E731
+    ddphi = lambda mu: 2.0 * sum(a * sg * (2 * mu + sg) / (mu - sg) ** 4 for a, sg in terms)  # noqa: E731
+    roots = []
+    if not terms:
+        return roots
+    if c0 + sum(A) < d2:  # above the largest pole, in lam = 1/mu in (0, 1/s_0): increasing
+        g = lambda lam: c0 + sum(a / (1 - lam * sg) ** 2 for a, sg in terms) - d2  # noqa: E731
+        dg = lambda lam: 2.0 * sum(a * sg / (1 - lam * sg) ** 3 for a, sg in terms)  # noqa: E731
+        roots.append(1.0 / _find_root(g, dg, 0.0, 1.0 / s[0], True))
+    for hi, lo in zip(s[:-1], s[1:]):  # between two poles: convex, +inf at both ends
+        mu_min = _find_root(dphi, ddphi, lo, hi, True)
+        if phi(mu_min) < 0:
+            roots.append(_find_root(phi, dphi, lo, mu_min, False))
+            roots.append(_find_root(phi, dphi, mu_min, hi, True))
+    if c0 < d2:  # below the smallest pole: increasing from c0 - d2
+        roots.append(_find_root(phi, dphi, 0.0, s[-1], True))
+    return roots
+
+
+def _sphere_candidates(Dp: np.ndarray, Mp: np.ndarray, d: float, directions: list[np.ndarray]) -> Iterator[np.ndarray]:
+    """Yields KKT points z of min |z|^2 s.t. |Dp + Mp z| = d (multiplier > 0).
+
+    Stationarity z = lam Mp^T r gives, along Mp's singular directions, r_j = a_j mu/(mu - s_j)
+    with mu = 1/lam, a_j = u_j.Dp, s_j = sigma_j^2. A singular value whose a_j vanish (the hard
+    case) allows mu = s_j with a free component t along its right singular vectors, |t| fixed:
+    for those we yield the points of that sphere that best satisfy each of ``directions`` (the
+    inactive geofence rows in z), plus one arbitrary point.
+    """
+    U, sigma, Vt = np.linalg.svd(Mp, full_matrices=False)
+    keep = sigma > 1e-9
+    U, sigma, V = U[:, keep], sigma[keep], Vt[keep].T
+    a = U.T @ Dp
+    perp = Dp - U @ a
+    c0 = float(perp @ perp)
+    groups: list[list[int]] = []  # indices of (numerically) equal singular values
+    for j in range(sigma.size):
+        if groups and abs(sigma[groups[-1][0]] ** 2 - sigma[j] ** 2) < 1e-9:
+            groups[-1].append(j)
+        else:
+            groups.append([j])
+    s_g = [float(sigma[g[0]] ** 2) for g in groups]
+    A_g = [float(np.sum(a[g] ** 2)) for g in groups]
+    regular = [i for i, A in enumerate(A_g) if A > _HARD_TOL**2]
+    reg_idx = [j for i in regular for j in groups[i]]
+    a_reg, sig_reg, V_reg, U_reg = a[reg_idx], sigma[reg_idx], V[:, reg_idx], U[:, reg_idx]
+
+    for mu in _secular_roots(c0, [s_g[i] for i in regular], [A_g[i] for i in regular], d * d):
+        yield V_reg @ (sig_reg * a_reg / (mu - sig_reg**2))
+    for i, group in enumerate(groups):
+        if i in regular:
+            continue
+        mu = s_g[i]
+        z_p = V_reg @ (sig_reg * a_reg / (mu - sig_reg**2))
+        r_p = perp + U_reg @ (a_reg * mu / (mu - sig_reg**2))
+        rho2 = d * d - float(r_p @ r_p)
+        if rho2 < 0:
+            continue
+        V_g = V[:, group]
+        t_norm = math.sqrt(rho2 / mu)
+        for w in [V_g.T @ q for q in directions] + [np.eye(len(group))[0]]:
+            if np.linalg.norm(w) > 1e-12:
+                yield z_p + V_g @ (t_norm * w / np.linalg.norm(w))
+                if len(group) == 1 or not directions:
+                    yield z_p - V_g @ (t_norm * w / np.linalg.norm(w))
+
+
+def _onto_sphere(Dp: np.ndarray, Mp: np.ndarray, z: np.ndarray, d: float) -> np.ndarray:
+    """Rescales z so that |Dp + Mp z| = d exactly (removes root-finding round-off)."""
+    w = Mp @ z
+    aa, bb, cc = w @ w, Dp @ w, Dp @ Dp - d * d
+    disc = bb * bb - aa * cc
+    if aa < 1e-300 or disc < 0:
+        return z
+    alphas = ((-bb + math.sqrt(disc)) / aa, (-bb - math.sqrt(disc)) / aa)
+    return min(alphas, key=lambda alpha: abs(alpha - 1.0)) * z
+
+
+def _face(red: _Reduced, active: tuple[int, ...]) -> tuple[list[np.ndarray], float]:
+    """Solves the step on one face (the rows in ``active`` held with equality).
+
+    Returns:
+        (candidates, bound): the feasible candidate points x of this face, and the optimal
+        cost on it with the other rows dropped: a lower bound for this face and for every face
+        that holds more rows with equality (those are subsets of it).
+    """
+    x0, N = _active_subspace(red, active)
+    Dp, Mp = red.D + red.M @ x0, red.M @ N
+    bound = float(x0 @ x0) if Dp @ Dp >= red.d * red.d else math.inf
+    if bound < math.inf and red.feasible(x0):
+        return [x0], bound  # the distance-free optimum of this face, and feasible
+    inactive = [j for j in range(len(red.rows)) if j not in active]
+    candidates = []
+    for z in _sphere_candidates(Dp, Mp, red.d, [N.T @ red.rows[j].q for j in inactive]):
+        x = x0 + N @ _onto_sphere(Dp, Mp, z, red.d)
+        bound = min(bound, float(x @ x))
+        if red.feasible(x, skip=active):
+            candidates.append(x)
+    return candidates, bound
+
+
+def _midpoints_feasible(m1: np.ndarray, m2: np.ndarray, d: float, geofence: Plane | None) -> bool:
+    gap = m1 - m2
+    if gap @ gap < d * d:
+        return False
+    if geofence is None:
+        return True
+    n, c, margin = _fence_terms(geofence)
+    return n @ m1 >= c + margin and n @ m2 <= c - margin
+
+
+def solve_step_exact(
+    s1: np.ndarray, e1: np.ndarray, s2: np.ndarray, e2: np.ndarray, d: float, geofence: Plane | None = None
+) -> StepResult:
+    """Solves one step exactly (global optimum) from the problem's structure.
+
+    Args:
+        s1, e1, s2, e2: Start and end positions of arm 1's and arm 2's end effector (m).
+        d: Minimum distance between the end effectors (m).
+        geofence: Optional plane arm 1 stays on the positive side of, arm 2 on the other.
+
+    Returns:
+        The globally optimal pair (one of them when several tie, e.g. arms swapping places),
+        satisfying every constraint within 1e-8; or ``feasible=False`` with the reason (an
+        arm's equal-distance plane parallel to the geofence on the wrong side). When s_i == e_i
+        arm i's equality is vacuous and p_i stays at s_i unless pushed.
+    """
+    s1, e1, s2, e2 = _check_inputs(s1, e1, s2, e2, d)
+    m1, m2 = 0.5 * (s1 + e1), 0.5 * (s2 + e2)
+    if _midpoints_feasible(m1, m2, d, geofence):  # the relaxation's optimum: nothing beats it
+        return StepResult(m1, m2, step_cost(m1, m2, s1, e1, s2, e2), True, None, EXACT)
+    red = _reduce(s1, e1, s2, e2, d, geofence)
+    if isinstance(red, str):
+        return _infeasible(red, EXACT)
+    best, best_cost = None, math.inf
+    faces = [()] + [(j,) for j in range(len(red.rows))] + ([(0, 1)] if len(red.rows) == 2 else [])
+    bounds: dict[tuple[int, ...], float] = {}  # sorted so: a face comes after those it lies in
+    for active in sorted(faces, key=lambda face: _face_bound(red, face)):
+        bound = max([_face_bound(red, active)] + [b for face, b in bounds.items() if set(face) <= set(active)])
+        if bound >= best_cost - 1e-14:  # no point of this face can do better
+            continue
+        candidates, bounds[active] = _face(red, active)
+        for x in candidates:
+            if x @ x < best_cost:
+                best, best_cost = x, float(x @ x)
+    if best is None:
+        return _infeasible("no candidate point satisfied the constraints (numerical trouble)", EXACT)
+    p1, p2 = red.points(best)
+    violation = max(constraint_violations(p1, p2, s1, e1, s2, e2, d, geofence).values())
+    if violation > FEASIBILITY_TOL:
+        return _infeasible(f"the best candidate violates a constraint by {violation:.2e}", EXACT)
+    return StepResult(p1, p2, step_cost(p1, p2, s1, e1, s2, e2), True, None, EXACT)
+
+
+# --- Comparing the two solvers -------------------------------------------------------------
+
+
+def random_step(rng: np.random.Generator) -> tuple:
+    """Returns a random step (s1, e1, s2, e2, d, geofence) for comparing the solvers.
+
+    Points are uniform in a 1 m cube and d in [0.05, 0.6] m (the distance constraint is active
+    in about a third of them); half have a random, nearly vertical geofence near the origin
+    (half of those with a margin up to 5 cm); in 8% one arm is at rest (s == e).
+    """
+    s1, e1, s2, e2 = rng.uniform(-0.5, 0.5, (4, 3))
+    u = rng.random()
+    if u < 0.05:
+        e1 = s1.copy()
+    elif u < 0.08:
+        e2 = s2.copy()
+    d = rng.uniform(0.05, 0.6)
+    fence = None
+    if rng.random() < 0.5:
+        n = rng.normal(size=3) * [1.0, 1.0, 0.2]
+        fence = Geofence(n, rng.uniform(-0.1, 0.1), rng.choice([0.0, rng.uniform(0, 0.05)]))
+    return s1, e1, s2, e2, d, fence
+
+
+@dc.dataclass
+class Agreement:
+    """How the MathematicalProgram solver compares with the exact one on a set of steps.
+
+    Attributes:
+        instances: Number of steps.
+        converged: Steps where the program returned a feasible point.
+        agreeing: Of those, steps where both arms' points agree within ``tol``.
+        exact_worse: Steps where the program found a lower cost (beyond 1e-9): should be 0.
+        solver: The program's solver name.
+    """
+
+    instances: int
+    converged: int
+    agreeing: int
+    exact_worse: int
+    solver: str
+
+    @property
+    def rate(self) -> float:
+        """Agreeing / converged."""
+        return self.agreeing / max(self.converged, 1)
+
+
+def compare_solvers(instances: list[tuple], solver: SolverInterface | None = None, tol: float = 1e-6) -> Agreement:
+    """Solves each step both ways and counts convergence and agreement.
+
+    Args:
+        instances: Steps (s1, e1, s2, e2, d, geofence), e.g. from ``random_step``.
+        solver: The program's solver (default: ``default_solver()``).
+        tol: Agreement tolerance on each point (m).
+    """
+    solver = solver or default_solver()
+    converged = agreeing = exact_worse = 0
+    for instance in instances:
+        exact, program = solve_step_exact(*instance), solve_step_program(*instance, solver=solver)
+        if not (exact.feasible and program.feasible):
+            continue
+        converged += 1
+        error = max(np.linalg.norm(exact.p1 - program.p1), np.linalg.norm(exact.p2 - program.p2))
+        agreeing += int(error <= tol)
+        exact_worse += int(exact.cost > program.cost + 1e-9)
+    return Agreement(len(instances), converged, agreeing, exact_worse, solver.solver_id().name())

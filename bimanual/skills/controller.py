@@ -1,0 +1,170 @@
+"""What every arm controller does, whatever the design: see, choose a grasp, move, check the grip.
+
+These are plain functions and a small LeafSystem base; the design modules (``geofenced``,
+``signaling``, ``single``) arrange them into state machines.
+"""
+
+from __future__ import annotations
+
+import dataclasses as dc
+import time
+
+import numpy as np
+from pydrake.common.value import AbstractValue
+from pydrake.math import RigidTransform, RotationMatrix
+from pydrake.multibody.plant import MultibodyPlant
+from pydrake.perception import PointCloud
+from pydrake.systems.framework import Context, LeafSystem
+
+from bimanual.skills.motion import gripper_frame
+from bimanual.station.geometry import Box
+from bimanual.skills.perception import fuse_camera_clouds
+from bimanual.station.scenario import Region
+from bimanual.skills.trajectories import KeyframePlan
+
+GRIP_MIN_OPENING = 0.004  # m: a closed gripper whose fingers are farther apart than this holds something
+
+
+@dc.dataclass(frozen=True)
+class CameraView:
+    """A camera an arm's controller reads: its name and where it is (for orienting normals)."""
+
+    name: str
+    p_WC: np.ndarray
+
+
+@dc.dataclass(frozen=True)
+class RegionView:
+    """A region an arm works in, posed in world, with the scene boxes a gripper must avoid."""
+
+    name: str
+    region: Region
+    X_WR: RigidTransform
+    obstacles: tuple[Box, ...] = ()
+
+    def center_W(self) -> np.ndarray:
+        """Returns the region's centre in world."""
+        return self.X_WR.multiply(np.asarray(self.region.center, dtype=float))
+
+
+def region_cloud_from(clouds: list[PointCloud], cameras: list[CameraView], view: RegionView) -> PointCloud:
+    """Returns a region's fused cloud, bin walls and floor removed, from cameras' raw clouds."""
+    return fuse_camera_clouds(clouds, [c.p_WC for c in cameras], view.X_WR, view.region, walls=view.obstacles)
+
+
+def gripper_pose(controller_plant: MultibodyPlant, plant_context: Context, q: np.ndarray) -> RigidTransform:
+    """Returns X_WG from the arm's own joint positions (forward kinematics of its plant)."""
+    controller_plant.SetPositions(plant_context, q)
+    return gripper_frame(controller_plant).CalcPoseInWorld(plant_context)
+
+
+def holds_object(wsg_state: np.ndarray) -> bool:
+    """True if the fingers stopped apart (on an object) rather than closing on nothing."""
+    return float(wsg_state[0]) > GRIP_MIN_OPENING
+
+
+def down_pose(p_WG: np.ndarray, x_W: np.ndarray) -> RigidTransform:
+    """Returns a gripper pose at p_WG approaching straight down, fingers closing along x_W.
+
+    Args:
+        p_WG: Gripper position.
+        x_W: Horizontal direction for the closing axis G_x (made horizontal and unit).
+    """
+    x = np.array([x_W[0], x_W[1], 0.0])
+    x /= np.linalg.norm(x)
+    y = np.array([0.0, 0.0, -1.0])
+    return RigidTransform(RotationMatrix(np.column_stack([x, y, np.cross(x, y)])), p_WG)
+
+
+class Stopwatch:
+    """Accumulates wall-clock durations of repeated computations (grasp choice, planning)."""
+
+    def __init__(self) -> None:
+        self.durations: list[float] = []
+        self._start = 0.0
+
+    def __enter__(self) -> "Stopwatch":
+        self._start = time.perf_counter()
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.durations.append(time.perf_counter() - self._start)
+
+
+@dc.dataclass
+class ArmMemory:
+    """The mutable part of one arm's state machine (kept in the controller's abstract state)."""
+
+    mode: str = "start"
+    plan: KeyframePlan | None = None
+    mode_since: float = 0.0
+    counters: dict = dc.field(default_factory=dict)
+    data: dict = dc.field(default_factory=dict)
+
+    def enter(self, mode: str, t: float, plan: KeyframePlan | None = None) -> None:
+        """Switches to ``mode`` at time t (keeping the plan unless a new one is given)."""
+        self.mode, self.mode_since = mode, t
+        if plan is not None:
+            self.plan = plan
+
+    def plan_done(self, t: float) -> bool:
+        """True when the current plan's last key frame has passed."""
+        return self.plan is None or t >= self.plan.end_time
+
+
+class PlanFollowingController(LeafSystem):
+    """A LeafSystem base for arm controllers that follow key-frame plans.
+
+    Subclasses declare their inputs, call ``declare_arm_outputs`` for each arm they drive and
+    implement ``step(context, memories)``, called every ``period_s``; the outputs evaluate each
+    arm's current plan at the context time.
+    """
+
+    def __init__(self, arm_names: tuple[str, ...], period_s: float = 0.05):
+        super().__init__()
+        self._arm_names = arm_names
+        self.events: list[tuple[float, str, str, str]] = []  # (time, arm, new mode, why): the trace
+        self._memory_index = self.DeclareAbstractState(AbstractValue.Make({a: ArmMemory() for a in arm_names}))
+        self.DeclarePeriodicUnrestrictedUpdateEvent(period_s, 0.0, self._update)
+        prefix = (lambda a: "") if len(arm_names) == 1 else (lambda a: f"{a}.")
+        for arm in arm_names:
+            self.DeclareAbstractOutputPort(f"{prefix(arm)}X_WG_desired", lambda: AbstractValue.Make(RigidTransform()),
+                                           lambda c, out, arm=arm: out.set_value(self._pose(c, arm)))
+            self.DeclareVectorOutputPort(f"{prefix(arm)}wsg_position", 1,
+                                         lambda c, out, arm=arm: out.SetAtIndex(0, self._opening(c, arm)))
+
+    def enter(self, memory: ArmMemory, arm: str, mode: str, t: float, plan: KeyframePlan | None = None,
+              why: str = "") -> None:
+        """Switches an arm's state machine to ``mode`` and records the transition in ``events``."""
+        memory.enter(mode, t, plan)
+        self.events.append((round(t, 3), arm, mode, why))
+
+    def memories(self, context: Context) -> dict[str, ArmMemory]:
+        """Returns the arms' memories in a context (read only)."""
+        return context.get_abstract_state(self._memory_index).get_value()
+
+    def _update(self, context: Context, state) -> None:
+        memories = {a: dc.replace(m, counters=dict(m.counters), data=dict(m.data))
+                    for a, m in self.memories(context).items()}
+        self.step(context, memories)
+        state.get_mutable_abstract_state(self._memory_index).set_value(memories)
+
+    def step(self, context: Context, memories: dict[str, ArmMemory]) -> None:
+        """Advances the state machines; override."""
+        raise NotImplementedError
+
+    def _pose(self, context: Context, arm: str) -> RigidTransform:
+        plan = self.memories(context)[arm].plan
+        return plan.pose_at(context.get_time()) if plan is not None else self.initial_pose(context, arm)
+
+    def _opening(self, context: Context, arm: str) -> float:
+        plan = self.memories(context)[arm].plan
+        return plan.opening_at(context.get_time()) if plan is not None else self.initial_opening(arm)
+
+    def initial_pose(self, context: Context, arm: str) -> RigidTransform:
+        """The pose commanded before the first plan (override: the arm's current pose)."""
+        raise NotImplementedError
+
+    def initial_opening(self, arm: str) -> float:
+        """The finger opening commanded before the first plan."""
+        return 0.1

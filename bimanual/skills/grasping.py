@@ -1,0 +1,979 @@
+"""Antipodal grasp selection on a point cloud with normals (Robotic Manipulation, ch. 5).
+
+A candidate starts from a random cloud point S with outward normal n_W: the gripper's
+closing axis G_x is set along -n_W (S at the left finger pad) or +n_W (S at the right pad),
+its approach axis G_y as close as possible to a preferred approach direction, and roll angles
+about G_x are tried, smallest first. A pose is rejected if the gripper (palm and fingers at
+full opening, swept back along -G_y over the approach) touches a cloud point, a scene box or
+the floor, or if too few points lie between the finger pads. Each candidate keeps its first
+feasible roll, is shifted along G_x to centre the points between the pads (if still
+feasible), and is scored by
+
+    cost = w_antipodal * (1 - mean (n_G . G_x)^2 between the fingers)
+         + w_orientation * (1 - G_y . approach_W) / 2
+         + w_preference * |z_centre - z_target| / (height / 2)   (``prefer``; 0 if None)
+         + w_centering * |centroid between the fingers - pad centre| / (opening / 2)
+         + w_balance * (distance of the object's centroid from the closing axis) / 5 cm
+
+(the object's centroid: of the cloud points within ``object_radius`` of the grasp centre, or
+of those in the preferred half with ``prefer``; a grasp far from it lets the object pivot
+about the closing axis when lifted)
+
+and the cheapest wins. Everything is batched with numpy: the whole cloud is expressed in
+every candidate's gripper frame at once.
+
+    result = select_grasp(cloud, np.random.default_rng(0), obstacles=boxes)
+    if result.found: X_WG = result.X_WG
+
+The gripper frame G is the WSG ``body`` frame: fingers close along G_x (left finger at -x),
+the approach is +G_y, an object held between the pads sits at about y = +0.108.
+"""
+
+from __future__ import annotations
+
+import dataclasses as dc
+import functools
+from collections.abc import Sequence
+
+import numpy as np
+from pydrake.geometry import Box as BoxShape
+from pydrake.geometry import Meshcat, Rgba, SceneGraphInspector, Sphere
+from pydrake.math import RigidTransform, RotationMatrix
+from pydrake.multibody.plant import AddMultibodyPlantSceneGraph
+from pydrake.perception import PointCloud
+from pydrake.systems.framework import DiagramBuilder
+
+from bimanual.station.models import BUNDLED_MODELS, make_parser
+from bimanual.station.geometry import Box
+from bimanual.skills.perception import points_in_boxes, subset
+from bimanual.station.builder import WSG_BODY
+from bimanual.skills.trajectories import WSG_OPEN
+
+COST_TERMS = ("antipodal", "orientation", "preference", "centering", "balance")
+BALANCE_SCALE = 0.05
+"""Distance (m) of the object's centroid from the closing axis that costs as much as a 90 degree
+misalignment of the normals."""
+PREFERENCES = {None: None, "upper_half": 0.75, "lower_half": 0.25, "middle": 0.5}
+"""``prefer`` values: the target height of the grasp centre as a fraction of the object's."""
+
+
+@dc.dataclass(frozen=True)
+class GripperModel:
+    """The gripper's shape for candidate checks, as boxes axis-aligned in the gripper frame G.
+
+    Attributes:
+        boxes_G: Collision boxes (palm, each finger with its pad) at the model's opening,
+            as [lower corner, upper corner] in G, shape (B, 2, 3).
+        closing_G: The box swept by the pads as they close, [lower, upper] in G.
+    """
+
+    boxes_G: np.ndarray
+    closing_G: np.ndarray
+
+    @property
+    def pad_center_G(self) -> np.ndarray:
+        """The centre of the closing box: where a grasped object's centre sits."""
+        return self.closing_G.mean(axis=0)
+
+    @property
+    def opening(self) -> float:
+        """The distance between the pads (m)."""
+        return float(self.closing_G[1, 0] - self.closing_G[0, 0])
+
+    def swept(self, distance: float) -> np.ndarray:
+        """Returns ``boxes_G`` stretched back along -G_y by ``distance`` (the approach)."""
+        boxes = self.boxes_G.copy()
+        boxes[:, 0, 1] -= distance
+        return boxes
+
+
+@dc.dataclass(frozen=True)
+class GraspParams:
+    """Settings of the candidate search and the cost weights.
+
+    Attributes:
+        num_rolls: Roll angles tried about G_x per sampled point.
+        max_roll: The rolls span [-max_roll, max_roll] about the preferred approach (rad).
+        finger_clearance: Gap between the sampled point and its pad at placement (m).
+        slides: Further placements tried, in order, when none of a point's rolls is feasible:
+            the gripper slid this far (m) along G_x towards the point's face, so the point sits
+            deeper between the pads and the housing moves off a bin wall beyond the object's
+            far side. ``(0.0,)`` places the point at its pad only.
+        min_points: Fewest cloud points between the pads for a feasible grasp.
+        approach_distance: How far back along -G_y the gripper's path is checked (m).
+        scene_margin: Clearance kept from scene boxes and the floor (m).
+        deepen: Move feasible candidates along the approach so the pads sit ``grip_depth``
+            beyond the object's nearest surface (``deepen_candidates``), by at most ``max_deepen``.
+        grip_depth: How far (m) past the object's near surface the pads' centre goes.
+        max_deepen: Largest such move (m).
+        center: Shift each feasible candidate along G_x to centre the points between the
+            pads (kept if still feasible).
+        object_radius: Cloud points this close to a grasp centre (m) make up "the object" for
+            the balance term.
+        w_antipodal, w_orientation, w_preference, w_centering, w_balance: Cost weights.
+    """
+
+    num_rolls: int = 7
+    max_roll: float = np.pi / 3
+    finger_clearance: float = 0.008
+    slides: tuple[float, ...] = (0.0, 0.02, 0.04)
+    min_points: int = 8
+    approach_distance: float = 0.1
+    scene_margin: float = 0.003
+    center: bool = True
+    deepen: bool = True
+    grip_depth: float = 0.02
+    max_deepen: float = 0.03
+    w_antipodal: float = 1.0
+    w_orientation: float = 1.0
+    w_preference: float = 1.0
+    w_centering: float = 1.0
+    w_balance: float = 1.0
+    object_radius: float = 0.15
+
+    def weights(self) -> np.ndarray:
+        """Returns the weights in ``COST_TERMS`` order."""
+        return np.array([self.w_antipodal, self.w_orientation, self.w_preference, self.w_centering, self.w_balance])
+
+
+@dc.dataclass
+class GraspResult:
+    """The chosen grasp, or why there is none.
+
+    Attributes:
+        found: Whether a feasible grasp was found.
+        X_WG: The gripper pose (None when not found).
+        cost: Its total cost (inf when not found).
+        terms: Its cost terms, by name (``COST_TERMS``), unweighted.
+        num_candidates: Sampled points.
+        num_feasible: Sampled points with at least one feasible roll.
+        width: Extent of the points between the pads along G_x (m): the object's width.
+        reason: Why there is no grasp ("" when found).
+        candidate_X_WG: The best feasible pose of every feasible candidate, shape (F, 4, 4).
+        candidate_costs: Their costs, shape (F,).
+        candidate_terms: Their unweighted cost terms, {name: shape (F,)}.
+    """
+
+    found: bool
+    X_WG: RigidTransform | None = None
+    cost: float = np.inf
+    terms: dict[str, float] = dc.field(default_factory=dict)
+    num_candidates: int = 0
+    num_feasible: int = 0
+    width: float = np.nan
+    reason: str = ""
+    candidate_X_WG: np.ndarray = dc.field(default_factory=lambda: np.zeros((0, 4, 4)))
+    candidate_costs: np.ndarray = dc.field(default_factory=lambda: np.zeros(0))
+    candidate_terms: dict[str, np.ndarray] = dc.field(default_factory=dict)
+
+    @classmethod
+    def none(cls, reason: str, num_candidates: int = 0) -> GraspResult:
+        """Returns a "no grasp" result."""
+        return cls(found=False, reason=reason, num_candidates=num_candidates)
+
+
+def touching_opening(width: float) -> float:
+    """Returns the WSG's finger opening (right minus left finger joint, m) at which both pads
+    touch an object ``width`` across (0 for anything thinner than the closed pads' gap)."""
+    return max(0.0, float(width) - wsg_gripper_model(0.0).opening)
+
+
+@functools.lru_cache(maxsize=4)
+def wsg_gripper_model(finger_position: float = 0.055) -> GripperModel:
+    """Builds the gripper's box model from the WSG 50 model file.
+
+    Each body's collision geometries (boxes, and spheres as their bounding cubes) are
+    expressed in the ``body`` frame with both fingers ``finger_position`` from closed, and
+    merged into one box per body; the closing box spans the pads' inner faces.
+
+    Args:
+        finger_position: Each finger's joint travel from closed (m); 0.055 is fully open.
+
+    Returns:
+        The gripper model.
+    """
+    builder = DiagramBuilder()
+    plant, scene_graph = AddMultibodyPlantSceneGraph(builder, 0.0)
+    (wsg,) = make_parser(plant, canonical=False).AddModels(url=BUNDLED_MODELS["wsg50"])
+    plant.Finalize()
+    context = plant.CreateDefaultContext()
+    plant.GetJointByName("left_finger_sliding_joint").set_translation(context, -finger_position)
+    plant.GetJointByName("right_finger_sliding_joint").set_translation(context, finger_position)
+    inspector = scene_graph.model_inspector()
+    frame_G = plant.GetFrameByName(WSG_BODY, wsg)
+    boxes, pads = [], []
+    for index in plant.GetBodyIndices(wsg):
+        body = plant.get_body(index)
+        X_GB = plant.CalcRelativeTransform(context, frame_G, body.body_frame())
+        bounds = [_geometry_bounds_G(inspector, g, X_GB) for g in plant.GetCollisionGeometriesForBody(body)]
+        names = [inspector.GetName(g) for g in plant.GetCollisionGeometriesForBody(body)]
+        boxes.append(_union(bounds))
+        pads += [b for b, name in zip(bounds, names) if name.endswith("::pad")]
+    return GripperModel(np.array(boxes), _closing_box(pads))
+
+
+def _geometry_bounds_G(inspector: SceneGraphInspector, geometry_id, X_GB: RigidTransform) -> np.ndarray:
+    """Returns the bounding box [lower, upper] in G of one box or sphere geometry."""
+    shape = inspector.GetShape(geometry_id)
+    if isinstance(shape, BoxShape):
+        half = 0.5 * np.array(shape.size())
+    elif isinstance(shape, Sphere):
+        half = np.full(3, shape.radius())
+    else:
+        raise ValueError(f"gripper geometry {inspector.GetName(geometry_id)}: unsupported shape {shape}")
+    X_GS = X_GB.multiply(inspector.GetPoseInFrame(geometry_id))
+    corners = X_GS.multiply((_unit_corners() * half).T).T
+    return np.array([corners.min(axis=0), corners.max(axis=0)])
+
+
+def _unit_corners() -> np.ndarray:
+    """Returns the 8 corners of the cube [-1, 1]^3, shape (8, 3)."""
+    return np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)], dtype=float)
+
+
+def _union(bounds: Sequence[np.ndarray]) -> np.ndarray:
+    """Returns the bounding box of several [lower, upper] boxes."""
+    stacked = np.array(bounds)
+    return np.array([stacked[:, 0].min(axis=0), stacked[:, 1].max(axis=0)])
+
+
+def _closing_box(pads: Sequence[np.ndarray]) -> np.ndarray:
+    """Returns the box between two pad boxes: inner faces in x, the pads' extent in y and z."""
+    if len(pads) != 2:
+        raise ValueError(f"expected two finger pads in the gripper model, found {len(pads)}")
+    left, right = sorted(pads, key=lambda b: b[0, 0])
+    lower = np.array([left[1, 0], max(left[0, 1], right[0, 1]), max(left[0, 2], right[0, 2])])
+    upper = np.array([right[0, 0], min(left[1, 1], right[1, 1]), min(left[1, 2], right[1, 2])])
+    return np.array([lower, upper])
+
+
+def select_grasp(
+    cloud: PointCloud,
+    rng: np.random.Generator,
+    num_candidates: int = 100,
+    obstacles: Sequence[Box] = (),
+    floor_z: float | None = 0.0,
+    approach_W: Sequence[float] | None = (0.0, 0.0, -1.0),
+    prefer: str | None = None,
+    params: GraspParams = GraspParams(),
+    gripper: GripperModel | None = None,
+    target: PointCloud | None = None,
+) -> GraspResult:
+    """Selects an antipodal grasp on a cloud with normals.
+
+    Args:
+        cloud: World-frame cloud with outward unit normals (``region_cloud``), holding the
+            object(s) to grasp and anything the gripper must not touch.
+        rng: Random generator (the same seed gives the same grasp).
+        num_candidates: Points to sample; each is tried at ``params.num_rolls`` rolls.
+        obstacles: Scene boxes the gripper must stay clear of (``region_model_boxes``).
+        floor_z: Height of the floor the gripper must stay above (None: no floor).
+        approach_W: Preferred approach direction G_y in world (bin picks: straight down),
+            or None for no preference.
+        prefer: Which part of the object to grasp, a key of ``PREFERENCES``.
+        params: Search settings and cost weights.
+        gripper: The gripper's box model (default: the WSG 50 fully open).
+        target: The object to grasp, when the cloud holds several (``segment_objects``):
+            candidates are sampled on it and the balance and preference terms use it; the
+            whole ``cloud`` still counts for collisions. Default: the whole cloud.
+
+    Returns:
+        The cheapest feasible grasp, or ``GraspResult.none(reason)``.
+    """
+    if prefer not in PREFERENCES:
+        raise ValueError(f"prefer={prefer!r}; expected one of {list(PREFERENCES)}")
+    gripper = gripper or wsg_gripper_model()
+    p_WP, n_WP = _cloud_arrays(cloud)
+    if len(p_WP) < params.min_points:
+        return GraspResult.none(f"the cloud has {len(p_WP)} points with normals, fewer than {params.min_points}")
+    p_WT, n_WT = (p_WP, n_WP) if target is None else _cloud_arrays(target)
+    if len(p_WT) < params.min_points:
+        return GraspResult.none(f"the target has {len(p_WT)} points with normals, fewer than {params.min_points}")
+    a_W = None if approach_W is None else _unit(np.asarray(approach_W, dtype=float))
+    R_WG, p_WG = sample_candidates(p_WT, n_WT, rng, num_candidates, gripper, params, a_W)
+    index, roll, closing = first_feasible_rolls(R_WG, p_WG, p_WP, gripper, params, obstacles, floor_z)
+    if len(index) == 0:
+        return GraspResult.none("no candidate is collision-free with enough points between the fingers", num_candidates)
+    R, p = R_WG[index, roll], p_WG[index, roll]
+    if params.deepen:
+        p, closing = deepen_candidates(R, p, closing, p_WP, gripper, params, obstacles, floor_z)
+    if params.center:
+        p, closing = center_candidates(R, p, closing, p_WP, gripper, params, obstacles, floor_z)
+    terms = cost_terms(R, p, closing, p_WP, n_WP, gripper, a_W, prefer, params.object_radius, p_WT)
+    return _result(R, p, closing, terms, params, num_candidates, p_WP)
+
+
+def _cloud_arrays(cloud: PointCloud) -> tuple[np.ndarray, np.ndarray]:
+    """Returns the cloud's points and normals, shape (N, 3) each, without non-finite rows."""
+    if cloud.size() == 0 or not cloud.has_normals():
+        return np.zeros((0, 3)), np.zeros((0, 3))
+    p_WP = cloud.xyzs().T.astype(float)
+    n_WP = cloud.normals().T.astype(float)
+    keep = np.all(np.isfinite(p_WP), axis=1) & np.all(np.isfinite(n_WP), axis=1)
+    keep &= np.linalg.norm(n_WP, axis=1) > 0.5
+    return p_WP[keep], n_WP[keep] / np.linalg.norm(n_WP[keep], axis=1, keepdims=True)
+
+
+def _unit(v: np.ndarray) -> np.ndarray:
+    """Returns v scaled to unit length along its last axis."""
+    return v / np.linalg.norm(v, axis=-1, keepdims=True)
+
+
+def sample_candidates(
+    p_WP: np.ndarray,
+    n_WP: np.ndarray,
+    rng: np.random.Generator,
+    num_candidates: int,
+    gripper: GripperModel,
+    params: GraspParams,
+    approach_W: np.ndarray | None,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Samples candidate gripper poses: a random point at a pad, G_x along its normal, rolls
+    (and slides: ``GraspParams.slides``).
+
+    Args:
+        p_WP: Cloud points, shape (N, 3).
+        n_WP: Their outward unit normals, shape (N, 3).
+        rng: Random generator.
+        num_candidates: Points to sample (K).
+        gripper: The gripper model.
+        params: Search settings (rolls, clearance).
+        approach_W: Preferred approach direction (unit), or None.
+
+    Returns:
+        (R_WG, p_WG): rotations, shape (K, S * R, 3, 3), and positions, shape (K, S * R, 3),
+        for S slides and R rolls: every roll at the first slide, then at the next.
+    """
+    index = rng.integers(len(p_WP), size=num_candidates)
+    side = rng.choice([-1.0, 1.0], size=num_candidates)  # -1: the point at the left pad
+    Gx = side[:, None] * n_WP[index]  # the left pad's inward direction is +G_x = -n
+    Gy0 = _approach_perpendicular(Gx, approach_W, rng)
+    Gz0 = np.cross(Gx, Gy0)
+    roll = roll_angles(params)
+    c, s = np.cos(roll)[None, :, None], np.sin(roll)[None, :, None]
+    Gy = c * Gy0[:, None] + s * Gz0[:, None]
+    Gz = c * Gz0[:, None] - s * Gy0[:, None]
+    R_WG = np.stack([np.broadcast_to(Gx[:, None], Gy.shape), Gy, Gz], axis=-1)
+    inner = gripper.closing_G[:, 0]  # the pads' inner faces along x: [left, right]
+    depth = params.finger_clearance + np.asarray(params.slides, dtype=float)  # (S,)
+    x_S = np.where(side[:, None] < 0, inner[0] + depth, inner[1] - depth)  # (K, S)
+    p_GS = np.stack([x_S, np.full_like(x_S, gripper.pad_center_G[1]), np.zeros_like(x_S)], axis=-1)
+    p_WG = p_WP[index][:, None, None] - np.einsum("krij,ksj->ksri", R_WG, p_GS)  # (K, S, R, 3)
+    S = len(depth)
+    return np.tile(R_WG, (1, S, 1, 1)), p_WG.reshape(len(index), S * len(roll), 3)
+
+
+def roll_angles(params: GraspParams) -> np.ndarray:
+    """Returns the roll angles to try, in [-max_roll, max_roll], smallest magnitude first."""
+    roll = np.linspace(-params.max_roll, params.max_roll, params.num_rolls)
+    return roll[np.argsort(np.abs(roll), kind="stable")]
+
+
+def _approach_perpendicular(Gx: np.ndarray, approach_W: np.ndarray | None, rng: np.random.Generator) -> np.ndarray:
+    """Returns unit G_y axes perpendicular to G_x, closest to the approach direction.
+
+    Where there is no approach preference, or it is (nearly) along G_x, a random
+    perpendicular direction is used.
+    """
+    guess = rng.normal(size=Gx.shape) if approach_W is None else np.broadcast_to(approach_W, Gx.shape).copy()
+    along = np.abs(np.sum(guess * Gx, axis=1)) > 0.99 * np.linalg.norm(guess, axis=1)
+    guess[along] = rng.normal(size=(int(along.sum()), 3))
+    Gy = guess - np.sum(guess * Gx, axis=1, keepdims=True) * Gx
+    return _unit(Gy)
+
+
+def first_feasible_rolls(
+    R_WG: np.ndarray,
+    p_WG: np.ndarray,
+    p_WP: np.ndarray,
+    gripper: GripperModel,
+    params: GraspParams,
+    obstacles: Sequence[Box] = (),
+    floor_z: float | None = 0.0,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Finds each candidate's first feasible roll (placement), trying them in order.
+
+    The scene is checked for every pose at once; the cloud, one roll at a time, only for the
+    candidates still without a feasible roll.
+
+    Args:
+        R_WG: Rotations, shape (K, R, 3, 3), rolls in the order to try.
+        p_WG: Positions, shape (K, R, 3).
+        p_WP: Cloud points, shape (N, 3).
+        gripper: The gripper model.
+        params: Search settings.
+        obstacles: Scene boxes.
+        floor_z: Floor height, or None.
+
+    Returns:
+        (index, roll, closing): the feasible candidates, their first feasible roll, and which
+        points lie between the pads at that pose, shape (F, N).
+    """
+    K, R = p_WG.shape[:2]
+    free = scene_free(R_WG.reshape(-1, 3, 3), p_WG.reshape(-1, 3), gripper, params, obstacles, floor_z).reshape(K, R)
+    roll = np.full(K, -1)
+    closing = np.zeros((K, len(p_WP)), dtype=bool)
+    for r in range(R):
+        pending = np.flatnonzero((roll < 0) & free[:, r])
+        if len(pending):
+            ok, between = cloud_feasible(R_WG[pending, r], p_WG[pending, r], p_WP, gripper, params)
+            roll[pending[ok]] = r
+            closing[pending[ok]] = between[ok]
+    index = np.flatnonzero(roll >= 0)
+    return index, roll[index], closing[index]
+
+
+def check_candidates(
+    R_WG: np.ndarray,
+    p_WG: np.ndarray,
+    p_WP: np.ndarray,
+    gripper: GripperModel,
+    params: GraspParams,
+    obstacles: Sequence[Box] = (),
+    floor_z: float | None = 0.0,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Checks poses against the scene and the cloud.
+
+    Args:
+        R_WG: Rotations, shape (M, 3, 3).
+        p_WG: Positions, shape (M, 3).
+        p_WP: Cloud points, shape (N, 3).
+        gripper: The gripper model.
+        params: Search settings (margins, approach distance, fewest points).
+        obstacles: Scene boxes.
+        floor_z: Floor height, or None.
+
+    Returns:
+        (feasible, closing): feasible mask, shape (M,), and which points lie between the
+        pads, shape (M, N) (all False for poses that fail the scene check).
+    """
+    feasible = scene_free(R_WG, p_WG, gripper, params, obstacles, floor_z)
+    closing = np.zeros((len(p_WG), len(p_WP)), dtype=bool)
+    index = np.flatnonzero(feasible)
+    ok, closing[index] = cloud_feasible(R_WG[index], p_WG[index], p_WP, gripper, params)
+    feasible[index[~ok]] = False
+    return feasible, closing
+
+
+def cloud_feasible(
+    R_WG: np.ndarray, p_WG: np.ndarray, p_WP: np.ndarray, gripper: GripperModel, params: GraspParams
+) -> tuple[np.ndarray, np.ndarray]:
+    """Returns which poses touch no point and hold enough points between the pads.
+
+    Returns:
+        (ok, closing): shape (M,) and (M, N).
+    """
+    collide, closing = _cloud_masks(R_WG, p_WG, p_WP, gripper, params)
+    return ~collide & (closing.sum(axis=1) >= params.min_points), closing
+
+
+def scene_free(
+    R_WG: np.ndarray,
+    p_WG: np.ndarray,
+    gripper: GripperModel,
+    params: GraspParams,
+    obstacles: Sequence[Box],
+    floor_z: float | None,
+) -> np.ndarray:
+    """Returns which poses keep the (swept) gripper and its closing box off boxes and floor.
+
+    Args:
+        R_WG: Rotations, shape (M, 3, 3).
+        p_WG: Positions, shape (M, 3).
+        gripper: The gripper model.
+        params: Margins and approach distance.
+        obstacles: Scene boxes.
+        floor_z: Floor height, or None.
+
+    Returns:
+        Mask, shape (M,).
+    """
+    bounds = np.concatenate([gripper.swept(params.approach_distance), gripper.closing_G[None]])
+    center_G, half_G = bounds.mean(axis=1), 0.5 * (bounds[:, 1] - bounds[:, 0])
+    p_WA = p_WG[:, None] + np.einsum("mij,aj->mai", R_WG, center_G)  # box centres, (M, A, 3)
+    free = np.ones(len(p_WG), dtype=bool)
+    if floor_z is not None:
+        lowest = p_WA[..., 2] - np.einsum("mj,aj->ma", np.abs(R_WG[:, 2, :]), half_G)
+        free &= np.all(lowest >= floor_z + params.scene_margin, axis=1)
+    if obstacles:
+        R_WO = np.array([box.X_WB.rotation().matrix() for box in obstacles])
+        p_WO = np.array([box.X_WB.translation() for box in obstacles])
+        half_O = np.array([0.5 * np.asarray(box.size) for box in obstacles]) + params.scene_margin
+        free &= ~_touches_obstacles(R_WG, p_WA, half_G, R_WO, p_WO, half_O)
+    return free
+
+
+def _touches_obstacles(
+    R_WG: np.ndarray, p_WA: np.ndarray, half_A: np.ndarray, R_WO: np.ndarray, p_WO: np.ndarray, half_O: np.ndarray
+) -> np.ndarray:
+    """Returns which poses have a gripper box (M poses x A boxes) overlapping an obstacle (O).
+
+    World-aligned bounding boxes rule most pairs out; the separating-axis test decides the rest.
+    """
+    extent_A = np.einsum("mij,aj->mai", np.abs(R_WG), half_A)  # (M, A, 3)
+    extent_O = np.einsum("oij,oj->oi", np.abs(R_WO), half_O)  # (O, 3)
+    gap = np.abs(p_WA[:, :, None] - p_WO) - extent_A[:, :, None] - extent_O  # (M, A, O, 3)
+    m, a, o = np.nonzero(np.all(gap <= 0.0, axis=-1))
+    touches = np.zeros(len(R_WG), dtype=bool)
+    hit = boxes_overlap(R_WG[m], p_WA[m, a], half_A[a], R_WO[o], p_WO[o], half_O[o])
+    touches[m[hit]] = True
+    return touches
+
+
+def boxes_overlap(
+    R_WA: np.ndarray, p_WA: np.ndarray, half_A: np.ndarray, R_WB: np.ndarray, p_WB: np.ndarray, half_B: np.ndarray
+) -> np.ndarray:
+    """Separating-axis test of oriented boxes, broadcast over the leading dimensions.
+
+    Args:
+        R_WA: Box A orientations, shape (..., 3, 3); columns are A's axes in world.
+        p_WA: Box A centres, shape (..., 3).
+        half_A: Box A half sizes, shape (..., 3).
+        R_WB, p_WB, half_B: The same for box B.
+
+    Returns:
+        Whether each pair overlaps, shape (...).
+    """
+    R = np.einsum("...ji,...jk->...ik", R_WA, R_WB)  # B's axes in A
+    t = np.einsum("...ji,...j->...i", R_WA, p_WB - p_WA)  # B's centre in A
+    absR = np.abs(R) + 1e-9
+    half_A, half_B = np.broadcast_to(half_A, t.shape), np.broadcast_to(half_B, t.shape)
+    separated = np.any(np.abs(t) > half_A + np.einsum("...ij,...j->...i", absR, half_B), axis=-1)
+    t_B = np.einsum("...ij,...i->...j", R, t)
+    separated |= np.any(np.abs(t_B) > np.einsum("...ij,...i->...j", absR, half_A) + half_B, axis=-1)
+    for i in range(3):
+        i1, i2 = (i + 1) % 3, (i + 2) % 3
+        for j in range(3):
+            j1, j2 = (j + 1) % 3, (j + 2) % 3
+            distance = np.abs(t[..., i2] * R[..., i1, j] - t[..., i1] * R[..., i2, j])
+            radius = (
+                half_A[..., i1] * absR[..., i2, j] + half_A[..., i2] * absR[..., i1, j]
+                + half_B[..., j1] * absR[..., i, j2] + half_B[..., j2] * absR[..., i, j1]
+            )
+            separated |= distance > radius
+    return ~separated
+
+
+def _cloud_masks(
+    R_WG: np.ndarray, p_WG: np.ndarray, p_WP: np.ndarray, gripper: GripperModel, params: GraspParams
+) -> tuple[np.ndarray, np.ndarray]:
+    """Returns, per pose, whether a point touches the swept gripper, and which lie between the pads.
+
+    All points are expressed in all gripper frames at once (one einsum).
+
+    Returns:
+        (collide, closing): shape (M,) and (M, N).
+    """
+    xyz = points_in_gripper_frames(R_WG, p_WG, p_WP)
+    abs_xyz = [np.abs(xyz[0]), None, np.abs(xyz[2])]
+    touching = None
+    for bounds, mirrored in _box_tests(gripper.swept(params.approach_distance)):
+        inside = _inside(xyz, abs_xyz, bounds, mirrored)
+        touching = inside if touching is None else touching | inside
+    return touching.any(axis=1), _inside(xyz, abs_xyz, gripper.closing_G)
+
+
+def _box_tests(boxes: np.ndarray, atol: float = 1e-6) -> list[tuple[np.ndarray, bool]]:
+    """Merges boxes that mirror each other across G's y-z plane (the fingers) into one test.
+
+    Returns:
+        [(bounds, mirrored)]: a mirrored test is the box at +x, applied to |x|.
+    """
+    tests, merged = [], set()
+    for i, box in enumerate(boxes):
+        if i in merged:
+            continue
+        mirror = box.copy()
+        mirror[:, 0] = -box[::-1, 0]
+        twins = [j for j in range(i + 1, len(boxes)) if j not in merged and np.allclose(boxes[j], mirror, atol=atol)]
+        twin = twins[0] if twins else None
+        if twin is None or abs(box[0, 0] + box[1, 0]) < atol:
+            tests.append((box, False))
+        else:
+            merged.add(twin)
+            tests.append((box if box[0, 0] > 0 else boxes[twin], True))
+    return tests
+
+
+def points_in_gripper_frames(R_WG: np.ndarray, p_WG: np.ndarray, p_WP: np.ndarray) -> np.ndarray:
+    """Returns every point in every gripper frame as coordinates, shape (3, M, N) (float32).
+
+    One einsum (numpy's own loops: BLAS threads would only contend on a small shared machine,
+    so the large products here all use einsum).
+
+    Args:
+        R_WG: Rotations, shape (M, 3, 3).
+        p_WG: Positions, shape (M, 3).
+        p_WP: Points, shape (N, 3).
+    """
+    R = R_WG.astype(np.float32)
+    xyz = np.einsum("mja,jn->amn", R, np.ascontiguousarray(p_WP.T, dtype=np.float32))
+    xyz -= np.einsum("mja,mj->am", R, p_WG.astype(np.float32))[:, :, None]
+    return xyz
+
+
+def _inside(
+    xyz: np.ndarray,
+    abs_xyz: Sequence[np.ndarray | None],
+    bounds: np.ndarray,
+    mirrored: bool = False,
+    atol: float = 1e-6,
+) -> np.ndarray:
+    """Returns which points lie in the box [lower, upper].
+
+    Args:
+        xyz: Point coordinates, shape (3, ...).
+        abs_xyz: Their absolute values per axis (None where not computed): a box symmetric
+            about 0 on that axis is tested on it with one comparison.
+        bounds: The box, shape (2, 3).
+        mirrored: Test the x bounds on |x| (the box and its mirror image across x = 0).
+        atol: Tolerance of "symmetric".
+    """
+    inside = None
+    for axis in range(3):
+        lo, hi = bounds[:, axis]
+        if abs_xyz[axis] is not None and (mirrored and axis == 0 or abs(lo + hi) < atol):
+            a = abs_xyz[axis]
+            test = (a <= max(hi, -lo)) if not (mirrored and axis == 0) else (a >= lo) & (a <= hi)
+        else:
+            test = (xyz[axis] >= lo) & (xyz[axis] <= hi)
+        inside = test if inside is None else inside & test
+    return inside
+
+
+def deepen_candidates(
+    R_WG: np.ndarray,
+    p_WG: np.ndarray,
+    closing: np.ndarray,
+    p_WP: np.ndarray,
+    gripper: GripperModel,
+    params: GraspParams,
+    obstacles: Sequence[Box],
+    floor_z: float | None,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Pushes feasible poses along their approach axis +G_y so the pads sit well on the object.
+
+    A candidate is placed with its sampled point at the pads' centre, so a point near an
+    object's near edge (its top, for a grasp from above) leaves the pads half off the object
+    and the grip slips. Each pose is moved so the pads' centre lies ``params.grip_depth``
+    beyond the nearest point between the fingers, by at most ``params.max_deepen``, and keeps
+    the move only if it stays feasible (else half of it, else none).
+
+    Args:
+        R_WG, p_WG, closing, p_WP, gripper, params, obstacles, floor_z: As for ``center_candidates``.
+
+    Returns:
+        (p_WG, closing) after deepening.
+    """
+    p_GP = points_in_gripper_frames(R_WG, p_WG, p_WP)  # (3, F, N)
+    lower, upper = gripper.closing_G
+    between = (p_GP[0] > lower[0]) & (p_GP[0] < upper[0]) & (p_GP[2] > lower[2]) & (p_GP[2] < upper[2])
+    nearest = np.where(between, p_GP[1], np.inf).min(axis=1)  # the object's surface nearest the palm
+    wanted = np.clip(nearest + params.grip_depth - gripper.pad_center_G[1], 0.0, params.max_deepen)
+    wanted = np.where(np.isfinite(wanted), wanted, 0.0)
+    p_out, closing_out = p_WG.copy(), closing.copy()
+    todo = np.flatnonzero(wanted > 1e-4)
+    for fraction in (1.0, 0.5):
+        if len(todo) == 0:
+            break
+        shifted = p_WG[todo] + (fraction * wanted[todo])[:, None] * R_WG[todo, :, 1]
+        ok, closing_shifted = check_candidates(R_WG[todo], shifted, p_WP, gripper, params, obstacles, floor_z)
+        p_out[todo[ok]], closing_out[todo[ok]] = shifted[ok], closing_shifted[ok]
+        todo = todo[~ok]
+    return p_out, closing_out
+
+
+def closing_extent(R_WG: np.ndarray, p_WG: np.ndarray, closing: np.ndarray,
+                   p_WP: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Returns where the points between each pose's pads begin and end along its G_x.
+
+    Args:
+        R_WG: Rotations, shape (M, 3, 3).
+        p_WG: Positions, shape (M, 3).
+        closing: Which points lie between the pads, shape (M, N).
+        p_WP: The points, shape (N, 3).
+
+    Returns:
+        (lo, hi): gripper-frame x of the nearest and farthest such point, shape (M,) each
+        (inf and -inf where none lies between the pads).
+    """
+    x = np.einsum("mj,mnj->mn", R_WG[:, :, 0], p_WP[None] - p_WG[:, None])
+    return np.where(closing, x, np.inf).min(axis=1), np.where(closing, x, -np.inf).max(axis=1)
+
+
+def center_candidates(
+    R_WG: np.ndarray,
+    p_WG: np.ndarray,
+    closing: np.ndarray,
+    p_WP: np.ndarray,
+    gripper: GripperModel,
+    params: GraspParams,
+    obstacles: Sequence[Box],
+    floor_z: float | None,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Shifts feasible poses along G_x to centre the points between the pads.
+
+    A shifted pose replaces its original only if it is feasible too.
+
+    Args:
+        R_WG: Rotations, shape (F, 3, 3).
+        p_WG: Positions, shape (F, 3).
+        closing: Which points lie between the pads, shape (F, N).
+        p_WP: Cloud points, shape (N, 3).
+        gripper, params, obstacles, floor_z: As for ``check_candidates``.
+
+    Returns:
+        (p_WG, closing) after centring.
+    """
+    lo, hi = closing_extent(R_WG, p_WG, closing, p_WP)
+    shifted = p_WG + (0.5 * (lo + hi) - gripper.pad_center_G[0])[:, None] * R_WG[:, :, 0]
+    ok, closing_shifted = check_candidates(R_WG, shifted, p_WP, gripper, params, obstacles, floor_z)
+    return np.where(ok[:, None], shifted, p_WG), np.where(ok[:, None], closing_shifted, closing)
+
+
+def cost_terms(
+    R_WG: np.ndarray,
+    p_WG: np.ndarray,
+    closing: np.ndarray,
+    p_WP: np.ndarray,
+    n_WP: np.ndarray,
+    gripper: GripperModel,
+    approach_W: np.ndarray | None,
+    prefer: str | None,
+    object_radius: float = 0.15,
+    p_WT: np.ndarray | None = None,
+) -> np.ndarray:
+    """Returns the unweighted cost terms of feasible poses, shape (F, 5), ``COST_TERMS`` order.
+
+    Args:
+        R_WG: Rotations, shape (F, 3, 3).
+        p_WG: Positions, shape (F, 3).
+        closing: Which points lie between the pads, shape (F, N).
+        p_WP: Cloud points, shape (N, 3).
+        n_WP: Their normals, shape (N, 3).
+        gripper: The gripper model.
+        approach_W: Preferred approach direction, or None.
+        prefer: Preferred part of the object (``PREFERENCES``), or None.
+        object_radius: Radius of "the object" around a grasp centre (m), for the balance term.
+        p_WT: The target object's points, for the preference and balance terms (default: all).
+    """
+    weight = closing.astype(float)
+    count = weight.sum(axis=1)
+    n_x = np.einsum("nj,fj->nf", n_WP, R_WG[:, :, 0])
+    antipodal = 1.0 - np.einsum("fn,nf->f", weight, n_x**2) / count
+    orientation = np.zeros(len(R_WG)) if approach_W is None else 0.5 * (1.0 - R_WG[:, :, 1] @ approach_W)
+    p_WC = p_WG + R_WG @ gripper.pad_center_G  # grasp centres
+    p_WT = p_WP if p_WT is None else p_WT
+    preference, part = _preference(p_WC, p_WT, prefer)
+    centroid = np.einsum("fn,nj->fj", weight, p_WP) / count[:, None]
+    centering = np.linalg.norm(centroid - p_WC, axis=1) / (0.5 * gripper.opening)
+    balance = _balance(R_WG[:, :, 0], p_WC, p_WT[part], object_radius)
+    return np.stack([antipodal, orientation, preference, centering, balance], axis=1)
+
+
+def _preference(p_WC: np.ndarray, p_WP: np.ndarray, prefer: str | None) -> tuple[np.ndarray, np.ndarray]:
+    """Returns the preference term of grasp centres, and which points make up the preferred part.
+
+    The object's height is the cloud's z range; the term is the grasp centre's height offset
+    from the target height (``PREFERENCES``) over half the object's height.
+
+    Returns:
+        (term, part): shape (F,) and a mask of the points, shape (N,) (all for None).
+    """
+    fraction = PREFERENCES[prefer]
+    if fraction is None:
+        return np.zeros(len(p_WC)), np.ones(len(p_WP), dtype=bool)
+    z_lo, z_hi = p_WP[:, 2].min(), p_WP[:, 2].max()
+    z_mid, half = 0.5 * (z_lo + z_hi), max(0.5 * (z_hi - z_lo), 1e-3)
+    term = np.abs(p_WC[:, 2] - (z_lo + fraction * (z_hi - z_lo))) / half
+    if fraction > 0.5:
+        return term, p_WP[:, 2] >= z_mid
+    if fraction < 0.5:
+        return term, p_WP[:, 2] <= z_mid
+    return term, np.ones(len(p_WP), dtype=bool)
+
+
+def _balance(Gx_W: np.ndarray, p_WC: np.ndarray, p_WP: np.ndarray, object_radius: float) -> np.ndarray:
+    """Returns the distance of the nearby points' centroid from each closing axis / BALANCE_SCALE.
+
+    Args:
+        Gx_W: Closing axes, shape (F, 3).
+        p_WC: Grasp centres on them, shape (F, 3).
+        p_WP: The object's (or its preferred part's) points, shape (N, 3).
+        object_radius: Points this close to a grasp centre count (m).
+    """
+    cross = np.einsum("fj,nj->fn", p_WC, p_WP)
+    squared = np.sum(p_WP**2, axis=1)[None] - 2.0 * cross + np.sum(p_WC**2, axis=1)[:, None]
+    near = (squared <= object_radius**2).astype(float)  # (F, N)
+    centroid = np.einsum("fn,nj->fj", near, p_WP) / np.maximum(near.sum(axis=1), 1.0)[:, None]
+    offset = np.where(near.any(axis=1)[:, None], centroid - p_WC, 0.0)
+    offset -= np.sum(offset * Gx_W, axis=1, keepdims=True) * Gx_W
+    return np.linalg.norm(offset, axis=1) / BALANCE_SCALE
+
+
+def _result(
+    R_WG: np.ndarray,
+    p_WG: np.ndarray,
+    closing: np.ndarray,
+    terms: np.ndarray,
+    params: GraspParams,
+    num_candidates: int,
+    p_WP: np.ndarray,
+) -> GraspResult:
+    """Returns the result for the feasible poses: the cheapest one, and all of them."""
+    cost = terms @ params.weights()
+    best = int(np.argmin(cost))
+    X = np.zeros((len(p_WG), 4, 4))
+    X[:, :3, :3], X[:, :3, 3], X[:, 3, 3] = R_WG, p_WG, 1.0
+    x_G = (p_WP[closing[best]] - p_WG[best]) @ R_WG[best, :, 0]
+    return GraspResult(
+        found=True,
+        X_WG=RigidTransform(RotationMatrix(R_WG[best]), p_WG[best]),
+        cost=float(cost[best]),
+        terms={name: float(v) for name, v in zip(COST_TERMS, terms[best])},
+        num_candidates=num_candidates,
+        num_feasible=len(p_WG),
+        width=float(np.ptp(x_G)),
+        candidate_X_WG=X,
+        candidate_costs=cost,
+        candidate_terms={name: terms[:, i] for i, name in enumerate(COST_TERMS)},
+    )
+
+
+def object_between_fingers(X_WG: RigidTransform, object_box: Box, gripper: GripperModel | None = None) -> bool:
+    """Tells whether an object's box reaches into the space between the (open) finger pads.
+
+    Args:
+        X_WG: The gripper's pose.
+        object_box: The object's bounding box in world (``spawning.object_box``).
+        gripper: The gripper model (default: the WSG 50 fully open).
+    """
+    gripper = gripper or wsg_gripper_model()
+    return bool(_overlaps_in_G(X_WG, gripper.closing_G[None], object_box)[0])
+
+
+def fingers_straddle(X_WG: RigidTransform, object_box: Box, gripper: GripperModel | None = None) -> bool:
+    """Tells whether open fingers at X_WG straddle an object: it is between them, in neither.
+
+    Args:
+        X_WG: The gripper's pose.
+        object_box: The object's bounding box in world.
+        gripper: The gripper model (default: the WSG 50 fully open).
+    """
+    gripper = gripper or wsg_gripper_model()
+    in_fingers = _overlaps_in_G(X_WG, gripper.boxes_G, object_box).any()
+    return object_between_fingers(X_WG, object_box, gripper) and not in_fingers
+
+
+def gripper_overlaps(X_WG: RigidTransform, box: Box, gripper: GripperModel | None = None) -> bool:
+    """Tells whether a gripper at X_WG (its boxes or the space between its pads) overlaps a box.
+
+    Args:
+        X_WG: The gripper's pose.
+        box: A box in world.
+        gripper: The gripper model (default: the WSG 50 fully open).
+    """
+    gripper = gripper or wsg_gripper_model()
+    bounds = np.concatenate([gripper.boxes_G, gripper.closing_G[None]])
+    return bool(_overlaps_in_G(X_WG, bounds, box).any())
+
+
+def _overlaps_in_G(X_WG: RigidTransform, bounds_G: np.ndarray, box: Box) -> np.ndarray:
+    """Returns which boxes [lower, upper] in G overlap a world box, shape (B,)."""
+    R_WG = X_WG.rotation().matrix()
+    p_WA = X_WG.multiply(bounds_G.mean(axis=1).T).T
+    half_A = 0.5 * (bounds_G[:, 1] - bounds_G[:, 0])
+    R_WB, p_WB = box.X_WB.rotation().matrix(), box.X_WB.translation()
+    return boxes_overlap(R_WG[None], p_WA, half_A, R_WB[None], p_WB[None], 0.5 * np.asarray(box.size)[None])
+
+
+def gripper_boxes(X_WG: RigidTransform, gripper: GripperModel | None = None) -> list[Box]:
+    """Returns a gripper model's collision boxes posed at X_WG (e.g. a giver's gripper as obstacles).
+
+    Args:
+        X_WG: The gripper's pose.
+        gripper: The model at the gripper's opening (``wsg_gripper_model(opening / 2)``).
+    """
+    gripper = gripper or wsg_gripper_model()
+    return [
+        Box(X_WG.multiply(RigidTransform(bounds.mean(axis=0))), bounds[1] - bounds[0]) for bounds in gripper.boxes_G
+    ]
+
+
+def remove_gripper_points(
+    cloud: PointCloud, X_WG: RigidTransform, gripper: GripperModel | None = None, margin: float = 0.01
+) -> PointCloud:
+    """Drops the points on a gripper: the paper's split of a hand-over cloud into object and gripper.
+
+    Args:
+        cloud: A world-frame cloud (e.g. of the hand-over zone).
+        X_WG: The gripper's pose.
+        gripper: The model at the gripper's opening.
+        margin: Growth of the gripper's boxes (m).
+
+    Returns:
+        The points outside the grown boxes, with their other fields.
+    """
+    on_gripper = points_in_boxes(cloud.xyzs().T, gripper_boxes(X_WG, gripper), margin)
+    return subset(cloud, ~on_gripper)
+
+
+def draw_gripper(
+    meshcat: Meshcat, path: str, X_WG: RigidTransform, rgba: Rgba, gripper: GripperModel | None = None
+) -> None:
+    """Draws a gripper model's boxes (palm, fingers) at X_WG in Meshcat.
+
+    Args:
+        meshcat: The Meshcat to draw in.
+        path: Meshcat path of the drawing (its transform is set to X_WG).
+        X_WG: The gripper's pose.
+        rgba: Colour.
+        gripper: The model (default: the WSG 50 fully open).
+    """
+    gripper = gripper or wsg_gripper_model()
+    for i, bounds in enumerate(gripper.boxes_G):
+        meshcat.SetObject(f"{path}/box_{i}", BoxShape(*(bounds[1] - bounds[0])), rgba)
+        meshcat.SetTransform(f"{path}/box_{i}", RigidTransform(bounds.mean(axis=0)))
+    meshcat.SetTransform(path, X_WG)
+
+
+def draw_candidates(meshcat: Meshcat, result: GraspResult, path: str = "/grasps", count: int = 10) -> None:
+    """Draws the cheapest feasible candidates, coloured by cost from green (cheapest) to red.
+
+    Args:
+        meshcat: The Meshcat to draw in.
+        result: A grasp selection's result.
+        path: Meshcat path under which the grippers are drawn (deleted first).
+        count: How many candidates to draw.
+    """
+    meshcat.Delete(path)
+    order = np.argsort(result.candidate_costs, kind="stable")[:count]
+    costs = result.candidate_costs[order]
+    spread = max(float(costs[-1] - costs[0]), 1e-9) if len(costs) else 1.0
+    for rank, index in enumerate(order):
+        red = float(result.candidate_costs[index] - costs[0]) / spread
+        X = result.candidate_X_WG[index]
+        rgba = Rgba(red, 1.0 - red, 0.1, 0.9 if rank == 0 else 0.35)
+        draw_gripper(meshcat, f"{path}/{rank:02d}", RigidTransform(RotationMatrix(X[:3, :3]), X[:3, 3]), rgba)
+
+
+def flipped_grasp(X_WG: RigidTransform) -> RigidTransform:
+    """Returns the same parallel-jaw grasp with the fingers swapped: X_WG turned half a turn about G_y."""
+    return X_WG @ RigidTransform(RotationMatrix.MakeYRotation(np.pi))
+
+
+def closest_equivalent_grasp(X_WG: RigidTransform, X_WG_reference: RigidTransform) -> RigidTransform:
+    """Returns X_WG or its finger-swapped twin, whichever needs less rotation from a reference pose.
+
+    Args:
+        X_WG: A grasp pose.
+        X_WG_reference: E.g. the gripper's current pose (less wrist turning to get there).
+    """
+    flipped = flipped_grasp(X_WG)
+    angle = [X_WG_reference.rotation().InvertAndCompose(X.rotation()).ToAngleAxis().angle() for X in (X_WG, flipped)]
+    return X_WG if angle[0] <= angle[1] else flipped
+
+
+def open_gripper() -> GripperModel:
+    """Returns the gripper model opened as wide as ``bimanual.skills.trajectories.WSG_OPEN`` commands."""
+    return wsg_gripper_model(0.5 * WSG_OPEN)

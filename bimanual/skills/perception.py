@@ -1,0 +1,367 @@
+"""Point clouds: fuse the cameras' world-frame clouds, crop them to a region, fit normals.
+
+``region_cloud(station, context, scenario, "bin_left", remove_walls=True)`` is the cloud a
+grasp planner works on: every camera of the region cropped, with normals that point out of
+the surfaces (toward the camera that saw them), fused, down-sampled and without the bin.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import connected_components
+from scipy.spatial import cKDTree
+from pydrake.geometry import Box as BoxShape
+from pydrake.geometry import Meshcat, Rgba
+from pydrake.math import RigidTransform
+from pydrake.multibody.parsing import GetScopedFrameByName
+from pydrake.multibody.plant import MultibodyPlant
+from pydrake.perception import BaseField, Concatenate, Fields, PointCloud
+from pydrake.systems.framework import Context, Diagram
+from pydrake.systems.sensors import CameraConfig
+
+from bimanual.station.geometry import Box, box_contains
+from bimanual.station.scenario import Region, Scenario
+from bimanual.station.builder import region_pose
+
+
+def fuse_clouds(clouds: list[PointCloud]) -> PointCloud:
+    """Returns one cloud holding the finite points of several world-frame clouds.
+
+    Args:
+        clouds: Clouds in the same (world) frame, e.g. the ``<camera>.point_cloud`` outputs.
+
+    Returns:
+        Their concatenation without the non-finite points (pixels that saw nothing).
+    """
+    fused = Concatenate(clouds)
+    keep = np.all(np.isfinite(fused.xyzs()), axis=0)
+    return subset(fused, keep)
+
+
+def crop_to_region(cloud: PointCloud, X_WR: RigidTransform, region: Region) -> PointCloud:
+    """Returns the points of a world-frame cloud that lie inside a region's box.
+
+    Args:
+        cloud: A cloud in world.
+        X_WR: The pose of the region's frame in world (``bimanual.station.builder.region_pose``).
+        region: The region (its box is axis-aligned in its own frame).
+
+    Returns:
+        The points inside the box, with their other fields.
+    """
+    p_RP = X_WR.inverse().multiply(cloud.xyzs()).T
+    return subset(cloud, box_contains(p_RP, region.center, region.size))
+
+
+def subset(cloud: PointCloud, keep: np.ndarray) -> PointCloud:
+    """Returns a new cloud with the points where ``keep`` is True (all fields kept)."""
+    fields = cloud.fields()
+    subset = PointCloud(int(keep.sum()), fields)
+    subset.mutable_xyzs()[:] = cloud.xyzs()[:, keep]
+    if cloud.has_rgbs():
+        subset.mutable_rgbs()[:] = cloud.rgbs()[:, keep]
+    if cloud.has_normals():
+        subset.mutable_normals()[:] = cloud.normals()[:, keep]
+    return subset
+
+
+
+
+def camera_pose(plant: MultibodyPlant, plant_context: Context, camera: CameraConfig) -> RigidTransform:
+    """Returns X_WC, the world pose of a camera's body (its ``X_PB`` on its base frame).
+
+    Args:
+        plant: The station's plant.
+        plant_context: The plant's context.
+        camera: The camera's config.
+
+    Returns:
+        The camera body's pose in world.
+    """
+    X_PB = camera.X_PB.GetDeterministicValue()
+    base = camera.X_PB.base_frame or "world"
+    if base == "world":
+        return X_PB
+    return GetScopedFrameByName(plant, base).CalcPoseInWorld(plant_context).multiply(X_PB)
+
+
+def camera_cloud(
+    cloud: PointCloud,
+    X_WR: RigidTransform,
+    region: Region,
+    p_WC: np.ndarray,
+    voxel_size: float,
+    normal_radius: float,
+    walls: Sequence[Box] | None = None,
+    wall_margin: float = 0.01,
+) -> PointCloud:
+    """Crops one camera's world-frame cloud to a region and gives it outward normals.
+
+    Normals come from a plane fit to each point's neighbourhood (``EstimateNormals``) and
+    are turned toward the camera that saw the point (``FlipNormalsTowardPoint``).
+
+    Args:
+        cloud: The camera's ``<camera>.point_cloud`` (world frame; may hold non-finite points).
+        X_WR: The region frame's pose in world.
+        region: The region to crop to.
+        p_WC: The camera's position in world.
+        voxel_size: The cloud is thinned to voxels of half this size before fitting normals.
+        normal_radius: Neighbourhood radius of the plane fit (m).
+        walls: If given, the bin's walls and floor (and these boxes) are removed first
+            (``remove_bin_walls``): they are most of the points, so the normal fit gets cheaper.
+        wall_margin: How far (m) kept points stay from the walls and floor.
+
+    Returns:
+        The cropped cloud with unit normals (points whose normal could not be fit dropped).
+    """
+    cropped = crop_to_region(fuse_clouds([cloud]), X_WR, region)
+    if walls is not None:
+        cropped = remove_bin_walls(cropped, X_WR, region, wall_margin, walls)
+    if cropped.size() == 0:
+        return _with_normals(cropped)
+    thinned = cropped.VoxelizedDownSample(0.5 * voxel_size)
+    thinned.EstimateNormals(radius=normal_radius, num_closest=30)
+    thinned.FlipNormalsTowardPoint(np.asarray(p_WC, dtype=np.float32))
+    return subset(thinned, np.all(np.isfinite(thinned.normals()), axis=0))
+
+
+def fuse_camera_clouds(
+    clouds: Sequence[PointCloud],
+    p_WC: Sequence[np.ndarray],
+    X_WR: RigidTransform,
+    region: Region,
+    voxel_size: float = 0.005,
+    normal_radius: float = 0.01,
+    walls: Sequence[Box] | None = None,
+    wall_margin: float = 0.01,
+) -> PointCloud:
+    """Returns a region's fused cloud with outward normals, from its cameras' raw clouds.
+
+    Per camera: ``camera_cloud`` (crop, optionally drop the walls, fit normals toward that
+    camera); then fuse, down-sample to ``voxel_size`` voxels and renormalize the normals.
+    Controllers call this on their camera input ports; ``region_cloud`` on a station.
+
+    Args:
+        clouds: The cameras' world-frame clouds.
+        p_WC: The cameras' positions, in the same order.
+        X_WR: The region frame's pose in world.
+        region: The region.
+        voxel_size: Edge of the down-sampling voxels (m).
+        normal_radius: Neighbourhood radius of the normal fit (m).
+        walls: If given, remove the bin's walls and floor and these boxes (``camera_cloud``).
+        wall_margin: How far (m) kept points stay from the walls and floor.
+
+    Returns:
+        A world-frame cloud with XYZs, RGBs and unit normals.
+    """
+    per_camera = [camera_cloud(c, X_WR, region, p, voxel_size, normal_radius, walls, wall_margin)
+                  for c, p in zip(clouds, p_WC)]
+    fused = Concatenate(per_camera).VoxelizedDownSample(voxel_size) if per_camera else _with_normals(PointCloud(0))
+    _normalize_normals(fused)
+    return fused
+
+
+def region_cloud(
+    station: Diagram,
+    station_context: Context,
+    scenario: Scenario,
+    region_name: str,
+    voxel_size: float = 0.005,
+    normal_radius: float = 0.01,
+    remove_walls: bool = False,
+    wall_margin: float = 0.01,
+) -> PointCloud:
+    """Returns the fused, cropped, down-sampled cloud of a region with outward normals.
+
+    Evaluates the region's cameras on the station and fuses them (``fuse_camera_clouds``).
+
+    Args:
+        station: A station from ``make_station(scenario)``.
+        station_context: The station's context (its plant state is what the cameras see).
+        scenario: The scenario the station was built from.
+        region_name: A key of ``scenario.regions``.
+        voxel_size: Edge of the down-sampling voxels (m).
+        normal_radius: Neighbourhood radius of the normal fit (m).
+        remove_walls: Also drop the points on the region frame's model (a bin's walls and
+            floor), see ``remove_bin_walls``.
+        wall_margin: How far (m) kept points stay from the walls and floor.
+
+    Returns:
+        A world-frame cloud with XYZs, RGBs and unit normals.
+    """
+    region = scenario.regions[region_name]
+    plant = station.GetSubsystemByName("plant")
+    plant_context = station.GetSubsystemContext(plant, station_context)
+    X_WR = region_pose(plant, plant_context, region)
+    clouds = [station.GetOutputPort(f"{name}.point_cloud").Eval(station_context) for name in region.cameras]
+    p_WC = [camera_pose(plant, plant_context, scenario.camera(name)).translation() for name in region.cameras]
+    walls = region_model_boxes(station, station_context, region) if remove_walls else None
+    return fuse_camera_clouds(clouds, p_WC, X_WR, region, voxel_size, normal_radius, walls, wall_margin)
+
+
+def segment_objects(cloud: PointCloud, spacing: float = 0.012, min_points: int = 20) -> list[PointCloud]:
+    """Splits a cloud (bin walls removed) into objects: groups of points linked by short hops.
+
+    Two points belong to the same object if a chain of points, each within ``spacing`` of the
+    next, joins them (connected components of the ``spacing``-neighbour graph, via a KD-tree).
+
+    Args:
+        cloud: A cloud, e.g. ``region_cloud(..., remove_walls=True)``.
+        spacing: Largest hop within one object (m); a little more than the voxel size.
+        min_points: Smaller groups are dropped as noise.
+
+    Returns:
+        The objects' clouds (all fields kept), largest first.
+    """
+    p_WP = cloud.xyzs().T
+    if len(p_WP) == 0:
+        return []
+    pairs = cKDTree(p_WP).query_pairs(spacing, output_type="ndarray")
+    graph = coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(len(p_WP), len(p_WP)))
+    count, labels = connected_components(graph, directed=False)
+    sizes = np.bincount(labels, minlength=count)
+    order = [label for label in np.argsort(-sizes, kind="stable") if sizes[label] >= min_points]
+    return [subset(cloud, labels == label) for label in order]
+
+
+def remove_bin_walls(
+    cloud: PointCloud,
+    X_WR: RigidTransform,
+    region: Region,
+    margin: float = 0.01,
+    boxes: Sequence[Box] = (),
+) -> PointCloud:
+    """Drops the points on a bin's walls and floor.
+
+    Keeps the points at least ``margin`` inside the region's side faces and above its bottom
+    face (a bin region is the bin's inside, so those faces are the walls and the floor), and
+    at least ``margin`` away from every box in ``boxes`` (e.g. a ramp inside the bin).
+
+    Args:
+        cloud: A world-frame cloud.
+        X_WR: The region frame's pose in world.
+        region: The bin's region.
+        margin: Clearance from walls, floor and boxes (m).
+        boxes: Further obstacles whose points to drop (``region_model_boxes``).
+
+    Returns:
+        The remaining points, with their other fields.
+    """
+    p_WP = cloud.xyzs().T
+    p_RP = X_WR.inverse().multiply(p_WP.T).T
+    center = np.asarray(region.center, dtype=float)
+    size = np.asarray(region.size, dtype=float)
+    lower = center - 0.5 * size + margin
+    upper = center + 0.5 * size - np.array([margin, margin, 0.0])
+    keep = np.all((p_RP >= lower) & (p_RP <= upper), axis=1)
+    keep &= ~points_in_boxes(p_WP, boxes, margin)
+    return subset(cloud, keep)
+
+
+def points_in_boxes(p_WP: np.ndarray, boxes: Sequence[Box], margin: float = 0.0) -> np.ndarray:
+    """Returns which points lie inside any of the boxes grown by ``margin``.
+
+    Args:
+        p_WP: Points in world, shape (N, 3).
+        boxes: The boxes.
+        margin: Growth of every half size (m).
+
+    Returns:
+        Boolean mask, shape (N,).
+    """
+    inside = np.zeros(len(p_WP), dtype=bool)
+    for box in boxes:
+        p_BP = box.X_WB.inverse().multiply(np.asarray(p_WP, dtype=float).T).T
+        inside |= np.all(np.abs(p_BP) <= 0.5 * np.asarray(box.size) + margin, axis=1)
+    return inside
+
+
+def region_model_boxes(station: Diagram, station_context: Context, region: Region) -> list[Box]:
+    """Returns the collision boxes of the model whose frame a region is expressed in.
+
+    For a bin region (frame ``bin_left::bin_base``) these are the bin's floor, walls and any
+    other box; for a world-frame region there are none.
+
+    Args:
+        station: A station.
+        station_context: Its context.
+        region: The region.
+
+    Returns:
+        The model's collision boxes, posed in world.
+    """
+    if region.frame == "world" or "::" not in region.frame:
+        return []
+    return model_collision_boxes(station, station_context, region.frame.split("::", 1)[0])
+
+
+def model_collision_boxes(station: Diagram, station_context: Context, model_instance: str) -> list[Box]:
+    """Returns the box-shaped collision geometries of a model instance, posed in world.
+
+    Args:
+        station: A station (it holds subsystems ``plant`` and ``scene_graph``).
+        station_context: Its context.
+        model_instance: The model instance's name, e.g. ``bin_left``.
+
+    Returns:
+        One ``Box`` per box collision geometry of the instance's bodies.
+    """
+    plant = station.GetSubsystemByName("plant")
+    plant_context = station.GetSubsystemContext(plant, station_context)
+    inspector = station.GetSubsystemByName("scene_graph").model_inspector()
+    boxes = []
+    for index in plant.GetBodyIndices(plant.GetModelInstanceByName(model_instance)):
+        body = plant.get_body(index)
+        X_WB = body.EvalPoseInWorld(plant_context)
+        for geometry_id in plant.GetCollisionGeometriesForBody(body):
+            shape = inspector.GetShape(geometry_id)
+            if isinstance(shape, BoxShape):
+                X_BG = inspector.GetPoseInFrame(geometry_id)
+                boxes.append(Box(X_WB.multiply(X_BG), np.array(shape.size())))
+    return boxes
+
+
+def _normalize_normals(cloud: PointCloud) -> None:
+    """Scales a cloud's normals to unit length in place (averaging shortens them)."""
+    if cloud.size() == 0:
+        return
+    normals = cloud.mutable_normals()
+    length = np.linalg.norm(normals, axis=0)
+    normals[:] = normals / np.maximum(length, 1e-9)
+
+
+def _with_normals(cloud: PointCloud) -> PointCloud:
+    """Returns an empty-or-not copy of a cloud that has XYZ, RGB and normal fields."""
+    fields = Fields(BaseField.kXYZs | BaseField.kRGBs | BaseField.kNormals)
+    copy = PointCloud(cloud.size(), fields)
+    copy.mutable_xyzs()[:] = cloud.xyzs()
+    if cloud.has_rgbs():
+        copy.mutable_rgbs()[:] = cloud.rgbs()
+    return copy
+
+
+def draw_normals(
+    meshcat: Meshcat,
+    path: str,
+    cloud: PointCloud,
+    length: float = 0.01,
+    stride: int = 1,
+    rgba: Rgba = Rgba(0.1, 0.3, 1.0, 1.0),
+) -> None:
+    """Draws a cloud's normals in Meshcat as short line segments from the points.
+
+    Args:
+        meshcat: The Meshcat to draw in.
+        path: Meshcat path of the segments, e.g. "/normals".
+        cloud: A cloud with normals.
+        length: Segment length (m).
+        stride: Draw every ``stride``-th normal.
+        rgba: Segment colour.
+    """
+    p_WP = cloud.xyzs()[:, ::stride].astype(float)
+    n_W = cloud.normals()[:, ::stride].astype(float)
+    meshcat.SetLineSegments(path, p_WP, p_WP + length * n_W, 1.0, rgba)

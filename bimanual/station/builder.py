@@ -1,0 +1,319 @@
+"""The dual-iiwa station: a Drake Diagram built from a scenario with pydrake's own parts.
+
+``make_station(scenario)`` returns a Diagram that holds a ``MultibodyPlant`` named ``plant``
+and exports ports named ``<instance>.<signal>``:
+
+    inputs   iiwa_left.position, wsg_left.position, wsg_left.force_limit (and right twins)
+    outputs  iiwa_left.position_commanded, .position_measured, .velocity_estimated,
+             .state_estimated, .torque_commanded, .torque_measured, .torque_external,
+             wsg_left.state_measured, wsg_left.force_measured,
+             <camera>.rgb_image, <camera>.depth_image, <camera>.point_cloud (world frame),
+             body_poses, query_object, contact_results, plant_state
+
+The gripper force limit has a default (``SchunkWsgPositionController``'s), so a station whose
+position inputs alone are connected simulates.
+"""
+
+from __future__ import annotations
+
+import copy
+from pathlib import Path
+
+import numpy as np
+from pydrake.geometry import Meshcat, MeshcatVisualizer, MeshcatVisualizerParams, Role
+from pydrake.lcm import DrakeLcm
+from pydrake.manipulation import (
+    MakeMultibodyStateToWsgStateSystem,
+    SchunkWsgPositionController,
+    SimIiwaDriver,
+)
+from pydrake.math import RigidTransform
+from pydrake.multibody.parsing import GetScopedFrameByName, ModelDirectives, ProcessModelDirectives
+from pydrake.multibody.plant import AddMultibodyPlant, MultibodyPlant
+from pydrake.perception import BaseField, DepthImageToPointCloud
+from pydrake.systems.framework import Context, Diagram, DiagramBuilder
+from pydrake.systems.lcm import LcmBuses
+from pydrake.systems.primitives import ConstantVectorSource, SharedPointerSystem
+from pydrake.systems.sensors import ApplyCameraConfig, CameraConfig, PixelType, RgbdSensor
+
+from bimanual.station.models import make_parser, resolve_model_uri, use_canonical_models
+from bimanual.station.scenario import ArmConfig, Region, Scenario, ScenarioError, load_scenario
+
+IIWA_LINK_BASE = "iiwa_link_0"
+IIWA_LINK_FLANGE = "iiwa_link_7"
+WSG_BODY = "body"
+
+
+def make_station(
+    scenario: Scenario | str | Path,
+    meshcat: Meshcat | None = None,
+    canonical: bool | None = None,
+    drake_models: str | Path | None = None,
+) -> Diagram:
+    """Builds the station Diagram for a scenario.
+
+    Args:
+        scenario: A ``Scenario``, a scenario name or a path to a scenario file.
+        meshcat: If given, a MeshcatVisualizer (illustration geometry) is added.
+        canonical: Load Drake's canonical models instead of the bundled ones (default: the
+            ``BIMANUAL_CANONICAL_MODELS`` environment variable, else False).
+        drake_models: A local copy of Drake's ``drake_models`` package (canonical mode).
+
+    Returns:
+        The station Diagram, named ``station_<scenario name>``.
+    """
+    if not isinstance(scenario, Scenario):
+        scenario = load_scenario(scenario)
+    canonical = use_canonical_models(canonical)
+    builder = DiagramBuilder()
+    plant, scene_graph = AddMultibodyPlant(scenario.plant_config, builder)
+    parser = make_parser(plant, canonical=canonical, drake_models=drake_models)
+    directives = ModelDirectives(directives=_with_model_uris(scenario, canonical))
+    try:
+        ProcessModelDirectives(directives, plant, parser)
+    except Exception as e:
+        raise ScenarioError(f"scenario '{scenario.name}': the directives failed to load: {e}") from e
+    plant.Finalize()
+
+    for arm in scenario.arms.values():
+        add_iiwa_driver(builder, plant, arm, scenario, canonical, drake_models)
+        add_wsg_driver(builder, plant, arm)
+    lcm_buses = LcmBuses()
+    lcm_buses.Add("default", DrakeLcm(LcmBuses.kLcmUrlMemqNull))  # cameras publish nowhere
+    for camera in scenario.cameras:
+        add_camera(builder, camera, lcm_buses)
+
+    builder.ExportOutput(plant.get_body_poses_output_port(), "body_poses")
+    builder.ExportOutput(scene_graph.get_query_output_port(), "query_object")
+    builder.ExportOutput(plant.get_contact_results_output_port(), "contact_results")
+    builder.ExportOutput(plant.get_state_output_port(), "plant_state")
+    if meshcat is not None:
+        MeshcatVisualizer.AddToBuilder(
+            builder, scene_graph, meshcat, MeshcatVisualizerParams(role=Role.kIllustration)
+        )
+    station = builder.Build()
+    station.set_name(f"station_{scenario.name}")
+    return station
+
+
+def _with_model_uris(scenario: Scenario, canonical: bool) -> list:
+    """Returns the scenario's directives with model files mapped for the model mode."""
+    directives = []
+    for directive in scenario.directives:
+        if directive.add_model and canonical:
+            directive = _copy_directive(directive)
+            directive.add_model.file = resolve_model_uri(directive.add_model.file, canonical)
+        directives.append(directive)
+    return directives
+
+
+def _copy_directive(directive):
+    """Returns a deep copy of a ModelDirective (pydrake's bound types support it)."""
+    return copy.deepcopy(directive)
+
+
+def add_iiwa_driver(
+    builder: DiagramBuilder,
+    plant: MultibodyPlant,
+    arm: ArmConfig,
+    scenario: Scenario,
+    canonical: bool,
+    drake_models: str | Path | None,
+) -> SimIiwaDriver:
+    """Adds pydrake's SimIiwaDriver for one arm and exports its ports as ``<iiwa>.<port>``.
+
+    Args:
+        builder: The station's builder (the plant is already finalized).
+        plant: The station's plant.
+        arm: Which instances form the arm, and the driver settings.
+        scenario: The scenario (for the arm's model file).
+        canonical: Whether canonical models are loaded (for the controller plant's model).
+        drake_models: Local drake_models path in canonical mode.
+
+    Returns:
+        The driver system.
+    """
+    iiwa = plant.GetModelInstanceByName(arm.iiwa)
+    controller_plant = make_controller_plant(plant, arm, scenario, canonical, drake_models)
+    SharedPointerSystem.AddToBuilder(builder, controller_plant)  # the diagram keeps it alive
+    driver = SimIiwaDriver.AddToBuilder(builder, plant, iiwa, arm.driver, controller_plant)
+    driver.set_name(f"{arm.iiwa}.driver")
+    for i in range(driver.num_input_ports()):
+        port = driver.get_input_port(i)
+        if not builder.IsConnectedOrExported(port):  # the plant already feeds the others
+            builder.ExportInput(port, f"{arm.iiwa}.{port.get_name()}")
+    for i in range(driver.num_output_ports()):
+        port = driver.get_output_port(i)
+        builder.ExportOutput(port, f"{arm.iiwa}.{port.get_name()}")
+    return driver
+
+
+def make_controller_plant(
+    plant: MultibodyPlant,
+    arm: ArmConfig,
+    scenario: Scenario,
+    canonical: bool,
+    drake_models: str | Path | None,
+) -> MultibodyPlant:
+    """Builds the 7-dof plant the arm's driver and motion planning use.
+
+    The iiwa is welded at its base pose in the station's world, so world-frame targets are
+    right, and the gripper is one rigid body with the gripper's composite inertia.
+
+    Args:
+        plant: The station's (finalized) plant.
+        arm: The arm's instances.
+        scenario: The scenario (for the iiwa's model file).
+        canonical: Whether canonical models are loaded.
+        drake_models: Local drake_models path in canonical mode.
+
+    Returns:
+        A finalized continuous MultibodyPlant with one model instance, ``arm.iiwa``.
+    """
+    context = plant.CreateDefaultContext()
+    iiwa = plant.GetModelInstanceByName(arm.iiwa)
+    wsg = plant.GetModelInstanceByName(arm.wsg)
+    base = plant.GetFrameByName(IIWA_LINK_BASE, iiwa)
+    flange = plant.GetFrameByName(IIWA_LINK_FLANGE, iiwa)
+    gripper = plant.GetFrameByName(WSG_BODY, wsg)
+    X_WB = base.CalcPoseInWorld(context)
+    X_7G = plant.CalcRelativeTransform(context, flange, gripper)
+    M_GGo_G = plant.CalcSpatialInertia(context, gripper, plant.GetBodyIndices(wsg))
+
+    controller_plant = MultibodyPlant(time_step=0.0)
+    parser = make_parser(controller_plant, canonical=canonical, drake_models=drake_models)
+    parser.SetAutoRenaming(True)
+    uri = resolve_model_uri(scenario.model_files()[arm.iiwa], canonical)
+    (instance,) = parser.AddModels(url=uri)
+    controller_plant.RenameModelInstance(instance, arm.iiwa)
+    controller_plant.WeldFrames(
+        controller_plant.world_frame(), controller_plant.GetFrameByName(IIWA_LINK_BASE, instance), X_WB
+    )
+    hand = controller_plant.AddRigidBody(f"{arm.wsg}_lumped", instance, M_GGo_G)
+    controller_plant.WeldFrames(
+        controller_plant.GetFrameByName(IIWA_LINK_FLANGE, instance), hand.body_frame(), X_7G
+    )
+    controller_plant.Finalize()
+    return controller_plant
+
+
+def add_wsg_driver(builder: DiagramBuilder, plant: MultibodyPlant, arm: ArmConfig) -> SchunkWsgPositionController:
+    """Adds pydrake's SchunkWsgPositionController for one gripper and exports its ports.
+
+    The controller takes the arm's ``wsg_driver`` gains. (The controller's own default,
+    kp = 200 N/m, squeezes with only 200 N/m times the fingers' opening when commanded closed:
+    6.6 N on a sugar box, 3.3 cm between the fingers, which then turned in the receiver's grip
+    and fell in hand-over seeds 57, 92, 155 and 190.)
+
+    Exports ``<wsg>.position`` (desired finger opening, m), ``<wsg>.force_limit`` (optional,
+    N), ``<wsg>.state_measured`` ([opening, opening rate]) and ``<wsg>.force_measured``.
+
+    Returns:
+        The controller system.
+    """
+    wsg = plant.GetModelInstanceByName(arm.wsg)
+    kp, _, kd = arm.wsg_driver.pid_gains
+    controller = builder.AddSystem(
+        SchunkWsgPositionController(kp_command=kp, kd_command=kd, default_force_limit=arm.wsg_force_limit))
+    controller.set_name(f"{arm.wsg}.controller")
+    builder.Connect(plant.get_state_output_port(wsg), controller.GetInputPort("state"))
+    builder.Connect(controller.GetOutputPort("generalized_force"), plant.get_actuation_input_port(wsg))
+    builder.ExportInput(controller.GetInputPort("desired_position"), f"{arm.wsg}.position")
+    builder.ExportInput(controller.GetInputPort("force_limit"), f"{arm.wsg}.force_limit")
+    to_wsg_state = builder.AddSystem(MakeMultibodyStateToWsgStateSystem())
+    to_wsg_state.set_name(f"{arm.wsg}.state_to_width")
+    builder.Connect(plant.get_state_output_port(wsg), to_wsg_state.get_input_port())
+    builder.ExportOutput(to_wsg_state.get_output_port(), f"{arm.wsg}.state_measured")
+    builder.ExportOutput(controller.GetOutputPort("grip_force"), f"{arm.wsg}.force_measured")
+    return controller
+
+
+def add_camera(builder: DiagramBuilder, camera: CameraConfig, lcm_buses: LcmBuses) -> RgbdSensor:
+    """Adds an RGB-D camera (ApplyCameraConfig) and its world-frame point cloud.
+
+    Exports ``<camera>.rgb_image``, ``<camera>.depth_image`` and ``<camera>.point_cloud``
+    (XYZ and RGB, in the world frame).
+
+    Returns:
+        The RgbdSensor.
+    """
+    ApplyCameraConfig(config=camera, builder=builder, lcm_buses=lcm_buses)
+    sensor = builder.GetSubsystemByName(f"rgbd_sensor_{camera.name}")
+    builder.ExportOutput(sensor.color_image_output_port(), f"{camera.name}.rgb_image")
+    builder.ExportOutput(sensor.depth_image_32F_output_port(), f"{camera.name}.depth_image")
+    to_cloud = builder.AddSystem(
+        DepthImageToPointCloud(
+            camera_info=sensor.default_depth_render_camera().core().intrinsics(),
+            pixel_type=PixelType.kDepth32F,
+            fields=BaseField.kXYZs | BaseField.kRGBs,
+        )
+    )
+    to_cloud.set_name(f"{camera.name}.to_point_cloud")
+    builder.Connect(sensor.depth_image_32F_output_port(), to_cloud.depth_image_input_port())
+    builder.Connect(sensor.color_image_output_port(), to_cloud.color_image_input_port())
+    builder.Connect(sensor.body_pose_in_world_output_port(), to_cloud.camera_pose_input_port())
+    builder.ExportOutput(to_cloud.point_cloud_output_port(), f"{camera.name}.point_cloud")
+    return sensor
+
+
+def station_plant(station: Diagram) -> MultibodyPlant:
+    """Returns the station's MultibodyPlant (the subsystem named ``plant``)."""
+    return station.GetSubsystemByName("plant")
+
+
+def default_commands(station: Diagram, scenario: Scenario) -> dict[str, np.ndarray]:
+    """Returns the commands that hold every arm and gripper at its default.
+
+    Args:
+        station: A station built from ``scenario``.
+        scenario: The scenario.
+
+    Returns:
+        {input port name: value}: ``<iiwa>.position`` = the plant's default joint positions,
+        ``<wsg>.position`` = the default finger opening (right minus left finger position).
+    """
+    plant = station_plant(station)
+    commands = {}
+    for arm in scenario.arms.values():
+        iiwa = plant.GetModelInstanceByName(arm.iiwa)
+        commands[f"{arm.iiwa}.position"] = plant.GetDefaultPositions(iiwa)
+        commands[f"{arm.wsg}.position"] = np.array([default_wsg_opening(plant, arm)])
+    return commands
+
+
+def default_wsg_opening(plant: MultibodyPlant, arm: ArmConfig) -> float:
+    """Returns the gripper's default finger opening (m): right minus left finger position."""
+    wsg = plant.GetModelInstanceByName(arm.wsg)
+    q_left = plant.GetJointByName("left_finger_sliding_joint", wsg).default_positions()[0]
+    q_right = plant.GetJointByName("right_finger_sliding_joint", wsg).default_positions()[0]
+    return q_right - q_left
+
+
+def connect_constant_commands(
+    builder: DiagramBuilder, station: Diagram, commands: dict[str, np.ndarray]
+) -> None:
+    """Feeds each named station input a constant (e.g. ``default_commands``).
+
+    Args:
+        builder: The builder the station was added to.
+        station: The station system.
+        commands: {input port name: constant value}.
+    """
+    for port_name, value in commands.items():
+        source = builder.AddSystem(ConstantVectorSource(np.asarray(value, dtype=float)))
+        source.set_name(f"{port_name}.constant")
+        builder.Connect(source.get_output_port(), station.GetInputPort(port_name))
+
+
+def region_pose(plant: MultibodyPlant, plant_context: Context, region: Region) -> RigidTransform:
+    """Returns X_WR, the world pose of the frame a region's box is expressed in."""
+    if region.frame == "world":
+        return RigidTransform()
+    return GetScopedFrameByName(plant, region.frame).CalcPoseInWorld(plant_context)
+
+
+def base_pose(plant: MultibodyPlant, arm: ArmConfig) -> RigidTransform:
+    """Returns X_WB, the world pose of an arm's base link (welded, so context-free)."""
+    context = plant.CreateDefaultContext()
+    iiwa = plant.GetModelInstanceByName(arm.iiwa)
+    return plant.GetFrameByName(IIWA_LINK_BASE, iiwa).CalcPoseInWorld(context)

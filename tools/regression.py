@@ -1,0 +1,118 @@
+"""Records seeded trials of every comparison cell, and compares two such recordings.
+
+A refactoring must not change what the robots do. Record before it, record after it, compare:
+
+    .venv/bin/python tools/regression.py record out/regression/before   # seeds 0-9, every cell
+    .venv/bin/python tools/regression.py record out/regression/after
+    .venv/bin/python tools/regression.py diff out/regression/before out/regression/after
+
+``record`` writes one ``<design>__<task>__<seed>.json`` per trial (the trial's JSON record) and
+skips trials already there, so an interrupted recording resumes. ``diff`` prints JSON: how many
+trials are identical and, for the others, which fields differ. Wall-clock fields
+(``wall_time_s``) and compute timings (``grasp_compute_s``, ``plan_compute_s``: only their counts
+are compared) are ignored, since they vary between runs of the same code.
+"""
+
+from __future__ import annotations
+
+import argparse
+import concurrent.futures as futures
+import json
+import sys
+from pathlib import Path
+
+# Fields that measure the computer, not the robots.
+WALL_CLOCK_FIELDS = ("wall_time_s",)
+TIMING_LISTS = ("grasp_compute_s", "plan_compute_s")
+
+
+def cells() -> list[tuple[str, str]]:
+    """Returns the (design, task) pairs that ``compare`` attempts."""
+    from bimanual.evaluation.compare import comparison_matrix
+
+    return [(c.design, c.task) for c in comparison_matrix() if c.attempted]
+
+
+def run_one(design: str, task: str, seed: int) -> dict:
+    """Runs one trial; returns its JSON record."""
+    from bimanual.evaluation.runner import quiet_drake_warnings, run_trial
+
+    with quiet_drake_warnings():
+        return run_trial(design, task, seed).to_json()
+
+
+def record(out: Path, seeds: list[int], workers: int) -> None:
+    """Runs every cell's seeds into ``out``, one file per trial, skipping those already there."""
+    out.mkdir(parents=True, exist_ok=True)
+    jobs = [(d, t, s) for d, t in cells() for s in seeds if not (out / f"{d}__{t}__{s}.json").exists()]
+    print(f"regression: {len(jobs)} trials to run into {out}", file=sys.stderr)
+    with futures.ProcessPoolExecutor(max_workers=workers) as pool:
+        pending = {pool.submit(run_one, *job): job for job in jobs}
+        for done, future in enumerate(futures.as_completed(pending), start=1):
+            design, task, seed = pending[future]
+            trial = future.result()
+            path = out / f"{design}__{task}__{seed}.json"
+            path.write_text(json.dumps(trial, indent=2, sort_keys=True) + "\n")
+            print(f"[{done}/{len(jobs)}] {path.name}: success={trial['success']} "
+                  f"{trial['wall_time_s']:.0f} s", file=sys.stderr)
+
+
+def comparable(trial: dict) -> dict:
+    """Returns the trial without the fields that measure the computer (timing lists become counts)."""
+    kept = {k: v for k, v in trial.items() if k not in WALL_CLOCK_FIELDS}
+    for key in TIMING_LISTS:
+        kept[key] = len(kept.get(key, []))
+    return kept
+
+
+def differences(a: object, b: object, where: str = "") -> list[str]:
+    """Returns the paths at which two JSON values differ."""
+    if isinstance(a, dict) and isinstance(b, dict):
+        return [path for key in sorted(set(a) | set(b))
+                for path in differences(a.get(key), b.get(key), f"{where}.{key}" if where else key)]
+    if isinstance(a, list) and isinstance(b, list) and len(a) == len(b):
+        return [path for i, (x, y) in enumerate(zip(a, b)) for path in differences(x, y, f"{where}[{i}]")]
+    return [] if a == b else [where or "(root)"]
+
+
+def diff(before: Path, after: Path) -> dict:
+    """Compares two recordings file by file.
+
+    Returns:
+        {"trials": files in either, "identical": count, "missing": files in only one,
+        "differing": {file: [field paths]}}.
+    """
+    names = sorted({p.name for p in before.glob("*.json")} | {p.name for p in after.glob("*.json")})
+    missing = [n for n in names if not (before / n).exists() or not (after / n).exists()]
+    differing = {}
+    for name in (n for n in names if n not in missing):
+        a = comparable(json.loads((before / name).read_text()))
+        b = comparable(json.loads((after / name).read_text()))
+        if paths := differences(a, b):
+            differing[name] = paths
+    return {"trials": len(names), "identical": len(names) - len(missing) - len(differing),
+            "missing": missing, "differing": differing}
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Runs ``record`` or ``diff``; returns the exit code (1 when the recordings differ)."""
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    commands = parser.add_subparsers(dest="command", required=True)
+    rec = commands.add_parser("record", help="run seeded trials of every cell into a folder")
+    rec.add_argument("out", type=Path)
+    rec.add_argument("--seeds", type=int, default=10, help="seeds 0..N-1 (default 10)")
+    rec.add_argument("--workers", type=int, default=2)
+    cmp = commands.add_parser("diff", help="compare two recordings")
+    cmp.add_argument("before", type=Path)
+    cmp.add_argument("after", type=Path)
+    args = parser.parse_args(argv)
+    if args.command == "record":
+        record(args.out, list(range(args.seeds)), args.workers)
+        return 0
+    report = diff(args.before, args.after)
+    print(json.dumps(report, indent=2))
+    return 0 if report["identical"] == report["trials"] else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())
