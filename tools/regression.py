@@ -9,8 +9,11 @@ A refactoring must not change what the robots do. Record before it, record after
 ``record`` writes one ``<design>__<task>__<seed>.json`` per trial (the trial's JSON record) and
 skips trials already there, so an interrupted recording resumes. ``diff`` prints JSON: how many
 trials are identical and, for the others, which fields differ. Wall-clock fields
-(``wall_time_s``) and compute timings (``grasp_compute_s``, ``plan_compute_s``: only their counts
-are compared) are ignored, since they vary between runs of the same code.
+(``wall_time_s``, every ``compute_s``) are ignored and of the compute-timing lists
+(``grasp_compute_s``, ``plan_compute_s``, ``handover_grasp_s``) only the counts are compared,
+since they vary between runs of the same code.
+
+``--cells signaling__handover --seeds 1`` records a subset (a quick check while refactoring).
 """
 
 from __future__ import annotations
@@ -22,8 +25,8 @@ import sys
 from pathlib import Path
 
 # Fields that measure the computer, not the robots.
-WALL_CLOCK_FIELDS = ("wall_time_s",)
-TIMING_LISTS = ("grasp_compute_s", "plan_compute_s")
+WALL_CLOCK_FIELDS = ("wall_time_s", "compute_s")
+TIMING_LISTS = ("grasp_compute_s", "plan_compute_s", "handover_grasp_s")
 
 
 def cells() -> list[tuple[str, str]]:
@@ -41,10 +44,18 @@ def run_one(design: str, task: str, seed: int) -> dict:
         return run_trial(design, task, seed).to_json()
 
 
-def record(out: Path, seeds: list[int], workers: int) -> None:
-    """Runs every cell's seeds into ``out``, one file per trial, skipping those already there."""
+def record(out: Path, seeds: list[int], workers: int, only: list[str] | None = None) -> None:
+    """Runs every cell's seeds into ``out``, one file per trial, skipping those already there.
+
+    Args:
+        out: The recording's folder.
+        seeds: The seeds of every cell.
+        workers: Worker processes.
+        only: Only these cells (``<design>__<task>``); None for all.
+    """
     out.mkdir(parents=True, exist_ok=True)
-    jobs = [(d, t, s) for d, t in cells() for s in seeds if not (out / f"{d}__{t}__{s}.json").exists()]
+    chosen = [(d, t) for d, t in cells() if only is None or f"{d}__{t}" in only]
+    jobs = [(d, t, s) for d, t in chosen for s in seeds if not (out / f"{d}__{t}__{s}.json").exists()]
     print(f"regression: {len(jobs)} trials to run into {out}", file=sys.stderr)
     with futures.ProcessPoolExecutor(max_workers=workers) as pool:
         pending = {pool.submit(run_one, *job): job for job in jobs}
@@ -57,11 +68,20 @@ def record(out: Path, seeds: list[int], workers: int) -> None:
                   f"{trial['wall_time_s']:.0f} s", file=sys.stderr)
 
 
-def comparable(trial: dict) -> dict:
-    """Returns the trial without the fields that measure the computer (timing lists become counts)."""
-    kept = {k: v for k, v in trial.items() if k not in WALL_CLOCK_FIELDS}
-    for key in TIMING_LISTS:
-        kept[key] = len(kept.get(key, []))
+def comparable(value: object) -> object:
+    """Returns a JSON value without the fields that measure the computer (timing lists become counts)."""
+    if isinstance(value, list):
+        return [comparable(v) for v in value]
+    if not isinstance(value, dict):
+        return value
+    kept = {}
+    for key, v in value.items():
+        if key in WALL_CLOCK_FIELDS:
+            continue
+        if key in TIMING_LISTS and isinstance(v, (list, dict)):
+            kept[key] = {k: len(x) for k, x in v.items()} if isinstance(v, dict) else len(v)
+        else:
+            kept[key] = comparable(v)
     return kept
 
 
@@ -102,12 +122,13 @@ def main(argv: list[str] | None = None) -> int:
     rec.add_argument("out", type=Path)
     rec.add_argument("--seeds", type=int, default=10, help="seeds 0..N-1 (default 10)")
     rec.add_argument("--workers", type=int, default=2)
+    rec.add_argument("--cells", nargs="+", help="only these cells (<design>__<task>)")
     cmp = commands.add_parser("diff", help="compare two recordings")
     cmp.add_argument("before", type=Path)
     cmp.add_argument("after", type=Path)
     args = parser.parse_args(argv)
     if args.command == "record":
-        record(args.out, list(range(args.seeds)), args.workers)
+        record(args.out, list(range(args.seeds)), args.workers, args.cells)
         return 0
     report = diff(args.before, args.after)
     print(json.dumps(report, indent=2))
