@@ -8,6 +8,8 @@ from __future__ import annotations
 
 import dataclasses as dc
 import time
+from collections.abc import Callable
+from enum import Enum
 
 import numpy as np
 from pydrake.common.value import AbstractValue
@@ -93,15 +95,25 @@ class Stopwatch:
 
 @dc.dataclass
 class ArmMemory:
-    """The mutable part of one arm's state machine (kept in the controller's abstract state)."""
+    """The mutable part of one arm's state machine (kept in the controller's abstract state).
 
-    mode: str = "start"
+    A design subclasses it with typed fields for what its arms remember (attempt counts, the
+    grasp chosen, ...). ``counters`` and ``data`` are untyped leftovers for designs not yet
+    converted.
+
+    Attributes:
+        mode: The arm's current mode (a member of the design's mode Enum).
+        plan: The key-frame plan it follows (None before the first).
+        mode_since: When it entered the mode (s).
+    """
+
+    mode: Enum | str = "start"
     plan: KeyframePlan | None = None
     mode_since: float = 0.0
     counters: dict = dc.field(default_factory=dict)
     data: dict = dc.field(default_factory=dict)
 
-    def enter(self, mode: str, t: float, plan: KeyframePlan | None = None) -> None:
+    def enter(self, mode: Enum | str, t: float, plan: KeyframePlan | None = None) -> None:
         """Switches to ``mode`` at time t (keeping the plan unless a new one is given)."""
         self.mode, self.mode_since = mode, t
         if plan is not None:
@@ -111,20 +123,26 @@ class ArmMemory:
         """True when the current plan's last key frame has passed."""
         return self.plan is None or t >= self.plan.end_time
 
+    def copy(self) -> "ArmMemory":
+        """Returns the copy that the next control step updates (the context keeps this one)."""
+        return dc.replace(self, counters=dict(self.counters), data=dict(self.data))
+
 
 class PlanFollowingController(LeafSystem):
     """A LeafSystem base for arm controllers that follow key-frame plans.
 
-    Subclasses declare their inputs, call ``declare_arm_outputs`` for each arm they drive and
-    implement ``step(context, memories)``, called every ``period_s``; the outputs evaluate each
-    arm's current plan at the context time.
+    Subclasses declare their inputs and implement ``step(context, memories)``, called every
+    ``period_s`` with a copy of each arm's memory (of the type ``memory`` makes) to update. The
+    outputs ``X_WG_desired`` and ``wsg_position`` (prefixed ``<arm>.`` when it drives two arms)
+    evaluate each arm's current plan at the context time.
     """
 
-    def __init__(self, arm_names: tuple[str, ...], period_s: float = 0.05):
+    def __init__(self, arm_names: tuple[str, ...], period_s: float = 0.05,
+                 memory: Callable[[], ArmMemory] = ArmMemory):
         super().__init__()
         self._arm_names = arm_names
         self.events: list[tuple[float, str, str, str]] = []  # (time, arm, new mode, why): the trace
-        self._memory_index = self.DeclareAbstractState(AbstractValue.Make({a: ArmMemory() for a in arm_names}))
+        self._memory_index = self.DeclareAbstractState(AbstractValue.Make({a: memory() for a in arm_names}))
         self.DeclarePeriodicUnrestrictedUpdateEvent(period_s, 0.0, self._update)
         prefix = (lambda a: "") if len(arm_names) == 1 else (lambda a: f"{a}.")
         for arm in arm_names:
@@ -133,19 +151,19 @@ class PlanFollowingController(LeafSystem):
             self.DeclareVectorOutputPort(f"{prefix(arm)}wsg_position", 1,
                                          lambda c, out, arm=arm: out.SetAtIndex(0, self._opening(c, arm)))
 
-    def enter(self, memory: ArmMemory, arm: str, mode: str, t: float, plan: KeyframePlan | None = None,
+    def enter(self, memory: ArmMemory, arm: str, mode: Enum | str, t: float, plan: KeyframePlan | None = None,
               why: str = "") -> None:
-        """Switches an arm's state machine to ``mode`` and records the transition in ``events``."""
+        """Switches an arm's state machine to ``mode`` and records the transition in ``events``
+        (by the mode's value, e.g. ``"choose"``)."""
         memory.enter(mode, t, plan)
-        self.events.append((round(t, 3), arm, mode, why))
+        self.events.append((round(t, 3), arm, mode.value if isinstance(mode, Enum) else mode, why))
 
     def memories(self, context: Context) -> dict[str, ArmMemory]:
         """Returns the arms' memories in a context (read only)."""
         return context.get_abstract_state(self._memory_index).get_value()
 
     def _update(self, context: Context, state) -> None:
-        memories = {a: dc.replace(m, counters=dict(m.counters), data=dict(m.data))
-                    for a, m in self.memories(context).items()}
+        memories = {a: m.copy() for a, m in self.memories(context).items()}
         self.step(context, memories)
         state.get_mutable_abstract_state(self._memory_index).set_value(memories)
 
