@@ -8,7 +8,8 @@ import pytest
 
 from bimanual.designs.base import input_sources
 from bimanual.planning.geofence import geofence_between, in_own_half, virtual_wall
-from bimanual.designs.geofenced.controller import GeofenceParams, arm_workspaces
+from bimanual.designs.geofenced.params import GeofenceParams
+from bimanual.designs.geofenced.workspace import arm_workspaces
 from bimanual.evaluation.runner import build_trial
 from bimanual.station.scenario import load_scenario
 from bimanual.station.builder import make_station
@@ -52,7 +53,7 @@ def test_every_path_way_point_lies_in_its_arms_half():
     params = GeofenceParams()
     for arm_name, workspace in arm_workspaces(make_station(scenario), scenario, params).items():
         points = np.array([X.translation() for X in workspace.path])
-        assert np.all(workspace.fence.signed_distance(points) >= 0.5 * params.band + params.side_offset - 1e-9)
+        assert np.all(workspace.fence.signed_distance(points) >= 0.5 * params.fence.band + params.path.side_offset - 1e-9)
         # the gripper points down along the whole path
         assert all(X.rotation().matrix()[2, 1] == pytest.approx(-1.0) for X in workspace.path)
 
@@ -70,6 +71,6 @@ def test_a_seeded_trial_delivers_its_objects_without_contact_or_crossing():
     assert result.arm_contacts == 0 and result.objects_dropped == 0
     p_WG = trial.monitor.log.gripper_positions()
     fence = trial.controllers.controllers["left"].workspace.fence
-    half_band = 0.5 * trial.controllers.controllers["left"].params.band
+    half_band = 0.5 * trial.controllers.controllers["left"].params.fence.band
     assert fence.signed_distance(p_WG[:, 0]).min() > half_band
     assert fence.signed_distance(p_WG[:, 1]).max() < -half_band

@@ -1,0 +1,127 @@
+"""The workspace assumptions of the geofenced design, derived from the scenario.
+
+Each arm is told its half of the source bin (the side of the geofence, the plane halfway between
+the two bases, where its own base stands), the bins, and a pre-planned path on its own side from
+its safe location to its drop-off. Nothing here tells an arm about the other arm.
+"""
+
+from __future__ import annotations
+
+import dataclasses as dc
+
+import numpy as np
+from pydrake.math import RigidTransform
+from pydrake.systems.framework import Diagram
+
+from bimanual.designs.geofenced.params import GeofenceParams, PathParams
+from bimanual.planning.geofence import Plane, geofence_between
+from bimanual.skills.controller import RegionView, down_pose
+from bimanual.skills.grasping import closest_equivalent_grasp
+from bimanual.skills.perception import region_model_boxes
+from bimanual.station.builder import base_pose, region_pose, station_plant
+from bimanual.station.scenario import Scenario
+
+
+@dc.dataclass(frozen=True)
+class ArmWorkspace:
+    """What one arm's controller is told about its workspace (nothing about the other arm).
+
+    Attributes:
+        arm_name: ``left`` or ``right``.
+        fence: The geofence, normal pointing into this arm's half.
+        source: The source bin.
+        destination: The destination bin.
+        path: The pre-planned path, way points from the safe location (first) to the drop-off (last).
+    """
+
+    arm_name: str
+    fence: Plane
+    source: RegionView
+    destination: RegionView
+    path: tuple[RigidTransform, ...]
+
+
+def safe_path(p_WB: np.ndarray, fence: Plane, source: RegionView, destination: RegionView,
+              path: PathParams, band: float) -> tuple[RigidTransform, ...]:
+    """Returns an arm's pre-planned path from its safe location to its drop-off.
+
+    The path is an arc around the arm's own base, at ``path.path_radius`` and the safe height,
+    that swings from the source bin's side to the destination's side the short way round (joint 1
+    turns less than half a turn, well within its limits). Way points that would lie within
+    ``path.side_offset`` of the band are pushed back into the arm's own half along the fence's
+    normal, so every way point, and every straight segment between them (a half-space is convex),
+    stays in the arm's half. Its ends are the safe location (above the source bin, toward the
+    base) and the drop-off (above the arm's half of the destination bin). The gripper points
+    down, its fingers closing along the radius.
+
+    Args:
+        p_WB: The arm's base position.
+        fence: The geofence, normal into the arm's half.
+        source: The source bin.
+        destination: The destination bin.
+        path: Heights, radius and offset.
+        band: The width of the geofence's tolerance band (m).
+
+    Returns:
+        The way points X_WG, safe location first, drop-off last.
+    """
+    n = fence.normal
+    into_half = lambda p: p + max(0.0, path.side_offset + 0.5 * band - fence.signed_distance(p)) * n  # noqa: E731
+    p_drop = into_half(destination.center_W())
+    p_drop[2] = path.drop_height
+    start = _angle(source.center_W() - p_WB)
+    sweep = (_angle(p_drop - p_WB) - start + np.pi) % (2 * np.pi) - np.pi  # the short way, in (-pi, pi]
+    steps = max(2, int(np.ceil(abs(sweep) / np.deg2rad(40))))
+    poses = []
+    for angle in start + sweep * np.linspace(0, 1, steps + 1)[:-1]:
+        radial = np.array([np.cos(angle), np.sin(angle), 0.0])
+        p = into_half(p_WB + path.path_radius * radial)
+        p[2] = path.safe_height
+        poses.append(down_pose(p, radial))
+    poses.append(down_pose(p_drop, p_drop - p_WB))
+    for i in range(1, len(poses)):
+        poses[i] = closest_equivalent_grasp(poses[i], poses[i - 1])
+    return tuple(poses)
+
+
+def _angle(v: np.ndarray) -> float:
+    """Returns the heading of a vector in the floor plane (rad)."""
+    return float(np.arctan2(v[1], v[0]))
+
+
+def arm_workspaces(station: Diagram, scenario: Scenario, params: GeofenceParams,
+                   source: str = "bin_source", destination: str = "bin_destination") -> dict[str, ArmWorkspace]:
+    """Derives each arm's geofence half, bins and pre-planned path from the scenario.
+
+    Args:
+        station: The station.
+        scenario: Its scenario (two arms named ``left`` and ``right``).
+        params: The design's settings.
+        source: The region both arms pick from.
+        destination: The region both arms drop into.
+
+    Returns:
+        {arm name: its workspace}.
+    """
+    plant = station_plant(station)
+    context = station.CreateDefaultContext()
+    plant_context = plant.GetMyContextFromRoot(context)
+    p_WB = {name: base_pose(plant, arm).translation() for name, arm in scenario.arms.items()}
+    fence = geofence_between(p_WB["left"], p_WB["right"])
+    views = {}
+    for name in (source, destination):
+        region = scenario.regions[name]
+        views[name] = RegionView(name, region, region_pose(plant, plant_context, region),
+                                 tuple(region_model_boxes(station, context, region)))
+    workspaces = {}
+    for arm_name, arm_fence in (("left", fence), ("right", fence.flipped())):
+        path = safe_path(p_WB[arm_name], arm_fence, views[source], views[destination], params.path, params.fence.band)
+        workspaces[arm_name] = ArmWorkspace(arm_name, arm_fence, views[source], views[destination], path)
+    return workspaces
+
+
+def dead_band_objects(spawn, fence: Plane, params: GeofenceParams) -> list[str]:
+    """Returns the objects whose centres start in the dead area (neither arm will pick them)."""
+    reach = 0.5 * params.fence.band + params.fence.dead_zone
+    return sorted(name for name, X_WO in spawn.object_poses.items()
+                  if abs(fence.signed_distance(X_WO.translation())) <= reach)
