@@ -26,7 +26,7 @@ from bimanual.designs.registry import DESIGNS, Design, register, get_design
 from bimanual.evaluation.results import TrialResult, summarize
 from bimanual.evaluation.runner import run_benchmark
 from bimanual.designs.single import together
-from bimanual.designs.single.controller import joint_plan_summary
+from bimanual.designs.single.stats import joint_plan_summary
 
 TOGETHER = "single_together"
 MOVE_KEYS = ("together_moves", "turn_moves", "checked_together", "checked_turns", "checks")
@@ -42,7 +42,7 @@ def register_together() -> None:
 
 def add_schedule_summary(report: dict) -> dict:
     """Adds to a report's summary the contact rate, the joint plans' summary and how the joint
-    moves went (``single_controller.move_counts``: totals over the trials; the median gap between
+    moves went (``bimanual.designs.single.stats.move_counts``: totals over the trials; the median gap between
     a trial's smallest predicted whole-arm distance on its joint plans and the monitor's measured
     one, which also covers the picks)."""
     trials = report["trials"]

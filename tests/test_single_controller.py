@@ -1,6 +1,7 @@
-"""Design 3, single: one LeafSystem reads both arms, grippers and bins and drives both arms; the
-geofence comes from the scenario; the joint plans keep the grippers >= d apart; an arm picks only
-its own objects; a seeded crossing trial succeeds without an arm-arm contact."""
+"""Design 3, single: one LeafSystem reads both arms, grippers and bins and drives both arms; its
+transitions are tables; the geofence comes from the scenario; the joint plans keep the grippers
+>= d apart; an arm picks only its own objects; a seeded crossing trial succeeds without an
+arm-arm contact."""
 
 from __future__ import annotations
 
@@ -14,28 +15,33 @@ from bimanual.designs.registry import check_design_can_do, get_design
 from bimanual.planning.recursive_planner import abruptness
 from bimanual.evaluation.runner import build_trial
 from bimanual.station.scenario import load_scenario
-from bimanual.designs.single.controller import (
-    SingleController,
-    SingleParams,
-    closed_on_object,
-    crossing_fence,
-    layout_for,
-    straddles,
+from bimanual.designs.single.arm_table import ARM_ACTIVITIES, ARM_TABLE
+from bimanual.designs.single.controller import SingleController
+from bimanual.designs.single.joint_plans import arm_plans, plan_joint
+from bimanual.designs.single.layout import crossing_fence, layout_for, straddles
+from bimanual.designs.single.modes import Mode, SingleArmMemory
+from bimanual.designs.single.ownership import (
+    chromaticity,
     delivered_points,
     foreign_points,
     given_up_points,
-    arm_plans,
-    chromaticity,
-    joint_plan_summary,
-    joint_targets,
     mostly_marked_objects,
     near,
+)
+from bimanual.designs.single.params import SingleParams
+from bimanual.designs.single.picking import closed_on_object, rolled, same_grasp
+from bimanual.designs.single.safety import SAFETY
+from bimanual.designs.single.scheduler import (
+    PARK,
+    TOGETHER_FIRST,
+    TURNS,
+    joint_targets,
+    joint_transitions,
     next_joint_move,
-    plan_joint,
-    rolled,
-    same_grasp,
     together_moves,
 )
+from bimanual.designs.single.stats import joint_plan_summary
+from bimanual.skills.state_machine import check_table, fire
 from bimanual.planning.geofence import geofence_between
 from bimanual.planning.clearance import ArmClearance
 from bimanual.skills.trajectories import WSG_OPEN
@@ -80,7 +86,7 @@ def test_the_state_machine_starts_both_arms_and_the_design_is_registered(trial):
     modes = {arm: m.mode for arm, m in trial.controllers.controller.memories(
         trial.controllers.controller.GetMyContextFromRoot(trial.simulator.get_context())).items()}
     assert set(modes) == {"left", "right"}
-    assert all(mode in ("choose", "pick", "done") for mode in modes.values()), modes
+    assert all(mode in (Mode.CHOOSE, Mode.PICK, Mode.DONE) for mode in modes.values()), modes
 
 
 def test_the_fence_is_the_plane_through_the_bin_centres_and_each_arm_keeps_to_its_side(station):
@@ -144,9 +150,9 @@ def test_joint_plans_share_times_and_qcqp_keeps_the_grippers_apart(station, sche
         p2 = traj2.get_position_trajectory().vector_values(t)
         distance = np.linalg.norm(p1 - p2, axis=0)
         if planner == "qcqp":
-            assert len(plan.times) == 2**params.depth + 1
-            assert np.all(plan.key_frame_distances() >= params.d - 1e-8)
-            assert distance.min() >= params.d - 0.01  # linear interpolation dips by < 1 cm here
+            assert len(plan.times) == 2**params.planning.depth + 1
+            assert np.all(plan.key_frame_distances() >= params.planning.d - 1e-8)
+            assert distance.min() >= params.planning.d - 0.01  # linear interpolation dips by < 1 cm here
         else:
             assert len(plan.times) == 3
         if layout.fenced and planner == "qcqp":
@@ -193,9 +199,9 @@ def test_an_arm_that_finishes_first_waits_above_the_bin_it_uses_next(station):
     far, near = layout.order
     routes = layout.routes()
     cases = [  # (modes, the arm that waits, its waiting mode)
-        ({far: "wait_carry", near: "wait_carry"}, near, "aside"),   # both grasped: far carries, near waits
-        ({far: "wait_return", near: "aside"}, far, "clear"),       # far dropped first: it clears out
-        ({far: "clear", near: "wait_return"}, near, "clear"),      # near dropped: it clears out too
+        ({far: Mode.WAIT_CARRY, near: Mode.WAIT_CARRY}, near, Mode.ASIDE),   # both grasped: far carries, near waits
+        ({far: Mode.WAIT_RETURN, near: Mode.ASIDE}, far, Mode.CLEAR),       # far dropped first: it clears out
+        ({far: Mode.CLEAR, near: Mode.WAIT_RETURN}, near, Mode.CLEAR),      # near dropped: it clears out too
     ]
     for modes, waiter, mode in cases:
         kind, moves = next_joint_move(modes, layout.order, "one_at_a_time", routes)
@@ -204,14 +210,14 @@ def test_an_arm_that_finishes_first_waits_above_the_bin_it_uses_next(station):
         assert _above_footprint(layout.source[waiter], X_wait.translation()), X_wait.translation()
         assert not _above_footprint(layout.source[waiter], layout.park[waiter].translation())  # not the park pose
     # the next moves: the holding arm carries while the other stays put; then both return to their bins
-    assert next_joint_move({far: "clear", near: "aside"}, layout.order, "one_at_a_time", routes) == ("carry", {near: "carry"})
-    assert next_joint_move({far: "clear", near: "clear"}, layout.order, "one_at_a_time", routes) == (
-        "return", {far: "return", near: "return"})
-    assert next_joint_move({far: "done", near: "done"}, layout.order, "one_at_a_time", routes) is None
+    assert next_joint_move({far: Mode.CLEAR, near: Mode.ASIDE}, layout.order, "one_at_a_time", routes) == ("carry", {near: Mode.CARRY})
+    assert next_joint_move({far: Mode.CLEAR, near: Mode.CLEAR}, layout.order, "one_at_a_time", routes) == (
+        "return", {far: Mode.RETURN, near: Mode.RETURN})
+    assert next_joint_move({far: Mode.DONE, near: Mode.DONE}, layout.order, "one_at_a_time", routes) is None
     # the waiting pose keeps the grippers >= d from every drop-off spot of the other arm into that bin
     for waiter, mover in ((near, far), (far, near)):
         for X_drop in layout.drop_spots(mover):
-            assert np.linalg.norm(X_drop.translation() - layout.wait[waiter].translation()) >= SingleParams().d
+            assert np.linalg.norm(X_drop.translation() - layout.wait[waiter].translation()) >= SingleParams().planning.d
 
 
 def test_the_checked_schedule_tries_moving_together_first():
@@ -222,21 +228,21 @@ def test_the_checked_schedule_tries_moving_together_first():
     assert SingleParams().schedule == "checked"
     order = ("right", "left")
     routes = {"left": ("bin_left", "bin_right"), "right": ("bin_right", "bin_left")}
-    assert together_moves({"right": "wait_carry", "left": "wait_carry"}, order, routes) == [
-        ("carry", {"right": "carry", "left": "carry"})]
-    assert next_joint_move({"right": "wait_carry", "left": "wait_carry"}, order, "checked", routes) == (
-        "carry", {"right": "carry", "left": "aside"})  # what it falls back to
-    assert together_moves({"right": "wait_return", "left": "wait_return"}, order, routes) == [
-        ("return", {"right": "return", "left": "return"})]  # both dropped off: both return at once
-    assert together_moves({"right": "wait_return", "left": "aside"}, order, routes) == [
-        ("carry", {"right": "clear", "left": "carry"})]
-    assert next_joint_move({"right": "wait_return", "left": "aside"}, order, "checked", routes) == (
-        "clear", {"right": "clear"})
-    for modes in ({"right": "clear", "left": "clear"}, {"right": "clear", "left": "wait_return"},
-                  {"right": "done", "left": "wait_carry"}):
+    assert together_moves({"right": Mode.WAIT_CARRY, "left": Mode.WAIT_CARRY}, order, routes) == [
+        ("carry", {"right": Mode.CARRY, "left": Mode.CARRY})]
+    assert next_joint_move({"right": Mode.WAIT_CARRY, "left": Mode.WAIT_CARRY}, order, "checked", routes) == (
+        "carry", {"right": Mode.CARRY, "left": Mode.ASIDE})  # what it falls back to
+    assert together_moves({"right": Mode.WAIT_RETURN, "left": Mode.WAIT_RETURN}, order, routes) == [
+        ("return", {"right": Mode.RETURN, "left": Mode.RETURN})]  # both dropped off: both return at once
+    assert together_moves({"right": Mode.WAIT_RETURN, "left": Mode.ASIDE}, order, routes) == [
+        ("carry", {"right": Mode.CLEAR, "left": Mode.CARRY})]
+    assert next_joint_move({"right": Mode.WAIT_RETURN, "left": Mode.ASIDE}, order, "checked", routes) == (
+        "clear", {"right": Mode.CLEAR})
+    for modes in ({"right": Mode.CLEAR, "left": Mode.CLEAR}, {"right": Mode.CLEAR, "left": Mode.WAIT_RETURN},
+                  {"right": Mode.DONE, "left": Mode.WAIT_CARRY}):
         assert together_moves(modes, order, routes) == []  # the turns already move every arm that can
     shared = {"left": ("bin_source", "bin_destination"), "right": ("bin_source", "bin_destination")}
-    assert together_moves({"right": "wait_carry", "left": "wait_carry"}, order, shared) == []
+    assert together_moves({"right": Mode.WAIT_CARRY, "left": Mode.WAIT_CARRY}, order, shared) == []
 
 
 def _joint_move(layout, params, starts, ends):
@@ -278,15 +284,15 @@ def test_the_whole_arm_check_sees_the_links_that_end_effector_planning_does_not(
     station, scenario = station
     params = SingleParams()
     plan, facing, clearance, q_default = _swap_check(station, scenario, params)
-    assert plan.key_frame_distances().min() >= params.d - 1e-8
-    assert facing.min_distance_m >= params.clearance, facing
+    assert plan.key_frame_distances().min() >= params.planning.d - 1e-8
+    assert facing.min_distance_m >= params.check.clearance, facing
     assert facing.max_lag_m < 0.02  # the prediction follows the plan
 
     side_scenario = _side_by_side_crossing()
     side_station = make_station(side_scenario)
     assert not layout_for(side_station, side_scenario, params).fenced  # the old layout: unfenced turns
     plan, beside, _, _ = _swap_check(side_station, side_scenario, params)
-    assert plan.key_frame_distances().min() >= params.d - 1e-8
+    assert plan.key_frame_distances().min() >= params.planning.d - 1e-8
     assert beside.min_distance_m < 0.0, beside  # the links would interpenetrate
     # the static distance is SceneGraph's: the arms at their default posture are far apart; a held
     # object (a ball at the pads' centre) only brings the other arm nearer
@@ -315,18 +321,18 @@ def test_shared_bin_is_attempted_with_one_layout_and_turns_in_the_shared_bin():
         assert not any(_above_footprint(v, layout.park[arm].translation()) for v in (layout.source[arm], layout.destination[arm]))
     # far picks first; as it carries out, near returns into the source bin (pipelined), never both in one bin
     move = lambda modes: next_joint_move(modes, layout.order, "one_at_a_time", routes)  # noqa: E731
-    assert move({far: "wait_carry", near: "clear"}) == ("carry", {far: "carry", near: "return"})
-    assert move({far: "wait_return", near: "wait_carry"}) == ("clear", {far: "clear"})
-    assert move({far: "clear", near: "wait_carry"}) == ("carry", {near: "carry", far: "return"})
-    assert move({far: "clear", near: "clear"}) == ("return", {far: "return"})  # one arm at a time in the bin
-    assert move({far: "done", near: "clear"}) == ("return", {near: "return"})
+    assert move({far: Mode.WAIT_CARRY, near: Mode.CLEAR}) == ("carry", {far: Mode.CARRY, near: Mode.RETURN})
+    assert move({far: Mode.WAIT_RETURN, near: Mode.WAIT_CARRY}) == ("clear", {far: Mode.CLEAR})
+    assert move({far: Mode.CLEAR, near: Mode.WAIT_CARRY}) == ("carry", {near: Mode.CARRY, far: Mode.RETURN})
+    assert move({far: Mode.CLEAR, near: Mode.CLEAR}) == ("return", {far: Mode.RETURN})  # one arm at a time in the bin
+    assert move({far: Mode.DONE, near: Mode.CLEAR}) == ("return", {near: Mode.RETURN})
 
 
 def test_a_done_arm_parks_alone_while_the_other_holds_still():
     """An arm that is done may have stopped deep in its bin (it gave up on an object); it goes to
     its park pose in a joint plan of its own, the other arm holding still, before the other arm's
-    carry (in one plan, the park could cross that carry: seed 2 once touched so)."""
-    from bimanual.skills.controller import ArmMemory, down_pose
+    carry (in one plan, the park could cross that carry)."""
+    from bimanual.skills.controller import down_pose
     from bimanual.skills.trajectories import Move, plan_moves
 
     trial = build_trial("single", "crossing", seed=0)
@@ -335,17 +341,17 @@ def test_a_done_arm_parks_alone_while_the_other_holds_still():
     layout = controller.layout
     X_low = down_pose(np.array([0.58, -0.34, 0.11]), [1.0, 0.0, 0.0])  # deep in its bin, by the fence
     hold = lambda X: plan_moves(X, WSG_OPEN, 0.0, [Move("hold", X, WSG_OPEN, hold=0.1)])  # noqa: E731
-    memories = {"right": ArmMemory(mode="done", plan=hold(X_low)),
-                "left": ArmMemory(mode="wait_carry", plan=hold(layout.survey["left"]))}
-    controller._step_joint(context, memories, 1.0)
+    memories = {"right": SingleArmMemory(mode=Mode.DONE, plan=hold(X_low)),
+                "left": SingleArmMemory(mode=Mode.WAIT_CARRY, plan=hold(layout.survey["left"]))}
+    controller.scheduler.step(context, memories, 1.0)
     record = controller.plans[-1]
     assert record["kind"] == "park" and record["moving"] == ["right"], record
-    assert memories["right"].mode == "done" and memories["left"].mode == "wait_carry"
+    assert memories["right"].mode is Mode.DONE and memories["left"].mode is Mode.WAIT_CARRY
     np.testing.assert_allclose(memories["right"].plan.poses[-1].translation(), layout.park["right"].translation(), atol=1e-9)
     np.testing.assert_allclose(memories["left"].plan.poses[-1].translation(), layout.survey["left"].translation(), atol=1e-9)
     # parked: the next joint move is the other arm's carry
-    memories["right"] = ArmMemory(mode="done", plan=hold(layout.park["right"]))
-    controller._step_joint(context, memories, 5.0)
+    memories["right"] = SingleArmMemory(mode=Mode.DONE, plan=hold(layout.park["right"]))
+    controller.scheduler.step(context, memories, 5.0)
     assert controller.plans[-1]["kind"] == "carry" and controller.plans[-1]["moving"] == ["left"]
 
 
@@ -355,6 +361,46 @@ def test_bad_params_are_rejected():
     with pytest.raises(ValueError, match="schedule"):
         dc.replace(SingleParams(), schedule="sometimes")
 
+
+
+def test_the_tables_use_the_modes_and_reach_every_one():
+    joint = joint_transitions((PARK, *TURNS, *TOGETHER_FIRST))
+    check_table(SAFETY + ARM_TABLE + joint, Mode, Mode.START)
+    assert {a.mode for a in ARM_ACTIVITIES} == {Mode.CHOOSE}
+    assert all(row.target in (Mode.RECOVER, Mode.DONE) for row in SAFETY)
+    assert {row.source for row in SAFETY} == set(Mode)  # the safety stop applies in every mode
+
+
+def _percepts(**values):
+    """Hand-made percepts: a finished plan, nothing held, on target, not lagging, unless told."""
+    from types import SimpleNamespace
+
+    defaults = dict(arm="left", first="left", settled=True, plan_done=True, holds=False, arrived=True,
+                    lagging=False, search=None)
+    return SimpleNamespace(**{**defaults, **values})
+
+
+def test_each_arm_s_transitions_follow_the_table():
+    from types import SimpleNamespace
+
+    target = lambda mode, **values: fire(ARM_TABLE, mode, _percepts(**values)).target  # noqa: E731
+    assert target(Mode.START) is Mode.CHOOSE and target(Mode.START, first="right") is Mode.CLEAR
+    assert fire(ARM_TABLE, Mode.START, _percepts(settled=False)) is None
+    search = lambda **v: SimpleNamespace(**{"nothing_left": False, "X_WG": None, "exhausted": False, **v})  # noqa: E731
+    assert target(Mode.CHOOSE, search=search(nothing_left=True)) is Mode.DONE
+    assert target(Mode.CHOOSE, search=search(exhausted=True)) is Mode.DONE
+    assert target(Mode.CHOOSE, search=search()) is Mode.RECOVER
+    assert target(Mode.CHOOSE, search=search(X_WG="a grasp")) is Mode.PICK
+    assert target(Mode.PICK, holds=True) is Mode.LIFT and target(Mode.PICK) is Mode.RECOVER
+    assert fire(ARM_TABLE, Mode.PICK, _percepts(plan_done=False, holds=True)) is None
+    assert target(Mode.LIFT, holds=True) is Mode.WAIT_CARRY and target(Mode.LIFT) is Mode.RECOVER
+    assert target(Mode.LIFT, holds=True, arrived=False) is Mode.DONE  # off target: the safety stop
+    assert target(Mode.CARRY, holds=True) is Mode.RELEASE and target(Mode.CARRY, arrived=False) is Mode.DONE
+    assert target(Mode.RELEASE) is Mode.WAIT_RETURN and target(Mode.RETURN) is Mode.CHOOSE
+    assert fire(ARM_TABLE, Mode.WAIT_CARRY, _percepts()) is None  # joint moves only
+    assert fire(SAFETY, Mode.PICK, _percepts(lagging=True)).target is Mode.RECOVER
+    assert fire(SAFETY, Mode.CARRY, _percepts(lagging=True)).target is Mode.DONE
+    assert fire(SAFETY, Mode.CARRY, _percepts()) is None
 
 def test_a_released_object_is_told_from_what_was_in_the_bin():
     rng = np.random.default_rng(0)
@@ -531,7 +577,7 @@ def test_a_seeded_crossing_trial_succeeds_without_arm_contact():
     assert result.success, (result.failure, notes.get("delivered"), notes.get("gave_up"))
     assert result.objects_delivered == result.objects_total == 4 and result.objects_dropped == 0
     assert result.arm_contacts == 0 and result.min_arm_distance_m > 0
-    d = SingleParams().d
+    d = SingleParams().planning.d
     assert notes["planned_min_key_frame_distance_m"] >= d - 1e-6
     tracking = notes["max_tracking_error_m"]
     assert set(tracking) == {"left", "right"}
@@ -546,7 +592,7 @@ def test_a_seeded_crossing_trial_succeeds_without_arm_contact():
     for plan in plans:
         assert plan["together"] and set(plan["moving"]) == {"left", "right"} and not plan["rejected"]
         assert set(plan["modes"].values()) == {plan["kind"]}
-        assert plan["predicted_min_arm_distance_m"] >= params.clearance
+        assert plan["predicted_min_arm_distance_m"] >= params.check.clearance
     # the prediction is what the monitor measured (within the arms' lag behind their commands)
     assert abs(notes["predicted_min_arm_distance_m"] - result.min_arm_distance_m) <= sum(tracking.values())
 
@@ -571,4 +617,4 @@ def test_a_seeded_shared_bin_trial_delivers_with_both_arms_and_no_arm_contact():
     kinds = [plan["kind"] for plan in plans]
     assert kinds[:3] == ["carry", "clear", "carry"], kinds  # right carries (left enters), right clears, left carries
     assert plans[0]["modes"]["right"] == "carry" and plans[2]["modes"]["left"] == "carry"
-    assert result.details["planned_min_key_frame_distance_m"] >= SingleParams().d - 1e-6
+    assert result.details["planned_min_key_frame_distance_m"] >= SingleParams().planning.d - 1e-6

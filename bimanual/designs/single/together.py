@@ -1,11 +1,8 @@
-"""Design variant ``single_together``: the paper's unchecked simultaneous swap.
+"""Design variant ``single_together``: the single controller with the paper's unchecked swap.
 
-The single controller with ``schedule="together"``: both arms carry at once along the jointly
-planned (fenced) QCQP paths, and return at once, whatever their links do. In ``crossing`` the arms
-face each other across the bins and the whole-arm check passes anyway, so the default schedule
-``checked`` moves them the same way; with the bases side by side the links would meet, which
-end-effector planning cannot see. ``benchmarks/single_schedule.py`` registers it in its own
-process and measures how often the arms touch; the command line does not list it.
+Both arms carry at once along the jointly planned paths, and return at once, whatever their
+links do (``schedule="together"``). ``benchmarks/single_schedule.py`` registers it in its own
+process to measure how often the arms touch; the command line does not list it.
 """
 
 from __future__ import annotations
@@ -13,8 +10,9 @@ from __future__ import annotations
 import numpy as np
 from pydrake.systems.framework import Diagram, DiagramBuilder
 
-from bimanual.designs.single.controller import SingleControllers, SingleParams
+from bimanual.designs.single.controller import SingleControllers
 from bimanual.designs.single.controller import build as build_single
+from bimanual.designs.single.params import SingleParams
 from bimanual.station.scenario import Scenario
 
 

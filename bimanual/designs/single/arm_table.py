@@ -1,0 +1,119 @@
+"""Each arm's own transitions: the table the single controller runs for either arm.
+
+An arm picks on its own (``choose -> pick -> lift``), then waits holding its object (``wait_carry``);
+after its carry it releases and waits at the drop-off (``wait_return``). The moves out of the
+waiting modes are joint (``scheduler``). A grasp that closes on nothing, or whose object slips out
+in the lift, is retried from a fresh look (``recover``); a search that finds no grasp is repeated
+after a pause, up to ``max_grasp_searches`` in a row.
+"""
+
+from __future__ import annotations
+
+from bimanual.designs.single.modes import Mode, hold_plan
+from bimanual.designs.single.percepts import ArmPercepts
+from bimanual.designs.single.safety import OFF_TARGET
+from bimanual.skills.state_machine import Activity, Transition
+
+
+def look_and_search(p: ArmPercepts) -> None:
+    """Looks at the deliveries into the arm's bin not seen yet, then searches for a grasp."""
+    controller = p.controller
+    controller.ownership.look_before_choosing(p.context, p.memories, p.arm)
+    p.search = controller.picker.search(p.context, p.memories, p.arm, p.t)
+
+
+def because(why: str):
+    """Returns an action that only gives the reason of the transition."""
+    def action(p: ArmPercepts) -> None:
+        p.why = why
+    return action
+
+
+def park_first(p: ArmPercepts) -> None:
+    p.plan = p.controller.picker.park(p.context, p.memory, p.arm, p.t)
+    p.why = f"objects settled; {p.first} picks first from the shared bin"
+
+
+def finish(p: ArmPercepts) -> None:
+    p.plan, p.why = hold_plan(p.memory, p.t), p.search.why
+
+
+def give_up_searching(p: ArmPercepts) -> None:
+    p.controller.log.fail("no grasp found")
+    p.plan = hold_plan(p.memory, p.t)
+    p.why = f"{p.search.searches} searches found no grasp: {p.search.why}"
+
+
+def pause(p: ArmPercepts) -> None:
+    p.plan = p.controller.picker.pause(p.search.X_now, p.t)
+    p.why = f"search {p.search.searches} found no grasp ({p.search.why}): looks again"
+
+
+def start_pick(p: ArmPercepts) -> None:
+    p.plan = p.controller.picker.start_grasp(p.memory, p.search, p.t)
+    p.why = f"grasp at {p.search.X_WG.translation().round(3)}"
+
+
+def lift(p: ArmPercepts) -> None:
+    p.plan = p.controller.picker.lift(p.context, p.arm, p.memory.plan.poses[-1], p.t)
+    p.why = f"holding, opening {p.opening_m:.3f} m"
+
+
+def missed(p: ArmPercepts) -> None:
+    attempts = p.controller.picker.count_failed_grasp(p.arm, p.memory, p.t)
+    p.plan = p.controller.picker.back_off(p.memory.plan.poses[-1], p.t)
+    p.why = f"fingers closed on nothing (attempt {attempts})"
+
+
+def slipped(p: ArmPercepts) -> None:
+    attempts = p.controller.picker.count_failed_grasp(p.arm, p.memory, p.t)
+    p.plan = p.controller.picker.open_after_slip(p.memory.plan.poses[-1], p.t)
+    p.why = f"the object slipped out during the lift (attempt {attempts})"
+
+
+def lifted(p: ArmPercepts) -> None:
+    controller = p.controller
+    controller.ownership.track_own(p.memory, controller.senses.source_cloud(p.context, p.memory, p.arm))
+    p.why = "lifted; waiting for the other arm"
+
+
+def release_object(p: ArmPercepts) -> None:
+    controller = p.controller
+    controller.placer.record_delivery(p.memory)
+    p.plan = controller.placer.release(p.memory.plan.poses[-1], p.t)
+    p.why = f"released over the destination (arrival error {p.arrival_error_m:.3f} m)"
+
+
+def release_empty(p: ArmPercepts) -> None:
+    p.plan = p.controller.placer.release(p.memory.plan.poses[-1], p.t)
+    p.why = "arrived empty-handed: the object slipped out"
+
+
+def _done(p: ArmPercepts) -> bool:
+    return p.plan_done
+
+
+ARM_TABLE = (
+    Transition(Mode.START, lambda p: p.settled and p.first == p.arm, Mode.CHOOSE, because("objects settled"),
+               "settled"),
+    Transition(Mode.START, lambda p: p.settled, Mode.CLEAR, park_first, "settled; the other picks first"),
+    Transition(Mode.CHOOSE, lambda p: p.search.nothing_left, Mode.DONE, finish, "no own object left"),
+    Transition(Mode.CHOOSE, lambda p: p.search.X_WG is None and p.search.exhausted, Mode.DONE, give_up_searching,
+               "searches found no grasp"),
+    Transition(Mode.CHOOSE, lambda p: p.search.X_WG is None, Mode.RECOVER, pause, "no grasp yet"),
+    Transition(Mode.CHOOSE, lambda p: True, Mode.PICK, start_pick, "grasp found"),
+    Transition(Mode.PICK, lambda p: p.plan_done and p.holds, Mode.LIFT, lift, "holds"),
+    Transition(Mode.PICK, _done, Mode.RECOVER, missed, "closed on nothing"),
+    Transition(Mode.RECOVER, _done, Mode.CHOOSE, because("recover done"), "look again"),
+    Transition(Mode.RETURN, _done, Mode.CHOOSE, because("return done"), "back over its bin"),
+    OFF_TARGET[0],
+    Transition(Mode.LIFT, lambda p: p.plan_done and not p.holds, Mode.RECOVER, slipped, "slipped out"),
+    Transition(Mode.LIFT, _done, Mode.WAIT_CARRY, lifted, "at the hold pose"),
+    OFF_TARGET[1],
+    Transition(Mode.CARRY, lambda p: p.plan_done and p.holds, Mode.RELEASE, release_object, "arrived"),
+    Transition(Mode.CARRY, _done, Mode.RELEASE, release_empty, "arrived empty"),
+    Transition(Mode.RELEASE, _done, Mode.WAIT_RETURN, because("opened; waiting for the other arm"), "opened"),
+)
+"""Each arm's own transitions, in priority order (the safety stop's ``SAFETY`` rows come first)."""
+
+ARM_ACTIVITIES = (Activity(Mode.CHOOSE, look_and_search, "look at deliveries, search for a grasp"),)

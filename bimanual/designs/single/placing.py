@@ -1,0 +1,67 @@
+"""Where an arm releases its object, and the release itself.
+
+Each delivery goes to the candidate drop-off (``Layout.drop_spots``) farthest from what lies in the
+bin already, so the object neither lands on another nor knocks the owner's objects about; it is
+lowered by ``release_lower`` before the fingers open, so a short fall does not topple it.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from pydrake.math import RigidTransform
+from pydrake.systems.framework import Context
+from scipy.spatial import cKDTree
+
+from bimanual.designs.single.layout import Layout
+from bimanual.designs.single.modes import Delivery, SingleArmMemory
+from bimanual.designs.single.ownership import Ownership
+from bimanual.designs.single.params import SingleParams
+from bimanual.designs.single.sensing import Senses
+from bimanual.skills.motion import check_reachable
+from bimanual.skills.trajectories import WSG_CLOSED, WSG_OPEN, KeyframePlan, Move, plan_moves, raised
+
+
+class Placer:
+    """Chooses drop-off spots and plans releases.
+
+    Args:
+        layout: The layout.
+        params: The design's settings.
+        senses: What the controller reads.
+        ownership: What lies in each bin.
+    """
+
+    def __init__(self, layout: Layout, params: SingleParams, senses: Senses, ownership: Ownership):
+        self.layout, self.params, self.senses, self.ownership = layout, params, senses, ownership
+
+    def drop_spot(self, context: Context, memories: dict[str, SingleArmMemory], arm: str) -> RigidTransform:
+        """Returns the arm's reachable drop-off spot farthest (in the floor plane) from what lies in
+        its destination bin (``Ownership.bin_contents``). Reachable: inverse kinematics reaches the
+        spot and the spot lowered by ``release_lower``; if none is, the first spot."""
+        p_WP = self.ownership.bin_contents(memories, self.layout.destination[arm].name)
+        spots = self.layout.drop_spots(arm)
+        if len(p_WP) == 0:
+            return spots[0]
+        p_WS = np.array([X.translation() for X in spots])
+        clearance, _ = cKDTree(p_WP[:, :2]).query(p_WS[:, :2])
+        q = self.senses.q(context, arm)
+        for index in np.argsort(-clearance, kind="stable"):
+            X = spots[index]
+            X_low = raised(X, X.translation()[2] - self.params.picking.release_lower)
+            if all(check_reachable(self.senses.plants[arm], Y, q) for Y in (X, X_low)):
+                return X
+        return spots[0]
+
+    def record_delivery(self, memory: SingleArmMemory) -> None:
+        """Remembers a release of the carried object at the end of the arm's carry plan."""
+        p_WDrop = memory.plan.poses[-1].translation()
+        memory.delivery = Delivery(p_WDrop, memory.carried_colour)
+        memory.dropped_at = (*memory.dropped_at, p_WDrop)
+
+    def release(self, X_drop: RigidTransform, t: float) -> KeyframePlan:
+        """Returns the plan that lowers the object, opens and stands still while it falls, and rises again."""
+        pick = self.params.picking
+        X_low = raised(X_drop, X_drop.translation()[2] - pick.release_lower)
+        return plan_moves(X_drop, WSG_CLOSED, t, [Move("lower", X_low, WSG_CLOSED),
+                                                  Move("open", X_low, WSG_OPEN, hold=pick.release_hold_s),
+                                                  Move("raise", X_drop, WSG_OPEN)], max_speed=pick.lift_speed)
