@@ -3,10 +3,17 @@ the arms apart; a seeded trial delivers its objects without a contact or a fence
 
 from __future__ import annotations
 
+from types import SimpleNamespace
+
 import numpy as np
 import pytest
+from pydrake.math import RigidTransform
 
 from bimanual.designs.base import input_sources
+from bimanual.designs.geofenced.modes import ACTIVITIES, TABLE, GeofencedMemory, Mode, Percepts
+from bimanual.skills.grasping import GraspResult
+from bimanual.skills.state_machine import check_table, fire, step
+from bimanual.skills.trajectories import WSG_CLOSED, WSG_OPEN, Move, plan_moves
 from bimanual.planning.geofence import geofence_between, in_own_half, virtual_wall
 from bimanual.designs.geofenced.params import GeofenceParams
 from bimanual.designs.geofenced.workspace import arm_workspaces
@@ -20,6 +27,70 @@ def trial():
     return build_trial("geofenced", "shared_bin", seed=0)
 
 
+def percepts(mode: Mode, t: float = 1.0, opening: float = 0.05, plan=None, **found) -> Percepts:
+    """Hand-made percepts: an arm at the origin, gripper pointing down, its memory in ``mode``."""
+    memory = GeofencedMemory(mode=mode, plan=plan)
+    arm = SimpleNamespace(params=GeofenceParams(), failure=None, done_time=None,
+                          workspace=SimpleNamespace(path=(RigidTransform([0.4, 0.3, 0.5]),)))
+    return Percepts(arm, None, memory, t, np.zeros(7), RigidTransform(), np.array([opening, 0.0]), **found)
+
+
+def test_the_table_uses_the_modes_and_reaches_them_all():
+    check_table(TABLE, Mode, Mode.START)
+    assert [a.mode for a in ACTIVITIES] == [Mode.CHOOSE]
+    assert GeofencedMemory().mode is Mode.START
+
+
+def test_an_arm_starts_choosing_once_the_objects_have_settled():
+    settle = GeofenceParams().settle_s
+    assert fire(TABLE, Mode.START, percepts(Mode.START, t=0.5 * settle)) is None
+    assert fire(TABLE, Mode.START, percepts(Mode.START, t=settle)).target is Mode.CHOOSE
+
+
+def test_choose_parks_when_the_half_is_empty_or_the_searches_run_out():
+    assert fire(TABLE, Mode.CHOOSE, percepts(Mode.CHOOSE, grasp=None)).target is Mode.DONE
+    nothing = GraspResult.none("no object has enough points")
+    p = percepts(Mode.CHOOSE, grasp=nothing)
+    most = GeofenceParams().search.max_grasp_searches
+    p.memory.searches = most - 1
+    assert fire(TABLE, Mode.CHOOSE, p) is None  # searches again next step
+    p.memory.searches += 1
+    row = step(TABLE, (), Mode.CHOOSE, p)
+    assert row.target is Mode.DONE and p.arm.failure == "no grasp found" and p.arm.done_time == p.t
+    assert p.why == f"{most} searches found no grasp: no object has enough points"
+
+
+def test_a_pick_that_closes_on_nothing_recovers_and_gives_the_spot_up_at_the_last_attempt():
+    attempts = GeofenceParams().search.max_attempts
+    memory = GeofencedMemory(mode=Mode.PICK, grasp_at=np.array([0.5, 0.2, 0.1]))
+    for attempt in range(1, attempts + 1):
+        p = percepts(Mode.PICK, opening=0.0)
+        p.memory = memory.copy()
+        row = step(TABLE, ACTIVITIES, Mode.PICK, p)
+        assert row.target is Mode.RECOVER and p.why == f"fingers closed on nothing (attempt {attempt})"
+        assert len(p.memory.given_up) == (1 if attempt == attempts else 0)
+        assert memory.attempts.get((0.5, 0.2, 0.1), 0) == attempt - 1  # the copy changed, not the original
+        memory = p.memory
+
+
+def test_a_pick_that_holds_carries_and_a_carry_short_of_the_drop_off_parks():
+    assert fire(TABLE, Mode.PICK, percepts(Mode.PICK, opening=0.05)).target is Mode.CARRY
+    far = plan_moves(RigidTransform(), WSG_CLOSED, 0.0, [Move("drop", RigidTransform([0.0, 0.0, 0.3]), WSG_CLOSED)])
+    assert fire(TABLE, Mode.CARRY, percepts(Mode.CARRY, t=0.1, plan=far)) is None  # still on the way
+    assert fire(TABLE, Mode.CARRY, percepts(Mode.CARRY, t=far.end_time, plan=far)).target is Mode.DONE
+    here = plan_moves(RigidTransform(), WSG_CLOSED, 0.0, [Move("drop", RigidTransform(), WSG_OPEN, hold=0.5)])
+    assert fire(TABLE, Mode.CARRY, percepts(Mode.CARRY, t=here.end_time, plan=here)).target is Mode.RETURN
+
+
+def test_the_controller_step_enters_choose_after_settling(trial):
+    controller = trial.controllers.controllers["left"]
+    context = trial.diagram.CreateDefaultContext()
+    context.SetTime(GeofenceParams().settle_s)
+    own = controller.GetMyContextFromRoot(context)
+    memories = {name: m.copy() for name, m in controller.memories(own).items()}
+    controller.step(own, memories)
+    assert memories["left"].mode is Mode.CHOOSE
+    assert controller.events[-1] == (GeofenceParams().settle_s, "left", "choose", "objects settled")
 
 
 def test_each_controller_reads_only_its_own_arm_gripper_and_cameras(trial):
