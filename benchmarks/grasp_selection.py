@@ -5,7 +5,7 @@ Two clouds, each fused from its region's three cameras with normals (``region_cl
 * bin: one object settled at a seeded pose in ``bin_left`` (walls and floor removed; the
   bin's boxes are the obstacles);
 * hand-over: the left gripper posed in the hand-over zone (inverse kinematics) holding an
-  object between its pads (``bimanual.skills.handover_grasp.handover_scene``); the receiver's grasp is
+  object between its pads (``bimanual.course.scenes.handover_scene``); the receiver's grasp is
   ``select_handover_grasp`` (the paper's Algorithm 1 with Eq. 1: split, candidates, checks, cost).
 
 Each selection uses a different seed. Prints JSON: ``median_s``/``p95_s`` (bin) and
@@ -23,9 +23,10 @@ import time
 
 import numpy as np
 
-from bimanual.skills.picking import bin_grasp_inputs
+from bimanual.evaluation.lift_trial import bin_grasp_inputs
 from bimanual.skills.grasping import open_gripper, select_grasp
-from bimanual.skills.handover_grasp import HandoverGraspResult, handover_scene, select_handover_grasp
+from bimanual.course.scenes import handover_scene
+from bimanual.skills.handover_grasp import HandoverGraspResult, select_handover_grasp
 from bimanual.station.models import OBJECTS
 from bimanual.station.spawning import object_scene
 

@@ -1,6 +1,6 @@
 """Benchmark: how often the chosen grasp lifts each object out of a bin.
 
-For each object and seed, ``bimanual.skills.picking.lift_trial`` places the object at a seeded
+For each object and seed, ``bimanual.evaluation.lift_trial.lift_trial`` places the object at a seeded
 random resting pose in ``bin_left`` of the ``handover`` scenario, lets it settle, fuses the
 bin cameras' clouds, selects a grasp and executes it with the left arm: pre-grasp, grasp,
 close, lift 10 cm, hold 1 s. A lift succeeds if the object rose at least 9 cm and is still
@@ -16,7 +16,7 @@ import json
 import logging
 import time
 
-from bimanual.skills.picking import lift_trial
+from bimanual.evaluation.lift_trial import lift_trial
 from bimanual.station.models import OBJECTS
 
 

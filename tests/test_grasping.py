@@ -18,7 +18,7 @@ from bimanual.skills.grasping import (
     select_grasp,
     wsg_gripper_model,
 )
-from bimanual.skills.picking import lift_trial, select_bin_grasp
+from bimanual.evaluation.lift_trial import lift_trial, select_bin_grasp
 from bimanual.station.models import BUNDLED_MODELS, OBJECTS
 from bimanual.station.geometry import Box
 from bimanual.station.scenario import load_scenario
@@ -224,6 +224,7 @@ def test_grasp_straddles_each_object_in_a_bin(object_name):
     assert result.X_WG.rotation().col(1)[2] < -0.5  # from above
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("object_name", OBJECTS)
 def test_chosen_grasp_lifts_each_object_10_cm(object_name):
     """The real arm: pre-grasp, grasp, close, lift 10 cm, hold 1 s (``lift_trial``)."""

@@ -14,6 +14,7 @@ import pytest
 from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.perception import BaseField, Fields, PointCloud
 
+from bimanual.course.scenes import handover_scene
 from bimanual.skills.grasping import fingers_straddle, gripper_boxes, open_gripper, wsg_gripper_model
 from bimanual.skills.handover_grasp import (
     REJECTIONS,
@@ -26,7 +27,6 @@ from bimanual.skills.handover_grasp import (
     giver_boxes,
     giver_mask,
     handover_cost,
-    handover_scene,
     lever_limits,
     levers,
     mirrored,

@@ -48,7 +48,7 @@ def scripted_log(spawn, grip: float, released: float) -> TrialLog:
     return log
 
 
-@pytest.mark.parametrize("grip", [0.03, 0.098])  # 0.098: a soup can held lengthwise (seed 100)
+@pytest.mark.parametrize("grip", [0.03, 0.098])  # 0.098: a soup can held lengthwise, nearly as wide as the gripper
 def test_a_handover_counts_once_the_giver_is_open_and_clear(spawn, grip):
     assert handover_outcome(spawn, scripted_log(spawn, grip, released=WSG_OPEN - 0.001)) is None
 

@@ -148,10 +148,8 @@ def place_apart(object_name: str, region: Region, X_WR: RigidTransform, taken: l
         rng: Random generator.
         gap: Clearance between footprints (m).
         tries: Samples before stacking.
-        fixtures: Boxes the object must not start inside (``region_frames``). An object started
-            inside the ramp was pressed into it with about 5 kN and stuck there (hand-over
-            seed 256); before this check, 82 of the first 420 hand-over seeds started
-            their object inside one of the bin's collision boxes.
+        fixtures: Boxes the object must not start inside (``region_frames``): an object started
+            inside a fixture (a bin's ramp) is pressed into it by the contact solver and sticks.
 
     Returns:
         X_WO.
@@ -338,7 +336,7 @@ def handover_outcome(spawn: Spawn, log: TrialLog, arms: tuple[str, str] = ("left
     held_by_giver = contact[:, giver] & (p_WO[:, 2] > p_WO[0, 2] + 0.05)  # lifted from its bin
     if not held_by_giver.any():
         return "giver grasp failed"
-    # wider than its grip, or as open as it opens (a grip nearly as wide as the gripper: seed 100)
+    # wider than its grip, or as open as it opens (for a grip nearly as wide as the gripper)
     wider = min(np.median(opening[held_by_giver, giver]) + 0.01, WSG_OPEN - OPEN_TOLERANCE)
     giver_open = opening[:, giver] > wider
     alone = contact[:, receiver] & ~contact[:, giver] & giver_open & aloft

@@ -37,7 +37,7 @@ from collections.abc import Sequence
 
 import numpy as np
 from pydrake.geometry import Box as BoxShape
-from pydrake.geometry import Meshcat, Rgba, SceneGraphInspector, Sphere
+from pydrake.geometry import SceneGraphInspector, Sphere
 from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.multibody.plant import AddMultibodyPlantSceneGraph
 from pydrake.perception import PointCloud
@@ -916,45 +916,6 @@ def remove_gripper_points(
     """
     on_gripper = points_in_boxes(cloud.xyzs().T, gripper_boxes(X_WG, gripper), margin)
     return subset(cloud, ~on_gripper)
-
-
-def draw_gripper(
-    meshcat: Meshcat, path: str, X_WG: RigidTransform, rgba: Rgba, gripper: GripperModel | None = None
-) -> None:
-    """Draws a gripper model's boxes (palm, fingers) at X_WG in Meshcat.
-
-    Args:
-        meshcat: The Meshcat to draw in.
-        path: Meshcat path of the drawing (its transform is set to X_WG).
-        X_WG: The gripper's pose.
-        rgba: Colour.
-        gripper: The model (default: the WSG 50 fully open).
-    """
-    gripper = gripper or wsg_gripper_model()
-    for i, bounds in enumerate(gripper.boxes_G):
-        meshcat.SetObject(f"{path}/box_{i}", BoxShape(*(bounds[1] - bounds[0])), rgba)
-        meshcat.SetTransform(f"{path}/box_{i}", RigidTransform(bounds.mean(axis=0)))
-    meshcat.SetTransform(path, X_WG)
-
-
-def draw_candidates(meshcat: Meshcat, result: GraspResult, path: str = "/grasps", count: int = 10) -> None:
-    """Draws the cheapest feasible candidates, coloured by cost from green (cheapest) to red.
-
-    Args:
-        meshcat: The Meshcat to draw in.
-        result: A grasp selection's result.
-        path: Meshcat path under which the grippers are drawn (deleted first).
-        count: How many candidates to draw.
-    """
-    meshcat.Delete(path)
-    order = np.argsort(result.candidate_costs, kind="stable")[:count]
-    costs = result.candidate_costs[order]
-    spread = max(float(costs[-1] - costs[0]), 1e-9) if len(costs) else 1.0
-    for rank, index in enumerate(order):
-        red = float(result.candidate_costs[index] - costs[0]) / spread
-        X = result.candidate_X_WG[index]
-        rgba = Rgba(red, 1.0 - red, 0.1, 0.9 if rank == 0 else 0.35)
-        draw_gripper(meshcat, f"{path}/{rank:02d}", RigidTransform(RotationMatrix(X[:3, :3]), X[:3, 3]), rgba)
 
 
 def flipped_grasp(X_WG: RigidTransform) -> RigidTransform:

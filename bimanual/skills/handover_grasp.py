@@ -19,6 +19,8 @@ The GIVER holds the object in the hand-over zone; three cameras see the zone. Th
 
 4. returns the cheapest (``select_handover_grasp``).
 
+On a posed scene (``bimanual.course.scenes.handover_scene``)::
+
     scene = handover_scene("004_sugar_box")
     result = select_handover_grasp(scene.cloud(), scene.X_WG_giver, scene.giver_opening, rng)
     if result.found: X_WG = result.X_WG
@@ -88,7 +90,7 @@ on the faces the giver pinches (below or beside its fingers) approaches along a 
 W1) but closes along the giver's axis (term 3 costs W3), while one on the faces facing a closes
 perpendicular to the giver but approaches across a: the first wins iff W3 < W1. W3 = 0.5 lets
 the approach win: from its waiting posture the receiver's arm reaches along a, and a grasp
-approached across a (a quarter turn of the wrist and a different elbow posture) was often not
+approached across a (a quarter turn of the wrist and a different elbow posture) is often not
 reached (``benchmarks/handover_ablation.py`` measures it). W3 > 0 still prefers, among grasps
 approached along a, the one perpendicular to the giver: a flat object's flange beside the giver's
 fingers, pinched top and bottom, over the faces the giver's pads already hold.
@@ -106,11 +108,8 @@ import dataclasses as dc
 from collections.abc import Callable, Sequence
 
 import numpy as np
-from pydrake.geometry import Meshcat, Rgba, Sphere
 from pydrake.math import RigidTransform, RotationMatrix
-from pydrake.multibody.plant import MultibodyPlant
 from pydrake.perception import PointCloud
-from pydrake.systems.framework import Context, Diagram
 from scipy.spatial import ConvexHull, QhullError
 
 from bimanual.skills.grasping import (
@@ -122,16 +121,10 @@ from bimanual.skills.grasping import (
     gripper_boxes,
     open_gripper,
     scene_free,
-    touching_opening,
     wsg_gripper_model,
 )
-from bimanual.skills.motion import arm_controller_plant, check_reachable, gripper_pose
+from bimanual.skills.perception import points_in_boxes, subset
 from bimanual.station.geometry import Box
-from bimanual.skills.perception import points_in_boxes, region_cloud, subset
-from bimanual.station.scenario import Scenario, load_scenario
-from bimanual.station.spawning import object_bounds, object_box, scenario_with_objects, set_object_pose
-from bimanual.station.builder import base_pose, make_station, region_pose, station_plant
-from bimanual.station.visualization import draw_triad
 
 TERMS = ("approach", "normal", "giver_parallel")
 """Eq. 1's terms, unweighted: a . G_y, (N_p . G_x)^2, (G_x . G_x^GIVER)^2."""
@@ -174,35 +167,28 @@ class HandoverGraspParams:
         min_seen_width: A candidate whose object points between the pads span less than this
             along G_x (``widths``) has seen only the face at its sampled pad: where the far pad
             lands (a face, an edge, the giver's side of the object) is a guess,
-        max_unseen_lever: ... so its lever may be at most this (m; None: as ``max_lever``). Such
-            grips hold objects by their centre, not by a corner (seed 109 of the 140 trials,
-            traced: a gelatin box pinched where only its bottom face was seen, 3.8 cm from its
-            centre, fell as the giver let go).
+        max_unseen_lever: ... so its lever may be at most this (m; None: as ``max_lever``): such
+            grips hold objects by their centre, not by a corner, since a box pinched far from its
+            centre where only one face was seen falls as the giver lets go.
         max_pad_gap: Along the approach G_y, the object's points between the pads must reach within
             this (m) of each end of the pads (``pad_gaps``; None: no such check): pads that only
             half reach onto the object's near end hold it by its rim, and the giver, standing up
-            to a centimetre off its agreed pose, can move it out of them (seed 109 of the 140
-            trials: a gelatin box's end covered the front 1.6 cm of the 2.4 cm pads; in the other
-            59 traced trials, seeds 0-59 but 19 plus seeds 71 and 116, the points reached within
-            3 mm of both ends).
+            to a centimetre off its agreed pose, can move it out of them.
         face_radius: The object points within this of a sampled point (m) lie under the pad
             placed on it (the WSG's pads are 2.4 x 2.2 cm),
         face_angle: ... and those whose normals are within this of its normal (rad) are on its face;
         min_face_share: ... a candidate needs at least this share of them on its face (0: no such
             check). Near an edge the cloud's normals blend the two faces' (a point on a bottle's
-            edge had a normal 45 degrees off both), G_x = N_p then closes diagonally across the
-            object, and a pad half off its face holds it by the edge (seeds 45, 109 and 116 of
-            the 140 trials: shares 0.21, 0.67 and 0.88; each was dropped or knocked out). Where
-            every otherwise feasible candidate is on an edge, the edge candidates stay feasible:
-            an edge grip is a last resort, not none (seed 43: both feasible candidates were near
-            the edges of a sugar box's 3.8 cm face; the one taken held).
+            edge can have a normal 45 degrees off both), G_x = N_p then closes diagonally across
+            the object, and a pad half off its face holds it by the edge. Where every otherwise
+            feasible candidate is on an edge, the edge candidates stay feasible: an edge grip is a
+            last resort, not none.
         center: Move each candidate along G_x so that the object points seen between its pads
             sit midway between them, where they span at least ``min_seen_width`` and the moved
             pose is feasible (``centered_positions``). Placed with its sampled point at one pad, a
             thin object sits up to 3.6 cm off the gripper's centre: the first pad to touch pushes
             it, in the giver's grip, until the other arrives, and at a gentle force the other
-            never arrives (seed 284 of the held-out trials: fingers stopped 7.1 cm apart on a
-            2.8 cm gelatin box, one pad touching).
+            may never arrive.
         tie_tol: Costs in a bucket this wide tie (``rank``); the tie goes to the candidate whose pads
             sit most fully on the object and nearest its centre (``pad_offsets`` + ``levers``).
             0: the plain argmin.
@@ -651,10 +637,8 @@ def levers(R_WG: np.ndarray, p_WG: np.ndarray, p_WC: np.ndarray, gripper: Grippe
     centre to the object's centre (the torque of gravity about the pads is the weight times it).
     The tip height: how far the centre stands *above* the line through the pads' centre along
     their normal G_x. Held below its centre the object is an inverted pendulum about that line;
-    once the giver opens it swings over until it hangs, and slides out on the way (seed 1 of
-    the 140-trial run: a sugar box held 3.7 cm below its centre turned about 110 degrees in
-    under a second, and fell out at 40 N and at 80 N of grip alike). A centre below the pads
-    hangs: no tip height.
+    once the giver opens it swings over until it hangs, and slides out on the way, whatever the
+    grip force. A centre below the pads hangs: no tip height.
 
     Args:
         R_WG: Rotations, shape (M, 3, 3).
@@ -782,6 +766,10 @@ def select_handover_grasp(
 ) -> HandoverGraspResult:
     """Selects the receiver's grasp on the object the giver holds (Algorithm 1, Eq. 1).
 
+    Splits the cloud, samples candidates, rejects the infeasible ones (``check_handover_candidates``,
+    then ``_hold_rejections``), centres the others between the pads if ``params.center``, and
+    scores the feasible ones by Eq. 1.
+
     Args:
         cloud: World-frame cloud of the hand-over zone with outward normals (``region_cloud``).
         X_WG_giver: The giver gripper's pose.
@@ -792,7 +780,7 @@ def select_handover_grasp(
         giver_gripper: Builds the giver's model from one finger's travel.
 
     Returns:
-        The cheapest feasible candidate (ties: ``choose``), or ``HandoverGraspResult.none(reason)``.
+        The cheapest feasible candidate (ties: ``rank``), or ``HandoverGraspResult.none(reason)``.
     """
     gripper = gripper or open_gripper()
     object_cloud, gripper_cloud = split_cloud(cloud, X_WG_giver, giver_opening, giver_gripper, params.split_margin)
@@ -807,14 +795,45 @@ def select_handover_grasp(
     giver = gripper_boxes(X_WG_giver, giver_gripper(0.5 * float(giver_opening)))
     rejections, closing = check_handover_candidates(R_WG, p_WG, p_WO, p_WL, X_WG_giver, giver, gripper, params)
     if params.center:
-        p_WC, moved = centered_positions(R_WG, p_WG, closing, p_WO, params.min_seen_width)
-        m = np.flatnonzero(moved)  # only the moved ones need checking again
-        rejections_m, closing_m = check_handover_candidates(R_WG[m], p_WC[m], p_WO, p_WL, X_WG_giver, giver, gripper, params)
-        keep = m[~np.any(list(rejections_m.values()), axis=0)]
-        kept = np.isin(m, keep)
-        p_WG[keep], closing[keep] = p_WC[keep], closing_m[kept]
-        for name, mask in rejections.items():
-            mask[keep] = rejections_m[name][kept]
+        _center_feasible(R_WG, p_WG, closing, rejections, p_WO, p_WL, X_WG_giver, giver, gripper, params)
+    offsets, lever, width = _hold_rejections(R_WG, p_WG, closing, rejections, p_WS, n_WS, p_WO, n_WO,
+                                             X_WG_giver, gripper, params)
+    return _scored(R_WG, p_WG, p_WS, n_WS, rejections, offsets, lever, width, X_WG_giver, params, sizes)
+
+
+def _center_feasible(
+    R_WG: np.ndarray, p_WG: np.ndarray, closing: np.ndarray, rejections: dict[str, np.ndarray],
+    p_WO: np.ndarray, p_WL: np.ndarray, X_WG_giver: RigidTransform, giver: list[Box],
+    gripper: GripperModel, params: HandoverGraspParams,
+) -> None:
+    """Moves each candidate to centre the points between its pads, where the moved pose is feasible.
+
+    Only the candidates ``centered_positions`` moves are checked again; ``p_WG``, ``closing`` and
+    ``rejections`` are updated in place for those whose centred pose passes every check.
+    """
+    p_WC, moved = centered_positions(R_WG, p_WG, closing, p_WO, params.min_seen_width)
+    m = np.flatnonzero(moved)
+    rejections_m, closing_m = check_handover_candidates(R_WG[m], p_WC[m], p_WO, p_WL, X_WG_giver, giver, gripper, params)
+    keep = m[~np.any(list(rejections_m.values()), axis=0)]
+    kept = np.isin(m, keep)
+    p_WG[keep], closing[keep] = p_WC[keep], closing_m[kept]
+    for name, mask in rejections.items():
+        mask[keep] = rejections_m[name][kept]
+
+
+def _hold_rejections(
+    R_WG: np.ndarray, p_WG: np.ndarray, closing: np.ndarray, rejections: dict[str, np.ndarray],
+    p_WS: np.ndarray, n_WS: np.ndarray, p_WO: np.ndarray, n_WO: np.ndarray,
+    X_WG_giver: RigidTransform, gripper: GripperModel, params: HandoverGraspParams,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Adds the checks of how the pads would hold the object: "lever", "shallow" and "edge".
+
+    Edge candidates are rejected only while some candidate passes every other check: they are a
+    last resort.
+
+    Returns:
+        (pad offsets, levers, widths) of every candidate (``pad_offsets``, ``levers``, ``widths``).
+    """
     offsets = pad_offsets(R_WG, p_WG, closing, p_WO, gripper)
     lever = levers(R_WG, p_WG, object_center(p_WO, X_WG_giver), gripper)
     width = widths(R_WG, closing, p_WO)
@@ -823,7 +842,16 @@ def select_handover_grasp(
     rejections["shallow"] = gaps > (np.inf if params.max_pad_gap is None else params.max_pad_gap)
     edge = face_shares(p_WS, n_WS, p_WO, n_WO, params.face_radius, params.face_angle) < params.min_face_share
     others = ~np.any(list(rejections.values()), axis=0)
-    rejections["edge"] = edge if (others & ~edge).any() else np.zeros_like(edge)  # edges: a last resort
+    rejections["edge"] = edge if (others & ~edge).any() else np.zeros_like(edge)
+    return offsets, lever, width
+
+
+def _scored(
+    R_WG: np.ndarray, p_WG: np.ndarray, p_WS: np.ndarray, n_WS: np.ndarray, rejections: dict[str, np.ndarray],
+    offsets: np.ndarray, lever: np.ndarray, width: np.ndarray, X_WG_giver: RigidTransform,
+    params: HandoverGraspParams, sizes: dict[str, int],
+) -> HandoverGraspResult:
+    """Scores the feasible candidates by Eq. 1 and returns the first in ``rank`` order, or why none is feasible."""
     feasible = ~np.any(list(rejections.values()), axis=0)
     terms = cost_terms(R_WG, n_WS, X_WG_giver.rotation(), params.approach_W)
     costs = np.where(feasible, terms @ params.signed_weights(), np.inf)
@@ -873,98 +901,12 @@ def receiver_axes(p_W_receiver: np.ndarray, p_W_object: np.ndarray) -> tuple[np.
     return np.array([np.sign(d[0]) or 1.0, 0.0, 0.0]), np.array([0.0, np.sign(d[1]) or 1.0, 0.0])
 
 
-# ---------------------------------------------------------------------------------------------
-# A posed hand-over scene in the station
-
-
-def giver_hold(object_name: str, palm_gap: float = 0.015) -> tuple[RigidTransform, float]:
-    """Returns how a giver holds an object: X_GO and the finger opening.
-
-    The object's thinnest side goes across the fingers (G_x), its longest along the approach
-    G_y, and the pads hold the middle of its half nearest the palm (the paper's giver grasps
-    "around its upper half", leaving room for the receiver), but no closer to the palm than
-    ``palm_gap``. The fingers touch the object's sides.
-
-    Args:
-        object_name: One of ``bimanual.station.models.OBJECTS``.
-        palm_gap: Least gap between the object and the palm (m).
-
-    Returns:
-        (X_GO, giver_opening).
-    """
-    lower, upper = object_bounds(object_name)
-    size = upper - lower
-    thin, middle, long = np.argsort(size)
-    R_GO = np.zeros((3, 3))
-    R_GO[0, thin], R_GO[1, long], R_GO[2, middle] = 1.0, 1.0, 1.0
-    R_GO[2, middle] = np.linalg.det(R_GO)  # a proper rotation
-    closed = wsg_gripper_model(0.0)
-    palm_top = closed.boxes_G[0, 1, 1]
-    y_center = max(closed.pad_center_G[1] + 0.25 * size[long], palm_top + palm_gap + 0.5 * size[long])
-    p_GC = np.array([closed.pad_center_G[0], y_center, closed.pad_center_G[2]])
-    X_GO = RigidTransform(RotationMatrix(R_GO), p_GC - R_GO @ (0.5 * (lower + upper)))
-    return X_GO, touching_opening(size[thin])  # the pads' inner faces touch the sides
-
-
-@dc.dataclass
-class HandoverScene:
-    """A station with the giver's gripper holding an object in the hand-over zone (no simulation).
-
-    Attributes:
-        scenario: The scenario (its objects replaced by the one held).
-        station: The station.
-        station_context: Its context, the giver's arm and fingers and the object posed.
-        object_name: The object held.
-        instance: Its model instance name.
-        giver: The giver arm's name.
-        receiver: The receiver arm's name.
-        X_WG_giver: The giver gripper's pose (as posed by inverse kinematics).
-        giver_opening: Its finger opening (m).
-        X_WO: The object's pose.
-    """
-
-    scenario: Scenario
-    station: Diagram
-    station_context: Context
-    object_name: str
-    instance: str
-    giver: str
-    receiver: str
-    X_WG_giver: RigidTransform
-    giver_opening: float
-    X_WO: RigidTransform
-
-    @property
-    def plant(self) -> MultibodyPlant:
-        """The station's plant."""
-        return station_plant(self.station)
-
-    @property
-    def plant_context(self) -> Context:
-        """The plant's context."""
-        return self.plant.GetMyContextFromRoot(self.station_context)
-
-    def cloud(self, voxel_size: float = 0.005) -> PointCloud:
-        """Renders the hand-over cameras and returns the zone's fused cloud with normals."""
-        return region_cloud(self.station, self.station_context, self.scenario, HANDOVER_REGION, voxel_size)
-
-    def object_box(self) -> Box:
-        """The held object's bounding box in world."""
-        return object_box(self.object_name, self.X_WO)
-
-    def receiver_axes(self) -> tuple[np.ndarray, np.ndarray]:
-        """(approach_W, fallback_W) for the receiver (``receiver_axes``)."""
-        p_WB = base_pose(self.plant, self.scenario.arms[self.receiver]).translation()
-        return receiver_axes(p_WB, self.X_WO.translation())
-
-
 DEFAULT_PADS_OFFSET = (0.0, 0.08, -0.02)
 """Where the giver's pads' centre stands at the hand-over, from the zone's centre (m): along
 world x, along world y toward the giver's side, and up. Pointing straight down, the giver
 reaches there with its elbow bent (joint 4 at about -0.8 rad in the handover scenario), the
-receiver below and in front of it. 5 cm further out (x = 0.05, before 654a468) the giver's
-arm was nearly straight and could back away only 6 cm (``HandoverArmController._retreat_distance``);
-10 cm nearer (x = -0.05) the receiver failed to take boxes it takes here (seed 7, a cracker box)."""
+receiver below and in front of it. Further out the giver's arm is nearly straight and has little
+room to back away after it lets go; nearer, the receiver's own arm is cramped below the giver."""
 
 
 def handover_pads_point(p_WZ: np.ndarray, p_WB_giver: np.ndarray, offset: Sequence[float] = DEFAULT_PADS_OFFSET) -> np.ndarray:
@@ -1002,115 +944,3 @@ def giver_handover_pose(p_W_pads: np.ndarray, approach_W: np.ndarray) -> RigidTr
     R_WG = RotationMatrix(np.column_stack([np.cross(Gy, Gz), Gy, Gz]))
     pad_center_G = wsg_gripper_model(0.0).pad_center_G
     return RigidTransform(R_WG, np.asarray(p_W_pads, float) - R_WG.multiply(pad_center_G))
-
-
-def default_giver_pose(
-    scenario: Scenario, plant: MultibodyPlant, plant_context: Context, giver: str, receiver: str
-) -> RigidTransform:
-    """Returns the agreed hand-over pose (``giver_handover_pose``) of the giver in a scenario:
-    pads at ``handover_pads_point``, fingers closing across the receiver's approach
-    (``receiver_axes``)."""
-    zone = scenario.regions[HANDOVER_REGION]
-    p_WZ = region_pose(plant, plant_context, zone).multiply(np.asarray(zone.center, dtype=float))
-    approach_W, _ = receiver_axes(base_pose(plant, scenario.arms[receiver]).translation(), p_WZ)
-    p_W_pads = handover_pads_point(p_WZ, base_pose(plant, scenario.arms[giver]).translation())
-    return giver_handover_pose(p_W_pads, approach_W)
-
-
-def handover_scene(
-    object_name: str = "004_sugar_box",
-    giver: str = "left",
-    scenario: Scenario | str = "handover",
-    X_WG_giver: RigidTransform | None = None,
-    instance: str = "object",
-    meshcat: Meshcat | None = None,
-) -> HandoverScene:
-    """Poses the giver's arm (inverse kinematics) holding an object in the hand-over zone.
-
-    The giver's joints come from ``check_reachable`` (``InverseKinematics`` on its controller
-    plant), its fingers touch the object's sides (``giver_hold``), and the object is placed
-    between them with ``SetFreeBodyPose``. Nothing is welded or simulated; the other arm stays
-    at its default posture.
-
-    Args:
-        object_name: One of ``bimanual.station.models.OBJECTS``.
-        giver: The arm holding the object; the other one receives.
-        scenario: A scenario or its name (with a ``handover_zone`` region).
-        X_WG_giver: The giver gripper's target pose (default: ``default_giver_pose``).
-        instance: The object's model instance name.
-        meshcat: If given, the station draws to it (the posed scene is published).
-
-    Returns:
-        The scene.
-
-    Raises:
-        UnreachableError: the giver cannot reach X_WG_giver.
-    """
-    base = scenario if isinstance(scenario, Scenario) else load_scenario(scenario)
-    new = scenario_with_objects(base, {instance: object_name})
-    receiver = next(name for name in new.arms if name != giver)
-    station = make_station(new, meshcat=meshcat)
-    context = station.CreateDefaultContext()
-    plant = station_plant(station)
-    plant_context = plant.GetMyMutableContextFromRoot(context)
-    X_GO, opening = giver_hold(object_name)
-    if X_WG_giver is None:
-        X_WG_giver = default_giver_pose(new, plant, plant_context, giver, receiver)
-    arm = new.arms[giver]
-    iiwa, wsg = plant.GetModelInstanceByName(arm.iiwa), plant.GetModelInstanceByName(arm.wsg)
-    controller_plant = arm_controller_plant(station, new, giver)
-    reach = check_reachable(controller_plant, X_WG_giver, plant.GetPositions(plant_context, iiwa), raise_if_unreachable=True)
-    plant.SetPositions(plant_context, iiwa, reach.q)
-    plant.GetJointByName("left_finger_sliding_joint", wsg).set_translation(plant_context, -0.5 * opening)
-    plant.GetJointByName("right_finger_sliding_joint", wsg).set_translation(plant_context, 0.5 * opening)
-    X_WG = gripper_pose(plant, plant_context, arm)  # as posed (IK leaves a sub-millimetre error)
-    X_WO = X_WG.multiply(X_GO)
-    set_object_pose(plant, plant_context, instance, X_WO)
-    if meshcat is not None:
-        station.ForcedPublish(context)
-    return HandoverScene(new, station, context, object_name, instance, giver, receiver, X_WG, opening, X_WO)
-
-
-# ---------------------------------------------------------------------------------------------
-# Drawing
-
-
-def draw_split(
-    meshcat: Meshcat,
-    object_cloud: PointCloud,
-    gripper_cloud: PointCloud,
-    path: str = "/handover/split",
-    point_size: float = 0.004,
-) -> None:
-    """Draws the split cloud: the object's points orange, the giver gripper's blue."""
-    meshcat.SetObject(f"{path}/object", object_cloud, point_size, Rgba(1.0, 0.5, 0.0, 1.0))
-    meshcat.SetObject(f"{path}/gripper", gripper_cloud, point_size, Rgba(0.1, 0.3, 1.0, 1.0))
-
-
-def draw_candidates(
-    meshcat: Meshcat, result: HandoverGraspResult, path: str = "/handover/candidates", colormap: str = "viridis"
-) -> None:
-    """Draws every candidate: a sphere at its point, coloured by cost (grey: infeasible), and a
-    small triad per feasible candidate; the chosen grasp gets a large triad.
-
-    Args:
-        meshcat: The Meshcat.
-        result: A selection's result.
-        path: Meshcat path (replaced).
-        colormap: Matplotlib colormap of the costs (low to high).
-    """
-    from matplotlib import colormaps
-
-    meshcat.Delete(path)
-    costs = result.candidate_costs
-    finite = costs[np.isfinite(costs)]
-    lo, hi = (finite.min(), finite.max()) if len(finite) else (0.0, 1.0)
-    cmap = colormaps[colormap]
-    for k, (X, cost, p_WS) in enumerate(zip(result.candidate_X_WG, costs, result.candidate_points)):
-        rgba = Rgba(*cmap((cost - lo) / max(hi - lo, 1e-9))[:3], 1.0) if np.isfinite(cost) else Rgba(0.6, 0.6, 0.6, 0.5)
-        meshcat.SetObject(f"{path}/point_{k}", Sphere(0.003), rgba)
-        meshcat.SetTransform(f"{path}/point_{k}", RigidTransform(p_WS))
-        if np.isfinite(cost):
-            draw_triad(meshcat, f"{path}/triad_{k}", RigidTransform(X), length=0.03, radius=0.001, opacity=0.5)
-    if result.found:
-        draw_triad(meshcat, f"{path}/chosen", result.X_WG, length=0.1, radius=0.003)

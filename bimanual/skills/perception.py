@@ -8,14 +8,12 @@ the surfaces (toward the camera that saw them), fused, down-sampled and without 
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass
 
 import numpy as np
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
 from pydrake.geometry import Box as BoxShape
-from pydrake.geometry import Meshcat, Rgba
 from pydrake.math import RigidTransform
 from pydrake.multibody.parsing import GetScopedFrameByName
 from pydrake.multibody.plant import MultibodyPlant
@@ -67,8 +65,6 @@ def subset(cloud: PointCloud, keep: np.ndarray) -> PointCloud:
     if cloud.has_normals():
         subset.mutable_normals()[:] = cloud.normals()[:, keep]
     return subset
-
-
 
 
 def camera_pose(plant: MultibodyPlant, plant_context: Context, camera: CameraConfig) -> RigidTransform:
@@ -344,24 +340,3 @@ def _with_normals(cloud: PointCloud) -> PointCloud:
     return copy
 
 
-def draw_normals(
-    meshcat: Meshcat,
-    path: str,
-    cloud: PointCloud,
-    length: float = 0.01,
-    stride: int = 1,
-    rgba: Rgba = Rgba(0.1, 0.3, 1.0, 1.0),
-) -> None:
-    """Draws a cloud's normals in Meshcat as short line segments from the points.
-
-    Args:
-        meshcat: The Meshcat to draw in.
-        path: Meshcat path of the segments, e.g. "/normals".
-        cloud: A cloud with normals.
-        length: Segment length (m).
-        stride: Draw every ``stride``-th normal.
-        rgba: Segment colour.
-    """
-    p_WP = cloud.xyzs()[:, ::stride].astype(float)
-    n_W = cloud.normals()[:, ::stride].astype(float)
-    meshcat.SetLineSegments(path, p_WP, p_WP + length * n_W, 1.0, rgba)

@@ -323,6 +323,22 @@ def pick_and_place(
             "approach_distance and lift_height must be >= 0 and grip_duration > 0, got "
             f"{approach_distance}, {lift_height}, {grip_duration}"
         )
+    moves = pick_and_place_moves(X_WG_grasp, X_WG_place, approach_distance, lift_height, clearance_height,
+                                 grip_duration, open_width, closed_width)
+    return plan_moves(X_WG_start, open_width, t_start, moves, max_speed, max_angular_speed, min_duration)
+
+
+def pick_and_place_moves(
+    X_WG_grasp: RigidTransform,
+    X_WG_place: RigidTransform,
+    approach_distance: float,
+    lift_height: float,
+    clearance_height: float | None,
+    grip_duration: float,
+    open_width: float,
+    closed_width: float,
+) -> list[Move]:
+    """Returns the moves of ``pick_and_place`` (its arguments of the same names), in order."""
     pre_grasp = backed_off(X_WG_grasp, approach_distance)
     pre_place = backed_off(X_WG_place, approach_distance)
     z_lift = X_WG_grasp.translation()[2] + lift_height
@@ -330,7 +346,7 @@ def pick_and_place(
         z_lift = max(z_lift, clearance_height)
     lift = raised(X_WG_grasp, z_lift)
     transit = raised(pre_place, max(z_lift, pre_place.translation()[2]))
-    moves = [
+    return [
         Move("pre_grasp", pre_grasp, open_width),
         Move("grasp", X_WG_grasp, open_width),
         Move("close", X_WG_grasp, closed_width, grip_duration),
@@ -341,4 +357,3 @@ def pick_and_place(
         Move("open", X_WG_place, open_width, grip_duration),
         Move("retreat", pre_place, open_width),
     ]
-    return plan_moves(X_WG_start, open_width, t_start, moves, max_speed, max_angular_speed, min_duration)

@@ -200,10 +200,9 @@ def make_controller_plant(
 def add_wsg_driver(builder: DiagramBuilder, plant: MultibodyPlant, arm: ArmConfig) -> SchunkWsgPositionController:
     """Adds pydrake's SchunkWsgPositionController for one gripper and exports its ports.
 
-    The controller takes the arm's ``wsg_driver`` gains. (The controller's own default,
-    kp = 200 N/m, squeezes with only 200 N/m times the fingers' opening when commanded closed:
-    6.6 N on a sugar box, 3.3 cm between the fingers, which then turned in the receiver's grip
-    and fell in hand-over seeds 57, 92, 155 and 190.)
+    The controller takes the arm's ``wsg_driver`` gains, not its own default kp = 200 N/m: that
+    squeezes with only 200 N/m times the fingers' opening when commanded closed (6.6 N on a
+    sugar box, 3.3 cm between the fingers), too little for a box to stay put in the grip.
 
     Exports ``<wsg>.position`` (desired finger opening, m), ``<wsg>.force_limit`` (optional,
     N), ``<wsg>.state_measured`` ([opening, opening rate]) and ``<wsg>.force_measured``.
