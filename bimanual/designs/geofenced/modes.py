@@ -13,23 +13,22 @@ from __future__ import annotations
 
 import dataclasses as dc
 from enum import Enum
-from typing import TYPE_CHECKING
+from typing import Protocol
 
 import numpy as np
 from pydrake.math import RigidTransform
+from pydrake.multibody.plant import MultibodyPlant
+from pydrake.perception import PointCloud
 from pydrake.systems.framework import Context
 
 from bimanual.designs.geofenced.motions import carry_plan, park_plan, pick_plan, recover_plan, return_plan
 from bimanual.designs.geofenced.params import GeofenceParams
-from bimanual.skills.controller import ArmMemory, holds_object
+from bimanual.designs.geofenced.workspace import ArmWorkspace
+from bimanual.skills.controller import ArmMemory, Stopwatch, holds_object
 from bimanual.skills.grasping import GraspResult
 from bimanual.skills.picking import reachable_grasp
 from bimanual.skills.state_machine import Activity, Transition
 from bimanual.skills.trajectories import KeyframePlan
-
-if TYPE_CHECKING:
-    from bimanual.designs.geofenced.controller import GeofencedArmController
-
 
 class Mode(Enum):
     """The modes of one geofenced arm (values are the names its event trace records)."""
@@ -68,6 +67,24 @@ class GeofencedMemory(ArmMemory):
         return dc.replace(self)
 
 
+class Arm(Protocol):
+    """What the activity and the actions use of an arm's controller (``GeofencedArmController``)."""
+
+    params: GeofenceParams
+    workspace: ArmWorkspace
+    plant: MultibodyPlant  # the arm's controller plant (for inverse kinematics)
+    grasp_watch: Stopwatch  # times the grasp searches
+    plan_watch: Stopwatch  # times the reachability checks and the plans
+    failure: str | None  # why the arm stopped short of emptying its half, if it did
+    done_time: float | None  # when it parked (s)
+
+    def own_half_cloud(self, context: Context, given_up: tuple[np.ndarray, ...]) -> PointCloud:
+        """The source bin's cloud in the arm's half, minus the given-up spots."""
+
+    def grasp_an_object(self, cloud: PointCloud, searches: int) -> GraspResult:
+        """A grasp search over the cloud's objects."""
+
+
 @dc.dataclass
 class Percepts:
     """One arm's view of a control step, which the guards read.
@@ -90,7 +107,7 @@ class Percepts:
         why: The reason recorded with the transition ("": the row's label).
     """
 
-    arm: "GeofencedArmController"
+    arm: Arm
     context: Context
     memory: GeofencedMemory
     t: float
