@@ -15,13 +15,22 @@ from pydrake.systems.framework import Context, Diagram
 
 @dc.dataclass
 class ControllerStats:
-    """What a design's controllers measured about themselves during a trial."""
+    """What a design's controllers measured about themselves during a trial.
+
+    Attributes:
+        idle_time_s: {arm: simulated time it spent with nothing to do (s)}.
+        grasp_compute_s: Wall-clock durations of the grasp searches (s).
+        plan_compute_s: Wall-clock durations of the motion planning (s).
+        failure: The controllers' own reason when they gave up, or None.
+        finish_time_s: When the controllers declared the work done (simulated s), or None.
+        notes: Design-specific facts for the trial's record.
+    """
 
     idle_time_s: dict[str, float] = dc.field(default_factory=lambda: {"left": 0.0, "right": 0.0})
     grasp_compute_s: list[float] = dc.field(default_factory=list)
     plan_compute_s: list[float] = dc.field(default_factory=list)
-    failure: str | None = None  # the controllers' own reason when they gave up
-    finish_time_s: float | None = None  # when the controllers declared the work done
+    failure: str | None = None
+    finish_time_s: float | None = None
     notes: dict = dc.field(default_factory=dict)
 
 
@@ -33,7 +42,6 @@ class Controllers(Protocol):
 
     def stats(self) -> ControllerStats:
         """The controllers' own measurements, read after the simulation."""
-
 
 
 def input_sources(diagram: Diagram, system) -> dict[str, tuple[str, str]]:
