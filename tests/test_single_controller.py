@@ -290,7 +290,7 @@ def test_the_whole_arm_check_sees_the_links_that_end_effector_planning_does_not(
 
     side_scenario = _side_by_side_crossing()
     side_station = make_station(side_scenario)
-    assert not layout_for(side_station, side_scenario, params).fenced  # the old layout: unfenced turns
+    assert not layout_for(side_station, side_scenario, params).fenced  # bases side by side: unfenced
     plan, beside, _, _ = _swap_check(side_station, side_scenario, params)
     assert plan.key_frame_distances().min() >= params.planning.d - 1e-8
     assert beside.min_distance_m < 0.0, beside  # the links would interpenetrate
@@ -304,7 +304,7 @@ def test_shared_bin_is_attempted_with_one_layout_and_turns_in_the_shared_bin():
     """shared_bin: both arms clear bin_source into bin_destination; the layout is the same code as
     crossing's (the fence is design 1's plane between the bases, but nothing is fenced); one arm
     at a time works in each bin, and the other enters the source bin as the first carries out."""
-    check_design_can_do(get_design("single"), "shared_bin")  # no longer refused
+    check_design_can_do(get_design("single"), "shared_bin")
     scenario = load_scenario("shared_bin")
     layout = layout_for(make_station(scenario), scenario, SingleParams())
     far, near = layout.order

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import dataclasses as dc
-from typing import TYPE_CHECKING
+from typing import Any
 
 import numpy as np
 from pydrake.math import RigidTransform
@@ -12,9 +12,6 @@ from pydrake.systems.framework import Context
 from bimanual.designs.single.modes import SingleArmMemory
 from bimanual.designs.single.picking import GraspSearch, closed_on_object
 from bimanual.skills.trajectories import KeyframePlan
-
-if TYPE_CHECKING:
-    from bimanual.designs.single.controller import SingleController
 
 
 @dc.dataclass
@@ -51,7 +48,7 @@ class ArmPercepts:
     arrival_error_m: float
     lagging: bool
     lag_m: float | None
-    controller: "SingleController"
+    controller: Any  # the SingleController (its picker, placer, ownership, log, enter)
     context: Context
     memories: dict[str, SingleArmMemory]
     search: GraspSearch | None = None
@@ -64,7 +61,7 @@ class ArmPercepts:
         return self.memories[self.arm]
 
 
-def perceive(controller: "SingleController", context: Context, memories: dict[str, SingleArmMemory], arm: str,
+def perceive(controller: Any, context: Context, memories: dict[str, SingleArmMemory], arm: str,
              t: float) -> ArmPercepts:
     """Gathers one arm's percepts (pure reads of the inputs and the memories)."""
     layout, params, senses = controller.layout, controller.params, controller.senses
