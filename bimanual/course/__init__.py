@@ -1,1 +1,1 @@
-"""The course around the package: grading, the demo, notebook scenes, the install check."""
+"""The course around the package: grading, the demo, notebook scenes and drawings, the install check."""

@@ -927,7 +927,7 @@ def giver_handover_pose(p_W_pads: np.ndarray, approach_W: np.ndarray) -> RigidTr
     The giver keeps the object as it picked it, from above, so the object hangs below its pads
     and its weight pulls along the fingers. Tilting the gripper horizontal would turn the part
     of the object below the pads into a lever about the pads' normal, which the pads' friction
-    cannot hold for the heavier objects (that is how boxes slipped out of a horizontal giver).
+    cannot hold for the heavier objects.
     G_z, the fingers' width, points along the receiver's approach a, so the giver closes across
     a and the receiver, coming along a, finds the object's faces below and beside the giver's
     fingers free.
