@@ -157,3 +157,32 @@ def test_demo_arms_move_and_stay_apart(meshcat, tmp_path):
         result.q_final["iiwa_right"], demo.MIRROR * result.q_final["iiwa_left"], atol=1e-3
     )
     assert result.wall_time_s < 60
+
+
+def test_skill_drawings_reach_meshcat():
+    """``course.drawing`` draws normals, grasp candidates (cheapest first) and a hand-over split."""
+    from pydrake.perception import BaseField, Fields, PointCloud
+
+    from bimanual.course.drawing import draw_grasp_candidates, draw_handover_candidates, draw_normals, draw_split
+    from bimanual.skills.grasping import GraspResult
+    from bimanual.skills.handover_grasp import HandoverGraspResult
+
+    meshcat = start_meshcat()
+    cloud = PointCloud(3, Fields(BaseField.kXYZs | BaseField.kNormals))
+    cloud.mutable_xyzs()[:] = np.eye(3)
+    cloud.mutable_normals()[:] = np.eye(3)
+    draw_normals(meshcat, "/test_drawing/normals", cloud)
+    X = np.stack([np.eye(4)] * 3)
+    X[:, 0, 3] = [0.0, 0.1, 0.2]
+    grasp = GraspResult(found=True, X_WG=RigidTransform(), candidate_X_WG=X, candidate_costs=np.array([2.0, 0.0, 1.0]))
+    draw_grasp_candidates(meshcat, grasp, path="/test_drawing/grasps", count=2)
+    assert meshcat.HasPath("/test_drawing/grasps/00/box_0") and meshcat.HasPath("/test_drawing/grasps/01")
+    assert not meshcat.HasPath("/test_drawing/grasps/02")
+    handover = HandoverGraspResult(found=True, X_WG=RigidTransform(), candidate_X_WG=X,
+                                   candidate_costs=np.array([0.5, np.inf, -0.5]), candidate_points=X[:, :3, 3])
+    draw_handover_candidates(meshcat, handover, path="/test_drawing/handover")
+    assert meshcat.HasPath("/test_drawing/handover/triad_0") and not meshcat.HasPath("/test_drawing/handover/triad_1")
+    assert meshcat.HasPath("/test_drawing/handover/point_1") and meshcat.HasPath("/test_drawing/handover/chosen")
+    draw_split(meshcat, cloud, cloud, path="/test_drawing/split")
+    assert meshcat.HasPath("/test_drawing/split/object") and meshcat.HasPath("/test_drawing/split/gripper")
+    meshcat.Delete("/test_drawing")
