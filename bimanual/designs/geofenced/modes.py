@@ -30,6 +30,7 @@ from bimanual.skills.picking import reachable_grasp
 from bimanual.skills.state_machine import Activity, Transition
 from bimanual.skills.trajectories import KeyframePlan
 
+
 class Mode(Enum):
     """The modes of one geofenced arm (values are the names its event trace records)."""
 
