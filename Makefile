@@ -86,7 +86,7 @@ define freeze
 	  echo "# newest versions pyproject.toml allows in a scratch venv and freezes those."; \
 	  echo "# Install with: pip install -c $(LOCK) -e '.[dev]'. As constraints (-c), pins of"; \
 	  echo "# packages a platform does not need (e.g. Mosek off x86_64) are harmless."; \
-	  $(1) -m pip freeze --exclude-editable | grep -viE '^(bimanual|pip|setuptools|wheel)[= @]'; \
+	  $(1) -m pip freeze --exclude-editable | grep -viE '^(bimanual|pip|wheel)[= @]'; \
 	} > $(LOCK).tmp
 	@mv $(LOCK).tmp $(LOCK)
 	@echo "make lock: wrote $(LOCK) ($$(grep -c '==' $(LOCK)) pins)"

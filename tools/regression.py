@@ -9,7 +9,7 @@ A refactoring must not change what the robots do. Record before it, record after
 ``record`` writes one ``<design>__<task>__<seed>.json`` per trial (the trial's JSON record) and
 skips trials already there, so an interrupted recording resumes. ``diff`` prints JSON: how many
 trials are identical and, for the others, which fields differ. Wall-clock fields
-(``wall_time_s``, every ``compute_s``) are ignored and of the compute-timing lists
+(``wall_time_s``, every key ending in ``compute_s``) are ignored and of the compute-timing lists
 (``grasp_compute_s``, ``plan_compute_s``, ``handover_grasp_s``) only the counts are compared,
 since they vary between runs of the same code.
 
@@ -25,7 +25,7 @@ import sys
 from pathlib import Path
 
 # Fields that measure the computer, not the robots.
-WALL_CLOCK_FIELDS = ("wall_time_s", "compute_s")
+WALL_CLOCK_FIELDS = ("wall_time_s",)  # and every key ending in "compute_s"
 TIMING_LISTS = ("grasp_compute_s", "plan_compute_s", "handover_grasp_s")
 
 
@@ -76,7 +76,7 @@ def comparable(value: object) -> object:
         return value
     kept = {}
     for key, v in value.items():
-        if key in WALL_CLOCK_FIELDS:
+        if key in WALL_CLOCK_FIELDS or key.endswith("compute_s") and key not in TIMING_LISTS:
             continue
         if key in TIMING_LISTS and isinstance(v, (list, dict)):
             kept[key] = {k: len(x) for k, x in v.items()} if isinstance(v, dict) else len(v)

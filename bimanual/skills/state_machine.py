@@ -186,16 +186,27 @@ def draw(table: Sequence[Transition], initial: Enum, activities: Sequence[Activi
         text = mode.name + (f"\ndo: {doing[mode]}" if doing.get(mode) else "")
         ax.text(x, y, text, ha="center", va="center", fontsize=8, zorder=3,
                 bbox={"boxstyle": "round", "facecolor": "#e8f0fe" if mode is not initial else "#c6f6d5"})
-    for row in table:
-        (x0, y0), (x1, y1) = position[row.source], position[row.target]
-        bend = 0.25 if row.source is not row.target else 1.5
-        ax.annotate("", xy=(x1, y1), xytext=(x0, y0), zorder=1,
-                    arrowprops={"arrowstyle": "->", "color": "#555", "shrinkA": 18, "shrinkB": 18,
-                                "connectionstyle": f"arc3,rad={bend}"})
-        ax.text(0.5 * (x0 + x1), 0.5 * (y0 + y1) + 0.12, row.label, ha="center", fontsize=6, color="#333", zorder=2)
     xs, ys = [p[0] for p in position.values()], [p[1] for p in position.values()]
     ax.set_xlim(min(xs) - 0.7, max(xs) + 0.7)
     ax.set_ylim(min(ys) - 0.8, max(ys) + 0.8)
+    to_display, to_data = ax.transData.transform, ax.transData.inverted().transform
+    seen: dict[tuple[Enum, Enum], int] = {}
+    for row in table:
+        (x0, y0), (x1, y1) = position[row.source], position[row.target]
+        k = seen[row.source, row.target] = seen.get((row.source, row.target), -1) + 1
+        if row.source is row.target:  # a row that stays: its label above the mode
+            ax.text(x0, y0 + 0.3 + 0.15 * k, f"\u21ba {row.label}", ha="center", fontsize=6, color="#333")
+            continue
+        bend = 0.2 + 0.25 * k  # rows between the same two modes bend apart
+        ax.annotate("", xy=(x1, y1), xytext=(x0, y0), zorder=1,
+                    arrowprops={"arrowstyle": "->", "color": "#555", "shrinkA": 18, "shrinkB": 18,
+                                "connectionstyle": f"arc3,rad={bend}"})
+        # The arc's midpoint: matplotlib's arc3 puts its control point rad * (dy, -dx) from the chord's
+        # midpoint, in display coordinates.
+        (u0, v0), (u1, v1) = to_display((x0, y0)), to_display((x1, y1))
+        x_mid, y_mid = to_data((0.5 * (u0 + u1) + 0.5 * bend * (v1 - v0), 0.5 * (v0 + v1) - 0.5 * bend * (u1 - u0)))
+        ax.text(x_mid, y_mid, row.label, ha="center", va="center", fontsize=6, color="#333", zorder=2,
+                bbox={"boxstyle": "round,pad=0.1", "facecolor": "white", "edgecolor": "none", "alpha": 0.8})
     ax.set_axis_off()
     if title:
         ax.set_title(title)
