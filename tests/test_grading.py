@@ -86,15 +86,34 @@ def test_wrong_geofence_cost_machine_and_design_lose_points():
     scores = _score("E3", {"handover_cost": flipped})
     assert scores["E3.1"] == 1 and scores["E3.2"] == scores["E3.3"] == 0
 
-    def never_releases(role, state, signals):
-        new, bits = grading.reference_next_state(role, state, signals)
-        return ("wait_grasped", (1, 0)) if new == "release" else (new, bits)
-
-    scores = _score("E2", {"next_state": never_releases})
-    assert scores["E2.1"] == scores["E2.4"] == scores["E2.5"] == 0 and scores["E2.2"] == 2
+    tables = {"GIVER_ROWS": grading.reference_rows("GIVER"), "RECEIVER_ROWS": grading.reference_rows("RECEIVER"),
+              "IN_POSITION_MODES": {"offer", "release"}, "GRASPED_MODES": {"holding"}}
+    assert _score("E2", tables) == {"E2.1": 3, "E2.2": 3, "E2.3": 1, "E2.4": 3}
+    never_releases = [row for row in tables["GIVER_ROWS"] if row[2] != "release"]
+    scores = _score("E2", {**tables, "GIVER_ROWS": never_releases})
+    assert scores["E2.1"] == scores["E2.4"] == 0 and scores["E2.2"] == 3
+    reversed_rows = tables["RECEIVER_ROWS"][::-1]  # the same rows, the last row out of each mode first
+    scores = _score("E2", {**tables, "RECEIVER_ROWS": reversed_rows})
+    assert scores["E2.2"] == 3 and scores["E2.4"] == 0
+    assert _score("E2", {**tables, "IN_POSITION_MODES": {"offer"}})["E2.3"] == 0
 
     scores = _score("E5", {"choose_design": lambda props: "single"})
     assert scores["E5.1"] == 1 and scores["E5.2"] == 2 and scores["E5.3"] == scores["E5.4"] == 0
+
+
+def test_e2_grades_against_the_signaling_controllers_own_tables():
+    from bimanual.designs.signaling.giver import GIVER_TABLE
+    from bimanual.designs.signaling.receiver import RECEIVER_TABLE
+
+    assert grading.reference_rows("GIVER") == [(r.source.value, r.label, r.target.value) for r in GIVER_TABLE]
+    assert grading.reference_rows("RECEIVER") == [(r.source.value, r.label, r.target.value) for r in RECEIVER_TABLE]
+    for role in grading.E2_ROLES:  # a (mode, event) names one row
+        rows = grading.reference_rows(role)
+        assert len({(source, event) for source, event, _ in rows}) == len(rows)
+    events = {event for role in grading.E2_ROLES for _, event, _ in grading.reference_rows(role)}
+    scripted = {event for scripts in grading._E2_SCRIPTS.values() for _, script in scripts for step in script
+                for event in step}
+    assert scripted <= events, f"scripts name events no table has: {scripted - events}"
 
 
 def test_task_properties_follow_the_paper_on_the_sketches():

@@ -4,8 +4,9 @@ Each exercise has a few weighted cases; each case reads the student's variables 
 namespace (the notebook's globals) and grades *properties*, never exact arrays:
 
 * E1 ``grasp_in_own_half`` agrees with the reference on random and near-fence gripper poses;
-* E2 ``next_state`` follows the GIVER/RECEIVER spec (``SPEC_STATES``) on scripted signal
-  sequences, on every state x signal combination, and two machines wired by the channel finish;
+* E2 ``GIVER_ROWS`` and ``RECEIVER_ROWS`` are the signaling controller's own transition tables
+  (``reference_rows``: (mode, event, next mode)), in priority order along scripted runs, and
+  ``IN_POSITION_MODES``/``GRASPED_MODES`` are the modes in which it raises its two signals;
 * E3 ``handover_cost`` (Eq. 1) has the reference's values and ranks random candidates alike;
 * E4 ``solve_step`` returns a feasible pair (1e-6) whose cost is within 1e-6 (relative) of
   ``bimanual.planning.qcqp.solve_step_exact``'s global optimum;
@@ -46,7 +47,7 @@ import numpy as np
 
 EXERCISE_TITLES = {
     "E1": "geofence test of a grasp",
-    "E2": "GIVER/RECEIVER transitions",
+    "E2": "GIVER/RECEIVER transition tables",
     "E3": "hand-over cost (Eq. 1)",
     "E4": "QCQP step (Eq. 2) with MathematicalProgram",
     "E5": "choosing a design",
@@ -299,147 +300,141 @@ def _e1_cases() -> list[Case]:
 
 
 # ---------------------------------------------------------------------------------------------
-# E2: the GIVER/RECEIVER transitions
+# E2: the GIVER/RECEIVER transition tables
 
-GIVER, RECEIVER = "GIVER", "RECEIVER"
-SIGNALS = ("at_goal", "holding", "peer_in_position", "peer_grasped", "timeout")
-SPEC_STATES = {
-    GIVER: ("pick", "carry", "wait_grasped", "release", "retreat", "done", "failed"),
-    RECEIVER: ("go_wait", "wait_in_position", "grasp", "signal_grasped", "wait_retreat", "place", "done", "failed"),
+E2_ROLES = ("GIVER", "RECEIVER")
+E2_NAMES = {"GIVER": "GIVER_ROWS", "RECEIVER": "RECEIVER_ROWS"}
+E2_FIRST_MODES = {"GIVER": "settle", "RECEIVER": "start"}  # where each role's machine starts
+
+
+def reference_rows(role: str) -> list[tuple[str, str, str]]:
+    """The controller's own table of a role as (mode, event, next mode) strings, in priority order:
+    the mode's value, the row's label, the target's value (``bimanual.designs.signaling``)."""
+    from bimanual.designs.signaling.giver import GIVER_TABLE
+    from bimanual.designs.signaling.receiver import RECEIVER_TABLE
+
+    table = GIVER_TABLE if role == "GIVER" else RECEIVER_TABLE
+    return [(row.source.value, row.label, row.target.value) for row in table]
+
+
+def reference_channel() -> dict[str, set[str]]:
+    """The modes in which the controller raises each signal: {"in_position": {...}, "grasped": {...}}."""
+    from bimanual.designs.signaling.channel import RAISED_IN
+
+    return {signal: {mode.value for mode in modes} for signal, modes in RAISED_IN.items()}
+
+
+def walk(rows: list[tuple[str, str, str]], start: str, script: list[set[str]]) -> list[str]:
+    """Follows a table along a script: at each step, the first row out of the current mode whose
+    event is among the step's events; returns the mode after each step."""
+    mode, modes = start, []
+    for events in script:
+        mode = next((target for source, event, target in rows if source == mode and event in events), mode)
+        modes.append(mode)
+    return modes
+
+
+def _student_rows(ns: dict, role: str) -> list[tuple[str, str, str]]:
+    name = E2_NAMES[role]
+    rows = ns.get(name)
+    assert rows is not None, f"`{name}` is not defined"
+    assert len(rows) > 0, f"`{name}` is empty: the TODO is not done yet"
+    out = []
+    for row in rows:
+        assert isinstance(row, (tuple, list)) and len(row) == 3, f"{name}: expected (mode, event, next mode), got {row!r}"
+        out.append(tuple(str(x) for x in row))
+    return out
+
+
+def _same_rows(ns: dict, role: str) -> str:
+    got, want = _student_rows(ns, role), reference_rows(role)
+    missing = [r for r in want if r not in got]
+    extra = [r for r in got if r not in want]
+    assert not missing and not extra, (
+        f"{len(missing)} rows missing, e.g. {missing[:2]}; {len(extra)} not in the controller's table, e.g. {extra[:2]}")
+    return f"all {len(want)} rows of the controller's {role} table"
+
+
+def _channel(ns: dict) -> str:
+    want = reference_channel()
+    for signal, name in (("in_position", "IN_POSITION_MODES"), ("grasped", "GRASPED_MODES")):
+        got = ns.get(name)
+        assert got is not None, f"`{name}` is not defined"
+        got = {str(m) for m in got}
+        assert got, f"`{name}` is empty: the TODO is not done yet"
+        assert got == want[signal], f"{signal} is up in {sorted(want[signal])}, you have {sorted(got)}"
+    return "in_position and grasped are up in the right modes"
+
+
+# Scripts: the events that hold at each step. Several at once test the rows' priority where the
+# controller's guards can hold together (the first row out of a mode wins).
+_E2_SCRIPTS = {
+    "GIVER": [
+        ("a hand-over, then the way back as RECEIVER", [
+            {"objects settled"}, {"grasp found"}, {"holds"}, {"arrived, holds"}, {"peer_grasped", "timeout"},
+            {"backed off: now RECEIVER"}, {"at the waiting pose"}, {"peer_in_position, grasp found"},
+            {"at the grasp pose"}, {"firm grasp", "loose grip"}, {"peer_in_position = 0"}, {"above its bin"},
+            {"dropped: now GIVER", "dropped, last transfer"}]),
+        ("its last transfer", [
+            {"objects settled"}, {"grasp found"}, {"holds"}, {"arrived, holds"}, {"peer_grasped"},
+            {"backed off: now RECEIVER", "backed off, last transfer"}]),
+        ("a grasp on nothing, then one too many", [
+            {"objects settled"}, {"grasp found"}, {"closed on nothing"}, {"recovered"}, {"grasp found"},
+            {"closed on nothing", "closed on nothing, attempts used up"}]),
+        ("no grasped signal", [
+            {"objects settled"}, {"grasp found"}, {"holds"}, {"arrived, holds"}, {"timeout"}, {"put back in its bin"}]),
+        ("the object slips out", [{"objects settled"}, {"grasp found"}, {"holds"}, {"slipped out", "arrived, holds"}]),
+        ("no grasp in its bin", [{"objects settled"}, {"searches used up"}]),
+    ],
+    "RECEIVER": [
+        ("a hand-over, then the way back as GIVER", [
+            {"objects settled"}, {"at the waiting pose"}, {"peer_in_position, grasp found"},
+            {"at the grasp pose"}, {"firm grasp"}, {"peer_in_position = 0"}, {"above its bin"},
+            {"dropped: now GIVER"}, {"objects settled"}, {"grasp found"}, {"holds"}]),
+        ("a miss and a loose grip, then one too many", [
+            {"objects settled"}, {"at the waiting pose"}, {"peer_in_position, grasp found"},
+            {"missed the grasp pose"}, {"backed off, re-perceiving"}, {"peer_in_position, grasp found"},
+            {"at the grasp pose"}, {"loose grip"}, {"backed off, re-perceiving"},
+            {"peer_in_position, grasp found"}, {"at the grasp pose"}, {"loose grip", "loose, attempts used up"}]),
+        ("a last miss", [
+            {"objects settled"}, {"at the waiting pose"}, {"peer_in_position, grasp found"},
+            {"missed the grasp pose", "missed, attempts used up"}]),
+        ("no in_position signal", [{"objects settled"}, {"at the waiting pose"}, {"timeout"}]),
+        ("no grasp in the zone", [{"objects settled"}, {"at the waiting pose"}, {"searches used up"}]),
+        ("the giver never backs off", [
+            {"objects settled"}, {"at the waiting pose"}, {"peer_in_position, grasp found"},
+            {"at the grasp pose"}, {"firm grasp"}, {"timeout"}]),
+        ("the object is lost while the giver backs off", [
+            {"objects settled"}, {"at the waiting pose"}, {"peer_in_position, grasp found"},
+            {"at the grasp pose"}, {"firm grasp"}, {"lost the object", "peer_in_position = 0"}]),
+        ("not above its bin", [
+            {"objects settled"}, {"at the waiting pose"}, {"peer_in_position, grasp found"},
+            {"at the grasp pose"}, {"firm grasp"}, {"peer_in_position = 0"}, {"not above its bin"}]),
+    ],
 }
-_GUARDS: dict[str, dict[str, tuple[Callable[[dict], bool], str]]] = {
-    GIVER: {
-        "pick": (lambda s: s["holding"], "carry"),
-        "carry": (lambda s: s["at_goal"], "wait_grasped"),
-        "wait_grasped": (lambda s: s["peer_grasped"], "release"),
-        "release": (lambda s: not s["holding"], "retreat"),
-        "retreat": (lambda s: s["at_goal"], "done"),
-    },
-    RECEIVER: {
-        "go_wait": (lambda s: s["at_goal"], "wait_in_position"),
-        "wait_in_position": (lambda s: s["peer_in_position"], "grasp"),
-        "grasp": (lambda s: s["holding"], "signal_grasped"),
-        "signal_grasped": (lambda s: True, "wait_retreat"),
-        "wait_retreat": (lambda s: not s["peer_in_position"], "place"),
-        "place": (lambda s: s["at_goal"], "done"),
-    },
-}
 
 
-def reference_next_state(role: str, state: str, signals: dict) -> tuple[str, tuple[int, int]]:
-    """E2's reference transition function (the spec the notebook states)."""
-    s = {name: bool(signals.get(name, False)) for name in SIGNALS}
-    if state not in ("done", "failed"):
-        if s["timeout"]:
-            state = "failed"
-        else:
-            guard, target = _GUARDS[role][state]
-            state = target if guard(s) else state
-    in_position = int(role == GIVER and state in ("wait_grasped", "release"))
-    grasped = int(role == RECEIVER and state in ("signal_grasped", "wait_retreat"))
-    return state, (in_position, grasped)
-
-
-def _call_e2(f: Callable, role: str, state: str, signals: dict) -> tuple[str, tuple[int, int]]:
-    out = _not_none(f(role, state, dict(signals)), "next_state")
-    assert isinstance(out, tuple) and len(out) == 2, f"expected (state, (in_position, grasped)), got {out!r}"
-    new, bits = out
-    assert isinstance(bits, (tuple, list)) and len(bits) == 2, f"outputs must be two bits, got {bits!r}"
-    return str(new), (int(bool(bits[0])), int(bool(bits[1])))
-
-
-def _scripted(ns: dict, role: str, script: list[dict]) -> str:
-    f = _function(ns, "next_state")
-    state = SPEC_STATES[role][0]
-    ref = state
-    for k, signals in enumerate(script):
-        got = _call_e2(f, role, state, signals)
-        want = reference_next_state(role, ref, signals)
-        assert got == want, f"step {k} from '{state}' with {signals}: got {got}, expected {want}"
-        state, ref = got[0], want[0]
-    return f"{role} reaches '{state}' in {len(script)} steps"
-
-
-_GIVER_SCRIPT = [
-    {}, {"holding": True}, {"holding": True}, {"holding": True, "at_goal": True},
-    {"holding": True}, {"holding": True, "peer_grasped": True}, {"holding": True, "peer_grasped": True},
-    {"peer_grasped": True}, {}, {"at_goal": True}, {"at_goal": True},
-]
-_RECEIVER_SCRIPT = [
-    {}, {"at_goal": True}, {"at_goal": True}, {"peer_in_position": True}, {"peer_in_position": True},
-    {"peer_in_position": True, "holding": True}, {"peer_in_position": True, "holding": True},
-    {"peer_in_position": True, "holding": True}, {"holding": True}, {"holding": True},
-    {"holding": True, "at_goal": True},
-]
-
-
-def _exhaustive(ns: dict) -> str:
-    f = _function(ns, "next_state")
-    count, wrong = 0, []
-    for role, states in SPEC_STATES.items():
-        for state in states:
-            for bits in itertools.product([False, True], repeat=len(SIGNALS)):
-                signals = dict(zip(SIGNALS, bits))
-                got, want = _call_e2(f, role, state, signals), reference_next_state(role, state, signals)
-                count += 1
-                if got != want:
-                    wrong.append(f"{role} '{state}' {[n for n, b in signals.items() if b]}: got {got}, expected {want}")
-    assert not wrong, f"{len(wrong)} of {count} disagree, e.g. " + "; ".join(wrong[:3])
-    return f"all {count} role x state x signals combinations"
-
-
-def _timeouts(ns: dict) -> str:
-    f = _function(ns, "next_state")
-    for role, states in SPEC_STATES.items():
-        for state in states:
-            got = _call_e2(f, role, state, {"timeout": True, "at_goal": True, "holding": True})
-            want = reference_next_state(role, state, {"timeout": True})
-            assert got[0] == want[0], f"{role} '{state}' on timeout: got '{got[0]}', expected '{want[0]}'"
-    return "every waiting state gives up; done and failed stay"
-
-
-def _coupled(ns: dict) -> str:
-    """Both machines wired by the channel in a toy world: both finish, and the receiver grasps
-    only while the giver waits in position."""
-    f = _function(ns, "next_state")
-    states = {GIVER: "pick", RECEIVER: "go_wait"}
-    outs = {GIVER: (0, 0), RECEIVER: (0, 0)}
-    since = {GIVER: 0, RECEIVER: 0}
-    holding = {GIVER: False, RECEIVER: False}
-    for tick in range(60):
-        if states == {GIVER: "done", RECEIVER: "done"}:
-            return f"both done after {tick} ticks"
-        signals = {}
-        for role, peer in ((GIVER, RECEIVER), (RECEIVER, GIVER)):
-            state = states[role]
-            if state == "pick" and since[role] >= 2 or state == "grasp" and since[role] >= 2:
-                holding[role] = True
-            if state == "release" and since[role] >= 1:
-                holding[role] = False
-            signals[role] = {
-                "at_goal": since[role] >= 3, "holding": holding[role],
-                "peer_in_position": bool(outs[peer][0]), "peer_grasped": bool(outs[peer][1]),
-            }
-        for role in (GIVER, RECEIVER):
-            new, bits = _call_e2(f, role, states[role], signals[role])
-            assert new in SPEC_STATES[role], f"{role}: unknown state '{new}'"
-            assert new != "failed", f"{role} failed at tick {tick} without a timeout"
-            since[role] = 0 if new != states[role] else since[role] + 1
-            states[role], outs[role] = new, bits
-        if states[RECEIVER] == "grasp":
-            assert states[GIVER] == "wait_grasped", f"the receiver grasps while the giver is in '{states[GIVER]}'"
-        if states[GIVER] == "release":
-            assert holding[RECEIVER], "the giver releases before the receiver holds"
-    raise AssertionError(f"not both done after 60 ticks: {states}")
+def _scripted(ns: dict) -> str:
+    rows = {role: _student_rows(ns, role) for role in E2_ROLES}
+    count = 0
+    for role, other in (("GIVER", "RECEIVER"), ("RECEIVER", "GIVER")):
+        ours, theirs = rows[role] + rows[other], reference_rows(role) + reference_rows(other)
+        for what, script in _E2_SCRIPTS[role]:
+            start = E2_FIRST_MODES[role]
+            got, want = walk(ours, start, script), walk(theirs, start, script)
+            step = next((k for k, (g, w) in enumerate(zip(got, want)) if g != w), None)
+            assert step is None, (f"{role}, {what}: at step {step} ({sorted(script[step])}) your table goes to "
+                                  f"'{got[step]}', the controller's to '{want[step]}'")
+            count += 1
+    return f"{count} scripted runs follow the controller's modes"
 
 
 def _e2_cases() -> list[Case]:
     return [
-        Case("E2.1 GIVER on a scripted hand-over", 2, lambda ns: _scripted(ns, GIVER, _GIVER_SCRIPT)),
-        Case("E2.2 RECEIVER on a scripted hand-over", 2, lambda ns: _scripted(ns, RECEIVER, _RECEIVER_SCRIPT)),
-        Case("E2.3 timeouts", 1, _timeouts),
-        Case("E2.4 two machines wired by the channel finish", 2, _coupled),
-        Case("E2.5 every state x signal combination", 3, _exhaustive),
+        Case("E2.1 the GIVER's rows", 3, lambda ns: _same_rows(ns, "GIVER")),
+        Case("E2.2 the RECEIVER's rows", 3, lambda ns: _same_rows(ns, "RECEIVER")),
+        Case("E2.3 the channel's two signals", 1, _channel),
+        Case("E2.4 scripted runs, rows in priority order", 3, _scripted),
     ]
 
 

@@ -1,15 +1,10 @@
 """Design 2, ``signaling``: separate controllers with a communication channel (paper, III-B).
 
-Two instances of ``bimanual.designs.signaling.arm_controller.HandoverArmController``, one per arm (left starts as
-GIVER, right as RECEIVER; roles swap after every transfer). Each reads its own arm's state, its
-own gripper's state and its own cameras; the only connections between them are the channel's
-two binary signals each way::
-
-    left.in_position  -> right.peer_in_position      right.grasped     -> left.peer_grasped
-    right.in_position -> left.peer_in_position       left.grasped      -> right.peer_grasped
-
-The agreed hand-over pose (workspace assumption) is derived here from the two bases and the
-hand-over zone and given to both controllers (``HandoverWorkspace``).
+Two ``HandoverArmController`` instances, one per arm (left starts as GIVER, right as RECEIVER;
+roles swap after every transfer). Each reads its own arm's state, its own gripper's state and
+its own cameras; the only connections between them are the channel's two binary signals each
+way (``channel``). The agreed hand-over pose (a workspace assumption) is derived here from the
+two bases and the hand-over zone and given to both controllers (``HandoverWorkspace``).
 """
 
 from __future__ import annotations
@@ -19,16 +14,13 @@ import dataclasses as dc
 import numpy as np
 from pydrake.systems.framework import Context, Diagram, DiagramBuilder
 
-from bimanual.skills.controller import CameraView, RegionView
 from bimanual.designs.base import ControllerStats
-from bimanual.designs.signaling.arm_controller import (
-    GIVER,
-    RECEIVER,
-    HandoverArmController,
-    HandoverParams,
-    HandoverWorkspace,
-    waiting_pose,
-)
+from bimanual.designs.signaling.arm_controller import HandoverArmController
+from bimanual.designs.signaling.channel import connect_channel
+from bimanual.designs.signaling.modes import DONE_MODES, GIVER, RECEIVER
+from bimanual.designs.signaling.params import HandoverParams
+from bimanual.designs.signaling.workspace import HandoverWorkspace, waiting_pose
+from bimanual.skills.controller import CameraView, RegionView
 from bimanual.skills.handover_grasp import HANDOVER_REGION, giver_handover_pose, handover_pads_point, receiver_axes
 from bimanual.skills.motion import add_pose_controller
 from bimanual.skills.perception import camera_pose, region_model_boxes
@@ -36,8 +28,6 @@ from bimanual.station.scenario import Scenario
 from bimanual.station.builder import base_pose, region_pose, station_plant
 
 FIRST_GIVER = "left"
-CHANNEL = (("in_position", "peer_in_position"), ("grasped", "peer_grasped"))
-"""(output, input) pairs: each controller's output feeds the other's input of that name."""
 
 
 @dc.dataclass(frozen=True)
@@ -45,12 +35,10 @@ class SignalingParams:
     """Settings of the signaling design.
 
     Attributes:
-        arm: The controllers' settings (``HandoverParams``).
-        stuck: Arms whose controllers are test doubles that never move nor signal.
+        arm: The controllers' settings (``HandoverParams``), the same for both.
     """
 
     arm: HandoverParams = HandoverParams()
-    stuck: tuple[str, ...] = ()
 
 
 def own_bin_name(scenario: Scenario, arm_name: str) -> str:
@@ -98,7 +86,7 @@ def arm_workspaces(station: Diagram, scenario: Scenario, params: HandoverParams)
             X_WG_peer_handover=giver_handover_pose(handover_pads_point(p_WZ, p_WB[peer], params.pads_offset),
                                                    approach_W),
             X_WG_wait=waiting_pose(p_WB[arm_name], handover_pads_point(p_WZ, p_WB[peer], params.pads_offset),
-                                   approach_W, params),
+                                   approach_W, params.receiver.wait),
             approach_W=approach_W,
             fallback_W=fallback_W,
         )
@@ -106,43 +94,83 @@ def arm_workspaces(station: Diagram, scenario: Scenario, params: HandoverParams)
 
 
 class SignalingControllers:
-    """The two controllers of a signaling trial, as the runner sees them."""
+    """The two controllers of a signaling trial, as the runner sees them.
+
+    Args:
+        controllers: {arm name: its controller}, the ones the trial waits for and reports on.
+    """
 
     def __init__(self, controllers: dict[str, HandoverArmController]):
         self.controllers = controllers
-        self._last_time = 0.0
-
-    def active(self) -> dict[str, HandoverArmController]:
-        """The controllers that are not test doubles."""
-        return {n: c for n, c in self.controllers.items() if not c.params.stuck}
 
     def finished(self, root_context: Context) -> bool:
         t = root_context.get_time()
-        self._last_time = t
-        for name, c in self.active().items():
-            memory = c.memories(c.GetMyContextFromRoot(root_context))[name]
-            if memory.mode != "done" or not memory.plan_done(t):
+        for c in self.controllers.values():
+            memory = c.memory(c.GetMyContextFromRoot(root_context))
+            if memory.mode not in DONE_MODES or not memory.plan_done(t):
                 return False
         return True
 
     def stats(self) -> ControllerStats:
-        active = self.active()
-        failures = sorted((c.failure_time, c.failure) for c in active.values() if c.failure)
+        controllers = self.controllers.values()
+        records = {name: c.record for name, c in self.controllers.items()}
+        failures = sorted((r.failure_time, r.failure) for r in records.values() if r.failure)
         return ControllerStats(
-            idle_time_s={name: c.idle_s for name, c in self.controllers.items()},
-            grasp_compute_s=[d for c in active.values() for d in c.grasp_watch.durations],
-            plan_compute_s=[d for c in active.values() for d in c.plan_watch.durations],
+            idle_time_s={name: r.idle_s for name, r in records.items()},
+            grasp_compute_s=[d for c in controllers for d in c.arm.grasp_watch.durations],
+            plan_compute_s=[d for c in controllers for d in c.arm.plan_watch.durations],
             failure=failures[0][1] if failures else None,
-            finish_time_s=max((c.done_time for c in active.values() if c.done_time is not None), default=None),
+            finish_time_s=max((r.done_time for r in records.values() if r.done_time is not None), default=None),
             notes={
-                "handover_grasp_s": [round(d, 5) for c in active.values() for d in c.handover_watch.durations],
-                "roles": {name: c.roles for name, c in self.controllers.items()},
-                "transfers": {name: c.transfers for name, c in self.controllers.items()},
-                "giver_opening_estimates": {name: [None if o is None else round(o, 4) for o in c.opening_estimates]
-                                            for name, c in self.controllers.items()},
-                "failures": {name: c.failure for name, c in self.controllers.items()},
+                "handover_grasp_s": [round(d, 5) for c in controllers for d in c.arm.handover_watch.durations],
+                "roles": {name: r.roles for name, r in records.items()},
+                "transfers": {name: r.transfers for name, r in records.items()},
+                "giver_opening_estimates": {name: [None if o is None else round(o, 4) for o in r.opening_estimates]
+                                            for name, r in records.items()},
+                "failures": {name: r.failure for name, r in records.items()},
             },
         )
+
+
+def add_arm_controller(builder: DiagramBuilder, station: Diagram, scenario: Scenario, workspace: HandoverWorkspace,
+                       rng: np.random.Generator, params: HandoverParams,
+                       controller_type: type[HandoverArmController] = HandoverArmController) -> HandoverArmController:
+    """Adds one arm's controller and its pose controller, wired to the station (not yet to the channel).
+
+    Args:
+        builder: The builder holding the station.
+        station: The station.
+        scenario: Its scenario.
+        workspace: The arm's workspace (``arm_workspaces``).
+        rng: The trial's random generator: the controller's own generator is seeded from it.
+        params: The controller's settings.
+        controller_type: The controller's class (a subclass changes what the arm does).
+
+    Returns:
+        The controller.
+    """
+    arm = scenario.arms[workspace.arm_name]
+    plant = station_plant(station)
+    plant_context = plant.CreateDefaultContext()
+    pose_controller = add_pose_controller(builder, station, scenario, workspace.arm_name)
+
+    def views(region: RegionView) -> list[CameraView]:
+        return [CameraView(c, camera_pose(plant, plant_context, scenario.camera(c)).translation())
+                for c in arm.cameras if c in region.region.cameras]
+
+    controller = builder.AddSystem(controller_type(
+        workspace, pose_controller.controller_plant(), views(workspace.own_bin), views(workspace.zone),
+        np.random.default_rng(rng.integers(2**32)), params))
+    controller.set_name(f"{workspace.arm_name}.signaling_controller")
+    builder.Connect(station.GetOutputPort(f"{arm.iiwa}.state_estimated"), controller.GetInputPort("iiwa_state"))
+    builder.Connect(station.GetOutputPort(f"{arm.wsg}.state_measured"), controller.GetInputPort("wsg_state"))
+    for camera in [*controller.bin_cameras, *controller.zone_cameras]:
+        builder.Connect(station.GetOutputPort(f"{camera.name}.point_cloud"),
+                        controller.GetInputPort(f"{camera.name}.point_cloud"))
+    builder.Connect(controller.GetOutputPort("X_WG_desired"), pose_controller.GetInputPort("X_WG_desired"))
+    builder.Connect(controller.GetOutputPort("wsg_position"), station.GetInputPort(f"{arm.wsg}.position"))
+    builder.Connect(controller.GetOutputPort("wsg_force_limit"), station.GetInputPort(f"{arm.wsg}.force_limit"))
+    return controller
 
 
 def build(builder: DiagramBuilder, station: Diagram, scenario: Scenario, spawn, rng: np.random.Generator,
@@ -161,33 +189,7 @@ def build(builder: DiagramBuilder, station: Diagram, scenario: Scenario, spawn, 
         The controllers, for the runner.
     """
     workspaces = arm_workspaces(station, scenario, params.arm)
-    plant = station_plant(station)
-    plant_context = plant.CreateDefaultContext()
-    controllers: dict[str, HandoverArmController] = {}
-    for arm_name, workspace in workspaces.items():
-        arm = scenario.arms[arm_name]
-        pose_controller = add_pose_controller(builder, station, scenario, arm_name)
-
-        def views(region: RegionView) -> list[CameraView]:
-            return [CameraView(c, camera_pose(plant, plant_context, scenario.camera(c)).translation())
-                    for c in arm.cameras if c in region.region.cameras]
-
-        arm_params = dc.replace(params.arm, stuck=arm_name in params.stuck)
-        controller = builder.AddSystem(HandoverArmController(
-            workspace, pose_controller.controller_plant(), views(workspace.own_bin), views(workspace.zone),
-            np.random.default_rng(rng.integers(2**32)), arm_params))
-        controller.set_name(f"{arm_name}.signaling_controller")
-        builder.Connect(station.GetOutputPort(f"{arm.iiwa}.state_estimated"), controller.GetInputPort("iiwa_state"))
-        builder.Connect(station.GetOutputPort(f"{arm.wsg}.state_measured"), controller.GetInputPort("wsg_state"))
-        for camera in [*controller._bin_cameras, *controller._zone_cameras]:
-            builder.Connect(station.GetOutputPort(f"{camera.name}.point_cloud"),
-                            controller.GetInputPort(f"{camera.name}.point_cloud"))
-        builder.Connect(controller.GetOutputPort("X_WG_desired"), pose_controller.GetInputPort("X_WG_desired"))
-        builder.Connect(controller.GetOutputPort("wsg_position"), station.GetInputPort(f"{arm.wsg}.position"))
-        builder.Connect(controller.GetOutputPort("wsg_force_limit"), station.GetInputPort(f"{arm.wsg}.force_limit"))
-        controllers[arm_name] = controller
-    left, right = controllers["left"], controllers["right"]
-    for a, b in ((left, right), (right, left)):
-        for output, peer_input in CHANNEL:
-            builder.Connect(a.GetOutputPort(output), b.GetInputPort(peer_input))
+    controllers = {name: add_arm_controller(builder, station, scenario, workspace, rng, params.arm)
+                   for name, workspace in workspaces.items()}
+    connect_channel(builder, controllers["left"], controllers["right"])
     return SignalingControllers(controllers)
