@@ -84,6 +84,12 @@ def test_no_import_cycles():
     assert not cycles, "import cycles:\n" + "\n".join(code_shape.format_cycle(c) for c in cycles)
 
 
+def test_no_class_over_250_lines_and_no_function_over_60():
+    over = code_shape.too_long(code_shape.definitions())
+    assert not over, "over the limits:\n" + "\n".join(f"{d.kind} {d.path}:{d.line} {d.name}: {d.lines} lines"
+                                                       for d in over)
+
+
 def _fake_package(tmp_path: Path, files: dict[str, str]) -> Path:
     for name, text in files.items():
         path = tmp_path / "bimanual" / name
