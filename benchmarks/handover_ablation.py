@@ -12,14 +12,13 @@ and the hand-over grasp's compute time.
 from __future__ import annotations
 
 import argparse
-import dataclasses as dc
 import json
 import logging
 import time
 from pathlib import Path
 
 from bimanual.evaluation.compare import provenance
-from bimanual.designs.signaling.arm_controller import HandoverParams
+from bimanual.designs.signaling.params import HandoverParams, changed
 from bimanual.evaluation.runner import run_benchmark
 from bimanual.designs.signaling.design import SignalingParams
 
@@ -38,8 +37,8 @@ def run(trials: int, seed: int, workers: int) -> dict:
     """Runs every variant on the same seeds; returns the JSON-ready summary."""
     start = time.perf_counter()
     rows = {}
-    for name, weights in variants(HandoverParams().grasp_weights).items():
-        params = SignalingParams(arm=dc.replace(HandoverParams(), grasp_weights=weights))
+    for name, weights in variants(HandoverParams().receiver.approach.grasp_weights).items():
+        params = SignalingParams(arm=changed(HandoverParams(), "receiver.approach.grasp_weights", weights))
         report = run_benchmark("signaling", "handover", trials, seed, workers, progress=None, design_params=params)
         summary = report["summary"]
         rows[name] = {

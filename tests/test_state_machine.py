@@ -65,3 +65,15 @@ def test_the_diagram_shows_every_mode_and_row():
     texts = [t.get_text() for t in ax.texts]
     assert {"CLOSED", "OPEN", "LOCKED"} <= set(texts)
     assert {"key turned", "pushed", "released", "never"} <= set(texts)
+
+
+def test_a_row_may_enter_another_machine_and_the_diagram_places_its_mode():
+    class Other(Enum):
+        WAIT = "wait"
+
+    rows = (*table([]), Transition(Door.OPEN, lambda p: False, Other.WAIT, None, "handed over"))
+    check_table(rows, Door, Door.CLOSED, exits=(Other,))
+    with pytest.raises(ValueError, match="Other.WAIT"):
+        check_table(rows, Door, Door.CLOSED)
+    ax = draw(rows, Door.OPEN)
+    assert "WAIT" in [t.get_text() for t in ax.texts]

@@ -105,15 +105,22 @@ def step(table: Sequence[Transition], activities: Sequence[Activity], mode: Enum
     return row
 
 
-def check_table(table: Sequence[Transition], modes: type[Enum], initial: Enum) -> None:
+def check_table(table: Sequence[Transition], modes: type[Enum], initial: Enum,
+                exits: tuple[type[Enum], ...] = ()) -> None:
     """Checks a table against its modes: every row uses them and every mode is reachable.
+
+    Args:
+        table: The transition table.
+        modes: Its modes.
+        initial: The mode it starts in.
+        exits: Other machines' mode Enums its rows may enter (e.g. the other role's).
 
     Raises:
         ValueError: naming the row's mode that is not a member of ``modes``, or the unreachable modes.
     """
     for row in table:
-        for end in (row.source, row.target):
-            if not isinstance(end, modes):
+        for end, allowed in ((row.source, (modes,)), (row.target, (modes, *exits))):
+            if not isinstance(end, allowed):
                 raise ValueError(f"transition '{row.label}' uses {end!r}, not a mode of {modes.__name__}")
     unreachable = set(modes) - set(reachable(table, initial))
     if unreachable:
@@ -147,12 +154,20 @@ def to_dot(table: Sequence[Transition], activities: Sequence[Activity] = (), nam
 
 
 def layout(table: Sequence[Transition], initial: Enum) -> dict[Enum, tuple[float, float]]:
-    """Returns a position per mode for drawing: column = breadth-first depth from ``initial``."""
+    """Returns a position per mode for drawing: column = breadth-first depth from ``initial``.
+
+    Modes of the table not reachable from ``initial`` (another machine's, entered by a row) go in
+    one more column on the right.
+    """
     depth = {initial: 0}
     for mode in reachable(table, initial):
         for row in table:
             if row.source is mode and row.target not in depth:
                 depth[row.target] = depth[mode] + 1
+    last = max(depth.values()) + 1
+    for row in table:
+        for mode in (row.source, row.target):
+            depth.setdefault(mode, last)
     columns: dict[int, list[Enum]] = {}
     for mode, d in depth.items():
         columns.setdefault(d, []).append(mode)
