@@ -98,8 +98,8 @@ class ArmMemory:
     """The mutable part of one arm's state machine (kept in the controller's abstract state).
 
     A design subclasses it with typed fields for what its arms remember (attempt counts, the
-    grasp chosen, ...). ``counters`` and ``data`` are untyped leftovers for designs not yet
-    converted.
+    grasp chosen, ...). Each control step updates a shallow copy (``copy``), so a step replaces
+    a field's value rather than changing a list or dict in place.
 
     Attributes:
         mode: The arm's current mode (a member of the design's mode Enum).
@@ -110,8 +110,6 @@ class ArmMemory:
     mode: Enum | str = "start"
     plan: KeyframePlan | None = None
     mode_since: float = 0.0
-    counters: dict = dc.field(default_factory=dict)
-    data: dict = dc.field(default_factory=dict)
 
     def enter(self, mode: Enum | str, t: float, plan: KeyframePlan | None = None) -> None:
         """Switches to ``mode`` at time t (keeping the plan unless a new one is given)."""
@@ -125,7 +123,7 @@ class ArmMemory:
 
     def copy(self) -> "ArmMemory":
         """Returns the copy that the next control step updates (the context keeps this one)."""
-        return dc.replace(self, counters=dict(self.counters), data=dict(self.data))
+        return dc.replace(self)
 
 
 class PlanFollowingController(LeafSystem):

@@ -63,10 +63,6 @@ class GeofencedMemory(ArmMemory):
     given_up: tuple[np.ndarray, ...] = ()
     delivered: int = 0
 
-    def copy(self) -> "GeofencedMemory":
-        """Returns the copy the next step updates (``attempts`` is replaced, never changed in place)."""
-        return dc.replace(self)
-
 
 class Arm(Protocol):
     """What the activity and the actions use of an arm's controller (``GeofencedArmController``)."""

@@ -55,7 +55,3 @@ class HandoverMemory(ArmMemory):
     still_since: float | None = None
     next_search: float = 0.0
     receive: HandoverChoice | None = None
-
-    def copy(self) -> HandoverMemory:
-        """Returns the copy that the next control step updates."""
-        return dc.replace(self)

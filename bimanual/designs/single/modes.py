@@ -84,9 +84,6 @@ class SingleArmMemory(ArmMemory):
     dropped_at: tuple[np.ndarray, ...] = ()
     stopped: bool = False
 
-    def copy(self) -> "SingleArmMemory":
-        return dc.replace(self)
-
 
 def hold_plan(memory: ArmMemory, t: float) -> KeyframePlan | None:
     """Returns a plan that holds the commanded pose, open (None before the first plan)."""
