@@ -29,7 +29,10 @@ from bimanual.skills.picking import least_travel_grasp
 from bimanual.skills.state_machine import Activity, Transition
 from bimanual.skills.trajectories import GRIP_DURATION, WSG_CLOSED, WSG_OPEN, Move, backed_off, raised
 
-P_GC = wsg_gripper_model(0.0).pad_center_G  # the pads' centre in the gripper frame
+
+def pads_G() -> np.ndarray:
+    """Returns the pads' centre in the gripper frame (read from the gripper model when first asked)."""
+    return wsg_gripper_model(0.0).pad_center_G
 
 
 # -- what it looks at and where it goes ---------------------------------------------------------
@@ -65,7 +68,7 @@ def carry_joints(arm: HandoverArm, X_back: RigidTransform, X_swung: RigidTransfo
     if not at_back:
         return None
     p_WB = arm.workspace.p_WB
-    heading = lambda X: float(np.arctan2(*(X.multiply(P_GC) - p_WB)[1::-1]))  # noqa: E731
+    heading = lambda X: float(np.arctan2(*(X.multiply(pads_G()) - p_WB)[1::-1]))  # noqa: E731
     sweep = (heading(X_swung) - heading(X_back) + np.pi) % (2 * np.pi) - np.pi
     q_swung = at_back.q.copy()
     q_swung[0] += sweep
@@ -79,7 +82,7 @@ def pads_error(p: Percepts) -> tuple[float, float]:
     """Returns how far its pads are from their grasp position (m) and its gripper from its grasp
     orientation (rad)."""
     X_WG = p.memory.receive.X_WG
-    off = float(np.linalg.norm(p.X_WG.multiply(P_GC) - X_WG.multiply(P_GC)))
+    off = float(np.linalg.norm(p.X_WG.multiply(pads_G()) - X_WG.multiply(pads_G())))
     turn = p.X_WG.rotation().InvertAndCompose(X_WG.rotation()).ToAngleAxis().angle()
     return off, turn
 
@@ -87,7 +90,7 @@ def pads_error(p: Percepts) -> tuple[float, float]:
 def over_own_bin(p: Percepts) -> bool:
     """True if its pads are above its bin, at least 5 cm inside the walls."""
     bin_view = p.arm.workspace.own_bin
-    p_RG = bin_view.X_WR.inverse().multiply(p.X_WG.multiply(P_GC))
+    p_RG = bin_view.X_WR.inverse().multiply(p.X_WG.multiply(pads_G()))
     return bool(np.all(np.abs(p_RG[:2] - np.asarray(bin_view.region.center)[:2])
                        <= 0.5 * np.asarray(bin_view.region.size)[:2] - 0.05))
 
@@ -282,8 +285,8 @@ def carry_to_bin(p: Percepts) -> None:
     """Plans the carry: back off, swing about its base by joint 1, then top-down over its bin."""
     arm, motion = p.arm, p.params.motion
     X_back = backed_off(p.X_WG, motion.approach_distance)
-    swing = swing_waypoints(X_back, arm.workspace.p_WB, arm.workspace.own_bin.center_W(), P_GC)
-    p_W_over = arm.workspace.own_bin.center_W() + [0.0, 0.0, motion.release_height + P_GC[1]]
+    swing = swing_waypoints(X_back, arm.workspace.p_WB, arm.workspace.own_bin.center_W(), pads_G())
+    p_W_over = arm.workspace.own_bin.center_W() + [0.0, 0.0, motion.release_height + pads_G()[1]]
     X_over = down_pose_near(p_W_over, swing[-1])
     back = Move("back_off", X_back, WSG_CLOSED, hold=motion.approach_distance / motion.approach_speed)
     carry = carry_joints(arm, X_back, swing[-1], X_over, p.q)
