@@ -17,7 +17,7 @@ REPO_ROOT = Path(__file__).resolve().parent.parent
 LOCK = REPO_ROOT / "requirements-lock.txt"
 
 # Distribution name -> module to import, where the two differ.
-IMPORT_NAMES = {"drake": "pydrake", "pyyaml": "yaml", "ipywidgets": "ipywidgets"}
+IMPORT_NAMES = {"drake": "pydrake", "pyyaml": "yaml", "ipywidgets": "ipywidgets", "otter-grader": "otter"}
 
 
 def _requirements() -> list[Requirement]:
