@@ -10,7 +10,8 @@ import re
 
 import pytest
 
-from bimanual.evaluation import compare
+from bimanual.evaluation import compare, runner
+from bimanual.evaluation.results import TrialResult
 from bimanual.cli import main
 from bimanual.evaluation.compare import Cell, comparison_matrix, run_comparison, trial_path
 from bimanual.designs.registry import DESIGNS
@@ -45,7 +46,9 @@ def test_filters_keep_registry_names_and_order():
     ({"trials": 0}, "expected seed >= 0 and trials >= 1, got seed=0, trials=0"),
     ({"seed": -2}, "expected seed >= 0 and trials >= 1, got seed=-2"),
     ({"workers": 0}, "workers must be >= 1, got 0"),
-    ({"time_limit_s": -1.0}, "time limit must be > 0 s, got -1.0"),
+    ({"time_limit_s": -1.0}, "time limit (s) must be a finite number > 0, got -1.0"),
+    ({"time_limit_s": float("inf")}, "time limit (s) must be a finite number > 0, got inf"),
+    ({"wall_time_factor": 0.0}, "wall-time factor must be a finite number > 0, got 0.0"),
 ])
 def test_bad_input_is_a_clear_error(tmp_path, kwargs, message):
     arguments = {"trials": 1, **kwargs}
@@ -174,12 +177,12 @@ def test_the_command_line_resumes_and_prints_the_table(resumed, capsys):
 def test_an_interrupted_run_keeps_the_trials_that_finished(resumed, tmp_path, monkeypatch):
     finished = resumed["second"]["trials"][0]
 
-    def run_job(job):
-        if job.seed == 1:
+    def run_trial(design_name, task_name, seed, **kwargs):
+        if seed == 1:
             raise KeyboardInterrupt
-        return {**finished, "seed": job.seed}
+        return TrialResult.from_json({**finished, "seed": seed})
 
-    monkeypatch.setattr(compare, "run_job", run_job)
+    monkeypatch.setattr(runner, "run_trial", run_trial)
     monkeypatch.setattr(compare, "replay_path", lambda out_dir, cell: resumed["out"] / "replays" / f"{cell.key}.html")
     with pytest.raises(KeyboardInterrupt):
         run_comparison(tmp_path, trials=3, time_limit_s=TIME_LIMIT_S, progress=None, **CELL)

@@ -1,6 +1,7 @@
 """Trial records, summaries, and the monitor's measurements on a scripted collision."""
 
 import json
+import re
 
 import numpy as np
 import pytest
@@ -9,7 +10,7 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 
 from bimanual.evaluation.monitors import add_trial_monitor
-from bimanual.evaluation.results import FAILURES, TrialResult, summarize, wilson_interval
+from bimanual.evaluation.results import FAILURES, TrialResult, error_bar, summarize, wilson_interval
 from bimanual.station.scenario import load_scenario
 from bimanual.station.builder import connect_constant_commands, default_commands, make_station
 
@@ -31,12 +32,57 @@ def test_wilson_interval_matches_reference_values():
         wilson_interval(1, 0)
 
 
+def test_every_interval_holds_its_rate_and_every_error_bar_is_non_negative():
+    for trials in range(1, 1001):
+        for successes in range(trials + 1):
+            rate = successes / trials
+            low, high = wilson_interval(successes, trials)
+            assert 0.0 <= low <= rate <= high <= 1.0, (successes, trials)
+            below, above = error_bar(rate, (low, high))
+            assert below >= 0.0 and above >= 0.0
+        assert wilson_interval(trials, trials)[1] == 1.0 and wilson_interval(0, trials)[0] == 0.0
+    with pytest.raises(ValueError, match="successes must be within 0..3"):
+        wilson_interval(4, 3)
+
+
+@pytest.mark.parametrize("counts", [[(1, 1)], [(4, 4), (0, 4)], [(10, 10), (0, 14), (19, 19)],
+                                    [(24, 24), (999, 1000), (1, 1000), (0, 1000), (1000, 1000)]])
+def test_the_report_renders_at_the_extreme_counts(counts):
+    from bimanual.evaluation.report import cell_row, format_table, outcome_figure, png_data_uri
+
+    cells = []
+    for i, (successes, trials) in enumerate(counts):
+        summary = summarize([_result(k < successes, k) for k in range(trials)])
+        summary.update(objects_delivered=0, objects_total=0)
+        cells.append({"design": f"d{i}", "task": "shared_bin", "attempted": True, "reason": None,
+                      "summary": summary, "seeds": list(range(trials)), "replay": "r.html"})
+    results = {"cells": cells, "trials": [], "metadata": {"time_limit_s": None, "seeds": [0, 1]}}
+    assert png_data_uri(outcome_figure(results)).startswith("data:image/png;base64,")
+    assert f"{counts[0][0]}/{counts[0][1]}" in cell_row(cells[0])[2] and format_table(results)
+
+
 def test_result_round_trips_through_json_and_rejects_unknown_failures():
     result = _result(False, failure="timeout")
     assert TrialResult.from_json(json.loads(json.dumps(result.to_json()))) == result
     with pytest.raises(ValueError, match="not one of"):
         _result(False, failure="gremlins")
-    assert "no grasp found" in FAILURES
+    assert "no grasp found" in FAILURES and "error" in FAILURES and "wall_time_exceeded" in FAILURES
+
+
+@pytest.mark.parametrize("key, value, message", [
+    ("success", "false", "key 'success': expected bool, got str"),
+    ("seed", True, "key 'seed': expected int, got bool"),
+    ("min_arm_distance_m", "0.2", "key 'min_arm_distance_m': expected float | null"),
+    ("idle_time_s", {"left": "1"}, "key 'idle_time_s': expected dict[str, float]"),
+    ("grasp_compute_s", [0.1, None], "key 'grasp_compute_s': expected list[float]"),
+])
+def test_a_record_of_the_wrong_types_names_the_key(key, value, message):
+    record = {**_result(True).to_json(), key: value}
+    with pytest.raises(ValueError, match=re.escape(f"my.json: {message}")):
+        TrialResult.from_json(record, where="my.json")
+    del record[key]
+    with pytest.raises(ValueError, match=f"my.json: missing key\\(s\\) {key}"):
+        TrialResult.from_json(record, where="my.json")
 
 
 def test_summary_counts_rates_and_failures():

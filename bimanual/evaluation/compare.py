@@ -5,34 +5,34 @@ registry: attempted when the task is in ``Design.tasks``, otherwise with ``Desig
 as the reason. ``run_comparison`` runs trials with seeds ``S, S+1, ...`` in every attempted cell
 (as ``run_benchmark`` does) and writes into one folder::
 
+    DIR/.lock                                  held while a run writes (a second run on DIR is refused)
     DIR/trials/<design>__<task>__<seed>.json   one finished trial each, written as soon as it ends
     DIR/replays/<design>__<task>.html          a Meshcat replay of the cell's first trial
     DIR/results.json                           trials, per-cell summaries, reasons, metadata
     DIR/report.html                            tables and figures (``bimanual.evaluation.report``)
 
-Running again with the same DIR skips the trials already there, so an interrupted comparison
-resumes where it stopped, and more trials can be added later.
+Running again with the same DIR skips the trials already there (each checked,
+``bimanual.evaluation.store``), so an interrupted comparison resumes where it stopped, and more
+trials can be added later. Trials run through ``runner.run_jobs``, on any ``concurrent.futures``
+executor; a trial that raises is kept as failure "error" and the comparison goes on.
 """
 
 from __future__ import annotations
 
 import concurrent.futures as futures
 import dataclasses as dc
-import datetime
-import importlib.metadata
 import json
-import subprocess
 import sys
 from pathlib import Path
 from typing import TextIO
 
-from bimanual import __version__
 from bimanual.designs.registry import DESIGNS, get_design
+from bimanual.evaluation import store
 from bimanual.evaluation.results import TrialResult, summarize, write_json
-from bimanual.evaluation.runner import run_trial, trial_seeds
+from bimanual.evaluation.runner import WALL_TIME_FACTOR, TrialJob, check_positive, run_jobs, trial_seeds, worker_pool
+from bimanual.evaluation.store import TRIALS_DIR, check_out_dir, load_trial, locked, provenance, save_trial
 from bimanual.evaluation.tasks import TASKS, get_task
 
-TRIALS_DIR = "trials"
 REPLAYS_DIR = "replays"
 RESULTS_FILE = "results.json"
 REPORT_FILE = "report.html"
@@ -61,25 +61,6 @@ class Cell:
     def key(self) -> str:
         """The cell's file-name stem: ``<design>__<task>``."""
         return f"{self.design}__{self.task}"
-
-
-@dc.dataclass(frozen=True)
-class TrialJob:
-    """One trial to run: picklable, for worker processes.
-
-    Attributes:
-        design: The design's name.
-        task: The task's name.
-        seed: The trial's seed.
-        time_limit_s: Overrides the task's time limit (None: the task's own).
-        record: Where to write the trial's Meshcat replay (None: no replay).
-    """
-
-    design: str
-    task: str
-    seed: int
-    time_limit_s: float | None
-    record: str | None
 
 
 def comparison_matrix(designs: list[str] | None = None, tasks: list[str] | None = None) -> list[Cell]:
@@ -119,22 +100,9 @@ def _checked_names(names: list[str] | None, registry: dict, lookup, what: str) -
     return list(dict.fromkeys(names))
 
 
-def check_out_dir(out_dir: str | Path) -> Path:
-    """Returns the output folder, created if missing.
-
-    Raises:
-        ValueError: if the path exists and is not a folder.
-    """
-    out_dir = Path(out_dir)
-    if out_dir.exists() and not out_dir.is_dir():
-        raise ValueError(f"--out '{out_dir}' is a file; expected a folder (created if missing)")
-    out_dir.mkdir(parents=True, exist_ok=True)
-    return out_dir
-
-
 def trial_path(out_dir: Path, cell: Cell, seed: int) -> Path:
     """Returns the file of one finished trial: ``DIR/trials/<design>__<task>__<seed>.json``."""
-    return out_dir / TRIALS_DIR / f"{cell.key}__{seed}.json"
+    return store.trial_path(out_dir, cell.design, cell.task, seed)
 
 
 def replay_path(out_dir: Path, cell: Cell) -> Path:
@@ -142,55 +110,8 @@ def replay_path(out_dir: Path, cell: Cell) -> Path:
     return out_dir / REPLAYS_DIR / f"{cell.key}.html"
 
 
-def load_trial(path: Path, time_limit_s: float | None) -> dict:
-    """Reads a finished trial's file, checking it was run with the same time limit.
-
-    Args:
-        path: A file written by ``save_trial``.
-        time_limit_s: The time limit of this run (None: the task's own).
-
-    Returns:
-        {"time_limit_s", "measured": ``provenance()`` of the run that measured it, "trial": the
-        trial's JSON record (``TrialResult.to_json``)}.
-
-    Raises:
-        ValueError: an unreadable file or another time limit.
-    """
-    try:
-        stored = json.loads(path.read_text())
-        stored_limit = stored["time_limit_s"]
-        TrialResult.from_json(stored["trial"])
-        stored["measured"]["git_commit"]
-    except (OSError, ValueError, KeyError, TypeError) as error:
-        raise ValueError(f"cannot read finished trial {path} ({error!r}); delete it to run the trial again") from None
-    if stored_limit != time_limit_s:
-        raise ValueError(
-            f"{path} was run with time limit {stored_limit}, this run asks for {time_limit_s}; "
-            "use the same --time-limit or another --out")
-    return stored
-
-
-def save_trial(path: Path, record: dict, time_limit_s: float | None, measured: dict) -> Path:
-    """Writes a finished trial atomically (a temporary file renamed), so an interrupt leaves no half file.
-
-    Args:
-        path: The trial's file (``trial_path``).
-        record: The trial's JSON record.
-        time_limit_s: The time limit it ran with.
-        measured: ``provenance()`` of the run that measured it (version, commit, date).
-
-    Returns:
-        The path.
-    """
-    path.parent.mkdir(parents=True, exist_ok=True)
-    temporary = path.with_suffix(".tmp")
-    stored = {"time_limit_s": time_limit_s, "measured": measured, "trial": record}
-    temporary.write_text(json.dumps(stored, indent=2) + "\n")
-    temporary.replace(path)
-    return path
-
-
-def plan_jobs(out_dir: Path, cells: list[Cell], seeds: list[int], time_limit_s: float | None) -> list[TrialJob]:
+def plan_jobs(out_dir: Path, cells: list[Cell], seeds: list[int], time_limit_s: float | None,
+              wall_time_factor: float | None = WALL_TIME_FACTOR) -> list[TrialJob]:
     """Returns the trials still to run: those with no trial file (or, for a cell's first seed, no replay).
 
     Args:
@@ -198,9 +119,13 @@ def plan_jobs(out_dir: Path, cells: list[Cell], seeds: list[int], time_limit_s: 
         cells: The cells (not attempted ones are skipped).
         seeds: The seeds of every cell's trials; the first one is recorded.
         time_limit_s: The time limit of this run.
+        wall_time_factor: Each trial's wall-time budget in multiples of its time limit.
 
     Returns:
         The jobs, cell by cell, in seed order.
+
+    Raises:
+        ValueError: a finished trial's file is malformed or of another time limit.
     """
     jobs = []
     for cell in (c for c in cells if c.attempted):
@@ -210,54 +135,31 @@ def plan_jobs(out_dir: Path, cells: list[Cell], seeds: list[int], time_limit_s: 
             if path.exists() and (record is None or record.exists()):
                 load_trial(path, time_limit_s)  # a finished trial of another run raises here
                 continue
-            jobs.append(TrialJob(cell.design, cell.task, seed, time_limit_s, None if record is None else str(record)))
+            jobs.append(TrialJob(cell.design, cell.task, seed, time_limit_s, None if record is None else str(record),
+                                 wall_time_factor=wall_time_factor))
     return jobs
 
 
-def run_job(job: TrialJob) -> dict:
-    """Runs one trial (in this process or a worker); returns its JSON record.
-
-    A recorded trial draws into this process's Meshcat, cleared first, and writes its replay.
-    """
-    meshcat = None
-    if job.record is not None:
-        from bimanual.station.visualization import start_meshcat
-
-        meshcat = start_meshcat()
-        meshcat.Delete()
-        meshcat.DeleteRecording()
-    return run_trial(job.design, job.task, job.seed, meshcat=meshcat, record=job.record,
-                     time_limit_s=job.time_limit_s).to_json()
-
-
-def run_jobs(out_dir: Path, jobs: list[TrialJob], workers: int, measured: dict,
-             progress: TextIO | None = sys.stderr) -> None:
-    """Runs the jobs and saves each trial as soon as it finishes, printing one line per trial.
+def run_and_save(out_dir: Path, jobs: list[TrialJob], measured: dict, executor: futures.Executor | None = None,
+                 progress: TextIO | None = sys.stderr, run=None) -> None:
+    """Runs the jobs (``runner.run_jobs``) and saves each trial the moment it finishes, printing one line each.
 
     Args:
         out_dir: The comparison's folder.
         jobs: The trials to run.
-        workers: Worker processes (1 runs the trials in this process).
         measured: ``provenance()`` of this run, saved with each trial.
+        executor: Any ``concurrent.futures.Executor`` (None: in this process).
         progress: Where the progress lines go (None for none).
+        run: What runs one job (None: ``runner.run_job``).
     """
-    def finish(job: TrialJob, record: dict, done: int) -> None:
-        save_trial(trial_path(out_dir, Cell(job.design, job.task), job.seed), record, job.time_limit_s, measured)
-        _report_progress(progress, TrialResult.from_json(record), done, len(jobs))
+    done: set[tuple[str, str, int]] = set()
 
-    if workers == 1:
-        for done, job in enumerate(jobs, start=1):
-            finish(job, run_job(job), done)
-        return
-    with futures.ProcessPoolExecutor(max_workers=workers) as pool:
-        pending = {pool.submit(run_job, job): job for job in jobs}
-        try:
-            for done, future in enumerate(futures.as_completed(pending), start=1):
-                finish(pending[future], future.result(), done)
-        except BaseException:
-            for future in pending:
-                future.cancel()
-            raise
+    def finish(job: TrialJob, record: dict) -> None:
+        save_trial(trial_path(out_dir, Cell(job.design, job.task), job.seed), record, job.time_limit_s, measured)
+        done.add((job.design, job.task, job.seed))
+        _report_progress(progress, TrialResult.from_json(record), len(done), len(jobs))
+
+    run_jobs(jobs, finish, executor, run)
 
 
 def _report_progress(stream: TextIO | None, result: TrialResult, done: int, total: int) -> None:
@@ -265,6 +167,8 @@ def _report_progress(stream: TextIO | None, result: TrialResult, done: int, tota
     if stream is None:
         return
     verdict = "success" if result.success else f"failure ({result.failure})"
+    if result.failure == "error":
+        verdict += f": {result.details.get('error', '')}"
     stream.write(f"[{done}/{total}] {result.design} on {result.task}, seed {result.seed}: {verdict}, "
                  f"{result.objects_delivered}/{result.objects_total} delivered, {result.wall_time_s:.0f} s\n")
     stream.flush()
@@ -295,28 +199,6 @@ def cell_entry(out_dir: Path, cell: Cell, seeds: list[int], records: list[dict])
     return entry
 
 
-def provenance() -> dict:
-    """Returns what trials run now are measured with: package and Drake versions, git commit, date."""
-    root = Path(__file__).resolve().parents[2]
-
-    def git(*args: str) -> str | None:
-        try:
-            done = subprocess.run(["git", *args], cwd=root, capture_output=True, text=True, timeout=30)
-        except (OSError, subprocess.SubprocessError):
-            return None
-        return done.stdout.strip() if done.returncode == 0 else None
-
-    status = git("status", "--porcelain", "--", "bimanual", "data")
-    return {
-        "bimanual_version": __version__,
-        "drake_version": importlib.metadata.version("drake"),
-        "python_version": sys.version.split()[0],
-        "git_commit": git("rev-parse", "HEAD"),
-        "git_dirty": None if status is None else bool(status),  # uncommitted changes to bimanual/ or data/
-        "measured_at": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
-    }
-
-
 def measured_range(stored: list[dict]) -> dict:
     """Returns when and with which commits the trials were measured (a resumed comparison may span several).
 
@@ -338,44 +220,61 @@ def measured_range(stored: list[dict]) -> dict:
 
 def run_comparison(out_dir: str | Path, trials: int, seed: int = 0, workers: int = 1,
                    designs: list[str] | None = None, tasks: list[str] | None = None,
-                   time_limit_s: float | None = None, progress: TextIO | None = sys.stderr) -> dict:
+                   time_limit_s: float | None = None, progress: TextIO | None = sys.stderr,
+                   executor: futures.Executor | None = None,
+                   wall_time_factor: float | None = WALL_TIME_FACTOR) -> dict:
     """Runs (or resumes) the comparison and writes DIR/results.json and DIR/report.html.
 
     Args:
-        out_dir: The comparison's folder (created; finished trials in it are reused).
+        out_dir: The comparison's folder (created; finished trials in it are reused; locked while
+            this runs).
         trials: Trials per attempted cell (>= 1).
         seed: The first seed; trial i of every cell uses ``seed + i``.
-        workers: Worker processes (>= 1; 1 runs in this process).
+        workers: Worker processes when no executor is given (>= 1; 1 runs in this process).
         designs: Only these designs (default: all).
         tasks: Only these tasks (default: all).
         time_limit_s: Cuts every trial short (> 0; default: each task's own limit).
         progress: Where the progress lines go (None for none).
+        executor: Any ``concurrent.futures.Executor`` to run the trials on (instead of ``workers``).
+        wall_time_factor: Each trial's wall-time budget in multiples of its time limit (None: none).
 
     Returns:
         The content of results.json: {"metadata", "cells", "trials"}.
 
     Raises:
-        ValueError: unknown names, bad counts or seeds, an --out that is a file, finished trials
-            of a run with another time limit.
+        ValueError: unknown names, bad counts, seeds or limits, an unusable --out or one another
+            run holds, a malformed finished trial or one of a run with another time limit.
     """
     if workers < 1:
         raise ValueError(f"workers must be >= 1, got {workers}")
-    if time_limit_s is not None and not time_limit_s > 0:
-        raise ValueError(f"time limit must be > 0 s, got {time_limit_s}")
+    check_positive(time_limit_s, "time limit (s)")
+    check_positive(wall_time_factor, "wall-time factor")
     seeds = trial_seeds(seed, trials)
     cells = comparison_matrix(designs, tasks)
     out_dir = check_out_dir(out_dir)
-    jobs = plan_jobs(out_dir, cells, seeds, time_limit_s)
-    if progress is not None:
-        attempted = sum(c.attempted for c in cells)
-        progress.write(f"compare: {attempted} of {len(cells)} cells attempted, {attempted * trials} trials, "
-                       f"{attempted * trials - len(jobs)} already in {out_dir}, {len(jobs)} to run\n")
-    now = provenance()
-    run_jobs(out_dir, jobs, workers, now, progress)
+    with locked(out_dir):
+        jobs = plan_jobs(out_dir, cells, seeds, time_limit_s, wall_time_factor)
+        if progress is not None:
+            attempted = sum(c.attempted for c in cells)
+            progress.write(f"compare: {attempted} of {len(cells)} cells attempted, {attempted * trials} trials, "
+                           f"{attempted * trials - len(jobs)} already in {out_dir}, {len(jobs)} to run\n")
+        now = provenance()
+        with worker_pool(workers, executor) as pool:
+            run_and_save(out_dir, jobs, now, pool, progress)
+        return write_results(out_dir, cells, seeds, seed, time_limit_s, now)
+
+
+def write_results(out_dir: Path, cells: list[Cell], seeds: list[int], seed: int, time_limit_s: float | None,
+                  now: dict) -> dict:
+    """Reads every cell's finished trials and writes DIR/results.json and DIR/report.html.
+
+    Returns:
+        The content of results.json.
+    """
     stored = {c: [load_trial(trial_path(out_dir, c, s), time_limit_s) for s in seeds] for c in cells if c.attempted}
     everything = [s for files in stored.values() for s in files]
     results = {
-        "metadata": {**now, "seed": seed, "trials": trials, "seeds": seeds, "time_limit_s": time_limit_s,
+        "metadata": {**now, "seed": seed, "trials": len(seeds), "seeds": seeds, "time_limit_s": time_limit_s,
                      "designs": sorted({c.design for c in cells}), "tasks": sorted({c.task for c in cells}),
                      "measured": measured_range(everything)},
         "cells": [cell_entry(out_dir, c, seeds, [s["trial"] for s in stored.get(c, [])]) for c in cells],

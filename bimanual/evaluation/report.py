@@ -16,6 +16,8 @@ from pathlib import Path
 
 from matplotlib.figure import Figure
 
+from bimanual.evaluation.results import error_bar
+
 COLUMNS = ("design", "task", "success (95% CI)", "delivered", "makespan", "idle L / R", "min arm dist",
            "contacts", "grasp compute", "plan compute", "failures")
 
@@ -38,9 +40,11 @@ def cell_row(cell: dict) -> list[str]:
         return [cell["design"], cell["task"], f"not attempted: {cell['reason']}"]
     s = cell["summary"]
     low, high = s["success_ci95"]
-    successes = round(s["success_rate"] * s["trials"])
+    successes = s.get("successes", round(s["success_rate"] * s["trials"]))
     idle = s["median_idle_time_s"]
     failures = ", ".join(f"{reason} x{count}" for reason, count in s["failures"].items()) or "none"
+    if s.get("errors"):
+        failures += f"; errors (trials that raised) x{s['errors']}"
     return [
         cell["design"], cell["task"],
         f"{successes}/{s['trials']} {s['success_rate']:.0%} ({low:.0%}-{high:.0%})",
@@ -104,11 +108,12 @@ def outcome_figure(results: dict) -> Figure:
     fig = Figure(figsize=(11, 3.8))
     axes = fig.subplots(1, 2)
     rates = [c["summary"]["success_rate"] for c in cells]
-    errors = [[r - c["summary"]["success_ci95"][0] for r, c in zip(rates, cells)],
-              [c["summary"]["success_ci95"][1] - r for r, c in zip(rates, cells)]]
+    bars = [error_bar(r, c["summary"]["success_ci95"]) for r, c in zip(rates, cells)]
+    errors = [[below for below, _ in bars], [above for _, above in bars]]
     axes[0].bar(x, rates, yerr=errors, capsize=6, color="tab:green")
     axes[0].set_title("success rate (Wilson 95% interval)")
-    delivered = [c["summary"]["objects_delivered"] / c["summary"]["objects_total"] for c in cells]
+    delivered = [c["summary"]["objects_delivered"] / c["summary"]["objects_total"] if c["summary"]["objects_total"]
+                 else 0.0 for c in cells]
     axes[1].bar(x, delivered, color="tab:blue")
     axes[1].set_title("objects delivered")
     for ax in axes:

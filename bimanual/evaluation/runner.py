@@ -1,8 +1,10 @@
 """Runs trials: station + design + monitor, simulated until done or out of time, then scored.
 
-``run_trial`` runs one seeded trial; ``run_benchmark`` runs many in worker processes through a
-standard ``concurrent.futures`` executor (pass your own, e.g. a Dask or Ray one, as
-``executor``).
+``run_trial`` runs one seeded trial within a wall-time budget; ``run_jobs`` runs many
+(``TrialJob``s) in this process or on any ``concurrent.futures`` executor (processes, threads,
+e.g. a Dask or Ray one) and hands each finished trial on as it arrives, so the caller saves it
+at once. A trial that raises becomes a record with failure "error" and its traceback, and the
+sweep goes on. ``run_benchmark`` and ``compare`` both run their trials through ``run_jobs``.
 """
 
 from __future__ import annotations
@@ -11,10 +13,12 @@ import concurrent.futures as futures
 import contextlib
 import dataclasses as dc
 import logging
+import math
 import sys
 import time
+import traceback
 from pathlib import Path
-from typing import Callable
+from typing import Callable, Iterable
 
 import numpy as np
 from pydrake.systems.analysis import Simulator
@@ -24,9 +28,15 @@ from bimanual.designs.base import Controllers
 from bimanual.designs.registry import Design, check_design_can_do, get_design
 from bimanual.evaluation.monitors import TrialMonitor, add_trial_monitor
 from bimanual.evaluation.results import TrialResult, summarize
+from bimanual.evaluation.store import check_out_dir, load_trial, locked, provenance, save_trial, trial_path
 from bimanual.station.spawning import set_object_pose
 from bimanual.station.builder import make_station, station_plant
 from bimanual.evaluation.tasks import Spawn, Task, get_task, score
+
+WALL_TIME_FACTOR = 8.0
+"""Default wall-time budget of a trial: this many times its simulated time limit. Trials run at
+about 1-1.5 s of wall time per simulated second here, 2-3 s on a busy 2-core machine; a trial
+that takes 8 is stuck (e.g. searching without pause), and is stopped as "wall_time_exceeded"."""
 
 @dc.dataclass
 class Trial:
@@ -42,6 +52,9 @@ class Trial:
         station: The station inside ``diagram``.
         controllers: What the design's ``build`` returned.
         monitor: The trial monitor (its ``log`` fills as the simulation runs).
+        stop_rule: The simulator's monitor: ends the run once the controllers finished and
+            objects settled.
+        wall_time_exceeded: Whether ``simulate`` stopped the run at its wall-time budget.
     """
 
     design: Design
@@ -53,12 +66,39 @@ class Trial:
     station: Diagram
     controllers: Controllers
     monitor: TrialMonitor
+    stop_rule: Callable[[Context], EventStatus] | None = None
+    wall_time_exceeded: bool = False
 
-    def simulate(self, time_limit_s: float | None = None) -> None:
-        """Simulates until the controllers finish or the time limit (the task's by default)."""
+    def simulate(self, time_limit_s: float | None = None, wall_time_limit_s: float | None = None) -> None:
+        """Simulates until the controllers finish, the time limit (the task's by default) or the wall-time budget.
+
+        Args:
+            time_limit_s: Simulated seconds at most.
+            wall_time_limit_s: Wall-clock seconds at most for this call (None: no budget). The
+                budget is checked after every simulator step, so a step that never returns is
+                not stopped; one that is merely slow is.
+        """
         limit = time_limit_s if time_limit_s is not None else self.task.time_limit_s
-        with quiet_drake_warnings():
-            self.simulator.AdvanceTo(limit)
+        if wall_time_limit_s is not None:
+            self.simulator.set_monitor(self._within_budget(time.perf_counter() + wall_time_limit_s))
+        try:
+            with quiet_drake_warnings():
+                self.simulator.AdvanceTo(limit)
+        finally:
+            if self.stop_rule is not None:
+                self.simulator.set_monitor(self.stop_rule)
+            else:
+                self.simulator.clear_monitor()
+
+    def _within_budget(self, deadline: float) -> Callable[[Context], EventStatus]:
+        """Returns a Simulator monitor: ``stop_rule``, and a stop once the wall clock passes ``deadline``."""
+        def monitor(root: Context) -> EventStatus:
+            if time.perf_counter() > deadline:
+                self.wall_time_exceeded = True
+                return EventStatus.ReachedTermination(self.diagram, "wall-time budget exceeded")
+            return self.stop_rule(root) if self.stop_rule is not None else EventStatus.Succeeded()
+
+        return monitor
 
     def result(self, wall_time_s: float) -> TrialResult:
         """Scores the simulated trial."""
@@ -67,11 +107,14 @@ class Trial:
         log = self.monitor.log
         outcome = score(self.spawn, log, exempt=set(stats.notes.get("exempt_objects", ())),
                         failure=stats.failure, timed_out=not self.controllers.finished(context))
+        success, failure = outcome.success, outcome.failure
+        if self.wall_time_exceeded:
+            success, failure = False, "wall_time_exceeded"
         return TrialResult(
             seed=self.seed,
             design=self.design.name,
             task=self.task.name,
-            success=outcome.success,
+            success=success,
             objects_total=len(self.spawn.destinations),
             objects_delivered=len(outcome.delivered),
             objects_dropped=len(outcome.dropped),
@@ -79,14 +122,19 @@ class Trial:
             wall_time_s=round(wall_time_s, 3),
             makespan_s=outcome.makespan_s,
             idle_time_s={arm: round(t, 3) for arm, t in stats.idle_time_s.items()},
-            min_ee_distance_m=round(log.min_ee_distance(), 4),
-            min_arm_distance_m=round(log.min_arm_distance(), 4),
+            min_ee_distance_m=_finite(log.min_ee_distance()),
+            min_arm_distance_m=_finite(log.min_arm_distance()),
             arm_contacts=log.arm_contacts(),
             grasp_compute_s=[round(t, 5) for t in stats.grasp_compute_s],
             plan_compute_s=[round(t, 6) for t in stats.plan_compute_s],
-            failure=outcome.failure,
+            failure=failure,
             details={**outcome.details, **stats.notes, "delivered": outcome.delivered, "dropped": outcome.dropped},
         )
+
+
+def _finite(distance: float) -> float | None:
+    """Returns a distance rounded to 0.1 mm, or None when nothing was measured (inf)."""
+    return round(distance, 4) if math.isfinite(distance) else None
 
 
 SETTLE_AFTER_FINISH_S = 1.0
@@ -141,12 +189,14 @@ def build_trial(design_name: str, task_name: str, seed: int, meshcat=None, spawn
     plant_context = plant.GetMyMutableContextFromRoot(simulator.get_mutable_context())
     for name, X_WO in spawn.object_poses.items():
         set_object_pose(plant, plant_context, name, X_WO)
-    simulator.set_monitor(_stop_after_settling(diagram, controllers))
-    return Trial(design, task, seed, spawn, diagram, simulator, station, controllers, monitor)
+    stop_rule = _stop_after_settling(diagram, controllers)
+    simulator.set_monitor(stop_rule)
+    return Trial(design, task, seed, spawn, diagram, simulator, station, controllers, monitor, stop_rule)
 
 
 def run_trial(design_name: str, task_name: str, seed: int, meshcat=None, record: str | Path | None = None,
-              time_limit_s: float | None = None, spawn: Spawn | None = None, design_params=None) -> TrialResult:
+              time_limit_s: float | None = None, spawn: Spawn | None = None, design_params=None,
+              wall_time_factor: float | None = WALL_TIME_FACTOR) -> TrialResult:
     """Runs one seeded trial and scores it.
 
     Args:
@@ -158,13 +208,18 @@ def run_trial(design_name: str, task_name: str, seed: int, meshcat=None, record:
         time_limit_s: Overrides the task's time limit.
         spawn: A scene to use instead of the task's seeded one.
         design_params: The design's settings (``build_trial``); None for its defaults.
+        wall_time_factor: The simulation's wall-time budget, in multiples of its simulated time
+            limit (None: no budget). A trial that passes it ends with failure "wall_time_exceeded".
 
     Returns:
         The trial's result.
 
     Raises:
-        ValueError: unknown design or task, a design that cannot attempt the task, a bad seed.
+        ValueError: unknown design or task, a design that cannot attempt the task, a bad seed,
+            a time limit or factor that is not a finite number > 0.
     """
+    check_positive(time_limit_s, "time limit (s)")
+    check_positive(wall_time_factor, "wall-time factor")
     if record is not None and meshcat is None:
         from bimanual.station.visualization import start_meshcat
 
@@ -172,10 +227,18 @@ def run_trial(design_name: str, task_name: str, seed: int, meshcat=None, record:
     wall_start = time.perf_counter()
     trial = build_trial(design_name, task_name, seed, meshcat, spawn, design_params)
     visualizers = _start_recording(trial.diagram) if record is not None else []
-    trial.simulate(time_limit_s)
+    limit = time_limit_s if time_limit_s is not None else trial.task.time_limit_s
+    trial.simulate(limit, None if wall_time_factor is None else wall_time_factor * limit)
     if visualizers:
         _write_recording(visualizers, meshcat, record)
     return trial.result(time.perf_counter() - wall_start)
+
+
+def check_positive(value: float | None, what: str) -> None:
+    """Raises ValueError unless ``value`` is None or a finite number > 0."""
+    if value is not None and (isinstance(value, bool) or not isinstance(value, (int, float))
+                              or not math.isfinite(value) or value <= 0):
+        raise ValueError(f"{what} must be a finite number > 0, got {value!r}")
 
 
 @contextlib.contextmanager
@@ -220,14 +283,123 @@ def trial_seeds(seed: int, trials: int) -> list[int]:
     return list(range(seed, seed + trials))
 
 
-def _run_one(args: tuple) -> dict:
-    """Worker entry point: runs a trial (design, task, seed, design_params), returns its JSON."""
-    design_name, task_name, seed, design_params = args
-    return run_trial(design_name, task_name, seed, design_params=design_params).to_json()
+@dc.dataclass(frozen=True)
+class TrialJob:
+    """One trial to run: picklable, for worker processes.
+
+    Attributes:
+        design: The design's name.
+        task: The task's name.
+        seed: The trial's seed.
+        time_limit_s: Overrides the task's time limit (None: the task's own).
+        record: Where to write the trial's Meshcat replay (None: no replay).
+        design_params: The design's settings (None: its defaults; picklable).
+        wall_time_factor: The wall-time budget in multiples of the time limit (None: none).
+    """
+
+    design: str
+    task: str
+    seed: int
+    time_limit_s: float | None = None
+    record: str | None = None
+    design_params: object = None
+    wall_time_factor: float | None = WALL_TIME_FACTOR
+
+
+def run_job(job: TrialJob) -> dict:
+    """Runs one trial (in this process or a worker) and returns its JSON record.
+
+    A recorded trial draws into this process's Meshcat, cleared first, and writes its replay.
+    A trial that raises (or whose Drake code calls ``sys.exit``) returns a record with failure
+    "error" and the traceback in ``details``, so the sweep around it goes on.
+    """
+    start = time.perf_counter()
+    try:
+        meshcat = None
+        if job.record is not None:
+            from bimanual.station.visualization import start_meshcat
+
+            meshcat = start_meshcat()
+            meshcat.Delete()
+            meshcat.DeleteRecording()
+        return run_trial(job.design, job.task, job.seed, meshcat=meshcat, record=job.record,
+                         time_limit_s=job.time_limit_s, design_params=job.design_params,
+                         wall_time_factor=job.wall_time_factor).to_json()
+    except (Exception, SystemExit) as error:
+        return TrialResult.error(job.design, job.task, job.seed, error, traceback.format_exc(),
+                                 time.perf_counter() - start).to_json()
+
+
+def run_jobs(jobs: Iterable[TrialJob], on_result: Callable[[TrialJob, dict], None],
+             executor: futures.Executor | None = None, run: Callable[[TrialJob], dict] | None = None) -> None:
+    """Runs trials and hands each record to ``on_result`` (in this thread) the moment it arrives.
+
+    Args:
+        jobs: The trials.
+        on_result: Called with (job, record) per finished trial, in the order they finish: save it
+            there. It may be called twice for one trial (when interrupted while saving it), so it
+            must be idempotent (overwrite, not append).
+        executor: Any ``concurrent.futures.Executor`` (None: one after another in this process).
+        run: What runs one job (None: ``run_job``; picklable for process executors).
+
+    On an exception here (Ctrl-C, a broken worker pool) the trials not started are cancelled,
+    those already finished are still handed on, and the exception propagates; trials still
+    running are left to the executor's owner (``worker_pool`` stops its workers).
+    """
+    run = run or run_job
+    if executor is None:
+        for job in jobs:
+            on_result(job, run(job))
+        return
+    pending = {executor.submit(run, job): job for job in jobs}
+    try:
+        for future in futures.as_completed(pending):
+            on_result(pending[future], future.result())
+            del pending[future]  # only once handed on: an interrupt inside on_result hands it on again
+    except BaseException:
+        for future in pending:
+            future.cancel()
+        for future, job in pending.items():
+            if future.done() and not future.cancelled() and future.exception() is None:
+                on_result(job, future.result())
+        raise
+
+
+def _ignore_interrupts() -> None:
+    """Worker initializer: Ctrl-C in a terminal reaches the parent only, which decides what stops."""
+    import signal
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+@contextlib.contextmanager
+def worker_pool(workers: int, executor: futures.Executor | None = None):
+    """Yields the executor to run trials on: ``executor`` if given, None for one worker, else a process pool.
+
+    An own pool is shut down afterwards; when the block raises (Ctrl-C), its workers are
+    terminated at once instead of finishing trials nobody would keep.
+    """
+    if executor is not None or workers == 1:
+        yield executor
+        return
+    pool = futures.ProcessPoolExecutor(max_workers=workers, initializer=_ignore_interrupts)
+    try:
+        yield pool
+    except BaseException:
+        processes = list((getattr(pool, "_processes", None) or {}).values())  # the pool's own, not public
+        pool.shutdown(wait=False, cancel_futures=True)
+        for process in processes:
+            process.terminate()
+        for process in processes:
+            process.join(5)
+        raise
+    pool.shutdown()
 
 
 def run_benchmark(design_name: str, task_name: str, trials: int, seed: int = 0, workers: int = 1,
-                  executor: futures.Executor | None = None, progress=sys.stderr, design_params=None) -> dict:
+                  executor: futures.Executor | None = None, progress=sys.stderr, design_params=None,
+                  out_dir: str | Path | None = None, time_limit_s: float | None = None,
+                  wall_time_factor: float | None = WALL_TIME_FACTOR) -> dict:
     """Runs seeded trials, possibly in parallel, and summarizes them.
 
     Args:
@@ -239,33 +411,48 @@ def run_benchmark(design_name: str, task_name: str, trials: int, seed: int = 0, 
         executor: Any ``concurrent.futures.Executor`` (its ``submit`` is used).
         progress: Where the progress bar goes (None for none).
         design_params: The design's settings for every trial (``build_trial``; picklable).
+        out_dir: If given, a trial folder (``bimanual.evaluation.store``): each trial is saved
+            there as it finishes, and trials already there are reused, so an interrupted
+            benchmark resumes. Its trials are taken as they are, whatever ``design_params`` they
+            ran with: use one folder per variant.
+        time_limit_s: Overrides the task's time limit.
+        wall_time_factor: Each trial's wall-time budget in multiples of its time limit (None: none).
 
     Returns:
         {"design", "task", "seed", "trials": [trial JSON...], "summary": {...}}.
+
+    Raises:
+        ValueError: bad names, counts, limits, an unusable ``out_dir`` or one in use.
     """
     check_design_can_do(get_design(design_name), get_task(task_name).name)
     if workers < 1:
         raise ValueError(f"workers must be >= 1, got {workers}")
-    jobs = [(design_name, task_name, s, design_params) for s in trial_seeds(seed, trials)]
-    records: list[dict] = []
-    own = executor is None and workers > 1
-    pool = futures.ProcessPoolExecutor(max_workers=workers) if own else executor
-    try:
-        if pool is None:
+    check_positive(time_limit_s, "time limit (s)")
+    check_positive(wall_time_factor, "wall-time factor")
+    jobs = [TrialJob(design_name, task_name, s, time_limit_s, None, design_params, wall_time_factor)
+            for s in trial_seeds(seed, trials)]
+    records: dict[int, dict] = {}
+    with contextlib.ExitStack() as stack:
+        if out_dir is not None:
+            out_dir = check_out_dir(out_dir)
+            stack.enter_context(locked(out_dir))
             for job in jobs:
-                records.append(_run_one(job))
-                _progress(progress, len(records), trials)
-        else:
-            pending = [pool.submit(_run_one, job) for job in jobs]
-            for done in futures.as_completed(pending):
-                records.append(done.result())
-                _progress(progress, len(records), trials)
-    finally:
-        if own:
-            pool.shutdown()
-    records.sort(key=lambda r: r["seed"])
-    results = [TrialResult.from_json(r) for r in records]
-    return {"design": design_name, "task": task_name, "seed": seed, "trials": records, "summary": summarize(results)}
+                path = trial_path(out_dir, design_name, task_name, job.seed)
+                if path.exists():
+                    records[job.seed] = load_trial(path, time_limit_s)["trial"]
+        measured = provenance() if out_dir is not None else None
+
+        def finish(job: TrialJob, record: dict) -> None:
+            if out_dir is not None:
+                save_trial(trial_path(out_dir, job.design, job.task, job.seed), record, job.time_limit_s, measured)
+            records[job.seed] = record
+            _progress(progress, len(records), trials)
+
+        pool = stack.enter_context(worker_pool(workers, executor))
+        run_jobs([j for j in jobs if j.seed not in records], finish, pool)
+    ordered = [records[s] for s in sorted(records)]
+    results = [TrialResult.from_json(r) for r in ordered]
+    return {"design": design_name, "task": task_name, "seed": seed, "trials": ordered, "summary": summarize(results)}
 
 
 def _progress(stream, done: int, total: int, width: int = 30) -> None:
@@ -282,13 +469,21 @@ def _progress(stream, done: int, total: int, width: int = 30) -> None:
 def format_trial(result: TrialResult) -> str:
     """Returns a short human summary of one trial."""
     verdict = "success" if result.success else f"failure: {result.failure}"
+    if result.failure == "error":
+        return "\n".join([f"{result.design} on {result.task}, seed {result.seed}: {verdict} "
+                          f"(the trial raised: {result.details.get('error', '')})",
+                          str(result.details.get("traceback", "")).rstrip()])
     grasp = f"{np.median(result.grasp_compute_s) * 1e3:.1f} ms median" if result.grasp_compute_s else "none"
+
+    def metres(value: float | None) -> str:
+        return "-" if value is None else f"{value:.3f} m"
+
     return "\n".join([
         f"{result.design} on {result.task}, seed {result.seed}: {verdict}",
         f"  objects delivered {result.objects_delivered}/{result.objects_total}, dropped {result.objects_dropped}",
         f"  simulated {result.sim_time_s:.1f} s in {result.wall_time_s:.1f} s wall; makespan {result.makespan_s}",
         f"  idle left {result.idle_time_s.get('left', 0):.1f} s, right {result.idle_time_s.get('right', 0):.1f} s",
-        f"  min gripper distance {result.min_ee_distance_m:.3f} m, min arm distance {result.min_arm_distance_m:.3f} m,"
+        f"  min gripper distance {metres(result.min_ee_distance_m)}, min arm distance {metres(result.min_arm_distance_m)},"
         f" arm contacts {result.arm_contacts}",
         f"  grasp selection: {len(result.grasp_compute_s)} calls, {grasp}",
     ])
@@ -314,6 +509,7 @@ def format_summary(report: dict) -> str:
         ("min arm distance", fmt(s["min_arm_distance_m"], 1, " m")),
         ("arm contacts", str(s["arm_contacts"])),
         ("failures", ", ".join(f"{k}: {v}" for k, v in s["failures"].items()) or "none"),
+        ("errors (trials that raised)", str(s.get("errors", 0))),
         ("per object (succeeded/trials)", ", ".join(
             f"{name} {row['successes']}/{row['trials']}" for name, row in s.get("per_object", {}).items()) or "-"),
     ]

@@ -26,7 +26,7 @@ import os
 from pathlib import Path
 
 import numpy as np
-from pydrake.geometry import Cylinder, Meshcat, MeshcatVisualizer, Rgba
+from pydrake.geometry import Cylinder, Meshcat, MeshcatParams, MeshcatVisualizer, Rgba
 from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.multibody.meshcat import JointSliders
 from pydrake.multibody.plant import MultibodyPlant
@@ -34,28 +34,38 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import Context, Diagram, DiagramBuilder
 
 SHORT_MODE_ENV = "BIMANUAL_SHORT"
+MESHCAT_HOST_ENV = "BIMANUAL_MESHCAT_HOST"
+"""Where Meshcat listens: ``localhost`` unless this names another interface (``*``: all of them)."""
 _TRUE = ("1", "true", "yes")
 _FALSE = ("", "0", "false", "no")
 
 _meshcat: Meshcat | None = None
 
 
-def start_meshcat() -> Meshcat:
+def start_meshcat(host: str | None = None) -> Meshcat:
     """Starts pydrake's Meshcat server once per process and returns it (later calls reuse it).
 
-    Headless-safe: it only opens a local port (the first free one from 7000), no browser. The
-    "Meshcat listening at ..." log line is silenced; print ``meshcat.web_url()`` for the URL.
+    Headless-safe: it opens a port (the first free one from 7000), no browser. It listens on
+    localhost only, so nobody else on the network sees the scene; ``host`` (or the
+    ``BIMANUAL_MESHCAT_HOST`` environment variable) names another interface, ``*`` all of them
+    (e.g. to view it from another machine). The "Meshcat listening at ..." log line is
+    silenced; print ``meshcat.web_url()`` for the URL.
+
+    Args:
+        host: The interface to listen on (default: ``BIMANUAL_MESHCAT_HOST``, else ``localhost``);
+            ignored once the server runs.
 
     Returns:
         The process's shared ``pydrake.geometry.Meshcat``.
     """
     global _meshcat
     if _meshcat is None:
+        host = host or os.environ.get(MESHCAT_HOST_ENV, "").strip() or "localhost"
         logger = logging.getLogger("drake")
         level = logger.level
         logger.setLevel(max(logging.WARNING, level))
         try:
-            _meshcat = Meshcat()  # what pydrake's StartMeshcat() does outside Deepnote
+            _meshcat = Meshcat(MeshcatParams(host=host))
         finally:
             logger.setLevel(level)
     return _meshcat
@@ -160,10 +170,16 @@ def export_replay(meshcat: Meshcat, path: str | Path) -> Path:
 
     Returns:
         The absolute path written.
+
+    Raises:
+        ValueError: the file cannot be written there, naming the path and the reason.
     """
     path = Path(path).expanduser().resolve()
-    path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(meshcat.StaticHtml(), encoding="utf-8")
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.write_text(meshcat.StaticHtml(), encoding="utf-8")
+    except OSError as error:
+        raise ValueError(f"cannot write the replay '{path}': {error.strerror or error}") from None
     return path
 
 
