@@ -112,6 +112,10 @@ def make_parser() -> argparse.ArgumentParser:
 
     grade = commands.add_parser("grade", help="grade an exercise notebook (notebooks/exercises/E*.ipynb)")
     grade.add_argument("notebook", type=Path)
+    grade.add_argument("--exercise", help="E1, E2, ...: the exercise to grade it as (required)")
+    grade.add_argument("--bundle", type=Path, help="folder holding the grading bundle bimanual_grader/ "
+                       "(default $BIMANUAL_GRADER)")
+    grade.add_argument("--student", help="seed the tests' inputs for this student (default: the file name)")
     grade.add_argument("--json", type=Path, help="write Gradescope's results.json here")
     grade.add_argument("--timeout", type=_positive_seconds, default=300.0, help="seconds for the whole notebook")
     return parser
@@ -124,6 +128,12 @@ def main(argv: list[str] | None = None) -> int:
         return COMMANDS[args.command](args)
     except ValueError as error:  # bad names, paths or combinations: one clear line, no traceback
         print(f"error: {error}", file=sys.stderr)
+        return 2
+    except SystemExit as error:
+        if not isinstance(error.code, str):  # a command's own exit status
+            raise
+        # A condition Drake checks (DRAKE_DEMAND) leaves pydrake as SystemExit(message).
+        print(f"error: Drake refused the input: {' '.join(error.code.split())}", file=sys.stderr)
         return 2
 
 
@@ -211,8 +221,12 @@ def _grade(args: argparse.Namespace) -> int:
 
     if args.json is not None:
         check_out_file(args.json, "--json")
+    if args.exercise is None:
+        print("error: grade needs --exercise E<n>: the exercise to grade the notebook as", file=sys.stderr)
+        return 2
     try:
-        report = grade_notebook(args.notebook, timeout_s=args.timeout)
+        report = grade_notebook(args.notebook, args.exercise, bundle=args.bundle, student=args.student,
+                                timeout_s=args.timeout)
     except GradingError as error:
         print(f"error: {error}", file=sys.stderr)
         return 1

@@ -121,3 +121,70 @@ def test_arm_bases_can_be_moved_in_a_copy():
     assert np.allclose(base_pose(plant, moved.arms["left"]).translation(), base_pose(original, scenario.arms["left"]).translation())
     with pytest.raises(ScenarioError, match="no arm 'middle'"):
         with_arm_bases(scenario, {"middle": ([0, 0, 0], 0.0)})
+
+
+@pytest.mark.parametrize("old, new, message", [
+    ("time_step: 0.002", "time_step: -0.002", r"plant_config\.time_step: -0\.002; expected a number > 0"),
+    ("time_step: 0.002", "time_step: .nan", r"plant_config\.time_step: nan; expected a finite number"),
+    ("contact_model: point", "contact_model: springy", r"plant_config: Drake refuses it: Unknown contact_model"),
+    ("X_PC: {translation: [0, 0.5, 0]", "X_PC: {translation: [0, .nan, 0]",
+     r"directives\[\d+\]\.add_weld\.X_PC\.translation\[1\]: nan; expected a finite number"),
+    ("rotation: !Rpy {deg: [0, 0, 0]}}", "rotation: !Rpy {deg: [0, .inf, 0]}}", r"directives\[\d+\]\.add_weld\.X_PC\.rotation\.value\.deg\[1\]: inf; expected a finite number"),
+    ("right: {iiwa: iiwa_right, wsg: wsg_right,", "right: {iiwa: iiwa_left, wsg: wsg_left,",
+     r"arms\.right\.iiwa: 'iiwa_left' is already arms\.left\.iiwa; each arm needs model instances of its own"),
+    ("left: {iiwa: iiwa_left, wsg: wsg_left,", "left: {iiwa: wsg_left, wsg: iiwa_left,",
+     r"arms\.left\.iiwa: 'wsg_left' is the model 'package://bimanual/models/wsg50/wsg50\.sdf'; expected an iiwa arm"),
+    ("right: {iiwa: iiwa_right, wsg: wsg_right,", "centre: {iiwa: iiwa_right, wsg: wsg_right,",
+     r"arms: left, centre; expected exactly left and right"),
+    ("left: {iiwa: iiwa_left, wsg: wsg_left,", "left: {iiwa: iiwa_left, wsg: wsg_left, wsg_force_limit: -40,",
+     r"arms\.left\.wsg_force_limit: -40\.0; expected a number > 0"),
+    ("  width: 640\n", "  width: -640\n", r"cameras\[camera_bin_left_0\]: Drake refuses it: Invalid camera configuration: Width"),
+    ("  fps: 10.0\n", "  fps: 0\n", r"cameras\[camera_bin_left_0\]\.fps: 0\.0; expected a number > 0"),
+    ("name: handover\n", "name: handover\nname: other\n", r"line 9: key 'name' appears twice in one mapping \(first on line 8\)"),
+    ("size: [0.39,", "size: [-0.39,", r"regions\.bin_left\.size: \[-0\.39, 0\.53, 0\.19\]; expected three positive lengths"),
+])
+def test_values_drake_would_reject_or_accept_wrongly_are_scenario_errors(tmp_path, old, new, message):
+    with pytest.raises(ScenarioError, match=r"variant\.yaml: " + message):
+        load_scenario(_variant(tmp_path, old, new))
+
+
+def test_one_arm_is_refused(tmp_path):
+    text = (SCENARIOS_DIR / "handover.yaml").read_text()
+    right = next(line for line in text.splitlines() if line.startswith("  right: {iiwa: iiwa_right"))
+    path = tmp_path / "one_arm.yaml"
+    path.write_text(text.replace(right + "\n", ""))
+    with pytest.raises(ScenarioError, match=r"one_arm\.yaml: arms: left; expected exactly left and right"):
+        load_scenario(path)
+
+
+def test_a_folder_is_named_as_such(tmp_path):
+    with pytest.raises(ScenarioError, match=f"scenario '{tmp_path}' is a folder; expected a scenario .yaml file"):
+        load_scenario(tmp_path)
+
+
+def test_a_large_file_is_refused_at_once(tmp_path):
+    import time
+
+    path = tmp_path / "large.yaml"
+    path.write_text((SCENARIOS_DIR / "handover.yaml").read_text() + "#" * 10_000_000 + "\n")
+    start = time.perf_counter()
+    with pytest.raises(ScenarioError, match=r"large\.yaml: \d+ bytes; scenario files are at most 1000000 bytes"):
+        load_scenario(path)
+    assert time.perf_counter() - start < 1.0
+
+
+def test_an_alias_bomb_is_refused(tmp_path):
+    lines = ["a0: &a0 [x, x, x, x, x, x, x, x, x, x]"]
+    lines += [f"a{i}: &a{i} [*a{i - 1}, *a{i - 1}, *a{i - 1}, *a{i - 1}, *a{i - 1}, *a{i - 1}, *a{i - 1}, *a{i - 1}]"
+              for i in range(1, 9)]
+    path = tmp_path / "bomb.yaml"
+    path.write_text("\n".join(lines) + "\n")
+    with pytest.raises(ScenarioError, match=r"bomb\.yaml: more than 200000 values once its aliases are expanded"):
+        load_scenario(path)
+
+
+def test_not_utf8_is_refused(tmp_path):
+    path = tmp_path / "binary.yaml"
+    path.write_bytes(b"name: \xff\xfe\n")
+    with pytest.raises(ScenarioError, match=r"binary\.yaml: cannot read it as UTF-8 text"):
+        load_scenario(path)

@@ -13,31 +13,43 @@ are optional)::
       bin_left: {frame: bin_left::bin_base, center: [0, 0, 0.11], size: [0.39, 0.53, 0.19],
                  cameras: [camera_bin_left_0, ...]}
 
-``load_scenario`` checks the file against this schema before pydrake reads it, so that a
-typo gives an error naming the file, the key and what was expected.
+``load_scenario`` checks the file against this schema before pydrake reads it, and the loaded
+scenario against what the station needs, so that a typo gives a ``ScenarioError`` naming the
+file, the key and what was expected instead of a Drake failure later: a file over
+``MAX_SCENARIO_BYTES``, a duplicated key or a YAML alias, an unknown key, non-finite numbers,
+non-positive sizes, rates and limits, a plant config or camera Drake refuses, arms other than
+``left`` and ``right``, one model instance in two arms, an arm whose ``iiwa`` or ``wsg`` names a
+model of the other kind.
 """
 
 # No "from __future__ import annotations" here: pydrake's YAML loader reads the dataclass
 # field types at run time and needs real types, not strings.
 import copy
 import dataclasses as dc
+import math
 import types
 import typing
 from pathlib import Path
 
 import numpy as np
+import yaml
 from pydrake.common.schema import Transform
-from pydrake.common.yaml import yaml_load_file, yaml_load_typed
+from pydrake.common.yaml import yaml_load_typed
 from pydrake.manipulation import IiwaDriver, SchunkWsgDriver
 from pydrake.math import RigidTransform, RollPitchYaw
 from pydrake.multibody.parsing import ModelDirective
-from pydrake.multibody.plant import MultibodyPlantConfig
+from pydrake.multibody.plant import ApplyMultibodyPlantConfig, MultibodyPlant, MultibodyPlantConfig
 from pydrake.systems.sensors import CameraConfig
 
 from bimanual.station.models import DATA_DIR
 
 SCENARIOS_DIR = DATA_DIR / "scenarios"
 SCENARIO_NAMES = ("shared_bin", "handover", "crossing")
+ARM_NAMES = ("left", "right")
+MAX_SCENARIO_BYTES = 1_000_000
+"""Scenario files are a few kB; a larger file is refused before it is read."""
+MAX_SCENARIO_NODES = 200_000
+"""Values in a scenario's YAML tree with aliases (``*camera``) expanded; more is refused (an alias bomb)."""
 
 
 class ScenarioError(ValueError):
@@ -133,6 +145,8 @@ def scenario_path(name_or_path: str | Path) -> Path:
     path = Path(name_or_path)
     if path.is_file():
         return path
+    if path.is_dir():
+        raise ScenarioError(f"scenario '{name_or_path}' is a folder; expected a scenario .yaml file")
     raise ScenarioError(
         f"unknown scenario '{name_or_path}': expected one of {', '.join(SCENARIO_NAMES)} "
         "or the path of a scenario .yaml file"
@@ -153,20 +167,75 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
             or a driver/camera/region for a model instance or camera that does not exist.
     """
     path = scenario_path(name_or_path)
-    try:
-        raw = yaml_load_file(str(path))
-    except Exception as e:  # PyYAML's own errors carry line numbers; keep them.
-        raise ScenarioError(f"{path}: not valid YAML: {e}") from e
+    raw = read_yaml(path)
     if not isinstance(raw, dict):
         raise ScenarioError(f"{path}: expected a mapping of scenario keys, got {type(raw).__name__}")
     check_schema(raw, Scenario, where=str(path))
     try:
         scenario = yaml_load_typed(schema=Scenario, filename=str(path))
-    except Exception as e:
-        raise ScenarioError(f"{path}: {e}") from e
+    except (Exception, SystemExit) as e:  # Drake's own checks may end in SystemExit
+        raise ScenarioError(f"{path}: {e}") from None
     scenario.name = scenario.name or path.stem
     check_scenario(scenario, where=str(path))
     return scenario
+
+
+class _StrictLoader(yaml.SafeLoader):
+    """PyYAML's safe loader that refuses duplicated keys and keeps Drake's tags' values."""
+
+    def construct_mapping(self, node, deep=False):
+        seen: dict[object, int] = {}
+        for key_node, _ in node.value:
+            if key_node.tag == "tag:yaml.org,2002:merge":  # "<<: *base": its keys may be overridden
+                continue
+            key = self.construct_object(key_node, deep=True)
+            if key in seen:
+                raise ScenarioError(f"line {key_node.start_mark.line + 1}: key '{key}' appears twice in one mapping "
+                                    f"(first on line {seen[key]}); expected each key once")
+            seen[key] = key_node.start_mark.line + 1
+        return super().construct_mapping(node, deep=deep)
+
+
+def _construct_tagged(loader: yaml.SafeLoader, suffix: str, node: yaml.Node) -> object:
+    """Builds a Drake-tagged node (``!Rpy {...}``) as its plain mapping, list or scalar."""
+    if isinstance(node, yaml.MappingNode):
+        return loader.construct_mapping(node, deep=True)
+    if isinstance(node, yaml.SequenceNode):
+        return loader.construct_sequence(node, deep=True)
+    return loader.construct_scalar(node)
+
+
+_StrictLoader.add_multi_constructor("!", _construct_tagged)
+
+
+def read_yaml(path: Path) -> object:
+    """Reads a scenario file's YAML tree, refusing large files, duplicated keys and alias bombs.
+
+    Raises:
+        ScenarioError: naming the file (and the line, for YAML errors).
+    """
+    try:
+        size = path.stat().st_size
+        if size > MAX_SCENARIO_BYTES:
+            raise ScenarioError(f"{path}: {size} bytes; scenario files are at most {MAX_SCENARIO_BYTES} bytes")
+        text = path.read_bytes().decode("utf-8")
+    except (OSError, UnicodeDecodeError) as e:
+        raise ScenarioError(f"{path}: cannot read it as UTF-8 text: {e}") from None
+    try:
+        tree = yaml.load(text, Loader=_StrictLoader)
+    except ScenarioError as e:
+        raise ScenarioError(f"{path}: {e}") from None
+    except (yaml.YAMLError, ValueError, TypeError, RecursionError) as e:  # PyYAML's errors carry line numbers
+        raise ScenarioError(f"{path}: not valid YAML: {e}") from None
+    stack, count = [tree], 0
+    while stack:
+        node = stack.pop()
+        count += 1
+        if count > MAX_SCENARIO_NODES:
+            raise ScenarioError(f"{path}: more than {MAX_SCENARIO_NODES} values once its aliases are expanded; "
+                                "expected a scenario of a few hundred")
+        stack.extend(node.values() if isinstance(node, dict) else node if isinstance(node, list) else ())
+    return tree
 
 
 def _fields(schema: object) -> dict[str, object] | None:
@@ -231,7 +300,11 @@ def _describe(node: object) -> str:
 
 
 def check_scenario(scenario: Scenario, where: str = "scenario") -> None:
-    """Checks cross-references: arms, cameras and regions name things that exist.
+    """Checks a scenario against what the station needs before Drake sees it.
+
+    Cross-references (arms, cameras and regions name things that exist), numbers (finite
+    everywhere; positive where a size, rate, step or force must be), poses Drake can evaluate,
+    and the plant config and cameras as Drake itself would check them.
 
     Args:
         scenario: The scenario to check.
@@ -241,35 +314,14 @@ def check_scenario(scenario: Scenario, where: str = "scenario") -> None:
         ScenarioError: naming the key, the bad value and what was expected.
     """
     files = scenario.model_files()
+    _check_numbers(scenario, where)
+    _check_plant_config(scenario.plant_config, f"{where}: plant_config")
     for i, directive in enumerate(scenario.directives):
         if directive.add_model:
             _check_model_file(directive.add_model.file, f"{where}: directives[{i}].add_model.file")
-    if not scenario.arms:
-        raise ScenarioError(f"{where}: arms: expected at least one arm, e.g. left: {{iiwa: ..., wsg: ...}}")
-    for arm_name, arm in scenario.arms.items():
-        for key in ("iiwa", "wsg"):
-            instance = getattr(arm, key)
-            if instance not in files:
-                raise ScenarioError(
-                    f"{where}: arms.{arm_name}.{key}: '{instance}' is not a model instance of "
-                    f"the directives; expected one of {', '.join(sorted(files))}"
-                )
-        if arm.driver.control_mode != "position_only":
-            raise ScenarioError(
-                f"{where}: arms.{arm_name}.driver.control_mode: '{arm.driver.control_mode}'; "
-                "expected 'position_only' (the station exports position inputs only)"
-            )
+    _check_arms(scenario, files, where)
+    _check_cameras(scenario, files, where)
     camera_names = [c.name for c in scenario.cameras]
-    for arm_name, arm in scenario.arms.items():
-        for camera in arm.cameras:
-            if camera not in camera_names:
-                raise ScenarioError(
-                    f"{where}: arms.{arm_name}.cameras: '{camera}' is not a camera; expected one of {', '.join(camera_names)}"
-                )
-    for camera in scenario.cameras:
-        if camera_names.count(camera.name) > 1:
-            raise ScenarioError(f"{where}: cameras: the name '{camera.name}' is used twice")
-        _check_frame(camera.X_PB.base_frame or "world", files, f"{where}: cameras[{camera.name}].X_PB.base_frame")
     for region_name, region in scenario.regions.items():
         key = f"{where}: regions.{region_name}"
         _check_frame(region.frame, files, f"{key}.frame")
@@ -282,6 +334,111 @@ def check_scenario(scenario: Scenario, where: str = "scenario") -> None:
                 raise ScenarioError(
                     f"{key}.cameras: '{camera}' is not a camera; expected one of {', '.join(camera_names)}"
                 )
+
+
+def _nodes(value: object, key: str) -> typing.Iterator[tuple[str, object]]:
+    """Yields (dotted key, value) for everything inside a value (dataclasses, pydrake serializables,
+    lists, dicts, arrays), then the value itself: the innermost key first."""
+    if isinstance(value, np.ndarray):
+        children = ((f"{key}[{i}]", v) for i, v in enumerate(value.ravel()))
+    elif isinstance(value, (list, tuple)):
+        children = ((f"{key}[{i}]", v) for i, v in enumerate(value))
+    elif isinstance(value, dict):
+        children = ((f"{key}.{k}", v) for k, v in value.items())
+    elif dc.is_dataclass(value) and not isinstance(value, type):
+        children = ((f"{key}.{f.name}", getattr(value, f.name)) for f in dc.fields(value))
+    elif isinstance(getattr(type(value), "__fields__", None), tuple):
+        children = ((f"{key}.{f.name}", getattr(value, f.name)) for f in type(value).__fields__)
+    else:
+        children = ()
+    for child_key, child in children:
+        yield from _nodes(child, child_key)
+    yield key, value
+
+
+def _check_numbers(scenario: Scenario, where: str) -> None:
+    """Checks that every number is finite and every pose (``Transform``) evaluates."""
+    for key, value in _nodes(scenario, ""):
+        key = key.lstrip(".")
+        if isinstance(value, (float, np.floating)) and not math.isfinite(value):
+            raise ScenarioError(f"{where}: {key}: {value}; expected a finite number")
+        if isinstance(value, Transform):
+            try:
+                value.GetDeterministicValue()
+            except (Exception, SystemExit) as e:
+                raise ScenarioError(f"{where}: {key}: not a valid pose: {e}") from None
+
+
+def _positive(value: float, key: str, allow_zero: bool = False) -> None:
+    """Raises ScenarioError unless ``value`` > 0 (>= 0 with ``allow_zero``)."""
+    if not (value >= 0 if allow_zero else value > 0):
+        raise ScenarioError(f"{key}: {value}; expected a number {'>=' if allow_zero else '>'} 0")
+
+
+def _check_plant_config(config: MultibodyPlantConfig, key: str) -> None:
+    """Checks the plant config as Drake would apply it (on an empty plant), with a discrete time step."""
+    _positive(config.time_step, f"{key}.time_step")  # the station simulates a discrete plant
+    try:
+        ApplyMultibodyPlantConfig(config, MultibodyPlant(config.time_step))
+    except (Exception, SystemExit) as e:
+        raise ScenarioError(f"{key}: Drake refuses it: {e}") from None
+
+
+def _check_arms(scenario: Scenario, files: dict[str, str], where: str) -> None:
+    """Checks the arms: left and right, each its own iiwa and gripper of the right kind, positive settings."""
+    if sorted(scenario.arms) != sorted(ARM_NAMES):
+        raise ScenarioError(f"{where}: arms: {', '.join(scenario.arms) or 'none'}; expected exactly "
+                            f"{' and '.join(ARM_NAMES)} (the station has two arms)")
+    owner: dict[str, str] = {}
+    for arm_name, arm in scenario.arms.items():
+        for key, kind in (("iiwa", "iiwa"), ("wsg", "wsg")):
+            instance, here = getattr(arm, key), f"{where}: arms.{arm_name}.{key}"
+            if instance not in files:
+                raise ScenarioError(f"{here}: '{instance}' is not a model instance of the directives; "
+                                    f"expected one of {', '.join(sorted(files))}")
+            if instance in owner:
+                raise ScenarioError(f"{here}: '{instance}' is already {owner[instance]}; each arm needs "
+                                    "model instances of its own")
+            owner[instance] = f"arms.{arm_name}.{key}"
+            if kind not in Path(files[instance]).name.lower():
+                raise ScenarioError(f"{here}: '{instance}' is the model '{files[instance]}'; expected "
+                                    f"{'an iiwa arm' if kind == 'iiwa' else 'a WSG gripper'} (a file named *{kind}*)")
+        if arm.driver.control_mode != "position_only":
+            raise ScenarioError(
+                f"{where}: arms.{arm_name}.driver.control_mode: '{arm.driver.control_mode}'; "
+                "expected 'position_only' (the station exports position inputs only)"
+            )
+        key = f"{where}: arms.{arm_name}"
+        _positive(arm.wsg_force_limit, f"{key}.wsg_force_limit")
+        _positive(arm.driver.ext_joint_filter_tau, f"{key}.driver.ext_joint_filter_tau")
+        _positive(arm.driver.lcm_status_period, f"{key}.driver.lcm_status_period")
+        gains = np.asarray(arm.wsg_driver.pid_gains, dtype=float)
+        if gains.shape != (3,) or np.any(gains < 0):
+            raise ScenarioError(f"{key}.wsg_driver.pid_gains: {gains.tolist()}; expected three numbers >= 0 [kp, ki, kd]")
+        if arm.driver.desired_kp_gains is not None and np.any(np.asarray(arm.driver.desired_kp_gains) < 0):
+            raise ScenarioError(f"{key}.driver.desired_kp_gains: expected numbers >= 0")
+        camera_names = [c.name for c in scenario.cameras]
+        for camera in arm.cameras:
+            if camera not in camera_names:
+                raise ScenarioError(
+                    f"{key}.cameras: '{camera}' is not a camera; expected one of {', '.join(camera_names)}")
+
+
+def _check_cameras(scenario: Scenario, files: dict[str, str], where: str) -> None:
+    """Checks the cameras: unique names, frames that exist, positive rates, and Drake's own camera checks."""
+    camera_names = [c.name for c in scenario.cameras]
+    for camera in scenario.cameras:
+        key = f"{where}: cameras[{camera.name}]"
+        if camera_names.count(camera.name) > 1:
+            raise ScenarioError(f"{where}: cameras: the name '{camera.name}' is used twice")
+        _check_frame(camera.X_PB.base_frame or "world", files, f"{key}.X_PB.base_frame")
+        _positive(camera.fps, f"{key}.fps")
+        _positive(camera.capture_offset, f"{key}.capture_offset", allow_zero=True)
+        _positive(camera.output_delay, f"{key}.output_delay", allow_zero=True)
+        try:
+            camera.MakeCameras()  # Drake's own checks: sizes, focal lengths, clipping ranges
+        except (Exception, SystemExit) as e:
+            raise ScenarioError(f"{key}: Drake refuses it: {' '.join(str(e).split())}") from None
 
 
 def _check_model_file(uri: str, key: str) -> None:
