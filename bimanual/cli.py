@@ -110,6 +110,12 @@ def make_parser() -> argparse.ArgumentParser:
 
     commands.add_parser("check", help="verify the install: models offline, station, camera, Meshcat")
 
+    _add_grade_parser(commands)
+    return parser
+
+
+def _add_grade_parser(commands) -> None:
+    """The ``grade`` subcommand's arguments."""
     grade = commands.add_parser("grade", help="grade an exercise notebook (notebooks/exercises/E*.ipynb)")
     grade.add_argument("notebook", type=Path)
     grade.add_argument("--exercise", help="E1, E2, ...: the exercise to grade it as (required)")
@@ -118,7 +124,6 @@ def make_parser() -> argparse.ArgumentParser:
     grade.add_argument("--student", help="seed the tests' inputs for this student (default: the file name)")
     grade.add_argument("--json", type=Path, help="write Gradescope's results.json here")
     grade.add_argument("--timeout", type=_positive_seconds, default=300.0, help="seconds for the whole notebook")
-    return parser
 
 
 def main(argv: list[str] | None = None) -> int:
