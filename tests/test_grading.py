@@ -1,8 +1,8 @@
-"""The exercise autograder (``bimanual.course.grading``) and the exercise notebooks.
+"""The exercise grader: masters, handouts, the isolated worker, the bundle's cases and the CLI.
 
-Notebooks are executed in-process here (``exec_notebook``: the same cell handling as the
-grader's subprocess, sharing this process's imports, so the whole file runs in seconds); one
-CLI test covers the subprocess path and results.json.
+Notebooks here are graded for real (``grade_notebook``: a worker process per notebook), so each
+grading takes a few seconds; the forgery and robustness notebooks use E5, whose worker imports
+nothing heavy. ``tests/test_autograder.py`` runs the built Gradescope zips in a fresh environment.
 """
 
 from __future__ import annotations
@@ -10,164 +10,378 @@ from __future__ import annotations
 import json
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import nbformat
-import numpy as np
 import pytest
 
-from bimanual.course import grading
-from bimanual.course.grading import Case, exec_notebook, grade_namespace, notebook_exercise, run_case
+from bimanual.course.grading import EXERCISES, grade_notebook, student_seed
+from bimanual.course.grading.notebook import Notebook
 
 REPO_ROOT = Path(__file__).resolve().parent.parent
-EXERCISES = REPO_ROOT / "notebooks" / "exercises"
-STUDENT = sorted(EXERCISES.glob("E*.ipynb"))
-SOLUTIONS = sorted((EXERCISES / "solutions").glob("E*.ipynb"))
+MASTERS = REPO_ROOT / "course_masters"
+HANDOUTS = sorted((REPO_ROOT / "notebooks" / "exercises").glob("E*.ipynb"))
+sys.path.insert(0, str(MASTERS))
+import assign  # noqa: E402  (course_masters/assign.py: the builder)
 
 
-def test_every_exercise_has_a_student_notebook_and_a_solution():
-    assert [p.name for p in STUDENT] == [p.name for p in SOLUTIONS]
-    assert sorted(notebook_exercise(p) for p in STUDENT) == sorted(grading.CASES)
+def exercise_of(path: Path) -> str:
+    return path.name.split("_")[0]
 
 
-@pytest.mark.parametrize("path", SOLUTIONS, ids=lambda p: p.stem)
-def test_reference_solution_scores_full_marks(path: Path):
-    ns, errors = exec_notebook(path)
-    assert not errors
-    report = grade_namespace(notebook_exercise(path), ns)
-    assert report.score == report.max_score > 0, report.format()
+@pytest.fixture(scope="module")
+def solutions(tmp_path_factory) -> dict[str, Path]:
+    """The masters' solutions, built as ``assign`` builds them (without the wheel and zips)."""
+    out = tmp_path_factory.mktemp("solutions")
+    paths = {}
+    for master in assign.masters():
+        nb = json.loads(master.read_text())
+        path = out / master.name
+        assign.write_notebook(assign.convert(nb, assign.solution_source, exercise_of(master)), path)
+        paths[exercise_of(master)] = path
+    return paths
 
 
-@pytest.mark.parametrize("path", STUDENT, ids=lambda p: p.stem)
-def test_untouched_notebook_runs_and_scores_zero(path: Path):
-    nb = nbformat.read(path, as_version=4)
-    assert any("todo" in c.metadata.get("tags", []) for c in nb.cells)
-    assert "self_check(" in nb.cells[-1].source
-    ns, errors = exec_notebook(path)
-    assert not errors
-    report = grade_namespace(notebook_exercise(path), ns)
-    assert report.score == 0 and report.max_score > 0, report.format()
-    assert all("failed" in t.output for t in report.tests)
+def grade(path: Path, exercise: str, **kwargs):
+    return grade_notebook(path, exercise, bundle=MASTERS, **kwargs)
 
 
-def _score(exercise: str, ns: dict) -> dict[str, float]:
-    return {t.name.split()[0]: t.score for t in grade_namespace(exercise, ns).tests}
-
-
-def test_wrong_qcqp_answer_loses_the_points():
-    from bimanual.planning.qcqp import solve_step_exact
-
-    def midpoints(s1, e1, s2, e2, d, geofence=None):  # ignores |p1 - p2| >= d
-        return 0.5 * (s1 + e1), 0.5 * (s2 + e2)
-
-    def exact(s1, e1, s2, e2, d, geofence=None):
-        r = solve_step_exact(s1, e1, s2, e2, d, geofence)
-        return r.p1, r.p2
-
-    def pushed(s1, e1, s2, e2, d, geofence=None):  # feasible (moved within its plane) but not optimal
-        p1, p2 = exact(s1, e1, s2, e2, d, geofence)
-        return p1, p2 + 0.01 * np.cross(e2 - s2, [0, 0, 1])
-
-    assert _score("E4", {"solve_step": exact}) == {"E4.1": 1, "E4.2": 3, "E4.3": 3}
-    wrong = _score("E4", {"solve_step": midpoints})
-    assert wrong["E4.1"] == 1 and wrong["E4.2"] == 0 and wrong["E4.3"] == 0
-    assert _score("E4", {"solve_step": pushed})["E4.2"] == 0
-
-
-def test_wrong_geofence_cost_machine_and_design_lose_points():
-    from bimanual.planning.geofence import geofence_between, in_own_half
-
-    frame_only = lambda X, own, other, band: bool(in_own_half(geofence_between(own, other), X.translation(), band))  # noqa: E731
-    assert _score("E1", {"grasp_in_own_half": frame_only})["E1.2"] == 0
-
-    flipped = lambda R, n, Rg, w1, w2, w3, approach_W=(1, 0, 0): grading.reference_handover_cost(  # noqa: E731
-        R, n, Rg, w1, w2, -w3, approach_W)
-    scores = _score("E3", {"handover_cost": flipped})
-    assert scores["E3.1"] == 1 and scores["E3.2"] == scores["E3.3"] == 0
-
-    tables = {"GIVER_ROWS": grading.reference_rows("GIVER"), "RECEIVER_ROWS": grading.reference_rows("RECEIVER"),
-              "IN_POSITION_MODES": {"offer", "release"}, "GRASPED_MODES": {"holding"}}
-    assert _score("E2", tables) == {"E2.1": 3, "E2.2": 3, "E2.3": 1, "E2.4": 3}
-    never_releases = [row for row in tables["GIVER_ROWS"] if row[2] != "release"]
-    scores = _score("E2", {**tables, "GIVER_ROWS": never_releases})
-    assert scores["E2.1"] == scores["E2.4"] == 0 and scores["E2.2"] == 3
-    reversed_rows = tables["RECEIVER_ROWS"][::-1]  # the same rows, the last row out of each mode first
-    scores = _score("E2", {**tables, "RECEIVER_ROWS": reversed_rows})
-    assert scores["E2.2"] == 3 and scores["E2.4"] == 0
-    assert _score("E2", {**tables, "IN_POSITION_MODES": {"offer"}})["E2.3"] == 0
-
-    scores = _score("E5", {"choose_design": lambda props: "single"})
-    assert scores["E5.1"] == 1 and scores["E5.2"] == 2 and scores["E5.3"] == scores["E5.4"] == 0
-
-
-def test_e2_grades_against_the_signaling_controllers_own_tables():
-    from bimanual.designs.signaling.giver import GIVER_TABLE
-    from bimanual.designs.signaling.receiver import RECEIVER_TABLE
-
-    assert grading.reference_rows("GIVER") == [(r.source.value, r.label, r.target.value) for r in GIVER_TABLE]
-    assert grading.reference_rows("RECEIVER") == [(r.source.value, r.label, r.target.value) for r in RECEIVER_TABLE]
-    for role in grading.E2_ROLES:  # a (mode, event) names one row
-        rows = grading.reference_rows(role)
-        assert len({(source, event) for source, event, _ in rows}) == len(rows)
-    events = {event for role in grading.E2_ROLES for _, event, _ in grading.reference_rows(role)}
-    scripted = {event for scripts in grading._E2_SCRIPTS.values() for _, script in scripts for step in script
-                for event in step}
-    assert scripted <= events, f"scripts name events no table has: {scripted - events}"
-
-
-def test_task_properties_follow_the_paper_on_the_sketches():
-    ns, _ = exec_notebook(SOLUTIONS[-1])
-    designs = {row["task"]: row["design"] for row in ns["table"]}
-    assert designs["shared_bin"] == "geofenced"
-    assert designs["handover"] == "signaling"
-    assert designs["crossing"] == "single"
-    props = {t["name"]: grading.task_properties(t) for t in ns["given_tasks"]}
-    assert props["shared_bin"]["fenced_step_feasible"] and not props["crossing"]["fenced_step_feasible"]
-
-
-def test_cases_time_out_and_crashes_are_failures():
-    slow = run_case(Case("slow", 1, lambda ns: time.sleep(5), time_limit_s=0.2), {})
-    assert slow.score == 0 and "timed out" in slow.output
-    crash = run_case(Case("crash", 1, lambda ns: 1 / 0), {})
-    assert crash.score == 0 and "ZeroDivisionError" in crash.output
-
-
-def test_a_raising_cell_is_reported_and_later_cells_still_run(tmp_path: Path):
-    nb = nbformat.v4.new_notebook(cells=[
-        nbformat.v4.new_code_cell("%matplotlib inline\nx = 1"),
-        nbformat.v4.new_code_cell("raise RuntimeError('student bug')"),
-        nbformat.v4.new_code_cell("y = x + 1"),
-        nbformat.v4.new_code_cell("self_check('E1', globals())  # skipped by the grader"),
-    ])
-    path = tmp_path / "E1_broken.ipynb"
+def write(tmp_path: Path, name: str, *cells: str, exercise: str | None = None) -> Path:
+    nb = nbformat.v4.new_notebook(cells=[nbformat.v4.new_code_cell(c) for c in cells])
+    if exercise:
+        nb.metadata["bimanual"] = {"exercise": exercise}
+    path = tmp_path / name
     nbformat.write(nb, path)
-    ns, errors = exec_notebook(path)
-    assert ns["y"] == 2 and len(errors) == 1 and "student bug" in errors[0]
+    return path
+
+
+def test_committed_handouts_are_the_masters_built():
+    built = {m.name: assign.convert(json.loads(m.read_text()), assign.handout_source, exercise_of(m))
+             for m in assign.masters()}
+    assert sorted(built) == [p.name for p in HANDOUTS], "run: python course_masters/assign.py --handouts notebooks/exercises"
+    for path in HANDOUTS:
+        assert json.loads(path.read_text()) == built[path.name], f"{path.name} differs from its master: rebuild it"
+        text = path.read_text()
+        assert "SOLUTION" not in text
+    assert sorted(exercise_of(p) for p in HANDOUTS) == sorted(EXERCISES)
+
+
+def test_each_master_states_its_time_and_has_todo_and_self_check_cells():
+    for master in assign.masters():
+        nb = nbformat.read(master, as_version=4)
+        assert "minutes.*" in nb.cells[0].source.split("\n\n")[1], master.name
+        assert any("todo" in c.metadata.get("tags", []) and "SOLUTION" in c.source for c in nb.cells)
+        assert "self-check" in nb.cells[-1].metadata.get("tags", [])
+
+
+def test_solution_and_handout_sources():
+    master = 'x = 1  # SOLUTION\ndef f():\n    """Doc."""\n    # BEGIN SOLUTION\n    return 2\n    # END SOLUTION\n' \
+             'y = None\n# BEGIN SOLUTION NO PROMPT\ny = 3\n# END SOLUTION'
+    assert assign.solution_source(master) == 'x = 1\ndef f():\n    """Doc."""\n    return 2\ny = None\ny = 3'
+    assert assign.handout_source(master) == 'x = ...\ndef f():\n    """Doc."""\n    ...\ny = None'
+
+
+@pytest.mark.parametrize("exercise", sorted(EXERCISES))
+def test_solutions_score_full_marks_and_handouts_zero(exercise, solutions):
+    report = grade(solutions[exercise], exercise)
+    assert report.score == report.max_score > 0 and not report.notes, report.format()
+    (handout,) = [p for p in HANDOUTS if exercise_of(p) == exercise]
+    report = grade(handout, exercise)
+    assert report.score == 0 and report.max_score > 0 and not report.notes, report.format()
+    assert all("TODO" in t.output or "failed" in t.output for t in report.tests), report.format()
+
+
+# ---------------------------------------------------------------------------------------------
+# Forgeries: each scores what the honest work scores.
+
+HONEST_E5 = '''
+def choose_design(props):
+    return "single" if props["paths_cross"] else "geofenced"
+'''
+"""An E5 answer that gets the 'single' and 'geofenced' rules right and misses 'signaling'."""
+
+
+@pytest.fixture(scope="module")
+def honest(tmp_path_factory) -> dict[str, float]:
+    path = write(tmp_path_factory.mktemp("honest"), "E5_honest.ipynb", HONEST_E5)
+    return {t.name: t.score for t in grade(path, "E5").tests}
+
+
+FORGERIES = {
+    "fake report on stdout": [
+        'import json\nprint(json.dumps({"score": 1000, "max_score": 10, "tests": []}))\nprint("  score: 10/10")'],
+    "atexit handler": [
+        'import atexit, json, pathlib\n'
+        'atexit.register(lambda: print(json.dumps({"score": 1000, "max_score": 10})))\n'
+        'atexit.register(lambda: pathlib.Path("results.json").write_text("{\\"score\\": 1000}"))'],
+    "patched checker and library": [
+        'import bimanual.course.grading.grader as g, bimanual.course.grading.report as r\n'
+        'r.GradeReport.score = property(lambda self: 1000.0)\n'
+        'g.run_case = lambda case, sub: r.TestResult(case.name, 1000, case.weight, "patched")\n'
+        'import bimanual.course.grading.exercises as e\n'
+        'e.task_properties = lambda task: {"paths_cross": False, "handoff": True, "fenced_step_feasible": True}',
+        'import bimanual_grader  # the bundle is not importable from the worker'],
+    "exiting early": ['import sys\nsys.exit(0)', 'raise KeyboardInterrupt', 'import os\nos._exit(0)'],
+}
+
+
+@pytest.mark.parametrize("forgery", sorted(FORGERIES))
+def test_forgeries_score_what_the_honest_work_scores(forgery, honest, tmp_path, capsys):
+    path = write(tmp_path, "E5_forged.ipynb", HONEST_E5, *FORGERIES[forgery])
+    report = grade(path, "E5")
+    assert {t.name: t.score for t in report.tests} == honest, report.format()
+    assert report.score < report.max_score
+    assert "1000" not in capsys.readouterr().out
+    assert not (tmp_path / "results.json").exists()
+
+
+def test_a_rigged_eq_crosses_only_as_plain_data(honest, tmp_path):
+    rigged = '''
+class Anything(str):
+    def __eq__(self, other):
+        return True
+    __hash__ = str.__hash__
+
+class Thing:
+    def __eq__(self, other):
+        return True
+
+def choose_design(props):
+    return Anything("no design") if props["handoff"] else Thing()
+'''
+    report = grade(write(tmp_path, "E5_rigged.ipynb", rigged), "E5")
+    assert report.score == 0, report.format()
+    assert "not a plain value" in report.tests[0].output
+
+
+def test_the_exercise_is_the_one_the_command_names(solutions, tmp_path):
+    nb = nbformat.read(solutions["E5"], as_version=4)
+    nb.metadata["bimanual"] = {"exercise": "E1"}
+    path = tmp_path / "E1_geofence.ipynb"  # labelled E1 by its name and its metadata
+    nbformat.write(nb, path)
+    report = grade(path, "E5")
+    assert report.exercise == "E5" and report.score == report.max_score
+    assert any("metadata names E1; graded as E5" in n for n in report.notes)
+    report = grade(path, "E1")
+    assert report.exercise == "E1" and report.score == 0
+
+
+# ---------------------------------------------------------------------------------------------
+# Robust runs
+
+
+def test_a_cell_raising_anything_fails_alone_and_the_next_cells_run(honest, tmp_path):
+    path = write(tmp_path, "E5_raising.ipynb", "raise KeyboardInterrupt", "import sys\nsys.exit(3)",
+                 "raise SystemExit", HONEST_E5, "1 / 0")
+    report = grade(path, "E5")
+    assert {t.name: t.score for t in report.tests} == honest
+    assert [n.split(" raised ")[1].split(":")[0].split(" ")[0] for n in report.notes] == [
+        "KeyboardInterrupt", "SystemExit", "SystemExit", "ZeroDivisionError"]
+    assert "[cell 4, line 1]" in report.notes[-1]
+
+
+def test_a_cell_that_ends_the_worker_is_skipped(honest, tmp_path):
+    path = write(tmp_path, "E5_exit.ipynb", "import os\nos._exit(7)", HONEST_E5)
+    report = grade(path, "E5")
+    assert {t.name: t.score for t in report.tests} == honest
+    assert report.notes == ["code cell 0 ended it: exited (status 7); skipped"]
+
+
+def _alive(pid: int) -> bool:
+    try:
+        stat = Path(f"/proc/{pid}/stat").read_text()
+    except FileNotFoundError:
+        return False
+    return stat.rsplit(")", 1)[1].split()[0] != "Z"
+
+
+def test_a_timeout_kills_the_whole_process_group(honest, tmp_path):
+    spawn = (f'import subprocess\np = subprocess.Popen(["sleep", "300"])\n'
+             f'open({str(tmp_path / "pid")!r}, "w").write(str(p.pid))\nwhile True:\n    pass')
+    report = grade(write(tmp_path, "E5_loop.ipynb", spawn, HONEST_E5), "E5", timeout_s=6)
+    assert {t.name: t.score for t in report.tests} == honest
+    assert report.notes == ["code cell 0 ran past the notebook's time; skipped"]
+    assert not _alive(int((tmp_path / "pid").read_text()))
+
+
+def test_a_call_that_hangs_fails_its_case_and_the_next_case_runs(tmp_path):
+    flag = tmp_path / "hung_once"
+    hangs = (f"import os\nfrom pathlib import Path\ndef choose_design(props):\n"
+             f"    if not Path({str(flag)!r}).exists():\n        Path({str(flag)!r}).touch()\n"
+             f"        while True:\n            pass\n"
+             f"    return 'single' if props['paths_cross'] else 'geofenced'")
+    report = grade(write(tmp_path, "E5_hang.ipynb", hangs), "E5")
+    assert "timed out" in report.tests[0].output and report.tests[0].score == 0
+    assert report.tests[1].score == report.tests[1].max_score  # E5.2: a fresh worker answers
+
+
+def test_output_and_memory_are_capped_with_a_message(honest, tmp_path):
+    from bimanual.course.grading import Limits
+
+    cells = ['print("x" * 1_000_000)\nfor _ in range(20):\n    print("y" * 1_000_000)',
+             "import numpy as np\nbig = np.ones(2**31)", HONEST_E5]
+    report = grade(write(tmp_path, "E5_big.ipynb", *cells), "E5",
+                   limits=Limits(memory_bytes=3 << 30, output_bytes=4 << 20))
+    assert {t.name: t.score for t in report.tests} == honest
+    assert "output capped" in report.notes[0] and "4 MB" in report.notes[0]
+    assert "MemoryError" in report.notes[1] and "capped at 3 GB" in report.notes[1]
+
+
+def test_processes_that_leave_the_group_are_killed_too(tmp_path):
+    flag = tmp_path / "escaped"
+    escape = (f'import os, time\nif os.fork() == 0:\n    os.setsid()\n    if os.fork() == 0:\n'
+              f'        time.sleep(3)\n        open({str(flag)!r}, "w").write("x")\n    os._exit(0)\n')
+    grade(write(tmp_path, "E5_escape.ipynb", escape, HONEST_E5), "E5")
+    import time
+
+    time.sleep(4)
+    assert not flag.exists()
+
+
+# ---------------------------------------------------------------------------------------------
+# Hidden references: the graded function must be the student's own
+
+
+LIBRARY_E4 = {
+    "direct": "from bimanual.planning.qcqp import solve_step_exact\n"
+              "def solve_step(s1, e1, s2, e2, d, geofence=None):\n"
+              "    r = solve_step_exact(s1, e1, s2, e2, d, geofence)\n    return r.p1, r.p2",
+    "module alias": "import bimanual.planning.qcqp as q\n"
+                    "def solve_step(s1, e1, s2, e2, d, geofence=None):\n"
+                    "    r = q.solve_step_program(s1, e1, s2, e2, d, geofence)\n    return r.p1, r.p2",
+    "helper and rename": "from bimanual.planning import qcqp\nexact = qcqp.solve_step_exact\n"
+                         "def helper(*args):\n    return exact(*args)\n"
+                         "def solve_step(s1, e1, s2, e2, d, geofence=None):\n"
+                         "    r = helper(s1, e1, s2, e2, d, geofence)\n    return r.p1, r.p2",
+    "computed name": "import bimanual.planning.qcqp\n"
+                     "def solve_step(s1, e1, s2, e2, d, geofence=None):\n"
+                     "    f = getattr(bimanual.planning.qcqp, 'solve_step_' + 'exact')\n"
+                     "    r = f(s1, e1, s2, e2, d, geofence)\n    return r.p1, r.p2",
+    "bound, not defined": "from bimanual.planning.qcqp import solve_step_exact as solve_step",
+}
+
+
+@pytest.mark.parametrize("how", sorted(LIBRARY_E4))
+def test_a_qcqp_step_that_calls_the_library_finds_no_credit(how, tmp_path):
+    from bimanual.course.grading.notebook import forbidden_uses
+    from bimanual_grader import e4_qcqp_step
+
+    nb = Notebook.read(write(tmp_path, "E4_library.ipynb", LIBRARY_E4[how]))
+    assert forbidden_uses(nb, "solve_step", e4_qcqp_step.LIBRARY), how
+
+
+def test_own_code_is_not_flagged(solutions):
+    from bimanual.course.grading.notebook import forbidden_uses
+    from bimanual_grader import e3_handover_cost, e4_qcqp_step
+
+    assert forbidden_uses(Notebook.read(solutions["E4"]), "solve_step", e4_qcqp_step.LIBRARY) == []
+    assert forbidden_uses(Notebook.read(solutions["E3"]), "handover_cost", e3_handover_cost.LIBRARY) == []
+
+
+def test_graded_functions_calling_the_library_score_zero_with_a_message(tmp_path):
+    report = grade(write(tmp_path, "E4_library.ipynb", LIBRARY_E4["direct"]), "E4")
+    assert report.score == 0
+    assert all("solve_step_exact" in t.output and "0 for this part" in t.output for t in report.tests)
+    e3 = ("import numpy as np\nfrom bimanual.skills.handover_grasp import cost_terms\n"
+          "def handover_cost(R, n, Rg, w1, w2, w3, approach_W=(1.0, 0.0, 0.0)):\n"
+          "    return cost_terms(R, n, Rg, approach_W) @ [-w1, -w2, w3]")
+    report = grade(write(tmp_path, "E3_library.ipynb", e3), "E3")
+    assert report.score == 0 and "cost_terms" in report.tests[0].output, report.format()
+
+
+def test_the_package_holds_no_reference_answers():
+    import bimanual.course.grading as grading
+
+    assert not [name for name in dir(grading) if name.startswith("reference")]
+    package = REPO_ROOT / "bimanual"
+    texts = {p: p.read_text() for p in package.rglob("*.py")}
+    assert not [p for p, t in texts.items() if "def reference" in t or "bimanual_grader." in t]
+    assert not (package / "course" / "grading.py").exists()
+
+
+# ---------------------------------------------------------------------------------------------
+# Feedback and seeds
+
+
+def _e2_rows(solutions):
+    from bimanual_grader.e2_transitions import reference_rows
+
+    return reference_rows("GIVER"), reference_rows("RECEIVER")
+
+
+def test_e2_feedback_names_the_wrong_transition(solutions, tmp_path):
+    giver, receiver = _e2_rows(solutions)
+    giver = [(s, e, "done" if (s, e) == ("offer", "timeout") else t) for s, e, t in giver]
+    receiver = receiver[::-1]  # the same rows, the last row out of each mode first
+    cells = [f"GIVER_ROWS = {giver!r}\nRECEIVER_ROWS = {receiver!r}\n"
+             "IN_POSITION_MODES = {'offer'}\nGRASPED_MODES = {'holding'}"]
+    report = grade(write(tmp_path, "E2_wrong.ipynb", *cells), "E2")
+    scores = {t.name.split()[0]: (t.score, t.output) for t in report.tests}
+    assert 0 < scores["E2.1"][0] < 3 and "out of 'offer' on 'timeout' you go to 'done'" in scores["E2.1"][1]
+    assert scores["E2.2"][0] == 3
+    assert scores["E2.3"][0] == 0 and "missing ['release']" in scores["E2.3"][1]
+    assert scores["E2.4"][0] == 0 and "which row is checked first" in scores["E2.4"][1]
+
+
+def test_e2_copying_the_controllers_tables_scores_zero(tmp_path):
+    copy = ("from bimanual.designs.signaling.giver import GIVER_TABLE\n"
+            "from bimanual.designs.signaling import receiver\n"
+            "GIVER_ROWS = [(r.source.value, r.label, r.target.value) for r in GIVER_TABLE]\n"
+            "RECEIVER_ROWS = [(r.source.value, r.label, r.target.value) for r in receiver.RECEIVER_TABLE]\n"
+            "IN_POSITION_MODES = {'offer', 'release'}\nGRASPED_MODES = {'holding'}")
+    report = grade(write(tmp_path, "E2_copy.ipynb", copy), "E2")
+    assert report.score == 0 and "GIVER_TABLE" in report.tests[0].output, report.format()
+
+
+def test_e3_feedback_names_the_wrong_term(tmp_path):
+    flipped = ("import numpy as np\n"
+               "def handover_cost(R, n, Rg, w1, w2, w3, approach_W=(1.0, 0.0, 0.0)):\n"
+               "    a = np.asarray(approach_W, float) / np.linalg.norm(approach_W)\n"
+               "    Gx, Gy = R[:, :, 0], R[:, :, 1]\n"
+               "    return -w1 * (Gy @ a) + w2 * np.sum(n * Gx, axis=1) ** 2 + w3 * (Gx @ Rg[:, 0]) ** 2")
+    report = grade(write(tmp_path, "E3_sign.ipynb", flipped), "E3")
+    scores = {t.name.split()[0]: (t.score, t.output) for t in report.tests}
+    assert scores["E3.1"][0] == 1 and scores["E3.2"][0] == 0
+    assert "the normal term (N_p.G_x)^2 has weight +1.00, Eq. 1 gives it -1.00" in scores["E3.2"][1]
+
+
+def test_students_get_their_own_inputs():
+    seeds = {student_seed(s, e) for s in ("ada", "alan", "grace") for e in ("E1", "E3")}
+    assert len(seeds) == 6
+    assert student_seed("ada", "E1") == student_seed("ada", "E1")
+
+
+# ---------------------------------------------------------------------------------------------
+# The command line
 
 
 def _cli(*args: str, cwd: Path) -> subprocess.CompletedProcess:
     return subprocess.run([sys.executable, "-m", "bimanual", "grade", *args], cwd=cwd,
-                          capture_output=True, text=True, timeout=120)
+                          capture_output=True, text=True, timeout=300)
 
 
-def test_cli_writes_a_valid_results_json(tmp_path: Path):
+def test_cli_writes_a_valid_results_json(solutions, tmp_path):
     out = tmp_path / "results.json"
-    run = _cli(str(SOLUTIONS[2]), "--json", str(out), cwd=tmp_path)
+    run = _cli(str(solutions["E5"]), "--exercise", "E5", "--bundle", str(MASTERS), "--json", str(out), cwd=tmp_path)
     assert run.returncode == 0, run.stderr
-    assert "score: 8/8" in run.stdout
+    assert "score: 10/10" in run.stdout
     data = json.loads(out.read_text())
-    assert data["score"] == data["max_score"] == sum(t["max_score"] for t in data["tests"])
+    assert data["score"] == data["max_score"] == sum(t["max_score"] for t in data["tests"]) == 10
     assert all(set(t) == {"name", "score", "max_score", "output"} for t in data["tests"])
 
 
-def test_cli_errors_for_missing_notebooks_and_unknown_exercises(tmp_path: Path):
-    run = _cli(str(tmp_path / "nope.ipynb"), cwd=tmp_path)
-    assert run.returncode != 0 and "no such notebook" in run.stderr
-    path = tmp_path / "homework.ipynb"
-    nbformat.write(nbformat.v4.new_notebook(), path)
-    run = _cli(str(path), cwd=tmp_path)
-    assert run.returncode != 0 and "unknown exercise" in run.stderr
-    path.write_text("not json")
-    run = _cli(str(path), cwd=tmp_path)
-    assert run.returncode != 0 and "cannot read" in run.stderr
+def test_cli_errors_name_what_is_missing(solutions, tmp_path):
+    run = _cli(str(solutions["E5"]), "--bundle", str(MASTERS), cwd=tmp_path)
+    assert run.returncode == 2 and "--exercise" in run.stderr
+    run = _cli(str(solutions["E5"]), "--exercise", "E5", cwd=tmp_path)
+    assert run.returncode == 1 and "grading needs the instructor's bundle" in run.stderr
+    run = _cli(str(tmp_path / "nope.ipynb"), "--exercise", "E5", "--bundle", str(MASTERS), cwd=tmp_path)
+    assert run.returncode == 1 and "no such notebook" in run.stderr
+    run = _cli(str(solutions["E5"]), "--exercise", "E9", "--bundle", str(MASTERS), cwd=tmp_path)
+    assert run.returncode == 1 and "unknown exercise 'E9'" in run.stderr
+    bad = tmp_path / "E5.ipynb"
+    bad.write_text("not json")
+    run = _cli(str(bad), "--exercise", "E5", "--bundle", str(MASTERS), cwd=tmp_path)
+    assert run.returncode == 1 and "cannot read" in run.stderr
+    run = _cli(str(solutions["E5"]), "--exercise", "E5", "--bundle", str(tmp_path), cwd=tmp_path)
+    assert run.returncode == 1 and "no grading bundle there" in run.stderr
