@@ -8,7 +8,8 @@ otter's own ``replace_solutions`` strips them, so masters read as they do for ``
 
 * ``OUT/student/E<n>_*.ipynb``: the handouts (notebooks only, outputs cleared), also into ``--handouts``;
 * ``OUT/solutions/E<n>_*.ipynb``: the masters without the markers;
-* ``OUT/autograder/E<n>_autograder.zip``: ``setup.sh`` (installs the ``bimanual`` wheel inside the zip),
+* ``OUT/autograder/E<n>_autograder.zip``: ``setup.sh`` (installs the ``bimanual`` wheel inside the zip and
+  the package's ``data/``),
   ``run_autograder`` (grades ``/autograder/submission`` as E<n> with ``python -m bimanual_grader``, which runs
   the notebook in a separate worker process), the wheel and the grading bundle ``bimanual_grader/``.
 
@@ -38,6 +39,10 @@ SETUP_SH = """#!/usr/bin/env bash
 set -euo pipefail
 cd "$(dirname "$0")"
 python3 -m pip install --no-input --disable-pip-version-check ./bimanual-*.whl
+# The wheel holds the package only; its models and scenarios go where it looks for them (models.DATA_DIR).
+data_dir=$(cd / && python3 -c "from bimanual.station.models import DATA_DIR; print(DATA_DIR)")
+mkdir -p "$data_dir"
+cp -r data/. "$data_dir/"
 """
 
 RUN_AUTOGRADER = """#!/usr/bin/env bash
@@ -127,6 +132,8 @@ def build_zip(exercise: str, wheel: Path, path: Path) -> Path:
         _add(archive, wheel.name, wheel.read_bytes())
         for file in sorted(BUNDLE.rglob("*.py")):
             _add(archive, f"bimanual_grader/{file.relative_to(BUNDLE).as_posix()}", file.read_bytes())
+        for file in sorted(p for p in (ROOT / "data").rglob("*") if p.is_file()):
+            _add(archive, file.relative_to(ROOT).as_posix(), file.read_bytes())
     return path
 
 

@@ -2,7 +2,8 @@
 
 Notebooks here are graded for real (``grade_notebook``: a worker process per notebook), so each
 grading takes a few seconds; the forgery and robustness notebooks use E5, whose worker imports
-nothing heavy. ``tests/test_autograder.py`` runs the built Gradescope zips in a fresh environment.
+nothing heavy. ``tests/test_autograder.py`` grades every solution and handout with the built Gradescope
+zips in a fresh environment.
 """
 
 from __future__ import annotations
@@ -81,14 +82,13 @@ def test_solution_and_handout_sources():
     assert assign.handout_source(master) == 'x = ...\ndef f():\n    """Doc."""\n    ...\ny = None'
 
 
-@pytest.mark.parametrize("exercise", sorted(EXERCISES))
-def test_solutions_score_full_marks_and_handouts_zero(exercise, solutions):
-    report = grade(solutions[exercise], exercise)
+def test_a_solution_scores_full_marks_and_its_handout_zero(solutions):
+    report = grade(solutions["E1"], "E1", student="ada")
     assert report.score == report.max_score > 0 and not report.notes, report.format()
-    (handout,) = [p for p in HANDOUTS if exercise_of(p) == exercise]
-    report = grade(handout, exercise)
+    (handout,) = [p for p in HANDOUTS if exercise_of(p) == "E1"]
+    report = grade(handout, "E1")
     assert report.score == 0 and report.max_score > 0 and not report.notes, report.format()
-    assert all("TODO" in t.output or "failed" in t.output for t in report.tests), report.format()
+    assert all("TODO" in t.output for t in report.tests), report.format()
 
 
 # ---------------------------------------------------------------------------------------------

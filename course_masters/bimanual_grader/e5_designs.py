@@ -67,10 +67,10 @@ def my_task(sub: Submission) -> str:
 
 def cases() -> list[Case]:
     return [
-        Case("E5.1 returns a design name", 1, lambda sub: rule(sub, "names")),
-        Case("E5.2 single when paths cross", 2, lambda sub: rule(sub, "single")),
-        Case("E5.3 signaling when only a hand-off is needed", 2, lambda sub: rule(sub, "signaling")),
-        Case("E5.4 geofenced when the halves are independent", 2, lambda sub: rule(sub, "geofenced")),
+        Case("E5.1 returns a design name", 1, lambda sub: rule(sub, "names"), 5.0),
+        Case("E5.2 single when paths cross", 2, lambda sub: rule(sub, "single"), 5.0),
+        Case("E5.3 signaling when only a hand-off is needed", 2, lambda sub: rule(sub, "signaling"), 5.0),
+        Case("E5.4 geofenced when the halves are independent", 2, lambda sub: rule(sub, "geofenced"), 5.0),
         Case("E5.5 a new scenario", 1, my_task),
         Case("E5.6 the comparison table", 2, table),
     ]
