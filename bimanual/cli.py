@@ -179,7 +179,8 @@ def _benchmark(args: argparse.Namespace) -> int:
         check_out_dir(args.out)
     try:
         report = run_benchmark(args.design, args.task, args.trials, args.seed, workers=args.workers,
-                               out_dir=args.out, time_limit_s=args.time_limit, wall_time_factor=args.wall_time_factor)
+                               out_dir=args.out, time_limit_s=args.time_limit, wall_time_factor=args.wall_time_factor,
+                               progress=sys.stderr)
     except KeyboardInterrupt:
         kept = f"finished trials are saved in {args.out}; run the same command to resume" if args.out else \
             "nothing was kept (add --out DIR to keep each trial as it finishes)"

@@ -180,8 +180,8 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
     return scenario
 
 
-class _StrictLoader(yaml.SafeLoader):
-    """PyYAML's safe loader that refuses duplicated keys and keeps Drake's tags' values."""
+class _StrictLoader(getattr(yaml, "CSafeLoader", yaml.SafeLoader)):
+    """PyYAML's safe loader (libyaml's when present) that refuses duplicated keys and keeps Drake's tags' values."""
 
     def construct_mapping(self, node, deep=False):
         seen: dict[object, int] = {}
