@@ -46,7 +46,14 @@ def _fresh_venv(root: Path) -> Path:
 def course(tmp_path_factory):
     """The built course and a fresh venv in which the first zip's setup.sh installed the wheel."""
     root = tmp_path_factory.mktemp("course")
-    built = assign.build(root / "out")
+    handouts = root / "handouts"
+    # The README's command, with the folders in tmp
+    run = subprocess.run([sys.executable, "course_masters/assign.py", "--out", str(root / "out"), "--handouts",
+                          str(handouts)], cwd=REPO_ROOT, capture_output=True, text=True, timeout=300)
+    assert run.returncode == 0, run.stderr
+    out = root / "out"
+    built = {kind: sorted((out / kind).iterdir()) for kind in ("student", "solutions", "autograder")}
+    assert [p.name for p in sorted(handouts.iterdir())] == [p.name for p in built["student"]]
     python = _fresh_venv(root)
     env = {k: v for k, v in os.environ.items() if not k.startswith(("PYTHON", "VIRTUAL_ENV", "BIMANUAL_GRADER"))}
     env["PATH"] = f"{python.parent}:{env.get('PATH', '/usr/bin:/bin')}"

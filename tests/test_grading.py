@@ -362,7 +362,8 @@ def _cli(*args: str, cwd: Path) -> subprocess.CompletedProcess:
 
 def test_cli_writes_a_valid_results_json(solutions, tmp_path):
     out = tmp_path / "results.json"
-    run = _cli(str(solutions["E5"]), "--exercise", "E5", "--bundle", str(MASTERS), "--json", str(out), cwd=tmp_path)
+    run = _cli(str(solutions["E5"]), "--exercise", "E5", "--bundle", str(MASTERS), "--student", "ada",
+               "--json", str(out), cwd=tmp_path)
     assert run.returncode == 0, run.stderr
     assert "score: 10/10" in run.stdout
     data = json.loads(out.read_text())
