@@ -33,7 +33,7 @@ from __future__ import annotations
 
 import dataclasses as dc
 import functools
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 
 import numpy as np
 from pydrake.geometry import Box as BoxShape
@@ -42,6 +42,7 @@ from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.multibody.plant import AddMultibodyPlantSceneGraph
 from pydrake.perception import PointCloud
 from pydrake.systems.framework import DiagramBuilder
+from scipy.spatial import cKDTree
 
 from bimanual.station.models import BUNDLED_MODELS, make_parser
 from bimanual.station.geometry import Box
@@ -393,8 +394,9 @@ def first_feasible_rolls(
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Finds each candidate's first feasible roll (placement), trying them in order.
 
-    The scene is checked for every pose at once; the cloud, one roll at a time, only for the
-    candidates still without a feasible roll.
+    The scene and a sample of the cloud (``CloudChecks.touch_sample``) are checked for every
+    pose at once; the whole cloud, one roll at a time, only for the candidates still without a
+    feasible roll.
 
     Args:
         R_WG: Rotations, shape (K, R, 3, 3), rolls in the order to try.
@@ -410,13 +412,17 @@ def first_feasible_rolls(
         points lie between the pads at that pose, shape (F, N).
     """
     K, R = p_WG.shape[:2]
-    free = scene_free(R_WG.reshape(-1, 3, 3), p_WG.reshape(-1, 3), gripper, params, obstacles, floor_z).reshape(K, R)
+    free = scene_free(R_WG.reshape(-1, 3, 3), p_WG.reshape(-1, 3), gripper, params, obstacles, floor_z)
+    checks = CloudChecks(p_WP, gripper, params)
+    index = np.flatnonzero(free)
+    free[index] = ~checks.touch_sample(R_WG.reshape(-1, 3, 3)[index], p_WG.reshape(-1, 3)[index])
+    free = free.reshape(K, R)
     roll = np.full(K, -1)
     closing = np.zeros((K, len(p_WP)), dtype=bool)
     for r in range(R):
         pending = np.flatnonzero((roll < 0) & free[:, r])
         if len(pending):
-            ok, between = cloud_feasible(R_WG[pending, r], p_WG[pending, r], p_WP, gripper, params)
+            ok, between = checks.feasible(R_WG[pending, r], p_WG[pending, r], sampled=True)
             roll[pending[ok]] = r
             closing[pending[ok]] = between[ok]
     index = np.flatnonzero(roll >= 0)
@@ -445,12 +451,12 @@ def check_candidates(
 
     Returns:
         (feasible, closing): feasible mask, shape (M,), and which points lie between the
-        pads, shape (M, N) (all False for poses that fail the scene check).
+        pads of the feasible poses, shape (M, N) (rows of the others may be all False).
     """
     feasible = scene_free(R_WG, p_WG, gripper, params, obstacles, floor_z)
     closing = np.zeros((len(p_WG), len(p_WP)), dtype=bool)
     index = np.flatnonzero(feasible)
-    ok, closing[index] = cloud_feasible(R_WG[index], p_WG[index], p_WP, gripper, params)
+    ok, closing[index] = CloudChecks(p_WP, gripper, params).feasible(R_WG[index], p_WG[index])
     feasible[index[~ok]] = False
     return feasible, closing
 
@@ -465,6 +471,170 @@ def cloud_feasible(
     """
     collide, closing = _cloud_masks(R_WG, p_WG, p_WP, gripper, params)
     return ~collide & (closing.sum(axis=1) >= params.min_points), closing
+
+
+class CloudChecks:
+    """The cloud checks of candidate poses (``cloud_feasible``), fast for many poses on one cloud.
+
+    A pose is infeasible if one point touches its swept gripper, and most poses touch a dozen
+    points or more, so every ``stride``-th point of the cloud finds most collisions
+    (``touch_sample``); the poses it clears are checked on the points within reach of the
+    gripper (a ball around its boxes), which settles them and gives their points between the
+    pads (``feasible``). Each pair (pose, point) is tested as ``_cloud_masks`` tests it (the
+    same float32 coordinates, ``gripper_coordinate``), so the verdicts are ``cloud_feasible``'s.
+
+    Args:
+        p_WP: The cloud's points, shape (N, 3).
+        gripper: The gripper model.
+        params: Approach distance and fewest points between the pads.
+        stride: Spacing of the sample's points.
+        block: Pairs (pose, point) tested at once (bounds the temporaries).
+    """
+
+    def __init__(self, p_WP: np.ndarray, gripper: GripperModel, params: GraspParams, stride: int = 8,
+                 block: int = 1 << 16):
+        self.p_WP = np.asarray(p_WP, dtype=float)
+        self.gripper, self.params = gripper, params
+        self._P = np.ascontiguousarray(self.p_WP.T, dtype=np.float32)
+        self._sample = self._P[:, ::stride] if len(self.p_WP) >= 8 * stride else self._P[:, :0]
+        self._plan = _BoxPlan.of(gripper, params.approach_distance)
+        bounds = np.concatenate([gripper.swept(params.approach_distance), gripper.closing_G[None]])
+        lower, upper = bounds[:, 0].min(axis=0), bounds[:, 1].max(axis=0)
+        self._center_G = 0.5 * (lower + upper)
+        self._radius = float(np.linalg.norm(0.5 * (upper - lower))) + 1e-4  # beyond float32 rounding
+        self._block = block
+
+    def touch_sample(self, R_WG: np.ndarray, p_WG: np.ndarray) -> np.ndarray:
+        """Returns which poses touch one of the sampled points (so they are infeasible), shape (M,)."""
+        touch = np.zeros(len(p_WG), dtype=bool)
+        if self._sample.shape[1] == 0:
+            return touch
+        R, offset = _frames_f32(R_WG, p_WG)
+        touching, _ = self._classify(R, offset, self._sample)
+        return touching.any(axis=1)
+
+    def feasible(self, R_WG: np.ndarray, p_WG: np.ndarray, sampled: bool = False) -> tuple[np.ndarray, np.ndarray]:
+        """Returns ``cloud_feasible``'s (ok, closing), closing only for the feasible poses.
+
+        Args:
+            R_WG: Rotations, shape (M, 3, 3).
+            p_WG: Positions, shape (M, 3).
+            sampled: The poses are known not to touch the sample (``touch_sample``).
+
+        Returns:
+            (ok, closing): shape (M,) and (M, N) (rows of infeasible poses are all False).
+        """
+        ok = np.zeros(len(p_WG), dtype=bool)
+        closing = np.zeros((len(p_WG), len(self.p_WP)), dtype=bool)
+        rows = np.flatnonzero(~self.touch_sample(R_WG, p_WG)) if not sampled else np.arange(len(p_WG))
+        if len(rows) == 0:
+            return ok, closing
+        columns = self._within_reach(R_WG[rows], p_WG[rows])
+        R, offset = _frames_f32(R_WG[rows], p_WG[rows])
+        touching, between = self._classify(R, offset, columns=None if columns is None else self._P[:, columns])
+        ok[rows] = ~touching.any(axis=1) & (between.sum(axis=1) >= self.params.min_points)
+        if columns is None:
+            closing[rows] = between
+        else:
+            closing[rows[:, None], columns] = between
+        closing[~ok] = False
+        return ok, closing
+
+    def _classify(self, R: np.ndarray, offset: list[np.ndarray], columns: np.ndarray | None
+                  ) -> tuple[np.ndarray, np.ndarray]:
+        """Returns (touching, between) of every pose with the points ``columns`` (float32, (3, C)).
+
+        Runs a few poses at a time: arrays of more than about 100 kB are fresh memory from the
+        system at every allocation (a page fault per 4 kB), smaller ones are reused.
+        """
+        P = self._P if columns is None else columns
+        touching = np.empty((len(R), P.shape[1]), dtype=bool)
+        between = np.empty_like(touching)
+        rows = max(1, self._block // max(P.shape[1], 1))
+        for start in range(0, len(R), rows):
+            part = slice(start, start + rows)
+            Rp, op = R[part], [o[part] for o in offset]
+            touching[part], between[part] = self._plan.classify(lambda axis: gripper_coordinate(Rp, op, P, axis))
+        return touching, between
+
+    def _within_reach(self, R_WG: np.ndarray, p_WG: np.ndarray) -> np.ndarray | None:
+        """Returns the indices of the points within the boxes' bounding ball of any pose (None: all)."""
+        centers = p_WG + R_WG @ self._center_G
+        squared = np.zeros((len(centers), len(self.p_WP)))
+        for axis in range(3):
+            squared += np.square(self.p_WP[:, axis] - centers[:, axis, None])
+        near = (squared <= self._radius**2).any(axis=0)
+        return None if near.mean() > 0.7 else np.flatnonzero(near)
+
+
+class _BoxPlan:
+    """``_cloud_masks``'s box tests, arranged to run one gripper coordinate at a time.
+
+    Each test of ``_inside`` (one axis of one box) becomes one or two comparisons of a float32
+    coordinate (or its absolute value) with float32 bounds that decide exactly as the float64
+    bounds do (``_f32_at_most``); the coordinates are computed one after the other, so only
+    one float32 array and a few masks are alive at a time.
+    """
+
+    def __init__(self, tests: list[tuple[np.ndarray, bool]], closing: np.ndarray, atol: float = 1e-6):
+        self._boxes = [self._axis_tests(bounds, mirrored, atol) for bounds, mirrored in [*tests, (closing, False)]]
+
+    @classmethod
+    @functools.lru_cache(maxsize=8)
+    def _cached(cls, data: bytes, closing: bytes, shape: tuple[int, ...]) -> _BoxPlan:
+        boxes = np.frombuffer(data).reshape(shape)
+        return cls(_box_tests(boxes), np.frombuffer(closing).reshape(2, 3))
+
+    @classmethod
+    def of(cls, gripper: GripperModel, approach_distance: float) -> _BoxPlan:
+        """Returns the plan of a gripper swept back by ``approach_distance`` (cached)."""
+        swept = np.ascontiguousarray(gripper.swept(approach_distance), dtype=float)
+        return cls._cached(swept.tobytes(), np.ascontiguousarray(gripper.closing_G, dtype=float).tobytes(), swept.shape)
+
+    @staticmethod
+    def _axis_tests(bounds: np.ndarray, mirrored: bool, atol: float) -> list[tuple[int, bool, np.float32, np.float32]]:
+        """Returns [(axis, on |coordinate|, lowest, highest)] of one box, as ``_inside`` tests it."""
+        tests = []
+        for axis in range(3):
+            lo, hi = bounds[:, axis]
+            absolute = axis != 1 and (mirrored and axis == 0 or abs(lo + hi) < atol)
+            if absolute and not (mirrored and axis == 0):
+                lo, hi = -np.inf, max(hi, -lo)
+            tests.append((axis, absolute, _f32_at_least(lo), _f32_at_most(hi)))
+        return tests
+
+    def classify(self, coordinate: Callable[[int], np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
+        """Returns (touching: in any of the swept boxes, between: in the closing box) per point.
+
+        Args:
+            coordinate: Returns the float32 coordinates along a gripper axis (any shape, the same
+                for every axis).
+        """
+        inside: list[np.ndarray | None] = [None] * len(self._boxes)
+        for axis in (2, 0, 1):
+            c = coordinate(axis)
+            a = np.abs(c) if axis != 1 else None
+            for b, box in enumerate(self._boxes):
+                _, absolute, lo, hi = box[axis]
+                v = a if absolute else c
+                test = v <= hi if lo == -np.inf else (v >= lo) & (v <= hi)
+                inside[b] = test if inside[b] is None else inside[b] & test
+        touching = inside[0]
+        for mask in inside[1:-1]:
+            touching = touching | mask
+        return touching, inside[-1]
+
+
+def _f32_at_most(bound: float) -> np.float32:
+    """Returns the largest float32 <= bound: for float32 x, x <= bound iff x <= it."""
+    v = np.float32(bound)
+    return np.nextafter(v, np.float32(-np.inf)) if float(v) > bound else v
+
+
+def _f32_at_least(bound: float) -> np.float32:
+    """Returns the smallest float32 >= bound: for float32 x, x >= bound iff x >= it."""
+    v = np.float32(bound)
+    return np.nextafter(v, np.float32(np.inf)) if float(v) < bound else v
 
 
 def scene_free(
@@ -499,7 +669,8 @@ def scene_free(
         R_WO = np.array([box.X_WB.rotation().matrix() for box in obstacles])
         p_WO = np.array([box.X_WB.translation() for box in obstacles])
         half_O = np.array([0.5 * np.asarray(box.size) for box in obstacles]) + params.scene_margin
-        free &= ~_touches_obstacles(R_WG, p_WA, half_G, R_WO, p_WO, half_O)
+        index = np.flatnonzero(free)  # a pose below the floor needs no obstacle test
+        free[index] = ~_touches_obstacles(R_WG[index], p_WA[index], half_G, R_WO, p_WO, half_O)
     return free
 
 
@@ -508,15 +679,22 @@ def _touches_obstacles(
 ) -> np.ndarray:
     """Returns which poses have a gripper box (M poses x A boxes) overlapping an obstacle (O).
 
-    World-aligned bounding boxes rule most pairs out; the separating-axis test decides the rest.
+    World-aligned bounding boxes rule most pairs out; the separating-axis test decides the rest,
+    one obstacle at a time for the poses no earlier obstacle touches.
     """
     extent_A = np.einsum("mij,aj->mai", np.abs(R_WG), half_A)  # (M, A, 3)
     extent_O = np.einsum("oij,oj->oi", np.abs(R_WO), half_O)  # (O, 3)
-    gap = np.abs(p_WA[:, :, None] - p_WO) - extent_A[:, :, None] - extent_O  # (M, A, O, 3)
-    m, a, o = np.nonzero(np.all(gap <= 0.0, axis=-1))
+    close = np.ones((len(half_A), len(p_WO), len(R_WG)), dtype=bool)  # (A, O, M): poses innermost
+    for i in range(3):
+        gap = np.abs(p_WA[:, :, i].T[:, None, :] - p_WO[None, :, i, None]) - extent_A[:, :, i].T[:, None, :]
+        close &= gap - extent_O[None, :, i, None] <= 0.0
     touches = np.zeros(len(R_WG), dtype=bool)
-    hit = boxes_overlap(R_WG[m], p_WA[m, a], half_A[a], R_WO[o], p_WO[o], half_O[o])
-    touches[m[hit]] = True
+    for o in range(len(p_WO)):
+        a, m = np.nonzero(close[:, o] & ~touches)
+        if len(m):
+            o_ = np.full(len(m), o)
+            hit = boxes_overlap(R_WG[m], p_WA[m, a], half_A[a], R_WO[o_], p_WO[o_], half_O[o_])
+            touches[m[hit]] = True
     return touches
 
 
@@ -573,12 +751,52 @@ def _cloud_masks(
     return touching.any(axis=1), _inside(xyz, abs_xyz, gripper.closing_G)
 
 
+def _frames_f32(R_WG: np.ndarray, p_WG: np.ndarray) -> tuple[np.ndarray, list[np.ndarray]]:
+    """Returns the rotations in float32 and each frame's origin term (R^T p_WG per axis, shape (M,))."""
+    R, p = R_WG.astype(np.float32), p_WG.astype(np.float32)
+    return R, [(R[:, 0, a] * p[:, 0] + R[:, 1, a] * p[:, 1]) + R[:, 2, a] * p[:, 2] for a in range(3)]
+
+
+def gripper_coordinate(R: np.ndarray, offset: list[np.ndarray], P: np.ndarray, axis: int,
+                       m: np.ndarray | None = None, n: np.ndarray | None = None) -> np.ndarray:
+    """Returns one gripper-frame coordinate of points in float32, as ``points_in_gripper_frames``.
+
+    Numpy's elementwise float32 products and sums in the einsum's order give the einsum's values
+    to the bit, for any subset of poses, points or pairs (so subsets decide as the whole does).
+
+    Args:
+        R: Rotations in float32, shape (M, 3, 3).
+        offset: ``_frames_f32``'s origin terms.
+        P: Points in float32, shape (3, N).
+        axis: 0, 1 or 2 (G_x, G_y, G_z).
+        m, n: Pairs (pose, point) to compute; None: every pose with every point.
+
+    Returns:
+        Shape (M, N), or (Q,) for Q pairs.
+    """
+    if m is None:
+        c = R[:, 0, axis, None] * P[0]
+        c += R[:, 1, axis, None] * P[1]
+        c += R[:, 2, axis, None] * P[2]
+        c -= offset[axis][:, None]
+        return c
+    return ((R[m, 0, axis] * P[0, n] + R[m, 1, axis] * P[1, n]) + R[m, 2, axis] * P[2, n]) - offset[axis][m]
+
+
 def _box_tests(boxes: np.ndarray, atol: float = 1e-6) -> list[tuple[np.ndarray, bool]]:
     """Merges boxes that mirror each other across G's y-z plane (the fingers) into one test.
 
     Returns:
         [(bounds, mirrored)]: a mirrored test is the box at +x, applied to |x|.
     """
+    boxes = np.asarray(boxes, dtype=float)
+    return _merged_box_tests(boxes.tobytes(), boxes.shape, atol)
+
+
+@functools.lru_cache(maxsize=16)
+def _merged_box_tests(data: bytes, shape: tuple[int, ...], atol: float) -> list[tuple[np.ndarray, bool]]:
+    """``_box_tests`` of boxes given as bytes (a gripper has few shapes: each is merged once)."""
+    boxes = np.frombuffer(data).reshape(shape)
     tests, merged = [], set()
     for i, box in enumerate(boxes):
         if i in merged:
@@ -588,10 +806,10 @@ def _box_tests(boxes: np.ndarray, atol: float = 1e-6) -> list[tuple[np.ndarray, 
         twins = [j for j in range(i + 1, len(boxes)) if j not in merged and np.allclose(boxes[j], mirror, atol=atol)]
         twin = twins[0] if twins else None
         if twin is None or abs(box[0, 0] + box[1, 0]) < atol:
-            tests.append((box, False))
+            tests.append((box.copy(), False))
         else:
             merged.add(twin)
-            tests.append((box if box[0, 0] > 0 else boxes[twin], True))
+            tests.append(((box if box[0, 0] > 0 else boxes[twin]).copy(), True))
     return tests
 
 
