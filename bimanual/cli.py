@@ -59,15 +59,15 @@ def _positive_seconds(text: str) -> float:
 def make_parser() -> argparse.ArgumentParser:
     """Returns the argument parser of ``python -m bimanual``."""
     from bimanual.designs.registry import DESIGNS
-    from bimanual.evaluation.runner import WALL_TIME_FACTOR
+    from bimanual.evaluation.runner import WALL_TIME_FACTOR, WALL_TIME_FLOOR_S
     from bimanual.evaluation.tasks import TASKS
 
     designs, tasks = sorted(DESIGNS), sorted(TASKS)
     parser = argparse.ArgumentParser(prog="python -m bimanual", description="Dual-arm controller designs in Drake.")
     commands = parser.add_subparsers(dest="command", required=True)
     budget = {"type": _positive_seconds, "default": WALL_TIME_FACTOR,
-              "help": f"stop a trial whose wall time passes this many times its simulated time limit "
-                      f"(failure wall_time_exceeded; default {WALL_TIME_FACTOR:g})"}
+              "help": f"stop a trial whose wall time passes this many times its simulated time limit, and at "
+                      f"least {WALL_TIME_FLOOR_S:g} s (failure wall_time_exceeded; default {WALL_TIME_FACTOR:g})"}
     workers = {"type": _worker_count, "default": 1, "help": f"worker processes (1 to {MAX_WORKERS})"}
 
     run = commands.add_parser("run", help="run one trial and print a summary")

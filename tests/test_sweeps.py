@@ -77,10 +77,10 @@ def test_designs():
 
 def test_a_stuck_trial_ends_at_its_wall_time_budget(test_designs):
     start = time.perf_counter()
-    result = run_trial("stuck", "shared_bin", 0, time_limit_s=4.0, wall_time_factor=0.25)  # a 1 s budget
+    result = run_trial("stuck", "shared_bin", 0, time_limit_s=4.0, wall_time_factor=0.25, wall_time_floor_s=0.0)
     assert time.perf_counter() - start < 30
     assert result.failure == "wall_time_exceeded" and not result.success
-    assert 0 < result.sim_time_s < 1.0  # 1 s of wall time holds 200 ms of this trial's simulation at most
+    assert 0 < result.sim_time_s < 1.0  # the 1 s budget holds 200 ms of this trial's simulation at most
     assert TrialResult.from_json(json.loads(json.dumps(result.to_json()))) == result
 
 

@@ -37,6 +37,9 @@ WALL_TIME_FACTOR = 8.0
 """Default wall-time budget of a trial: this many times its simulated time limit. Trials run at
 about 1-1.5 s of wall time per simulated second here, 2-3 s on a busy 2-core machine; a trial
 that takes 8 is stuck (e.g. searching without pause), and is stopped as "wall_time_exceeded"."""
+WALL_TIME_FLOOR_S = 120.0
+"""The smallest wall-time budget: the first perception and grasp searches cost seconds whatever the
+time limit, so a trial cut to a few simulated seconds (``--time-limit 3``) still gets this long."""
 
 @dc.dataclass
 class Trial:
@@ -196,7 +199,8 @@ def build_trial(design_name: str, task_name: str, seed: int, meshcat=None, spawn
 
 def run_trial(design_name: str, task_name: str, seed: int, meshcat=None, record: str | Path | None = None,
               time_limit_s: float | None = None, spawn: Spawn | None = None, design_params=None,
-              wall_time_factor: float | None = WALL_TIME_FACTOR) -> TrialResult:
+              wall_time_factor: float | None = WALL_TIME_FACTOR,
+              wall_time_floor_s: float = WALL_TIME_FLOOR_S) -> TrialResult:
     """Runs one seeded trial and scores it.
 
     Args:
@@ -210,6 +214,7 @@ def run_trial(design_name: str, task_name: str, seed: int, meshcat=None, record:
         design_params: The design's settings (``build_trial``); None for its defaults.
         wall_time_factor: The simulation's wall-time budget, in multiples of its simulated time
             limit (None: no budget). A trial that passes it ends with failure "wall_time_exceeded".
+        wall_time_floor_s: The smallest budget (s), whatever the time limit.
 
     Returns:
         The trial's result.
@@ -228,7 +233,8 @@ def run_trial(design_name: str, task_name: str, seed: int, meshcat=None, record:
     trial = build_trial(design_name, task_name, seed, meshcat, spawn, design_params)
     visualizers = _start_recording(trial.diagram) if record is not None else []
     limit = time_limit_s if time_limit_s is not None else trial.task.time_limit_s
-    trial.simulate(limit, None if wall_time_factor is None else wall_time_factor * limit)
+    budget = None if wall_time_factor is None else max(wall_time_factor * limit, wall_time_floor_s)
+    trial.simulate(limit, budget)
     if visualizers:
         _write_recording(visualizers, meshcat, record)
     return trial.result(time.perf_counter() - wall_start)
