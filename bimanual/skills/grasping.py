@@ -394,9 +394,8 @@ def first_feasible_rolls(
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Finds each candidate's first feasible roll (placement), trying them in order.
 
-    The scene and a sample of the cloud (``CloudChecks.touch_sample``) are checked for every
-    pose at once; the whole cloud, one roll at a time, only for the candidates still without a
-    feasible roll.
+    The scene is checked for every pose at once; the cloud (``CloudChecks``), one roll at a
+    time, only for the candidates still without a feasible roll.
 
     Args:
         R_WG: Rotations, shape (K, R, 3, 3), rolls in the order to try.
@@ -413,16 +412,14 @@ def first_feasible_rolls(
     """
     K, R = p_WG.shape[:2]
     free = scene_free(R_WG.reshape(-1, 3, 3), p_WG.reshape(-1, 3), gripper, params, obstacles, floor_z)
-    checks = CloudChecks(p_WP, gripper, params)
-    index = np.flatnonzero(free)
-    free[index] = ~checks.touch_sample(R_WG.reshape(-1, 3, 3)[index], p_WG.reshape(-1, 3)[index])
     free = free.reshape(K, R)
+    checks = CloudChecks(p_WP, gripper, params)
     roll = np.full(K, -1)
     closing = np.zeros((K, len(p_WP)), dtype=bool)
     for r in range(R):
         pending = np.flatnonzero((roll < 0) & free[:, r])
         if len(pending):
-            ok, between = checks.feasible(R_WG[pending, r], p_WG[pending, r], sampled=True)
+            ok, between = checks.feasible(R_WG[pending, r], p_WG[pending, r])
             roll[pending[ok]] = r
             closing[pending[ok]] = between[ok]
     index = np.flatnonzero(roll >= 0)
@@ -496,7 +493,8 @@ class CloudChecks:
         self.p_WP = np.asarray(p_WP, dtype=float)
         self.gripper, self.params = gripper, params
         self._P = np.ascontiguousarray(self.p_WP.T, dtype=np.float32)
-        self._sample = self._P[:, ::stride] if len(self.p_WP) >= 8 * stride else self._P[:, :0]
+        self._coordinates = np.ascontiguousarray(self.p_WP.T)
+        self._samples = [np.ascontiguousarray(self._P[:, ::s]) for s in (4 * stride, stride) if len(self.p_WP) >= 8 * s]
         self._plan = _BoxPlan.of(gripper, params.approach_distance)
         bounds = np.concatenate([gripper.swept(params.approach_distance), gripper.closing_G[None]])
         lower, upper = bounds[:, 0].min(axis=0), bounds[:, 1].max(axis=0)
@@ -505,28 +503,33 @@ class CloudChecks:
         self._block = block
 
     def touch_sample(self, R_WG: np.ndarray, p_WG: np.ndarray) -> np.ndarray:
-        """Returns which poses touch one of the sampled points (so they are infeasible), shape (M,)."""
-        touch = np.zeros(len(p_WG), dtype=bool)
-        if self._sample.shape[1] == 0:
-            return touch
-        R, offset = _frames_f32(R_WG, p_WG)
-        touching, _ = self._classify(R, offset, self._sample)
-        return touching.any(axis=1)
+        """Returns which poses touch one of the sampled points (so they are infeasible), shape (M,).
 
-    def feasible(self, R_WG: np.ndarray, p_WG: np.ndarray, sampled: bool = False) -> tuple[np.ndarray, np.ndarray]:
+        A sparser sample first, then the ``stride``-th points for the poses it clears.
+        """
+        touch = np.zeros(len(p_WG), dtype=bool)
+        R, offset = _frames_f32(R_WG, p_WG)
+        for sample in self._samples:
+            rows = np.flatnonzero(~touch)
+            if len(rows) == 0:
+                break
+            touching, _ = self._classify(R[rows], [o[rows] for o in offset], sample)
+            touch[rows] = touching.any(axis=1)
+        return touch
+
+    def feasible(self, R_WG: np.ndarray, p_WG: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Returns ``cloud_feasible``'s (ok, closing), closing only for the feasible poses.
 
         Args:
             R_WG: Rotations, shape (M, 3, 3).
             p_WG: Positions, shape (M, 3).
-            sampled: The poses are known not to touch the sample (``touch_sample``).
 
         Returns:
             (ok, closing): shape (M,) and (M, N) (rows of infeasible poses are all False).
         """
         ok = np.zeros(len(p_WG), dtype=bool)
         closing = np.zeros((len(p_WG), len(self.p_WP)), dtype=bool)
-        rows = np.flatnonzero(~self.touch_sample(R_WG, p_WG)) if not sampled else np.arange(len(p_WG))
+        rows = np.flatnonzero(~self.touch_sample(R_WG, p_WG))
         if len(rows) == 0:
             return ok, closing
         columns = self._within_reach(R_WG[rows], p_WG[rows])
@@ -559,11 +562,15 @@ class CloudChecks:
 
     def _within_reach(self, R_WG: np.ndarray, p_WG: np.ndarray) -> np.ndarray | None:
         """Returns the indices of the points within the boxes' bounding ball of any pose (None: all)."""
+        if len(p_WG) > 16:  # the balls of many poses cover most of the cloud
+            return None
         centers = p_WG + R_WG @ self._center_G
-        squared = np.zeros((len(centers), len(self.p_WP)))
-        for axis in range(3):
-            squared += np.square(self.p_WP[:, axis] - centers[:, axis, None])
-        near = (squared <= self._radius**2).any(axis=0)
+        near = np.zeros(len(self.p_WP), dtype=bool)
+        for center in centers:
+            squared = np.square(self._coordinates[0] - center[0])
+            squared += np.square(self._coordinates[1] - center[1])
+            squared += np.square(self._coordinates[2] - center[2])
+            near |= squared <= self._radius**2
         return None if near.mean() > 0.7 else np.flatnonzero(near)
 
 
@@ -679,8 +686,7 @@ def _touches_obstacles(
 ) -> np.ndarray:
     """Returns which poses have a gripper box (M poses x A boxes) overlapping an obstacle (O).
 
-    World-aligned bounding boxes rule most pairs out; the separating-axis test decides the rest,
-    one obstacle at a time for the poses no earlier obstacle touches.
+    World-aligned bounding boxes rule most pairs out; the separating-axis test decides the rest.
     """
     extent_A = np.einsum("mij,aj->mai", np.abs(R_WG), half_A)  # (M, A, 3)
     extent_O = np.einsum("oij,oj->oi", np.abs(R_WO), half_O)  # (O, 3)
@@ -688,13 +694,10 @@ def _touches_obstacles(
     for i in range(3):
         gap = np.abs(p_WA[:, :, i].T[:, None, :] - p_WO[None, :, i, None]) - extent_A[:, :, i].T[:, None, :]
         close &= gap - extent_O[None, :, i, None] <= 0.0
+    a, o, m = np.nonzero(close)
     touches = np.zeros(len(R_WG), dtype=bool)
-    for o in range(len(p_WO)):
-        a, m = np.nonzero(close[:, o] & ~touches)
-        if len(m):
-            o_ = np.full(len(m), o)
-            hit = boxes_overlap(R_WG[m], p_WA[m, a], half_A[a], R_WO[o_], p_WO[o_], half_O[o_])
-            touches[m[hit]] = True
+    hit = boxes_overlap(R_WG[m], p_WA[m, a], half_A[a], R_WO[o], p_WO[o], half_O[o])
+    touches[m[hit]] = True
     return touches
 
 
@@ -859,6 +862,29 @@ def _inside(
     return inside
 
 
+def _nearest_between(R_WG: np.ndarray, p_WG: np.ndarray, p_WP: np.ndarray, gripper: GripperModel) -> np.ndarray:
+    """Returns each pose's least G_y of the points between its pads along G_x and G_z (inf: none)."""
+    p_GP = points_in_gripper_frames(R_WG, p_WG, p_WP)  # (3, F, N)
+    lower, upper = gripper.closing_G
+    between = (p_GP[0] > lower[0]) & (p_GP[0] < upper[0]) & (p_GP[2] > lower[2]) & (p_GP[2] < upper[2])
+    return np.where(between, p_GP[1], np.inf).min(axis=1)  # the object's surface nearest the palm
+
+
+def _by_rows(function: Callable[..., np.ndarray], num_rows: int, num_points: int, *rows: np.ndarray,
+             block: int = 1 << 16, **shared) -> np.ndarray:
+    """Returns ``function(*rows, **shared)`` computed a few rows (poses) at a time, concatenated.
+
+    Each row's result depends on that row alone, so the values are those of one call; blocks
+    of about ``block`` pose-point pairs keep the temporaries small (fresh large arrays cost a
+    page fault per 4 kB here).
+    """
+    step = max(1, block // max(num_points, 1))
+    if num_rows <= step:
+        return function(*rows, **shared)
+    parts = [function(*(r[i:i + step] for r in rows), **shared) for i in range(0, num_rows, step)]
+    return np.concatenate(parts)
+
+
 def deepen_candidates(
     R_WG: np.ndarray,
     p_WG: np.ndarray,
@@ -883,10 +909,7 @@ def deepen_candidates(
     Returns:
         (p_WG, closing) after deepening.
     """
-    p_GP = points_in_gripper_frames(R_WG, p_WG, p_WP)  # (3, F, N)
-    lower, upper = gripper.closing_G
-    between = (p_GP[0] > lower[0]) & (p_GP[0] < upper[0]) & (p_GP[2] > lower[2]) & (p_GP[2] < upper[2])
-    nearest = np.where(between, p_GP[1], np.inf).min(axis=1)  # the object's surface nearest the palm
+    nearest = _by_rows(_nearest_between, len(p_WG), len(p_WP), R_WG, p_WG, p_WP=p_WP, gripper=gripper)
     wanted = np.clip(nearest + params.grip_depth - gripper.pad_center_G[1], 0.0, params.max_deepen)
     wanted = np.where(np.isfinite(wanted), wanted, 0.0)
     p_out, closing_out = p_WG.copy(), closing.copy()
@@ -915,8 +938,24 @@ def closing_extent(R_WG: np.ndarray, p_WG: np.ndarray, closing: np.ndarray,
         (lo, hi): gripper-frame x of the nearest and farthest such point, shape (M,) each
         (inf and -inf where none lies between the pads).
     """
-    x = np.einsum("mj,mnj->mn", R_WG[:, :, 0], p_WP[None] - p_WG[:, None])
-    return np.where(closing, x, np.inf).min(axis=1), np.where(closing, x, -np.inf).max(axis=1)
+    m, n = np.nonzero(closing)
+    x = _along(R_WG[:, :, 0], p_WG, p_WP, m, n)
+    lo, hi = np.full(len(closing), np.inf), np.full(len(closing), -np.inf)
+    if len(m):
+        rows, start = np.unique(m, return_index=True)
+        lo[rows], hi[rows] = np.minimum.reduceat(x, start), np.maximum.reduceat(x, start)
+    return lo, hi
+
+
+def _along(axis_W: np.ndarray, p_WG: np.ndarray, p_WP: np.ndarray, m: np.ndarray, n: np.ndarray) -> np.ndarray:
+    """Returns axis_W[m] . (p_WP[n] - p_WG[m]) for pairs (pose m, point n), shape (Q,).
+
+    The products and sums are in the order of ``np.einsum("mj,mnj->mn", axis_W, p_WP[None] -
+    p_WG[:, None])`` over all pairs, so each value equals that einsum's to the bit.
+    """
+    d = p_WP[n] - p_WG[m]
+    a = axis_W[m]
+    return (a[:, 0] * d[:, 0] + a[:, 1] * d[:, 1]) + a[:, 2] * d[:, 2]
 
 
 def center_candidates(
@@ -975,6 +1014,10 @@ def cost_terms(
         object_radius: Radius of "the object" around a grasp centre (m), for the balance term.
         p_WT: The target object's points, for the preference and balance terms (default: all).
     """
+    if len(p_WG) > 1 and len(p_WG) * len(p_WP) > 1 << 16:  # by rows: each row's terms depend on it alone
+        return _by_rows(cost_terms, len(p_WG), len(p_WP), R_WG, p_WG, closing, p_WP=p_WP, n_WP=n_WP,
+                        gripper=gripper, approach_W=approach_W, prefer=prefer, object_radius=object_radius,
+                        p_WT=p_WT, block=1 << 15)
     weight = closing.astype(float)
     count = weight.sum(axis=1)
     n_x = np.einsum("nj,fj->nf", n_WP, R_WG[:, :, 0])
