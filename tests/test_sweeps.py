@@ -61,6 +61,23 @@ def _build_stuck(builder, station, scenario, spawn, rng, **params):
     return NeverFinished()
 
 
+class Hanger(LeafSystem):
+    """A controller that never returns from its first update (stuck inside one simulator step)."""
+
+    def __init__(self):
+        super().__init__()
+        self.DeclarePeriodicUnrestrictedUpdateEvent(0.01, 0.0, self._update)
+
+    def _update(self, context, state):
+        time.sleep(3600)
+
+
+def _build_hanging(builder, station, scenario, spawn, rng, **params):
+    connect_constant_commands(builder, station, default_commands(station, scenario))
+    builder.AddSystem(Hanger())
+    return NeverFinished()
+
+
 def _build_raising(builder, station, scenario, spawn, rng, **params):
     raise RuntimeError("the controller could not be built")
 
@@ -68,10 +85,11 @@ def _build_raising(builder, station, scenario, spawn, rng, **params):
 @pytest.fixture
 def test_designs():
     """Registers the designs ``stuck`` and ``raising`` (shared_bin only) for one test."""
-    for name, build in (("stuck", _build_stuck), ("raising", _build_raising)):
+    names = {"stuck": _build_stuck, "hanging": _build_hanging, "raising": _build_raising}
+    for name, build in names.items():
         register(Design(name, "test design", ("shared_bin",), {}, build))
     yield
-    for name in ("stuck", "raising"):
+    for name in names:
         DESIGNS.pop(name)
 
 
@@ -82,6 +100,13 @@ def test_a_stuck_trial_ends_at_its_wall_time_budget(test_designs):
     assert result.failure == "wall_time_exceeded" and not result.success
     assert 0 < result.sim_time_s < 1.0  # the 1 s budget holds 200 ms of this trial's simulation at most
     assert TrialResult.from_json(json.loads(json.dumps(result.to_json()))) == result
+
+
+def test_a_trial_stuck_inside_one_step_is_interrupted_at_twice_its_budget(test_designs):
+    start = time.perf_counter()
+    result = run_trial("hanging", "shared_bin", 0, time_limit_s=4.0, wall_time_factor=0.25, wall_time_floor_s=0.0)
+    assert time.perf_counter() - start < 30
+    assert result.failure == "wall_time_exceeded" and result.sim_time_s < 0.02
 
 
 def test_a_raising_trial_is_an_error_record(test_designs):

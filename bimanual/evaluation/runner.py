@@ -14,7 +14,9 @@ import contextlib
 import dataclasses as dc
 import logging
 import math
+import signal
 import sys
+import threading
 import time
 import traceback
 from pathlib import Path
@@ -234,10 +236,44 @@ def run_trial(design_name: str, task_name: str, seed: int, meshcat=None, record:
     visualizers = _start_recording(trial.diagram) if record is not None else []
     limit = time_limit_s if time_limit_s is not None else trial.task.time_limit_s
     budget = None if wall_time_factor is None else max(wall_time_factor * limit, wall_time_floor_s)
-    trial.simulate(limit, budget)
+    try:
+        with _hard_deadline(None if budget is None else HARD_STOP_FACTOR * budget):
+            trial.simulate(limit, budget)
+    except WallTimeExceeded:
+        trial.wall_time_exceeded = True
     if visualizers:
         _write_recording(visualizers, meshcat, record)
     return trial.result(time.perf_counter() - wall_start)
+
+
+HARD_STOP_FACTOR = 2.0
+"""A trial stuck inside one simulator step (the budget is checked between steps) is interrupted at
+this many times its budget, where the platform has ``signal.setitimer`` and the trial runs in its
+process's main thread (as in worker processes)."""
+
+
+class WallTimeExceeded(Exception):
+    """Raised inside a trial stuck in one simulator step, at ``HARD_STOP_FACTOR`` times its budget."""
+
+
+@contextlib.contextmanager
+def _hard_deadline(seconds: float | None):
+    """Raises ``WallTimeExceeded`` in the block after ``seconds`` of wall time (SIGALRM; main thread only)."""
+    if seconds is None or threading.current_thread() is not threading.main_thread() \
+            or not hasattr(signal, "setitimer"):
+        yield
+        return
+
+    def interrupt(signum, frame):
+        raise WallTimeExceeded(f"stuck for {seconds:.0f} s of wall time")
+
+    previous = signal.signal(signal.SIGALRM, interrupt)
+    signal.setitimer(signal.ITIMER_REAL, seconds)
+    try:
+        yield
+    finally:
+        signal.setitimer(signal.ITIMER_REAL, 0)
+        signal.signal(signal.SIGALRM, previous)
 
 
 def check_positive(value: float | None, what: str) -> None:
@@ -373,8 +409,6 @@ def run_jobs(jobs: Iterable[TrialJob], on_result: Callable[[TrialJob, dict], Non
 
 def _ignore_interrupts() -> None:
     """Worker initializer: Ctrl-C in a terminal reaches the parent only, which decides what stops."""
-    import signal
-
     signal.signal(signal.SIGINT, signal.SIG_IGN)
 
 
