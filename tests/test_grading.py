@@ -9,6 +9,7 @@ zips in a fresh environment.
 from __future__ import annotations
 
 import json
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -70,7 +71,7 @@ def test_committed_handouts_are_the_masters_built():
 def test_each_master_states_its_time_and_has_todo_and_self_check_cells():
     for master in assign.masters():
         nb = nbformat.read(master, as_version=4)
-        assert "minutes.*" in nb.cells[0].source.split("\n\n")[1], master.name
+        assert re.fullmatch(r"\*About \d+ (minutes|hours)\.\*", nb.cells[0].source.split("\n\n")[1]), master.name
         assert any("todo" in c.metadata.get("tags", []) and "SOLUTION" in c.source for c in nb.cells)
         assert "self-check" in nb.cells[-1].metadata.get("tags", [])
 
@@ -386,3 +387,22 @@ def test_cli_errors_name_what_is_missing(solutions, tmp_path):
     assert run.returncode == 1 and "cannot read" in run.stderr
     run = _cli(str(solutions["E5"]), "--exercise", "E5", "--bundle", str(tmp_path), cwd=tmp_path)
     assert run.returncode == 1 and "no grading bundle there" in run.stderr
+
+
+def test_e6_feedback_names_a_misplaced_point_and_e7_a_misplaced_key_frame(solutions, tmp_path):
+    nb = nbformat.read(solutions["E6"], as_version=4)
+    for cell in nb.cells:  # the split without the arm box behind the palm
+        cell.source = cell.source.replace("    boxes.append((X_WG_giver.multiply", "    0 and boxes.append((X_WG_giver.multiply")
+    nbformat.write(nb, tmp_path / "E6_no_arm.ipynb")
+    report = grade(tmp_path / "E6_no_arm.ipynb", "E6")
+    scores = {t.name.split()[0]: (t.score, t.output) for t in report.tests}
+    assert scores["E6.1"][0] == 0 and "in the giver's frame G is on the giver, you say off" in scores["E6.1"][1]
+    assert scores["E6.3"][0] == 3 and scores["E6.4"][0] == 4
+    nb = nbformat.read(solutions["E7"], as_version=4)
+    for cell in nb.cells:  # key frames at the wrong times: the mid time of the whole plan
+        cell.source = cell.source.replace("new_t[2 * i + 1] = 0.5 * (times[i] + times[i + 1])",
+                                          "new_t[2 * i + 1] = 0.5 * (times[0] + times[-1])")
+    nbformat.write(nb, tmp_path / "E7_times.ipynb")
+    report = grade(tmp_path / "E7_times.ipynb", "E7")
+    assert report.tests[0].score == 0 and "key frame [1] at t =" in report.tests[0].output, report.format()
+    assert report.tests[1].score == 2

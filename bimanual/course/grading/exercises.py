@@ -31,6 +31,10 @@ EXERCISES = {
     "E3": Exercise("hand-over cost (Eq. 1)", ("handover_cost",), 30),
     "E4": Exercise("QCQP step (Eq. 2) with MathematicalProgram", ("solve_step",), 60),
     "E5": Exercise("choosing a design", ("choose_design", "my_task", "table"), 45),
+    "E6": Exercise("Algorithm 1: the cloud's split, the frames, IsBetweenFingers",
+                   ("giver_points", "candidate_frames", "between_fingers"), 180),
+    "E7": Exercise("Algorithm 2: recursive key frames in time", ("plan_keyframes", "segment_min_distances",
+                                                                "positions_at", "first_safe_depth"), 180),
 }
 
 

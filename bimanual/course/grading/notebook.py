@@ -134,8 +134,9 @@ def _aliases(trees: list[ast.Module], forbidden: Forbidden) -> set[str]:
     return banned
 
 
-def _named(node: ast.AST, banned: set[str], forbidden: Forbidden) -> list[str]:
-    """What in ``node`` names a banned routine, or hides a call (``getattr``, ``eval``, ...)."""
+def _named(node: ast.AST, banned: set[str], forbidden: Forbidden, own: frozenset[str] = frozenset()) -> list[str]:
+    """What in ``node`` names a banned routine, or hides a call (``getattr``, ``eval``, ...); a name of the
+    notebook's own functions (``own``) is the student's, unless an import rebinds it."""
     found = []
     for sub in ast.walk(node):
         if isinstance(sub, ast.Call) and isinstance(sub.func, ast.Name) and sub.func.id == "getattr":
@@ -143,7 +144,7 @@ def _named(node: ast.AST, banned: set[str], forbidden: Forbidden) -> list[str]:
             fixed = isinstance(name, ast.Constant) and isinstance(name.value, str)
             if not fixed or name.value in forbidden.names or name.value in DYNAMIC:
                 found.append("getattr with " + (repr(name.value) if fixed else "a computed name"))
-        if isinstance(sub, ast.Name) and (sub.id in banned or sub.id in forbidden.names):
+        if isinstance(sub, ast.Name) and (sub.id in banned or (sub.id in forbidden.names and sub.id not in own)):
             found.append(sub.id)
         elif isinstance(sub, ast.Attribute) and sub.attr in forbidden.names:
             found.append(sub.attr)
@@ -176,7 +177,7 @@ def forbidden_uses(notebook: Notebook, function: str, forbidden: Forbidden) -> l
             continue
         seen.add(name)
         for node in defs[name]:
-            found += [f"`{name}` names {hit}" for hit in _named(node, banned, forbidden)]
+            found += [f"`{name}` names {hit}" for hit in _named(node, banned, forbidden, frozenset(defs))]
             for sub in ast.walk(node):
                 found += [f"`{name}` imports {bound}" for bound in forbidden.banned_import(sub)]
                 if isinstance(sub, ast.Name) and sub.id in defs:

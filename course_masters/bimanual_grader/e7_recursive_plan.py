@@ -1,0 +1,148 @@
+"""E7: Algorithm 2, the recursive key frames with their times (``plan_keyframes``), the exact
+distance along the interpolated paths (``segment_min_distances``), positions at any time
+(``positions_at``) and the first depth whose paths keep the distance (``first_safe_depth``).
+
+References: ``bimanual.planning.recursive_planner`` (``plan_recursive``, ``JointPlan``); the QCQP step
+itself may be the library's ``solve_step_exact`` (E4 is where it is graded).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from bimanual.course.grading import Case, Forbidden, Submission
+from bimanual_grader.checks import array, expect, given
+
+LIBRARY = Forbidden(("bimanual.planning.recursive_planner", "pydrake.trajectories"),
+                    frozenset({"plan_recursive", "JointPlan", "segment_min_distances", "distance_bound",
+                               "min_distance", "plan_clearance_point", "PiecewisePose", "PiecewisePolynomial"}))
+MAX_DEPTH = 6
+
+
+def reference_plan(s1, s2, e1, e2, depth: int, t0: float, t1: float, d: float):
+    from pydrake.math import RigidTransform
+
+    from bimanual.planning.recursive_planner import plan_recursive
+
+    return plan_recursive(RigidTransform(s1), RigidTransform(s2), RigidTransform(e1), RigidTransform(e2),
+                          depth, t0, t1, d)
+
+
+def reference_safe_depth(s1, s2, e1, e2, t0, t1, d, fraction) -> tuple[int, float]:
+    """The first depth (up to ``MAX_DEPTH``, else -1) whose paths keep ``fraction * d``, and how close
+    any depth's minimum came to that threshold (relative)."""
+    closest, found = np.inf, -1
+    for depth in range(MAX_DEPTH + 1):
+        ratio = reference_plan(s1, s2, e1, e2, depth, t0, t1, d).min_distance() / d
+        closest = min(closest, abs(ratio - fraction))
+        if ratio >= fraction and found < 0:
+            found = depth
+    return found, closest
+
+
+def crossing(rng: np.random.Generator) -> tuple:
+    """Two grippers that swap sides (their straight paths meet), times and a distance."""
+    from bimanual.planning.recursive_planner import PlanningError
+
+    while True:
+        s1, s2 = rng.uniform([0.3, 0.2, 0.1], [0.7, 0.5, 0.4]), rng.uniform([0.3, -0.5, 0.1], [0.7, -0.2, 0.4])
+        e1, e2 = s2 + rng.normal(0, 0.05, 3), s1 + rng.normal(0, 0.05, 3)
+        t0 = float(rng.uniform(0, 5))
+        t1, d = t0 + float(rng.uniform(1, 4)), float(rng.uniform(0.12, 0.25))
+        try:
+            reference_plan(s1, s2, e1, e2, 2, t0, t1, d)
+        except PlanningError:
+            continue
+        return s1, s2, e1, e2, t0, t1, d
+
+
+def keyframes(sub: Submission) -> str:
+    sub.forbid("plan_keyframes", LIBRARY, "Algorithm 2's recursion")
+    rng = sub.rng(1)
+    for depth in (0, 1, 2, 3, 4):
+        s1, s2, e1, e2, t0, t1, d = crossing(rng)
+        plan = reference_plan(s1, s2, e1, e2, depth, t0, t1, d)
+        P1, P2 = plan.positions()
+        value = given(sub.call("plan_keyframes", s1, s2, e1, e2, depth, t0, t1, d), "plan_keyframes")
+        expect(isinstance(value, (tuple, list)) and len(value) == 3, "plan_keyframes must return (times, P1, P2)")
+        n = len(plan.times)
+        times = array(value[0], "times", None).reshape(-1)
+        expect(len(times) == n, f"depth {depth}: {len(times)} key frames, Algorithm 2 makes 2^{depth} + 1 = {n}")
+        wrong = np.flatnonzero(np.abs(times - plan.times) > 1e-9)
+        expect(not len(wrong), f"depth {depth}, from t = {t0:.3f} to {t1:.3f} s: key frame {wrong[:1].tolist()} at "
+               f"t = {times[wrong[0]] if len(wrong) else 0:.4f} s, expected {plan.times[wrong[0]] if len(wrong) else 0:.4f}")
+        for arm, got, want in (("1", value[1], P1), ("2", value[2], P2)):
+            got = array(got, f"P{arm}", want.shape)
+            err = np.linalg.norm(got - want, axis=1)
+            if err.max() > 1e-7:
+                k = int(np.argmax(err))
+                raise AssertionError(f"depth {depth}: arm {arm}'s key frame {k} (t = {plan.times[k]:.3f} s) is at "
+                                     f"{np.round(got[k], 4).tolist()}, Algorithm 2 puts it at "
+                                     f"{np.round(want[k], 4).tolist()} (the QCQP mid-point of its neighbours "
+                                     "of the previous depth?)")
+    return "depths 0 to 4: times and both arms' key frames"
+
+
+def distances(sub: Submission) -> str:
+    sub.forbid("segment_min_distances", LIBRARY, "the distance along the paths")
+    rng = sub.rng(2)
+    for depth in (1, 3):
+        s1, s2, e1, e2, t0, t1, d = crossing(rng)
+        plan = reference_plan(s1, s2, e1, e2, depth, t0, t1, d)
+        P1, P2 = plan.positions()
+        P2 = P2 + rng.normal(0, 0.02, P2.shape)  # segments whose closest point is inside, at an end, or both
+        from bimanual.planning.recursive_planner import JointPlan
+        from pydrake.math import RigidTransform
+
+        want = JointPlan(plan.times, [RigidTransform(p) for p in P1], [RigidTransform(p) for p in P2]
+                         ).segment_min_distances()
+        got = array(sub.call("segment_min_distances", P1, P2), "segment_min_distances", want.shape)
+        k = int(np.argmax(np.abs(got - want)))
+        expect(abs(got[k] - want[k]) < 1e-9, f"segment {k} from r_a = {np.round(P1[k] - P2[k], 4).tolist()} to "
+               f"r_b = {np.round(P1[k + 1] - P2[k + 1], 4).tolist()}: closest {got[k]:.6f} m, exactly {want[k]:.6f} m")
+    return "exact minimum on every segment"
+
+
+def timed(sub: Submission) -> str:
+    sub.forbid("positions_at", LIBRARY, "the interpolation in time")
+    rng = sub.rng(3)
+    s1, s2, e1, e2, t0, t1, d = crossing(rng)
+    plan = reference_plan(s1, s2, e1, e2, 3, t0, t1, d)
+    P1, P2 = plan.positions()
+    t = np.concatenate([rng.uniform(t0 - 1, t1 + 1, 50), plan.times])
+    value = given(sub.call("positions_at", plan.times, P1, P2, t), "positions_at")
+    expect(isinstance(value, (tuple, list)) and len(value) == 2, "positions_at must return (p1, p2)")
+    for arm, got, P in (("1", value[0], P1), ("2", value[1], P2)):
+        want = np.stack([np.interp(t, plan.times, P[:, i]) for i in range(3)], axis=1)
+        got = array(got, f"p{arm}", want.shape)
+        k = int(np.argmax(np.linalg.norm(got - want, axis=1)))
+        expect(np.linalg.norm(got[k] - want[k]) < 1e-9, f"arm {arm} at t = {t[k]:.3f} s (key frames from {t0:.3f} to "
+               f"{t1:.3f} s): {np.round(got[k], 4).tolist()}, expected {np.round(want[k], 4).tolist()}")
+    return "positions between, at and beyond the key frames"
+
+
+def safe_depth(sub: Submission) -> str:
+    sub.forbid("first_safe_depth", LIBRARY, "the depth search")
+    rng, answers = sub.rng(4), []
+    while len(answers) < 4:
+        s1, s2, e1, e2, t0, t1, d = crossing(rng)
+        fraction = float(rng.choice([0.9, 0.95, 0.98, 0.99]))
+        want, closest = reference_safe_depth(s1, s2, e1, e2, t0, t1, d, fraction)
+        if closest < 1e-6:
+            continue
+        got = given(sub.call("first_safe_depth", s1, s2, e1, e2, t0, t1, d, fraction), "first_safe_depth")
+        expect(isinstance(got, int) and not isinstance(got, bool), f"expected a whole number, got {got!r}")
+        expect(got == want, f"arms from {np.round(s1, 3).tolist()} and {np.round(s2, 3).tolist()} swapping sides, "
+               f"d = {d:.3f} m, fraction {fraction}: you say depth {got}, the first depth whose paths keep "
+               f"{fraction} d is {want}")
+        answers.append(want)
+    return f"depths {answers}"
+
+
+def cases() -> list[Case]:
+    return [
+        Case("E7.1 Algorithm 2's key frames and times", 4, keyframes, 60.0),
+        Case("E7.2 the exact distance along each segment", 2, distances),
+        Case("E7.3 positions at any time", 2, timed),
+        Case("E7.4 the first safe depth", 2, safe_depth, 60.0),
+    ]
