@@ -391,7 +391,12 @@ def run_jobs(jobs: Iterable[TrialJob], on_result: Callable[[TrialJob, dict], Non
     run = run or run_job
     if executor is None:
         for job in jobs:
-            on_result(job, run(job))
+            record = run(job)
+            try:
+                on_result(job, record)
+            except KeyboardInterrupt:  # while saving a finished trial: save it, then stop
+                on_result(job, record)
+                raise
         return
     pending = {executor.submit(run, job): job for job in jobs}
     try:
