@@ -394,8 +394,9 @@ def first_feasible_rolls(
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Finds each candidate's first feasible roll (placement), trying them in order.
 
-    The scene is checked for every pose at once; the cloud (``CloudChecks``), one roll at a
-    time, only for the candidates still without a feasible roll.
+    The scene is checked for every pose at once; the cloud (``CloudChecks``) for the first
+    rolls one at a time, and then for all the others at once, only for the candidates still
+    without a feasible roll.
 
     Args:
         R_WG: Rotations, shape (K, R, 3, 3), rolls in the order to try.
@@ -416,12 +417,15 @@ def first_feasible_rolls(
     checks = CloudChecks(p_WP, gripper, params)
     roll = np.full(K, -1)
     closing = np.zeros((K, len(p_WP)), dtype=bool)
-    for r in range(R):
-        pending = np.flatnonzero((roll < 0) & free[:, r])
-        if len(pending):
-            ok, between = checks.feasible(R_WG[pending, r], p_WG[pending, r])
-            roll[pending[ok]] = r
-            closing[pending[ok]] = between[ok]
+    first = 0
+    while first < R:
+        width = 1 if first < 3 else R - first  # few candidates fail three rolls and pass a later one
+        k, j = np.nonzero((roll < 0)[:, None] & free[:, first:first + width])
+        ok, between = checks.feasible(R_WG[k, first + j], p_WG[k, first + j])
+        found, index = np.unique(k[ok], return_index=True)  # each candidate's first feasible roll
+        roll[found] = first + j[ok][index]
+        closing[found] = between[index]
+        first += width
     index = np.flatnonzero(roll >= 0)
     return index, roll[index], closing[index]
 
@@ -453,7 +457,7 @@ def check_candidates(
     feasible = scene_free(R_WG, p_WG, gripper, params, obstacles, floor_z)
     closing = np.zeros((len(p_WG), len(p_WP)), dtype=bool)
     index = np.flatnonzero(feasible)
-    ok, closing[index] = CloudChecks(p_WP, gripper, params).feasible(R_WG[index], p_WG[index])
+    ok, closing[index[ok]] = CloudChecks(p_WP, gripper, params).feasible(R_WG[index], p_WG[index])
     feasible[index[~ok]] = False
     return feasible, closing
 
@@ -513,38 +517,38 @@ class CloudChecks:
             rows = np.flatnonzero(~touch)
             if len(rows) == 0:
                 break
-            touching, _ = self._classify(R[rows], [o[rows] for o in offset], sample)
+            touching, _ = self.classify(R[rows], [o[rows] for o in offset], sample)
             touch[rows] = touching.any(axis=1)
         return touch
 
     def feasible(self, R_WG: np.ndarray, p_WG: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Returns ``cloud_feasible``'s (ok, closing), closing only for the feasible poses.
+        """Returns ``cloud_feasible``'s verdict, and the closing masks of the feasible poses only.
 
         Args:
             R_WG: Rotations, shape (M, 3, 3).
             p_WG: Positions, shape (M, 3).
 
         Returns:
-            (ok, closing): shape (M,) and (M, N) (rows of infeasible poses are all False).
+            (ok, closing): shape (M,), and which points lie between the pads of each feasible
+            pose, in order, shape (number of feasible poses, N).
         """
         ok = np.zeros(len(p_WG), dtype=bool)
-        closing = np.zeros((len(p_WG), len(self.p_WP)), dtype=bool)
         rows = np.flatnonzero(~self.touch_sample(R_WG, p_WG))
         if len(rows) == 0:
-            return ok, closing
+            return ok, np.zeros((0, len(self.p_WP)), dtype=bool)
         columns = self._within_reach(R_WG[rows], p_WG[rows])
         R, offset = _frames_f32(R_WG[rows], p_WG[rows])
-        touching, between = self._classify(R, offset, columns=None if columns is None else self._P[:, columns])
-        ok[rows] = ~touching.any(axis=1) & (between.sum(axis=1) >= self.params.min_points)
+        touching, between = self.classify(R, offset, columns=None if columns is None else self._P[:, columns])
+        good = ~touching.any(axis=1) & (between.sum(axis=1) >= self.params.min_points)
+        ok[rows[good]] = True
         if columns is None:
-            closing[rows] = between
-        else:
-            closing[rows[:, None], columns] = between
-        closing[~ok] = False
+            return ok, between[good]
+        closing = np.zeros((int(good.sum()), len(self.p_WP)), dtype=bool)
+        closing[:, columns] = between[good]
         return ok, closing
 
-    def _classify(self, R: np.ndarray, offset: list[np.ndarray], columns: np.ndarray | None
-                  ) -> tuple[np.ndarray, np.ndarray]:
+    def classify(self, R: np.ndarray, offset: list[np.ndarray], columns: np.ndarray | None = None
+                 ) -> tuple[np.ndarray, np.ndarray]:
         """Returns (touching, between) of every pose with the points ``columns`` (float32, (3, C)).
 
         Runs a few poses at a time: arrays of more than about 100 kB are fresh memory from the
@@ -740,18 +744,15 @@ def _cloud_masks(
 ) -> tuple[np.ndarray, np.ndarray]:
     """Returns, per pose, whether a point touches the swept gripper, and which lie between the pads.
 
-    All points are expressed in all gripper frames at once (one einsum).
+    Every point is expressed in every gripper frame (``points_in_gripper_frames``' coordinates,
+    a block of poses at a time, ``CloudChecks``).
 
     Returns:
         (collide, closing): shape (M,) and (M, N).
     """
-    xyz = points_in_gripper_frames(R_WG, p_WG, p_WP)
-    abs_xyz = [np.abs(xyz[0]), None, np.abs(xyz[2])]
-    touching = None
-    for bounds, mirrored in _box_tests(gripper.swept(params.approach_distance)):
-        inside = _inside(xyz, abs_xyz, bounds, mirrored)
-        touching = inside if touching is None else touching | inside
-    return touching.any(axis=1), _inside(xyz, abs_xyz, gripper.closing_G)
+    R, offset = _frames_f32(R_WG, p_WG)
+    touching, closing = CloudChecks(p_WP, gripper, params).classify(R, offset)
+    return touching.any(axis=1), closing
 
 
 def _frames_f32(R_WG: np.ndarray, p_WG: np.ndarray) -> tuple[np.ndarray, list[np.ndarray]]:
@@ -953,9 +954,8 @@ def _along(axis_W: np.ndarray, p_WG: np.ndarray, p_WP: np.ndarray, m: np.ndarray
     The products and sums are in the order of ``np.einsum("mj,mnj->mn", axis_W, p_WP[None] -
     p_WG[:, None])`` over all pairs, so each value equals that einsum's to the bit.
     """
-    d = p_WP[n] - p_WG[m]
-    a = axis_W[m]
-    return (a[:, 0] * d[:, 0] + a[:, 1] * d[:, 1]) + a[:, 2] * d[:, 2]
+    d = [p_WP[:, j][n] - p_WG[:, j][m] for j in range(3)]
+    return (axis_W[:, 0][m] * d[0] + axis_W[:, 1][m] * d[1]) + axis_W[:, 2][m] * d[2]
 
 
 def center_candidates(
@@ -1018,15 +1018,15 @@ def cost_terms(
         return _by_rows(cost_terms, len(p_WG), len(p_WP), R_WG, p_WG, closing, p_WP=p_WP, n_WP=n_WP,
                         gripper=gripper, approach_W=approach_W, prefer=prefer, object_radius=object_radius,
                         p_WT=p_WT, block=1 << 15)
-    weight = closing.astype(float)
-    count = weight.sum(axis=1)
-    n_x = np.einsum("nj,fj->nf", n_WP, R_WG[:, :, 0])
-    antipodal = 1.0 - np.einsum("fn,nf->f", weight, n_x**2) / count
+    f, n = np.nonzero(closing)  # the sums below run over the points between the pads only
+    count = np.bincount(f, minlength=len(closing)).astype(float)
+    n_x = _along(R_WG[:, :, 0], np.zeros((len(R_WG), 3)), n_WP, f, n)
+    antipodal = 1.0 - np.bincount(f, n_x**2, minlength=len(closing)) / count
     orientation = np.zeros(len(R_WG)) if approach_W is None else 0.5 * (1.0 - R_WG[:, :, 1] @ approach_W)
     p_WC = p_WG + R_WG @ gripper.pad_center_G  # grasp centres
     p_WT = p_WP if p_WT is None else p_WT
     preference, part = _preference(p_WC, p_WT, prefer)
-    centroid = np.einsum("fn,nj->fj", weight, p_WP) / count[:, None]
+    centroid = np.stack([np.bincount(f, p_WP[n, j], minlength=len(closing)) for j in range(3)], axis=1) / count[:, None]
     centering = np.linalg.norm(centroid - p_WC, axis=1) / (0.5 * gripper.opening)
     balance = _balance(R_WG[:, :, 0], p_WC, p_WT[part], object_radius)
     return np.stack([antipodal, orientation, preference, centering, balance], axis=1)

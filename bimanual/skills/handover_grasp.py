@@ -110,7 +110,7 @@ from collections.abc import Callable, Sequence
 import numpy as np
 from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.perception import PointCloud
-from scipy.spatial import ConvexHull, QhullError
+from scipy.spatial import ConvexHull, QhullError, cKDTree
 
 from bimanual.skills.grasping import (
     GraspParams,
@@ -566,14 +566,27 @@ def check_handover_candidates(
         box or the floor), object_hull (a box reaches into the object's hull); and which
         object points lie between the pads, shape (M, N).
     """
+    return _checked(R_WG, p_WG, p_W_object, p_W_giver, giver, gripper, params,
+                    handover_hull(p_W_object, X_WG_giver, params))
+
+
+def handover_hull(p_W_object: np.ndarray, X_WG_giver: RigidTransform, params: HandoverGraspParams) -> Hull | None:
+    """Returns the hull the candidates must keep out of (``check_hull``, ``mirror_hull``), or None."""
+    if not params.check_hull:
+        return None
+    mirror = [mirrored(p_W_object, X_WG_giver)] if params.mirror_hull else []
+    return object_hull(np.concatenate([p_W_object, *mirror]))
+
+
+def _checked(
+    R_WG: np.ndarray, p_WG: np.ndarray, p_W_object: np.ndarray, p_W_giver: np.ndarray, giver: Sequence[Box],
+    gripper: GripperModel, params: HandoverGraspParams, hull: Hull | None,
+) -> tuple[dict[str, np.ndarray], np.ndarray]:
+    """``check_handover_candidates`` with the object's hull given (``handover_hull``)."""
     grasp_params = params.grasp_params()
     touch_free, closing = cloud_feasible(R_WG, p_WG, np.concatenate([p_W_object, p_W_giver]), gripper, grasp_params)
     n = len(p_W_object)
     obstacles = list(giver) if params.avoid_giver_boxes else []
-    hull = None
-    if params.check_hull:
-        mirror = [mirrored(p_W_object, X_WG_giver)] if params.mirror_hull else []
-        hull = object_hull(np.concatenate([p_W_object, *mirror]))
     rejections = {
         "collision": ~touch_free,
         "between_fingers": closing[:, n:].any(axis=1),
@@ -622,10 +635,8 @@ def pad_gaps(R_WG: np.ndarray, p_WG: np.ndarray, closing: np.ndarray, p_WP: np.n
     Returns:
         Gaps (m), shape (M,); the pads' length where no point lies between them.
     """
-    y = np.einsum("mnj,mj->mn", p_WP[None, :, :] - p_WG[:, None, :], R_WG[:, :, 1])  # (M, N) along G_y
+    lowest, highest = closing_extent(R_WG[:, :, [1, 0, 2]], p_WG, closing, p_WP)  # along G_y
     back, front = gripper.closing_G[:, 1]
-    lowest = np.where(closing, y, np.inf).min(axis=1, initial=np.inf)
-    highest = np.where(closing, y, -np.inf).max(axis=1, initial=-np.inf)
     gaps = np.maximum(lowest - back, front - highest)
     return np.where(closing.any(axis=1), gaps, front - back)
 
@@ -699,10 +710,17 @@ def face_shares(p_WS: np.ndarray, n_WS: np.ndarray, p_WO: np.ndarray, n_WO: np.n
     Returns:
         Shares in [0, 1], shape (K,) (1 for a point with no neighbours but itself).
     """
-    near = np.linalg.norm(p_WS[:, None, :] - p_WO[None, :, :], axis=2) <= radius  # (K, N)
-    alike = (n_WS @ n_WO.T) >= np.cos(angle)
-    count = near.sum(axis=1)
-    return np.where(count > 0, (near & alike).sum(axis=1) / np.maximum(count, 1), 1.0)
+    # A KD-tree finds the pairs about within the radius; each is then decided by the distance
+    # np.linalg.norm gives it over all pairs (the same value for a pair as for the whole array).
+    lists = cKDTree(p_WO).query_ball_point(p_WS, radius + 1e-6)
+    k = np.repeat(np.arange(len(p_WS)), [len(found) for found in lists])
+    n = np.concatenate([np.asarray(found, dtype=np.intp) for found in lists]) if len(k) else k
+    near = np.linalg.norm(p_WS[k] - p_WO[n], axis=1) <= radius
+    k, n = k[near], n[near]
+    alike = (n_WS @ n_WO.T)[k, n] >= np.cos(angle)
+    count = np.bincount(k, minlength=len(p_WS))
+    same = np.bincount(k[alike], minlength=len(p_WS))
+    return np.where(count > 0, same / np.maximum(count, 1), 1.0)
 
 
 def centered_positions(R_WG: np.ndarray, p_WG: np.ndarray, closing: np.ndarray, p_WO: np.ndarray,
@@ -793,9 +811,10 @@ def select_handover_grasp(
     p_WS, n_WS = p_WO[index], n_WO[index]
     R_WG, p_WG = candidate_poses(p_WS, n_WS, gripper, params)
     giver = gripper_boxes(X_WG_giver, giver_gripper(0.5 * float(giver_opening)))
-    rejections, closing = check_handover_candidates(R_WG, p_WG, p_WO, p_WL, X_WG_giver, giver, gripper, params)
+    hull = handover_hull(p_WO, X_WG_giver, params)
+    rejections, closing = _checked(R_WG, p_WG, p_WO, p_WL, giver, gripper, params, hull)
     if params.center:
-        _center_feasible(R_WG, p_WG, closing, rejections, p_WO, p_WL, X_WG_giver, giver, gripper, params)
+        _center_feasible(R_WG, p_WG, closing, rejections, p_WO, p_WL, hull, giver, gripper, params)
     offsets, lever, width = _hold_rejections(R_WG, p_WG, closing, rejections, p_WS, n_WS, p_WO, n_WO,
                                              X_WG_giver, gripper, params)
     return _scored(R_WG, p_WG, p_WS, n_WS, rejections, offsets, lever, width, X_WG_giver, params, sizes)
@@ -803,7 +822,7 @@ def select_handover_grasp(
 
 def _center_feasible(
     R_WG: np.ndarray, p_WG: np.ndarray, closing: np.ndarray, rejections: dict[str, np.ndarray],
-    p_WO: np.ndarray, p_WL: np.ndarray, X_WG_giver: RigidTransform, giver: list[Box],
+    p_WO: np.ndarray, p_WL: np.ndarray, hull: Hull | None, giver: list[Box],
     gripper: GripperModel, params: HandoverGraspParams,
 ) -> None:
     """Moves each candidate to centre the points between its pads, where the moved pose is feasible.
@@ -813,7 +832,7 @@ def _center_feasible(
     """
     p_WC, moved = centered_positions(R_WG, p_WG, closing, p_WO, params.min_seen_width)
     m = np.flatnonzero(moved)
-    rejections_m, closing_m = check_handover_candidates(R_WG[m], p_WC[m], p_WO, p_WL, X_WG_giver, giver, gripper, params)
+    rejections_m, closing_m = _checked(R_WG[m], p_WC[m], p_WO, p_WL, giver, gripper, params, hull)
     keep = m[~np.any(list(rejections_m.values()), axis=0)]
     kept = np.isin(m, keep)
     p_WG[keep], closing[keep] = p_WC[keep], closing_m[kept]
