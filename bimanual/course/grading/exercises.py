@@ -35,6 +35,8 @@ EXERCISES = {
                    ("giver_points", "candidate_frames", "between_fingers"), 180),
     "E7": Exercise("Algorithm 2: recursive key frames in time", ("plan_keyframes", "segment_min_distances",
                                                                 "positions_at", "first_safe_depth"), 180),
+    "E8": Exercise("Algorithm 1 assembled: the hand-over grasp", ("candidate_pose", "collides",
+                                                                  "choose_handover_grasp"), 180),
 }
 
 
