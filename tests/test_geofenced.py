@@ -11,7 +11,7 @@ from pydrake.math import RigidTransform
 
 from bimanual.designs.base import input_sources
 from bimanual.designs.geofenced.modes import ACTIVITIES, TABLE, GeofencedMemory, Mode, Percepts
-from bimanual.skills.grasping import GraspResult
+from bimanual.skills.bin_picking import PickChoice, PickState
 from bimanual.skills.state_machine import check_table, fire, step
 from bimanual.skills.trajectories import WSG_CLOSED, WSG_OPEN, Move, plan_moves
 from bimanual.planning.geofence import geofence_between, in_own_half, virtual_wall
@@ -30,9 +30,22 @@ def trial():
 def percepts(mode: Mode, t: float = 1.0, opening: float = 0.05, plan=None, **found) -> Percepts:
     """Hand-made percepts: an arm at the origin, gripper pointing down, its memory in ``mode``."""
     memory = GeofencedMemory(mode=mode, plan=plan)
-    arm = SimpleNamespace(params=GeofenceParams(), failure=None, done_time=None,
-                          workspace=SimpleNamespace(path=(RigidTransform([0.4, 0.3, 0.5]),)))
+    arm = SimpleNamespace(params=GeofenceParams(), failure=None, done_time=None, emptied_at=None,
+                          workspace=SimpleNamespace(path=(RigidTransform([0.4, 0.3, 0.5]),)), picker=picker())
     return Percepts(arm, None, memory, t, np.zeros(7), RigidTransform(), np.array([opening, 0.0]), **found)
+
+
+def picker():
+    """A picking skill like the controller's, with no reach check needed."""
+    from bimanual.skills.bin_picking import BinPicker
+    return BinPicker("left", GeofenceParams().picking, np.random.default_rng(0), lambda X, q, X_now: X)
+
+
+def choice(state: PickState = PickState(), **fields) -> PickChoice:
+    """A picking choice that found nothing, with ``fields`` replaced."""
+    base = dict(X_WG=None, target=None, grasp=None, why="no object has enough points", nothing_left=False,
+                gave_up=0, waiting=False, state=state)
+    return PickChoice(**{**base, **fields})
 
 
 def test_the_table_uses_the_modes_and_reaches_them_all():
@@ -47,30 +60,36 @@ def test_an_arm_starts_choosing_once_the_objects_have_settled():
     assert fire(TABLE, Mode.START, percepts(Mode.START, t=settle)).target is Mode.CHOOSE
 
 
-def test_choose_parks_when_the_half_is_empty_or_the_searches_run_out():
-    assert fire(TABLE, Mode.CHOOSE, percepts(Mode.CHOOSE, grasp=None)).target is Mode.DONE
-    nothing = GraspResult.none("no object has enough points")
-    p = percepts(Mode.CHOOSE, grasp=nothing)
-    most = GeofenceParams().search.max_grasp_searches
-    p.memory.searches = most - 1
-    assert fire(TABLE, Mode.CHOOSE, p) is None  # searches again next step
-    p.memory.searches += 1
+def test_choose_parks_when_the_half_is_empty_and_gives_up_objects_without_a_grasp():
+    p = percepts(Mode.CHOOSE, choice=choice(nothing_left=True))
+    assert step(TABLE, (), Mode.CHOOSE, p).target is Mode.DONE and p.arm.failure is None
+    assert p.arm.emptied_at == p.t  # it idles from here on, and the trial records when
+    most = GeofenceParams().picking.max_grasp_searches
+    assert fire(TABLE, Mode.CHOOSE, percepts(Mode.CHOOSE, choice=choice(PickState(searches=most - 1)))) is None
+    assert fire(TABLE, Mode.CHOOSE, percepts(Mode.CHOOSE)) is None  # waiting out the pause: no choice
+    p = percepts(Mode.CHOOSE, choice=choice(gave_up=2))
     row = step(TABLE, (), Mode.CHOOSE, p)
-    assert row.target is Mode.DONE and p.arm.failure == "no grasp found" and p.arm.done_time == p.t
-    assert p.why == f"{most} searches found no grasp: no object has enough points"
+    assert row.target is Mode.CHOOSE and p.arm.failure == "no grasp found" and p.arm.done_time is None
+    assert p.why == f"{most} searches found no grasp (no object has enough points): gives up the 2 objects it tried"
 
 
 def test_a_pick_that_closes_on_nothing_recovers_and_gives_the_spot_up_at_the_last_attempt():
-    attempts = GeofenceParams().search.max_attempts
-    memory = GeofencedMemory(mode=Mode.PICK, grasp_at=np.array([0.5, 0.2, 0.1]))
+    attempts = GeofenceParams().picking.max_attempts
+    memory = GeofencedMemory(mode=Mode.PICK, grasp_X_WG=RigidTransform([0.5, 0.2, 0.1]))
     for attempt in range(1, attempts + 1):
         p = percepts(Mode.PICK, opening=0.0)
         p.memory = memory.copy()
         row = step(TABLE, ACTIVITIES, Mode.PICK, p)
-        assert row.target is Mode.RECOVER and p.why == f"fingers closed on nothing (attempt {attempt})"
-        assert len(p.memory.given_up) == (1 if attempt == attempts else 0)
-        assert memory.attempts.get((0.5, 0.2, 0.1), 0) == attempt - 1  # the copy changed, not the original
+        last = attempt == attempts
+        assert row.target is Mode.RECOVER
+        assert p.why == f"fingers closed on nothing (attempt {attempt}{', gives the spot up' if last else ''})"
+        assert len(p.memory.picking.given_up) == (1 if last else 0)
+        assert len(memory.picking.failed_grasps) == attempt - 1  # the copy changed, not the original
         memory = p.memory
+
+
+def test_fingers_at_the_full_opening_did_not_close_on_an_object():
+    assert fire(TABLE, Mode.PICK, percepts(Mode.PICK, opening=0.107)).target is Mode.RECOVER
 
 
 def test_a_pick_that_holds_carries_and_a_carry_short_of_the_drop_off_parks():

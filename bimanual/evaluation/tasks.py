@@ -15,6 +15,7 @@ from pydrake.math import RigidTransform
 from bimanual.skills.grasping import boxes_overlap
 from bimanual.station.models import OBJECTS
 from bimanual.evaluation.monitors import TrialLog
+from bimanual.evaluation.transfers import transfers
 from bimanual.station.geometry import Box
 from bimanual.skills.perception import region_model_boxes
 from bimanual.station.scenario import Region, Scenario, load_scenario
@@ -289,13 +290,15 @@ def score(spawn: Spawn, log: TrialLog, exempt: set[str] = frozenset(), failure: 
     else:
         reason = "timeout" if timed_out else "objects left"
     success = reason is None
+    moved = transfers(spawn, log)
     return Outcome(
         success=success,
         failure=reason,
         delivered=delivered,
         dropped=dropped,
         makespan_s=max(delivery_times) if success and delivery_times else None,
-        details={"exempt": sorted(exempt), "required": required},
+        details={"exempt": sorted(exempt), "required": required, "carried": moved.carried,
+                 "drops": [dc.asdict(d) for d in moved.drops], "drops_by_phase": moved.by_phase()},
     )
 
 

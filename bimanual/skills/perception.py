@@ -199,7 +199,7 @@ def region_cloud(
     return fuse_camera_clouds(clouds, p_WC, X_WR, region, voxel_size, normal_radius, walls, wall_margin)
 
 
-def segment_objects(cloud: PointCloud, spacing: float = 0.012, min_points: int = 20) -> list[PointCloud]:
+def object_members(cloud: PointCloud, spacing: float = 0.012, min_points: int = 20) -> list[np.ndarray]:
     """Splits a cloud (bin walls removed) into objects: groups of points linked by short hops.
 
     Two points belong to the same object if a chain of points, each within ``spacing`` of the
@@ -211,7 +211,7 @@ def segment_objects(cloud: PointCloud, spacing: float = 0.012, min_points: int =
         min_points: Smaller groups are dropped as noise.
 
     Returns:
-        The objects' clouds (all fields kept), largest first.
+        Each object's point indices into ``cloud``, largest object first.
     """
     p_WP = cloud.xyzs().T
     if len(p_WP) == 0:
@@ -221,7 +221,17 @@ def segment_objects(cloud: PointCloud, spacing: float = 0.012, min_points: int =
     count, labels = connected_components(graph, directed=False)
     sizes = np.bincount(labels, minlength=count)
     order = [label for label in np.argsort(-sizes, kind="stable") if sizes[label] >= min_points]
-    return [subset(cloud, labels == label) for label in order]
+    return [np.flatnonzero(labels == label) for label in order]
+
+
+def segment_objects(cloud: PointCloud, spacing: float = 0.012, min_points: int = 20) -> list[PointCloud]:
+    """Returns the objects of a cloud (``object_members``) as clouds (all fields kept), largest first."""
+    clouds = []
+    for members in object_members(cloud, spacing, min_points):
+        keep = np.zeros(cloud.size(), dtype=bool)
+        keep[members] = True
+        clouds.append(subset(cloud, keep))
+    return clouds
 
 
 def remove_bin_walls(

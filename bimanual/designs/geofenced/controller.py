@@ -18,9 +18,11 @@ from pydrake.systems.framework import Context, Diagram, DiagramBuilder
 from bimanual.designs.base import ControllerStats
 from bimanual.designs.geofenced.modes import ACTIVITIES, TABLE, GeofencedMemory, Mode, Percepts
 from bimanual.designs.geofenced.params import GeofenceParams
-from bimanual.designs.geofenced.workspace import ArmWorkspace, arm_workspaces, dead_band_objects
+from bimanual.designs.geofenced.workspace import (ArmWorkspace, arm_workspaces, dead_band_half_width,
+                                                  dead_band_objects, fence_gripper)
 from bimanual.planning.geofence import in_own_half, virtual_wall
 from bimanual.skills import state_machine
+from bimanual.skills.bin_picking import BinPicker, default_reach
 from bimanual.skills.controller import (
     CameraView,
     PlanFollowingController,
@@ -28,9 +30,9 @@ from bimanual.skills.controller import (
     gripper_pose,
     region_cloud_from,
 )
-from bimanual.skills.grasping import GraspResult, open_gripper, select_grasp
+from bimanual.skills.grasping import GripperModel
 from bimanual.skills.motion import add_pose_controller
-from bimanual.skills.perception import camera_pose, segment_objects, subset
+from bimanual.skills.perception import camera_pose, object_members
 from bimanual.skills.trajectories import WSG_OPEN
 from bimanual.station.builder import station_plant
 from bimanual.station.scenario import Scenario
@@ -52,15 +54,20 @@ class GeofencedArmController(PlanFollowingController):
 
     ``iiwa_state`` is its arm's [q, v], ``wsg_state`` its gripper's [opening, rate]; the outputs go
     to its pose controller and its gripper. ``failure`` and ``done_time`` report why and when it
-    stopped; ``grasp_watch`` and ``plan_watch`` time its grasp searches and plans.
+    stopped; ``grasp_watch`` and ``plan_watch`` time its grasp searches and plans; ``picker`` (the
+    shared bin-picking skill) chooses its grasps and keeps their trace.
     """
 
     def __init__(self, workspace: ArmWorkspace, controller_plant, cameras: list[CameraView],
-                 rng: np.random.Generator, params: GeofenceParams = GeofenceParams()):
+                 rng: np.random.Generator, gripper: GripperModel, params: GeofenceParams = GeofenceParams()):
         super().__init__((workspace.arm_name,), params.period_s, memory=GeofencedMemory)
-        self.workspace, self.params, self._rng = workspace, params, rng
+        self.workspace, self.params = workspace, params
         self.arm = workspace.arm_name
         self.plant = controller_plant
+        obstacles = (*workspace.source.obstacles, virtual_wall(workspace.fence, params.fence.band))
+        self.dead_band_half_width = dead_band_half_width(params, gripper)
+        self.picker = BinPicker(self.arm, params.picking, rng, default_reach(controller_plant, params.picking.approach_distance),
+                                obstacles, gripper)
         self._plant_context = controller_plant.CreateDefaultContext()
         self._cameras = cameras
         self._iiwa_state = self.DeclareVectorInputPort("iiwa_state", 2 * controller_plant.num_positions())
@@ -69,6 +76,7 @@ class GeofencedArmController(PlanFollowingController):
                         for camera in cameras]
         self.grasp_watch, self.plan_watch = Stopwatch(), Stopwatch()
         self.done_time: float | None = None
+        self.emptied_at: float | None = None  # when it found its half empty (s): it idles from then on
         self.failure: str | None = None
 
     def step(self, context: Context, memories: dict[str, GeofencedMemory]) -> None:
@@ -94,46 +102,28 @@ class GeofencedArmController(PlanFollowingController):
     def initial_opening(self, arm: str) -> float:
         return WSG_OPEN
 
-    def own_half_cloud(self, context: Context, given_up: tuple[np.ndarray, ...]) -> PointCloud:
-        """Returns the source bin's cloud, walls removed, in this arm's half, minus given-up spots."""
+    def source_cloud(self, context: Context) -> tuple[PointCloud, np.ndarray]:
+        """Returns the source bin's cloud (walls removed) and which of its points are this arm's:
+        those of the objects whose centre lies in its half beyond the dead band (an object across
+        the fence is the arm's whose half holds its centre; one in the dead band is nobody's)."""
         clouds = [port.Eval(context) for port in self._clouds]
         cloud = region_cloud_from(clouds, self._cameras, self.workspace.source)
         p_WP = cloud.xyzs().T
-        keep = in_own_half(self.workspace.fence, p_WP, self.params.fence.band)
-        for spot in given_up:
-            keep &= np.linalg.norm(p_WP - spot, axis=1) > self.params.search.give_up_radius
-        return subset(cloud, keep)
-
-    def grasp_an_object(self, cloud: PointCloud, searches: int) -> GraspResult:
-        """Tries the objects in the cloud from the highest down (the top of a pile first), with
-        more candidates after fruitless searches in a row.
-
-        Args:
-            cloud: The arm's half of the source bin.
-            searches: Fruitless searches in a row so far.
-
-        Returns:
-            The first grasp found, or the last object's failed search.
-        """
-        search = self.params.search
-        obstacles = (*self.workspace.source.obstacles, virtual_wall(self.workspace.fence, self.params.fence.band))
-        objects = segment_objects(cloud)
-        objects.sort(key=lambda o: -o.xyzs()[2].max())
-        grasp = GraspResult.none("no object has enough points")
-        for target in objects[: search.objects_per_search]:
-            grasp = select_grasp(cloud, self._rng, search.num_candidates * (1 + searches), obstacles=obstacles,
-                                 gripper=open_gripper(), target=target)
-            if grasp.found:
-                break
-        return grasp
+        own = np.zeros(len(p_WP), dtype=bool)
+        for members in object_members(cloud):
+            if self.workspace.fence.signed_distance(p_WP[members].mean(axis=0)) > self.dead_band_half_width:
+                own[members] = True
+        return cloud, own
 
 
 class GeofencedControllers:
     """The two controllers of a geofenced trial, as the runner sees them."""
 
-    def __init__(self, controllers: dict[str, GeofencedArmController], exempt: list[str]):
+    def __init__(self, controllers: dict[str, GeofencedArmController], exempt: list[str], num_objects: int,
+                 dead_band_half_width: float):
         self.controllers = controllers
         self.exempt = exempt
+        self.num_objects, self.dead_band_half_width = num_objects, dead_band_half_width
         self._last_time = 0.0
 
     def finished(self, root_context: Context) -> bool:
@@ -154,7 +144,11 @@ class GeofencedControllers:
             plan_compute_s=[d for c in self.controllers.values() for d in c.plan_watch.durations],
             failure=failures[0] if failures else None,
             finish_time_s=max((c.done_time for c in self.controllers.values() if c.done_time is not None), default=None),
-            notes={"exempt_objects": self.exempt, "objects_in_dead_band": len(self.exempt)},
+            notes={"exempt_objects": self.exempt, "objects_in_dead_band": len(self.exempt),
+                   "dead_band_fraction": round(len(self.exempt) / max(1, self.num_objects), 3),
+                   "dead_band_half_width_m": round(self.dead_band_half_width, 4),
+                   "emptied_half": {name: c.emptied_at for name, c in self.controllers.items()},
+                   "picking": [d for c in self.controllers.values() for d in c.picker.trace_records()]},
         )
 
 
@@ -185,7 +179,7 @@ def build(builder: DiagramBuilder, station: Diagram, scenario: Scenario, spawn, 
                    for c in source_cameras]
         controller = builder.AddSystem(GeofencedArmController(
             workspace, pose_controller.controller_plant(), cameras,
-            np.random.default_rng(rng.integers(2**32)), params))
+            np.random.default_rng(rng.integers(2**32)), fence_gripper(station, scenario, arm_name), params))
         controller.set_name(f"{arm_name}.geofenced_controller")
         builder.Connect(station.GetOutputPort(f"{arm.iiwa}.state_estimated"), controller.GetInputPort("iiwa_state"))
         builder.Connect(station.GetOutputPort(f"{arm.wsg}.state_measured"), controller.GetInputPort("wsg_state"))
@@ -196,4 +190,4 @@ def build(builder: DiagramBuilder, station: Diagram, scenario: Scenario, spawn, 
         builder.Connect(controller.GetOutputPort("wsg_position"), station.GetInputPort(f"{arm.wsg}.position"))
         controllers[arm_name] = controller
     exempt = dead_band_objects(spawn, workspaces["left"].fence, params)
-    return GeofencedControllers(controllers, exempt)
+    return GeofencedControllers(controllers, exempt, len(spawn.object_poses), dead_band_half_width(params))

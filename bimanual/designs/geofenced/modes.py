@@ -1,11 +1,13 @@
 """The state machine of one geofenced arm: its modes, its memory, and its transition table.
 
 An arm waits for the spawned objects to settle, then repeats: look for a grasp in its own half of
-the source bin (CHOOSE), pick (PICK), carry the object along its pre-planned path (CARRY), release
-it and come back the same way (RETURN). Fingers that close on nothing open and back off (RECOVER);
-after ``max_attempts`` such failures near one spot the arm ignores that spot. It parks at its safe
-location (DONE) once its half is empty, after ``max_grasp_searches`` fruitless searches in a row,
-or if it misses its drop-off. ``TABLE`` is the whole of it; ``state_machine.draw(TABLE,
+the source bin (CHOOSE, the shared ``skills.bin_picking`` skill, which pauses between fruitless
+searches), pick (PICK), carry the object along its pre-planned path (CARRY), release it and come
+back the same way (RETURN). Fingers that close on nothing open and back off (RECOVER); after
+``max_attempts`` such failures near one spot the arm ignores that spot. It parks at its safe
+location (DONE) once its half is empty (and idles there: the paper's uneven-split case) or if it
+misses its drop-off; objects on which ``max_grasp_searches`` searches in a row find no grasp it
+gives up (a failure) and goes on with the rest. ``TABLE`` is the whole of it; ``state_machine.draw(TABLE,
 Mode.START, ACTIVITIES)`` draws it.
 """
 
@@ -17,16 +19,14 @@ from typing import Protocol
 
 import numpy as np
 from pydrake.math import RigidTransform
-from pydrake.multibody.plant import MultibodyPlant
 from pydrake.perception import PointCloud
 from pydrake.systems.framework import Context
 
 from bimanual.designs.geofenced.motions import carry_plan, park_plan, pick_plan, recover_plan, return_plan
 from bimanual.designs.geofenced.params import GeofenceParams
 from bimanual.designs.geofenced.workspace import ArmWorkspace
+from bimanual.skills.bin_picking import BinPicker, PickChoice, PickState, closed_on_object
 from bimanual.skills.controller import ArmMemory, Stopwatch, holds_object
-from bimanual.skills.grasping import GraspResult
-from bimanual.skills.picking import reachable_grasp
 from bimanual.skills.state_machine import Activity, Transition
 from bimanual.skills.trajectories import KeyframePlan
 
@@ -49,19 +49,19 @@ class GeofencedMemory(ArmMemory):
 
     Attributes:
         mode: The arm's current mode.
-        searches: Grasp searches in a row that found no grasp to pick.
-        grasp_at: Where the current pick grasps (p_WG), None before the first.
-        attempts: Failed grasps per spot ({p_WG rounded to cm: count}).
-        given_up: Spots the arm no longer looks at (p_WG each).
+        picking: What its bin picking remembers (searches, failed grasps, given-up spots).
+        grasp_X_WG: The current pick's grasp, None before the first.
         delivered: Objects it released over the destination.
     """
 
     mode: Mode = Mode.START
-    searches: int = 0
-    grasp_at: np.ndarray | None = None
-    attempts: dict[tuple[float, ...], int] = dc.field(default_factory=dict)
-    given_up: tuple[np.ndarray, ...] = ()
+    picking: PickState = PickState()
+    grasp_X_WG: RigidTransform | None = None
     delivered: int = 0
+
+    def copy(self) -> GeofencedMemory:
+        """Returns a copy to update (every field is immutable or replaced, never mutated)."""
+        return dc.replace(self)
 
 
 class Arm(Protocol):
@@ -69,24 +69,22 @@ class Arm(Protocol):
 
     params: GeofenceParams
     workspace: ArmWorkspace
-    plant: MultibodyPlant  # the arm's controller plant (for inverse kinematics)
+    picker: BinPicker  # chooses its grasps in its half
     grasp_watch: Stopwatch  # times the grasp searches
-    plan_watch: Stopwatch  # times the reachability checks and the plans
+    plan_watch: Stopwatch  # times the plans
     failure: str | None  # why the arm stopped short of emptying its half, if it did
     done_time: float | None  # when it parked (s)
+    emptied_at: float | None  # when it found its half empty (s)
 
-    def own_half_cloud(self, context: Context, given_up: tuple[np.ndarray, ...]) -> PointCloud:
-        """The source bin's cloud in the arm's half, minus the given-up spots."""
-
-    def grasp_an_object(self, cloud: PointCloud, searches: int) -> GraspResult:
-        """A grasp search over the cloud's objects."""
+    def source_cloud(self, context: Context) -> tuple[PointCloud, np.ndarray]:
+        """The source bin's cloud, and which of its points lie in the arm's half."""
 
 
 @dc.dataclass
 class Percepts:
     """One arm's view of a control step, which the guards read.
 
-    The CHOOSE activity adds the grasp it found; a row's action writes the plan and the reason of
+    The CHOOSE activity adds its picking choice; a row's action writes the plan and the reason of
     the mode it enters. ``arm`` (the controller: workspace, plant, perception, stopwatches) and
     ``context`` serve the activity and the actions, never the guards.
 
@@ -98,8 +96,7 @@ class Percepts:
         q: The arm's joint positions.
         X_WG: The gripper's pose, from q.
         wsg_state: The gripper's [opening (m), opening rate (m/s)].
-        grasp: The CHOOSE activity's grasp search (None: the arm's half is empty).
-        X_WG_grasp: The reachable grasp pose it found, or None.
+        choice: The CHOOSE activity's picking choice (None: it did not look).
         plan: The plan of the mode entered (None: keep the current one).
         why: The reason recorded with the transition ("": the row's label).
     """
@@ -111,8 +108,7 @@ class Percepts:
     q: np.ndarray
     X_WG: RigidTransform
     wsg_state: np.ndarray
-    grasp: GraspResult | None = None
-    X_WG_grasp: RigidTransform | None = None
+    choice: PickChoice | None = None
     plan: KeyframePlan | None = None
     why: str = ""
 
@@ -132,6 +128,11 @@ class Percepts:
         return holds_object(self.wsg_state)
 
     @property
+    def closed_on_object(self) -> bool:
+        """True if the closed fingers stopped on an object (not at the full opening)."""
+        return closed_on_object(self.wsg_state)
+
+    @property
     def drop_off_miss_m(self) -> float:
         """How far the gripper is from the current plan's last key frame (m)."""
         return float(np.linalg.norm(self.X_WG.translation() - self.memory.plan.poses[-1].translation()))
@@ -140,27 +141,15 @@ class Percepts:
 # -- the CHOOSE activity ------------------------------------------------------------------------
 
 def look_for_grasp(p: Percepts) -> None:
-    """Perceives the arm's half and searches it for a grasp the arm can reach.
-
-    Stores the search on ``p.grasp`` (None if the half holds too few points) and the reachable
-    grasp on ``p.X_WG_grasp``; a search that finds no grasp, or one out of reach, counts in
-    ``memory.searches``, a grasp found resets it.
-    """
+    """Perceives the source bin and lets the picking skill choose a grasp in the arm's half
+    (``p.choice``); between fruitless searches it only waits."""
     arm, memory = p.arm, p.memory
+    if p.t < memory.picking.next_search_s:
+        return
     with arm.grasp_watch:
-        cloud = arm.own_half_cloud(p.context, memory.given_up)
-        enough = cloud.size() >= p.params.search.min_object_points
-        p.grasp = arm.grasp_an_object(cloud, memory.searches) if enough else None
-    if p.grasp is None:
-        return
-    if not p.grasp.found:
-        memory.searches += 1
-        return
-    memory.searches = 0
-    with arm.plan_watch:
-        p.X_WG_grasp = reachable_grasp(p.grasp, arm.plant, p.q, p.X_WG)
-    if p.X_WG_grasp is None:
-        memory.searches += 1
+        cloud, own = arm.source_cloud(p.context)
+        p.choice = arm.picker.choose(cloud, own, p.q, p.X_WG, p.t, memory.picking)
+    memory.picking = p.choice.state
 
 
 # -- the actions --------------------------------------------------------------------------------
@@ -176,33 +165,34 @@ def _park(p: Percepts, why: str, failure: str | None = None) -> None:
 
 
 def park_empty(p: Percepts) -> None:
-    """Parks: nothing left in the arm's half."""
+    """Parks and idles: nothing is left in the arm's half (the other half may still hold objects)."""
+    p.arm.emptied_at = round(p.t, 3)
     _park(p, "its half is empty")
 
 
-def stop_searching(p: Percepts) -> None:
-    """Parks and reports that no grasp was found."""
-    _park(p, f"{p.memory.searches} searches found no grasp: {p.grasp.reason}", failure="no grasp found")
+def give_up_objects(p: Percepts) -> None:
+    """Records that no grasp was found on the objects the skill gave up on; the arm goes on with the rest."""
+    p.arm.failure = p.arm.failure or "no grasp found"
+    p.why = (f"{p.params.picking.max_grasp_searches} searches found no grasp ({p.choice.why}): "
+             f"gives up the {p.choice.gave_up} objects it tried")
 
 
 def start_pick(p: Percepts) -> None:
     """Plans the pick of the grasp found and remembers where it grasps."""
+    X_WG = p.choice.X_WG
     with p.arm.plan_watch:
-        p.plan = pick_plan(p.X_WG, p.X_WG_grasp, p.t, p.params.carry)
-    p.memory.grasp_at = p.X_WG_grasp.translation()
-    p.why = f"grasp at {np.round(p.X_WG_grasp.translation(), 3)}, cost {p.grasp.cost:.2f}"
+        p.plan = pick_plan(p.X_WG, X_WG, p.t, p.params.carry)
+    p.memory.grasp_X_WG = X_WG
+    p.why = f"grasp at {np.round(X_WG.translation(), 3)}, cost {p.choice.grasp.cost:.2f}"
 
 
 def retry(p: Percepts) -> None:
-    """Counts the failed grasp at its spot (giving the spot up after ``max_attempts``), opens and backs off."""
-    spot = p.memory.grasp_at
-    key = tuple(np.round(spot, 2))
-    attempts = p.memory.attempts.get(key, 0) + 1
-    p.memory.attempts = {**p.memory.attempts, key: attempts}
-    if attempts >= p.params.search.max_attempts:
-        p.memory.given_up = (*p.memory.given_up, np.asarray(spot))
+    """Counts the failed grasp (the skill gives its spot up after ``max_attempts``), opens and backs off."""
+    X_WG = p.memory.grasp_X_WG
+    p.memory.picking, attempts, gave_up = p.arm.picker.failed_grasp(p.memory.picking, X_WG,
+                                                                   X_WG.multiply(p.arm.picker.gripper.pad_center_G))
     p.plan = recover_plan(p.X_WG, p.t)
-    p.why = f"fingers closed on nothing (attempt {attempts})"
+    p.why = f"fingers closed on nothing (attempt {attempts}{', gives the spot up' if gave_up else ''})"
 
 
 def start_carry(p: Percepts) -> None:
@@ -227,10 +217,6 @@ def release(p: Percepts) -> None:
 
 # -- the table ----------------------------------------------------------------------------------
 
-def _searched_in_vain(p: Percepts) -> bool:
-    return not p.grasp.found and p.memory.searches >= p.params.search.max_grasp_searches
-
-
 def _missed_drop_off(p: Percepts) -> bool:
     return p.plan_done and p.drop_off_miss_m > p.params.carry.arrival_tolerance
 
@@ -238,10 +224,10 @@ def _missed_drop_off(p: Percepts) -> bool:
 TABLE = (
     #          from          guard (pure)                              to            action            label
     Transition(Mode.START,   lambda p: p.t >= p.params.settle_s,       Mode.CHOOSE,  None,             "objects settled"),
-    Transition(Mode.CHOOSE,  lambda p: p.grasp is None,                Mode.DONE,    park_empty,       "its half is empty"),
-    Transition(Mode.CHOOSE,  _searched_in_vain,                        Mode.DONE,    stop_searching,   "no grasp found, again"),
-    Transition(Mode.CHOOSE,  lambda p: p.X_WG_grasp is not None,       Mode.PICK,    start_pick,       "reachable grasp"),
-    Transition(Mode.PICK,    lambda p: p.plan_done and not p.holding,  Mode.RECOVER, retry,            "closed on nothing"),
+    Transition(Mode.CHOOSE,  lambda p: p.choice and p.choice.nothing_left, Mode.DONE, park_empty,         "its half is empty"),
+    Transition(Mode.CHOOSE,  lambda p: p.choice and p.choice.gave_up, Mode.CHOOSE, give_up_objects,  "no grasp found, again"),
+    Transition(Mode.CHOOSE,  lambda p: p.choice and p.choice.X_WG is not None, Mode.PICK, start_pick,    "reachable grasp"),
+    Transition(Mode.PICK,    lambda p: p.plan_done and not p.closed_on_object, Mode.RECOVER, retry,    "closed on nothing"),
     Transition(Mode.PICK,    lambda p: p.plan_done,                    Mode.CARRY,   start_carry,      "holds"),
     Transition(Mode.CARRY,   _missed_drop_off,                         Mode.DONE,    stop_unreachable, "missed the drop-off"),
     Transition(Mode.CARRY,   lambda p: p.plan_done,                    Mode.RETURN,  release,          "at the drop-off"),
@@ -251,4 +237,5 @@ TABLE = (
 """One arm's transitions, in priority order: the first row out of the mode whose guard holds is taken."""
 
 ACTIVITIES = (Activity(Mode.CHOOSE, look_for_grasp, "look for a grasp in its half"),)
-"""CHOOSE perceives and searches on every step it spends there, before its guards are read."""
+"""CHOOSE perceives and searches (or waits out the pause after a fruitless search) on every step
+it spends there, before its guards are read."""

@@ -4,29 +4,27 @@ from __future__ import annotations
 
 import dataclasses as dc
 
+from bimanual.skills.bin_picking import PickingParams
+
 
 @dc.dataclass(frozen=True)
 class FenceParams:
-    """The geofence's tolerance band and the dead area beside it.
+    """The geofence's tolerance, from which the band and the dead area follow.
 
-    Objects whose centres lie closer to the fence than ``band / 2 + dead_zone`` are in the paper's
-    "dead areas": neither arm picks them.
+    Each arm keeps its gripper and wrist ``tracking_error`` away from the fence's plane (its virtual
+    wall stands there), so two arms that each track their commands within that error never touch
+    across it: the band the grippers may not enter is ``2 * tracking_error`` wide. Near the fence a
+    grasp turns the gripper's long housing along the fence and tilts its wrist away from it, so an
+    object is graspable once its centre lies beyond the wall by the housing's half-thickness
+    (``workspace.dead_band_half_width``).
     """
 
-    band: float = 0.1  # m: width of the band around the fence that no gripper enters (its edge is the virtual wall)
-    dead_zone: float = 0.03  # m: how far beyond the band an object's centre must lie to be graspable (half a gripper)
+    tracking_error: float = 0.01  # m: the pose controller's position error while picking (benchmarks/RESULTS.md)
 
-
-@dc.dataclass(frozen=True)
-class SearchParams:
-    """How an arm looks for a grasp in its half of the source bin, and when it gives up."""
-
-    min_object_points: int = 40  # points: fewer in the arm's half means the half is empty
-    max_attempts: int = 3  # failed grasps near one spot before the arm gives up on that spot
-    max_grasp_searches: int = 3  # grasp searches in a row that find nothing before the arm stops
-    objects_per_search: int = 6  # objects (highest first) one search tries
-    num_candidates: int = 100  # candidates per object; each fruitless search in a row adds as many again
-    give_up_radius: float = 0.06  # m: points this close to a given-up spot are ignored
+    @property
+    def band(self) -> float:
+        """Width (m) of the band around the fence that no gripper enters."""
+        return 2.0 * self.tracking_error
 
 
 @dc.dataclass(frozen=True)
@@ -36,7 +34,7 @@ class PathParams:
     safe_height: float = 0.5  # m: height of the safe location and of the path
     path_radius: float = 0.5  # m: radius of the path's arc around the arm's base
     drop_height: float = 0.42  # m: height of the gripper frame when it releases over the destination
-    side_offset: float = 0.12  # m: how far beyond the band, into its own half, the path and drop-off stay
+    side_offset: float = 0.16  # m: how far beyond the band, into its own half, the path and drop-off stay
 
 
 @dc.dataclass(frozen=True)
@@ -54,7 +52,7 @@ class GeofenceParams:
     """Settings of the geofenced design."""
 
     fence: FenceParams = FenceParams()
-    search: SearchParams = SearchParams()
+    picking: PickingParams = PickingParams()
     path: PathParams = PathParams()
     carry: CarryParams = CarryParams()
     settle_s: float = 0.5  # s: wait this long at the start for the spawned objects to settle

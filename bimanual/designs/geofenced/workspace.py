@@ -10,15 +10,16 @@ from __future__ import annotations
 import dataclasses as dc
 
 import numpy as np
+from pydrake.geometry import Box as BoxShape
 from pydrake.math import RigidTransform
 from pydrake.systems.framework import Diagram
 
 from bimanual.designs.geofenced.params import GeofenceParams, PathParams
 from bimanual.planning.geofence import Plane, geofence_between
 from bimanual.skills.controller import RegionView, down_pose
-from bimanual.skills.grasping import closest_equivalent_grasp
+from bimanual.skills.grasping import GripperModel, closest_equivalent_grasp, open_gripper
 from bimanual.skills.perception import region_model_boxes
-from bimanual.station.builder import base_pose, region_pose, station_plant
+from bimanual.station.builder import IIWA_LINK_FLANGE, WSG_BODY, base_pose, region_pose, station_plant
 from bimanual.station.scenario import Scenario
 
 
@@ -120,8 +121,61 @@ def arm_workspaces(station: Diagram, scenario: Scenario, params: GeofenceParams,
     return workspaces
 
 
+def fence_gripper(station: Diagram, scenario: Scenario, arm_name: str) -> GripperModel:
+    """Returns the open gripper's boxes plus the arm's wrist (the flange link's collision boxes),
+    all in the gripper frame G: the shape a grasp near the fence must keep out of the band.
+
+    Two wrists above grasps on either side of the fence would meet long before the fingers do;
+    with the wrist in the check a grasp near the fence tilts it away.
+
+    Args:
+        station: The station.
+        scenario: Its scenario.
+        arm_name: The arm.
+    """
+    plant = station_plant(station)
+    arm = scenario.arms[arm_name]
+    inspector = station.GetSubsystemByName("scene_graph").model_inspector()
+    context = plant.CreateDefaultContext()
+    frame_G = plant.GetFrameByName(WSG_BODY, plant.GetModelInstanceByName(arm.wsg))
+    flange = plant.GetBodyByName(IIWA_LINK_FLANGE, plant.GetModelInstanceByName(arm.iiwa))
+    X_GF = plant.CalcRelativeTransform(context, frame_G, flange.body_frame())
+    corners = []
+    for geometry in plant.GetCollisionGeometriesForBody(flange):
+        shape = inspector.GetShape(geometry)
+        if not isinstance(shape, BoxShape):
+            raise ValueError(f"{arm.iiwa}::{IIWA_LINK_FLANGE}: collision geometry {inspector.GetName(geometry)} "
+                             f"is a {type(shape).__name__}; the fence check expects boxes")
+        half = 0.5 * np.array(shape.size())
+        unit = np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)], dtype=float)
+        X_GB = X_GF @ inspector.GetPoseInFrame(geometry)
+        corners.append(X_GB.multiply((unit * half).T).T)
+    gripper = open_gripper()
+    if not corners:
+        return gripper
+    points = np.vstack(corners)
+    wrist = np.array([points.min(axis=0), points.max(axis=0)])
+    return GripperModel(np.concatenate([gripper.boxes_G, wrist[None]]), gripper.closing_G)
+
+
+def dead_band_half_width(params: GeofenceParams, gripper: GripperModel | None = None) -> float:
+    """Returns how close to the fence (m) an object's centre may lie and still be graspable.
+
+    A grasp from above with the gripper's long housing along the fence has its pads' centre over
+    the object's centre and its housing (the widest of the gripper's boxes across the closing and
+    approach axes, G_z) reaching toward the fence; the housing must stay beyond the virtual wall,
+    ``tracking_error`` from the plane. The wrist above it tilts away (the roll search).
+
+    Args:
+        params: The design's settings.
+        gripper: The gripper model (the open WSG by default).
+    """
+    boxes = (gripper or open_gripper()).boxes_G
+    return 0.5 * params.fence.band + float(np.max(np.abs(boxes[:, :, 2])))
+
+
 def dead_band_objects(spawn, fence: Plane, params: GeofenceParams) -> list[str]:
     """Returns the objects whose centres start in the dead area (neither arm will pick them)."""
-    reach = 0.5 * params.fence.band + params.fence.dead_zone
+    reach = dead_band_half_width(params)
     return sorted(name for name, X_WO in spawn.object_poses.items()
                   if abs(fence.signed_distance(X_WO.translation())) <= reach)

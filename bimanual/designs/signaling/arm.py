@@ -14,6 +14,7 @@ from pydrake.math import RigidTransform
 
 from bimanual.designs.signaling.params import HandoverParams
 from bimanual.designs.signaling.workspace import HandoverWorkspace
+from bimanual.skills.bin_picking import BinPicker, default_reach
 from bimanual.skills.controller import Stopwatch, gripper_pose
 from bimanual.skills.motion import joint_path_poses
 from bimanual.skills.trajectories import KeyframePlan, Move, plan_moves
@@ -50,6 +51,8 @@ class HandoverArm:
         plant: Its controller plant (inverse kinematics).
         rng: Its random generator (grasp sampling).
         params: Its settings.
+
+    ``picker`` is the shared bin-picking skill of its GIVER role (its trace goes in the trial record).
     """
 
     def __init__(self, workspace: HandoverWorkspace, plant, rng: np.random.Generator, params: HandoverParams):
@@ -57,6 +60,8 @@ class HandoverArm:
         self.plant_context = plant.CreateDefaultContext()
         self.grasp_watch, self.plan_watch, self.handover_watch = Stopwatch(), Stopwatch(), Stopwatch()
         self.record = HandoverRecord(roles=[workspace.first_role])
+        self.picker = BinPicker(workspace.arm_name, params.pick.picking(params.motion, params.perception.min_object_points),
+                                rng, default_reach(plant, params.motion.approach_distance), workspace.own_bin.obstacles)
 
     def gripper_pose(self, q: np.ndarray) -> RigidTransform:
         """Returns X_WG at joint positions q."""

@@ -128,6 +128,7 @@ class SignalingControllers:
                 "giver_opening_estimates": {name: [None if o is None else round(o, 4) for o in r.opening_estimates]
                                             for name, r in records.items()},
                 "failures": {name: r.failure for name, r in records.items()},
+                "picking": [d for c in controllers for d in c.arm.picker.trace_records()],
             },
         )
 

@@ -25,11 +25,9 @@ from bimanual.designs.signaling.modes import RECEIVER, GiverMode, ReceiverMode
 from bimanual.designs.signaling.params import HandoverParams
 from bimanual.designs.signaling.percepts import Percepts, finish
 from bimanual.designs.signaling.workspace import down_pose_near, swing_waypoints
-from bimanual.skills.grasping import (GraspResult, closest_equivalent_grasp, open_gripper, select_grasp,
-                                      wsg_gripper_model)
+from bimanual.skills.grasping import closest_equivalent_grasp, wsg_gripper_model
 from bimanual.skills.motion import check_reachable
-from bimanual.skills.perception import segment_objects
-from bimanual.skills.picking import ABOVE_BIN_HEIGHT, LIFT_SPEED, reachable_grasp
+from bimanual.skills.picking import ABOVE_BIN_HEIGHT, LIFT_SPEED
 from bimanual.skills.state_machine import Activity, Transition
 from bimanual.skills.trajectories import GRIP_DURATION, WSG_CLOSED, WSG_OPEN, Move, backed_off, raised
 
@@ -56,40 +54,24 @@ def bin_is_still(memory: HandoverMemory, cloud: PointCloud, t: float, params: Ha
     return False
 
 
-def grasp_an_object(arm: HandoverArm, cloud: PointCloud) -> GraspResult:
-    """Tries the objects in the cloud from the highest down, grasping each by its upper half."""
-    objects = sorted(segment_objects(cloud), key=lambda o: -o.xyzs()[2].max())
-    grasp = GraspResult.none("no object has enough points")
-    for target in objects[: arm.params.pick.objects_per_search]:
-        grasp = select_grasp(cloud, arm.rng, obstacles=arm.workspace.own_bin.obstacles, gripper=open_gripper(),
-                             target=target, prefer="upper_half", params=arm.params.pick.grasp)
-        if grasp.found:
-            break
-    return grasp
-
-
 def look_for_a_grasp(p: Percepts) -> None:
-    """Activity of CHOOSE: every ``still_interval_s``, looks at the bin; once still, searches for a
-    reachable grasp (``p.grasp_pose``) or counts a failed search (``p.no_grasp`` says why)."""
+    """Activity of CHOOSE: every ``still_interval_s``, looks at the bin; once still, lets the
+    picking skill choose a reachable grasp (``p.grasp_pose``) or say why none (``p.no_grasp``)."""
     memory, arm, params = p.memory, p.arm, p.params
-    if p.t < memory.next_look:
+    if p.t < max(memory.next_look, memory.picking.next_search_s):
         return
     with arm.grasp_watch:
         cloud = p.bin_cloud()
         if not bin_is_still(memory, cloud, p.t, params):
             memory.next_look = p.t + params.pick.still_interval_s
             return
-        grasp = grasp_an_object(arm, cloud) if cloud.size() >= params.perception.min_object_points else None
-    if grasp is None or not grasp.found:
-        memory.searches += 1
-        p.no_grasp = f": {grasp.reason}" if grasp is not None else ": the bin looks empty"
+        choice = arm.picker.choose(cloud, None, p.q, p.X_WG, p.t, memory.picking)
+    memory.picking = choice.state
+    if choice.X_WG is None:
+        p.no_grasp = ": the bin looks empty" if choice.nothing_left else f": {choice.why}"
+        p.search_exhausted = choice.nothing_left or choice.gave_up > 0
         return
-    with arm.plan_watch:
-        X_WG = reachable_grasp(grasp, arm.plant, p.q, p.X_WG, params.motion.approach_distance)
-    if X_WG is None:
-        memory.searches += 1
-        return
-    p.grasp, p.grasp_pose = grasp, X_WG
+    p.grasp, p.grasp_pose = choice.grasp, choice.X_WG
 
 
 # -- where it goes ------------------------------------------------------------------------------
@@ -144,7 +126,7 @@ def objects_settled(p: Percepts) -> bool:
 
 
 def searches_used_up(p: Percepts) -> bool:
-    return p.no_grasp is not None and p.memory.searches >= p.params.motion.max_grasp_searches
+    return p.search_exhausted
 
 
 def grasp_found(p: Percepts) -> bool:
@@ -199,12 +181,12 @@ def start_looking(p: Percepts) -> None:
 
 def give_up_search(p: Percepts) -> None:
     p.arm.fail("giver grasp failed", p.t)
-    finish(p, f"{p.memory.searches} searches found no grasp{p.no_grasp}")
+    finish(p, f"{p.memory.picking.searches} searches found no grasp{p.no_grasp}")
 
 
 def start_pick(p: Percepts) -> None:
     """Plans the pick: above the bin, pre-grasp, grasp, close, a slow lift."""
-    p.memory.searches = 0
+    p.memory.grasp_X_WG = p.grasp_pose
     X_WG, motion = p.grasp_pose, p.params.motion
     z_above = p.arm.workspace.own_bin.center_W()[2] + ABOVE_BIN_HEIGHT
     pre = backed_off(X_WG, motion.approach_distance)
@@ -221,13 +203,20 @@ def start_pick(p: Percepts) -> None:
 
 
 def give_up_pick(p: Percepts) -> None:
-    p.memory.pick_attempts += 1
+    _count_failed_grasp(p)
     p.arm.fail("giver grasp failed", p.t)
     finish(p, f"{p.memory.pick_attempts} grasps closed on nothing")
 
 
-def open_and_back_off(p: Percepts) -> None:
+def _count_failed_grasp(p: Percepts) -> None:
+    """Counts a grasp that closed on nothing, here and in the picking skill (which tries unlike grasps next)."""
     p.memory.pick_attempts += 1
+    X_WG = p.memory.grasp_X_WG
+    p.memory.picking = p.arm.picker.failed_grasp(p.memory.picking, X_WG, X_WG.multiply(p.arm.picker.gripper.pad_center_G))[0]
+
+
+def open_and_back_off(p: Percepts) -> None:
+    _count_failed_grasp(p)
     p.plan = p.arm.plan(p.X_WG, WSG_CLOSED, p.t, [Move("open", p.X_WG, WSG_OPEN, hold=GRIP_DURATION),
                                                   Move("back_off", backed_off(p.X_WG, 0.1), WSG_OPEN)])
     p.why = f"fingers closed on nothing (attempt {p.memory.pick_attempts})"

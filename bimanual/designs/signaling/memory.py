@@ -8,6 +8,7 @@ import numpy as np
 from pydrake.math import RigidTransform
 
 from bimanual.designs.signaling.modes import GiverMode, ReceiverMode
+from bimanual.skills.bin_picking import PickState
 from bimanual.skills.controller import ArmMemory
 
 
@@ -35,7 +36,9 @@ class HandoverMemory(ArmMemory):
     Attributes:
         mode: Its mode (a ``GiverMode`` or a ``ReceiverMode``: the mode says the role).
         transfers: Hand-overs it has finished, in either role.
-        searches: Grasp searches in a row that found nothing (either role).
+        searches: The RECEIVER's grasp searches in a row that found nothing.
+        picking: What the GIVER's bin picking remembers (its searches, failed grasps).
+        grasp_X_WG: The GIVER's current bin grasp.
         pick_attempts: The GIVER's grasps that closed on nothing.
         receive_attempts: The RECEIVER's grasp attempts at this hand-over.
         next_look: The GIVER looks at its bin again at this time (s).
@@ -48,6 +51,8 @@ class HandoverMemory(ArmMemory):
     mode: GiverMode | ReceiverMode = GiverMode.SETTLE
     transfers: int = 0
     searches: int = 0
+    picking: PickState = PickState()
+    grasp_X_WG: RigidTransform | None = None
     pick_attempts: int = 0
     receive_attempts: int = 0
     next_look: float = 0.0

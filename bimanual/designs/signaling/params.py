@@ -11,6 +11,7 @@ import dataclasses as dc
 
 import numpy as np
 
+from bimanual.skills.bin_picking import PickingParams
 from bimanual.skills.grasping import GraspParams
 from bimanual.skills.handover_grasp import DEFAULT_PADS_OFFSET, HandoverGraspParams
 
@@ -49,6 +50,14 @@ class GiverPickParams:
     lift_height: float = 0.1  # m: the first, slow lift from the bin
     max_attempts: int = 3  # grasps closing on nothing before "giver grasp failed"
     force_limit: float = 40.0  # N: its grip force as GIVER
+
+    def picking(self, motion: MotionParams, min_object_points: int) -> PickingParams:
+        """Returns the shared bin-picking skill's settings for the GIVER's pick (its upper half grasped:
+        the object hangs from the pads all the way to the hand-over)."""
+        return PickingParams(min_object_points=min_object_points, objects_per_search=self.objects_per_search,
+                             max_grasp_searches=motion.max_grasp_searches, search_pause_s=self.still_interval_s,
+                             max_attempts=self.max_attempts, approach_distance=motion.approach_distance,
+                             prefer="upper_half", grasp=self.grasp)
 
 
 @dc.dataclass(frozen=True)

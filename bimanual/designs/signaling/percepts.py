@@ -40,6 +40,7 @@ class Percepts:
         grasp: The GIVER's bin grasp, once found.
         grasp_pose: Its reachable pose X_WG.
         no_grasp: Why a finished bin search found nothing (None: it did not fail).
+        search_exhausted: That search was the last the GIVER makes (the bin is empty, or it gave up on what it saw).
         handover_grasp: The RECEIVER's hand-over grasp, once found.
         search_failed: The RECEIVER's search this step found nothing.
         plan: The plan the action made (None: keep the current one).
@@ -59,6 +60,7 @@ class Percepts:
     grasp: GraspResult | None = None
     grasp_pose: RigidTransform | None = None
     no_grasp: str | None = None
+    search_exhausted: bool = False
     handover_grasp: HandoverChoice | None = None
     search_failed: bool = False
     plan: KeyframePlan | None = None

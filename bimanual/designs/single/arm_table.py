@@ -38,10 +38,11 @@ def finish(p: ArmPercepts) -> None:
     p.plan, p.why = hold_plan(p.memory, p.t), p.search.why
 
 
-def give_up_searching(p: ArmPercepts) -> None:
+def give_up_objects(p: ArmPercepts) -> None:
     p.controller.log.fail("no grasp found")
-    p.plan = hold_plan(p.memory, p.t)
-    p.why = f"{p.search.searches} searches found no grasp: {p.search.why}"
+    p.plan = p.controller.picker.pause(p.search.X_now, p.t)
+    p.why = f"{p.controller.params.picking.bin.max_grasp_searches} searches found no grasp ({p.search.why}): " \
+            f"gives up the {p.search.gave_up} objects it tried"
 
 
 def pause(p: ArmPercepts) -> None:
@@ -98,10 +99,10 @@ ARM_TABLE = (
                "settled"),
     Transition(Mode.START, lambda p: p.settled, Mode.CLEAR, park_first, "settled; the other picks first"),
     Transition(Mode.CHOOSE, lambda p: p.search.nothing_left, Mode.DONE, finish, "no own object left"),
-    Transition(Mode.CHOOSE, lambda p: p.search.X_WG is None and p.search.exhausted, Mode.DONE, give_up_searching,
-               "searches found no grasp"),
-    Transition(Mode.CHOOSE, lambda p: p.search.X_WG is None, Mode.RECOVER, pause, "no grasp yet"),
-    Transition(Mode.CHOOSE, lambda p: True, Mode.PICK, start_pick, "grasp found"),
+    Transition(Mode.CHOOSE, lambda p: p.search.gave_up > 0, Mode.RECOVER, give_up_objects,
+               "searches found no grasp: gives those objects up"),
+    Transition(Mode.CHOOSE, lambda p: p.search.X_WG is None and not p.search.waiting, Mode.RECOVER, pause, "no grasp yet"),
+    Transition(Mode.CHOOSE, lambda p: p.search.X_WG is not None, Mode.PICK, start_pick, "grasp found"),
     Transition(Mode.PICK, lambda p: p.plan_done and p.holds, Mode.LIFT, lift, "holds"),
     Transition(Mode.PICK, _done, Mode.RECOVER, missed, "closed on nothing"),
     Transition(Mode.RECOVER, _done, Mode.CHOOSE, because("recover done"), "look again"),

@@ -77,7 +77,7 @@ class SingleController(PlanFollowingController):
         for camera in {c.name: c for views in cameras.values() for c in views}.values():
             self.DeclareAbstractInputPort(f"{camera.name}.point_cloud", AbstractValue.Make(PointCloud()))
         self.log = TrialLog(max_tracking_error={arm: 0.0 for arm in arms})
-        self.senses = Senses(self, controller_plants, cameras, layout, params.picking.give_up_radius)
+        self.senses = Senses(self, controller_plants, cameras, layout, params.picking.bin.give_up_radius)
         self.ownership = Ownership(layout, params.ownership, self.senses.source_cloud)
         self.picker = Picker(layout, params, self.senses, self.ownership, rng, self.log)
         self.placer = Placer(layout, params, self.senses, self.ownership)
@@ -168,7 +168,8 @@ class SingleControllers:
             plan_compute_s=list(c.log.plan_watch.durations),
             failure=c.failure,
             finish_time_s=self._finish_time,
-            notes=trial_notes(c.params, c.layout, c.log),
+            notes={**trial_notes(c.params, c.layout, c.log),
+                   "picking": [d for skill in c.picker.skills.values() for d in skill.trace_records()]},
         )
 
 

@@ -8,6 +8,7 @@ from enum import Enum
 import numpy as np
 from pydrake.math import RigidTransform
 
+from bimanual.skills.bin_picking import PickState
 from bimanual.skills.controller import ArmMemory
 from bimanual.skills.trajectories import WSG_OPEN, KeyframePlan, Move, plan_moves
 
@@ -54,13 +55,10 @@ class SingleArmMemory(ArmMemory):
     """What one arm of the single controller remembers.
 
     Attributes:
-        searches: Grasp searches in a row that found nothing.
+        picking: What its bin picking remembers (searches, failed grasps, given-up spots).
         grasp_at: Where the pads close on the object of the current grasp (world).
         grasp_X_WG: The current grasp's gripper pose.
         carried_colour: The colours of the object grasped (``ownership.object_colour``).
-        failed_grasps: The gripper poses of the grasps that failed.
-        failed_at: The pads' centres of failed grasps not yet given up on.
-        given_up: The spots of the objects given up on.
         seen: The source bin's points at the arm's last look, shape (N, 3).
         foreign: Those of them that the other arm delivered.
         seen_colours: The chromaticity of ``seen``.
@@ -70,13 +68,10 @@ class SingleArmMemory(ArmMemory):
     """
 
     mode: Mode = Mode.START
-    searches: int = 0
+    picking: PickState = PickState()
     grasp_at: np.ndarray | None = None
     grasp_X_WG: RigidTransform | None = None
     carried_colour: np.ndarray | None = None
-    failed_grasps: tuple[RigidTransform, ...] = ()
-    failed_at: tuple[np.ndarray, ...] = ()
-    given_up: tuple[np.ndarray, ...] = ()
     seen: np.ndarray | None = None
     foreign: np.ndarray | None = None
     seen_colours: np.ndarray | None = None

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import dataclasses as dc
 
+from bimanual.skills.bin_picking import PickingParams as BinPickingParams
+
 import numpy as np
 
 PLANNERS = ("qcqp", "clearance")
@@ -63,14 +65,8 @@ class PickingParams:
     """The per-arm bin picking and releasing (``picking``, ``placing``)."""
 
     settle_s: float = 0.5  # s, wait at the start for the spawned objects to settle
-    objects_per_search: int = 3  # own objects (highest first) tried per grasp search
-    num_candidates: int = 100  # grasp candidates per object, times (1 + fruitless searches)
-    max_attempts: int = 3  # failed grasps near one spot before that object is given up on
-    max_grasp_searches: int = 3  # fruitless grasp searches in a row before the arm stops
-    give_up_radius: float = 0.06  # m, cloud points this close to a given-up spot are ignored, whole objects
-    reach_checks: int = 8  # grasp candidates (cheapest first) checked for reachability by IK
+    bin: BinPickingParams = BinPickingParams(objects_per_search=3, reach_checks=8, prefer="middle")  # the shared skill's choice
     reach_rolls: tuple[float, ...] = (0.2, 0.4, 0.6)  # rad, rolls about the closing axis tried, each both ways
-    search_pause_s: float = 0.5  # s, pause after a fruitless search before looking again
     slip_settle_s: float = 1.0  # s, the arm stands open this long after its object slipped out
     lift_z: float = 0.45  # m, height to which a grasped object is lifted straight up
     lift_speed: float = 0.15  # m/s, of the lift and the release: slow, so the object does not swing

@@ -10,7 +10,8 @@ from pydrake.math import RigidTransform
 from pydrake.systems.framework import Context
 
 from bimanual.designs.single.modes import SingleArmMemory
-from bimanual.designs.single.picking import GraspSearch, closed_on_object
+from bimanual.designs.single.picking import GraspSearch
+from bimanual.skills.bin_picking import closed_on_object
 from bimanual.skills.trajectories import KeyframePlan
 
 

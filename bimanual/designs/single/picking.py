@@ -1,11 +1,14 @@
-"""One arm's bin picking: choose a reachable grasp on one of its own objects, pick it, lift it.
+"""One arm's bin picking in the single controller, on the shared skill (``skills.bin_picking``).
 
-Grasps are sampled on one own object at a time (the top of a pile first; in a shared bin the
-objects the arm reaches best first) and checked against the whole cloud. Candidates like a grasp
-that failed go last; after ``max_attempts`` failures near one spot that object is given up on. An
-arm whose carries swing around its base (``Layout.swings``) only takes grasps within ``max_reach``
-that it reaches from above with the elbow bent: at a far, nearly straight reach the differential
-IK flips the elbow and cannot fold the arm again on the way to the bin behind it.
+The skill chooses: the arm's own objects (``Ownership``) in picking order (uncovered first, then,
+in a shared bin, the objects nearer its own base, then the top of a pile), grasps checked against
+the whole cloud, candidates like a failed grasp last, a pause between fruitless searches, and
+giving up on a spot after ``max_attempts`` failures. This module adds what is the single
+controller's own: the reach check (the wrist turned to the middle of joint 7's range; rolls
+about the closing axis for an arm that reaches the spot but not the orientation; an arm whose
+carries swing around its base (``Layout.swings``) only takes grasps within ``max_reach`` that it
+reaches from above with the elbow bent: at a far, nearly straight reach the differential IK flips
+the elbow and cannot fold the arm again on the way to the bin behind it) and the pick's plans.
 """
 
 from __future__ import annotations
@@ -13,7 +16,7 @@ from __future__ import annotations
 import dataclasses as dc
 
 import numpy as np
-from pydrake.math import RigidTransform, RotationMatrix
+from pydrake.math import RigidTransform
 from pydrake.perception import PointCloud
 from pydrake.systems.framework import Context
 
@@ -23,63 +26,60 @@ from bimanual.designs.single.ownership import Ownership, object_colour
 from bimanual.designs.single.params import SingleParams
 from bimanual.designs.single.sensing import Senses
 from bimanual.designs.single.stats import TrialLog
-from bimanual.skills.controller import holds_object
-from bimanual.skills.grasping import open_gripper, select_grasp, wsg_gripper_model
+from bimanual.skills.bin_picking import BinPicker, PickChoice, rolled
+from bimanual.skills.grasping import open_gripper, wsg_gripper_model
 from bimanual.skills.motion import check_reachable
-from bimanual.skills.perception import segment_objects, subset
 from bimanual.skills.trajectories import WSG_CLOSED, WSG_OPEN, KeyframePlan, Move, backed_off, plan_moves, raised
 
 ELBOW = 3  # index of the iiwa's elbow joint (joint 4) in an arm's positions
 
 
-def rolled(X_WG: RigidTransform, angle: float, p_GC: np.ndarray) -> RigidTransform:
-    """Returns X_WG turned by ``angle`` about its closing axis G_x through the point p_GC (the
-    pads' centre): the pads touch the same points, the approach G_y tilts."""
-    X_GC = RigidTransform(np.asarray(p_GC, dtype=float))
-    return X_WG @ X_GC @ RigidTransform(RotationMatrix.MakeXRotation(angle), np.zeros(3)) @ X_GC.inverse()
-
-
-def same_grasp(X_a: RigidTransform, X_b: RigidTransform, distance: float = 0.02, angle: float = 0.35) -> bool:
-    """True if two gripper poses grasp alike: within ``distance`` (m) of each other and their
-    closing axes G_x within ``angle`` (rad) of parallel (either way: the grip is symmetric)."""
-    if np.linalg.norm(X_a.translation() - X_b.translation()) > distance:
-        return False
-    cosine = abs(float(X_a.rotation().matrix()[:, 0] @ X_b.rotation().matrix()[:, 0]))
-    return cosine >= np.cos(angle)
-
-
-def closed_on_object(wsg_state: np.ndarray, open_margin: float = 0.005) -> bool:
-    """True if fingers told to close stopped on an object: apart (``holds_object``) but not still
-    at the full opening (a finger jammed on a bin wall, or the object pushed away).
-
-    Args:
-        wsg_state: [opening, rate] of the gripper.
-        open_margin: An opening within this of ``WSG_OPEN`` counts as not closed (m).
-    """
-    return holds_object(wsg_state) and float(wsg_state[0]) < WSG_OPEN - open_margin
-
-
 @dc.dataclass(frozen=True)
 class GraspSearch:
-    """What one look at the source bin found.
+    """What one look at the source bin found: the skill's choice and where the gripper was.
 
     Attributes:
         X_now: The gripper's commanded pose when it looked.
-        X_WG: The grasp chosen, or None.
-        why: Why none was found ("" if one was).
-        target: The grasped object's points, or None.
-        nothing_left: Fewer own points than ``min_object_points``: the arm is done.
-        searches: Fruitless searches in a row, this one included.
-        exhausted: ``searches`` reached ``max_grasp_searches``.
+        choice: The picking skill's choice.
     """
 
     X_now: RigidTransform
-    X_WG: RigidTransform | None
-    why: str
-    target: PointCloud | None
-    nothing_left: bool
-    searches: int
-    exhausted: bool
+    choice: PickChoice
+
+    @property
+    def X_WG(self) -> RigidTransform | None:
+        """The grasp chosen, or None."""
+        return self.choice.X_WG
+
+    @property
+    def why(self) -> str:
+        """Why none was chosen ("" if one was)."""
+        return self.choice.why
+
+    @property
+    def target(self) -> PointCloud | None:
+        """The chosen object's points."""
+        return self.choice.target
+
+    @property
+    def nothing_left(self) -> bool:
+        """No own object is left: the arm is done."""
+        return self.choice.nothing_left
+
+    @property
+    def searches(self) -> int:
+        """Fruitless searches in a row, this one included."""
+        return self.choice.state.searches
+
+    @property
+    def gave_up(self) -> int:
+        """Objects given up on by this search (the last of ``max_grasp_searches`` fruitless ones)."""
+        return self.choice.gave_up
+
+    @property
+    def waiting(self) -> bool:
+        """No search ran: the pause after a fruitless one is not over."""
+        return self.choice.waiting
 
 
 class Picker:
@@ -97,119 +97,71 @@ class Picker:
     def __init__(self, layout: Layout, params: SingleParams, senses: Senses, ownership: Ownership,
                  rng: np.random.Generator, log: TrialLog):
         self.layout, self.params, self.senses, self.ownership = layout, params, senses, ownership
-        self._rng, self._log = rng, log
+        self._log = log
+        # The arm's table pauses after a fruitless search (``pause``: it stands open, RECOVER), so
+        # the skill itself does not wait again.
+        skill = dc.replace(params.picking.bin, min_object_points=params.ownership.min_object_points, search_pause_s=0.0)
+        self.skills = {arm: BinPicker(arm, skill, rng, self._reach_check(arm), layout.source[arm].obstacles)
+                       for arm in layout.source}
 
     def search(self, context: Context, memories: dict[str, SingleArmMemory], arm: str, t: float) -> GraspSearch:
-        """Looks at the source bin and picks a reachable grasp on one of the arm's own objects;
-        counts the search if it found none while own objects are left."""
-        memory, own_params, pick = memories[arm], self.params.ownership, self.params.picking
-        searches, shared = memory.searches, self._shares_with_busy_arm(arm, memories)
+        """Looks at the source bin and lets the skill choose a reachable grasp on one of the arm's own objects."""
+        memory, own_params = memories[arm], self.params.ownership
+        X_now = self.senses.commanded(context, memory, arm, t)
+        if t < memory.picking.next_search_s:
+            return GraspSearch(X_now, self.skills[arm].choose(PointCloud(), None, None, X_now, t, memory.picking))
+        shared = self._shares_with_busy_arm(arm, memories)
         with self._log.grasp_watch:
             cloud = self.senses.source_cloud(context, memory, arm)
             own = self.ownership.track_own(memory, cloud)
             if self.layout.facing:  # each arm works on its own side: beyond the fence is the other's
                 own &= self.layout.side(arm) * self.layout.fence.signed_distance(cloud.xyzs().T) > -own_params.fence_reach
-            X_now = self.senses.commanded(context, memory, arm, t)
-            X_WG, why, target = None, "none of its objects is left in the source bin", None
-            if memory.given_up:
-                why += f" but the {len(memory.given_up)} it gave up on"
-            if own.sum() >= own_params.min_object_points:
-                X_WG, why, target = self._grasp_an_object(context, arm, cloud, subset(cloud, own), X_now, searches,
-                                                          shared, memory.failed_grasps)
-        nothing_left = X_WG is None and own.sum() < own_params.min_object_points
-        if X_WG is not None:
-            memory.searches = 0
-        elif not nothing_left:
-            memory.searches = searches + 1
-        return GraspSearch(X_now, X_WG, why, target, nothing_left, memory.searches,
-                           memory.searches >= pick.max_grasp_searches)
+            prefer = (lambda target: self._nearer_other(arm, target)) if shared else None
+            choice = self.skills[arm].choose(cloud, own, self.senses.q(context, arm), X_now, t, memory.picking, prefer)
+        memory.picking = choice.state
+        return GraspSearch(X_now, choice)
 
     def _shares_with_busy_arm(self, arm: str, memories: dict[str, SingleArmMemory]) -> bool:
         """True if another arm that is not done picks from the arm's source bin too."""
         return any(other != arm and memories[other].mode is not Mode.DONE
                    and self.layout.source[other].name == self.layout.source[arm].name for other in memories)
 
-    def _grasp_an_object(self, context: Context, arm: str, cloud: PointCloud, own: PointCloud,
-                         X_now: RigidTransform, searches: int, shared: bool,
-                         failed: tuple[RigidTransform, ...]) -> tuple[RigidTransform | None, str, PointCloud | None]:
-        """Tries the arm's own objects in ``_grasp_order``, more candidates after fruitless searches.
+    def _nearer_other(self, arm: str, target: PointCloud) -> float:
+        """1 if the object's centre is nearer another arm's base than this one's (the other arm takes it), else 0."""
+        p_WO = target.xyzs().T.mean(axis=0)
+        distance = {a: float(np.linalg.norm((p_WO - p_WB)[:2])) for a, p_WB in self.layout.p_WB.items()}
+        return float(distance[arm] > min(distance.values()))
 
-        Returns:
-            (the grasp pose, "", the object's points) or (None, why none, None).
-        """
+    def _reach_check(self, arm: str):
+        """Returns the arm's reach check for the skill (see the module doc)."""
         pick = self.params.picking
-        objects = sorted(segment_objects(own), key=lambda o: self._grasp_order(arm, o, shared)) or [own]
-        why = "no object has enough points"
-        for target in objects[: pick.objects_per_search]:
-            grasp = select_grasp(cloud, self._rng, pick.num_candidates * (1 + searches),
-                                 obstacles=self.layout.source[arm].obstacles, prefer="middle",
-                                 gripper=open_gripper(), target=target)
-            X_WG, why = self._reachable_grasp(context, arm, grasp, X_now, failed)
-            if X_WG is not None:
-                return X_WG, "", target
-        return None, why, None
-
-    def _grasp_order(self, arm: str, target: PointCloud, shared: bool) -> tuple[bool, float]:
-        """An object's sort key: the top of a pile first; in a shared bin first the objects whose
-        centre is nearer the arm's base than the other's (the other arm takes the rest)."""
-        p_WO = target.xyzs().T
-        top = -float(p_WO[:, 2].max())
-        if not shared:
-            return False, top
-        distance = {a: float(np.linalg.norm((p_WO.mean(axis=0) - p_WB)[:2])) for a, p_WB in self.layout.p_WB.items()}
-        return distance[arm] > min(distance.values()), top
-
-    def _reachable_grasp(self, context: Context, arm: str, grasp, X_now: RigidTransform,
-                         failed: tuple[RigidTransform, ...]) -> tuple:
-        """Returns (the cheapest grasp whose pose and pre-grasp IK reaches, "") or (None, why).
-
-        Candidates like a failed grasp go last. An arm that reaches a candidate's spot but not its
-        orientation tries it rolled about the closing axis by ``reach_rolls``. A swinging arm also
-        must reach the poses above the grasp, all with the elbow bent by ``min_elbow_bend``.
-        """
-        if not grasp.found:
-            return None, grasp.reason
-        pick = self.params.picking
-        costs = np.asarray(grasp.candidate_costs, dtype=float).copy()
-        for index in range(len(costs)):  # a grasp like one that failed (slipped, closed on nothing) goes last
-            if any(same_grasp(RigidTransform(grasp.candidate_X_WG[index]), X) for X in failed):
-                costs[index] += 1e6
-        order = np.argsort(costs, kind="stable")[: pick.reach_checks]
-        q = self.senses.q(context, arm)
-        swings = self.layout.swings(arm, self.params.layout.swing_angle)
         p_GC = open_gripper().pad_center_G
-        for index in order:
-            X_base = RigidTransform(grasp.candidate_X_WG[index])
+        swings = self.layout.swings(arm, self.params.layout.swing_angle)
+
+        def reach(X_base: RigidTransform, q: np.ndarray, X_now: RigidTransform) -> RigidTransform | None:
             for roll in (0.0, *[sign * r for r in pick.reach_rolls for sign in (1.0, -1.0)]):
                 X_WG = self.senses.wrist_centered(arm, rolled(X_base, roll, p_GC), X_now, q[-1])
-                poses = [X_WG, backed_off(X_WG, 0.1)]
+                poses = [X_WG, backed_off(X_WG, pick.bin.approach_distance)]
                 if swings:
                     poses += [raised(X_WG, self.params.layout.survey_z), raised(X_WG, pick.lift_z)]
                     if np.linalg.norm((X_WG.translation() - self.layout.p_WB[arm])[:2]) > pick.max_reach:
-                        continue
-                reach = [check_reachable(self.senses.plants[arm], X, q) for X in poses]
-                if all(reach) and (not swings or all(r.q[ELBOW] <= -pick.min_elbow_bend for r in reach)):
-                    return X_WG, ""
-                if swings or not reach[0] and reach[0].position_error > 0.01:
-                    break  # rolls help an arm that reaches the spot but not the orientation
-        return None, f"none of the {len(order)} cheapest grasps is reachable" + (
-            f" from above with the elbow bent by {pick.min_elbow_bend} rad" if swings else "")
+                        return None
+                results = [check_reachable(self.senses.plants[arm], X, q) for X in poses]
+                if all(results) and (not swings or all(r.q[ELBOW] <= -pick.min_elbow_bend for r in results)):
+                    return X_WG
+                if swings or not results[0] and results[0].position_error > 0.01:
+                    return None  # rolls help an arm that reaches the spot but not the orientation
+            return None
+        return reach
 
     def count_failed_grasp(self, arm: str, memory: SingleArmMemory, t: float) -> int:
         """Records a failed grasp at the arm's last grasp spot (its pads' centre); after
         ``max_attempts`` near one spot the arm gives up on that object. Returns the failed attempts
         near the spot."""
-        radius = self.params.picking.give_up_radius
-        spot = np.asarray(memory.grasp_at)
-        if memory.grasp_X_WG is not None:
-            memory.failed_grasps = (*memory.failed_grasps, memory.grasp_X_WG)
-        failed = [*memory.failed_at, spot]
-        memory.failed_at = tuple(failed)
-        attempts = sum(np.linalg.norm(f - spot) <= radius for f in failed)
-        if attempts >= self.params.picking.max_attempts:
-            memory.failed_at = tuple(f for f in failed if np.linalg.norm(f - spot) > radius)
-            memory.given_up = (*memory.given_up, spot)
-            self._log.gave_up.append({"arm": arm, "at": np.round(spot, 3).tolist(), "t": round(t, 2)})
+        memory.picking, attempts, gave_up = self.skills[arm].failed_grasp(memory.picking, memory.grasp_X_WG,
+                                                                          np.asarray(memory.grasp_at))
+        if gave_up:
+            self._log.gave_up.append({"arm": arm, "at": np.round(memory.grasp_at, 3).tolist(), "t": round(t, 2)})
             self._log.fail("grasp failed")  # the spot and count are in gave_up
         return attempts
 
@@ -245,7 +197,7 @@ class Picker:
 
     def pause(self, X_now: RigidTransform, t: float) -> KeyframePlan:
         """Returns the plan that stands open after a fruitless search, letting the objects settle."""
-        return plan_moves(X_now, WSG_OPEN, t, [Move("pause", X_now, WSG_OPEN, hold=self.params.picking.search_pause_s)])
+        return plan_moves(X_now, WSG_OPEN, t, [Move("pause", X_now, WSG_OPEN, hold=self.params.picking.bin.search_pause_s)])
 
     def park(self, context: Context, memory: SingleArmMemory, arm: str, t: float) -> KeyframePlan:
         """Returns the plan to the park pose (while the other arm picks first from a shared bin)."""

@@ -62,6 +62,6 @@ class Senses:
         cameras = self._cameras[arm]
         clouds = [self._system.GetInputPort(f"{c.name}.point_cloud").Eval(context) for c in cameras]
         cloud = region_cloud_from(clouds, cameras, self._layout.source[arm])
-        if not memory.given_up:
+        if not memory.picking.given_up:
             return cloud
-        return subset(cloud, ~given_up_points(cloud, np.array(memory.given_up), self._give_up_radius))
+        return subset(cloud, ~given_up_points(cloud, np.array(memory.picking.given_up), self._give_up_radius))

@@ -1,0 +1,105 @@
+"""Where objects left the grippers: every carry and every drop of a trial, by object and phase.
+
+A *carry* starts when a gripper holds an object clear of the bin it took it from (above the
+region's top face). It ends when no gripper touches the object any more: a delivery if the object
+is then over the footprint of a bin, a drop otherwise. A drop's phase is ``carry`` (let go between
+bins), ``release`` (let go over a bin but it ends outside every bin: it bounced out) or ``lift``
+(the same, over the bin it came from). An object that ends outside every bin without ever being
+carried was ``pushed``. Only the monitor's log is read: the controllers' view plays no part.
+"""
+
+from __future__ import annotations
+
+import dataclasses as dc
+
+import numpy as np
+
+from bimanual.evaluation.monitors import TrialLog
+
+
+@dc.dataclass(frozen=True)
+class Drop:
+    """One object lost outside its bins.
+
+    Attributes:
+        object_name: The object.
+        phase: ``lift``, ``carry``, ``release`` or ``pushed``.
+        t: When the gripper lost it (s; the end of the trial for ``pushed``).
+        arm: The arm that held it last ("" for ``pushed``).
+    """
+
+    object_name: str
+    phase: str
+    t: float
+    arm: str
+
+
+@dc.dataclass(frozen=True)
+class Transfers:
+    """A trial's carries and drops.
+
+    Attributes:
+        carried: How many carries started (an object lifted clear of its bin, counted each time).
+        drops: Every drop, in time order.
+    """
+
+    carried: int
+    drops: tuple[Drop, ...]
+
+    def by_phase(self) -> dict[str, int]:
+        """Returns {phase: drops}."""
+        counts: dict[str, int] = {}
+        for drop in self.drops:
+            counts[drop.phase] = counts.get(drop.phase, 0) + 1
+        return counts
+
+
+def _over(spawn, region: str, p_W: np.ndarray) -> bool:
+    """True if p_W lies over the region's footprint (any height)."""
+    size = np.asarray(spawn.scenario.regions[region].size, dtype=float)
+    p_R = spawn.X_WR[region].inverse().multiply(p_W) - np.asarray(spawn.scenario.regions[region].center)
+    return bool(np.all(np.abs(p_R[:2]) <= 0.5 * size[:2]))
+
+
+def _above(spawn, region: str, p_W: np.ndarray) -> bool:
+    """True if p_W lies above the region's top face."""
+    region_ = spawn.scenario.regions[region]
+    p_R = spawn.X_WR[region].inverse().multiply(p_W) - np.asarray(region_.center)
+    return bool(p_R[2] > 0.5 * region_.size[2])
+
+
+def transfers(spawn, log: TrialLog) -> Transfers:
+    """Finds the carries and drops of a trial in its monitor log.
+
+    Args:
+        spawn: The trial's scene (its sources, destinations and regions).
+        log: The monitor's log.
+
+    Returns:
+        The trial's transfers.
+    """
+    positions, held = log.object_positions(), np.array(log.gripper_contact, dtype=bool)
+    bins = [r for r in spawn.scenario.regions if r.startswith("bin")]
+    carried, drops = 0, []
+    for i, name in enumerate(log.objects):
+        if name not in spawn.sources:
+            continue
+        carrying, source, arm, ever = False, spawn.sources[name], "", False
+        for k in range(len(log.times)):
+            p, holders = positions[k, i], held[k, i] if len(held) else np.zeros(len(log.arms), dtype=bool)
+            if holders.any():
+                arm = log.arms[int(np.flatnonzero(holders)[0])]
+                if not carrying and _above(spawn, source, p):
+                    carrying, ever, carried = True, True, carried + 1
+                continue
+            if carrying:
+                carrying = False
+                over = [r for r in bins if _over(spawn, r, p)]
+                if not over:
+                    drops.append(Drop(name, "carry", log.times[k], arm))
+                elif not any(spawn.inside(r, positions[-1, i])[0] for r in bins):
+                    drops.append(Drop(name, "lift" if source in over else "release", log.times[k], arm))
+                source = over[0] if over else source
+        if not ever and len(positions) and not any(spawn.inside(r, positions[-1, i])[0] for r in bins):
+            drops.append(Drop(name, "pushed", log.times[-1], ""))
+    return Transfers(carried, tuple(sorted(drops, key=lambda d: d.t)))

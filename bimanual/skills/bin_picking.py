@@ -1,0 +1,359 @@
+"""One arm's bin picking, shared by every design: look, choose an object and a grasp, count failures.
+
+``BinPicker.choose`` takes the bin's cloud (walls removed, fused from its cameras) and the points
+the arm may take, splits them into objects, orders the objects by how free they are (uncovered
+first, then the top of a pile first, then the design's own preference), and samples grasps on one
+object at a time, each checked against the whole cloud so it does not collide with the neighbours.
+Candidates like a grasp that already failed go last; the cheapest few are checked for reach
+(inverse kinematics of the grasp and its pre-grasp, or the design's own check). A search that
+finds nothing is counted and the next one waits ``search_pause_s`` (the objects settle, the cloud
+changes) with more candidates; after ``max_grasp_searches`` in a row the arm gives up on the
+objects it tried, with the reason, and goes on with the others. ``failed_grasp`` counts a grip that closed on nothing or slipped: after ``max_attempts``
+near one spot the arm gives up on that spot. Every search leaves a ``Decision`` in ``trace``:
+what it saw, what it tried and rejected and why, and what it chose.
+
+The designs keep their own motions and state tables; this module decides *what* to pick.
+"""
+
+from __future__ import annotations
+
+import dataclasses as dc
+from typing import Callable, Sequence
+
+import numpy as np
+from pydrake.math import RigidTransform, RotationMatrix
+from pydrake.perception import PointCloud
+
+from bimanual.skills.controller import holds_object
+from bimanual.skills.grasping import GraspParams, GraspResult, GripperModel, closest_equivalent_grasp, open_gripper, select_grasp
+from bimanual.skills.motion import check_reachable
+from bimanual.skills.perception import segment_objects, subset
+from bimanual.skills.trajectories import WSG_OPEN, backed_off
+from bimanual.station.geometry import Box
+
+
+@dc.dataclass(frozen=True)
+class PickingParams:
+    """How an arm chooses what to pick, and when it stops trying.
+
+    Attributes:
+        min_object_points: Fewer points than this that the arm may take: nothing is left for it.
+        objects_per_search: Objects one search tries, in order.
+        num_candidates: Grasp candidates sampled per object; each fruitless search in a row adds as
+            many again.
+        reach_checks: Cheapest candidates per object whose reach is checked.
+        max_grasp_searches: Fruitless searches in a row before the arm gives up.
+        search_pause_s: Simulated time (s) between two searches that found nothing.
+        max_attempts: Failed grips near one spot before the arm gives up on that spot.
+        give_up_radius: Points this close (m) to a given-up spot are no longer the arm's to take.
+        approach_distance: The pre-grasp lies this far back along -G_y (m).
+        prefer: Where on the object to grasp (``grasping.PREFERENCES``).
+        cover_radius: An object with another object's points above it within this horizontal
+            distance (m) of its own points is covered: it goes after the uncovered ones.
+        grasp: The grasp sampler's settings.
+    """
+
+    min_object_points: int = 40
+    objects_per_search: int = 6
+    num_candidates: int = 100
+    reach_checks: int = 5
+    max_grasp_searches: int = 3
+    search_pause_s: float = 0.5
+    max_attempts: int = 3
+    give_up_radius: float = 0.06
+    approach_distance: float = 0.1
+    prefer: str | None = None
+    cover_radius: float = 0.01
+    grasp: GraspParams = GraspParams()
+
+
+@dc.dataclass(frozen=True)
+class PickState:
+    """What one arm's picking remembers between searches (kept in the arm's memory).
+
+    Attributes:
+        searches: Fruitless searches in a row.
+        next_search_s: No search before this time (s): the pause after a fruitless one.
+        failed_grasps: Grasp poses that closed on nothing or slipped.
+        failed_at: Where they closed (p_WC, the pads' centre), not yet given up on.
+        given_up: Spots the arm no longer takes points near.
+    """
+
+    searches: int = 0
+    next_search_s: float = 0.0
+    failed_grasps: tuple[RigidTransform, ...] = ()
+    failed_at: tuple[np.ndarray, ...] = ()
+    given_up: tuple[np.ndarray, ...] = ()
+
+
+@dc.dataclass(frozen=True)
+class PickChoice:
+    """What one call of ``BinPicker.choose`` decided.
+
+    Attributes:
+        X_WG: The grasp chosen (reachable), or None.
+        target: The chosen object's points, or None.
+        grasp: The grasp selection on the chosen object (or the last one tried), or None.
+        why: Why no grasp was chosen ("" if one was).
+        nothing_left: The arm has no object left to take (it may have given up on some).
+        gave_up: Objects given up on by this search: it was the last of ``max_grasp_searches``
+            fruitless ones in a row on them.
+        waiting: No search ran: the pause after a fruitless search is not over.
+        state: The picking state after this call.
+    """
+
+    X_WG: RigidTransform | None
+    target: PointCloud | None
+    grasp: GraspResult | None
+    why: str
+    nothing_left: bool
+    gave_up: int
+    waiting: bool
+    state: PickState
+
+
+@dc.dataclass(frozen=True)
+class Decision:
+    """One search, as the trial record keeps it (plain values, for JSON).
+
+    Attributes:
+        t: When (s).
+        arm: Which arm.
+        objects: How many objects it saw that it may take.
+        tried: Per object tried, in order: its top point (m) and the outcome ("grasp" or why not).
+        outcome: "grasp", "nothing left", "no grasp" or "gave up" (on the objects tried).
+        grasp_at: The chosen grasp's position (m), or None.
+        cost: The chosen grasp's cost, or None.
+        searches: Fruitless searches in a row after this one.
+    """
+
+    t: float
+    arm: str
+    objects: int
+    tried: tuple[tuple[tuple[float, float, float], str], ...]
+    outcome: str
+    grasp_at: tuple[float, float, float] | None = None
+    cost: float | None = None
+    searches: int = 0
+
+
+Reach = Callable[[RigidTransform, np.ndarray, RigidTransform], RigidTransform | None]
+"""A design's reach check: (candidate X_WG, joints q now, gripper pose now) -> the pose to execute
+(e.g. the finger-swapped twin or a rolled variant) or None if the arm cannot take it."""
+
+
+def closed_on_object(wsg_state: np.ndarray, open_margin: float = 0.005) -> bool:
+    """True if fingers told to close stopped on an object: apart (``holds_object``) and not still
+    at the full opening (a finger jammed on a bin wall, or the object pushed away).
+
+    Args:
+        wsg_state: [opening, rate] of the gripper.
+        open_margin: An opening within this of ``WSG_OPEN`` counts as not closed (m).
+    """
+    return holds_object(wsg_state) and float(wsg_state[0]) < WSG_OPEN - open_margin
+
+
+def rolled(X_WG: RigidTransform, angle: float, p_GC: np.ndarray) -> RigidTransform:
+    """Returns X_WG turned by ``angle`` about its closing axis G_x through the point p_GC (the
+    pads' centre): the pads touch the same points, the approach G_y tilts."""
+    X_GC = RigidTransform(np.asarray(p_GC, dtype=float))
+    return X_WG @ X_GC @ RigidTransform(RotationMatrix.MakeXRotation(angle), np.zeros(3)) @ X_GC.inverse()
+
+
+def same_grasp(X_a: RigidTransform, X_b: RigidTransform, distance: float = 0.02, angle: float = 0.35) -> bool:
+    """True if two gripper poses grasp alike: within ``distance`` (m) of each other and their
+    closing axes G_x within ``angle`` (rad) of parallel (either way: the grip is symmetric)."""
+    if np.linalg.norm(X_a.translation() - X_b.translation()) > distance:
+        return False
+    cosine = abs(float(X_a.rotation().matrix()[:, 0] @ X_b.rotation().matrix()[:, 0]))
+    return cosine >= np.cos(angle)
+
+
+def covered(objects: Sequence[PointCloud], radius: float) -> list[bool]:
+    """Returns, per object, whether another object's points lie above its points (within
+    ``radius`` horizontally): something rests on it, so picking it would drag that along."""
+    tops = [o.xyzs().T for o in objects]
+    flags = []
+    for i, p_i in enumerate(tops):
+        above = False
+        for j, p_j in enumerate(tops):
+            if i == j or p_j[:, 2].max() <= p_i[:, 2].max():
+                continue
+            high = p_j[p_j[:, 2] > p_i[:, 2].max()]
+            d = np.linalg.norm(high[:, None, :2] - p_i[None, ::4, :2], axis=2)
+            above = above or bool((d.min(axis=1) < radius).any())
+        flags.append(above)
+    return flags
+
+
+def free_first(objects: Sequence[PointCloud], radius: float,
+               prefer: Callable[[PointCloud], float] | None = None) -> list[PointCloud]:
+    """Returns the objects in picking order: uncovered before covered, then the design's
+    preference (lower first), then the highest top first.
+
+    Args:
+        objects: The segmented objects.
+        radius: See ``covered``.
+        prefer: The design's key per object (e.g. 0 for objects nearer its own base, 1 otherwise).
+    """
+    flags = covered(objects, radius)
+    keys = [(flag, prefer(o) if prefer else 0.0, -float(o.xyzs()[2].max())) for flag, o in zip(flags, objects)]
+    return [objects[i] for i in sorted(range(len(objects)), key=lambda i: keys[i])]
+
+
+def default_reach(plant, approach_distance: float = 0.1) -> Reach:
+    """Returns the reach check most arms use: the candidate in the finger-swapped form closest to
+    the gripper now, with its pre-grasp and grasp both reachable by inverse kinematics.
+
+    Args:
+        plant: The arm's controller plant.
+        approach_distance: The pre-grasp distance (m).
+    """
+    def reach(X_WG: RigidTransform, q: np.ndarray, X_now: RigidTransform) -> RigidTransform | None:
+        X_WG = closest_equivalent_grasp(X_WG, X_now)
+        pre = check_reachable(plant, backed_off(X_WG, approach_distance), q)
+        return X_WG if pre and check_reachable(plant, X_WG, pre.q) else None
+    return reach
+
+
+class BinPicker:
+    """Chooses one arm's grasps in a bin and keeps count of its failures (see the module doc).
+
+    Args:
+        arm: The arm's name (for the trace).
+        params: The picking settings.
+        rng: The grasp sampler's random generator.
+        reach: The design's reach check (``default_reach`` for most).
+        obstacles: Boxes no gripper may touch (the bin's walls, a virtual wall).
+        gripper: The gripper shape the candidates are checked with (open fingers by default).
+        prefer_object: The design's object preference (see ``free_first``).
+    """
+
+    def __init__(self, arm: str, params: PickingParams, rng: np.random.Generator, reach: Reach,
+                 obstacles: Sequence[Box] = (), gripper: GripperModel | None = None,
+                 prefer_object: Callable[[PointCloud], float] | None = None):
+        self.arm, self.params, self._rng, self._reach = arm, params, rng, reach
+        self.obstacles, self.gripper = tuple(obstacles), gripper or open_gripper()
+        self.prefer_object = prefer_object
+        self.trace: list[Decision] = []
+
+    def takeable(self, cloud: PointCloud, state: PickState) -> np.ndarray:
+        """Returns which points of ``cloud`` lie farther than ``give_up_radius`` from every given-up spot."""
+        p_WP = cloud.xyzs().T
+        keep = np.ones(len(p_WP), dtype=bool)
+        for spot in state.given_up:
+            keep &= np.linalg.norm(p_WP - spot, axis=1) > self.params.give_up_radius
+        return keep
+
+    def choose(self, cloud: PointCloud, own: np.ndarray | None, q: np.ndarray, X_now: RigidTransform,
+               t: float, state: PickState, prefer: Callable[[PointCloud], float] | None = None) -> PickChoice:
+        """Searches the arm's objects for a reachable grasp, unless the pause is not over.
+
+        Args:
+            cloud: The bin's cloud (every object: grasps are checked against all of it).
+            own: Which of its points the arm may take (None: all), before the given-up spots.
+            q: The arm's joints now (the inverse kinematics seed).
+            X_now: The gripper's pose now.
+            t: Now (s).
+            state: The picking state.
+            prefer: This search's object preference (default: the constructor's).
+
+        Returns:
+            The choice, with the updated state.
+        """
+        if t < state.next_search_s:
+            return PickChoice(None, None, None, "pausing between searches", False, 0, True, state)
+        mine = self.takeable(cloud, state) & (own if own is not None else True)
+        if mine.sum() < self.params.min_object_points:
+            why = "none of its objects is left" + (f" but the {len(state.given_up)} it gave up on" if state.given_up else "")
+            self._record(t, 0, (), "nothing left", state)
+            return PickChoice(None, None, None, why, True, 0, False, state)
+        objects = free_first(segment_objects(subset(cloud, mine)), self.params.cover_radius,
+                             prefer or self.prefer_object) or [subset(cloud, mine)]
+        X_WG, target, grasp, tried = self._search(cloud, objects, q, X_now, state)
+        if X_WG is not None:
+            state = dc.replace(state, searches=0)
+            self._record(t, len(objects), tried, "grasp", state, X_WG, grasp.cost)
+            return PickChoice(X_WG, target, grasp, "", False, 0, False, state)
+        why = tried[-1][1] if tried else "no object has enough points"
+        state = dc.replace(state, searches=state.searches + 1, next_search_s=t + self.params.search_pause_s)
+        if state.searches < self.params.max_grasp_searches:
+            self._record(t, len(objects), tried, "no grasp", state)
+            return PickChoice(None, None, grasp, why, False, 0, False, state)
+        spots = tuple(spot for o in objects[: self.params.objects_per_search] for spot in self.spots(o))
+        state = dc.replace(state, searches=0, given_up=(*state.given_up, *spots))
+        self._record(t, len(objects), tried, "gave up", state)
+        return PickChoice(None, None, grasp, why, False, len(tried), False, state)
+
+    def spots(self, target: PointCloud) -> tuple[np.ndarray, ...]:
+        """Returns spots that cover an object's points within ``give_up_radius`` (to give it up whole)."""
+        p_WP, spots = target.xyzs().T.astype(float), []
+        left = np.ones(len(p_WP), dtype=bool)
+        while left.any():
+            spot = p_WP[np.flatnonzero(left)[0]]
+            spots.append(spot)
+            left &= np.linalg.norm(p_WP - spot, axis=1) > self.params.give_up_radius
+        return tuple(spots)
+
+    def _search(self, cloud: PointCloud, objects: list[PointCloud], q: np.ndarray, X_now: RigidTransform,
+                state: PickState) -> tuple:
+        """Tries the objects in order; returns (X_WG, target, grasp, tried) for the first reachable
+        grasp, or (None, None, the last selection, tried)."""
+        params, tried, grasp = self.params, [], None
+        for target in objects[: params.objects_per_search]:
+            grasp = select_grasp(cloud, self._rng, params.num_candidates * (1 + state.searches),
+                                 obstacles=self.obstacles, prefer=params.prefer, gripper=self.gripper,
+                                 target=target, params=params.grasp)
+            X_WG, why = self._reachable(grasp, q, X_now, state) if grasp.found else (None, grasp.reason)
+            tried.append((tuple(np.round(target.xyzs()[:, np.argmax(target.xyzs()[2])].astype(float), 3).tolist()), why or "grasp"))
+            if X_WG is not None:
+                return X_WG, target, grasp, tuple(tried)
+        return None, None, grasp, tuple(tried)
+
+    def _reachable(self, grasp: GraspResult, q: np.ndarray, X_now: RigidTransform,
+                   state: PickState) -> tuple[RigidTransform | None, str]:
+        """Returns (the cheapest candidate the arm reaches, "") or (None, why): candidates like a
+        failed grasp go last."""
+        costs = np.asarray(grasp.candidate_costs, dtype=float).copy()
+        for index in range(len(costs)):
+            X = RigidTransform(RotationMatrix(grasp.candidate_X_WG[index][:3, :3]), grasp.candidate_X_WG[index][:3, 3])
+            if any(same_grasp(X, failed) for failed in state.failed_grasps):
+                costs[index] += 1e6
+        order = np.argsort(costs, kind="stable")[: self.params.reach_checks]
+        for index in order:
+            X = grasp.candidate_X_WG[index]
+            X_WG = self._reach(RigidTransform(RotationMatrix(X[:3, :3]), X[:3, 3]), q, X_now)
+            if X_WG is not None:
+                return X_WG, ""
+        return None, f"none of the {len(order)} cheapest grasps is reachable"
+
+    def failed_grasp(self, state: PickState, X_WG: RigidTransform, p_WC: np.ndarray) -> tuple[PickState, int, bool]:
+        """Counts a grip that closed on nothing or slipped.
+
+        Args:
+            state: The picking state.
+            X_WG: The grasp that failed.
+            p_WC: Where its pads closed (the pads' centre).
+
+        Returns:
+            (the new state, failed attempts near p_WC, True if the arm gave up on that spot).
+        """
+        radius = self.params.give_up_radius
+        failed = (*state.failed_at, np.asarray(p_WC, dtype=float))
+        attempts = int(sum(np.linalg.norm(f - p_WC) <= radius for f in failed))
+        state = dc.replace(state, failed_grasps=(*state.failed_grasps, X_WG), failed_at=failed)
+        if attempts < self.params.max_attempts:
+            return state, attempts, False
+        return dc.replace(state, failed_at=tuple(f for f in failed if np.linalg.norm(f - p_WC) > radius),
+                          given_up=(*state.given_up, np.asarray(p_WC, dtype=float))), attempts, True
+
+    def _record(self, t: float, objects: int, tried: tuple, outcome: str, state: PickState,
+                X_WG: RigidTransform | None = None, cost: float | None = None) -> None:
+        """Appends one search to the trace."""
+        grasp_at = tuple(np.round(X_WG.translation(), 3).tolist()) if X_WG is not None else None
+        self.trace.append(Decision(round(t, 3), self.arm, objects, tried, outcome, grasp_at,
+                                   None if cost is None else round(float(cost), 4), state.searches))
+
+    def trace_records(self) -> list[dict]:
+        """Returns the trace as plain dicts (for the trial's JSON record)."""
+        return [dc.asdict(d) for d in self.trace]

@@ -1,0 +1,117 @@
+"""The shared bin-picking skill on scripted scenes: picking order in a pile, retries with a different
+grasp, giving up with a reason, a pause between fruitless searches, and the decision trace."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from pydrake.math import RigidTransform
+
+from bimanual.skills.bin_picking import (BinPicker, PickingParams, PickState, closed_on_object, covered,
+                                         free_first, same_grasp)
+from bimanual.skills.perception import segment_objects
+from bimanual.skills.trajectories import WSG_OPEN
+from tests.test_grasping import _concatenate, box_surface_cloud
+
+ANYWHERE = lambda X, q, X_now: X  # noqa: E731  (a reach check every candidate passes)
+NOWHERE = lambda X, q, X_now: None  # noqa: E731
+
+
+def pile() -> list:
+    """Three boxes: A on the floor, B lying on A, C on the floor beside them (lower than B)."""
+    a = box_surface_cloud([0.10, 0.06, 0.05], RigidTransform([0.0, 0.0, 0.025]))
+    b = box_surface_cloud([0.08, 0.05, 0.04], RigidTransform([0.0, 0.0, 0.075]))
+    c = box_surface_cloud([0.06, 0.05, 0.06], RigidTransform([0.0, 0.2, 0.03]))
+    return [a, b, c]
+
+
+def picker(reach=ANYWHERE, **params) -> BinPicker:
+    return BinPicker("left", PickingParams(**params), np.random.default_rng(0), reach)
+
+
+def test_the_top_of_a_pile_goes_first_and_a_covered_object_last():
+    a, b, c = pile()
+    assert covered([a, b, c], 0.01) == [True, False, False]
+    order = free_first([a, c, b], 0.01)
+    assert [o.size() for o in order] == [b.size(), c.size(), a.size()]  # B (on top), C, then A under B
+    nearer = free_first([a, c, b], 0.01, prefer=lambda o: 0.0 if o.size() == c.size() else 1.0)
+    assert nearer[0].size() == c.size()  # the design's preference comes before height
+
+
+def test_a_reachable_grasp_is_chosen_on_the_free_object_and_traced():
+    cloud = _concatenate(pile())
+    p = picker()
+    choice = p.choose(cloud, None, np.zeros(7), RigidTransform(), 1.0, PickState())
+    assert choice.X_WG is not None and choice.why == "" and choice.state.searches == 0
+    assert choice.target.xyzs()[2].max() == pytest.approx(0.095, abs=1e-6)  # B's top
+    (decision,) = p.trace_records()
+    # A and B touch: the cloud shows them as one object; C stands apart
+    assert decision["outcome"] == "grasp" and decision["objects"] == 2 and decision["grasp_at"] is not None
+
+
+def test_after_a_failed_grip_the_next_grasp_differs():
+    cloud = box_surface_cloud([0.06, 0.05, 0.06], RigidTransform([0.0, 0.0, 0.03]))
+    p = picker()
+    first = p.choose(cloud, None, np.zeros(7), RigidTransform(), 1.0, PickState())
+    state, attempts, gave_up = p.failed_grasp(first.state, first.X_WG, first.X_WG.translation())
+    assert (attempts, gave_up) == (1, False)
+    second = p.choose(cloud, None, np.zeros(7), RigidTransform(), 2.0, state)
+    assert second.X_WG is not None and not same_grasp(second.X_WG, first.X_WG)
+
+
+def test_a_spot_is_given_up_after_max_attempts_and_then_nothing_is_left():
+    cloud = box_surface_cloud([0.06, 0.05, 0.06], RigidTransform([0.0, 0.0, 0.03]))
+    p = picker(max_attempts=2)
+    state, spot = PickState(), np.array([0.0, 0.0, 0.03])
+    for attempt in (1, 2):
+        state, attempts, gave_up = p.failed_grasp(state, RigidTransform(spot), spot)
+        assert attempts == attempt and gave_up == (attempt == 2)
+    assert len(state.given_up) == 1 and not p.takeable(cloud, state).any()
+    choice = p.choose(cloud, None, np.zeros(7), RigidTransform(), 1.0, state)
+    assert choice.nothing_left and "but the 1 it gave up on" in choice.why
+
+
+def test_fruitless_searches_pause_and_give_up_with_a_reason():
+    cloud = box_surface_cloud([0.06, 0.05, 0.06], RigidTransform([0.0, 0.0, 0.03]))
+    p = picker(reach=NOWHERE, max_grasp_searches=3, search_pause_s=0.5)
+    state, t, searches_run, outcomes = PickState(), 0.0, 0, []
+    while t < 10.0:  # called every control step, as a controller's activity does
+        choice = p.choose(cloud, None, np.zeros(7), RigidTransform(), t, state)
+        state = choice.state
+        searches_run += not choice.waiting
+        outcomes.append(choice)
+        if choice.gave_up:
+            break
+        t = round(t + 0.05, 3)
+    assert choice.gave_up == 1 and choice.why == "none of the 5 cheapest grasps is reachable"
+    assert searches_run == 3 and t == pytest.approx(1.0)  # three searches, 0.5 s apart: never every step
+    assert [d["outcome"] for d in p.trace_records()] == ["no grasp", "no grasp", "gave up"]
+    assert sum(o.waiting for o in outcomes) == len(outcomes) - 3
+    # the object it gave up on is no longer its to take: the next search finds nothing left
+    later = p.choose(cloud, None, np.zeros(7), RigidTransform(), t + 1.0, choice.state)
+    assert later.nothing_left and "but the" in later.why
+
+
+def test_searches_per_simulated_second_are_bounded():
+    """However long nothing is found, a search runs at most every ``search_pause_s``."""
+    cloud = box_surface_cloud([0.06, 0.05, 0.06], RigidTransform([0.0, 0.0, 0.03]))
+    p = picker(reach=NOWHERE, max_grasp_searches=1000, search_pause_s=0.5, num_candidates=10)
+    state = PickState()
+    for k in range(200):  # 10 s of 0.05 s steps
+        state = p.choose(cloud, None, np.zeros(7), RigidTransform(), 0.05 * k, state).state
+    assert len(p.trace) <= 10.0 / 0.5 + 1
+
+
+def test_only_the_arms_own_points_are_taken():
+    a, b, c = pile()
+    cloud = _concatenate([a, c])
+    own = cloud.xyzs()[1] > 0.1  # only C's side
+    choice = picker().choose(cloud, own, np.zeros(7), RigidTransform(), 0.0, PickState())
+    assert choice.target.xyzs()[1].min() > 0.1
+    assert len(segment_objects(cloud)) == 2
+
+
+def test_closed_on_object_rejects_empty_and_jammed_fingers():
+    assert closed_on_object(np.array([0.05, 0.0]))
+    assert not closed_on_object(np.array([0.001, 0.0]))  # closed on nothing
+    assert not closed_on_object(np.array([WSG_OPEN + 0.003, 0.0]))  # never closed (a finger on a wall)
