@@ -420,7 +420,7 @@ def first_feasible_rolls(
     first = 0
     while first < R:
         width = 1 if first < 3 else R - first  # few candidates fail three rolls and pass a later one
-        k, j = np.nonzero((roll < 0)[:, None] & free[:, first:first + width])
+        k, j = nonzero_pairs((roll < 0)[:, None] & free[:, first:first + width])
         ok, between = checks.feasible(R_WG[k, first + j], p_WG[k, first + j])
         found, index = np.unique(k[ok], return_index=True)  # each candidate's first feasible roll
         roll[found] = first + j[ok][index]
@@ -471,7 +471,7 @@ def cloud_feasible(
         (ok, closing): shape (M,) and (M, N).
     """
     collide, closing = _cloud_masks(R_WG, p_WG, p_WP, gripper, params)
-    return ~collide & (closing.sum(axis=1) >= params.min_points), closing
+    return ~collide & (np.count_nonzero(closing, axis=1) >= params.min_points), closing
 
 
 class CloudChecks:
@@ -539,7 +539,7 @@ class CloudChecks:
         columns = self._within_reach(R_WG[rows], p_WG[rows])
         R, offset = _frames_f32(R_WG[rows], p_WG[rows])
         touching, between = self.classify(R, offset, columns=None if columns is None else self._P[:, columns])
-        good = ~touching.any(axis=1) & (between.sum(axis=1) >= self.params.min_points)
+        good = ~touching.any(axis=1) & (np.count_nonzero(between, axis=1) >= self.params.min_points)
         ok[rows[good]] = True
         if columns is None:
             return ok, between[good]
@@ -648,6 +648,30 @@ def _f32_at_least(bound: float) -> np.float32:
     return np.nextafter(v, np.float32(np.inf)) if float(v) < bound else v
 
 
+def rotated(R: np.ndarray, v_G: np.ndarray) -> np.ndarray:
+    """Returns ``np.einsum("mij,aj->mai", R, v_G)``: vectors of frame G in M frames, shape (M, A, 3).
+
+    Computed elementwise in the order numpy's einsum sums the three products ((0 + 2) + 1, checked
+    once against einsum on this machine; einsum is used where they differ), about three times
+    faster for many frames.
+    """
+    if not _einsum_order_holds():
+        return np.einsum("mij,aj->mai", R, v_G)
+    return np.stack([(R[:, i, 0, None] * v_G[:, 0] + R[:, i, 2, None] * v_G[:, 2]) + R[:, i, 1, None] * v_G[:, 1]
+                     for i in range(3)], axis=-1)
+
+
+@functools.cache
+def _einsum_order_holds() -> bool:
+    """Tells whether ``rotated``'s elementwise sums equal numpy's einsum here, to the bit."""
+    rng = np.random.default_rng(0)
+    R, v = rng.normal(size=(64, 3, 3)), rng.normal(size=(27, 3))
+    expected = np.einsum("mij,aj->mai", R, v)
+    actual = np.stack([(R[:, i, 0, None] * v[:, 0] + R[:, i, 2, None] * v[:, 2]) + R[:, i, 1, None] * v[:, 1]
+                       for i in range(3)], axis=-1)
+    return bool(np.array_equal(expected, actual))
+
+
 def scene_free(
     R_WG: np.ndarray,
     p_WG: np.ndarray,
@@ -671,7 +695,7 @@ def scene_free(
     """
     bounds = np.concatenate([gripper.swept(params.approach_distance), gripper.closing_G[None]])
     center_G, half_G = bounds.mean(axis=1), 0.5 * (bounds[:, 1] - bounds[:, 0])
-    p_WA = p_WG[:, None] + np.einsum("mij,aj->mai", R_WG, center_G)  # box centres, (M, A, 3)
+    p_WA = p_WG[:, None] + rotated(R_WG, center_G)  # box centres, (M, A, 3)
     free = np.ones(len(p_WG), dtype=bool)
     if floor_z is not None:
         lowest = p_WA[..., 2] - np.einsum("mj,aj->ma", np.abs(R_WG[:, 2, :]), half_G)
@@ -690,9 +714,10 @@ def _touches_obstacles(
 ) -> np.ndarray:
     """Returns which poses have a gripper box (M poses x A boxes) overlapping an obstacle (O).
 
-    World-aligned bounding boxes rule most pairs out; the separating-axis test decides the rest.
+    World-aligned bounding boxes rule most pairs out; the separating-axis test decides the rest,
+    first one pair per pose, then the other pairs of the poses still clear.
     """
-    extent_A = np.einsum("mij,aj->mai", np.abs(R_WG), half_A)  # (M, A, 3)
+    extent_A = rotated(np.abs(R_WG), half_A)  # (M, A, 3)
     extent_O = np.einsum("oij,oj->oi", np.abs(R_WO), half_O)  # (O, 3)
     close = np.ones((len(half_A), len(p_WO), len(R_WG)), dtype=bool)  # (A, O, M): poses innermost
     for i in range(3):
@@ -700,8 +725,12 @@ def _touches_obstacles(
         close &= gap - extent_O[None, :, i, None] <= 0.0
     a, o, m = np.nonzero(close)
     touches = np.zeros(len(R_WG), dtype=bool)
-    hit = boxes_overlap(R_WG[m], p_WA[m, a], half_A[a], R_WO[o], p_WO[o], half_O[o])
-    touches[m[hit]] = True
+    first = np.zeros(len(m), dtype=bool)
+    first[np.unique(m, return_index=True)[1]] = True  # one pair per pose first: most poses are settled by it
+    for pairs in (first, ~first):
+        pairs &= ~touches[m]
+        mp, ap, op = m[pairs], a[pairs], o[pairs]
+        touches[mp[boxes_overlap(R_WG[mp], p_WA[mp, ap], half_A[ap], R_WO[op], p_WO[op], half_O[op])]] = True
     return touches
 
 
@@ -925,6 +954,12 @@ def deepen_candidates(
     return p_out, closing_out
 
 
+def nonzero_pairs(mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Returns ``np.nonzero`` of a 2-D mask (row-major order), via the faster ``np.flatnonzero``."""
+    index = np.flatnonzero(mask)
+    return np.divmod(index, mask.shape[1]) if mask.shape[1] else (index, index)
+
+
 def closing_extent(R_WG: np.ndarray, p_WG: np.ndarray, closing: np.ndarray,
                    p_WP: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Returns where the points between each pose's pads begin and end along its G_x.
@@ -939,7 +974,7 @@ def closing_extent(R_WG: np.ndarray, p_WG: np.ndarray, closing: np.ndarray,
         (lo, hi): gripper-frame x of the nearest and farthest such point, shape (M,) each
         (inf and -inf where none lies between the pads).
     """
-    m, n = np.nonzero(closing)
+    m, n = nonzero_pairs(closing)
     x = _along(R_WG[:, :, 0], p_WG, p_WP, m, n)
     lo, hi = np.full(len(closing), np.inf), np.full(len(closing), -np.inf)
     if len(m):
@@ -1018,7 +1053,7 @@ def cost_terms(
         return _by_rows(cost_terms, len(p_WG), len(p_WP), R_WG, p_WG, closing, p_WP=p_WP, n_WP=n_WP,
                         gripper=gripper, approach_W=approach_W, prefer=prefer, object_radius=object_radius,
                         p_WT=p_WT, block=1 << 15)
-    f, n = np.nonzero(closing)  # the sums below run over the points between the pads only
+    f, n = nonzero_pairs(closing)  # the sums below run over the points between the pads only
     count = np.bincount(f, minlength=len(closing)).astype(float)
     n_x = _along(R_WG[:, :, 0], np.zeros((len(R_WG), 3)), n_WP, f, n)
     antipodal = 1.0 - np.bincount(f, n_x**2, minlength=len(closing)) / count

@@ -119,7 +119,9 @@ from bimanual.skills.grasping import (
     closing_extent,
     cloud_feasible,
     gripper_boxes,
+    nonzero_pairs,
     open_gripper,
+    rotated,
     scene_free,
     wsg_gripper_model,
 )
@@ -528,9 +530,9 @@ def reaches_into_hull(
     inside = np.zeros(len(p_WG), dtype=bool)
     if hull is None:
         return inside
-    p_WQ = p_WG[:, None] + np.einsum("mij,sj->msi", R_WG, box_samples(gripper.boxes_G))  # (M, S, 3)
+    p_WQ = p_WG[:, None] + rotated(R_WG, box_samples(gripper.boxes_G))  # (M, S, 3)
     # Only samples within the hull's vertices' bounding box can be inside: test those alone.
-    m, s = np.nonzero(np.all(np.abs(p_WQ - hull.center) <= hull.half, axis=-1))
+    m, s = nonzero_pairs(np.all(np.abs(p_WQ - hull.center) <= hull.half, axis=-1))
     signed = p_WQ[m, s] @ hull.normals.T + hull.offsets  # (Q, F)
     inside[m[signed.max(axis=1) < -margin]] = True
     return inside
@@ -590,7 +592,7 @@ def _checked(
     rejections = {
         "collision": ~touch_free,
         "between_fingers": closing[:, n:].any(axis=1),
-        "few_points": closing[:, :n].sum(axis=1) < params.min_points,
+        "few_points": np.count_nonzero(closing[:, :n], axis=1) < params.min_points,
         "scene": ~scene_free(R_WG, p_WG, gripper, grasp_params, obstacles, params.floor_z),
         "object_hull": reaches_into_hull(R_WG, p_WG, gripper, hull, params.hull_margin),
     }
@@ -613,7 +615,7 @@ def pad_offsets(
     Returns:
         Distances (m), shape (M,); inf where no point lies between the pads.
     """
-    count = closing.sum(axis=1)
+    count = np.count_nonzero(closing, axis=1)
     centroid = (closing.astype(float) @ p_WP) / np.maximum(count, 1)[:, None]
     offset = centroid - p_WG - R_WG @ gripper.pad_center_G
     in_plane = np.einsum("mi,mij->mj", offset, R_WG[:, :, 1:])
