@@ -379,8 +379,8 @@ def test_cli_errors_name_what_is_missing(solutions, tmp_path):
     assert run.returncode == 1 and "grading needs the instructor's bundle" in run.stderr
     run = _cli(str(tmp_path / "nope.ipynb"), "--exercise", "E5", "--bundle", str(MASTERS), cwd=tmp_path)
     assert run.returncode == 1 and "no such notebook" in run.stderr
-    run = _cli(str(solutions["E5"]), "--exercise", "E9", "--bundle", str(MASTERS), cwd=tmp_path)
-    assert run.returncode == 1 and "unknown exercise 'E9'" in run.stderr
+    run = _cli(str(solutions["E5"]), "--exercise", "E99", "--bundle", str(MASTERS), cwd=tmp_path)
+    assert run.returncode == 1 and "unknown exercise 'E99'" in run.stderr
     bad = tmp_path / "E5.ipynb"
     bad.write_text("not json")
     run = _cli(str(bad), "--exercise", "E5", "--bundle", str(MASTERS), cwd=tmp_path)
@@ -406,3 +406,15 @@ def test_e6_feedback_names_a_misplaced_point_and_e7_a_misplaced_key_frame(soluti
     report = grade(tmp_path / "E7_times.ipynb", "E7")
     assert report.tests[0].score == 0 and "key frame [1] at t =" in report.tests[0].output, report.format()
     assert report.tests[1].score == 2
+
+
+def test_e9_rejects_a_solver_and_a_local_answer(tmp_path):
+    solver = ("from scipy.optimize import minimize\nimport numpy as np\n"
+              "def solve_step_by_hand(s1, e1, s2, e2, d):\n"
+              "    r = minimize(lambda x: 0.0, np.zeros(6))\n    return r.x[:3], r.x[3:]")
+    report = grade(write(tmp_path, "E9_solver.ipynb", solver), "E9")
+    assert report.score == 0 and "names minimize" in report.tests[0].output, report.format()
+    midpoints = ("import numpy as np\ndef solve_step_by_hand(s1, e1, s2, e2, d):\n"
+                 "    return 0.5 * (np.asarray(s1) + e1), 0.5 * (np.asarray(s2) + e2)")
+    scores = [t.score for t in grade(write(tmp_path, "E9_mid.ipynb", midpoints), "E9").tests]
+    assert scores[0] == 1 and sum(scores[1:]) == 0

@@ -37,11 +37,11 @@ def instances(rng: np.random.Generator, kind: str, count: int) -> list[tuple]:
     return out
 
 
-def check_answer(value, s1, e1, s2, e2, d, fence, tol: float = 1e-6) -> str:
+def check_answer(value, s1, e1, s2, e2, d, fence, tol: float = 1e-6, name: str = NAME) -> str:
     """Fails unless (p1, p2) is feasible within ``tol`` and within ``tol`` (relative) of the optimum."""
     from bimanual.planning.qcqp import constraint_violations, solve_step_exact, step_cost
 
-    given(value, NAME)
+    given(value, name)
     expect(isinstance(value, (tuple, list)) and len(value) == 2, f"expected (p1, p2), got {str(value)[:80]}")
     p1, p2 = (array(p, "p", None).reshape(-1) for p in value)
     expect(p1.shape == p2.shape == (3,), f"p1 and p2 must be 3-vectors, got shapes {p1.shape}, {p2.shape}")

@@ -37,6 +37,7 @@ EXERCISES = {
                                                                 "positions_at", "first_safe_depth"), 180),
     "E8": Exercise("Algorithm 1 assembled: the hand-over grasp", ("candidate_pose", "collides",
                                                                   "choose_handover_grasp"), 180),
+    "E9": Exercise("Eq. 2's global optimum by hand", ("solve_step_by_hand",), 240),
 }
 
 
