@@ -304,12 +304,19 @@ def select_grasp(
     return _result(R, p, closing, terms, params, num_candidates, p_WP)
 
 
-def _cloud_arrays(cloud: PointCloud) -> tuple[np.ndarray, np.ndarray]:
-    """Returns the cloud's points and normals, shape (N, 3) each, without non-finite rows."""
+def _cloud_arrays(cloud: PointCloud, rows: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Returns the cloud's points and normals, shape (N, 3) each, without non-finite rows.
+
+    Args:
+        cloud: The cloud.
+        rows: Only these points (a mask or indices), as of ``subset(cloud, rows)``.
+    """
     if cloud.size() == 0 or not cloud.has_normals():
         return np.zeros((0, 3)), np.zeros((0, 3))
     p_WP = cloud.xyzs().T.astype(float)
     n_WP = cloud.normals().T.astype(float)
+    if rows is not None:
+        p_WP, n_WP = p_WP[rows], n_WP[rows]
     keep = np.all(np.isfinite(p_WP), axis=1) & np.all(np.isfinite(n_WP), axis=1)
     keep &= np.linalg.norm(n_WP, axis=1) > 0.5
     return p_WP[keep], n_WP[keep] / np.linalg.norm(n_WP[keep], axis=1, keepdims=True)
@@ -482,7 +489,7 @@ class CloudChecks:
     (``touch_sample``); the poses it clears are checked on the points within reach of the
     gripper (a ball around its boxes), which settles them and gives their points between the
     pads (``feasible``). Each pair (pose, point) is tested as ``_cloud_masks`` tests it (the
-    same float32 coordinates, ``gripper_coordinate``), so the verdicts are ``cloud_feasible``'s.
+    same float32 coordinates, ``_coordinates``), so the verdicts are ``cloud_feasible``'s.
 
     Args:
         p_WP: The cloud's points, shape (N, 3).
@@ -517,7 +524,7 @@ class CloudChecks:
             rows = np.flatnonzero(~touch)
             if len(rows) == 0:
                 break
-            touching, _ = self.classify(R[rows], [o[rows] for o in offset], sample)
+            touching, _ = self.classify(R[rows], offset[:, rows], sample)
             touch[rows] = touching.any(axis=1)
         return touch
 
@@ -538,7 +545,7 @@ class CloudChecks:
             return ok, np.zeros((0, len(self.p_WP)), dtype=bool)
         columns = self._within_reach(R_WG[rows], p_WG[rows])
         R, offset = _frames_f32(R_WG[rows], p_WG[rows])
-        touching, between = self.classify(R, offset, columns=None if columns is None else self._P[:, columns])
+        touching, between = self.classify(R, offset, None if columns is None else np.take(self._P, columns, axis=1))
         good = ~touching.any(axis=1) & (np.count_nonzero(between, axis=1) >= self.params.min_points)
         ok[rows[good]] = True
         if columns is None:
@@ -547,7 +554,13 @@ class CloudChecks:
         closing[:, columns] = between[good]
         return ok, closing
 
-    def classify(self, R: np.ndarray, offset: list[np.ndarray], columns: np.ndarray | None = None
+    def masks(self, R_WG: np.ndarray, p_WG: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Returns ``_cloud_masks``' (collide, closing) of every pose with the whole cloud."""
+        R, offset = _frames_f32(R_WG, p_WG)
+        touching, closing = self.classify(R, offset)
+        return touching.any(axis=1), closing
+
+    def classify(self, R: np.ndarray, offset: np.ndarray, columns: np.ndarray | None = None
                  ) -> tuple[np.ndarray, np.ndarray]:
         """Returns (touching, between) of every pose with the points ``columns`` (float32, (3, C)).
 
@@ -560,8 +573,8 @@ class CloudChecks:
         rows = max(1, self._block // max(P.shape[1], 1))
         for start in range(0, len(R), rows):
             part = slice(start, start + rows)
-            Rp, op = R[part], [o[part] for o in offset]
-            touching[part], between[part] = self._plan.classify(lambda axis: gripper_coordinate(Rp, op, P, axis))
+            xyz = _coordinates(R[part], offset[:, part], P)
+            touching[part], between[part] = self._plan.classify(xyz)
         return touching, between
 
     def _within_reach(self, R_WG: np.ndarray, p_WG: np.ndarray) -> np.ndarray | None:
@@ -614,21 +627,27 @@ class _BoxPlan:
             tests.append((axis, absolute, _f32_at_least(lo), _f32_at_most(hi)))
         return tests
 
-    def classify(self, coordinate: Callable[[int], np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
+    def classify(self, xyz: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Returns (touching: in any of the swept boxes, between: in the closing box) per point.
 
         Args:
-            coordinate: Returns the float32 coordinates along a gripper axis (any shape, the same
-                for every axis).
+            xyz: Float32 gripper-frame coordinates, shape (3, ...).
         """
         inside: list[np.ndarray | None] = [None] * len(self._boxes)
         for axis in (2, 0, 1):
-            c = coordinate(axis)
+            c = xyz[axis]
             a = np.abs(c) if axis != 1 else None
+            done: dict[tuple, np.ndarray] = {}  # boxes sharing a bound share its comparison
             for b, box in enumerate(self._boxes):
                 _, absolute, lo, hi = box[axis]
                 v = a if absolute else c
-                test = v <= hi if lo == -np.inf else (v >= lo) & (v <= hi)
+                if (absolute, hi) not in done:
+                    done[absolute, hi] = v <= hi
+                test = done[absolute, hi]
+                if lo != -np.inf:
+                    if (absolute, lo, 0) not in done:
+                        done[absolute, lo, 0] = v >= lo
+                    test = test & done[absolute, lo, 0]
                 inside[b] = test if inside[b] is None else inside[b] & test
         touching = inside[0]
         for mask in inside[1:-1]:
@@ -779,41 +798,27 @@ def _cloud_masks(
     Returns:
         (collide, closing): shape (M,) and (M, N).
     """
-    R, offset = _frames_f32(R_WG, p_WG)
-    touching, closing = CloudChecks(p_WP, gripper, params).classify(R, offset)
-    return touching.any(axis=1), closing
+    return CloudChecks(p_WP, gripper, params).masks(R_WG, p_WG)
 
 
-def _frames_f32(R_WG: np.ndarray, p_WG: np.ndarray) -> tuple[np.ndarray, list[np.ndarray]]:
-    """Returns the rotations in float32 and each frame's origin term (R^T p_WG per axis, shape (M,))."""
-    R, p = R_WG.astype(np.float32), p_WG.astype(np.float32)
-    return R, [(R[:, 0, a] * p[:, 0] + R[:, 1, a] * p[:, 1]) + R[:, 2, a] * p[:, 2] for a in range(3)]
+def _frames_f32(R_WG: np.ndarray, p_WG: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Returns the rotations in float32 and the frames' origin terms R^T p_WG, shape (3, M),
+    as ``points_in_gripper_frames`` computes them."""
+    R = R_WG.astype(np.float32)
+    return R, np.einsum("mja,mj->am", R, p_WG.astype(np.float32))
 
 
-def gripper_coordinate(R: np.ndarray, offset: list[np.ndarray], P: np.ndarray, axis: int,
-                       m: np.ndarray | None = None, n: np.ndarray | None = None) -> np.ndarray:
-    """Returns one gripper-frame coordinate of points in float32, as ``points_in_gripper_frames``.
-
-    Numpy's elementwise float32 products and sums in the einsum's order give the einsum's values
-    to the bit, for any subset of poses, points or pairs (so subsets decide as the whole does).
+def _coordinates(R: np.ndarray, offset: np.ndarray, P: np.ndarray) -> np.ndarray:
+    """Returns points in gripper frames, shape (3, M, C), exactly as ``points_in_gripper_frames``.
 
     Args:
         R: Rotations in float32, shape (M, 3, 3).
-        offset: ``_frames_f32``'s origin terms.
-        P: Points in float32, shape (3, N).
-        axis: 0, 1 or 2 (G_x, G_y, G_z).
-        m, n: Pairs (pose, point) to compute; None: every pose with every point.
-
-    Returns:
-        Shape (M, N), or (Q,) for Q pairs.
+        offset: ``_frames_f32``'s origin terms, shape (3, M).
+        P: Points in float32, shape (3, C).
     """
-    if m is None:
-        c = R[:, 0, axis, None] * P[0]
-        c += R[:, 1, axis, None] * P[1]
-        c += R[:, 2, axis, None] * P[2]
-        c -= offset[axis][:, None]
-        return c
-    return ((R[m, 0, axis] * P[0, n] + R[m, 1, axis] * P[1, n]) + R[m, 2, axis] * P[2, n]) - offset[axis][m]
+    xyz = np.einsum("mja,jn->amn", R, P)
+    xyz -= offset[:, :, None]
+    return xyz
 
 
 def _box_tests(boxes: np.ndarray, atol: float = 1e-6) -> list[tuple[np.ndarray, bool]]:

@@ -803,9 +803,9 @@ def select_handover_grasp(
         The cheapest feasible candidate (ties: ``rank``), or ``HandoverGraspResult.none(reason)``.
     """
     gripper = gripper or open_gripper()
-    object_cloud, gripper_cloud = split_cloud(cloud, X_WG_giver, giver_opening, giver_gripper, params.split_margin)
-    p_WO, n_WO = _cloud_arrays(object_cloud)
-    p_WL = gripper_cloud.xyzs().T.astype(float)
+    on_giver = giver_mask(cloud.xyzs().T, X_WG_giver, giver_opening, giver_gripper, params.split_margin)  # split_cloud
+    p_WO, n_WO = _cloud_arrays(cloud, ~on_giver)
+    p_WL = cloud.xyzs().T[on_giver].astype(float)
     sizes = dict(num_object_points=len(p_WO), num_gripper_points=len(p_WL))
     if len(p_WO) == 0 or params.num_candidates <= 0:
         return HandoverGraspResult.none("the object's cloud is empty (no points with normals)", **sizes)
