@@ -52,7 +52,8 @@ ROOT="${{AUTOGRADER_ROOT:-/autograder}}"
 cd "$ROOT/source"
 mkdir -p "$ROOT/results"
 exec python3 -m bimanual_grader --exercise {exercise} --submission "$ROOT/submission" \\
-    --metadata "$ROOT/submission_metadata.json" --json "$ROOT/results/results.json" --forget-bundle
+    --metadata "$ROOT/submission_metadata.json" --json "$ROOT/results/results.json" --forget-bundle \\
+    --worker-user auto
 """
 
 MARKER = re.compile(r"\s*# (BEGIN|END) SOLUTION( NO PROMPT)?\s*$")

@@ -9,6 +9,7 @@ zips in a fresh environment.
 from __future__ import annotations
 
 import json
+import os
 import re
 import subprocess
 import sys
@@ -418,3 +419,20 @@ def test_e9_rejects_a_solver_and_a_local_answer(tmp_path):
                  "    return 0.5 * (np.asarray(s1) + e1), 0.5 * (np.asarray(s2) + e2)")
     scores = [t.score for t in grade(write(tmp_path, "E9_mid.ipynb", midpoints), "E9").tests]
     assert scores[0] == 1 and sum(scores[1:]) == 0
+
+
+def test_the_worker_runs_unprivileged_where_it_can(honest, tmp_path):
+    from bimanual.course.grading import Limits
+    from bimanual.course.grading.sandbox import can_run_as
+    from bimanual_grader.__main__ import worker_user
+
+    usable = can_run_as("nobody")
+    user, notes = worker_user("auto")
+    assert (user == "nobody") == usable
+    assert bool(notes) == (not usable and os.geteuid() == 0)
+    if not usable:
+        pytest.skip("no unprivileged user can run this Python here (it lives in a folder only root reads)")
+    kill = "import os, signal\nos.kill(os.getppid(), signal.SIGKILL)"
+    report = grade(write(tmp_path, "E5_kill.ipynb", kill, HONEST_E5), "E5", limits=Limits(user="nobody"))
+    assert {t.name: t.score for t in report.tests} == honest
+    assert "PermissionError" in report.notes[0]

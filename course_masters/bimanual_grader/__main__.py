@@ -6,7 +6,9 @@
 The submission is a notebook or a folder holding one (a notebook whose name starts with the exercise
 wins when there are several). The student's seed comes from Gradescope's metadata (the submitters' ids)
 or ``--student``. ``--forget-bundle`` removes this bundle's files from disk once they are loaded, so that
-the student's notebook, which runs later, cannot read the hidden tests. Whatever happens, results.json is
+the student's notebook, which runs later, cannot read the hidden tests; ``--worker-user auto`` runs the
+notebook as ``nobody`` where that user can run this Python (Gradescope runs everything as root), so that
+it cannot signal the grader or write the results. Whatever happens, results.json is
 written (a submission that cannot be graded scores 0 with the reason), and the exit status is 0.
 """
 
@@ -14,12 +16,14 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import shutil
 import sys
 from pathlib import Path
 
 import bimanual_grader
-from bimanual.course.grading import GradeReport, GradingError, TestResult, grade_notebook, write_results
+from bimanual.course.grading import GradeReport, GradingError, Limits, TestResult, grade_notebook, write_results
+from bimanual.course.grading.sandbox import can_run_as
 
 
 def find_notebook(submission: Path, exercise: str) -> Path:
@@ -53,6 +57,17 @@ def forget_bundle() -> None:
     shutil.rmtree(Path(bimanual_grader.__file__).parent, ignore_errors=True)
 
 
+def worker_user(requested: str | None) -> tuple[str | None, list[str]]:
+    """The user the notebook runs as, and a note when it has to run as root."""
+    if requested != "auto":
+        return requested, []
+    if can_run_as("nobody"):
+        return "nobody", []
+    if os.geteuid() == 0:
+        return None, ["the notebook ran as root: no unprivileged user can run this Python"]
+    return None, []
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m bimanual_grader", description=__doc__.split("\n")[0])
     parser.add_argument("--exercise", required=True, help="E1, E2, ...: what this autograder grades")
@@ -62,14 +77,18 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--student", help="seed the inputs for this student (default: from --metadata)")
     parser.add_argument("--timeout", type=float, default=300.0, help="seconds for all of the notebook's cells")
     parser.add_argument("--forget-bundle", action="store_true", help="delete the bundle's files once loaded")
+    parser.add_argument("--worker-user", help="run the notebook as this user; 'auto': nobody, when this process is "
+                        "root and nobody can run this Python")
     args = parser.parse_args(argv)
     if args.forget_bundle:
         forget_bundle()
     exercise = args.exercise.upper()
+    user, notes = worker_user(args.worker_user)
     try:
         notebook = find_notebook(args.submission, exercise)
         report = grade_notebook(notebook, exercise, student=args.student or student_of(args.metadata),
-                                timeout_s=args.timeout)
+                                timeout_s=args.timeout, limits=Limits(user=user))
+        report.notes.extend(notes)
     except GradingError as error:
         cases = bimanual_grader.cases(exercise) if exercise in bimanual_grader.EXERCISES else []
         report = GradeReport(exercise, [TestResult(c.name, 0.0, c.weight, "not graded") for c in cases],

@@ -147,6 +147,9 @@ class Submission:
     def _start(self) -> Worker | None:
         shutil.rmtree(self._workdir, ignore_errors=True)
         self._workdir.mkdir(parents=True)
+        shutil.copystat(self._workdir.parent, self._workdir)
+        owner = self._workdir.parent.stat()
+        os.chown(self._workdir, owner.st_uid, owner.st_gid)
         worker = Worker(self._workdir, self.limits, self._env)
         cells = [c for c in self.notebook.cells if c[0] not in self._skip]
         try:
@@ -236,13 +239,21 @@ def student_seed(student: str, exercise: str) -> int:
     return int.from_bytes(hashlib.sha256(f"{exercise}:{student}".encode()).digest()[:8], "little")
 
 
-def worker_env(root: Path) -> dict[str, str]:
-    """The worker's environment: short runs, headless plots, caches and home inside ``root``."""
+def worker_env(root: Path, user: str | None = None) -> dict[str, str]:
+    """The worker's environment: short runs, headless plots, caches and home inside ``root`` (owned by
+    ``user`` when the worker runs as that user)."""
+    cache = os.environ.get("XDG_CACHE_HOME") if user is None else None
     env = {"PATH": os.environ.get("PATH", "/usr/bin:/bin"), "HOME": str(root / "home"), "MPLBACKEND": "Agg",
            "MPLCONFIGDIR": str(root / "mpl"), "BIMANUAL_SHORT": "1", "LANG": "C.UTF-8",
-           "XDG_CACHE_HOME": os.environ.get("XDG_CACHE_HOME", str(root / "cache"))}
-    for folder in ("home", "mpl"):
+           "XDG_CACHE_HOME": cache or str(root / "cache")}
+    for folder in ("home", "mpl", "cache", "work"):
         (root / folder).mkdir(parents=True, exist_ok=True)
+    if user is not None:
+        import pwd
+
+        account = pwd.getpwnam(user)
+        for path in [root, *root.rglob("*")]:
+            os.chown(path, account.pw_uid, account.pw_gid)
     return env
 
 
@@ -275,7 +286,7 @@ def grade_notebook(path: str | Path, exercise: str, *, bundle: str | Path | None
     seed = student_seed(student or notebook.path.stem, exercise)
     limits = dc.replace(limits or Limits(), notebook_s=float(timeout_s))
     with tempfile.TemporaryDirectory(prefix="bimanual-grade-") as tmp:
-        submission = Submission(notebook, seed, limits, Path(tmp) / "work", worker_env(Path(tmp)))
+        submission = Submission(notebook, seed, limits, Path(tmp) / "work", worker_env(Path(tmp), limits.user))
         try:
             submission.start()
             tests = [run_case(case, submission) for case in grader.cases(exercise)]

@@ -4,7 +4,9 @@ The worker runs in its own session and process group, in an empty working folder
 ``python -I`` (no ``PYTHONPATH``, no current folder on the path: the instructor's bundle is not
 importable from it), its memory capped (``RLIMIT_AS``) and every file it writes, its printed output
 included, capped (``RLIMIT_FSIZE``). A timeout, a limit or the end of grading kills the whole group
-with SIGKILL. The scoring process is a child subreaper (Linux ``PR_SET_CHILD_SUBREAPER``), so a
+with SIGKILL. With ``Limits.user`` (Gradescope runs everything as root) the worker runs as that
+unprivileged user: it can neither signal the scoring process nor write its results, nor read what root
+keeps to itself. The scoring process is a child subreaper (Linux ``PR_SET_CHILD_SUBREAPER``), so a
 process that leaves the group (``setsid``) and is orphaned becomes its child, and
 ``kill_new_descendants`` ends it too. Requests and answers travel over two pipes as lines of JSON (``wire``); the scoring
 process waits for each answer with a deadline and reads at most ``Limits.message_bytes`` of it.
@@ -15,6 +17,7 @@ from __future__ import annotations
 import ctypes
 import dataclasses as dc
 import os
+import pwd
 import resource
 import select
 import signal
@@ -32,6 +35,7 @@ class Limits:
     """What a notebook may use."""
 
     memory_bytes: int = 4 << 30           # address space of the worker (RLIMIT_AS)
+    user: str | None = None               # run the worker as this user (the scoring process is root)
     output_bytes: int = 8 << 20           # any file it writes, its stdout and stderr included (RLIMIT_FSIZE)
     notebook_s: float = 300.0             # all cells together
     message_bytes: int = 256 << 20        # one answer
@@ -67,6 +71,11 @@ class Worker:
         resource.setrlimit(resource.RLIMIT_AS, (self.limits.memory_bytes, self.limits.memory_bytes))
         resource.setrlimit(resource.RLIMIT_FSIZE, (self.limits.output_bytes, self.limits.output_bytes))
         resource.setrlimit(resource.RLIMIT_CORE, (0, 0))
+        if self.limits.user is not None:
+            account = pwd.getpwnam(self.limits.user)
+            os.setgroups([])
+            os.setgid(account.pw_gid)
+            os.setuid(account.pw_uid)
 
     def start(self, cells: list[tuple[int, str]], deadline: float) -> list[CellOutcome]:
         """Starts the worker and runs ``cells``; returns each cell's outcome, in order, as far as it got.
@@ -236,3 +245,26 @@ def kill_new_descendants(before: set[int], rounds: int = 3) -> None:
                 os.waitpid(pid, os.WNOHANG)
             except ChildProcessError:
                 pass
+
+
+def can_run_as(user: str) -> bool:
+    """Whether this interpreter, with ``bimanual``, starts as ``user`` (only root can switch users)."""
+    if os.geteuid() != 0:
+        return False
+    try:
+        account = pwd.getpwnam(user)
+    except KeyError:
+        return False
+
+    def switch() -> None:
+        os.setgroups([])
+        os.setgid(account.pw_gid)
+        os.setuid(account.pw_uid)
+
+    try:
+        run = subprocess.run([sys.executable, "-I", "-c", "import bimanual.course.grading.worker"], cwd="/",
+                             env={"PATH": "/usr/bin:/bin", "HOME": "/"}, preexec_fn=switch, capture_output=True,
+                             timeout=120)
+    except (OSError, subprocess.SubprocessError):
+        return False
+    return run.returncode == 0
