@@ -436,3 +436,11 @@ def test_the_worker_runs_unprivileged_where_it_can(honest, tmp_path):
     report = grade(write(tmp_path, "E5_kill.ipynb", kill, HONEST_E5), "E5", limits=Limits(user="nobody"))
     assert {t.name: t.score for t in report.tests} == honest
     assert "PermissionError" in report.notes[0]
+
+
+def test_a_huge_notebook_is_refused_with_a_reason(tmp_path):
+    from bimanual.course.grading import GradingError
+
+    path = write(tmp_path, "E5_huge.ipynb", "x = '" + "y" * (21 << 20) + "'")
+    with pytest.raises(GradingError, match="over 20 MB; clear its outputs"):
+        grade(path, "E5")

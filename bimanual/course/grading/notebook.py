@@ -19,6 +19,8 @@ class NotebookError(ValueError):
 
 
 SELF_CHECK_TAG = "self-check"
+MAX_BYTES = 20 << 20
+"""A notebook larger than this is refused (outputs are not needed to grade it)."""
 
 DYNAMIC = frozenset({"eval", "exec", "compile", "__import__", "import_module", "globals", "vars", "locals",
                      "modules", "__dict__", "__getattribute__"})
@@ -44,6 +46,9 @@ class Notebook:
         path = Path(path)
         if not path.is_file():
             raise NotebookError(f"no such notebook: {path}")
+        if path.stat().st_size > MAX_BYTES:
+            raise NotebookError(f"{path}: {path.stat().st_size >> 20} MB, over {MAX_BYTES >> 20} MB; clear its "
+                                "outputs (Kernel > Restart and clear output) and submit again")
         try:
             data = json.loads(path.read_text(encoding="utf-8"))
             cells = data["cells"]
