@@ -9,9 +9,11 @@ Two clouds, each fused from its region's three cameras with normals (``region_cl
   ``select_handover_grasp`` (the paper's Algorithm 1 with Eq. 1: split, candidates, checks, cost).
 
 Each selection uses a different seed. Prints JSON: ``median_s``/``p95_s`` (bin) and
-``handover_median_s``/``handover_p95_s``, with the cloud sizes.
+``handover_median_s``/``handover_p95_s`` (wall time), ``cpu_median_s``/``handover_cpu_median_s``
+(the process's CPU time: what the selection costs when other processes share the cores), the
+number of candidates and the cloud sizes.
 
-    .venv/bin/python benchmarks/grasp_selection.py [--repeats 30] [--object 003_cracker_box]
+    .venv/bin/python benchmarks/grasp_selection.py [--repeats 30] [--candidates 100] [--object 003_cracker_box]
 """
 
 from __future__ import annotations
@@ -26,29 +28,32 @@ import numpy as np
 from bimanual.evaluation.lift_trial import bin_grasp_inputs
 from bimanual.skills.grasping import open_gripper, select_grasp
 from bimanual.course.scenes import handover_scene
-from bimanual.skills.handover_grasp import HandoverGraspResult, select_handover_grasp
+from bimanual.skills.handover_grasp import HandoverGraspParams, HandoverGraspResult, select_handover_grasp
 from bimanual.station.models import OBJECTS
 from bimanual.station.spawning import object_scene
 
 
 def time_calls(call, repeats: int) -> dict:
-    """Returns the median and 95th percentile wall time (s) of ``call(seed)`` over seeds."""
+    """Returns the median and 95th percentile wall time (s) of ``call(seed)`` over seeds, and the
+    median CPU time of the process."""
     call(repeats)  # warm up (caches, first allocations) on a seed not timed
-    times = []
+    times, cpu = [], []
     for seed in range(repeats):
-        start = time.perf_counter()
+        start, start_cpu = time.perf_counter(), time.process_time()
         call(seed)
         times.append(time.perf_counter() - start)
-    return {"median_s": round(statistics.median(times), 5), "p95_s": round(float(np.percentile(times, 95)), 5)}
+        cpu.append(time.process_time() - start_cpu)
+    return {"median_s": round(statistics.median(times), 5), "p95_s": round(float(np.percentile(times, 95)), 5),
+            "cpu_median_s": round(statistics.median(cpu), 5)}
 
 
-def bin_case(object_name: str, repeats: int) -> dict:
+def bin_case(object_name: str, repeats: int, candidates: int) -> dict:
     """Times grasp selection on the cloud of a bin holding one object."""
     cloud, walls = bin_grasp_inputs(object_scene(object_name, np.random.default_rng(0)))
     gripper = open_gripper()
 
     def select(seed: int) -> None:
-        select_grasp(cloud, np.random.default_rng(seed), obstacles=walls, gripper=gripper)
+        select_grasp(cloud, np.random.default_rng(seed), candidates, obstacles=walls, gripper=gripper)
 
     return {**time_calls(select, repeats), "points": cloud.size()}
 
@@ -57,23 +62,25 @@ def bin_case(object_name: str, repeats: int) -> dict:
 # Hand-over: the receiver's grasp (bimanual.skills.handover_grasp, Algorithm 1 and Eq. 1)
 
 
-def handover_case(object_name: str, repeats: int) -> dict:
+def handover_case(object_name: str, repeats: int, candidates: int) -> dict:
     """Times the receiver's grasp selection on the station's hand-over zone cloud.
 
     ``handover_scene`` poses the left arm (inverse kinematics) holding the object; each call of
-    ``select_handover_grasp`` splits the cloud, samples 100 candidates, checks and scores them.
+    ``select_handover_grasp`` splits the cloud, samples the candidates, checks and scores them.
     """
     scene = handover_scene(object_name)
     cloud = scene.cloud()
+    params = HandoverGraspParams(num_candidates=candidates)
 
     def select(seed: int) -> HandoverGraspResult:
-        return select_handover_grasp(cloud, scene.X_WG_giver, scene.giver_opening, np.random.default_rng(seed))
+        return select_handover_grasp(cloud, scene.X_WG_giver, scene.giver_opening, np.random.default_rng(seed), params)
 
     timing = time_calls(select, repeats)
     results = [select(seed) for seed in range(repeats)]
     return {
         "handover_median_s": timing["median_s"],
         "handover_p95_s": timing["p95_s"],
+        "handover_cpu_median_s": timing["cpu_median_s"],
         "handover_points": cloud.size(),
         "handover_grasp_found": results[0].found,
         "handover_found_fraction": float(np.mean([r.found for r in results])),
@@ -87,17 +94,18 @@ def handover_case(object_name: str, repeats: int) -> dict:
 def main(argv: list[str] | None = None) -> dict:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeats", type=int, default=30)
+    parser.add_argument("--candidates", type=int, default=100, help="candidates per selection (both)")
     parser.add_argument("--object", default="003_cracker_box", choices=OBJECTS, help="the object in the bin")
     parser.add_argument("--handover-object", default="004_sugar_box", choices=OBJECTS)
     args = parser.parse_args(argv)
     result = {
         "benchmark": "grasp_selection",
-        "candidates": 100,
+        "candidates": args.candidates,
         "repeats": args.repeats,
         "object": args.object,
-        **bin_case(args.object, args.repeats),
+        **bin_case(args.object, args.repeats, args.candidates),
         "handover_object": args.handover_object,
-        **handover_case(args.handover_object, args.repeats),
+        **handover_case(args.handover_object, args.repeats, args.candidates),
     }
     print(json.dumps(result, indent=2))
     return result

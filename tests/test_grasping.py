@@ -252,3 +252,87 @@ def test_crossing_objects_start_in_their_owners_half_of_the_bin():
         dc.replace(task, start_regions={"bin_left": "nowhere"}).spawn(0)
     with pytest.raises(ValueError, match="expected the frame of 'bin_left'"):
         dc.replace(task, start_regions={"bin_left": "start_right"}).spawn(0)
+
+
+# ---------------------------------------------------------------------------------------------
+# The fast cloud and scene checks decide exactly as their reference computations
+
+
+def _reference_masks(R_WG, p_WG, p_WP, gripper, params):
+    """The cloud masks computed the plain way: every point in every frame, ``_inside`` per box."""
+    from bimanual.skills.grasping import _box_tests, _inside, points_in_gripper_frames
+
+    xyz = points_in_gripper_frames(R_WG, p_WG, p_WP)
+    abs_xyz = [np.abs(xyz[0]), None, np.abs(xyz[2])]
+    touching = np.zeros(xyz.shape[1:], dtype=bool)
+    for bounds, mirrored in _box_tests(gripper.swept(params.approach_distance)):
+        touching |= _inside(xyz, abs_xyz, bounds, mirrored)
+    return touching.any(axis=1), _inside(xyz, abs_xyz, gripper.closing_G)
+
+
+def _candidate_poses(cloud, count, seed):
+    """The candidate poses (every roll and slide) of ``count`` sampled points."""
+    from bimanual.skills.grasping import sample_candidates
+
+    p_WP, n_WP = cloud.xyzs().T.astype(float), cloud.normals().T.astype(float)
+    R, p = sample_candidates(p_WP, n_WP, np.random.default_rng(seed), count, open_gripper(), GraspParams(),
+                             np.array([0.0, 0.0, -1.0]))
+    return R.reshape(-1, 3, 3), p.reshape(-1, 3)
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_cloud_checks_decide_as_every_point_in_every_frame(seed):
+    from bimanual.skills.grasping import CloudChecks, cloud_feasible
+
+    cloud = box_surface_cloud([0.05, 0.15, 0.06], RigidTransform(RollPitchYaw(0, 0, 0.3), [0.2, 0.1, 0.03]), 0.004)
+    far = box_surface_cloud([0.1, 0.1, 0.1], RigidTransform([0.8, 0.1, 0.05]), 0.004)  # beyond the gripper's reach
+    p_WP, gripper, params = np.concatenate([cloud.xyzs(), far.xyzs()], axis=1).T.astype(float), open_gripper(), GraspParams()
+    R, p = _candidate_poses(cloud, 20, seed)
+    collide, closing = _reference_masks(R, p, p_WP, gripper, params)
+    ok = ~collide & (closing.sum(axis=1) >= params.min_points)
+    assert 5 <= ok.sum() and collide.sum() >= 100  # both verdicts occur
+    checks = CloudChecks(p_WP, gripper, params)
+    fast_ok, fast_closing = checks.feasible(R, p)
+    np.testing.assert_array_equal(fast_ok, ok)
+    np.testing.assert_array_equal(fast_closing, closing[ok])
+    few = np.flatnonzero(ok)[:3]  # few poses: only the points within reach are tested
+    few_ok, few_closing = checks.feasible(R[few], p[few])
+    np.testing.assert_array_equal(few_ok, ok[few])
+    np.testing.assert_array_equal(few_closing, closing[few][ok[few]])
+    assert len(checks._within_reach(R[few], p[few])) < 0.7 * len(p_WP)
+    np.testing.assert_array_equal(cloud_feasible(R, p, p_WP, gripper, params)[1], closing)
+    assert not (checks.touch_sample(R, p) & ~collide).any()  # a sampled touch is a touch
+
+
+def test_float32_bounds_decide_as_the_float64_bounds():
+    from bimanual.skills.grasping import _f32_at_least, _f32_at_most
+
+    rng = np.random.default_rng(0)
+    for bound in rng.uniform(-0.2, 0.2, 200):
+        near = np.float32(bound) + np.arange(-3, 4, dtype=np.float32) * np.spacing(np.float32(bound))
+        np.testing.assert_array_equal(near <= _f32_at_most(bound), near.astype(float) <= bound)
+        np.testing.assert_array_equal(near >= _f32_at_least(bound), near.astype(float) >= bound)
+
+
+def test_rotated_vectors_equal_the_einsum_to_the_bit():
+    from bimanual.skills.grasping import rotated
+
+    rng = np.random.default_rng(1)
+    for count in (1, 7, 2100):
+        R, v = rng.normal(size=(count, 3, 3)), rng.normal(size=(5, 3))
+        np.testing.assert_array_equal(rotated(R, v), np.einsum("mij,aj->mai", R, v))
+
+
+def test_closing_extent_and_pairs_equal_the_dense_computation():
+    from bimanual.skills.grasping import closing_extent, nonzero_pairs
+
+    rng = np.random.default_rng(2)
+    R, p_WG, p_WP = rng.normal(size=(40, 3, 3)), rng.normal(size=(40, 3)), rng.normal(size=(500, 3))
+    closing = rng.random((40, 500)) < 0.05
+    closing[3] = False
+    x = np.einsum("mj,mnj->mn", R[:, :, 0], p_WP[None] - p_WG[:, None])
+    lo, hi = closing_extent(R, p_WG, closing, p_WP)
+    np.testing.assert_array_equal(lo, np.where(closing, x, np.inf).min(axis=1))
+    np.testing.assert_array_equal(hi, np.where(closing, x, -np.inf).max(axis=1))
+    for m, n in zip(nonzero_pairs(closing), np.nonzero(closing)):
+        np.testing.assert_array_equal(m, n)

@@ -42,7 +42,6 @@ from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.multibody.plant import AddMultibodyPlantSceneGraph
 from pydrake.perception import PointCloud
 from pydrake.systems.framework import DiagramBuilder
-from scipy.spatial import cKDTree
 
 from bimanual.station.models import BUNDLED_MODELS, make_parser
 from bimanual.station.geometry import Box
@@ -592,12 +591,12 @@ class CloudChecks:
 
 
 class _BoxPlan:
-    """``_cloud_masks``'s box tests, arranged to run one gripper coordinate at a time.
+    """The box tests of the cloud checks: whether gripper-frame points lie in the swept gripper's
+    boxes (fingers merged, ``_box_tests``) or in its closing box.
 
     Each test of ``_inside`` (one axis of one box) becomes one or two comparisons of a float32
-    coordinate (or its absolute value) with float32 bounds that decide exactly as the float64
-    bounds do (``_f32_at_most``); the coordinates are computed one after the other, so only
-    one float32 array and a few masks are alive at a time.
+    coordinate (or its absolute value) with float32 bounds that decide exactly as its float64
+    bounds do (``_f32_at_most``), and boxes sharing a bound share its comparison.
     """
 
     def __init__(self, tests: list[tuple[np.ndarray, bool]], closing: np.ndarray, atol: float = 1e-6):
@@ -606,6 +605,7 @@ class _BoxPlan:
     @classmethod
     @functools.lru_cache(maxsize=8)
     def _cached(cls, data: bytes, closing: bytes, shape: tuple[int, ...]) -> _BoxPlan:
+        """Returns the plan of swept boxes and a closing box given as bytes (one per gripper shape)."""
         boxes = np.frombuffer(data).reshape(shape)
         return cls(_box_tests(boxes), np.frombuffer(closing).reshape(2, 3))
 
@@ -670,25 +670,25 @@ def _f32_at_least(bound: float) -> np.float32:
 def rotated(R: np.ndarray, v_G: np.ndarray) -> np.ndarray:
     """Returns ``np.einsum("mij,aj->mai", R, v_G)``: vectors of frame G in M frames, shape (M, A, 3).
 
-    Computed elementwise in the order numpy's einsum sums the three products ((0 + 2) + 1, checked
-    once against einsum on this machine; einsum is used where they differ), about three times
-    faster for many frames.
+    Computed elementwise in the order numpy's einsum sums the three products, which is about
+    three times faster for many frames; that the two agree to the bit is checked once, and
+    einsum is used where they do not.
     """
-    if not _einsum_order_holds():
-        return np.einsum("mij,aj->mai", R, v_G)
+    return _rotated_elementwise(R, v_G) if _einsum_order_holds() else np.einsum("mij,aj->mai", R, v_G)
+
+
+def _rotated_elementwise(R: np.ndarray, v_G: np.ndarray) -> np.ndarray:
+    """Returns ``rotated``'s vectors summed as ((0 + 2) + 1), numpy's float64 einsum order."""
     return np.stack([(R[:, i, 0, None] * v_G[:, 0] + R[:, i, 2, None] * v_G[:, 2]) + R[:, i, 1, None] * v_G[:, 1]
                      for i in range(3)], axis=-1)
 
 
 @functools.cache
 def _einsum_order_holds() -> bool:
-    """Tells whether ``rotated``'s elementwise sums equal numpy's einsum here, to the bit."""
+    """Tells whether ``_rotated_elementwise`` equals numpy's einsum here, to the bit."""
     rng = np.random.default_rng(0)
     R, v = rng.normal(size=(64, 3, 3)), rng.normal(size=(27, 3))
-    expected = np.einsum("mij,aj->mai", R, v)
-    actual = np.stack([(R[:, i, 0, None] * v[:, 0] + R[:, i, 2, None] * v[:, 2]) + R[:, i, 1, None] * v[:, 1]
-                       for i in range(3)], axis=-1)
-    return bool(np.array_equal(expected, actual))
+    return bool(np.array_equal(np.einsum("mij,aj->mai", R, v), _rotated_elementwise(R, v)))
 
 
 def scene_free(
@@ -875,7 +875,8 @@ def _inside(
     mirrored: bool = False,
     atol: float = 1e-6,
 ) -> np.ndarray:
-    """Returns which points lie in the box [lower, upper].
+    """Returns which points lie in the box [lower, upper]: the definition of the cloud checks'
+    box test (``_BoxPlan`` decides exactly as this does, a few comparisons fewer).
 
     Args:
         xyz: Point coordinates, shape (3, ...).
