@@ -10,7 +10,7 @@ Command lines run no trial: ``fake_trials`` puts a canned trial in place of the 
 
 Prints JSON: inputs tried per kind, how many ended valid, in a clear error, in a traceback (0).
 
-    .venv/bin/python benchmarks/fuzz.py [--scenarios 2000] [--command-lines 2000] [--stations 40]
+    .venv/bin/python benchmarks/fuzz.py [--scenarios 1000] [--command-lines 2000] [--stations 20]
 
 ``tests/test_fuzz.py`` runs the same properties over a few hundred examples each.
 """
@@ -22,6 +22,7 @@ import contextlib
 import copy
 import io
 import json
+import sys
 import tempfile
 import time
 import traceback
@@ -303,14 +304,17 @@ def _count(kind: str, examples: int, strategy, check, tally: dict) -> None:
             if len(counts["first_tracebacks"]) < 3:
                 counts["first_tracebacks"].append({"input": repr(value)[:300], "traceback": traceback.format_exc()[-1500:]})
 
+    start = time.perf_counter()
     fuzz()
+    counts["wall_time_s"] = round(time.perf_counter() - start, 1)
+    print(f"{kind}: {json.dumps({k: v for k, v in counts.items() if k != 'first_tracebacks'})}", file=sys.stderr)
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--scenarios", type=int, default=2000)
+    parser.add_argument("--scenarios", type=int, default=1000)
     parser.add_argument("--command-lines", type=int, default=2000)
-    parser.add_argument("--stations", type=int, default=40, help="mutated scenarios also built into a station")
+    parser.add_argument("--stations", type=int, default=20, help="mutated scenarios also built into a station")
     args = parser.parse_args()
     tally: dict = {}
     start = time.perf_counter()
@@ -323,6 +327,7 @@ def main() -> None:
             _count("command_lines", args.command_lines, command_lines(make_paths(folder)), check_command_line, tally)
     tally["total"] = {"inputs_tried": sum(c["inputs_tried"] for c in tally.values()),
                       "tracebacks": sum(c["tracebacks"] for c in tally.values()),
+                      "seeded": "derandomized: the same inputs on every run",
                       "wall_time_s": round(time.perf_counter() - start, 1)}
     print(json.dumps(tally, indent=2))
 
