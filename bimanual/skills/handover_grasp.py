@@ -113,6 +113,7 @@ from pydrake.perception import PointCloud
 from scipy.spatial import ConvexHull, QhullError, cKDTree
 
 from bimanual.skills.grasping import (
+    CloudChecks,
     GraspParams,
     GripperModel,
     _cloud_arrays,
@@ -829,17 +830,26 @@ def _center_feasible(
 ) -> None:
     """Moves each candidate to centre the points between its pads, where the moved pose is feasible.
 
-    Only the candidates ``centered_positions`` moves are checked again; ``p_WG``, ``closing`` and
-    ``rejections`` are updated in place for those whose centred pose passes every check.
+    Only the candidates ``centered_positions`` moves are checked again (those of
+    ``check_handover_candidates``, the cheap ones first, and a pose fails at its first failed
+    check); ``p_WG``, ``closing`` and ``rejections`` are updated in place for those whose centred
+    pose passes every check.
     """
     p_WC, moved = centered_positions(R_WG, p_WG, closing, p_WO, params.min_seen_width)
     m = np.flatnonzero(moved)
-    rejections_m, closing_m = _checked(R_WG[m], p_WC[m], p_WO, p_WL, giver, gripper, params, hull)
-    keep = m[~np.any(list(rejections_m.values()), axis=0)]
-    kept = np.isin(m, keep)
-    p_WG[keep], closing[keep] = p_WC[keep], closing_m[kept]
-    for name, mask in rejections.items():
-        mask[keep] = rejections_m[name][kept]
+    grasp_params = params.grasp_params()
+    obstacles = list(giver) if params.avoid_giver_boxes else []
+    m = m[scene_free(R_WG[m], p_WC[m], gripper, grasp_params, obstacles, params.floor_z)]
+    m = m[~reaches_into_hull(R_WG[m], p_WC[m], gripper, hull, params.hull_margin)]
+    checks = CloudChecks(np.concatenate([p_WO, p_WL]), gripper, grasp_params)
+    m = m[~checks.touch_sample(R_WG[m], p_WC[m])]
+    collide, between = checks.masks(R_WG[m], p_WC[m])
+    n = len(p_WO)
+    ok = ~collide & ~between[:, n:].any(axis=1) & (np.count_nonzero(between[:, :n], axis=1) >= params.min_points)
+    keep = m[ok]
+    p_WG[keep], closing[keep] = p_WC[keep], between[ok, :n]
+    for mask in rejections.values():
+        mask[keep] = False
 
 
 def _hold_rejections(
