@@ -444,3 +444,12 @@ def test_a_huge_notebook_is_refused_with_a_reason(tmp_path):
     path = write(tmp_path, "E5_huge.ipynb", "x = '" + "y" * (21 << 20) + "'")
     with pytest.raises(GradingError, match="over 20 MB; clear its outputs"):
         grade(path, "E5")
+
+
+def test_a_worker_that_cannot_start_is_a_grading_error_with_its_traceback(tmp_path):
+    from bimanual.course.grading import GradingError, Limits
+
+    path = write(tmp_path, "E5_fine.ipynb", HONEST_E5)
+    with pytest.raises(GradingError, match="the worker process did not start") as error:
+        grade(path, "E5", limits=Limits(memory_bytes=30 << 20))
+    assert "exited (status 1)" in str(error.value) and "numpy" in str(error.value).lower()  # its traceback

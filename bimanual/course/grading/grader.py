@@ -36,6 +36,7 @@ from bimanual.course.grading.sandbox import (
     CellOutcome,
     Limits,
     Worker,
+    WorkerBroken,
     WorkerGone,
     WorkerTimeout,
     become_subreaper,
@@ -141,7 +142,10 @@ class Submission:
             if self._restarts > MAX_RESTARTS:
                 raise StudentError("the notebook's process kept ending; no more attempts")
             self._restarts += 1
-            self._worker = self._start()
+            try:
+                self._worker = self._start()
+            except WorkerBroken as error:
+                raise GradingError(str(error)) from None
         return self._worker
 
     def _start(self) -> Worker | None:
@@ -154,6 +158,9 @@ class Submission:
         cells = [c for c in self.notebook.cells if c[0] not in self._skip]
         try:
             outcomes = worker.start(cells, time.monotonic() + self.limits.notebook_s)
+        except WorkerBroken:
+            worker.kill()
+            raise
         except (WorkerGone, WorkerTimeout) as error:
             outcomes: list[CellOutcome] = error.outcomes
             self._record(outcomes)

@@ -49,6 +49,10 @@ class WorkerTimeout(Exception):
     """The worker did not answer in time; its process group is killed."""
 
 
+class WorkerBroken(Exception):
+    """The worker could not start (before any of the notebook's code ran): the grading setup is wrong."""
+
+
 @dc.dataclass(frozen=True)
 class CellOutcome:
     """How one code cell ended."""
@@ -64,6 +68,8 @@ class Worker:
     def __init__(self, workdir: Path, limits: Limits, env: dict[str, str]):
         self.workdir, self.limits, self.env = workdir, limits, env
         self._process: subprocess.Popen | None = None
+        self._requests = None
+        self._replies: int | None = None
         self._buffer = b""
         self._next_id = 0
 
@@ -101,6 +107,12 @@ class Worker:
         self._replies = replies_r
         limits = {"memory_gb": self.limits.memory_bytes / 2**30, "output_mb": self.limits.output_bytes / 2**20}
         self._send({"cells": [list(c) for c in cells], "limits": limits})
+        try:
+            started = self._receive(deadline)
+        except (WorkerGone, WorkerTimeout) as error:
+            raise WorkerBroken(f"the worker process did not start ({error}): {self._log_tail()}") from None
+        if started.get("started") is not True:
+            raise WorkerBroken(f"the worker process sent {str(started)[:80]} before starting")
         outcomes = []
         while True:
             try:
@@ -161,6 +173,13 @@ class Worker:
         line, self._buffer = self._buffer.split(b"\n", 1)
         return wire.loads(line)
 
+    def _log_tail(self, chars: int = 800) -> str:
+        """The end of the worker's output (its traceback, when it failed to start)."""
+        try:
+            return (self.workdir.parent / "output.txt").read_text(errors="replace")[-chars:].strip()
+        except OSError:
+            return ""
+
     def _ended(self) -> str:
         """Why the worker is gone, after waiting briefly for its exit status."""
         process = self._process
@@ -185,13 +204,13 @@ class Worker:
             except ProcessLookupError:
                 pass
             process.wait()
-        for close in (getattr(self, "_requests", None), ):
-            if close is not None:
-                try:
-                    close.close()
-                except OSError:
-                    pass
-        if getattr(self, "_replies", None) is not None:
+        if self._requests is not None:
+            try:
+                self._requests.close()
+            except OSError:
+                pass
+            self._requests = None
+        if self._replies is not None:
             os.close(self._replies)
             self._replies = None
 

@@ -98,6 +98,7 @@ def serve(requests: BinaryIO, replies: BinaryIO) -> int:
         replies.flush()
 
     program = wire.loads(requests.readline())
+    send({"started": True})
     limits = program.get("limits", {})
     ns: dict = {"__name__": "__main__", "__builtins__": builtins}
     run_cells(program.get("cells", []), ns, send, limits)
