@@ -373,6 +373,13 @@ def test_cli_writes_a_valid_results_json(solutions, tmp_path):
     assert all(set(t) == {"name", "score", "max_score", "output"} for t in data["tests"])
 
 
+def test_cli_finds_the_bundle_through_the_environment(solutions, tmp_path):
+    run = subprocess.run([sys.executable, "-m", "bimanual", "grade", str(solutions["E5"]), "--exercise", "E5"],
+                         cwd=REPO_ROOT, capture_output=True, text=True, timeout=300,
+                         env={**os.environ, "BIMANUAL_GRADER": "course_masters"})
+    assert run.returncode == 0 and "score: 10/10" in run.stdout, run.stderr
+
+
 def test_cli_errors_name_what_is_missing(solutions, tmp_path):
     run = _cli(str(solutions["E5"]), "--bundle", str(MASTERS), cwd=tmp_path)
     assert run.returncode == 2 and "--exercise" in run.stderr
