@@ -32,7 +32,7 @@ from bimanual.skills.controller import (
 )
 from bimanual.skills.grasping import GripperModel
 from bimanual.skills.motion import add_pose_controller
-from bimanual.skills.perception import camera_pose, object_members
+from bimanual.skills.perception import camera_pose, object_members, subset
 from bimanual.skills.trajectories import WSG_OPEN
 from bimanual.station.builder import station_plant
 from bimanual.station.scenario import Scenario
@@ -65,7 +65,6 @@ class GeofencedArmController(PlanFollowingController):
         self.arm = workspace.arm_name
         self.plant = controller_plant
         obstacles = (*workspace.source.obstacles, virtual_wall(workspace.fence, params.fence.band))
-        self.dead_band_half_width = dead_band_half_width(params, gripper)
         self.picker = BinPicker(self.arm, params.picking, rng, default_reach(controller_plant, params.picking.approach_distance),
                                 obstacles, gripper)
         self._plant_context = controller_plant.CreateDefaultContext()
@@ -103,17 +102,25 @@ class GeofencedArmController(PlanFollowingController):
         return WSG_OPEN
 
     def source_cloud(self, context: Context) -> tuple[PointCloud, np.ndarray]:
-        """Returns the source bin's cloud (walls removed) and which of its points are this arm's:
-        those of the objects whose centre lies in its half beyond the dead band (an object across
-        the fence is the arm's whose half holds its centre; one in the dead band is nobody's)."""
+        """Returns the source bin's cloud (walls removed) on the arm's side of its virtual wall, and
+        which of those points are the arm's to take.
+
+        The arm's objects are those whose centre (their points' centroid, over the whole bin) lies
+        in its half beyond the band: an object across the fence is the arm's whose half holds its
+        centre, so the two arms never pull at one object. One whose centre lies in the dead band is
+        still tried (the housing turned along the fence may fit) but not required. Points beyond the
+        wall (the other half, the other arm) are left out: no grasp that keeps behind the wall can
+        touch them.
+        """
         clouds = [port.Eval(context) for port in self._clouds]
         cloud = region_cloud_from(clouds, self._cameras, self.workspace.source)
+        edge, fence = 0.5 * self.params.fence.band, self.workspace.fence
         p_WP = cloud.xyzs().T
         own = np.zeros(len(p_WP), dtype=bool)
         for members in object_members(cloud):
-            if self.workspace.fence.signed_distance(p_WP[members].mean(axis=0)) > self.dead_band_half_width:
-                own[members] = True
-        return cloud, own
+            own[members] = fence.signed_distance(p_WP[members].mean(axis=0)) > edge
+        mine = fence.signed_distance(p_WP) > edge
+        return subset(cloud, mine), own[mine]
 
 
 class GeofencedControllers:

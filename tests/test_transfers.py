@@ -1,0 +1,69 @@
+"""Carries and drops by object and phase (``evaluation.transfers``) on scripted monitor logs."""
+
+import numpy as np
+import pytest
+
+from bimanual.evaluation.monitors import TrialLog
+from bimanual.evaluation.transfers import transfers
+from bimanual.evaluation.tasks import get_task
+
+DT = 0.05
+
+
+@pytest.fixture(scope="module")
+def spawn():
+    return get_task("shared_bin").spawn(0)
+
+
+def _centre(spawn, region: str, dz: float = 0.0) -> np.ndarray:
+    return spawn.X_WR[region].multiply(np.asarray(spawn.scenario.regions[region].center, float)) + [0, 0, dz]
+
+
+def scripted_log(spawn, paths: dict[str, list[tuple[np.ndarray, bool]]]) -> TrialLog:
+    """A log in which each named object follows its path of (position, held by the left arm) samples;
+    the others stay where they started."""
+    names = list(spawn.object_poses)
+    steps = max(len(p) for p in paths.values())
+    log = TrialLog(arms=("left", "right"), objects=tuple(names))
+    for k in range(steps):
+        p, held = [], []
+        for name in names:
+            path = paths.get(name, [(spawn.object_poses[name].translation(), False)])
+            p_WO, holding = path[min(k, len(path) - 1)]
+            p.append(p_WO)
+            held.append([holding, False])
+        log.times.append(k * DT)
+        log.p_WO.append(np.array(p))
+        log.gripper_contact.append(np.array(held))
+        log.floor_contact.append(np.zeros(len(names), dtype=bool))
+        log.opening.append(np.zeros(2))
+        log.p_WG.append(np.zeros((2, 3)))
+    return log
+
+
+def test_a_delivery_a_carry_drop_a_bounce_and_a_push(spawn):
+    a, b, c, d = list(spawn.object_poses)[:4]
+    start = {n: spawn.object_poses[n].translation() for n in (a, b, c, d)}
+    up = _centre(spawn, "bin_source", 0.3)
+    over_destination = _centre(spawn, "bin_destination", 0.3)
+    floor = np.array([0.0, 0.9, 0.05])  # between the bins, outside both
+    log = scripted_log(spawn, {
+        a: [(start[a], True), (up, True), (over_destination, True), (_centre(spawn, "bin_destination"), False)],
+        b: [(start[b], True), (up, True), ((up + over_destination) / 2 + [0, 0.5, 0], False), (floor, False)],
+        c: [(start[c], True), (up, True), (over_destination, True), (over_destination, False), (floor, False)],
+        d: [(start[d], False), (floor, False)],
+    })
+    moved = transfers(spawn, log)
+    assert moved.carried == 3
+    assert [(drop.object_name, drop.phase, drop.arm) for drop in moved.drops] == [
+        (b, "carry", "left"), (c, "release", "left"), (d, "pushed", "")]
+    assert moved.by_phase() == {"carry": 1, "release": 1, "pushed": 1}
+
+
+def test_a_slip_back_into_the_source_bin_is_no_drop(spawn):
+    a = next(iter(spawn.object_poses))
+    start = spawn.object_poses[a].translation()
+    log = scripted_log(spawn, {a: [(start, True), (_centre(spawn, "bin_source", 0.3), True),
+                                   (_centre(spawn, "bin_source", 0.25), False), (start, False)]})
+    moved = transfers(spawn, log)
+    assert moved.carried == 1 and moved.drops == ()
