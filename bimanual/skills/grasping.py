@@ -19,8 +19,11 @@ feasible), and is scored by
 of those in the preferred half with ``prefer``; a grasp far from it lets the object pivot
 about the closing axis when lifted)
 
-and the cheapest wins. Everything is batched with numpy: the whole cloud is expressed in
-every candidate's gripper frame at once.
+and the cheapest wins. Everything is batched with numpy over candidates. The cloud check
+(``CloudChecks``) tries a sample of the cloud first, since a colliding pose touches many points,
+and the whole cloud (within the gripper's reach) only for the poses the sample clears; the
+points are expressed in the gripper frames in float32 blocks of poses, and each test decides
+exactly as on every point in every frame at once (``points_in_gripper_frames``).
 
     result = select_grasp(cloud, np.random.default_rng(0), obstacles=boxes)
     if result.found: X_WG = result.X_WG
@@ -1106,9 +1109,10 @@ def _balance(Gx_W: np.ndarray, p_WC: np.ndarray, p_WP: np.ndarray, object_radius
     """
     cross = np.einsum("fj,nj->fn", p_WC, p_WP)
     squared = np.sum(p_WP**2, axis=1)[None] - 2.0 * cross + np.sum(p_WC**2, axis=1)[:, None]
-    near = (squared <= object_radius**2).astype(float)  # (F, N)
-    centroid = np.einsum("fn,nj->fj", near, p_WP) / np.maximum(near.sum(axis=1), 1.0)[:, None]
-    offset = np.where(near.any(axis=1)[:, None], centroid - p_WC, 0.0)
+    near = squared <= object_radius**2  # (F, N)
+    count = np.count_nonzero(near, axis=1)
+    centroid = (near.astype(float) @ p_WP) / np.maximum(count, 1.0)[:, None]  # a sum: BLAS, not einsum
+    offset = np.where((count > 0)[:, None], centroid - p_WC, 0.0)
     offset -= np.sum(offset * Gx_W, axis=1, keepdims=True) * Gx_W
     return np.linalg.norm(offset, axis=1) / BALANCE_SCALE
 
