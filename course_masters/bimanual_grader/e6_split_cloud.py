@@ -1,8 +1,9 @@
 """E6: Algorithm 1's pieces: the split of the hand-over cloud, the candidate frames, and the
 between-the-fingers test (``giver_points``, ``candidate_frames``, ``between_fingers``).
 
-The references are the library's own (``bimanual.skills.handover_grasp``); a notebook function that
-calls them, or the library's point-in-box and closing-box tests, scores zero for that part. Test points
+The references implement the handout's definitions here (the library's ``bimanual.skills.handover_grasp``
+does the same with settings of its own); a notebook function that calls the library's routines, or its
+point-in-box and closing-box tests, scores zero for that part. Test points
 closer than ``AMBIGUOUS_M`` to a box face are left out, so rounding never decides a case.
 """
 
@@ -22,10 +23,24 @@ LIBRARY = Forbidden(
                "sample_candidates", "first_feasible_rolls"}))
 
 
-def reference_giver(p_WP: np.ndarray, X_WG, opening: float, margin: float) -> np.ndarray:
-    from bimanual.skills.handover_grasp import giver_mask
+ARM_HALF_WIDTH_M, ARM_DEPTH_M = 0.4, 0.6
+"""The arm box behind the giver's palm, as the handout defines it."""
 
-    return giver_mask(p_WP, X_WG, opening, margin=margin)
+
+def reference_giver(p_WP: np.ndarray, X_WG, opening: float, margin: float) -> np.ndarray:
+    """The handout's split: in the palm, finger or arm box (in G), each half size grown by ``margin``."""
+    from bimanual.skills.grasping import wsg_gripper_model
+
+    boxes = wsg_gripper_model(0.5 * opening).boxes_G
+    front = boxes[0, 1, 1]
+    arm = np.array([[-ARM_HALF_WIDTH_M, front - ARM_DEPTH_M, -ARM_HALF_WIDTH_M],
+                    [ARM_HALF_WIDTH_M, front, ARM_HALF_WIDTH_M]])
+    p_GP = (np.asarray(p_WP, float) - X_WG.translation()) @ X_WG.rotation().matrix()
+    inside = np.zeros(len(p_GP), dtype=bool)
+    for lower, upper in [*boxes, arm]:
+        centre, half = 0.5 * (lower + upper), 0.5 * (upper - lower) + margin
+        inside |= np.all(np.abs(p_GP - centre) <= half, axis=1)
+    return inside
 
 
 def random_pose(rng: np.random.Generator):
@@ -72,10 +87,17 @@ def split(sub: Submission, scenes: int, stream: int) -> str:
     return f"{total} points in {scenes} scenes split as the reference does"
 
 
-def reference_frames(n_W, approach_W=(1.0, 0.0, 0.0), fallback_W=(0.0, 1.0, 0.0)) -> np.ndarray:
-    from bimanual.skills.handover_grasp import candidate_frames
-
-    return candidate_frames(n_W, approach_W, fallback_W, 0.05)
+def reference_frames(n_W, approach_W=(1.0, 0.0, 0.0), fallback_W=(0.0, 1.0, 0.0), tol: float = 0.05) -> np.ndarray:
+    """Algorithm 1's rotations as the handout defines them: G_x = N_p, G_y = a projected off G_x (the
+    fallback where that projection is shorter than ``tol``), G_z = G_x x G_y."""
+    Gx = np.asarray(n_W, float) / np.linalg.norm(n_W, axis=1, keepdims=True)
+    a = np.asarray(approach_W, float) / np.linalg.norm(approach_W)
+    b = np.asarray(fallback_W, float) / np.linalg.norm(fallback_W)
+    Gy = a - (Gx @ a)[:, None] * Gx
+    degenerate = np.linalg.norm(Gy, axis=1) < tol
+    Gy[degenerate] = b - (Gx[degenerate] @ b)[:, None] * Gx[degenerate]
+    Gy /= np.linalg.norm(Gy, axis=1, keepdims=True)
+    return np.stack([Gx, Gy, np.cross(Gx, Gy)], axis=-1)
 
 
 def frames(sub: Submission) -> str:

@@ -2,11 +2,14 @@
 distance along the interpolated paths (``segment_min_distances``), positions at any time
 (``positions_at``) and the first depth whose paths keep the distance (``first_safe_depth``).
 
-References: ``bimanual.planning.recursive_planner`` (``plan_recursive``, ``JointPlan``); the QCQP step
-itself may be the library's ``solve_step_exact`` (E4 is where it is graded).
+The references implement Algorithm 2 as the handout states it (the library's ``plan_recursive`` and
+``JointPlan`` do the same, and a notebook function that calls them scores zero); the QCQP step itself
+may be the library's ``solve_step_exact`` (E4 is where it is graded).
 """
 
 from __future__ import annotations
+
+import dataclasses as dc
 
 import numpy as np
 
@@ -19,13 +22,49 @@ LIBRARY = Forbidden(("bimanual.planning.recursive_planner", "pydrake.trajectorie
 MAX_DEPTH = 6
 
 
-def reference_plan(s1, s2, e1, e2, depth: int, t0: float, t1: float, d: float):
-    from pydrake.math import RigidTransform
+@dc.dataclass(frozen=True)
+class Plan:
+    """Key-frame times and both arms' positions."""
 
-    from bimanual.planning.recursive_planner import plan_recursive
+    times: np.ndarray
+    P1: np.ndarray
+    P2: np.ndarray
 
-    return plan_recursive(RigidTransform(s1), RigidTransform(s2), RigidTransform(e1), RigidTransform(e2),
-                          depth, t0, t1, d)
+    def positions(self) -> tuple[np.ndarray, np.ndarray]:
+        return self.P1, self.P2
+
+    def segment_min_distances(self) -> np.ndarray:
+        """The exact minimum of |p1 - p2| on each segment: the origin's distance to [r_a, r_b]."""
+        r = self.P1 - self.P2
+        ra, dr = r[:-1], np.diff(r, axis=0)
+        length2 = np.einsum("ij,ij->i", dr, dr)
+        tau = np.clip(-np.einsum("ij,ij->i", ra, dr) / np.where(length2 > 0, length2, 1.0), 0.0, 1.0)
+        return np.linalg.norm(ra + tau[:, None] * dr, axis=1)
+
+    def min_distance(self) -> float:
+        return float(self.segment_min_distances().min())
+
+
+class Infeasible(Exception):
+    """A step of the recursion has no solution."""
+
+
+def reference_plan(s1, s2, e1, e2, depth: int, t0: float, t1: float, d: float) -> Plan:
+    """Algorithm 2 as the handout states it, with the library's exact QCQP step."""
+    from bimanual.planning.qcqp import solve_step_exact
+
+    times, P1, P2 = np.array([t0, t1], float), np.array([s1, e1], float), np.array([s2, e2], float)
+    for _ in range(depth):
+        n = len(times)
+        new_t, new1, new2 = np.empty(2 * n - 1), np.empty((2 * n - 1, 3)), np.empty((2 * n - 1, 3))
+        new_t[::2], new1[::2], new2[::2] = times, P1, P2
+        for i in range(n - 1):
+            step = solve_step_exact(P1[i], P1[i + 1], P2[i], P2[i + 1], d)
+            if not step.feasible:
+                raise Infeasible(step.reason)
+            new_t[2 * i + 1], new1[2 * i + 1], new2[2 * i + 1] = 0.5 * (times[i] + times[i + 1]), step.p1, step.p2
+        times, P1, P2 = new_t, new1, new2
+    return Plan(times, P1, P2)
 
 
 def reference_safe_depth(s1, s2, e1, e2, t0, t1, d, fraction) -> tuple[int, float]:
@@ -42,8 +81,6 @@ def reference_safe_depth(s1, s2, e1, e2, t0, t1, d, fraction) -> tuple[int, floa
 
 def crossing(rng: np.random.Generator) -> tuple:
     """Two grippers that swap sides (their straight paths meet), times and a distance."""
-    from bimanual.planning.recursive_planner import PlanningError
-
     while True:
         s1, s2 = rng.uniform([0.3, 0.2, 0.1], [0.7, 0.5, 0.4]), rng.uniform([0.3, -0.5, 0.1], [0.7, -0.2, 0.4])
         e1, e2 = s2 + rng.normal(0, 0.05, 3), s1 + rng.normal(0, 0.05, 3)
@@ -51,7 +88,7 @@ def crossing(rng: np.random.Generator) -> tuple:
         t1, d = t0 + float(rng.uniform(1, 4)), float(rng.uniform(0.12, 0.25))
         try:
             reference_plan(s1, s2, e1, e2, 2, t0, t1, d)
-        except PlanningError:
+        except Infeasible:
             continue
         return s1, s2, e1, e2, t0, t1, d
 
@@ -91,11 +128,7 @@ def distances(sub: Submission) -> str:
         plan = reference_plan(s1, s2, e1, e2, depth, t0, t1, d)
         P1, P2 = plan.positions()
         P2 = P2 + rng.normal(0, 0.02, P2.shape)  # segments whose closest point is inside, at an end, or both
-        from bimanual.planning.recursive_planner import JointPlan
-        from pydrake.math import RigidTransform
-
-        want = JointPlan(plan.times, [RigidTransform(p) for p in P1], [RigidTransform(p) for p in P2]
-                         ).segment_min_distances()
+        want = Plan(plan.times, P1, P2).segment_min_distances()
         got = array(sub.call("segment_min_distances", P1, P2), "segment_min_distances", want.shape)
         k = int(np.argmax(np.abs(got - want)))
         expect(abs(got[k] - want[k]) < 1e-9, f"segment {k} from r_a = {np.round(P1[k] - P2[k], 4).tolist()} to "
