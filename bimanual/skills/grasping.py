@@ -742,8 +742,9 @@ def _touches_obstacles(
     extent_A = rotated(np.abs(R_WG), half_A)  # (M, A, 3)
     extent_O = np.einsum("oij,oj->oi", np.abs(R_WO), half_O)  # (O, 3)
     close = np.ones((len(half_A), len(p_WO), len(R_WG)), dtype=bool)  # (A, O, M): poses innermost
+    center, extent = np.ascontiguousarray(p_WA.transpose(2, 1, 0)), np.ascontiguousarray(extent_A.transpose(2, 1, 0))
     for i in range(3):
-        gap = np.abs(p_WA[:, :, i].T[:, None, :] - p_WO[None, :, i, None]) - extent_A[:, :, i].T[:, None, :]
+        gap = np.abs(center[i][:, None, :] - p_WO[None, :, i, None]) - extent[i][:, None, :]
         close &= gap - extent_O[None, :, i, None] <= 0.0
     a, o, m = np.nonzero(close)
     touches = np.zeros(len(R_WG), dtype=bool)
