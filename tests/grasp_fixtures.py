@@ -76,7 +76,8 @@ def run_case(arrays: dict[str, np.ndarray], case: dict) -> tuple[GraspResult | H
     if case["kind"] == "bin":
         target = None
         if case.get("target") is not None:
-            target = make_cloud(*(arrays[f"cloud/{case['cloud']}/{f}"][arrays[case["target"]]] for f in ("xyz", "normals")))
+            rows = arrays[case["target"]]
+            target = make_cloud(*(arrays[f"cloud/{case['cloud']}/{f}"][rows] for f in ("xyz", "normals")))
         obstacles = []
         if case.get("obstacles") is not None:
             X, size = arrays[f"{case['obstacles']}/X"], arrays[f"{case['obstacles']}/size"]
@@ -122,7 +123,8 @@ def differences(expected: dict[str, np.ndarray], actual: dict[str, np.ndarray]) 
                 gap = np.where(a == b, 0.0, np.abs(a - b))
             same = (np.isnan(a) & np.isnan(b)) | (gap <= TOLERANCE)
             if not same.all():
-                problems.append(f"{key}: differs by up to {np.max(np.where(same, 0.0, np.nan_to_num(gap, nan=np.inf)))}")
+                worst = np.max(np.where(same, 0.0, np.nan_to_num(gap, nan=np.inf)))
+                problems.append(f"{key}: differs by up to {worst}")
         elif not np.array_equal(a, b):
             problems.append(f"{key}: {b!r}, recorded {a!r}")
     return problems

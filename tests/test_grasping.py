@@ -286,7 +286,8 @@ def test_cloud_checks_decide_as_every_point_in_every_frame(seed):
 
     cloud = box_surface_cloud([0.05, 0.15, 0.06], RigidTransform(RollPitchYaw(0, 0, 0.3), [0.2, 0.1, 0.03]), 0.004)
     far = box_surface_cloud([0.1, 0.1, 0.1], RigidTransform([0.8, 0.1, 0.05]), 0.004)  # beyond the gripper's reach
-    p_WP, gripper, params = np.concatenate([cloud.xyzs(), far.xyzs()], axis=1).T.astype(float), open_gripper(), GraspParams()
+    p_WP = np.concatenate([cloud.xyzs(), far.xyzs()], axis=1).T.astype(float)
+    gripper, params = open_gripper(), GraspParams()
     R, p = _candidate_poses(cloud, 20, seed)
     collide, closing = _reference_masks(R, p, p_WP, gripper, params)
     ok = ~collide & (closing.sum(axis=1) >= params.min_points)

@@ -713,8 +713,8 @@ def face_shares(p_WS: np.ndarray, n_WS: np.ndarray, p_WO: np.ndarray, n_WO: np.n
     Returns:
         Shares in [0, 1], shape (K,) (1 for a point with no neighbours but itself).
     """
-    # A KD-tree finds the pairs about within the radius; each is then decided by the distance
-    # np.linalg.norm gives it over all pairs (the same value for a pair as for the whole array).
+    # A KD-tree finds the pairs within the radius (and a hair beyond); each is decided by the
+    # distance np.linalg.norm gives it, which is the same for a pair alone as in the full array.
     lists = cKDTree(p_WO).query_ball_point(p_WS, radius + 1e-6)
     k = np.repeat(np.arange(len(p_WS)), [len(found) for found in lists])
     n = np.concatenate([np.asarray(found, dtype=np.intp) for found in lists]) if len(k) else k
@@ -787,7 +787,7 @@ def select_handover_grasp(
 ) -> HandoverGraspResult:
     """Selects the receiver's grasp on the object the giver holds (Algorithm 1, Eq. 1).
 
-    Splits the cloud, samples candidates, rejects the infeasible ones (``check_handover_candidates``,
+    Splits the cloud (``split_cloud``'s mask), samples candidates, rejects the infeasible ones (``check_handover_candidates``,
     then ``_hold_rejections``), centres the others between the pads if ``params.center``, and
     scores the feasible ones by Eq. 1.
 
@@ -804,7 +804,7 @@ def select_handover_grasp(
         The cheapest feasible candidate (ties: ``rank``), or ``HandoverGraspResult.none(reason)``.
     """
     gripper = gripper or open_gripper()
-    on_giver = giver_mask(cloud.xyzs().T, X_WG_giver, giver_opening, giver_gripper, params.split_margin)  # split_cloud
+    on_giver = giver_mask(cloud.xyzs().T, X_WG_giver, giver_opening, giver_gripper, params.split_margin)
     p_WO, n_WO = _cloud_arrays(cloud, ~on_giver)
     p_WL = cloud.xyzs().T[on_giver].astype(float)
     sizes = dict(num_object_points=len(p_WO), num_gripper_points=len(p_WL))
