@@ -787,9 +787,9 @@ def select_handover_grasp(
 ) -> HandoverGraspResult:
     """Selects the receiver's grasp on the object the giver holds (Algorithm 1, Eq. 1).
 
-    Splits the cloud (``split_cloud``'s mask), samples candidates, rejects the infeasible ones (``check_handover_candidates``,
-    then ``_hold_rejections``), centres the others between the pads if ``params.center``, and
-    scores the feasible ones by Eq. 1.
+    Splits the cloud (``split_cloud``'s mask), samples candidates, rejects the infeasible ones
+    (``check_handover_candidates``, then ``_hold_rejections``), centres the others between the
+    pads if ``params.center``, and scores the feasible ones by Eq. 1.
 
     Args:
         cloud: World-frame cloud of the hand-over zone with outward normals (``region_cloud``).
