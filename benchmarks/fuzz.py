@@ -179,6 +179,8 @@ DESIGN_NAMES = ["geofenced", "signaling", "single", "single_clearance", "nope", 
 TASK_NAMES = ["shared_bin", "handover", "crossing", "elsewhere"]
 NUMBERS = st.one_of(st.integers(-3, 12).map(str), st.sampled_from(["nan", "inf", "-inf", "1e999", "-0", "", "x", "2.5",
                                                                    "0", "1", "100000", "3"]))
+COUNTS = st.one_of(st.integers(-3, 4).map(str), st.sampled_from(["nan", "inf", "1e999", "-0", "", "x", "2.5"]))
+"""Trial counts: small, since a valid command line runs them all (canned, but each one is saved)."""
 
 
 def command_lines(paths: dict[str, str]) -> st.SearchStrategy[list[str]]:
@@ -186,7 +188,7 @@ def command_lines(paths: dict[str, str]) -> st.SearchStrategy[list[str]]:
     path_values = st.sampled_from(sorted(paths.values()))
     options = {
         "--design": st.sampled_from(DESIGN_NAMES), "--task": st.sampled_from(TASK_NAMES), "--seed": NUMBERS,
-        "--trials": NUMBERS, "--workers": NUMBERS, "--time-limit": NUMBERS, "--wall-time-factor": NUMBERS,
+        "--trials": COUNTS, "--workers": NUMBERS, "--time-limit": NUMBERS, "--wall-time-factor": NUMBERS,
         "--timeout": NUMBERS, "--json": path_values, "--record": path_values, "--out": path_values,
         "--designs": st.sampled_from(DESIGN_NAMES), "--tasks": st.sampled_from(TASK_NAMES), "--bogus": NUMBERS,
     }
@@ -292,6 +294,8 @@ def _count(kind: str, examples: int, strategy, check, tally: dict) -> None:
     """Runs ``check`` on ``examples`` inputs, counting outcomes and tracebacks into ``tally[kind]``."""
     counts = tally.setdefault(kind, {"inputs_tried": 0, "valid": 0, "clear error": 0, "tracebacks": 0,
                                      "first_tracebacks": []})
+    if examples < 1:
+        return
 
     @settings(max_examples=examples, **FUZZ_SETTINGS)
     @given(strategy)
