@@ -11,58 +11,92 @@ Two clouds, each fused from its region's three cameras with normals (``region_cl
 Each selection uses a different seed. Prints JSON: ``median_s``/``p95_s`` (bin) and
 ``handover_median_s``/``handover_p95_s`` (wall time), ``cpu_median_s``/``handover_cpu_median_s``
 (the process's CPU time: what the selection costs when other processes share the cores), the
-number of candidates and the cloud sizes.
+number of candidates and the cloud sizes. ``--compare REV`` also times the two modules as they
+are at git revision REV on the same inputs, each seed by both in turn, and adds their medians
+under ``compare``.
 
     .venv/bin/python benchmarks/grasp_selection.py [--repeats 30] [--candidates 100] [--object 003_cracker_box]
+    .venv/bin/python benchmarks/grasp_selection.py --compare HEAD~5
 """
 
 from __future__ import annotations
 
 import argparse
+import importlib
 import json
 import statistics
+import subprocess
+import sys
+import tempfile
 import time
+from collections.abc import Callable
+from pathlib import Path
+from types import ModuleType
 
 import numpy as np
 
-from bimanual.evaluation.lift_trial import bin_grasp_inputs
-from bimanual.skills.grasping import open_gripper, select_grasp
+import bimanual.skills.grasping as grasping
+import bimanual.skills.handover_grasp as handover_grasp
 from bimanual.course.scenes import handover_scene
-from bimanual.skills.handover_grasp import HandoverGraspParams, HandoverGraspResult, select_handover_grasp
+from bimanual.evaluation.lift_trial import bin_grasp_inputs
 from bimanual.station.models import OBJECTS
 from bimanual.station.spawning import object_scene
 
+MODULES = ("grasping", "handover_grasp")
 
-def time_calls(call, repeats: int) -> dict:
-    """Returns the median and 95th percentile wall time (s) of ``call(seed)`` over seeds, and the
-    median CPU time of the process."""
-    call(repeats)  # warm up (caches, first allocations) on a seed not timed
-    times, cpu = [], []
+
+def time_calls(calls: dict[str, Callable[[int], object]], repeats: int) -> dict[str, dict]:
+    """Returns, per call, the median and 95th percentile wall time (s) of ``call(seed)`` over
+    seeds and the median CPU time of the process; the calls take turns on each seed."""
+    for call in calls.values():
+        call(repeats)  # warm up (caches, first allocations) on a seed not timed
+    wall: dict[str, list[float]] = {name: [] for name in calls}
+    cpu: dict[str, list[float]] = {name: [] for name in calls}
     for seed in range(repeats):
-        start, start_cpu = time.perf_counter(), time.process_time()
-        call(seed)
-        times.append(time.perf_counter() - start)
-        cpu.append(time.process_time() - start_cpu)
-    return {"median_s": round(statistics.median(times), 5), "p95_s": round(float(np.percentile(times, 95)), 5),
-            "cpu_median_s": round(statistics.median(cpu), 5)}
+        for name, call in calls.items():
+            start, start_cpu = time.perf_counter(), time.process_time()
+            call(seed)
+            wall[name].append(time.perf_counter() - start)
+            cpu[name].append(time.process_time() - start_cpu)
+    return {name: {"median_s": round(statistics.median(wall[name]), 5),
+                   "p95_s": round(float(np.percentile(wall[name], 95)), 5),
+                   "cpu_median_s": round(statistics.median(cpu[name]), 5)} for name in calls}
 
 
-def bin_case(object_name: str, repeats: int, candidates: int) -> dict:
-    """Times grasp selection on the cloud of a bin holding one object."""
+def modules_at(revision: str) -> dict[str, ModuleType]:
+    """Imports ``bimanual/skills/{grasping,handover_grasp}.py`` as of a git revision, as
+    ``grasping_at_revision`` and ``handover_grasp_at_revision`` (the second importing the first)."""
+    root, folder = Path(__file__).resolve().parent.parent, Path(tempfile.mkdtemp(prefix="grasp_selection_"))
+    for name in MODULES:
+        shown = subprocess.run(["git", "-C", str(root), "show", f"{revision}:bimanual/skills/{name}.py"],
+                               capture_output=True, text=True)
+        if shown.returncode != 0:
+            raise SystemExit(f"--compare {revision}: git show bimanual/skills/{name}.py failed: {shown.stderr.strip()}")
+        text = shown.stdout.replace("from bimanual.skills.grasping import", "from grasping_at_revision import")
+        (folder / f"{name}_at_revision.py").write_text(text)
+    sys.path.insert(0, str(folder))
+    return {name: importlib.import_module(f"{name}_at_revision") for name in MODULES}
+
+
+def bin_case(object_name: str, repeats: int, candidates: int, versions: dict[str, dict[str, ModuleType]]) -> dict:
+    """Times grasp selection on the cloud of a bin holding one object, with each version's module."""
     cloud, walls = bin_grasp_inputs(object_scene(object_name, np.random.default_rng(0)))
-    gripper = open_gripper()
 
-    def select(seed: int) -> None:
-        select_grasp(cloud, np.random.default_rng(seed), candidates, obstacles=walls, gripper=gripper)
+    def select(module: ModuleType) -> Callable[[int], object]:
+        gripper = module.open_gripper()
+        return lambda seed: module.select_grasp(cloud, np.random.default_rng(seed), candidates, obstacles=walls,
+                                                gripper=gripper)
 
-    return {**time_calls(select, repeats), "points": cloud.size()}
+    timing = time_calls({version: select(m["grasping"]) for version, m in versions.items()}, repeats)
+    timing["current"]["points"] = cloud.size()
+    return timing
 
 
 # ---------------------------------------------------------------------------------------------
 # Hand-over: the receiver's grasp (bimanual.skills.handover_grasp, Algorithm 1 and Eq. 1)
 
 
-def handover_case(object_name: str, repeats: int, candidates: int) -> dict:
+def handover_case(object_name: str, repeats: int, candidates: int, versions: dict[str, dict[str, ModuleType]]) -> dict:
     """Times the receiver's grasp selection on the station's hand-over zone cloud.
 
     ``handover_scene`` poses the left arm (inverse kinematics) holding the object; each call of
@@ -70,22 +104,24 @@ def handover_case(object_name: str, repeats: int, candidates: int) -> dict:
     """
     scene = handover_scene(object_name)
     cloud = scene.cloud()
-    params = HandoverGraspParams(num_candidates=candidates)
 
-    def select(seed: int) -> HandoverGraspResult:
-        return select_handover_grasp(cloud, scene.X_WG_giver, scene.giver_opening, np.random.default_rng(seed), params)
+    def select(module: ModuleType) -> Callable[[int], object]:
+        params = module.HandoverGraspParams(num_candidates=candidates)
+        return lambda seed: module.select_handover_grasp(cloud, scene.X_WG_giver, scene.giver_opening,
+                                                         np.random.default_rng(seed), params)
 
-    timing = time_calls(select, repeats)
-    results = [select(seed) for seed in range(repeats)]
-    return {
-        "handover_median_s": timing["median_s"],
-        "handover_p95_s": timing["p95_s"],
-        "handover_cpu_median_s": timing["cpu_median_s"],
+    calls = {version: select(m["handover_grasp"]) for version, m in versions.items()}
+    timing = time_calls(calls, repeats)
+    results = [calls["current"](seed) for seed in range(repeats)]
+    found = {
         "handover_points": cloud.size(),
         "handover_grasp_found": results[0].found,
         "handover_found_fraction": float(np.mean([r.found for r in results])),
         "handover_mean_feasible": float(np.mean([r.num_feasible for r in results])),
     }
+    named = {version: {f"handover_{k}": v for k, v in t.items()} for version, t in timing.items()}
+    named["current"].update(found)
+    return named
 
 
 # ---------------------------------------------------------------------------------------------
@@ -97,16 +133,24 @@ def main(argv: list[str] | None = None) -> dict:
     parser.add_argument("--candidates", type=int, default=100, help="candidates per selection (both)")
     parser.add_argument("--object", default="003_cracker_box", choices=OBJECTS, help="the object in the bin")
     parser.add_argument("--handover-object", default="004_sugar_box", choices=OBJECTS)
+    parser.add_argument("--compare", metavar="REV", help="also time the modules as of this git revision")
     args = parser.parse_args(argv)
+    versions = {"current": {"grasping": grasping, "handover_grasp": handover_grasp}}
+    if args.compare:
+        versions[args.compare] = modules_at(args.compare)
+    bins = bin_case(args.object, args.repeats, args.candidates, versions)
+    handovers = handover_case(args.handover_object, args.repeats, args.candidates, versions)
     result = {
         "benchmark": "grasp_selection",
         "candidates": args.candidates,
         "repeats": args.repeats,
         "object": args.object,
-        **bin_case(args.object, args.repeats, args.candidates),
+        **bins["current"],
         "handover_object": args.handover_object,
-        **handover_case(args.handover_object, args.repeats, args.candidates),
+        **handovers["current"],
     }
+    if args.compare:
+        result["compare"] = {"revision": args.compare, **bins[args.compare], **handovers[args.compare]}
     print(json.dumps(result, indent=2))
     return result
 
