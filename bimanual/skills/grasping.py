@@ -634,12 +634,15 @@ class _BoxPlan:
         """Returns (touching: in any of the swept boxes, between: in the closing box) per point.
 
         Args:
-            xyz: Float32 gripper-frame coordinates, shape (3, ...).
+            xyz: Float32 gripper-frame coordinates, shape (3, ...) (may be overwritten).
         """
         inside: list[np.ndarray | None] = [None] * len(self._boxes)
         for axis in (2, 0, 1):
             c = xyz[axis]
-            a = np.abs(c) if axis != 1 else None
+            if all(box[axis][1] for box in self._boxes):  # only |coordinate| is tested: in place
+                c = a = np.abs(c, out=c)
+            else:
+                a = np.abs(c) if axis != 1 else None
             done: dict[tuple, np.ndarray] = {}  # boxes sharing a bound share its comparison
             for b, box in enumerate(self._boxes):
                 _, absolute, lo, hi = box[axis]
