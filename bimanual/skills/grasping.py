@@ -739,8 +739,8 @@ def _touches_obstacles(
 ) -> np.ndarray:
     """Returns which poses have a gripper box (M poses x A boxes) overlapping an obstacle (O).
 
-    World-aligned bounding boxes rule most pairs out; the separating-axis test decides the rest,
-    first one pair per pose, then the other pairs of the poses still clear.
+    World-aligned bounding boxes rule most pairs out; the separating-axis test decides the rest
+    (where they are many, first one pair per pose, then the other pairs of the poses still clear).
     """
     extent_A = rotated(np.abs(R_WG), half_A)  # (M, A, 3)
     extent_O = np.einsum("oij,oj->oi", np.abs(R_WO), half_O)  # (O, 3)
@@ -753,7 +753,7 @@ def _touches_obstacles(
     touches = np.zeros(len(R_WG), dtype=bool)
     first = np.zeros(len(m), dtype=bool)
     first[np.unique(m, return_index=True)[1]] = True  # one pair per pose first: most poses are settled by it
-    for pairs in (first, ~first):
+    for pairs in (first, ~first) if len(m) > 256 else (np.ones(len(m), dtype=bool),):
         pairs &= ~touches[m]
         mp, ap, op = m[pairs], a[pairs], o[pairs]
         touches[mp[boxes_overlap(R_WG[mp], p_WA[mp, ap], half_A[ap], R_WO[op], p_WO[op], half_O[op])]] = True
