@@ -227,14 +227,16 @@ class BinPicker:
         obstacles: Boxes no gripper may touch (the bin's walls, a virtual wall).
         gripper: The gripper shape the candidates are checked with (open fingers by default).
         prefer_object: The design's object preference (see ``free_first``).
+        approach: The preferred approach direction for an object (default: straight down).
     """
 
     def __init__(self, arm: str, params: PickingParams, rng: np.random.Generator, reach: Reach,
                  obstacles: Sequence[Box] = (), gripper: GripperModel | None = None,
-                 prefer_object: Callable[[PointCloud], float] | None = None):
+                 prefer_object: Callable[[PointCloud], float] | None = None,
+                 approach: Callable[[PointCloud], np.ndarray] | None = None):
         self.arm, self.params, self._rng, self._reach = arm, params, rng, reach
         self.obstacles, self.gripper = tuple(obstacles), gripper or open_gripper()
-        self.prefer_object = prefer_object
+        self.prefer_object, self.approach = prefer_object, approach
         self.trace: list[Decision] = []
 
     def takeable(self, cloud: PointCloud, state: PickState) -> np.ndarray:
@@ -301,9 +303,10 @@ class BinPicker:
         grasp, or (None, None, the last selection, tried)."""
         params, tried, grasp = self.params, [], None
         for target in objects[: params.objects_per_search]:
+            approach_W = self.approach(target) if self.approach else (0.0, 0.0, -1.0)
             grasp = select_grasp(cloud, self._rng, params.num_candidates * (1 + state.searches),
-                                 obstacles=self.obstacles, prefer=params.prefer, gripper=self.gripper,
-                                 target=target, params=params.grasp)
+                                 obstacles=self.obstacles, approach_W=approach_W, prefer=params.prefer,
+                                 gripper=self.gripper, target=target, params=params.grasp)
             X_WG, why = self._reachable(grasp, q, X_now, state) if grasp.found else (None, grasp.reason)
             tried.append((tuple(np.round(target.xyzs()[:, np.argmax(target.xyzs()[2])].astype(float), 3).tolist()), why or "grasp"))
             if X_WG is not None:

@@ -19,7 +19,7 @@ from bimanual.designs.base import ControllerStats
 from bimanual.designs.geofenced.modes import ACTIVITIES, TABLE, GeofencedMemory, Mode, Percepts
 from bimanual.designs.geofenced.params import GeofenceParams
 from bimanual.designs.geofenced.workspace import (ArmWorkspace, arm_workspaces, dead_band_half_width,
-                                                  dead_band_objects, fence_gripper)
+                                                  dead_band_objects, fence_gripper, lean_away)
 from bimanual.planning.geofence import in_own_half, virtual_wall
 from bimanual.skills import state_machine
 from bimanual.skills.bin_picking import BinPicker, default_reach
@@ -66,7 +66,7 @@ class GeofencedArmController(PlanFollowingController):
         self.plant = controller_plant
         obstacles = (*workspace.source.obstacles, virtual_wall(workspace.fence, params.fence.band))
         self.picker = BinPicker(self.arm, params.picking, rng, default_reach(controller_plant, params.picking.approach_distance),
-                                obstacles, gripper)
+                                obstacles, gripper, approach=lambda target: lean_away(workspace.fence, params, gripper, target))
         self._plant_context = controller_plant.CreateDefaultContext()
         self._cameras = cameras
         self._iiwa_state = self.DeclareVectorInputPort("iiwa_state", 2 * controller_plant.num_positions())

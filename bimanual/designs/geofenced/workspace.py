@@ -12,6 +12,7 @@ import dataclasses as dc
 import numpy as np
 from pydrake.geometry import Box as BoxShape
 from pydrake.math import RigidTransform
+from pydrake.perception import PointCloud
 from pydrake.systems.framework import Diagram
 
 from bimanual.designs.geofenced.params import GeofenceParams, PathParams
@@ -172,6 +173,31 @@ def dead_band_half_width(params: GeofenceParams, gripper: GripperModel | None = 
     """
     boxes = (gripper or open_gripper()).boxes_G
     return 0.5 * params.fence.band + float(np.max(np.abs(boxes[:, :, 2])))
+
+
+def lean_away(fence: Plane, params: GeofenceParams, gripper: GripperModel, target: PointCloud) -> np.ndarray:
+    """Returns the approach direction for a grasp on ``target``: straight down, or leaning away from
+    the fence just enough that the wrist above an object at the fence clears the virtual wall.
+
+    With the pads over the object's centre, at distance d from the plane, the wrist (the last of
+    the gripper's boxes, ``fence_gripper``) spans d -/+ its half-width w, h above the pads; leaning
+    the approach by phi moves it h sin(phi) away, so phi = asin((wall + w - d) / h) clears the wall.
+    The grasp search's rolls still try other tilts around it.
+
+    Args:
+        fence: The geofence, normal into the arm's half.
+        params: The design's settings.
+        gripper: ``fence_gripper``'s model (its last box is the wrist).
+        target: The object's points.
+
+    Returns:
+        The approach direction G_y (unit, world).
+    """
+    wrist = gripper.boxes_G[-1]
+    w, h = 0.5 * float(wrist[1, 2] - wrist[0, 2]), float(gripper.pad_center_G[1] - wrist[1, 1])
+    d = float(fence.signed_distance(target.xyzs().T.mean(axis=0)))
+    lean = np.arcsin(np.clip((0.5 * params.fence.band + w - d) / h, 0.0, 1.0))
+    return np.array([0.0, 0.0, -np.cos(lean)]) - np.sin(lean) * fence.normal  # fingers toward the fence, wrist away
 
 
 def dead_band_objects(spawn, fence: Plane, params: GeofenceParams) -> list[str]:
