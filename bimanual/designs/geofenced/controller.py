@@ -30,9 +30,9 @@ from bimanual.skills.controller import (
     gripper_pose,
     region_cloud_from,
 )
-from bimanual.skills.grasping import GripperModel
+from bimanual.skills.grasping import GripperModel, remove_gripper_points
 from bimanual.skills.motion import add_pose_controller
-from bimanual.skills.perception import camera_pose, object_members, subset
+from bimanual.skills.perception import camera_pose, subset
 from bimanual.skills.trajectories import WSG_OPEN
 from bimanual.station.builder import station_plant
 from bimanual.station.scenario import Scenario
@@ -65,6 +65,7 @@ class GeofencedArmController(PlanFollowingController):
         self.arm = workspace.arm_name
         self.plant = controller_plant
         obstacles = (*workspace.source.obstacles, virtual_wall(workspace.fence, params.fence.band))
+        self.dead_band_half_width = dead_band_half_width(params)
         self.picker = BinPicker(self.arm, params.picking, rng, default_reach(controller_plant, params.picking.approach_distance),
                                 obstacles, gripper, approach=lambda target: lean_away(workspace.fence, params, gripper, target))
         self._plant_context = controller_plant.CreateDefaultContext()
@@ -102,25 +103,18 @@ class GeofencedArmController(PlanFollowingController):
         return WSG_OPEN
 
     def source_cloud(self, context: Context) -> tuple[PointCloud, np.ndarray]:
-        """Returns the source bin's cloud (walls removed) on the arm's side of its virtual wall, and
-        which of those points are the arm's to take.
-
-        The arm's objects are those whose centre (their points' centroid, over the whole bin) lies
-        in its half beyond the band: an object across the fence is the arm's whose half holds its
-        centre, so the two arms never pull at one object. One whose centre lies in the dead band is
-        still tried (the housing turned along the fence may fit) but not required. Points beyond the
+        """Returns the source bin's cloud (walls removed, its own gripper's points dropped) on the
+        arm's side of its virtual wall, and which of those points are the arm's to take: those
+        beyond the dead band, where the housing turned along the fence still fits. Points beyond the
         wall (the other half, the other arm) are left out: no grasp that keeps behind the wall can
         touch them.
         """
         clouds = [port.Eval(context) for port in self._clouds]
         cloud = region_cloud_from(clouds, self._cameras, self.workspace.source)
-        edge, fence = 0.5 * self.params.fence.band, self.workspace.fence
-        p_WP = cloud.xyzs().T
-        own = np.zeros(len(p_WP), dtype=bool)
-        for members in object_members(cloud):
-            own[members] = fence.signed_distance(p_WP[members].mean(axis=0)) > edge
-        mine = fence.signed_distance(p_WP) > edge
-        return subset(cloud, mine), own[mine]
+        cloud = remove_gripper_points(cloud, self.initial_pose(context, self.arm), self.picker.gripper)
+        d = self.workspace.fence.signed_distance(cloud.xyzs().T)
+        mine = d > 0.5 * self.params.fence.band
+        return subset(cloud, mine), d[mine] > self.dead_band_half_width
 
 
 class GeofencedControllers:

@@ -127,14 +127,14 @@ def joint_plan_summary(report: dict) -> dict:
         report: A ``run_benchmark`` report (or the JSON it wrote) of ``single`` or ``single_clearance``.
 
     Returns:
-        {"trials", "successes", "min_ee_distance_m" (executed), "planned_min_ee_distance_m",
+        {"trials" (those that did not raise), "successes", "min_ee_distance_m" (executed), "planned_min_ee_distance_m",
         "max_tracking_error_m", "trials_with_arm_contact", "joint_plans", "median_plan_duration_s",
         "peak_acceleration" and "peak_jerk" ({"median", "max"} over the joint plans, of either arm)}.
 
     Raises:
         ValueError: the report has no trials, or its trials hold no joint plans.
     """
-    trials = report["trials"]
+    trials = [trial for trial in report["trials"] if trial.get("failure") != "error"]  # a trial that raised measured nothing
     plans = [plan for trial in trials for plan in trial["details"].get("joint_plans", [])]
     if not trials or not plans:
         raise ValueError("the report has no trials with joint plans (is it a benchmark of the single design?)")
@@ -148,7 +148,7 @@ def joint_plan_summary(report: dict) -> dict:
         "successes": sum(trial["success"] for trial in trials),
         "min_ee_distance_m": min(trial["min_ee_distance_m"] for trial in trials),
         "planned_min_ee_distance_m": min(plan["min_ee_distance_m"] for plan in plans),
-        "max_tracking_error_m": max(max(trial["details"]["max_tracking_error_m"].values()) for trial in trials),
+        "max_tracking_error_m": max(max(trial["details"]["max_tracking_error_m"].values(), default=0.0) for trial in trials),
         "trials_with_arm_contact": sum(trial["arm_contacts"] > 0 for trial in trials),
         "joint_plans": len(plans),
         "median_plan_duration_s": round(float(np.median([plan["duration_s"] for plan in plans])), 3),
