@@ -1,7 +1,7 @@
 """One arm clears a cluttered bin: six objects touching and stacked in its half, picked one by one.
 
-Each trial spawns ``shared_bin``'s six objects in a small patch of the left arm's half of the
-source bin (``pile_region``), so they touch and pile up, and runs the geofenced design: the left
+Each trial spawns ``shared_bin``'s six objects in the left arm's half of the source bin
+(``tasks.cluttered_spawn``), so they touch and pile up, and runs the geofenced design: the left
 arm clears the pile with the shared bin-picking skill; the right arm's half is empty and it parks.
 Prints JSON: per trial the picks attempted (searches that chose a grasp), the carries that left
 the bin, deliveries, drops and the objects left behind; and the totals.
@@ -13,20 +13,10 @@ from __future__ import annotations
 
 import argparse
 import concurrent.futures as futures
-import dataclasses as dc
 import json
 
 from bimanual.evaluation.runner import run_trial
-from bimanual.evaluation.tasks import get_task
-from bimanual.station.scenario import Region, load_scenario
-
-SOURCE = "bin_source"
-
-
-def pile_region() -> Region:
-    """Returns the source bin's left half, 0.25 m wide (its frame), where the objects start."""
-    region = load_scenario("shared_bin").regions[SOURCE]
-    return dc.replace(region, center=[0.0, 0.135, region.center[2]], size=[region.size[0], 0.25, region.size[2]])
+from bimanual.evaluation.tasks import cluttered_spawn
 
 
 def clutter_trial(seed: int) -> dict:
@@ -35,7 +25,7 @@ def clutter_trial(seed: int) -> dict:
     Args:
         seed: The trial's seed (objects, their pile, the grasp sampling).
     """
-    spawn = get_task("shared_bin").spawn(seed, placement={SOURCE: pile_region()})
+    spawn = cluttered_spawn(seed)
     result = run_trial("geofenced", "shared_bin", seed, spawn=spawn)
     details = result.details
     picks = [d for d in details.get("picking", []) if d["outcome"] == "grasp"]

@@ -33,7 +33,7 @@ class PathParams:
 
     safe_height: float = 0.5  # m: height of the safe location and of the path
     path_radius: float = 0.5  # m: radius of the path's arc around the arm's base
-    drop_height: float = 0.42  # m: height of the gripper frame when it releases over the destination
+    drop_clearance: float = 0.04  # m: the pads' height above the destination's rim at the release (what hangs below is inside)
     side_offset: float = 0.16  # m: how far beyond the band, into its own half, the path and drop-off stay
 
 

@@ -53,7 +53,9 @@ def safe_path(p_WB: np.ndarray, fence: Plane, source: RegionView, destination: R
     ``path.side_offset`` of the band are pushed back into the arm's own half along the fence's
     normal, so every way point, and every straight segment between them (a half-space is convex),
     stays in the arm's half. Its ends are the safe location (above the source bin, toward the
-    base) and the drop-off (above the arm's half of the destination bin). The gripper points
+    base) and the drop-off (above the arm's half of the destination bin, the pads
+    ``drop_clearance`` above its rim, so the object is released inside the bin and does not
+    bounce out). The gripper points
     down, its fingers closing along the radius.
 
     Args:
@@ -70,7 +72,8 @@ def safe_path(p_WB: np.ndarray, fence: Plane, source: RegionView, destination: R
     n = fence.normal
     into_half = lambda p: p + max(0.0, path.side_offset + 0.5 * band - fence.signed_distance(p)) * n  # noqa: E731
     p_drop = into_half(destination.center_W())
-    p_drop[2] = path.drop_height
+    rim_W = destination.center_W()[2] + 0.5 * destination.region.size[2]
+    p_drop[2] = rim_W + open_gripper().pad_center_G[1] + path.drop_clearance
     start = _angle(source.center_W() - p_WB)
     sweep = (_angle(p_drop - p_WB) - start + np.pi) % (2 * np.pi) - np.pi  # the short way, in (-pi, pi]
     steps = max(2, int(np.ceil(abs(sweep) / np.deg2rad(40))))
