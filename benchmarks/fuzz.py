@@ -254,6 +254,7 @@ def fake_trials():
         return Path(path)
 
     with contextlib.ExitStack() as stack:
+        stack.enter_context(contextlib.chdir(tempfile.mkdtemp(prefix="fuzz-cwd-")))  # default output folders land there
         for module, name, replacement in ((runner, "run_trial", canned), (runner, "worker_pool", in_process),
                                           (compare, "worker_pool", in_process), (report, "write_report", stub_report),
                                           (grading, "grade_notebook", not_graded)):

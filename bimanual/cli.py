@@ -12,6 +12,7 @@ import argparse
 import math
 import os
 import sys
+import time
 from pathlib import Path
 
 MAX_WORKERS = max(2, 2 * (os.cpu_count() or 1))
@@ -90,7 +91,8 @@ def make_parser() -> argparse.ArgumentParser:
     bench.add_argument("--workers", **workers)
     bench.add_argument("--json", type=Path, help="write trials and summary here")
     bench.add_argument("--out", type=Path, help="folder that keeps each trial as it finishes; trials already "
-                                                "there are reused (resume)")
+                                                "there are reused (resume). Default: a new folder "
+                                                "out/benchmark/<design>__<task>__<time>")
     bench.add_argument("--time-limit", type=_positive_seconds, help="simulated seconds per trial (default: the task's)")
     bench.add_argument("--wall-time-factor", **budget)
 
@@ -168,23 +170,24 @@ def _run(args: argparse.Namespace) -> int:
 
 
 def _benchmark(args: argparse.Namespace) -> int:
-    """Runs the trials; with --out each is kept as it finishes, and Ctrl-C says how to resume."""
+    """Runs the trials, each kept as it finishes in --out (by default a new folder, so an earlier run's
+    trials are never reused unasked); Ctrl-C says how to resume."""
     from bimanual.evaluation.results import write_json
     from bimanual.evaluation.runner import format_summary, run_benchmark
     from bimanual.evaluation.store import check_out_dir, check_out_file
 
     if args.json is not None:
         check_out_file(args.json, "--json")
-    if args.out is not None:
-        check_out_dir(args.out)
+    if args.out is None:
+        args.out = Path("out") / "benchmark" / f"{args.design}__{args.task}__{time.strftime('%Y%m%d-%H%M%S')}"
+    check_out_dir(args.out)
     try:
         report = run_benchmark(args.design, args.task, args.trials, args.seed, workers=args.workers,
                                out_dir=args.out, time_limit_s=args.time_limit, wall_time_factor=args.wall_time_factor,
                                progress=sys.stderr)
     except KeyboardInterrupt:
-        kept = f"finished trials are saved in {args.out}; run the same command to resume" if args.out else \
-            "nothing was kept (add --out DIR to keep each trial as it finishes)"
-        print(f"\ninterrupted: {kept}", file=sys.stderr)
+        print(f"\ninterrupted: finished trials are saved in {args.out}; run the same command with "
+              f"--out {args.out} to resume", file=sys.stderr)
         return 130
     print(format_summary(report))
     if args.json:

@@ -65,13 +65,15 @@ def test_bad_numbers_are_refused_by_the_parser(argv, message, capsys):
 @pytest.fixture
 def no_trials(monkeypatch):
     """Fails the test if a trial starts: output paths must be refused before any work."""
-    from bimanual.evaluation import runner
+    # compare is imported first, so the names it imports from runner stay the real ones after the test
+    from bimanual.evaluation import compare, runner
 
     def refuse(*args, **kwargs):
         raise AssertionError("a trial ran before the output path was checked")
 
     monkeypatch.setattr(runner, "run_trial", refuse)
     monkeypatch.setattr(runner, "run_jobs", refuse)
+    monkeypatch.setattr(compare, "run_jobs", refuse)
 
 
 def _bad_paths(tmp_path):
