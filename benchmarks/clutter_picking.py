@@ -4,7 +4,8 @@ Each trial spawns ``shared_bin``'s six objects in the left arm's half of the sou
 (``tasks.cluttered_spawn``), so they touch and pile up, and runs the geofenced design: the left
 arm clears the pile with the shared bin-picking skill; the right arm's half is empty and it parks.
 Prints JSON: per trial the picks attempted (searches that chose a grasp), the carries that left
-the bin, deliveries, drops and the objects left behind; and the totals.
+the bin, deliveries, drops and the objects left behind; and the totals. Each trial's line also goes
+to stderr as it finishes.
 
     python benchmarks/clutter_picking.py [--trials 20] [--seed 0] [--workers 1]
 """
@@ -14,6 +15,7 @@ from __future__ import annotations
 import argparse
 import concurrent.futures as futures
 import json
+import sys
 
 from bimanual.evaluation.runner import run_trial
 from bimanual.evaluation.tasks import cluttered_spawn
@@ -43,8 +45,12 @@ def main() -> None:
     parser.add_argument("--workers", type=int, default=1)
     args = parser.parse_args()
     seeds = range(args.seed, args.seed + args.trials)
+    trials = []
     with futures.ProcessPoolExecutor(args.workers) as pool:
-        trials = list(pool.map(clutter_trial, seeds))
+        for future in futures.as_completed([pool.submit(clutter_trial, seed) for seed in seeds]):
+            trials.append(future.result())
+            print(json.dumps(trials[-1]), file=sys.stderr, flush=True)  # each trial as it finishes: none is lost
+    trials.sort(key=lambda t: t["seed"])
     attempted = sum(t["picks_attempted"] for t in trials)
     delivered = sum(t["delivered"] for t in trials)
     print(json.dumps({
