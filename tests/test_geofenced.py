@@ -150,15 +150,15 @@ def test_every_path_way_point_lies_in_its_arms_half():
 
 @pytest.mark.slow
 def test_a_seeded_trial_delivers_its_objects_without_contact_or_crossing():
-    """Seed 8: every object outside the dead area reaches bin_destination, the arms never touch,
+    """Seed 9: every object outside the dead area reaches bin_destination, the arms never touch,
     and the recorded gripper positions never cross into the band."""
-    trial = build_trial("geofenced", "shared_bin", seed=8)
+    trial = build_trial("geofenced", "shared_bin", seed=9)
     trial.simulate()
     result = trial.result(wall_time_s=0.0)
     assert result.success, (result.failure, result.details)
     required = result.objects_total - result.details["objects_in_dead_band"]
     assert result.objects_delivered >= required >= 3
-    assert result.arm_contacts == 0 and result.objects_dropped == 0
+    assert result.arm_contacts == 0 and result.objects_dropped == 0 and result.details["drops"] == []
     p_WG = trial.monitor.log.gripper_positions()
     fence = trial.controllers.controllers["left"].workspace.fence
     half_band = 0.5 * trial.controllers.controllers["left"].params.fence.band
