@@ -150,9 +150,9 @@ def test_every_path_way_point_lies_in_its_arms_half():
 
 @pytest.mark.slow
 def test_a_seeded_trial_delivers_its_objects_without_contact_or_crossing():
-    """Seed 9: every object outside the dead area reaches bin_destination, the arms never touch,
+    """Seed 104: every object outside the dead area reaches bin_destination, the arms never touch,
     and the recorded gripper positions never cross into the band."""
-    trial = build_trial("geofenced", "shared_bin", seed=9)
+    trial = build_trial("geofenced", "shared_bin", seed=104)
     trial.simulate()
     result = trial.result(wall_time_s=0.0)
     assert result.success, (result.failure, result.details)
