@@ -23,6 +23,15 @@ from bimanual.evaluation.runner import TrialJob, run_benchmark, run_job, run_tri
 from bimanual.evaluation.store import load_trial, locked, save_trial, trial_path
 from bimanual.station.builder import connect_constant_commands, default_commands
 
+
+@pytest.fixture(autouse=True)
+def ctrl_c_raises():
+    """Ctrl-C raises KeyboardInterrupt here even when the tests run as a background job (which starts
+    with SIGINT ignored, and passes that on to every process it starts)."""
+    previous = signal.signal(signal.SIGINT, signal.default_int_handler)
+    yield
+    signal.signal(signal.SIGINT, previous)
+
 CANNED = dict(design="geofenced", task="shared_bin", success=True, objects_total=6, objects_delivered=6,
               objects_dropped=0, sim_time_s=30.0, wall_time_s=0.0, makespan_s=28.0, idle_time_s={"left": 1.0},
               min_ee_distance_m=0.4, min_arm_distance_m=0.2, arm_contacts=0, grasp_compute_s=[0.01],
@@ -175,7 +184,8 @@ def compare_table(results: dict) -> str:
 
 
 WORKERS_SCRIPT = textwrap.dedent("""
-    import sys, time
+    import signal, sys, time
+    signal.signal(signal.SIGINT, signal.default_int_handler)  # even if started with SIGINT ignored
     from bimanual.evaluation import runner
     from bimanual.evaluation.results import TrialResult
     sys.path.insert(0, {tests!r})
