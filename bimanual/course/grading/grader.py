@@ -29,7 +29,7 @@ from typing import Any
 
 import numpy as np
 
-from bimanual.course.grading import wire
+import bimanual.course.grading.wire as wire
 from bimanual.course.grading.notebook import Forbidden, Notebook, NotebookError, forbidden_uses, notebook_uses
 from bimanual.course.grading.report import GradeReport, TestResult
 from bimanual.course.grading.sandbox import (

@@ -27,7 +27,7 @@ import time
 from pathlib import Path
 from typing import Any
 
-from bimanual.course.grading import wire
+import bimanual.course.grading.wire as wire
 
 
 @dc.dataclass(frozen=True)

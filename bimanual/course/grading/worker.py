@@ -21,7 +21,7 @@ import sys
 import traceback
 from typing import Any, BinaryIO
 
-from bimanual.course.grading import wire
+import bimanual.course.grading.wire as wire
 
 MESSAGE_LIMIT = 500
 """Characters of an error message sent back."""
