@@ -20,7 +20,7 @@ from bimanual.designs.geofenced.modes import ACTIVITIES, TABLE, GeofencedMemory,
 from bimanual.designs.geofenced.params import GeofenceParams
 from bimanual.designs.geofenced.workspace import (ArmWorkspace, arm_workspaces, dead_band_half_width,
                                                   dead_band_objects, fence_gripper, lean_away)
-from bimanual.planning.geofence import in_own_half, virtual_wall
+from bimanual.planning.geofence import virtual_wall
 from bimanual.skills import state_machine
 from bimanual.skills.bin_picking import BinPicker, default_reach
 from bimanual.skills.controller import (
