@@ -21,7 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
-from bimanual.evaluation.compare import measured_range
+from bimanual.evaluation.store import measured_range
 from bimanual.designs.registry import DESIGNS, Design, register, get_design
 from bimanual.evaluation.results import TrialResult, summarize
 from bimanual.evaluation.runner import run_benchmark

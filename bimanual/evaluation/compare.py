@@ -30,7 +30,8 @@ from bimanual.designs.registry import DESIGNS, get_design
 from bimanual.evaluation import store
 from bimanual.evaluation.results import TrialResult, summarize, write_json
 from bimanual.evaluation.runner import WALL_TIME_FACTOR, TrialJob, check_positive, run_jobs, trial_seeds, worker_pool
-from bimanual.evaluation.store import TRIALS_DIR, check_out_dir, load_trial, locked, provenance, save_trial
+from bimanual.evaluation.store import (TRIALS_DIR, check_out_dir, load_trial, locked, measured_range, provenance,
+                                       save_trial)
 from bimanual.evaluation.tasks import TASKS, get_task
 
 REPLAYS_DIR = "replays"
@@ -197,25 +198,6 @@ def cell_entry(out_dir: Path, cell: Cell, seeds: list[int], records: list[dict])
     summary["objects_total"] = sum(r.objects_total for r in results)
     entry.update(seeds=seeds, summary=summary, replay=replay_path(out_dir, cell).relative_to(out_dir).as_posix())
     return entry
-
-
-def measured_range(stored: list[dict]) -> dict:
-    """Returns when and with which commits the trials were measured (a resumed comparison may span several).
-
-    Args:
-        stored: Finished trials' files (``load_trial``).
-
-    Returns:
-        {"first", "last": ISO dates or None, "git_commits": sorted distinct commits,
-        "git_dirty": whether any trial ran with uncommitted changes}.
-    """
-    dates = sorted(s["measured"]["measured_at"] for s in stored)
-    return {
-        "first": dates[0] if dates else None,
-        "last": dates[-1] if dates else None,
-        "git_commits": sorted({s["measured"]["git_commit"] or "unknown" for s in stored}),
-        "git_dirty": any(bool(s["measured"]["git_dirty"]) for s in stored),
-    }
 
 
 def run_comparison(out_dir: str | Path, trials: int, seed: int = 0, workers: int = 1,
