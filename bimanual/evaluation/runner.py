@@ -28,6 +28,7 @@ from pydrake.systems.framework import Context, Diagram, DiagramBuilder, EventSta
 
 from bimanual.designs.base import Controllers
 from bimanual.designs.registry import Design, check_design_can_do, get_design
+from bimanual.evaluation import cluster
 from bimanual.evaluation.monitors import TrialMonitor, add_trial_monitor
 from bimanual.evaluation.results import TrialResult, summarize
 from bimanual.evaluation.store import check_out_dir, load_trial, locked, provenance, save_trial, trial_path
@@ -162,12 +163,12 @@ def _stop_after_settling(diagram: Diagram, controllers) -> Callable[[Context], E
     return monitor
 
 
-def build_trial(design_name: str, task_name: str, seed: int, meshcat=None, spawn: Spawn | None = None,
+def build_trial(design_name: str | Design, task_name: str, seed: int, meshcat=None, spawn: Spawn | None = None,
                 design_params=None) -> Trial:
     """Builds one seeded trial: the task's scene, the station, the design's controllers, a monitor.
 
     Args:
-        design_name: The design.
+        design_name: A registered design's name, or a ``Design`` (e.g. one written in a notebook).
         task_name: The task.
         seed: The seed (the scene's and the controllers' random choices).
         meshcat: If given, the station draws into it.
@@ -180,11 +181,16 @@ def build_trial(design_name: str, task_name: str, seed: int, meshcat=None, spawn
     """
     if seed < 0:
         raise ValueError(f"seed must be >= 0, got {seed}")
-    design, task = get_design(design_name), get_task(task_name)
+    design = design_name if isinstance(design_name, Design) else get_design(design_name)
+    task = get_task(task_name)
     check_design_can_do(design, task.name)
     spawn = spawn or task.spawn(seed)
     builder = DiagramBuilder()
     station = builder.AddSystem(make_station(spawn.scenario, meshcat=meshcat))
+    if meshcat is not None:
+        from bimanual.station.visualization import frame_work
+
+        frame_work(meshcat, station_plant(station))  # the camera on the arms and bins, camera bodies hidden
     options = {} if design_params is None else {"params": design_params}
     controllers = design.build(builder, station, spawn.scenario, spawn, np.random.default_rng(seed), **options)
     monitor = add_trial_monitor(builder, station, spawn.scenario)
@@ -199,14 +205,14 @@ def build_trial(design_name: str, task_name: str, seed: int, meshcat=None, spawn
     return Trial(design, task, seed, spawn, diagram, simulator, station, controllers, monitor, stop_rule)
 
 
-def run_trial(design_name: str, task_name: str, seed: int, meshcat=None, record: str | Path | None = None,
+def run_trial(design_name: str | Design, task_name: str, seed: int, meshcat=None, record: str | Path | None = None,
               time_limit_s: float | None = None, spawn: Spawn | None = None, design_params=None,
               wall_time_factor: float | None = WALL_TIME_FACTOR,
               wall_time_floor_s: float = WALL_TIME_FLOOR_S) -> TrialResult:
     """Runs one seeded trial and scores it.
 
     Args:
-        design_name: A registered design (``geofenced``, ``signaling``, ``single``).
+        design_name: A registered design (``geofenced``, ``signaling``, ``single``) or a ``Design``.
         task_name: A task (``shared_bin``, ``handover``, ``crossing``).
         seed: The trial's seed (>= 0): the same seed gives the same trial.
         meshcat: If given, the station draws into it (live).
@@ -382,11 +388,14 @@ def run_jobs(jobs: Iterable[TrialJob], on_result: Callable[[TrialJob, dict], Non
             there. It may be called twice for one trial (when interrupted while saving it), so it
             must be idempotent (overwrite, not append).
         executor: Any ``concurrent.futures.Executor`` (None: one after another in this process).
+            On a Dask one (``Client.get_executor()``) each worker first checks that it runs
+            what this process runs, and replays come back to be written here (``cluster``).
         run: What runs one job (None: ``run_job``; picklable for process executors).
 
-    On an exception here (Ctrl-C, a broken worker pool) the trials not started are cancelled,
-    those already finished are still handed on, and the exception propagates; trials still
-    running are left to the executor's owner (``worker_pool`` stops its workers).
+    On an exception here (Ctrl-C, a broken worker pool, a Dask worker that refuses) the trials not
+    started are cancelled, those already finished are still handed on, and the exception
+    propagates; trials still running are left to the executor's owner (``worker_pool`` stops its
+    workers). A trial whose Dask workers kept dying is handed on as an "error" record.
     """
     run = run or run_job
     if executor is None:
@@ -398,18 +407,31 @@ def run_jobs(jobs: Iterable[TrialJob], on_result: Callable[[TrialJob, dict], Non
                 on_result(job, record)
                 raise
         return
+    if cluster.is_dask_executor(executor):
+        run = cluster.RemoteRun(cluster.local_identity(), run)
     pending = {executor.submit(run, job): job for job in jobs}
     try:
         for future in futures.as_completed(pending):
-            on_result(pending[future], future.result())
+            on_result(pending[future], _finished_record(pending[future], future))
             del pending[future]  # only once handed on: an interrupt inside on_result hands it on again
     except BaseException:
         for future in pending:
             future.cancel()
         for future, job in pending.items():
             if future.done() and not future.cancelled() and future.exception() is None:
-                on_result(job, future.result())
+                on_result(job, cluster.unpack(job, future.result()))
         raise
+
+
+def _finished_record(job: TrialJob, future: futures.Future) -> dict:
+    """Returns a finished future's trial record; raises its exception unless its Dask workers kept dying."""
+    try:
+        return cluster.unpack(job, future.result())
+    except Exception as error:
+        record = cluster.lost_worker_record(job, error)
+        if record is None:
+            raise
+        return record
 
 
 def _ignore_interrupts() -> None:
