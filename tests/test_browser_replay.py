@@ -31,6 +31,7 @@ import pytest
 from matplotlib.image import imread
 
 from bimanual.course import demo
+from bimanual.evaluation.runner import run_trial
 
 CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser") or shutil.which("google-chrome")
 BASH = shutil.which("bash") or "/bin/bash"
@@ -56,10 +57,14 @@ CHROMIUM_FLAGS = [
     f"--window-size={WIDTH},{HEIGHT}",
 ]
 TIMEOUT_S = 25  # per step (start, load, scene), generous for a loaded 2-core machine
-# The replay's screenshot (camera of bimanual.course.demo) measures variance ~0.02 and ~0.9 % orange
-# pixels; a blank page 0, and a page whose WebGL fails draws no orange at all.
+# The demo's replay (framed by bimanual.station.visualization.frame_work) measures variance ~0.02
+# and ~2 % orange pixels; a blank page 0, and a page whose WebGL fails draws no orange at all.
 MIN_VARIANCE = 0.005
 MIN_ORANGE = 0.002
+# A trial's replay framed on the work: the two iiwas' orange links cover ~3-6 % of the view (the
+# grey base and wrist, the black gripper and the bins around them cover more); Meshcat's default
+# view, from far off with the camera boxes in it, shows them at under 1 %.
+MIN_ORANGE_FRAMED = 0.02
 
 pytestmark = [
     pytest.mark.slow,
@@ -240,3 +245,27 @@ def test_replay_renders_in_headless_chromium(meshcat, tmp_path):
         f"replay looks blank: variance {variance:.2e} vs blank page {blank_variance:.2e}"
     )
     assert orange > MIN_ORANGE, f"no iiwa (orange) pixels in the replay: {orange:.2%}"
+
+
+def screenshot_replay(replay: Path, tmp_path: Path) -> np.ndarray:
+    """Returns the screenshot of a replay once its scene has loaded (one retry on a starved machine)."""
+    blank = tmp_path / "blank.html"
+    blank.write_text("<!doctype html><html><head><title>blank</title></head><body></body></html>\n")
+    for attempt in range(2):
+        try:
+            return capture(blank, replay, tmp_path, attempt)[1]
+        except (TimeoutError, RuntimeError, AssertionError):
+            if attempt:
+                raise
+    raise AssertionError("unreachable")
+
+
+def test_trial_replay_is_framed_on_the_arms(meshcat, tmp_path):
+    """``run --record``'s replay opens on the arms and bins: the arms fill a good part of the view."""
+    meshcat.Delete()
+    replay = tmp_path / "trial.html"
+    run_trial("geofenced", "shared_bin", seed=0, meshcat=meshcat, record=replay, time_limit_s=0.3)
+    rgb = screenshot_replay(replay, tmp_path)
+    orange = orange_fraction(rgb)
+    print(f"\norange {orange:.2%}; {tmp_path / 'replay.png'}")
+    assert orange > MIN_ORANGE_FRAMED, f"the arms fill only {orange:.2%} of the replay's first view"

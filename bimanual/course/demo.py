@@ -32,6 +32,7 @@ from bimanual.station.builder import default_commands, make_station, station_pla
 from bimanual.station.visualization import (
     draw_triad,
     export_replay,
+    frame_work,
     is_short_mode,
     simulate_and_record,
     start_meshcat,
@@ -52,8 +53,6 @@ WSG_CLOSED_M = 0.02
 # Knot times as fractions of the duration.
 ARM_KNOTS = (0.0, 0.35, 0.65, 1.0)  # default, reach, (hold) reach, default
 WSG_KNOTS = (0.0, 0.35, 0.5, 0.65, 1.0)  # open, open, closed, open, open
-CAMERA_IN_WORLD = np.array([2.2, -0.5, 1.3])
-CAMERA_TARGET = np.array([0.3, 0.0, 0.35])
 
 
 @dataclass
@@ -180,9 +179,9 @@ def run_demo(
     meshcat = meshcat or start_meshcat()
     meshcat.Delete()
     meshcat.DeleteRecording()
-    meshcat.SetCameraPose(CAMERA_IN_WORLD, CAMERA_TARGET)
     scenario = load_scenario(SCENARIO)
     diagram, station, loggers = build_demo(meshcat, duration_s, scenario)
+    frame_work(meshcat, station_plant(station))
     zone = scenario.regions["handover_zone"]
     draw_triad(meshcat, "/demo/handover_zone", RigidTransform(np.asarray(zone.center)), length=0.15)
 

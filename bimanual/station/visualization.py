@@ -21,6 +21,7 @@ tests do.
 
 from __future__ import annotations
 
+import dataclasses as dc
 import logging
 import os
 from pathlib import Path
@@ -30,6 +31,7 @@ from pydrake.geometry import Cylinder, Meshcat, MeshcatParams, MeshcatVisualizer
 from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.multibody.meshcat import JointSliders
 from pydrake.multibody.plant import MultibodyPlant
+from pydrake.multibody.tree import ModelInstanceIndex
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import Context, Diagram, DiagramBuilder
 
@@ -175,12 +177,109 @@ def export_replay(meshcat: Meshcat, path: str | Path) -> Path:
         ValueError: the file cannot be written there, naming the path and the reason.
     """
     path = Path(path).expanduser().resolve()
+    hide_paths(meshcat)
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
         path.write_text(meshcat.StaticHtml(), encoding="utf-8")
     except OSError as error:
         raise ValueError(f"cannot write the replay '{path}': {error.strerror or error}") from None
     return path
+
+
+CAMERA_BODY_PREFIX = "camera_"
+"""Model instances whose names start with this are the station's camera bodies (visual only)."""
+CAMERA_ELEVATION_DEG = 35.0
+"""How far above the horizontal the framing camera looks down at the work (degrees)."""
+CAMERA_TURN_DEG = 25.0
+"""How far the framing camera turns about the vertical from square-on to the arms, for depth (degrees)."""
+CAMERA_FOV_DEG = 75.0
+"""Meshcat's default vertical field of view (degrees), which ``frame_work`` fits the work into."""
+IIWA_WORK_HEIGHT_M = 0.9
+"""About how tall an iiwa stands while it works (m): the top of the box ``frame_work`` frames."""
+_hidden_paths: dict[int, set[str]] = {}
+"""{id of a Meshcat: the paths ``frame_work`` hid}, hidden again by ``export_replay`` (a
+MeshcatVisualizer's initialization deletes and redraws its geometry, visible)."""
+
+
+@dc.dataclass(frozen=True)
+class Framing:
+    """Where ``frame_work`` put Meshcat's camera, and what it hid.
+
+    Attributes:
+        camera: The camera's position in world (m).
+        target: The point it looks at (m).
+        hidden: The Meshcat paths hidden (camera bodies, the grid and the axes).
+    """
+
+    camera: np.ndarray
+    target: np.ndarray
+    hidden: tuple[str, ...]
+
+
+def work_points(plant: MultibodyPlant, plant_context: Context) -> dict[str, np.ndarray]:
+    """Returns the base positions (world, m) of every arm (``iiwa*``) and bin (``bin*``) of a station.
+
+    Args:
+        plant: The station's plant.
+        plant_context: Its context (the welded poses).
+
+    Raises:
+        ValueError: if the plant has fewer than two arms.
+    """
+    points = {}
+    for i in range(plant.num_model_instances()):
+        instance = ModelInstanceIndex(i)
+        name = plant.GetModelInstanceName(instance)
+        if name.startswith(("iiwa", "bin")):
+            body = plant.get_body(plant.GetBodyIndices(instance)[0])
+            points[name] = body.EvalPoseInWorld(plant_context).translation()
+    if sum(name.startswith("iiwa") for name in points) < 2:
+        raise ValueError(f"expected two iiwa model instances to frame, found: {', '.join(points) or 'none'}")
+    return points
+
+
+def frame_work(meshcat: Meshcat, plant: MultibodyPlant, plant_context: Context | None = None) -> Framing:
+    """Points Meshcat's camera at the arms and bins so that they fill the view, and hides the
+    camera bodies (black boxes floating between the viewer and the work), the grid and the axes.
+
+    The camera looks square-on at the line between the two arms' bases (turned by
+    ``CAMERA_TURN_DEG`` for depth, ``CAMERA_ELEVATION_DEG`` from above), at the centre of the box
+    holding the bases, the bins and the arms' height, from where that box's bounding sphere fits
+    the field of view. ``export_replay`` keeps the hidden paths hidden in the replay.
+
+    Args:
+        meshcat: The Meshcat to frame.
+        plant: The station's plant (``station_plant(station)``).
+        plant_context: Its context (default: a default context).
+
+    Returns:
+        The framing.
+    """
+    points = work_points(plant, plant_context or plant.CreateDefaultContext())
+    bases = [p for name, p in points.items() if name.startswith("iiwa")]
+    corners = np.array([*points.values(), *(p + [0.0, 0.0, IIWA_WORK_HEIGHT_M] for p in bases)])
+    low, high = corners.min(axis=0), corners.max(axis=0)
+    target = 0.5 * (low + high)
+    radius = 0.5 * float(np.linalg.norm(high - low)) + 0.2  # the grippers reach a little past the bases
+    distance = radius / np.tan(np.radians(0.5 * CAMERA_FOV_DEG))
+    u = bases[-1] - bases[0]
+    azimuth = np.arctan2(u[0], -u[1]) + np.radians(CAMERA_TURN_DEG)  # square-on: u turned by +90 degrees
+    elevation = np.radians(CAMERA_ELEVATION_DEG)
+    direction = np.array([np.cos(elevation) * np.cos(azimuth), np.cos(elevation) * np.sin(azimuth), np.sin(elevation)])
+    camera = target + distance * direction
+    meshcat.SetCameraPose(camera, target)
+    hidden = ["/Grid", "/Axes"] + [f"/drake/visualizer/{plant.GetModelInstanceName(ModelInstanceIndex(i))}"
+                                   for i in range(plant.num_model_instances())
+                                   if plant.GetModelInstanceName(ModelInstanceIndex(i)).startswith(CAMERA_BODY_PREFIX)]
+    _hidden_paths.setdefault(id(meshcat), set()).update(hidden)
+    hide_paths(meshcat)
+    return Framing(camera, target, tuple(hidden))
+
+
+def hide_paths(meshcat: Meshcat) -> None:
+    """Hides again what ``frame_work`` hid in this Meshcat (after a visualizer redrew its scene)."""
+    for path in sorted(_hidden_paths.get(id(meshcat), ())):
+        meshcat.SetProperty(path, "visible", False)
 
 
 def draw_triad(
