@@ -1,0 +1,168 @@
+"""How long the notebooks run: short (the tests), classroom (the default) or full mode.
+
+``BIMANUAL_SHORT=1`` (set by the tests) asks for the short mode: seconds per cell, trials cut
+short. Otherwise ``BIMANUAL_MODE`` chooses: ``classroom`` (the default, a few minutes per
+notebook: one full trial where a notebook shows one, committed results for the benchmarks) or
+``full`` (the notebook's own benchmarks too, tens of minutes). A long cell says how long it will
+take before it starts (``announce``) and shows a progress bar over its trials (``progress``,
+tqdm's when it is installed).
+
+Typical notebook use::
+
+    MODE = run_mode()
+    seeds = by_mode(short=[], classroom=[0], full=[0, 1, 2, 3])
+    announce("the minimal controller on its seeds", trials=len(seeds), sim_s=60.0)
+    results = [run_trial(design, "shared_bin", seed) for seed in progress(seeds, "trials")]
+"""
+
+from __future__ import annotations
+
+import dataclasses as dc
+import os
+import sys
+import time
+from enum import Enum
+from typing import Iterable, Iterator, TypeVar
+
+from bimanual.station.visualization import SHORT_MODE_ENV, is_short_mode
+
+MODE_ENV = "BIMANUAL_MODE"
+WALL_S_PER_SIM_S = 2.0
+"""Wall-clock seconds one simulated second of a trial takes here (1-1.5 s on an idle 2-core
+machine, 2-3 s on a busy one), for the estimates ``announce`` prints."""
+SETUP_S_PER_TRIAL = 10.0
+"""Wall-clock seconds a trial spends before its simulation starts (station, perception, first grasp search)."""
+
+T = TypeVar("T")
+
+
+class RunMode(Enum):
+    """How much a notebook runs."""
+
+    SHORT = "short"
+    CLASSROOM = "classroom"
+    FULL = "full"
+
+
+def run_mode() -> RunMode:
+    """Returns the run mode: short if ``BIMANUAL_SHORT`` is set, else ``BIMANUAL_MODE`` (default classroom).
+
+    Raises:
+        ValueError: ``BIMANUAL_MODE`` (or ``BIMANUAL_SHORT``) holds another value, naming it.
+    """
+    if is_short_mode():
+        return RunMode.SHORT
+    raw = os.environ.get(MODE_ENV, "")
+    value = raw.strip().lower() or RunMode.CLASSROOM.value
+    try:
+        return RunMode(value)
+    except ValueError:
+        raise ValueError(f"environment variable {MODE_ENV}={raw!r}: expected one of "
+                         f"{', '.join(m.value for m in RunMode)} (or unset: classroom)") from None
+
+
+def by_mode(short: T, classroom: T, full: T, mode: RunMode | None = None) -> T:
+    """Returns the value for the run mode (``run_mode()`` unless given)."""
+    mode = mode or run_mode()
+    return {RunMode.SHORT: short, RunMode.CLASSROOM: classroom, RunMode.FULL: full}[mode]
+
+
+@dc.dataclass(frozen=True)
+class Estimate:
+    """How long a cell's trials will take.
+
+    Attributes:
+        trials: How many trials.
+        sim_s: Simulated seconds each, at most.
+        wall_s: The wall-clock estimate (s), from ``WALL_S_PER_SIM_S`` and ``SETUP_S_PER_TRIAL``.
+    """
+
+    trials: int
+    sim_s: float
+    wall_s: float
+
+    def text(self) -> str:
+        """Returns the estimate as one phrase, e.g. "3 trials of up to 60 s simulated: about 7 min"."""
+        if self.trials == 0:
+            return "no trials"
+        minutes = self.wall_s / 60.0
+        took = f"about {minutes:.0f} min" if minutes >= 1.5 else f"about {max(self.wall_s, 1.0):.0f} s"
+        plural = "s" if self.trials != 1 else ""
+        return f"{self.trials} trial{plural} of up to {self.sim_s:g} s simulated: {took}"
+
+
+def estimate(trials: int, sim_s: float) -> Estimate:
+    """Returns the wall-clock estimate of ``trials`` trials of up to ``sim_s`` simulated seconds each.
+
+    Raises:
+        ValueError: a negative trial count or a simulated time that is not > 0.
+    """
+    if trials < 0 or not sim_s > 0:
+        raise ValueError(f"expected trials >= 0 and sim_s > 0, got trials={trials}, sim_s={sim_s}")
+    return Estimate(trials, sim_s, trials * (SETUP_S_PER_TRIAL + WALL_S_PER_SIM_S * sim_s))
+
+
+def announce(what: str, trials: int, sim_s: float, mode: RunMode | None = None) -> Estimate:
+    """Prints what a cell is about to run and how long it will take, before it starts.
+
+    Args:
+        what: What runs, e.g. "the minimal controller on seeds 0-2".
+        trials: How many trials.
+        sim_s: Simulated seconds per trial, at most.
+        mode: The run mode (default ``run_mode()``), printed with how to change it.
+
+    Returns:
+        The estimate.
+    """
+    mode = mode or run_mode()
+    guess = estimate(trials, sim_s)
+    other = (f"set {MODE_ENV}=full for the full run" if mode is not RunMode.FULL
+             else f"{MODE_ENV}=classroom runs less")
+    if mode is RunMode.SHORT:
+        other = f"short mode ({SHORT_MODE_ENV}=1)"
+    print(f"[{mode.value} mode] {what}: {guess.text()} ({other})", flush=True)
+    return guess
+
+
+def progress(items: Iterable[T], description: str, total: int | None = None) -> Iterator[T]:
+    """Yields the items while a progress bar counts them: tqdm's (``tqdm.auto``) when installed,
+    else a one-line text bar on stderr.
+
+    Args:
+        items: What the loop runs over (e.g. the seeds).
+        description: The bar's label.
+        total: How many there are (default ``len(items)`` where it has one).
+    """
+    if total is None and hasattr(items, "__len__"):
+        total = len(items)  # type: ignore[arg-type]
+    try:
+        from tqdm.auto import tqdm
+    except ImportError:
+        yield from _text_bar(items, description, total)
+        return
+    yield from tqdm(items, desc=description, total=total, unit="trial")
+
+
+def _text_bar(items: Iterable[T], description: str, total: int | None, width: int = 24) -> Iterator[T]:
+    """The fallback bar: ``description |#####-----| 2/4 trials, 1:10`` redrawn in place on stderr."""
+    start = time.perf_counter()
+
+    def draw(done: int) -> None:
+        elapsed = time.perf_counter() - start
+        clock = f"{int(elapsed // 60)}:{int(elapsed % 60):02d}"
+        if total:
+            filled = round(width * done / total)
+            bar = f"|{'#' * filled}{'-' * (width - filled)}| {done}/{total}"
+        else:
+            bar = f"{done}"
+        sys.stderr.write(f"\r{description} {bar} trials, {clock}")
+        sys.stderr.flush()
+
+    done = 0
+    draw(done)
+    for item in items:
+        yield item
+        done += 1
+        draw(done)
+    sys.stderr.write("\n")
+    sys.stderr.flush()
