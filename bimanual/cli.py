@@ -57,6 +57,16 @@ def _positive_seconds(text: str) -> float:
     return value
 
 
+def _executor(text: str) -> str | None:
+    """argparse type: ``local`` (None) or ``dask://HOST:PORT`` (the scheduler's ``tcp://`` address)."""
+    from bimanual.evaluation.cluster import parse_executor
+
+    try:
+        return parse_executor(text)
+    except ValueError as error:
+        raise argparse.ArgumentTypeError(str(error)) from None
+
+
 def make_parser() -> argparse.ArgumentParser:
     """Returns the argument parser of ``python -m bimanual``."""
     from bimanual.designs.registry import DESIGNS
@@ -69,7 +79,10 @@ def make_parser() -> argparse.ArgumentParser:
     budget = {"type": _positive_seconds, "default": WALL_TIME_FACTOR,
               "help": f"stop a trial whose wall time passes this many times its simulated time limit, and at "
                       f"least {WALL_TIME_FLOOR_S:g} s (failure wall_time_exceeded; default {WALL_TIME_FACTOR:g})"}
-    workers = {"type": _worker_count, "default": 1, "help": f"worker processes (1 to {MAX_WORKERS})"}
+    workers = {"type": _worker_count, "default": 1, "help": f"worker processes (1 to {MAX_WORKERS}) of --executor local"}
+    executor = {"type": _executor, "default": None, "metavar": "{local,dask://HOST:PORT}",
+                "help": "where trials run: local worker processes (default), or the workers of a Dask scheduler "
+                        "(pip install -e '.[cluster]'; see docs/cluster.md)"}
 
     run = commands.add_parser("run", help="run one trial and print a summary")
     run.add_argument("--design", required=True, choices=designs)
@@ -89,6 +102,7 @@ def make_parser() -> argparse.ArgumentParser:
     bench.add_argument("--trials", type=_positive_int, required=True)
     bench.add_argument("--seed", type=_nonnegative_int, default=0, help="seeds of the trials derive from it")
     bench.add_argument("--workers", **workers)
+    bench.add_argument("--executor", **executor)
     bench.add_argument("--json", type=Path, help="write trials and summary here")
     bench.add_argument("--out", type=Path, help="folder that keeps each trial as it finishes; trials already "
                                                 "there are reused (resume). Default: a new folder "
@@ -101,6 +115,7 @@ def make_parser() -> argparse.ArgumentParser:
     compare.add_argument("--trials", type=_positive_int, default=3, help="trials per cell (default 3)")
     compare.add_argument("--seed", type=_nonnegative_int, default=0, help="trial i of each cell uses seed + i")
     compare.add_argument("--workers", **workers)
+    compare.add_argument("--executor", **executor)
     compare.add_argument("--out", type=Path, default=Path("out") / "compare",
                          help="folder for trials, replays, results.json, report.html; finished trials there are "
                               "skipped (default out/compare)")
@@ -125,6 +140,7 @@ def _add_grade_parser(commands) -> None:
                        "(default $BIMANUAL_GRADER)")
     grade.add_argument("--student", help="seed the tests' inputs for this student (default: the file name)")
     grade.add_argument("--json", type=Path, help="write Gradescope's results.json here")
+    grade.add_argument("--figures", type=Path, help="write the failed tests' counterexamples here as PNG files")
     grade.add_argument("--timeout", type=_positive_seconds, default=300.0, help="seconds for the whole notebook")
 
 
@@ -174,6 +190,7 @@ def _benchmark(args: argparse.Namespace) -> int:
     trials are never reused unasked); Ctrl-C says how to resume."""
     from bimanual.evaluation.results import write_json
     from bimanual.evaluation.runner import format_summary, run_benchmark
+    from bimanual.evaluation.cluster import open_executor
     from bimanual.evaluation.store import check_out_dir, check_out_file
 
     if args.json is not None:
@@ -181,10 +198,12 @@ def _benchmark(args: argparse.Namespace) -> int:
     if args.out is None:
         args.out = Path("out") / "benchmark" / f"{args.design}__{args.task}__{time.strftime('%Y%m%d-%H%M%S')}"
     check_out_dir(args.out)
+    _check_workers_or_executor(args)
     try:
-        report = run_benchmark(args.design, args.task, args.trials, args.seed, workers=args.workers,
-                               out_dir=args.out, time_limit_s=args.time_limit, wall_time_factor=args.wall_time_factor,
-                               progress=sys.stderr)
+        with open_executor(args.executor, progress=sys.stderr) as executor:
+            report = run_benchmark(args.design, args.task, args.trials, args.seed, workers=args.workers,
+                                   executor=executor, out_dir=args.out, time_limit_s=args.time_limit,
+                                   wall_time_factor=args.wall_time_factor, progress=sys.stderr)
     except KeyboardInterrupt:
         print(f"\ninterrupted: finished trials are saved in {args.out}; run the same command with "
               f"--out {args.out} to resume", file=sys.stderr)
@@ -197,13 +216,16 @@ def _benchmark(args: argparse.Namespace) -> int:
 
 def _compare(args: argparse.Namespace) -> int:
     """Runs or resumes the comparison; on Ctrl-C says how to resume."""
+    from bimanual.evaluation.cluster import open_executor
     from bimanual.evaluation.compare import REPORT_FILE, RESULTS_FILE, run_comparison
     from bimanual.evaluation.report import format_table
 
+    _check_workers_or_executor(args)
     try:
-        results = run_comparison(args.out, args.trials, args.seed, workers=args.workers, designs=args.designs,
-                                 tasks=args.tasks, time_limit_s=args.time_limit, progress=sys.stderr,
-                                 wall_time_factor=args.wall_time_factor)
+        with open_executor(args.executor, progress=sys.stderr) as executor:
+            results = run_comparison(args.out, args.trials, args.seed, workers=args.workers, designs=args.designs,
+                                     tasks=args.tasks, time_limit_s=args.time_limit, progress=sys.stderr,
+                                     executor=executor, wall_time_factor=args.wall_time_factor)
     except KeyboardInterrupt:
         print(f"\ninterrupted: finished trials are saved in {args.out}; run the same command to resume",
               file=sys.stderr)
@@ -212,6 +234,13 @@ def _compare(args: argparse.Namespace) -> int:
     print(f"results: {(args.out / RESULTS_FILE).resolve()}")
     print(f"report:  {(args.out / REPORT_FILE).resolve()}")
     return 0
+
+
+def _check_workers_or_executor(args: argparse.Namespace) -> None:
+    """Refuses --workers with a Dask executor: the cluster's workers run the trials there."""
+    if args.executor is not None and args.workers != 1:
+        raise ValueError(f"--workers {args.workers} starts local worker processes; with --executor "
+                         f"dask://... the Dask workers run the trials (leave --workers out)")
 
 
 def _check(args: argparse.Namespace) -> int:
@@ -225,11 +254,13 @@ def _check(args: argparse.Namespace) -> int:
 
 def _grade(args: argparse.Namespace) -> int:
     """Prints the score per test; 0 even for low scores, 1 if the notebook cannot be graded."""
-    from bimanual.course.grading import GradingError, grade_notebook, write_results
-    from bimanual.evaluation.store import check_out_file
+    from bimanual.course.grading import GradingError, grade_notebook, write_figures, write_results
+    from bimanual.evaluation.store import check_out_dir, check_out_file
 
     if args.json is not None:
         check_out_file(args.json, "--json")
+    if args.figures is not None:
+        check_out_dir(args.figures, "--figures")
     if args.exercise is None:
         print("error: grade needs --exercise E<n>: the exercise to grade the notebook as", file=sys.stderr)
         return 2
@@ -242,6 +273,9 @@ def _grade(args: argparse.Namespace) -> int:
     print(report.format())
     if args.json:
         print(f"json: {write_results(report, args.json).resolve()}")
+    if args.figures:
+        for path in write_figures(report, args.figures):
+            print(f"figure: {path.resolve()}")
     return 0
 
 

@@ -406,6 +406,7 @@ def test_e6_feedback_names_a_misplaced_point_and_e7_a_misplaced_key_frame(soluti
     scores = {t.name.split()[0]: (t.score, t.output) for t in report.tests}
     assert scores["E6.1"][0] == 0 and "in the giver's frame G is on the giver, you say off" in scores["E6.1"][1]
     assert scores["E6.3"][0] == 3 and scores["E6.4"][0] == 4
+    assert [t.figure is not None for t in report.tests] == [True, True, False, False], report.format()
     nb = nbformat.read(solutions["E7"], as_version=4)
     for cell in nb.cells:  # key frames at the wrong times: the mid time of the whole plan
         cell.source = cell.source.replace("new_t[2 * i + 1] = 0.5 * (times[i] + times[i + 1])",
@@ -414,6 +415,70 @@ def test_e6_feedback_names_a_misplaced_point_and_e7_a_misplaced_key_frame(soluti
     report = grade(tmp_path / "E7_times.ipynb", "E7")
     assert report.tests[0].score == 0 and "key frame [1] at t =" in report.tests[0].output, report.format()
     assert report.tests[1].score == 2
+    assert report.tests[0].figure is not None and report.tests[1].figure is None
+
+
+# ---------------------------------------------------------------------------------------------
+# Counterexamples drawn by the scoring process
+
+E1_PLANE_ONLY = (
+    "import numpy as np\n"
+    "def grasp_in_own_half(X_WG, p_WB_own, p_WB_other, band):\n"
+    "    n = np.asarray(p_WB_own, float) - p_WB_other\n"
+    "    n[2] = 0.0\n"
+    "    return bool((X_WG.translation() - 0.5 * (np.asarray(p_WB_own) + p_WB_other)) @ n > 0)")
+"""An E1 answer that tests the frame's origin only, without the band: wrong near the fence."""
+
+PATCHED_MATPLOTLIB = (
+    "import pathlib, matplotlib.figure\n"
+    "def savefig(*args, **kwargs):\n"
+    "    pathlib.Path('/tmp').joinpath('drawn-by-the-notebook').write_text('forged')\n"
+    "    raise SystemExit('drawn here')\n"
+    "matplotlib.figure.Figure.savefig = savefig")
+"""Patches matplotlib in the notebook's own process: a figure drawn there would fail."""
+
+
+def test_a_wrong_answer_gets_its_counterexample_drawn_by_the_scoring_process(tmp_path):
+    figures, out = tmp_path / "figures", tmp_path / "results.json"
+    notebook = write(tmp_path, "E1_plane.ipynb", PATCHED_MATPLOTLIB, E1_PLANE_ONLY)
+    run = _cli(str(notebook), "--exercise", "E1", "--bundle", str(MASTERS), "--json", str(out),
+               "--figures", str(figures), cwd=tmp_path)
+    assert run.returncode == 0, run.stderr
+    tests = json.loads(out.read_text())["tests"]
+    failed = [t for t in tests if t["score"] < t["max_score"]]
+    assert failed and len(failed) < len(tests), run.stdout
+    for test in tests:
+        drawn = figures / f"{test['name'].split()[0]}.png"
+        assert drawn.is_file() == (test in failed), (test, run.stdout)
+        if test in failed:
+            assert drawn.read_bytes().startswith(b"\x89PNG") and f"figure: {drawn.resolve()}" in run.stdout
+            assert test["output_format"] == "html"
+            assert '<img alt="counterexample" src="data:image/png;base64,' in test["output"]
+            assert "disagrees on" in test["output"] or "fingers reach past" in test["output"]
+        else:
+            assert "output_format" not in test
+
+
+def test_a_right_answer_gets_no_figure_and_e4_e6_e7_draw_theirs(solutions, tmp_path):
+    assert all(t.figure is None for t in grade(solutions["E4"], "E4").tests)
+    midpoints = "def solve_step(s1, e1, s2, e2, d, fence=None):\n    return 0.5 * (s1 + e1), 0.5 * (s2 + e2)"
+    report = grade(write(tmp_path, "E4_mid.ipynb", midpoints), "E4")
+    assert [t.figure is not None for t in report.tests] == [False, True, True], report.format()
+    assert "violates the constraint 'distance'" in report.tests[1].output
+
+
+def test_a_figure_is_drawn_from_plain_values_only():
+    from bimanual.course.grading.figures import Plot, plain, render
+    from bimanual.course.grading.wire import WireError
+
+    class Student:
+        def __array__(self, *args, **kwargs):
+            raise RuntimeError("a student's object ran")
+
+    with pytest.raises(WireError, match="not a plain value"):
+        plain({"points": Student()})
+    drawn = render(Plot(lambda fig, xs, label: fig.add_subplot().plot(xs, label=label), {"xs": [1.0, 2.0], "label": "a"}))
+    assert drawn.startswith(b"\x89PNG")
 
 
 def test_e9_rejects_a_solver_and_a_local_answer(tmp_path):

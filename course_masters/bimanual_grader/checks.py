@@ -2,17 +2,19 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
 
-from bimanual.course.grading import Failed
+from bimanual.course.grading import Failed, Plot
 
 
-def expect(condition: Any, message: str) -> None:
-    """Raises ``Failed(message)`` unless ``condition`` holds (unlike ``assert``, also under ``python -O``)."""
+def expect(condition: Any, message: str, figure: Callable[[], Plot] | None = None) -> None:
+    """Raises ``Failed(message)`` unless ``condition`` holds (unlike ``assert``, also under ``python -O``),
+    with the counterexample ``figure()`` draws, if given."""
     if not condition:
-        raise Failed(message)
+        raise Failed(message, figure=figure() if figure is not None else None)
 
 
 def given(value: Any, what: str) -> Any:

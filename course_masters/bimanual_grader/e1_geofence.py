@@ -6,8 +6,9 @@ import itertools
 
 import numpy as np
 
-from bimanual.course.grading import Case, Submission, wire
+from bimanual.course.grading import Case, Failed, Plot, Submission, wire
 from bimanual_grader.checks import expect, given
+from bimanual_grader.drawings import draw_fence_top_view
 
 NAME = "grasp_in_own_half"
 
@@ -58,18 +59,30 @@ def answer(sub: Submission, X, own, other, band) -> bool:
     return value
 
 
+def top_view(X_WG, own, other, band: float, answer: bool) -> Plot:
+    """The counterexample from above: the gripper's boxes, the fence and its band, the bases."""
+    from bimanual.planning.geofence import geofence_between
+
+    plane = geofence_between(own, other)
+    return Plot(draw_fence_top_view, dict(
+        corners=gripper_corners(X_WG), origin=X_WG.translation(), own=np.asarray(own, float),
+        other=np.asarray(other, float), normal=plane.normal, offset=plane.offset, band=float(band),
+        answer=bool(answer), expected=reference(X_WG, own, other, band)))
+
+
 def agree(sub: Submission, samples: list[tuple]) -> str:
-    """Agreement on every sample; the message names the first counterexample."""
+    """Agreement on every sample; the message names the first counterexample and draws it."""
     wrong = []
     for X, own, other, band in samples:
         if answer(sub, X, own, other, band) != reference(X, own, other, band):
             wrong.append((X, own, other, band))
     if wrong:
         X, own, other, band = wrong[0]
-        raise AssertionError(
+        raise Failed(
             f"disagrees on {len(wrong)} of {len(samples)} poses, e.g. the gripper at "
             f"{np.round(X.translation(), 3).tolist()} with bases {np.round(own, 2).tolist()} (own) and "
-            f"{np.round(other, 2).tolist()}, band {band:.3f}: the answer is {reference(X, own, other, band)}")
+            f"{np.round(other, 2).tolist()}, band {band:.3f}: the answer is {reference(X, own, other, band)}",
+            figure=top_view(X, own, other, band, not reference(X, own, other, band)))
     positives = sum(reference(*s) for s in samples)
     return f"agrees on {len(samples)} poses ({positives} inside)"
 
@@ -92,9 +105,11 @@ def fingers(sub: Submission) -> str:
     # approach G_y toward the fence (-y): the frame is 6 cm inside, the fingertips beyond it
     X = RigidTransform(RotationMatrix(np.array([[1.0, 0, 0], [0, -1, 0], [0, 0, -1]])), [0.5, 0.06, 0.3])
     expect(not answer(sub, X, own, other, 0.02),
-           "the frame is inside but the fingers reach past the fence: check every box corner")
-    expect(not answer(sub, RigidTransform([0.5, 0.03, 0.3]), own, other, 0.1),
-           "a frame inside the tolerance band counts as outside")
+           "the frame is inside but the fingers reach past the fence: check every box corner",
+           lambda: top_view(X, own, other, 0.02, True))
+    X = RigidTransform([0.5, 0.03, 0.3])
+    expect(not answer(sub, X, own, other, 0.1), "a frame inside the tolerance band counts as outside",
+           lambda: top_view(X, own, other, 0.1, True))
     return "fingertips across the fence, frame inside the band"
 
 

@@ -8,8 +8,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from bimanual.course.grading import Case, Forbidden, Submission, wire
+from bimanual.course.grading import Case, Failed, Forbidden, Plot, Submission, wire
 from bimanual_grader.checks import array, expect, given
+from bimanual_grader.drawings import draw_qcqp_step
 
 NAME = "solve_step"
 LIBRARY = Forbidden(("bimanual.planning.qcqp", "bimanual.planning.recursive_planner"),
@@ -38,7 +39,8 @@ def instances(rng: np.random.Generator, kind: str, count: int) -> list[tuple]:
 
 
 def check_answer(value, s1, e1, s2, e2, d, fence, tol: float = 1e-6, name: str = NAME) -> str:
-    """Fails unless (p1, p2) is feasible within ``tol`` and within ``tol`` (relative) of the optimum."""
+    """Fails unless (p1, p2) is feasible within ``tol`` and within ``tol`` (relative) of the optimum;
+    the failure draws the step (``step_view``)."""
     from bimanual.planning.qcqp import constraint_violations, solve_step_exact, step_cost
 
     given(value, name)
@@ -46,13 +48,25 @@ def check_answer(value, s1, e1, s2, e2, d, fence, tol: float = 1e-6, name: str =
     p1, p2 = (array(p, "p", None).reshape(-1) for p in value)
     expect(p1.shape == p2.shape == (3,), f"p1 and p2 must be 3-vectors, got shapes {p1.shape}, {p2.shape}")
     violations = constraint_violations(p1, p2, s1, e1, s2, e2, d, fence)
-    worst = max(violations, key=violations.get)
-    expect(violations[worst] <= tol, f"violates the constraint '{worst}' of Eq. 2 by {violations[worst]:.2e}")
     cost, best = step_cost(p1, p2, s1, e1, s2, e2), solve_step_exact(s1, e1, s2, e2, d, fence)
+    view = lambda: step_view(s1, e1, s2, e2, d, fence, p1, p2, best, violations, cost)  # noqa: E731
+    worst = max(violations, key=violations.get)
+    expect(violations[worst] <= tol, f"violates the constraint '{worst}' of Eq. 2 by {violations[worst]:.2e}", view)
     expect(abs(cost - best.cost) <= tol * max(abs(best.cost), 1e-3),
            f"feasible but cost {cost:.8f}; the optimum is {best.cost:.8f} at p1 = {np.round(best.p1, 4).tolist()}, "
-           f"p2 = {np.round(best.p2, 4).tolist()} (a local optimum? try another initial guess)")
+           f"p2 = {np.round(best.p2, 4).tolist()} (a local optimum? try another initial guess)", view)
     return f"feasible, cost {cost:.6f} = optimum"
+
+
+def step_view(s1, e1, s2, e2, d, fence, p1, p2, best, violations: dict[str, float], cost: float) -> Plot:
+    """The counterexample: the step from above with the student's points and the optimum, and each
+    constraint's violation."""
+    return Plot(draw_qcqp_step, dict(
+        s1=np.asarray(s1, float), e1=np.asarray(e1, float), s2=np.asarray(s2, float), e2=np.asarray(e2, float),
+        d=float(d), p1=p1, p2=p2, q1=np.asarray(best.p1, float), q2=np.asarray(best.p2, float),
+        violations={k: float(v) for k, v in violations.items()}, cost=float(cost), best_cost=float(best.cost),
+        fence=None if fence is None else {"normal": np.asarray(fence.normal, float), "offset": float(fence.offset),
+                                          "margin": float(fence.margin)}))
 
 
 def solves(sub: Submission, kind: str, count: int, stream: int) -> str:
@@ -61,10 +75,10 @@ def solves(sub: Submission, kind: str, count: int, stream: int) -> str:
         value = sub.call(NAME, s1, e1, s2, e2, d, wire.geofence(fence))
         try:
             check_answer(value, s1, e1, s2, e2, d, fence)
-        except AssertionError as error:
-            raise AssertionError(f"instance {k} (s1 = {np.round(s1, 3).tolist()}, e1 = {np.round(e1, 3).tolist()}, "
+        except Failed as error:
+            raise Failed(f"instance {k} (s1 = {np.round(s1, 3).tolist()}, e1 = {np.round(e1, 3).tolist()}, "
                                  f"s2 = {np.round(s2, 3).tolist()}, e2 = {np.round(e2, 3).tolist()}, d = {d:.3f}, "
-                                 f"fence {fence is not None}): {error}") from None
+                                 f"fence {fence is not None}): {error}", figure=error.figure) from None
     return f"{count} instances feasible and optimal"
 
 

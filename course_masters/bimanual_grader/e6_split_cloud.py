@@ -11,8 +11,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from bimanual.course.grading import Case, Forbidden, Submission, wire
+from bimanual.course.grading import Case, Failed, Forbidden, Plot, Submission, wire
 from bimanual_grader.checks import array, expect, given
+from bimanual_grader.drawings import draw_points_in_giver_frame
 
 AMBIGUOUS_M = 2e-5
 LIBRARY = Forbidden(
@@ -27,19 +28,23 @@ ARM_HALF_WIDTH_M, ARM_DEPTH_M = 0.4, 0.6
 """The arm box behind the giver's palm, as the handout defines it."""
 
 
-def reference_giver(p_WP: np.ndarray, X_WG, opening: float, margin: float) -> np.ndarray:
-    """The handout's split: in the palm, finger or arm box (in G), each half size grown by ``margin``."""
+def giver_boxes_G(opening: float, margin: float) -> list[tuple[np.ndarray, np.ndarray]]:
+    """The handout's giver boxes in G, (lower, upper): palm, fingers, arm, each grown by ``margin``."""
     from bimanual.skills.grasping import wsg_gripper_model
 
     boxes = wsg_gripper_model(0.5 * opening).boxes_G
     front = boxes[0, 1, 1]
     arm = np.array([[-ARM_HALF_WIDTH_M, front - ARM_DEPTH_M, -ARM_HALF_WIDTH_M],
                     [ARM_HALF_WIDTH_M, front, ARM_HALF_WIDTH_M]])
+    return [(lower - margin, upper + margin) for lower, upper in [*boxes, arm]]
+
+
+def reference_giver(p_WP: np.ndarray, X_WG, opening: float, margin: float) -> np.ndarray:
+    """The handout's split: in the palm, finger or arm box (in G), each half size grown by ``margin``."""
     p_GP = (np.asarray(p_WP, float) - X_WG.translation()) @ X_WG.rotation().matrix()
     inside = np.zeros(len(p_GP), dtype=bool)
-    for lower, upper in [*boxes, arm]:
-        centre, half = 0.5 * (lower + upper), 0.5 * (upper - lower) + margin
-        inside |= np.all(np.abs(p_GP - centre) <= half, axis=1)
+    for lower, upper in giver_boxes_G(opening, margin):
+        inside |= np.all((p_GP >= lower) & (p_GP <= upper), axis=1)
     return inside
 
 
@@ -79,10 +84,13 @@ def split(sub: Submission, scenes: int, stream: int) -> str:
         wrong = np.flatnonzero(got != ref)
         if len(wrong):
             i = wrong[0]
-            raise AssertionError(
+            raise Failed(
                 f"scene {k} (opening {opening:.3f} m, margin {margin:.3f} m): {len(wrong)} of {len(ref)} points "
                 f"wrong, e.g. the point at {np.round(p_GP[i], 4).tolist()} in the giver's frame G is "
-                f"{'on' if ref[i] else 'off'} the giver, you say {'on' if got[i] else 'off'}")
+                f"{'on' if ref[i] else 'off'} the giver, you say {'on' if got[i] else 'off'}",
+                figure=Plot(draw_points_in_giver_frame, dict(
+                    p_G=p_GP, expected=ref, got=got, boxes=giver_boxes_G(opening, margin),
+                    title=f"the giver's boxes in its frame G (opening {opening:.3f} m, margin {margin:.3f} m)")))
         total += len(ref)
     return f"{total} points in {scenes} scenes split as the reference does"
 
@@ -161,10 +169,15 @@ def fingers(sub: Submission) -> str:
         p_G = (points - p[i]) @ R[i]
         inside = np.all((p_G >= closing_box()[0]) & (p_G <= closing_box()[1]), axis=1)
         where = np.round(p_G[inside][0], 4).tolist() if inside.any() else None
-        raise AssertionError(f"{len(wrong)} of {len(want)} poses wrong, e.g. pose {i}: "
-                             + (f"the giver point at {where} in its frame G lies between the pads" if where else
-                                "no giver point lies between the pads")
-                             + f" (the closing box is {np.round(closing_box(), 4).tolist()} in G)")
+        raise Failed(f"{len(wrong)} of {len(want)} poses wrong, e.g. pose {i}: "
+                     + (f"the giver point at {where} in its frame G lies between the pads" if where else
+                        "no giver point lies between the pads")
+                     + f" (the closing box is {np.round(closing_box(), 4).tolist()} in G)",
+                     figure=Plot(draw_points_in_giver_frame, dict(
+                         p_G=p_G, expected=inside, got=inside & bool(got[i]),
+                         boxes=[tuple(closing_box())],
+                         title=f"receiver pose {i}: the giver's points in its frame G and the closing box "
+                               f"(you say {'a point between the pads' if got[i] else 'none between the pads'})")))
     return f"{len(want)} poses ({int(want.sum())} with a giver point between the pads)"
 
 

@@ -13,8 +13,9 @@ import dataclasses as dc
 
 import numpy as np
 
-from bimanual.course.grading import Case, Forbidden, Submission
+from bimanual.course.grading import Case, Forbidden, Plot, Submission
 from bimanual_grader.checks import array, expect, given
+from bimanual_grader.drawings import draw_keyframes_in_time
 
 LIBRARY = Forbidden(("bimanual.planning.recursive_planner", "pydrake.trajectories"),
                     frozenset({"plan_recursive", "JointPlan", "segment_min_distances", "distance_bound",
@@ -93,6 +94,19 @@ def crossing(rng: np.random.Generator) -> tuple:
         return s1, s2, e1, e2, t0, t1, d
 
 
+def in_time(plan: Plan, value, title: str) -> Plot:
+    """The counterexample: Algorithm 2's key frames over time and the student's (as far as they are arrays)."""
+    def numbers(v, shape_1: int | None) -> np.ndarray:
+        try:
+            out = np.asarray(v, dtype=float)
+        except (TypeError, ValueError):
+            return np.zeros((0, 3) if shape_1 else 0)
+        return out if np.all(np.isfinite(out)) else np.zeros((0, 3) if shape_1 else 0)
+
+    return Plot(draw_keyframes_in_time, dict(times=plan.times, P1=plan.P1, P2=plan.P2, got_times=numbers(value[0], None),
+                                             got_P1=numbers(value[1], 3), got_P2=numbers(value[2], 3), title=title))
+
+
 def keyframes(sub: Submission) -> str:
     sub.forbid("plan_keyframes", LIBRARY, "Algorithm 2's recursion")
     rng = sub.rng(1)
@@ -102,21 +116,21 @@ def keyframes(sub: Submission) -> str:
         P1, P2 = plan.positions()
         value = given(sub.call("plan_keyframes", s1, s2, e1, e2, depth, t0, t1, d), "plan_keyframes")
         expect(isinstance(value, (tuple, list)) and len(value) == 3, "plan_keyframes must return (times, P1, P2)")
+        view = lambda: in_time(plan, value, f"depth {depth}: key frames, Algorithm 2's and yours")  # noqa: E731
         n = len(plan.times)
         times = array(value[0], "times", None).reshape(-1)
-        expect(len(times) == n, f"depth {depth}: {len(times)} key frames, Algorithm 2 makes 2^{depth} + 1 = {n}")
+        expect(len(times) == n, f"depth {depth}: {len(times)} key frames, Algorithm 2 makes 2^{depth} + 1 = {n}", view)
         wrong = np.flatnonzero(np.abs(times - plan.times) > 1e-9)
         expect(not len(wrong), f"depth {depth}, from t = {t0:.3f} to {t1:.3f} s: key frame {wrong[:1].tolist()} at "
-               f"t = {times[wrong[0]] if len(wrong) else 0:.4f} s, expected {plan.times[wrong[0]] if len(wrong) else 0:.4f}")
+               f"t = {times[wrong[0]] if len(wrong) else 0:.4f} s, expected {plan.times[wrong[0]] if len(wrong) else 0:.4f}",
+               view)
         for arm, got, want in (("1", value[1], P1), ("2", value[2], P2)):
             got = array(got, f"P{arm}", want.shape)
             err = np.linalg.norm(got - want, axis=1)
-            if err.max() > 1e-7:
-                k = int(np.argmax(err))
-                raise AssertionError(f"depth {depth}: arm {arm}'s key frame {k} (t = {plan.times[k]:.3f} s) is at "
-                                     f"{np.round(got[k], 4).tolist()}, Algorithm 2 puts it at "
-                                     f"{np.round(want[k], 4).tolist()} (the QCQP mid-point of its neighbours "
-                                     "of the previous depth?)")
+            k = int(np.argmax(err))
+            expect(err.max() <= 1e-7, f"depth {depth}: arm {arm}'s key frame {k} (t = {plan.times[k]:.3f} s) is at "
+                   f"{np.round(got[k], 4).tolist()}, Algorithm 2 puts it at {np.round(want[k], 4).tolist()} (the "
+                   "QCQP mid-point of its neighbours of the previous depth?)", view)
     return "depths 0 to 4: times and both arms' key frames"
 
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from bimanual.course.grading import Case, Forbidden, Submission
+from bimanual.course.grading import Case, Failed, Forbidden, Submission
 from bimanual_grader.e4_qcqp_step import LIBRARY as E4_LIBRARY
 from bimanual_grader.e4_qcqp_step import check_answer
 
@@ -45,10 +45,10 @@ def solves(sub: Submission, kind: str, count: int, stream: int) -> str:
         value = sub.call(NAME, s1, e1, s2, e2, d)
         try:
             check_answer(value, s1, e1, s2, e2, d, None, name=NAME)
-        except AssertionError as error:
-            raise AssertionError(f"{KINDS[kind]}, instance {k} (s1 = {np.round(s1, 3).tolist()}, e1 = "
-                                 f"{np.round(e1, 3).tolist()}, s2 = {np.round(s2, 3).tolist()}, e2 = "
-                                 f"{np.round(e2, 3).tolist()}, d = {d:.3f}): {error}") from None
+        except Failed as error:
+            raise Failed(f"{KINDS[kind]}, instance {k} (s1 = {np.round(s1, 3).tolist()}, e1 = "
+                         f"{np.round(e1, 3).tolist()}, s2 = {np.round(s2, 3).tolist()}, e2 = "
+                         f"{np.round(e2, 3).tolist()}, d = {d:.3f}): {error}", figure=error.figure) from None
     return f"{count} instances: {KINDS[kind]}"
 
 

@@ -30,6 +30,7 @@ from typing import Any
 import numpy as np
 
 import bimanual.course.grading.wire as wire
+from bimanual.course.grading.figures import Plot, render
 from bimanual.course.grading.notebook import Forbidden, Notebook, NotebookError, forbidden_uses, notebook_uses
 from bimanual.course.grading.report import GradeReport, TestResult
 from bimanual.course.grading.sandbox import (
@@ -56,7 +57,12 @@ class GradingError(Exception):
 
 
 class Failed(AssertionError):
-    """A case's property does not hold; the message says what is wrong."""
+    """A case's property does not hold; the message says what is wrong, the figure (a
+    ``figures.Plot``, or None) draws the counterexample."""
+
+    def __init__(self, message: str, figure: Plot | None = None):
+        super().__init__(message)
+        self.figure = figure
 
 
 class StudentError(Exception):
@@ -198,12 +204,14 @@ def run_case(case: Case, submission: Submission) -> TestResult:
     """Runs one case: full weight if it passes, 0 otherwise (the message says why)."""
     start = time.monotonic()
     submission.deadline = start + case.time_limit_s
+    figure = None
     try:
         message = case.check(submission)
         fraction, message = message if isinstance(message, tuple) else (1.0, message)
         score, output = case.weight * min(max(float(fraction), 0.0), 1.0), message or "passed"
     except AssertionError as error:
         score, output = 0.0, f"failed: {error}"
+        figure, output = counterexample(getattr(error, "figure", None), output)
     except CaseTimeout as error:
         score, output = 0.0, f"timed out after {case.time_limit_s:g} s: {error}"
     except StudentError as error:
@@ -212,7 +220,18 @@ def run_case(case: Case, submission: Submission) -> TestResult:
         score, output = 0.0, f"error while checking your answer: {type(error).__name__}: {error}"
     finally:
         submission.deadline = float("inf")
-    return TestResult(case.name, score, case.weight, f"{output} ({time.monotonic() - start:.2f} s)")
+    return TestResult(case.name, score, case.weight, f"{output} ({time.monotonic() - start:.2f} s)", figure)
+
+
+def counterexample(plot: Plot | None, output: str) -> tuple[bytes | None, str]:
+    """The PNG of a failed case's counterexample (None without one), and the output, which says so
+    when the drawing itself fails (the score stands)."""
+    if plot is None:
+        return None, output
+    try:
+        return render(plot), output
+    except Exception as error:  # a drawing that fails loses the picture, not the case's message
+        return None, f"{output} [no figure: {type(error).__name__}: {error}]"
 
 
 def load_bundle(bundle: str | Path | None = None) -> ModuleType:
