@@ -57,6 +57,7 @@ def course(tmp_path_factory):
     python = _fresh_venv(root)
     env = {k: v for k, v in os.environ.items() if not k.startswith(("PYTHON", "VIRTUAL_ENV", "BIMANUAL_GRADER"))}
     env["PATH"] = f"{python.parent}:{env.get('PATH', '/usr/bin:/bin')}"
+    env["BIMANUAL_E10_TRIALS"] = "2"  # E10's seeded hand-overs: 2 here (about a minute), 4 by default
     source = root / "setup"
     with zipfile.ZipFile(built["autograder"][0]) as archive:
         archive.extractall(source)

@@ -481,6 +481,31 @@ def test_a_figure_is_drawn_from_plain_values_only():
     assert drawn.startswith(b"\x89PNG")
 
 
+def test_e10_names_the_wrong_transition_and_ends_a_trial_it_cannot_follow(solutions, tmp_path):
+    nb = nbformat.read(solutions["E10"], as_version=4)
+    for cell in nb.cells:  # from the waiting pose straight to holding: the RECEIVER has no such row
+        cell.source = cell.source.replace('if mode in ("to_wait", "regrasp"):\n        return "wait_giver"',
+                                          'if mode in ("to_wait", "regrasp"):\n        return "holding"')
+    nbformat.write(nb, tmp_path / "E10_skip.ipynb")
+    report = grade(tmp_path / "E10_skip.ipynb", "E10", student="ada")
+    (scripted, trials) = report.tests
+    assert 0 < scripted.score < scripted.max_score, report.format()
+    assert "in 'to_wait' when at the waiting pose" in scripted.output and "you go to 'holding'" in scripted.output
+    assert trials.score == 0 and "the policy goes from 'to_wait' to 'holding': the RECEIVER has no such" \
+        in trials.output and "the RECEIVER went start -> to_wait" in trials.output, report.format()
+
+
+def test_e10_trial_count_comes_from_the_environment(monkeypatch):
+    from bimanual_grader import e10_receiver_policy as e10
+
+    monkeypatch.setenv(e10.TRIALS_ENV, "3")
+    assert e10.trials() == 3
+    for bad in ("0", "many"):
+        monkeypatch.setenv(e10.TRIALS_ENV, bad)
+        with pytest.raises(ValueError, match="BIMANUAL_E10_TRIALS.*whole number of trials >= 1"):
+            e10.trials()
+
+
 def test_e9_rejects_a_solver_and_a_local_answer(tmp_path):
     solver = ("from scipy.optimize import minimize\nimport numpy as np\n"
               "def solve_step_by_hand(s1, e1, s2, e2, d):\n"

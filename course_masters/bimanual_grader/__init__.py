@@ -15,7 +15,7 @@ from bimanual.course.grading import EXERCISES as _PUBLIC
 MODULES = {"E1": "e1_geofence", "E2": "e2_transitions", "E3": "e3_handover_cost", "E4": "e4_qcqp_step",
            "E5": "e5_designs", "E6": "e6_split_cloud",
            "E7": "e7_recursive_plan", "E8": "e8_handover_grasp",
-           "E9": "e9_step_by_hand"}
+           "E9": "e9_step_by_hand", "E10": "e10_receiver_policy"}
 EXERCISES = {name: _PUBLIC[name].title for name in MODULES}
 """The exercises this bundle grades, with their titles."""
 

@@ -38,6 +38,7 @@ EXERCISES = {
     "E8": Exercise("Algorithm 1 assembled: the hand-over grasp", ("candidate_pose", "collides",
                                                                   "choose_handover_grasp"), 180),
     "E9": Exercise("Eq. 2's global optimum by hand", ("solve_step_by_hand",), 240),
+    "E10": Exercise("a RECEIVER policy graded by seeded hand-overs", ("receiver_next",), 180),
 }
 
 

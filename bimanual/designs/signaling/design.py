@@ -10,6 +10,7 @@ two bases and the hand-over zone and given to both controllers (``HandoverWorksp
 from __future__ import annotations
 
 import dataclasses as dc
+from collections.abc import Callable
 
 import numpy as np
 from pydrake.systems.framework import Context, Diagram, DiagramBuilder
@@ -36,9 +37,13 @@ class SignalingParams:
 
     Attributes:
         arm: The controllers' settings (``HandoverParams``), the same for both.
+        controller_types: (arm name, controller class) pairs: those arms get that class (a subclass of
+            ``HandoverArmController``, e.g. one whose RECEIVER takes its next mode from a course
+            exercise's policy) instead of ``HandoverArmController``.
     """
 
     arm: HandoverParams = HandoverParams()
+    controller_types: tuple[tuple[str, Callable[..., HandoverArmController]], ...] = ()
 
 
 def own_bin_name(scenario: Scenario, arm_name: str) -> str:
@@ -190,7 +195,9 @@ def build(builder: DiagramBuilder, station: Diagram, scenario: Scenario, spawn, 
         The controllers, for the runner.
     """
     workspaces = arm_workspaces(station, scenario, params.arm)
-    controllers = {name: add_arm_controller(builder, station, scenario, workspace, rng, params.arm)
+    types = dict(params.controller_types)
+    controllers = {name: add_arm_controller(builder, station, scenario, workspace, rng, params.arm,
+                                            types.get(name, HandoverArmController))
                    for name, workspace in workspaces.items()}
     connect_channel(builder, controllers["left"], controllers["right"])
     return SignalingControllers(controllers)
