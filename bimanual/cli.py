@@ -79,10 +79,6 @@ def make_parser() -> argparse.ArgumentParser:
     budget = {"type": _positive_seconds, "default": WALL_TIME_FACTOR,
               "help": f"stop a trial whose wall time passes this many times its simulated time limit, and at "
                       f"least {WALL_TIME_FLOOR_S:g} s (failure wall_time_exceeded; default {WALL_TIME_FACTOR:g})"}
-    workers = {"type": _worker_count, "default": 1, "help": f"worker processes (1 to {MAX_WORKERS}) of --executor local"}
-    executor = {"type": _executor, "default": None, "metavar": "{local,dask://HOST:PORT}",
-                "help": "where trials run: local worker processes (default), or the workers of a Dask scheduler "
-                        "(pip install -e '.[cluster]'; see docs/cluster.md)"}
 
     run = commands.add_parser("run", help="run one trial and print a summary")
     run.add_argument("--design", required=True, choices=designs)
@@ -101,8 +97,7 @@ def make_parser() -> argparse.ArgumentParser:
     bench.add_argument("--task", required=True, choices=tasks)
     bench.add_argument("--trials", type=_positive_int, required=True)
     bench.add_argument("--seed", type=_nonnegative_int, default=0, help="seeds of the trials derive from it")
-    bench.add_argument("--workers", **workers)
-    bench.add_argument("--executor", **executor)
+    _add_executor_options(bench)
     bench.add_argument("--json", type=Path, help="write trials and summary here")
     bench.add_argument("--out", type=Path, help="folder that keeps each trial as it finishes; trials already "
                                                 "there are reused (resume). Default: a new folder "
@@ -114,8 +109,7 @@ def make_parser() -> argparse.ArgumentParser:
                                   "results.json and report.html (resumable)")
     compare.add_argument("--trials", type=_positive_int, default=3, help="trials per cell (default 3)")
     compare.add_argument("--seed", type=_nonnegative_int, default=0, help="trial i of each cell uses seed + i")
-    compare.add_argument("--workers", **workers)
-    compare.add_argument("--executor", **executor)
+    _add_executor_options(compare)
     compare.add_argument("--out", type=Path, default=Path("out") / "compare",
                          help="folder for trials, replays, results.json, report.html; finished trials there are "
                               "skipped (default out/compare)")
@@ -129,6 +123,15 @@ def make_parser() -> argparse.ArgumentParser:
 
     _add_grade_parser(commands)
     return parser
+
+
+def _add_executor_options(command: argparse.ArgumentParser) -> None:
+    """``--workers`` and ``--executor``: where a sweep's trials run."""
+    command.add_argument("--workers", type=_worker_count, default=1,
+                         help=f"worker processes (1 to {MAX_WORKERS}) of --executor local")
+    command.add_argument("--executor", type=_executor, default=None, metavar="{local,dask://HOST:PORT}",
+                         help="where trials run: local worker processes (default), or the workers of a Dask "
+                              "scheduler (pip install -e '.[cluster]'; see docs/cluster.md)")
 
 
 def _add_grade_parser(commands) -> None:
