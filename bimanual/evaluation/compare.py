@@ -217,7 +217,8 @@ def run_comparison(out_dir: str | Path, trials: int, seed: int = 0, workers: int
         tasks: Only these tasks (default: all).
         time_limit_s: Cuts every trial short (> 0; default: each task's own limit).
         progress: Where the progress lines go (None for none).
-        executor: Any ``concurrent.futures.Executor`` to run the trials on (instead of ``workers``).
+        executor: Any ``concurrent.futures.Executor`` to run the trials on (instead of ``workers``),
+            e.g. a Dask ``Client.get_executor()`` (``cluster``).
         wall_time_factor: Each trial's wall-time budget in multiples of its time limit (None: none).
 
     Returns:

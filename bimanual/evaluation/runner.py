@@ -2,8 +2,8 @@
 
 ``run_trial`` runs one seeded trial within a wall-time budget; ``run_jobs`` runs many
 (``TrialJob``s) in this process or on any ``concurrent.futures`` executor (processes, threads,
-e.g. a Dask or Ray one) and hands each finished trial on as it arrives, so the caller saves it
-at once. A trial that raises becomes a record with failure "error" and its traceback, and the
+a Dask cluster's: ``cluster``) and hands each finished trial on as it arrives, so the caller
+saves it at once. A trial that raises becomes a record with failure "error" and its traceback, and the
 sweep goes on. ``run_benchmark`` and ``compare`` both run their trials through ``run_jobs``.
 """
 
@@ -475,7 +475,8 @@ def run_benchmark(design_name: str, task_name: str, trials: int, seed: int = 0, 
         trials: How many trials (>= 1).
         seed: The first trial's seed; trial i uses ``seed + i``.
         workers: Worker processes when no executor is given (1 runs in this process).
-        executor: Any ``concurrent.futures.Executor`` (its ``submit`` is used).
+        executor: Any ``concurrent.futures.Executor`` (its ``submit`` is used), e.g. a Dask
+            ``Client.get_executor()`` (``cluster``); None: ``workers`` local processes.
         progress: Where the progress bar goes (None for none).
         design_params: The design's settings for every trial (``build_trial``; picklable).
         out_dir: If given, a trial folder (``bimanual.evaluation.store``): each trial is saved
