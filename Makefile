@@ -3,9 +3,13 @@
 #   make            same as `make test`
 #   make .venv      create/refresh the virtualenv (also: make venv)
 #   make test       unit tests + every notebook under notebooks/ (nbmake)
-#   make demo       compare the designs: every design on every task it can attempt,
-#                   DEMO_TRIALS (2) trials per cell into out/compare (resumable; a few
-#                   minutes), prints the table and where out/compare/report.html is.
+#   make demo       a first run that fits a coffee break (about 3 minutes here): one short
+#                   trial of each design on its own task, three at once, with a progress
+#                   bar; writes out/demo/report.html and a Meshcat replay per design and
+#                   prints where they are (python -m bimanual.course.first_run; ARGS='...').
+#   make compare    the full comparison: every design on every task it can attempt,
+#                   COMPARE_TRIALS (3) seeds per cell, each task's own time limit, two
+#                   workers, into out/compare (resumable; about 30 minutes here).
 #                   (The hand-over station alone: python -m bimanual.course.demo.)
 #   make lab        JupyterLab on notebooks/
 #   make bench      run each benchmarks/*.py (each prints JSON)
@@ -28,9 +32,9 @@ LOCK := requirements-lock.txt
 # so re-runs skip pip entirely.
 STAMP := $(VENV)/.installed
 PYTEST_ARGS ?= -q
-DEMO_TRIALS ?= 2
+COMPARE_TRIALS ?= 3
 
-.PHONY: test demo lab bench lock lock-upgrade clean venv .venv
+.PHONY: test demo compare lab bench lock lock-upgrade clean venv .venv
 
 venv .venv: $(STAMP)
 	@:
@@ -61,9 +65,12 @@ test: $(STAMP)
 	if [ $$rc -eq 5 ]; then echo "make test: no tests collected"; rc=0; fi; \
 	exit $$rc
 
-# Extra compare arguments: make demo ARGS='--designs signaling --seed 5'
+# Extra arguments: make demo ARGS='--seed 5', make compare ARGS='--designs signaling'
 demo: $(STAMP)
-	$(PY) -m bimanual compare --trials $(DEMO_TRIALS) --out out/compare $(ARGS)
+	$(PY) -m bimanual.course.first_run --out out/demo $(ARGS)
+
+compare: $(STAMP)
+	$(PY) -m bimanual compare --trials $(COMPARE_TRIALS) --workers 2 --out out/compare $(ARGS)
 
 lab: $(STAMP)
 	@mkdir -p notebooks

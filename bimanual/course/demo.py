@@ -1,6 +1,7 @@
 """Demo: both arms reach toward the hand-over zone, close and open their grippers, and return.
 
-Run ``python -m bimanual.course.demo`` (or ``make demo``; ``make demo ARGS='--duration 6'``). It
+Run ``python -m bimanual.course.demo`` (``--duration 6`` for a longer one; ``make demo`` is the
+designs' first run, ``bimanual.course.first_run``). It
 simulates the ``handover`` station headless, records it in Meshcat and writes a
 self-contained HTML replay (default ``out/handover_demo.html``, relative to the current
 directory), then prints the replay's absolute path and the Meshcat URL. It never waits for

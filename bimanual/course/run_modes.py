@@ -20,6 +20,7 @@ from __future__ import annotations
 import dataclasses as dc
 import os
 import sys
+import threading
 import time
 from enum import Enum
 from typing import Iterable, Iterator, TypeVar
@@ -124,7 +125,7 @@ def announce(what: str, trials: int, sim_s: float, mode: RunMode | None = None) 
     return guess
 
 
-def progress(items: Iterable[T], description: str, total: int | None = None) -> Iterator[T]:
+def progress(items: Iterable[T], description: str, total: int | None = None, unit: str = "trials") -> Iterator[T]:
     """Yields the items while a progress bar counts them: tqdm's (``tqdm.auto``) when installed,
     else a one-line text bar on stderr.
 
@@ -132,18 +133,40 @@ def progress(items: Iterable[T], description: str, total: int | None = None) -> 
         items: What the loop runs over (e.g. the seeds).
         description: The bar's label.
         total: How many there are (default ``len(items)`` where it has one).
+        unit: What one item is, for the bar (plural).
     """
     if total is None and hasattr(items, "__len__"):
         total = len(items)  # type: ignore[arg-type]
     try:
         from tqdm.auto import tqdm
     except ImportError:
-        yield from _text_bar(items, description, total)
+        yield from _text_bar(items, description, total, unit)
         return
-    yield from tqdm(items, desc=description, total=total, unit="trial")
+    yield from tqdm(items, desc=description, total=total, unit=unit.rstrip("s") or unit)
 
 
-def _text_bar(items: Iterable[T], description: str, total: int | None, width: int = 24) -> Iterator[T]:
+def simulate(trial, time_limit_s: float | None = None, step_s: float = 1.0) -> None:
+    """Simulates a built trial (``runner.build_trial``) with a progress bar over simulated seconds.
+
+    It stops where ``trial.simulate`` would: at the time limit (the task's by default) or once
+    the controllers finished and the objects settled.
+
+    Args:
+        trial: The trial.
+        time_limit_s: Simulated seconds at most.
+        step_s: How often the bar moves (simulated s).
+    """
+    limit = time_limit_s if time_limit_s is not None else trial.task.time_limit_s
+    ends = [min(limit, step_s * (i + 1)) for i in range(int(-(-limit // step_s)))]
+    context = trial.simulator.get_context()
+    for end in progress(ends, f"{trial.design.name} on {trial.task.name}", unit="simulated s"):
+        trial.simulate(end)
+        if context.get_time() < end - 1e-9:  # the stop rule ended the run: controllers done
+            break
+
+
+def _text_bar(items: Iterable[T], description: str, total: int | None, unit: str = "trials",
+              width: int = 24) -> Iterator[T]:
     """The fallback bar: ``description |#####-----| 2/4 trials, 1:10`` redrawn in place on stderr."""
     start = time.perf_counter()
 
@@ -155,14 +178,86 @@ def _text_bar(items: Iterable[T], description: str, total: int | None, width: in
             bar = f"|{'#' * filled}{'-' * (width - filled)}| {done}/{total}"
         else:
             bar = f"{done}"
-        sys.stderr.write(f"\r{description} {bar} trials, {clock}")
+        sys.stderr.write(f"\r{description} {bar} {unit}, {clock}")
         sys.stderr.flush()
 
     done = 0
     draw(done)
-    for item in items:
-        yield item
-        done += 1
-        draw(done)
-    sys.stderr.write("\n")
-    sys.stderr.flush()
+    try:
+        for item in items:
+            yield item
+            done += 1
+            draw(done)
+    finally:
+        sys.stderr.write("\n")
+        sys.stderr.flush()
+
+
+class TimedBar:
+    """A progress bar over trials that run elsewhere (worker processes): redrawn every second with
+    the trials finished, the time elapsed and the estimate, so a long wait shows it is moving.
+
+    On a stream that is not a terminal (a log file, CI) it writes one line per finished trial instead.
+    Use as a context manager; call ``advance`` as each trial finishes::
+
+        with TimedBar(total=3, expected_s=150, description="demo") as bar:
+            ...  # on each finished trial: bar.advance("geofenced on shared_bin: success")
+    """
+
+    def __init__(self, total: int, expected_s: float, description: str, stream=None, width: int = 24,
+                 period_s: float = 1.0):
+        self.total, self.expected_s, self.description = total, expected_s, description
+        self.done = 0
+        self._stream = stream or sys.stderr
+        self._width, self._period_s = width, period_s
+        self._start = time.perf_counter()
+        self._lock = threading.Lock()
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._tick, daemon=True)
+        self._live = bool(getattr(self._stream, "isatty", lambda: False)())
+
+    def __enter__(self) -> "TimedBar":
+        self._start = time.perf_counter()
+        self._draw()
+        if self._live:
+            self._thread.start()
+        return self
+
+    def __exit__(self, *exc) -> None:
+        if self._live:
+            self._stop.set()
+            self._thread.join()
+            self._draw(end="\n")
+
+    def advance(self, note: str = "") -> None:
+        """Counts one finished trial; ``note`` (e.g. its outcome) is printed on a line of its own."""
+        with self._lock:
+            self.done += 1
+            if note:
+                self._stream.write(("\r\033[K" if self._live else "") + note + "\n")
+        self._draw()
+
+    def line(self) -> str:
+        """Returns the bar's text, e.g. ``demo |########----------------| 1/3 trials, 0:52 of about 2:30``."""
+        elapsed = time.perf_counter() - self._start
+        filled = round(self._width * self.done / self.total) if self.total else self._width
+        return (f"{self.description} |{'#' * filled}{'-' * (self._width - filled)}| {self.done}/{self.total} trials, "
+                f"{_clock(elapsed)} of about {_clock(self.expected_s)}")
+
+    def _draw(self, end: str = "") -> None:
+        with self._lock:
+            if self._live:
+                self._stream.write("\r\033[K" + self.line() + end)
+            else:
+                self._stream.write(self.line() + "\n")
+            self._stream.flush()
+
+    def _tick(self) -> None:
+        while not self._stop.wait(self._period_s):
+            self._draw()
+
+
+def _clock(seconds: float) -> str:
+    """Returns seconds as m:ss."""
+    seconds = max(0, int(round(seconds)))
+    return f"{seconds // 60}:{seconds % 60:02d}"
