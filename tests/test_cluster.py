@@ -108,6 +108,20 @@ def test_a_worker_of_another_commit_refuses_before_running_the_trial():
     assert "install the client's version on every worker" in message
 
 
+def test_a_trial_whose_workers_kept_dying_is_an_error_record_and_other_errors_propagate():
+    from types import SimpleNamespace
+
+    from distributed import KilledWorker
+
+    job = TrialJob("single", "crossing", 7)
+    lost = KilledWorker("RemoteRun-1", SimpleNamespace(address="tcp://127.0.0.1:4000"), 3)
+    record = cluster.lost_worker_record(job, lost)
+    assert (record["design"], record["task"], record["seed"], record["failure"]) == ("single", "crossing", 7, "error")
+    assert record["details"]["error"].startswith("KilledWorker: ")
+    assert "delete the trial's file to run it again" in record["details"]["traceback"]
+    assert cluster.lost_worker_record(job, RuntimeError("a broken pool")) is None
+
+
 def test_the_command_line_refuses_workers_that_differ_before_any_trial(dask_client, tmp_path, monkeypatch, capsys):
     _other_commit(monkeypatch)
     argv = ["benchmark", "--design", "single", "--task", "crossing", "--trials", "2", "--time-limit", "0.5",

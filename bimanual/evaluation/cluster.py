@@ -225,7 +225,11 @@ def check_workers(client: Any, progress: TextIO | None = None) -> int:
         WorkerMismatch: naming each worker that differs, and how.
     """
     mine = local_identity()
-    theirs = client.run(worker_identity)
+    try:
+        theirs = client.run(worker_identity)
+    except ImportError as error:
+        raise WorkerMismatch(f"a Dask worker cannot import the package ({error}); install it on every worker "
+                             f"({INSTALL_HINT}, the client's commit) and restart the workers") from None
     problems = [_refusal(address, found.differences(mine)) for address, found in sorted(theirs.items())
                 if found.differences(mine)]
     if problems:
