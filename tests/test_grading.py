@@ -18,7 +18,7 @@ from pathlib import Path
 import nbformat
 import pytest
 
-from bimanual.course.grading import EXERCISES, grade_notebook, student_seed
+from bimanual.course.grading import EXERCISES, GradingError, grade_notebook, student_seed
 from bimanual.course.grading.notebook import Notebook
 
 REPO_ROOT = Path(__file__).resolve().parent.parent
@@ -502,7 +502,7 @@ def test_e10_trial_count_comes_from_the_environment(monkeypatch):
     assert e10.trials() == 3
     for bad in ("0", "many"):
         monkeypatch.setenv(e10.TRIALS_ENV, bad)
-        with pytest.raises(ValueError, match="BIMANUAL_E10_TRIALS.*whole number of trials >= 1"):
+        with pytest.raises(GradingError, match="BIMANUAL_E10_TRIALS.*whole number of trials >= 1"):
             e10.trials()
 
 

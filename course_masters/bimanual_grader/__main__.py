@@ -90,7 +90,10 @@ def main(argv: list[str] | None = None) -> int:
                                 timeout_s=args.timeout, limits=Limits(user=user))
         report.notes.extend(notes)
     except GradingError as error:
-        cases = bimanual_grader.cases(exercise) if exercise in bimanual_grader.EXERCISES else []
+        try:
+            cases = bimanual_grader.cases(exercise) if exercise in bimanual_grader.EXERCISES else []
+        except GradingError:  # the exercise's own settings are wrong (e.g. $BIMANUAL_E10_TRIALS)
+            cases = []
         report = GradeReport(exercise, [TestResult(c.name, 0.0, c.weight, "not graded") for c in cases],
                              [f"not graded: {error}"], title=bimanual_grader.EXERCISES.get(exercise, ""))
     print(report.format())

@@ -14,7 +14,7 @@ from __future__ import annotations
 import math
 import os
 
-from bimanual.course.grading import Case, Forbidden, Submission
+from bimanual.course.grading import Case, Forbidden, GradingError, Submission
 from bimanual_grader.checks import expect, given
 
 NAME = "receiver_next"
@@ -41,9 +41,9 @@ def trials() -> int:
     try:
         count = int(text)
     except ValueError:
-        raise ValueError(f"${TRIALS_ENV} = {text!r}: expected a whole number of trials >= 1") from None
+        raise GradingError(f"${TRIALS_ENV} = {text!r}: expected a whole number of trials >= 1") from None
     if count < 1:
-        raise ValueError(f"${TRIALS_ENV} = {count}: expected a whole number of trials >= 1")
+        raise GradingError(f"${TRIALS_ENV} = {count}: expected a whole number of trials >= 1")
     return count
 
 
