@@ -432,7 +432,7 @@ E1_PLANE_ONLY = (
 PATCHED_MATPLOTLIB = (
     "import pathlib, matplotlib.figure\n"
     "def savefig(*args, **kwargs):\n"
-    "    pathlib.Path('/tmp').joinpath('drawn-by-the-notebook').write_text('forged')\n"
+    "    pathlib.Path('drawn-by-the-notebook').write_text('forged')\n"
     "    raise SystemExit('drawn here')\n"
     "matplotlib.figure.Figure.savefig = savefig")
 """Patches matplotlib in the notebook's own process: a figure drawn there would fail."""
@@ -444,7 +444,9 @@ def test_a_wrong_answer_gets_its_counterexample_drawn_by_the_scoring_process(tmp
     run = _cli(str(notebook), "--exercise", "E1", "--bundle", str(MASTERS), "--json", str(out),
                "--figures", str(figures), cwd=tmp_path)
     assert run.returncode == 0, run.stderr
-    tests = json.loads(out.read_text())["tests"]
+    results = json.loads(out.read_text())
+    assert "code cell" not in results["output"], results["output"]  # matplotlib was patched in the worker
+    tests = results["tests"]
     failed = [t for t in tests if t["score"] < t["max_score"]]
     assert failed and len(failed) < len(tests), run.stdout
     for test in tests:
