@@ -17,7 +17,6 @@ With no ``--design`` it profiles geofenced/shared_bin, signaling/handover and si
 one after another in this process.
 """
 
-from __future__ import annotations
 
 import argparse
 import cProfile
@@ -203,15 +202,14 @@ def _top_functions(profiler: cProfile.Profile, top: int) -> list[dict]:
 
 
 def _python_inside(profiler: cProfile.Profile, file_suffix: str, name: str) -> float:
-    """Returns the cumulative time of the Python functions that a function called directly.
+    """Returns the time a Python function spent in the Python functions below it.
 
-    Drake's bindings are not Python functions, so cProfile does not list ``Simulator.AdvanceTo``:
-    the callbacks the simulator makes (system updates, output ports, monitors) appear as called by
-    the Python function that called ``AdvanceTo`` (``Trial.simulate``).
+    Drake's bindings are not Python functions, so cProfile counts ``Simulator.AdvanceTo``'s own
+    work as the own time of the Python function that called it (``Trial.simulate``); what remains
+    of that function's cumulative time is the Python the simulator called back.
     """
     stats = pstats.Stats(profiler).stats
-    callers = [key for key in stats if key[0].endswith(file_suffix) and key[2] == name]
-    return sum(entry[4][c][3] for entry in stats.values() for c in callers if c in entry[4])
+    return sum(ct - tt for key, (_, _, tt, ct, _) in stats.items() if key[0].endswith(file_suffix) and key[2] == name)
 
 
 def profile_trial(design: str, task: str, seed: int, top: int = 25, use_cprofile: bool = True,

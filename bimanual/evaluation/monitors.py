@@ -12,7 +12,7 @@ import dataclasses as dc
 
 import numpy as np
 from pydrake.common.value import AbstractValue
-from pydrake.geometry import QueryObject, SceneGraphInspector
+from pydrake.geometry import Box, Capsule, Cylinder, Ellipsoid, QueryObject, SceneGraphInspector, Sphere
 from pydrake.math import RigidTransform
 from pydrake.multibody.plant import ContactResults, MultibodyPlant
 from pydrake.systems.framework import Context, Diagram, DiagramBuilder, LeafSystem
@@ -68,6 +68,59 @@ class TrialLog:
         return int(np.sum(flags[1:] & ~flags[:-1]) + (flags[0] if len(flags) else 0))
 
 
+def bounding_radius(shape) -> float:
+    """Returns the radius of a sphere about a shape's frame that holds it (inf if unknown)."""
+    if isinstance(shape, Sphere):
+        return shape.radius()
+    if isinstance(shape, Box):
+        return 0.5 * float(np.linalg.norm(shape.size()))
+    if isinstance(shape, Cylinder):
+        return float(np.hypot(shape.radius(), 0.5 * shape.length()))
+    if isinstance(shape, Capsule):
+        return shape.radius() + 0.5 * shape.length()
+    if isinstance(shape, Ellipsoid):
+        return max(shape.a(), shape.b(), shape.c())
+    return np.inf
+
+
+class ArmPairs:
+    """The smallest signed distance between two arms' geometries, with few exact queries.
+
+    Every pair of one arm's and the other arm's collision geometries is a candidate; a pair's
+    distance is at least the distance between its two bounding spheres, so pairs are queried
+    (``ComputeSignedDistancePairClosestPoints``) nearest bound first, until the next bound is
+    beyond the smallest distance found or ``ARM_DISTANCE_RANGE_M``. The result is the minimum
+    over all pairs, capped at ``ARM_DISTANCE_RANGE_M``, as the scene-wide pairwise query
+    filtered to arm pairs would give, at a fraction of its cost.
+    """
+
+    def __init__(self, inspector: SceneGraphInspector, arm_geometries: list[set]):
+        if len(arm_geometries) < 2:
+            self._a, self._b = [], []
+        else:
+            self._a, self._b = (sorted(g, key=lambda i: i.get_value()) for g in arm_geometries[:2])
+        self._radius_a = np.array([bounding_radius(inspector.GetShape(g)) for g in self._a])
+        self._radius_b = np.array([bounding_radius(inspector.GetShape(g)) for g in self._b])
+        self._allowed = np.array([[not inspector.CollisionFiltered(a, b) for b in self._b] for a in self._a],
+                                 dtype=bool).reshape(len(self._a), len(self._b))
+
+    def nearest(self, query: QueryObject) -> float:
+        """Returns the smallest arm-to-arm signed distance, at most ``ARM_DISTANCE_RANGE_M``."""
+        nearest = ARM_DISTANCE_RANGE_M
+        if not self._a or not self._b:
+            return nearest
+        p_a = np.array([query.GetPoseInWorld(g).translation() for g in self._a])
+        p_b = np.array([query.GetPoseInWorld(g).translation() for g in self._b])
+        gap = np.linalg.norm(p_a[:, None, :] - p_b[None, :, :], axis=2)
+        bound = np.where(self._allowed, gap - self._radius_a[:, None] - self._radius_b[None, :], np.inf)
+        order = np.argsort(bound, axis=None, kind="stable")
+        for i, j in zip(*np.unravel_index(order, bound.shape)):
+            if bound[i, j] >= nearest:
+                break
+            nearest = min(nearest, query.ComputeSignedDistancePairClosestPoints(self._a[i], self._b[j]).distance)
+        return nearest
+
+
 class TrialMonitor(LeafSystem):
     """Samples the station and appends to a ``TrialLog``.
 
@@ -98,6 +151,7 @@ class TrialMonitor(LeafSystem):
              for g in plant.GetCollisionGeometriesForBody(plant.get_body(b))}
             for name in arms
         ]
+        self._arm_pairs = ArmPairs(inspector, self._arm_geometries)
         object_bodies = sorted(plant.GetFloatingBaseBodies())
         self._object_bodies = object_bodies
         self._object_of_body = {b: i for i, b in enumerate(object_bodies)}
@@ -141,15 +195,7 @@ class TrialMonitor(LeafSystem):
 
     def _arm_distance(self, query: QueryObject) -> float:
         """Returns the smallest signed distance between the first two arms' geometries."""
-        if len(self._arm_geometries) < 2:
-            return ARM_DISTANCE_RANGE_M
-        left, right = self._arm_geometries[:2]
-        nearest = ARM_DISTANCE_RANGE_M
-        for pair in query.ComputeSignedDistancePairwiseClosestPoints(ARM_DISTANCE_RANGE_M):
-            a, b = pair.id_A, pair.id_B
-            if (a in left and b in right) or (a in right and b in left):
-                nearest = min(nearest, pair.distance)
-        return nearest
+        return self._arm_pairs.nearest(query)
 
     def _record_contacts(self, contacts: ContactResults) -> None:
         arms, objects = len(self.log.arms), len(self._object_bodies)

@@ -114,15 +114,45 @@ def camera_cloud(
     Returns:
         The cropped cloud with unit normals (points whose normal could not be fit dropped).
     """
-    cropped = crop_to_region(fuse_clouds([cloud]), X_WR, region)
-    if walls is not None:
-        cropped = remove_bin_walls(cropped, X_WR, region, wall_margin, walls)
+    cropped = _crop(cloud, X_WR, region, walls, wall_margin)
     if cropped.size() == 0:
         return _with_normals(cropped)
     thinned = cropped.VoxelizedDownSample(0.5 * voxel_size)
     thinned.EstimateNormals(radius=normal_radius, num_closest=30)
     thinned.FlipNormalsTowardPoint(np.asarray(p_WC, dtype=np.float32))
     return subset(thinned, np.all(np.isfinite(thinned.normals()), axis=0))
+
+
+def _crop(cloud: PointCloud, X_WR: RigidTransform, region: Region, walls: Sequence[Box] | None,
+          wall_margin: float) -> PointCloud:
+    """Returns the finite points of a raw cloud inside a region, less its walls if given.
+
+    The same points, in the same order, as ``crop_to_region(fuse_clouds([cloud]), ...)`` then
+    ``remove_bin_walls``, in one pass: each point is transformed once and only the kept points
+    are copied (a raw cloud is every pixel of the camera; most of them are dropped).
+    """
+    xyz = cloud.xyzs()
+    finite = np.flatnonzero(np.all(np.isfinite(xyz), axis=0))
+    p_RP = X_WR.inverse().multiply(xyz[:, finite]).T
+    inside = box_contains(p_RP, region.center, region.size)
+    keep, p_RP = finite[inside], p_RP[inside]
+    if walls is not None:
+        away = _off_walls(p_RP, region, wall_margin)
+        keep, p_RP = keep[away], p_RP[away]
+        clear = ~points_in_boxes(xyz[:, keep].T, walls, wall_margin)
+        keep = keep[clear]
+    mask = np.zeros(cloud.size(), dtype=bool)
+    mask[keep] = True
+    return subset(cloud, mask)
+
+
+def _off_walls(p_RP: np.ndarray, region: Region, margin: float) -> np.ndarray:
+    """Returns which points (region frame, (N, 3)) keep ``margin`` from a bin region's side faces and bottom."""
+    center = np.asarray(region.center, dtype=float)
+    size = np.asarray(region.size, dtype=float)
+    lower = center - 0.5 * size + margin
+    upper = center + 0.5 * size - np.array([margin, margin, 0.0])
+    return np.all((p_RP >= lower) & (p_RP <= upper), axis=1)
 
 
 def fuse_camera_clouds(
@@ -258,12 +288,7 @@ def remove_bin_walls(
         The remaining points, with their other fields.
     """
     p_WP = cloud.xyzs().T
-    p_RP = X_WR.inverse().multiply(p_WP.T).T
-    center = np.asarray(region.center, dtype=float)
-    size = np.asarray(region.size, dtype=float)
-    lower = center - 0.5 * size + margin
-    upper = center + 0.5 * size - np.array([margin, margin, 0.0])
-    keep = np.all((p_RP >= lower) & (p_RP <= upper), axis=1)
+    keep = _off_walls(X_WR.inverse().multiply(p_WP.T).T, region, margin)
     keep &= ~points_in_boxes(p_WP, boxes, margin)
     return subset(cloud, keep)
 

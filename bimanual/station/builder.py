@@ -8,6 +8,7 @@ and exports ports named ``<instance>.<signal>``:
              .state_estimated, .torque_commanded, .torque_measured, .torque_external,
              wsg_left.state_measured, wsg_left.force_measured,
              <camera>.rgb_image, <camera>.depth_image, <camera>.point_cloud (world frame),
+             <camera>.depth_point_cloud (world frame, XYZ only: renders no colour image),
              body_poses, query_object, contact_results, plant_state
 
 The gripper force limit has a default (``SchunkWsgPositionController``'s), so a station whose
@@ -20,7 +21,7 @@ import copy
 from pathlib import Path
 
 import numpy as np
-from pydrake.geometry import Meshcat, MeshcatVisualizer, MeshcatVisualizerParams, Role
+from pydrake.geometry import Meshcat, MeshcatVisualizer, MeshcatVisualizerParams, Role, SceneGraph
 from pydrake.lcm import DrakeLcm
 from pydrake.manipulation import (
     MakeMultibodyStateToWsgStateSystem,
@@ -34,6 +35,7 @@ from pydrake.perception import BaseField, DepthImageToPointCloud
 from pydrake.systems.framework import Context, Diagram, DiagramBuilder
 from pydrake.systems.lcm import LcmBuses
 from pydrake.systems.primitives import ConstantVectorSource, SharedPointerSystem
+from pydrake.systems.rendering import MultibodyPositionToGeometryPose
 from pydrake.systems.sensors import ApplyCameraConfig, CameraConfig, PixelType, RgbdSensor
 
 from bimanual.station.models import make_parser, resolve_model_uri, use_canonical_models
@@ -80,8 +82,10 @@ def make_station(
         add_wsg_driver(builder, plant, arm)
     lcm_buses = LcmBuses()
     lcm_buses.Add("default", DrakeLcm(LcmBuses.kLcmUrlMemqNull))  # cameras publish nowhere
-    for camera in scenario.cameras:
-        add_camera(builder, camera, lcm_buses)
+    if scenario.cameras:
+        render_plant, render_graph = add_render_scene(builder, plant, directives, canonical, drake_models)
+        for camera in scenario.cameras:
+            add_camera(builder, camera, lcm_buses, render_plant, render_graph)
 
     builder.ExportOutput(plant.get_body_poses_output_port(), "body_poses")
     builder.ExportOutput(scene_graph.get_query_output_port(), "query_object")
@@ -227,31 +231,69 @@ def add_wsg_driver(builder: DiagramBuilder, plant: MultibodyPlant, arm: ArmConfi
     return controller
 
 
-def add_camera(builder: DiagramBuilder, camera: CameraConfig, lcm_buses: LcmBuses) -> RgbdSensor:
-    """Adds an RGB-D camera (ApplyCameraConfig) and its world-frame point cloud.
+def add_render_scene(builder: DiagramBuilder, plant: MultibodyPlant, directives: ModelDirectives, canonical: bool,
+                     drake_models: str | Path | None) -> tuple[MultibodyPlant, SceneGraph]:
+    """Adds the cameras' own SceneGraph, posed from the plant's state only when a camera renders.
 
-    Exports ``<camera>.rgb_image``, ``<camera>.depth_image`` and ``<camera>.point_cloud``
-    (XYZ and RGB, in the world frame).
+    A render engine in the plant's SceneGraph would have every geometry's pose pushed into it
+    whenever the plant's geometry poses update, that is at every contact query of every time
+    step, while the cameras render only when a controller looks. So the cameras render from a
+    second SceneGraph holding the same models (parsed from the same directives into a plant
+    kept outside the diagram, for its geometry and kinematics only), whose poses
+    (``MultibodyPositionToGeometryPose`` of the plant's state) are computed on demand.
+
+    Args:
+        builder: The station's builder.
+        plant: The station's (finalized) plant.
+        directives: The scenario's model directives, as the plant loaded them.
+        canonical: Whether canonical models are loaded.
+        drake_models: Local drake_models path in canonical mode.
+
+    Returns:
+        (the render plant, the render SceneGraph, named ``render_scene_graph``).
+    """
+    render_graph = builder.AddSystem(SceneGraph())
+    render_graph.set_name("render_scene_graph")
+    render_plant = MultibodyPlant(time_step=plant.time_step())
+    render_plant.RegisterAsSourceForSceneGraph(render_graph)
+    ProcessModelDirectives(directives, render_plant, make_parser(render_plant, canonical=canonical,
+                                                                 drake_models=drake_models))
+    render_plant.Finalize()
+    SharedPointerSystem.AddToBuilder(builder, render_plant)  # the diagram keeps it alive
+    to_poses = builder.AddSystem(MultibodyPositionToGeometryPose(render_plant, input_multibody_state=True))
+    to_poses.set_name("render_poses")
+    builder.Connect(plant.get_state_output_port(), to_poses.get_input_port())
+    builder.Connect(to_poses.get_output_port(), render_graph.get_source_pose_port(render_plant.get_source_id()))
+    return render_plant, render_graph
+
+
+def add_camera(builder: DiagramBuilder, camera: CameraConfig, lcm_buses: LcmBuses,
+               render_plant: MultibodyPlant | None = None, render_graph: SceneGraph | None = None) -> RgbdSensor:
+    """Adds an RGB-D camera (ApplyCameraConfig) and its world-frame point clouds.
+
+    Exports ``<camera>.rgb_image``, ``<camera>.depth_image``, ``<camera>.point_cloud`` (XYZ and
+    RGB, in the world frame) and ``<camera>.depth_point_cloud`` (the same points, XYZ only). A
+    camera renders only the images an evaluated output needs: a controller that uses no colour
+    reads ``depth_point_cloud`` and the colour image is never rendered.
 
     Returns:
         The RgbdSensor.
     """
-    ApplyCameraConfig(config=camera, builder=builder, lcm_buses=lcm_buses)
+    ApplyCameraConfig(config=camera, builder=builder, lcm_buses=lcm_buses, plant=render_plant, scene_graph=render_graph)
     sensor = builder.GetSubsystemByName(f"rgbd_sensor_{camera.name}")
     builder.ExportOutput(sensor.color_image_output_port(), f"{camera.name}.rgb_image")
     builder.ExportOutput(sensor.depth_image_32F_output_port(), f"{camera.name}.depth_image")
-    to_cloud = builder.AddSystem(
-        DepthImageToPointCloud(
-            camera_info=sensor.default_depth_render_camera().core().intrinsics(),
-            pixel_type=PixelType.kDepth32F,
-            fields=BaseField.kXYZs | BaseField.kRGBs,
-        )
-    )
-    to_cloud.set_name(f"{camera.name}.to_point_cloud")
-    builder.Connect(sensor.depth_image_32F_output_port(), to_cloud.depth_image_input_port())
-    builder.Connect(sensor.color_image_output_port(), to_cloud.color_image_input_port())
-    builder.Connect(sensor.body_pose_in_world_output_port(), to_cloud.camera_pose_input_port())
-    builder.ExportOutput(to_cloud.point_cloud_output_port(), f"{camera.name}.point_cloud")
+    intrinsics = sensor.default_depth_render_camera().core().intrinsics()
+    for port_name, colour in (("point_cloud", True), ("depth_point_cloud", False)):
+        fields = BaseField.kXYZs | BaseField.kRGBs if colour else BaseField.kXYZs
+        to_cloud = builder.AddSystem(DepthImageToPointCloud(camera_info=intrinsics, pixel_type=PixelType.kDepth32F,
+                                                            fields=fields))
+        to_cloud.set_name(f"{camera.name}.to_{port_name}")
+        builder.Connect(sensor.depth_image_32F_output_port(), to_cloud.depth_image_input_port())
+        if colour:
+            builder.Connect(sensor.color_image_output_port(), to_cloud.color_image_input_port())
+        builder.Connect(sensor.body_pose_in_world_output_port(), to_cloud.camera_pose_input_port())
+        builder.ExportOutput(to_cloud.point_cloud_output_port(), f"{camera.name}.{port_name}")
     return sensor
 
 

@@ -1,0 +1,147 @@
+"""The fast paths give what the plain ones give: the monitor's arm distance, a camera's cropped
+cloud, and the trial profile's timers (each category counts its own time only)."""
+
+import importlib.util
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+from pydrake.perception import BaseField, Fields, PointCloud
+
+from bimanual.evaluation.monitors import ARM_DISTANCE_RANGE_M, TrialMonitor
+from bimanual.skills.perception import _crop, crop_to_region, fuse_clouds, region_model_boxes, remove_bin_walls
+from bimanual.station.builder import make_station, region_pose, station_plant
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+@pytest.fixture(scope="module")
+def shared_bin():
+    station = make_station("shared_bin")
+    return station, station.CreateDefaultContext()
+
+
+def _pairwise_arm_distance(query, arm_geometries) -> float:
+    """The scene-wide pairwise query filtered to pairs of one arm's and the other's geometry."""
+    left, right = arm_geometries[:2]
+    nearest = ARM_DISTANCE_RANGE_M
+    for pair in query.ComputeSignedDistancePairwiseClosestPoints(ARM_DISTANCE_RANGE_M):
+        if (pair.id_A in left and pair.id_B in right) or (pair.id_A in right and pair.id_B in left):
+            nearest = min(nearest, pair.distance)
+    return nearest
+
+
+def test_arm_distance_equals_the_scene_wide_pairwise_query(shared_bin):
+    station, context = shared_bin
+    plant = station_plant(station)
+    scene_graph = station.GetSubsystemByName("scene_graph")
+    from bimanual.station.scenario import load_scenario
+
+    monitor = TrialMonitor(plant, scene_graph.model_inspector(), load_scenario("shared_bin"))
+    plant_context = plant.GetMyMutableContextFromRoot(context)
+    arms = [plant.GetModelInstanceByName(n) for n in ("iiwa_left", "iiwa_right")]
+    q0 = plant.GetPositions(plant_context, arms[0])
+    rng = np.random.default_rng(0)
+    near = 0
+    for _ in range(60):
+        for arm, swing in zip(arms, (-1.0, 1.0)):
+            plant.SetPositions(plant_context, arm, q0 + rng.uniform(-1.5, 1.5, 7) + swing * rng.uniform(0, 1.2) * np.eye(7)[0])
+        query = scene_graph.get_query_output_port().Eval(scene_graph.GetMyContextFromRoot(context))
+        expected = _pairwise_arm_distance(query, monitor._arm_geometries)
+        assert monitor._arm_distance(query) == expected
+        near += expected < ARM_DISTANCE_RANGE_M
+    assert near >= 10  # the check saw arms within range, not only the cap
+
+
+def _raw_cloud(rng, X_WR, region, n=5000) -> PointCloud:
+    """Points in and around a region's box (a fifth of them non-finite), with colours."""
+    cloud = PointCloud(n, Fields(BaseField.kXYZs | BaseField.kRGBs))
+    center, size = np.asarray(region.center), np.asarray(region.size)
+    p_RP = rng.uniform(center - 0.6 * size, center + 0.6 * size, size=(n, 3))
+    xyz = X_WR.multiply(p_RP.T).astype(np.float32)
+    xyz[:, rng.random(n) < 0.2] = np.nan  # pixels that saw nothing
+    cloud.mutable_xyzs()[:] = xyz
+    cloud.mutable_rgbs()[:] = rng.integers(0, 255, size=(3, n), dtype=np.uint8)
+    return cloud
+
+
+@pytest.mark.parametrize("walls", [False, True])
+def test_one_pass_crop_keeps_the_points_fuse_crop_and_wall_removal_keep(shared_bin, walls):
+    station, context = shared_bin
+    from bimanual.station.scenario import load_scenario
+
+    region = load_scenario("shared_bin").regions["bin_source"]
+    plant = station_plant(station)
+    X_WR = region_pose(plant, plant.GetMyContextFromRoot(context), region)
+    boxes = region_model_boxes(station, context, region) if walls else None
+    cloud = _raw_cloud(np.random.default_rng(1), X_WR, region)
+    expected = crop_to_region(fuse_clouds([cloud]), X_WR, region)
+    if walls:
+        expected = remove_bin_walls(expected, X_WR, region, 0.01, boxes)
+    got = _crop(cloud, X_WR, region, boxes, 0.01)
+    assert 0 < got.size() < cloud.size()
+    np.testing.assert_array_equal(got.xyzs(), expected.xyzs())
+    np.testing.assert_array_equal(got.rgbs(), expected.rgbs())
+
+
+def _trial_profile():
+    spec = importlib.util.spec_from_file_location("trial_profile", ROOT / "benchmarks" / "trial_profile.py")
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = module  # its dataclasses look their module up
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_profile_categories_count_their_own_time_only():
+    clock = _trial_profile().CategoryClock()
+    inner = clock.wrap("inner", lambda: time.sleep(0.05))
+
+    def outer_body():
+        time.sleep(0.05)
+        inner()
+
+    clock.wrap("outer", outer_body)()
+    assert clock.calls == {"outer": 1, "inner": 1}
+    assert 0.05 <= clock.seconds["inner"] < 0.09
+    assert 0.05 <= clock.seconds["outer"] < 0.09  # the nested call's time is not the outer's
+
+
+def test_every_profiled_function_exists():
+    profile = _trial_profile()
+    profile._import_designs()
+    missing = [t for targets in profile.CATEGORIES.values() for t in targets if profile._resolve(t) is None]
+    assert missing == []
+
+
+def _benchmark(name: str):
+    spec = importlib.util.spec_from_file_location(f"bench_{name}", ROOT / "benchmarks" / f"{name}.py")
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = module
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_speed_figures_say_how_far_each_is_from_its_target(tmp_path):
+    speed = _benchmark("speed")
+    slow_trial = speed.figure(1.2, 2.5, True, "here")
+    assert slow_trial["meets_target"] is False and slow_trial["ratio_to_target"] == 0.48
+    fast_grasp = speed.figure(0.02, 0.1, False, "here")
+    assert fast_grasp["meets_target"] is True and fast_grasp["ratio_to_target"] == 5.0
+    sweep = tmp_path / "sweep.json"
+    sweep.write_text('{"design": "signaling", "task": "handover", "trials": [{"wall_time_s": 60}, {"wall_time_s": 180}]}')
+    (name, row), = speed.sweep_figure(sweep).items()
+    assert name == "2 signaling/handover trials on 2 workers (min)" and row["value"] == 2.0
+    sweep.write_text('{"trials": []}')
+    with pytest.raises(ValueError, match="sweep.json: expected a benchmark JSON"):
+        speed.sweep_figure(sweep)
+
+
+def test_depth_point_cloud_holds_the_point_clouds_points_without_colour(shared_bin):
+    station, context = shared_bin
+    camera = "camera_bin_source_0"
+    coloured = station.GetOutputPort(f"{camera}.point_cloud").Eval(context)
+    depth_only = station.GetOutputPort(f"{camera}.depth_point_cloud").Eval(context)
+    assert depth_only.has_xyzs() and not depth_only.has_rgbs()
+    np.testing.assert_array_equal(depth_only.xyzs(), coloured.xyzs())
