@@ -28,6 +28,7 @@ HEADLINES: tuple[tuple[str, str], ...] = (
     ("single_crossing", "arms swap bins on jointly planned paths"),
     ("single_crossing_heldout", "crossing on fresh seeds"),
     ("single_clearance_crossing", "crossing with the clearance-point planner"),
+    ("single_shared_bin", "one controller on the shared bin, no dead band"),
 )
 
 
