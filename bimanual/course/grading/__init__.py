@@ -6,7 +6,9 @@ capped memory and output, killed on timeout), and grades the plain values the wo
 (``wire``) with the cases of the instructor's grading bundle (``course_masters/bimanual_grader``,
 never installed with the package), which compute their references in the scoring process and draw
 a failed case's counterexample there (``figures``).
-``exercises`` is what students may import: titles, the graded names, helpers, ``self_check``.
+``exercises`` is what students may import: titles, the graded names, helpers, ``self_check``;
+``receiver_policy`` (imported on its own: it loads the simulation) runs E10's hand-overs with a
+RECEIVER whose next mode a policy chooses.
 
     report = grade_notebook("E3_handover_cost.ipynb", "E3", bundle="course_masters")
     write_results(report, "results.json")
