@@ -93,10 +93,15 @@ class Geofence(Plane):
         return cls(n_W, float(n_W @ np.asarray(p_WP, dtype=float)), margin)
 
 
+def _norm(v: np.ndarray) -> float:
+    """Returns |v| of a 1-D float array: sqrt(v.v), as ``np.linalg.norm`` computes it, without its overhead."""
+    return math.sqrt(v.dot(v))
+
+
 def _fence_terms(geofence: Plane) -> tuple[np.ndarray, float, float]:
     """Returns (n, c, margin) of a geofence, n a unit vector (margin 0 for a plain Plane)."""
     normal = np.asarray(geofence.normal, dtype=float).reshape(3)
-    length = float(np.linalg.norm(normal))
+    length = _norm(normal)
     margin = float(getattr(geofence, "margin", 0.0))
     if not math.isfinite(length) or length < 1e-12:
         raise ValueError(f"geofence: normal {geofence.normal} is not a finite non-zero vector")
@@ -164,7 +169,7 @@ def constraint_violations(
 
 def _check_inputs(s1, e1, s2, e2, d) -> tuple[np.ndarray, ...]:
     points = tuple(np.asarray(p, dtype=float).reshape(3) for p in (s1, e1, s2, e2))
-    if not all(np.isfinite(p).all() for p in points):
+    if not np.isfinite(points).all():
         raise ValueError(f"step: start and end points must be finite, got {points}")
     if not (math.isfinite(d) and d >= 0):
         raise ValueError(f"step: the minimum distance d must be finite and >= 0, got {d}")
@@ -291,7 +296,7 @@ def _plane_basis(u: np.ndarray) -> np.ndarray:
 def _complement(q: np.ndarray) -> np.ndarray:
     """Returns a k x (k-1) orthonormal basis of the vectors normal to q (Householder)."""
     k = q.size
-    v = q / np.linalg.norm(q)
+    v = q / _norm(q)
     v[0] += 1.0 if v[0] >= 0 else -1.0
     H = np.eye(k) - 2.0 * np.outer(v, v) / (v @ v)  # H e_0 = -+q/|q|, so H's other columns are normal to q
     return H[:, 1:]
@@ -307,7 +312,7 @@ class _Arm:
     @classmethod
     def of(cls, s: np.ndarray, e: np.ndarray) -> _Arm:
         u = np.asarray(e, dtype=float) - s
-        length = np.linalg.norm(u)
+        length = _norm(u)
         B = np.eye(3) if length <= _DEGENERATE else _plane_basis(u / length)
         return cls(0.5 * (np.asarray(s, dtype=float) + e), B)
 
@@ -350,14 +355,14 @@ class _Reduced:
         return all(row.q @ x >= row.b - _ACCEPT_TOL for j, row in enumerate(self.rows) if j not in skip)
 
 
-def _reduce(s1, e1, s2, e2, d, geofence: Plane | None) -> _Reduced | str:
-    """Returns the step in reduced coordinates, or why the geofence is infeasible."""
+def _reduce(s1, e1, s2, e2, d, fence: tuple[np.ndarray, float, float] | None) -> _Reduced | str:
+    """Returns the step in reduced coordinates, or why the geofence (its ``_fence_terms``) is infeasible."""
     arm1, arm2 = _Arm.of(s1, e1), _Arm.of(s2, e2)
     k1, k2 = arm1.B.shape[1], arm2.B.shape[1]
     reduced = _Reduced(arm1, arm2, arm1.m - arm2.m, np.hstack([arm1.B, -arm2.B]), [], d)
-    if geofence is None:
+    if fence is None:
         return reduced
-    n, c, margin = _fence_terms(geofence)
+    n, c, margin = fence
     blocks = [  # arm 1: n.p1 >= c + margin; arm 2: -n.p2 >= -c + margin
         (slice(0, k1), arm1.B.T @ n, c + margin - n @ arm1.m),
         (slice(k1, k1 + k2), -(arm2.B.T @ n), margin - c + n @ arm2.m),
@@ -500,10 +505,10 @@ def _sphere_candidates(Dp: np.ndarray, Mp: np.ndarray, d: float, directions: lis
         V_g = V[:, group]
         t_norm = math.sqrt(rho2 / mu)
         for w in [V_g.T @ q for q in directions] + [np.eye(len(group))[0]]:
-            if np.linalg.norm(w) > 1e-12:
-                yield z_p + V_g @ (t_norm * w / np.linalg.norm(w))
+            if _norm(w) > 1e-12:
+                yield z_p + V_g @ (t_norm * w / _norm(w))
                 if len(group) == 1 or not directions:
-                    yield z_p - V_g @ (t_norm * w / np.linalg.norm(w))
+                    yield z_p - V_g @ (t_norm * w / _norm(w))
 
 
 def _onto_sphere(Dp: np.ndarray, Mp: np.ndarray, z: np.ndarray, d: float) -> np.ndarray:
@@ -540,13 +545,13 @@ def _face(red: _Reduced, active: tuple[int, ...]) -> tuple[list[np.ndarray], flo
     return candidates, bound
 
 
-def _midpoints_feasible(m1: np.ndarray, m2: np.ndarray, d: float, geofence: Plane | None) -> bool:
+def _midpoints_feasible(m1: np.ndarray, m2: np.ndarray, d: float, fence: tuple[np.ndarray, float, float] | None) -> bool:
     gap = m1 - m2
     if gap @ gap < d * d:
         return False
-    if geofence is None:
+    if fence is None:
         return True
-    n, c, margin = _fence_terms(geofence)
+    n, c, margin = fence
     return n @ m1 >= c + margin and n @ m2 <= c - margin
 
 
@@ -568,9 +573,10 @@ def solve_step_exact(
     """
     s1, e1, s2, e2 = _check_inputs(s1, e1, s2, e2, d)
     m1, m2 = 0.5 * (s1 + e1), 0.5 * (s2 + e2)
-    if _midpoints_feasible(m1, m2, d, geofence):  # the relaxation's optimum: nothing beats it
+    fence = None if geofence is None else _fence_terms(geofence)
+    if _midpoints_feasible(m1, m2, d, fence):  # the relaxation's optimum: nothing beats it
         return StepResult(m1, m2, step_cost(m1, m2, s1, e1, s2, e2), True, None, EXACT)
-    red = _reduce(s1, e1, s2, e2, d, geofence)
+    red = _reduce(s1, e1, s2, e2, d, fence)
     if isinstance(red, str):
         return _infeasible(red, EXACT)
     best, best_cost = None, math.inf
