@@ -8,7 +8,10 @@ is started and its workers checked once, before the first round (``cluster_start
 cluster serves many sweeps. Prints JSON: each round's wall time, the medians, the overhead
 (dask median / local median - 1), the summed wall time of the trials themselves on each side
 (how loaded the cores were), and whether both sides gave the same trial records (wall-clock
-fields aside).
+fields aside). On a machine whose load drifts, the raw medians differ by whatever the other
+processes took; ``overhead_per_trial_second`` compares instead each sweep's wall time per second
+of its trials' own wall time (summed over trials, divided by the workers): what the executor adds
+around the trials (dispatch, results coming back, workers waiting).
 
     .venv/bin/python benchmarks/cluster_overhead.py [--trials 20] [--rounds 1] [--time-limit 0.5]
 """
@@ -73,6 +76,8 @@ def main() -> None:
             records.setdefault(side, trials)
             print(f"{side}: {wall:.1f} s", file=sys.stderr, flush=True)
     local_s, dask_s = statistics.median(walls["local"]), statistics.median(walls["dask"])
+    per_trial_second = {side: [round(wall * args.workers / work, 4) for wall, work in zip(walls[side], trial_walls[side])]
+                        for side in walls}
     print(json.dumps({
         "benchmark": "cluster_overhead",
         "design": args.design, "task": args.task, "trials": args.trials, "seed": args.seed,
@@ -81,6 +86,10 @@ def main() -> None:
         "local_median_s": round(local_s, 2), "dask_median_s": round(dask_s, 2),
         "overhead": round(dask_s / local_s - 1, 4),
         "local_trial_wall_sum_s": trial_walls["local"], "dask_trial_wall_sum_s": trial_walls["dask"],
+        "local_wall_per_trial_second": per_trial_second["local"],
+        "dask_wall_per_trial_second": per_trial_second["dask"],
+        "overhead_per_trial_second": round(statistics.median(per_trial_second["dask"])
+                                           / statistics.median(per_trial_second["local"]) - 1, 4),
         "cluster_start_s": round(cluster_start_s, 2),
         "same_records": _comparable(records["local"]) == _comparable(records["dask"]),
         "measured": provenance(),
