@@ -8,11 +8,13 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from pydrake.math import RigidTransform
 from pydrake.perception import BaseField, Fields, PointCloud
 
 from bimanual.evaluation.monitors import ARM_DISTANCE_RANGE_M, TrialMonitor
 from bimanual.skills.perception import _crop, crop_to_region, fuse_clouds, region_model_boxes, remove_bin_walls
 from bimanual.station.builder import make_station, region_pose, station_plant
+from bimanual.station.scenario import load_scenario
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -37,8 +39,6 @@ def test_arm_distance_equals_the_scene_wide_pairwise_query(shared_bin):
     station, context = shared_bin
     plant = station_plant(station)
     scene_graph = station.GetSubsystemByName("scene_graph")
-    from bimanual.station.scenario import load_scenario
-
     monitor = TrialMonitor(plant, scene_graph.model_inspector(), load_scenario("shared_bin"))
     plant_context = plant.GetMyMutableContextFromRoot(context)
     arms = [plant.GetModelInstanceByName(n) for n in ("iiwa_left", "iiwa_right")]
@@ -70,8 +70,6 @@ def _raw_cloud(rng, X_WR, region, n=5000) -> PointCloud:
 @pytest.mark.parametrize("walls", [False, True])
 def test_one_pass_crop_keeps_the_points_fuse_crop_and_wall_removal_keep(shared_bin, walls):
     station, context = shared_bin
-    from bimanual.station.scenario import load_scenario
-
     region = load_scenario("shared_bin").regions["bin_source"]
     plant = station_plant(station)
     X_WR = region_pose(plant, plant.GetMyContextFromRoot(context), region)
@@ -145,3 +143,22 @@ def test_depth_point_cloud_holds_the_point_clouds_points_without_colour(shared_b
     depth_only = station.GetOutputPort(f"{camera}.depth_point_cloud").Eval(context)
     assert depth_only.has_xyzs() and not depth_only.has_rgbs()
     np.testing.assert_array_equal(depth_only.xyzs(), coloured.xyzs())
+
+
+def test_cameras_render_the_plants_state_from_their_own_scene_graph(shared_bin):
+    station, _ = shared_bin
+    plant = station_plant(station)
+    assert station.GetSubsystemByName("scene_graph").RendererCount() == 0  # nothing to update per step
+    assert station.GetSubsystemByName("render_scene_graph").RendererCount() == 1
+    region = load_scenario("shared_bin").regions["bin_source"]
+    body = plant.get_body(sorted(plant.GetFloatingBaseBodies())[0])
+    depths = []
+    for height in (-5.0, 0.15):  # out of sight, then in the middle of the bin
+        context = station.CreateDefaultContext()
+        plant_context = plant.GetMyMutableContextFromRoot(context)
+        X_WR = region_pose(plant, plant_context, region)
+        p_WO = X_WR.multiply(np.array([0.0, 0.0, height]))
+        plant.SetFreeBodyPose(plant_context, body, RigidTransform(p_WO))
+        depths.append(station.GetOutputPort(f"{region.cameras[0]}.depth_image").Eval(context).data.copy())
+    closer = np.nan_to_num(depths[1], posinf=9.0) < np.nan_to_num(depths[0], posinf=9.0) - 0.01
+    assert closer.sum() > 100  # the object moved into view: the render poses follow the plant's state
