@@ -32,7 +32,9 @@ HISTORY = {
     "what the code used to do": re.compile(
         r"\bused to (?:be|fail|drop|take|give|pick|return|time|miss|stop|open|close|hit|need)\b", re.I),
     "before a change": re.compile(r"\bbefore (?:this|that|the|my|our) (?:change|fix|commit|refactor\w*|rewrite)\b", re.I),
-    "a trace": re.compile(r"\b(?:we|I) traced\b|\btraced (?:to|on|back|it)\b|\beach traced\b", re.I),
+    "a trace": re.compile(r"\btraced\b", re.I),
+    "a change log": re.compile(r"\bBefore:|\(before[:,]|\bFix(?:es|ed)?:|\bthis session\b|\bnot re-?run\b"
+                               r"|\bearlier runs?\b|\bre-?measured\b", re.I),
     "a regression": re.compile(r"\bregressed\b|\ba regression\b|\bregressions? (?:in|from|since|after)\b", re.I),
     "a commit": re.compile(r"\b(?:at|since|from|after|before) commit\b|\bcommit provenance\b", re.I),
     "set from failures": re.compile(r"\bset from failed\b|\bfound (?:on|by) failed\b|\bafter (?:a|the) failed\b", re.I),
@@ -50,6 +52,11 @@ CAUGHT = [  # real lab-log sentences; each must be flagged
     "We traced it to the wrist.",
     "a regression in the hand-over rate after the planner changed",
     "the rate measured at commit abc, and since commit def",
+    "(seed 256, traced; seed 179 also started inside the bin)",
+    "Before: 135/140 (96%), with 131/140 on seeds 140-279",
+    "(before this session's changes; not re-run)",
+    "Fixes: a done arm parks alone, a delivery is looked at only once the arm has left",
+    "Seeds 1, 2, 11 and 19 failed in earlier runs of this layout.",
 ]
 
 LEFT_ALONE = [  # honest teaching text; none may be flagged
@@ -63,6 +70,8 @@ LEFT_ALONE = [  # honest teaching text; none may be flagged
     "The design commits to one hand-over pose in advance.",
     "Each trial file records the commit and date it was measured at.",
     "`tools/regression.py` records seeded trials and compares two recordings.",
+    "Before the giver opens, the receiver closes; re-run the comparison after the controllers change.",
+    "A fixed input port holds its value in the context.",
 ]
 
 
