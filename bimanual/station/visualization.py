@@ -16,7 +16,10 @@ inlined JavaScript mentions a few http(s) URLs, e.g. for WebXR controller profil
 replay never fetches.) Sliders and buttons are not part of it.
 
 ``BIMANUAL_SHORT`` (see ``is_short_mode``) tells notebooks and demos to run short, as the
-tests do.
+tests do; ``bimanual.course.run_modes`` adds the classroom (default) and full modes.
+
+``frame_work`` points the camera at the arms and bins and hides the camera bodies; trials drawn
+in Meshcat are framed by the runner, and ``export_replay`` keeps what it hid hidden.
 """
 
 from __future__ import annotations
