@@ -18,6 +18,7 @@ from bimanual.designs.single.layout import Layout
 from bimanual.designs.single.params import SingleParams
 from bimanual.planning.qcqp import solve_step_exact
 from bimanual.planning.recursive_planner import JointPlan, plan_clearance_point, plan_recursive
+from bimanual.planning.smoothing import SmoothingError, smooth_plan
 from bimanual.skills.controller import gripper_pose
 from bimanual.skills.trajectories import KeyframePlan, pose_distance
 
@@ -27,7 +28,8 @@ def plan_joint(starts: dict[str, RigidTransform], ends: dict[str, RigidTransform
     """Plans both arms' synchronised key frames from ``starts`` to ``ends`` with the chosen planner.
 
     The plan is timed so that its fastest segment keeps to ``carry_speed`` and its largest turn
-    to ``max_angular_speed`` (key frames equally spaced in time, as in Algorithm 2).
+    to ``max_angular_speed`` (key frames equally spaced in time, as in Algorithm 2). With
+    ``planning.smooth`` the QCQP's plan is then refined as a whole (``smooth_plan``).
 
     Args:
         starts, ends: {arm: gripper pose X_WG} at the start and the end.
@@ -53,7 +55,13 @@ def plan_joint(starts: dict[str, RigidTransform], ends: dict[str, RigidTransform
     else:
         unit = plan_clearance_point(X_s1, X_s2, X_e1, X_e2, layout.clearance[a1], layout.clearance[a2], 0.0, 1.0)
     duration = plan_duration(unit, planning.carry_speed, planning.max_angular_speed)
-    return JointPlan(t_start + duration * unit.times, unit.poses1, unit.poses2)
+    plan = JointPlan(t_start + duration * unit.times, unit.poses1, unit.poses2)
+    if params.planner == "qcqp" and planning.smooth:
+        try:  # the same duration and speed limit
+            return smooth_plan(plan, planning.d if d is None else d, fence, planning.carry_speed)
+        except SmoothingError:  # the unrefined plan is executable as it is
+            return plan
+    return plan
 
 
 def plan_duration(plan: JointPlan, max_speed: float, max_angular_speed: float, min_duration: float = 0.5) -> float:

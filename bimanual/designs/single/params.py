@@ -84,6 +84,7 @@ class JointPlanParams:
     d: float = 0.25  # m, least end-effector distance at the planned key frames: the gripper's size
     carry_speed: float = 0.3  # m/s, speed limit of the fastest segment
     max_angular_speed: float = 0.8  # rad/s, gripper angular speed limit of every plan
+    smooth: bool = False  # refine all of the QCQP's key frames together (``planning.smoothing``)
 
 
 @dc.dataclass(frozen=True)
