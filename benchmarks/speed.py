@@ -68,7 +68,8 @@ def trial_figures(profiles: list[dict], source: str) -> dict:
         cell = f"{p['design']}/{p['task']}"
         out[f"{cell} real-time factor"] = figure(
             p["real_time_factor"], TRIAL_TARGETS.get(cell, 2.0), True, source,
-            seed=p["seed"], sim_time_s=p["sim_time_s"], wall_time_s=p["wall_time_s"])
+            seed=p["seed"], sim_time_s=p["sim_time_s"], wall_time_s=p["wall_time_s"],
+            cpu_real_time_factor=p.get("cpu_real_time_factor"))
         if p.get("grasp_compute_median_s") is not None:
             out[f"{cell} grasp decision median (s)"] = figure(
                 round(p["grasp_compute_median_s"], 4), GRASP_DECISION_TARGET_S, False, source,

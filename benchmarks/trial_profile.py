@@ -6,7 +6,8 @@ camera rendering, point-cloud processing, grasp selection, IK and planning, the 
 other Python updates and the monitors. The split comes from timers wrapped around known
 functions for the length of the run; each category counts its own time only (a grasp search
 inside a controller update is grasp time, not controller time), and physics is the simulated
-span minus every timed Python callback inside it. With ``--cprofile`` (the default) the run is
+span minus every timed Python callback inside it. The process's CPU time is given beside the wall
+time: on a shared machine it depends less on what else runs. With ``--cprofile`` (the default) the run is
 also profiled and the top functions by cumulative time are listed. Prints JSON; ``--json``
 writes it to a file too.
 
@@ -182,6 +183,8 @@ class Profile:
     sim_time_s: float
     wall_time_s: float
     real_time_factor: float
+    cpu_time_s: float
+    cpu_real_time_factor: float
     split_s: dict[str, float]
     calls: dict[str, int]
     grasp_compute_median_s: float | None
@@ -236,14 +239,14 @@ def profile_trial(design: str, task: str, seed: int, top: int = 25, use_cprofile
     try:
         if profiler is not None:
             profiler.enable()
-        start = time.perf_counter()
+        start, cpu_start = time.perf_counter(), time.process_time()
         trial = runner.build_trial(design, task, seed)
         built = time.perf_counter()
         trial.stop_rule = clock.wrap("monitors", trial.stop_rule)
         trial.simulator.set_monitor(trial.stop_rule)
         before_sim = dict(clock.seconds)
         trial.simulate()
-        end = time.perf_counter()
+        end, cpu_end = time.perf_counter(), time.process_time()
         if profiler is not None:
             profiler.disable()
     finally:
@@ -263,6 +266,7 @@ def profile_trial(design: str, task: str, seed: int, top: int = 25, use_cprofile
         design=design, task=task, seed=seed, success=result.success, failure=result.failure,
         sim_time_s=result.sim_time_s, wall_time_s=round(end - start, 3),
         real_time_factor=round(result.sim_time_s / (end - start), 3),
+        cpu_time_s=round(cpu_end - cpu_start, 3), cpu_real_time_factor=round(result.sim_time_s / (cpu_end - cpu_start), 3),
         split_s={k: round(v, 3) for k, v in split.items()}, calls=dict(clock.calls),
         grasp_compute_median_s=float(np.median(grasp)) if grasp else None,
         untimed_python_in_simulator_s=None if profiler is None else round(
@@ -272,10 +276,10 @@ def profile_trial(design: str, task: str, seed: int, top: int = 25, use_cprofile
     )
 
 
-def _commit() -> str | None:
-    """Returns the repository's HEAD commit (None outside git)."""
+def _commit(folder: Path) -> str | None:
+    """Returns the HEAD commit of the git work tree holding ``folder`` (None outside git)."""
     try:
-        return subprocess.run(["git", "rev-parse", "HEAD"], cwd=ROOT, capture_output=True, text=True,
+        return subprocess.run(["git", "rev-parse", "HEAD"], cwd=folder, capture_output=True, text=True,
                               check=True).stdout.strip()
     except (OSError, subprocess.CalledProcessError):
         return None
@@ -308,9 +312,13 @@ def main(argv: list[str] | None = None) -> dict:
         with quiet_drake_warnings():
             profiles.append(profile_trial(design, task, args.seed, args.top, not args.no_cprofile, args.record))
         print(f"{design}/{task} seed {args.seed}: {profiles[-1].wall_time_s:.1f} s wall", file=sys.stderr)
+    import bimanual
+
+    package = Path(bimanual.__file__).resolve().parent
     report = {
         "benchmark": "trial_profile",
-        "commit": _commit(),
+        "package": str(package),
+        "commit": _commit(package),
         "date": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
         "cprofile": not args.no_cprofile,
         "machine": f"{platform.machine()}, {platform.python_version()}",
