@@ -12,7 +12,7 @@ distance >= d at every sample). With ``--trials N`` it also runs N seeded ``sing
 ``planning.smooth`` off and on, one trial at a time, alternating, and adds both summaries (with how many
 joint plans were smoothed: the controller executes a plan unrefined when smoothing finds no path).
 
-    .venv/bin/python benchmarks/path_smoothing.py [--seeds 20] [--d 0.25] [--trials 0] [--json out.json]
+    .venv/bin/python benchmarks/path_smoothing.py [--seeds 20] [--d 0.25] [--trials 0] [--trial-seed 0] [--json out.json]
 """
 
 from __future__ import annotations
@@ -134,12 +134,12 @@ def summary(rows: list[PlanRow], d: float) -> dict:
     return result
 
 
-def trial_summaries(task: str, trials: int) -> dict:
+def trial_summaries(task: str, trials: int, first_seed: int = 0) -> dict:
     """Runs ``trials`` seeded ``single`` trials with smoothing off and on (seed by seed, one at a time);
     returns each variant's summary and its trials' seed, success, makespan and least distances."""
     variants = {"unsmoothed": SingleParams(), "smoothed": SingleParams(planning=JointPlanParams(smooth=True))}
     reports = {name: [] for name in variants}
-    for seed in range(trials):
+    for seed in range(first_seed, first_seed + trials):
         for name, params in variants.items():
             reports[name] += run_benchmark("single", task, 1, seed=seed, workers=1, progress=None,
                                            design_params=params)["trials"]
@@ -162,6 +162,7 @@ def main(argv: list[str] | None = None) -> dict:
     parser.add_argument("--d", type=float, default=SingleParams().planning.d, help="least end-effector distance (m)")
     parser.add_argument("--task", default="crossing")
     parser.add_argument("--trials", type=int, default=0, help="also run this many trials, smoothing off and on")
+    parser.add_argument("--trial-seed", type=int, default=0, help="the first trial's seed")
     parser.add_argument("--json", help="also write the result to this file")
     args = parser.parse_args(argv)
     if args.seeds < 1 or args.d <= 0:
@@ -175,7 +176,7 @@ def main(argv: list[str] | None = None) -> dict:
         "seeds": args.seeds, "plans_per_planner": len(rows) // len(PLANNERS),
         "smoothing": dc.asdict(smoothing), "samples_per_plan": SAMPLES,
         **summary(rows, args.d),
-        **({"trials": trial_summaries(args.task, args.trials)} if args.trials > 0 else {}),
+        **({"trials": trial_summaries(args.task, args.trials, args.trial_seed)} if args.trials > 0 else {}),
         "machine": f"{platform.machine()}, {platform.python_version()}",
     }
     text = json.dumps(result, indent=1)

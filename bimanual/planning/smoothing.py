@@ -23,6 +23,12 @@ satisfies its own half-spaces (every point r of a segment has n_k.r >= |nearest 
 iterate is feasible every later one is, and the cost never rises. Each iteration is one convex
 program (a QP with second-order cones for the speed limit) solved by Clarabel.
 
+A plan timed by its speed limit whose key frames touch d leaves no room: a path that keeps d
+between the key frames too is longer than the limit allows in that time, and ``smooth_plan`` raises
+``SmoothingError``. Retiming alone (e.g. Drake's ``Toppra``) cannot help the QCQP's paths: a
+piecewise-linear path under acceleration limits stops at every kink, so it gets slower, not smoother;
+the path's shape has to change, as here.
+
 Orientations are the input plan's at the new times (for Algorithm 2: the slerp from the start to
 the end orientation).
 """
