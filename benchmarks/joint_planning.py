@@ -1,0 +1,134 @@
+"""Benchmark: the joint-space planner for both arms (``bimanual.planning.joint_space``) on the swaps
+of the crossing task, the bases facing each other (``crossing``) and side by side.
+
+A swap moves both arms at once: from their survey poses, each holding its object (a ball of
+``--held-radius`` on each gripper), to a pair of drop-off spots over the other arm's source bin,
+and back empty. Every pair of the layout's drop-off spots (``Layout.drop_spots``, each arm's own
+inverse kinematics) is one swap out and one back. Each plan is validated densely (no joint moves
+more than ``validate_step_rad`` between checks). Prints JSON: per layout, the planning time
+per swap (median, p95, max; goal search included), how many solved, the smallest validated
+distance, path durations and every swap's record; ``--out`` also writes it to a file.
+
+    .venv/bin/python benchmarks/joint_planning.py [--spots 5] [--out benchmarks/results/joint_planning.json]
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses as dc
+import json
+import os
+import statistics
+from pathlib import Path
+from typing import NamedTuple
+
+import numpy as np
+
+from bimanual.designs.single.layout import layout_for
+from bimanual.designs.single.params import SingleParams
+from bimanual.evaluation.store import provenance
+from bimanual.planning.joint_space import BimanualModel, JointSpaceParams, plan_swap
+from bimanual.skills.grasping import open_gripper
+from bimanual.skills.motion import arm_controller_plant, check_reachable
+from bimanual.station.builder import make_station, station_plant
+from bimanual.station.scenario import load_scenario, with_arm_bases
+
+LAYOUTS = {
+    "facing": {},
+    "side_by_side": {"left": ([0.0, 0.3, 0.0], 0.0), "right": ([0.0, -0.3, 0.0], 0.0)},
+}
+"""{layout: the arm bases moved from the crossing scenario's (``with_arm_bases``)}."""
+
+
+class SwapRecord(NamedTuple):
+    """One planned swap: which spots, which way, and how the plan came out."""
+
+    spots: tuple[int, int]
+    holding: bool
+    solved: bool
+    moved_goal: bool
+    compute_s: float
+    goal_s: float
+    min_distance_m: float | None
+    duration_s: float | None
+    rounds: int | None
+
+
+def _arm_joints(scenario, spots: int):
+    """Returns the planning models (bare and holding), the survey joints and each spot pair's drop joints."""
+    station = make_station(scenario)
+    layout = layout_for(station, scenario, SingleParams())
+    plant = station_plant(station)
+    arms = layout.order
+    plants = {arm: arm_controller_plant(station, scenario, arm) for arm in arms}
+    q_default = {arm: plant.GetDefaultPositions(plant.GetModelInstanceByName(scenario.arms[arm].iiwa)) for arm in arms}
+    survey = {arm: check_reachable(plants[arm], layout.survey[arm], q_default[arm]).q for arm in arms}
+    drops = {arm: [check_reachable(plants[arm], X, q_default[arm]).q for X in layout.drop_spots(arm)[:spots]]
+             for arm in arms}
+    return arms, survey, drops
+
+
+def _swaps(name: str, bases: dict, args: argparse.Namespace, params: JointSpaceParams) -> list[SwapRecord]:
+    scenario = load_scenario("crossing")
+    if bases:
+        scenario = with_arm_bases(scenario, bases)
+    arms, survey, drops = _arm_joints(scenario, args.spots)
+    p_GC = tuple(float(v) for v in open_gripper().pad_center_G)
+    models = {True: BimanualModel(scenario, args.held_radius, p_GC), False: BimanualModel(scenario)}
+    rng = np.random.default_rng(args.seed)
+    records = []
+    for i in range(len(drops[arms[0]])):
+        for j in range(len(drops[arms[1]])):
+            q_drop = {arms[0]: drops[arms[0]][i], arms[1]: drops[arms[1]][j]}
+            out = plan_swap(models[True], models[True].full_q(survey), models[True].full_q(q_drop), params, rng)
+            records.append(_record((i, j), True, out))
+            if out.q_goal is not None:
+                back = plan_swap(models[False], out.q_goal, models[False].full_q(survey), params, rng)
+                records.append(_record((i, j), False, back))
+            print(f"{name} {i},{j}: " + ", ".join(f"{r.compute_s:.2f} s {r.solved}" for r in records[-2:]), flush=True)
+    return records
+
+
+def _record(spots, holding, plan) -> SwapRecord:
+    path = plan.path
+    return SwapRecord(spots, holding, plan.solved, plan.moved_goal, plan.compute_s, plan.goal_s,
+                      None if path is None else path.min_distance_m, None if path is None else path.duration_s,
+                      None if path is None else path.rounds)
+
+
+def _summary(records: list[SwapRecord]) -> dict:
+    times = sorted(r.compute_s for r in records)
+    solved = [r for r in records if r.solved]
+    return {
+        "swaps": len(records),
+        "solved": len(solved),
+        "moved_goal": sum(r.moved_goal for r in records),
+        "planning_s": {"median": statistics.median(times), "p95": float(np.percentile(times, 95)), "max": times[-1]},
+        "goal_search_s_median": statistics.median(r.goal_s for r in records),
+        "min_distance_m": min((r.min_distance_m for r in records if r.min_distance_m is not None), default=None),
+        "duration_s_median": statistics.median(r.duration_s for r in solved) if solved else None,
+        "rounds_max": max((r.rounds for r in solved), default=None),
+        "records": [r._asdict() for r in records],
+    }
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--spots", type=int, default=5, help="drop-off spots per arm (pairs of them: the swaps)")
+    parser.add_argument("--held-radius", type=float, default=0.05, help="the held object's ball (m)")
+    parser.add_argument("--seed", type=int, default=0, help="seed of the goal search's restarts")
+    parser.add_argument("--layouts", nargs="+", default=list(LAYOUTS), choices=list(LAYOUTS))
+    parser.add_argument("--out", type=Path, help="also write the JSON here")
+    args = parser.parse_args()
+    params = JointSpaceParams()
+    report = {"params": dc.asdict(params), "held_radius_m": args.held_radius, "load_average": os.getloadavg()[0],
+              "provenance": provenance(),
+              "layouts": {name: _summary(_swaps(name, LAYOUTS[name], args, params)) for name in args.layouts}}
+    text = json.dumps(report, indent=1)
+    print(text)
+    if args.out:
+        args.out.write_text(text + "\n")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,450 @@
+"""Both arms planned together in joint space, with their whole arms kept apart.
+
+The QCQP (``bimanual.planning.qcqp``) keeps the two *end effectors* apart; the paper notes that
+"adding the collision constraints on the whole arm would be more generalizable". This module plans
+both arms' joints at once, 14 iiwa joints in one plant (the grippers' fingers held where they are):
+
+1. ``BimanualModel``: a ``RobotDiagram`` of the scenario without its loose objects (arms, grippers,
+   floor, bins), optionally a ball on each gripper for the object it holds, and two
+   ``SceneGraphCollisionChecker``: ``checker`` over every body pair (to validate) and
+   ``planning_checker`` without the pairs a base link forms with the scene (to plan: fewer pairs,
+   faster distance queries).
+2. ``goal_configuration``: joints that put each gripper in a goal region (a box for the gripper body
+   and a cone for its approach axis) with every pair of bodies ``margin_m`` apart; inverse kinematics
+   from the seed, then from random restarts. A goal *region*, not a pose: two arms reaching across
+   each other often have no collision-free joints for two fixed poses.
+3. ``plan_joint_space``: Drake's ``KinematicTrajectoryOptimization`` (a B-spline in joint space):
+   shortest duration and path within the iiwa's position and velocity limits and an acceleration
+   bound, first without collisions, then with ``MinimumDistanceLowerBoundConstraint`` at
+   ``collision_samples`` points; then a refinement: the path is validated densely and the constraint
+   added where the validated distance dips below the margin, until it holds or ``refine_rounds``
+   runs out.
+4. ``validate``: the path sampled so that no joint moves more than ``validate_step_rad`` between
+   samples, each checked with the full collision checker.
+"""
+
+from __future__ import annotations
+
+import dataclasses as dc
+import time
+
+import numpy as np
+from pydrake.geometry import Sphere
+from pydrake.math import RigidTransform
+from pydrake.multibody.inverse_kinematics import (
+    AngleBetweenVectorsConstraint,
+    InverseKinematics,
+    MinimumDistanceLowerBoundConstraint,
+    PositionConstraint,
+)
+from pydrake.multibody.parsing import ModelDirectives, ProcessModelDirectives
+from pydrake.multibody.plant import CoulombFriction
+from pydrake.multibody.tree import BodyIndex, ModelInstanceIndex
+from pydrake.planning import KinematicTrajectoryOptimization, RobotDiagramBuilder, SceneGraphCollisionChecker
+from pydrake.solvers import Solve
+from pydrake.trajectories import BsplineTrajectory
+
+from bimanual.station.builder import WSG_BODY
+from bimanual.station.models import make_parser
+from bimanual.station.scenario import Scenario
+
+BASE_LINKS = ("iiwa_link_0", "iiwa_link_1", "iiwa_link_2")
+"""The iiwa links that stay near the base whatever the joints: not checked against the scene in planning."""
+
+
+@dc.dataclass(frozen=True)
+class JointSpaceParams:
+    """Settings of the joint-space planner.
+
+    Attributes:
+        margin_m: The least signed distance between any two bodies that may touch (m).
+        influence_m: Distances beyond ``margin_m`` plus this do not enter the constraint (m).
+        control_points: The B-spline's control points.
+        collision_samples: Where along the path (evenly in the path parameter) the distance is bound first.
+        refine_rounds: The most re-solves with the constraint added where validation finds it broken.
+        tolerance_m: A path is accepted when its validated distance is at least ``margin_m`` minus this (m).
+        max_acceleration: Joint acceleration bound (rad/s^2): the iiwa models carry no acceleration limit.
+        max_duration_s: The longest path allowed (s).
+        validate_step_rad: The largest joint change between two validated samples (rad).
+        goal_tries: Inverse-kinematics attempts for a goal (the seed, then random restarts).
+        goal_cone_rad: How far the approach axis may tilt from the goal's (rad).
+        fallback_control_points, fallback_collision_samples: The finer spline and denser bound
+            tried once more, from the straight line, when the first plan fails.
+        goal_lower, goal_upper: The goal box around a gripper's nominal position, in world axes,
+            searched when the nominal goal has the arms too close (m).
+    """
+
+    margin_m: float = 0.02
+    influence_m: float = 0.05
+    control_points: int = 6
+    collision_samples: int = 8
+    refine_rounds: int = 4
+    tolerance_m: float = 0.005
+    max_acceleration: float = 4.0
+    max_duration_s: float = 10.0
+    validate_step_rad: float = 0.01
+    goal_tries: int = 10
+    goal_cone_rad: float = 0.3
+    fallback_control_points: int = 10
+    fallback_collision_samples: int = 20
+    goal_lower: tuple[float, float, float] = (-0.12, -0.15, 0.0)
+    goal_upper: tuple[float, float, float] = (0.12, 0.15, 0.15)
+
+
+@dc.dataclass(frozen=True)
+class GoalRegion:
+    """Where an arm's gripper body may end: its origin in a box, its approach axis (G_y) in a cone.
+
+    Attributes:
+        X_WG: The nominal gripper body pose (the box's centre and the cone's axis).
+        lower, upper: The box around the nominal position, in world axes (m).
+    """
+
+    X_WG: RigidTransform
+    lower: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    upper: tuple[float, float, float] = (0.0, 0.0, 0.0)
+
+    def __post_init__(self):
+        if np.any(np.asarray(self.lower, dtype=float) > np.asarray(self.upper, dtype=float)):
+            raise ValueError(f"GoalRegion: lower {self.lower} exceeds upper {self.upper} on some axis")
+
+
+@dc.dataclass(frozen=True)
+class JointSpacePath:
+    """A planned path of both arms.
+
+    Attributes:
+        trajectory: Every plant position over time (starts at 0 s).
+        solved: Whether the last solve met every constraint and validation found the margin kept.
+        min_distance_m: The smallest distance along the path, from ``validate`` (m).
+        compute_s: The wall time of the plan, validation included (s).
+        rounds: The solves with the distance constraint (1 plus the refinements).
+    """
+
+    trajectory: BsplineTrajectory
+    solved: bool
+    min_distance_m: float
+    compute_s: float
+    rounds: int = 1
+
+    @property
+    def duration_s(self) -> float:
+        """The path's duration (s)."""
+        return float(self.trajectory.end_time())
+
+
+class BimanualModel:
+    """The planning model: both arms, their grippers and the fixed scene, with two collision checkers.
+
+    Args:
+        scenario: The scenario (its loose objects, the models with a free-body pose, are left out).
+        held_radius_m: When positive, each gripper carries a ball this big at its pads' centre, the
+            object it holds as a collision body (m).
+        p_GC: The pads' centre in the gripper body frame (m), where the ball sits.
+        edge_step_rad: The collision checkers' edge step (rad).
+    """
+
+    def __init__(self, scenario: Scenario, held_radius_m: float = 0.0,
+                 p_GC: tuple[float, float, float] = (0.0, 0.1, 0.0), edge_step_rad: float = 0.01):
+        builder = RobotDiagramBuilder(time_step=0.0)
+        self.plant = builder.plant()
+        fixed = [d for d in scenario.directives if not (d.add_model and d.add_model.default_free_body_pose)]
+        ProcessModelDirectives(ModelDirectives(directives=fixed), self.plant, make_parser(self.plant))
+        self.arms = tuple(scenario.arms)
+        self._iiwa = {arm: self.plant.GetModelInstanceByName(scenario.arms[arm].iiwa) for arm in self.arms}
+        self.grippers = {arm: self.plant.GetBodyByName(WSG_BODY, self.plant.GetModelInstanceByName(scenario.arms[arm].wsg))
+                         for arm in self.arms}
+        self.held_radius_m = held_radius_m
+        if held_radius_m > 0.0:
+            for arm, body in self.grippers.items():
+                self.plant.RegisterCollisionGeometry(body, RigidTransform(np.asarray(p_GC, dtype=float)),
+                                                     Sphere(held_radius_m), f"held_{arm}", CoulombFriction())
+        self.plant.Finalize()
+        self.diagram = builder.Build()
+        robots = [self.plant.GetModelInstanceByName(name) for arm in scenario.arms.values() for name in (arm.iiwa, arm.wsg)]
+        self.checker, self.planning_checker = (
+            SceneGraphCollisionChecker(model=self.diagram, robot_model_instances=robots,
+                                       edge_step_size=edge_step_rad, env_collision_padding=0.0)
+            for _ in range(2))
+        robot_bodies = {b for m in robots for b in self.plant.GetBodyIndices(m)}
+        scene = [self.plant.get_body(b) for m in range(self.plant.num_model_instances())
+                 for b in self.plant.GetBodyIndices(ModelInstanceIndex(m)) if b not in robot_bodies]
+        for instance in self._iiwa.values():
+            for name in BASE_LINKS:
+                for other in scene:
+                    self.planning_checker.SetCollisionFilteredBetween(self.plant.GetBodyByName(name, instance), other, True)
+        self._ik_context = self.plant.CreateDefaultContext()
+        self._diagram_context = self.diagram.CreateDefaultContext()
+        self._plant_context = self.plant.GetMyMutableContextFromRoot(self._diagram_context)
+        self._query = self.diagram.GetOutputPort("scene_graph_query")
+        self._body_of = {g: body.index() for body in (self.plant.get_body(BodyIndex(b)) for b in range(self.plant.num_bodies()))
+                         for g in self.plant.GetCollisionGeometriesForBody(body)}
+
+    def full_q(self, q_arms: dict[str, np.ndarray], q_rest: np.ndarray | None = None) -> np.ndarray:
+        """Returns every plant position from each arm's 7 joints (the rest from ``q_rest`` or the defaults)."""
+        q = np.array(self.plant.GetDefaultPositions() if q_rest is None else q_rest, dtype=float)
+        for arm, q_arm in q_arms.items():
+            self.plant.SetPositionsInArray(self._iiwa[arm], np.asarray(q_arm, dtype=float), q)
+        return q
+
+    def arm_q(self, q: np.ndarray) -> dict[str, np.ndarray]:
+        """Returns {arm: its 7 joints} from every plant position."""
+        return {arm: self.plant.GetPositionsFromArray(self._iiwa[arm], q) for arm in self.arms}
+
+    def gripper_poses(self, q: np.ndarray) -> dict[str, RigidTransform]:
+        """Returns {arm: its gripper body pose X_WG} at every plant position ``q``."""
+        self.plant.SetPositions(self._ik_context, q)
+        return {arm: body.EvalPoseInWorld(self._ik_context) for arm, body in self.grippers.items()}
+
+    def distance(self, q: np.ndarray, up_to: float = 0.3) -> float:
+        """Returns the smallest signed distance between a robot body and any other body at ``q`` (m),
+        over every pair the full checker does not filter, capped at ``up_to``.
+
+        The scene graph's own query, without the checker's Jacobians: the cheap check for validation.
+        """
+        self.plant.SetPositions(self._plant_context, q)
+        nearest = up_to
+        for pair in self._query.Eval(self._diagram_context).ComputeSignedDistancePairwiseClosestPoints(up_to):
+            if pair.distance < nearest and self._checked(pair.id_A, pair.id_B):
+                nearest = pair.distance
+        return float(nearest)
+
+    def _checked(self, id_A, id_B) -> bool:
+        """True if the full checker checks the pair of geometries (a robot's, and not filtered)."""
+        a, b = self._body_of.get(id_A), self._body_of.get(id_B)
+        return a is not None and b is not None and a != b and not self.checker.IsCollisionFilteredBetween(a, b)
+
+    def distance_constraint(self, params: JointSpaceParams) -> MinimumDistanceLowerBoundConstraint:
+        """Returns the constraint that keeps every planned pair of bodies ``params.margin_m`` apart."""
+        return MinimumDistanceLowerBoundConstraint(self.planning_checker, params.margin_m,
+                                                   self.planning_checker.MakeStandaloneModelContext(), None,
+                                                   params.influence_m)
+
+    def held_fixed(self) -> np.ndarray:
+        """Returns a mask of the positions that are not iiwa joints (the fingers): held in a plan."""
+        mask = np.ones(self.plant.num_positions(), dtype=bool)
+        indices = np.arange(mask.size, dtype=float)
+        for instance in self._iiwa.values():
+            mask[self.plant.GetPositionsFromArray(instance, indices).astype(int)] = False
+        return mask
+
+
+def goal_configuration(model: BimanualModel, goals: dict[str, GoalRegion], q_seed: np.ndarray,
+                       params: JointSpaceParams, rng: np.random.Generator,
+                       guesses: tuple[np.ndarray, ...] = ()) -> np.ndarray | None:
+    """Finds joints that put every arm's gripper in its goal region, all bodies ``margin_m`` apart.
+
+    Args:
+        model: The planning model.
+        goals: {arm: its goal region}.
+        q_seed: Every plant position to stay near (and the first guess).
+        params: The planner's settings (``goal_tries``, ``goal_cone_rad``, ``margin_m``).
+        rng: Random restarts come from it.
+        guesses: Further plant positions to start from before the random restarts (the path's
+            start, for one: its arms are apart already).
+
+    Returns:
+        Every plant position (checked with the full checker), or None when no attempt succeeded.
+    """
+    plant = model.plant
+    lower = np.nan_to_num(plant.GetPositionLowerLimits(), neginf=-np.pi)
+    upper = np.nan_to_num(plant.GetPositionUpperLimits(), posinf=np.pi)
+    fixed = model.held_fixed()
+    for attempt in range(params.goal_tries):
+        ik = InverseKinematics(plant, with_joint_limits=True)
+        for arm, goal in goals.items():
+            frame, p_WG = model.grippers[arm].body_frame(), goal.X_WG.translation()
+            ik.AddPositionConstraint(frame, np.zeros(3), plant.world_frame(), p_WG + goal.lower, p_WG + goal.upper)
+            ik.AddAngleBetweenVectorsConstraint(frame, [0.0, 1.0, 0.0], plant.world_frame(),
+                                                goal.X_WG.rotation().matrix()[:, 1], 0.0, params.goal_cone_rad)
+        prog = ik.get_mutable_prog()
+        prog.AddBoundingBoxConstraint(q_seed[fixed], q_seed[fixed], ik.q()[fixed])
+        prog.AddConstraint(model.distance_constraint(params), ik.q())
+        prog.AddQuadraticErrorCost(np.eye(q_seed.size), q_seed, ik.q())
+        starts = (q_seed, *guesses)
+        guess = starts[attempt] if attempt < len(starts) else np.where(fixed, q_seed, rng.uniform(lower, upper))
+        prog.SetInitialGuess(ik.q(), guess)
+        result = Solve(prog)
+        if result.is_success():
+            q = result.GetSolution(ik.q())
+            if model.distance(q) >= params.margin_m - params.tolerance_m:
+                return q
+    return None
+
+
+@dc.dataclass(frozen=True)
+class SwapPlan:
+    """Both arms' move to their goals, planned by ``plan_swap``.
+
+    Attributes:
+        path: The planned path (None when no goal was found).
+        q_goal: Every plant position at the end (None when no goal was found).
+        moved_goal: Whether the nominal goal had the arms too close and a goal in the region was searched.
+        goal_s: The wall time of the goal search (s).
+        compute_s: The wall time of the whole plan (s).
+    """
+
+    path: JointSpacePath | None
+    q_goal: np.ndarray | None
+    moved_goal: bool
+    goal_s: float
+    compute_s: float
+
+    @property
+    def solved(self) -> bool:
+        """Whether a goal was found and its path keeps the margin."""
+        return self.path is not None and self.path.solved
+
+
+def plan_swap(model: BimanualModel, q_start: np.ndarray, q_nominal: np.ndarray, params: JointSpaceParams,
+              rng: np.random.Generator) -> SwapPlan:
+    """Plans both arms from ``q_start`` to their nominal goal joints, or, where those put the arms
+    closer than the margin, to joints with each gripper in a box around its nominal pose.
+
+    Args:
+        model: The planning model.
+        q_start: Every plant position now (at rest).
+        q_nominal: Every plant position with each arm at its own goal (each arm's inverse kinematics
+            alone, blind to the other arm).
+        params: The planner's settings.
+        rng: The goal search's random restarts come from it.
+
+    Returns:
+        The plan.
+    """
+    started = time.perf_counter()
+    q_goal, moved = q_nominal, model.distance(q_nominal) < params.margin_m
+    if moved:
+        X_WG = model.gripper_poses(q_nominal)
+        goals = {arm: GoalRegion(X_WG[arm], params.goal_lower, params.goal_upper) for arm in model.arms}
+        q_goal = goal_configuration(model, goals, q_nominal, params, rng, guesses=(q_start,))
+    goal_s = time.perf_counter() - started
+    path = None
+    if q_goal is not None:
+        path = plan_joint_space(model, q_start, q_goal, params)
+        if not path.solved:
+            finer = dc.replace(params, control_points=params.fallback_control_points,
+                               collision_samples=params.fallback_collision_samples)
+            path = plan_joint_space(model, q_start, q_goal, finer)
+    return SwapPlan(path, q_goal, moved, goal_s, time.perf_counter() - started)
+
+
+def _trajectory_program(model: BimanualModel, q_start: np.ndarray, q_goal: np.ndarray,
+                        params: JointSpaceParams, goals: dict[str, GoalRegion] | None = None
+                        ) -> KinematicTrajectoryOptimization:
+    """Returns the B-spline program between two rest configurations, without the distance constraint
+    (with ``goals``, the path ends anywhere in them instead of at ``q_goal``)."""
+    plant, nq = model.plant, q_start.size
+    kto = KinematicTrajectoryOptimization(nq, params.control_points, 4)
+    kto.AddDurationCost(1.0)
+    kto.AddPathLengthCost(1.0)
+    fixed = model.held_fixed()
+    kto.AddPositionBounds(np.where(fixed, q_start, plant.GetPositionLowerLimits()),
+                          np.where(fixed, q_start, plant.GetPositionUpperLimits()))
+    speed = np.where(fixed, 0.0, np.nan_to_num(plant.GetVelocityUpperLimits(), posinf=1.0))
+    kto.AddVelocityBounds(-speed, speed)
+    kto.AddAccelerationBounds(-params.max_acceleration * np.ones(nq), params.max_acceleration * np.ones(nq))
+    kto.AddDurationConstraint(0.1, params.max_duration_s)
+    for s, q in ((0.0, q_start), (1.0, q_goal)):
+        if s == 0.0 or goals is None:
+            kto.AddPathPositionConstraint(q, q, s)
+        kto.AddPathVelocityConstraint(np.zeros(nq), np.zeros(nq), s)
+    for arm, goal in (goals or {}).items():
+        frame, p_WG = model.grippers[arm].body_frame(), goal.X_WG.translation()
+        kto.AddPathPositionConstraint(PositionConstraint(plant, plant.world_frame(), p_WG + goal.lower,
+                                                         p_WG + goal.upper, frame, np.zeros(3), model._ik_context), 1.0)
+        kto.AddPathPositionConstraint(AngleBetweenVectorsConstraint(
+            plant, frame, np.array([0.0, 1.0, 0.0]), plant.world_frame(), goal.X_WG.rotation().matrix()[:, 1],
+            0.0, params.goal_cone_rad, model._ik_context), 1.0)
+    return kto
+
+
+def plan_joint_space(model: BimanualModel, q_start: np.ndarray, q_goal: np.ndarray, params: JointSpaceParams,
+                     guess: BsplineTrajectory | None = None,
+                     goals: dict[str, GoalRegion] | None = None) -> JointSpacePath:
+    """Plans both arms from ``q_start`` to ``q_goal`` (every plant position), whole arms apart.
+
+    Args:
+        model: The planning model.
+        q_start, q_goal: Every plant position at the ends (at rest there).
+        params: The planner's settings.
+        guess: A path to start from (its duration kept); without it, the shortest path without
+            collisions, solved first from the straight line.
+        goals: {arm: its goal region}: the path ends anywhere in them (``q_goal`` only the guess of
+            its end), which spares a separate inverse kinematics for the goal.
+
+    Returns:
+        The path, validated (``solved`` is False when a solve failed or the margin is still broken
+        after the refinements; ``min_distance_m`` says by how much).
+    """
+    started = time.perf_counter()
+    for name, q in (("q_start", q_start), ("q_goal", q_goal)):
+        if np.shape(q) != (model.plant.num_positions(),):
+            raise ValueError(f"plan_joint_space: {name} has {np.size(q)} positions; the planning model has "
+                             f"{model.plant.num_positions()}")
+    kto = _trajectory_program(model, q_start, q_goal, params, goals)
+    prog = kto.get_mutable_prog()
+    if guess is None:
+        line = [(q_start + (q_goal - q_start) * s).reshape(-1, 1) for s in np.linspace(0.0, 1.0, params.control_points)]
+        kto.SetInitialGuess(BsplineTrajectory(kto.basis(), line))
+        guess = kto.ReconstructTrajectory(Solve(prog))
+    kto.SetInitialGuess(guess)
+    constraint = model.distance_constraint(params)
+    for s in np.linspace(0.0, 1.0, params.collision_samples):
+        kto.AddPathPositionConstraint(constraint, s)
+    rounds, ok, nearest = 0, False, -np.inf
+    while rounds <= params.refine_rounds:
+        result = Solve(prog)
+        rounds += 1
+        trajectory = kto.ReconstructTrajectory(result)
+        times, distances = clearance_profile(model, trajectory, params.validate_step_rad)
+        nearest = float(distances.min())
+        ok = result.is_success() and nearest >= params.margin_m - params.tolerance_m
+        if ok or rounds > params.refine_rounds:
+            break
+        for s in _dips(times / trajectory.end_time(), distances, params.margin_m):
+            kto.AddPathPositionConstraint(constraint, s)
+        kto.SetInitialGuess(trajectory)
+    return JointSpacePath(trajectory, ok, nearest, time.perf_counter() - started, rounds)
+
+
+def _dips(s: np.ndarray, distances: np.ndarray, margin: float) -> list[float]:
+    """Returns the path parameter of the smallest distance in every run of samples below ``margin``,
+    and of the run's first and last samples."""
+    below = distances < margin
+    edges = np.flatnonzero(np.diff(np.concatenate([[0], below.astype(int), [0]])))
+    found = set()
+    for a, b in zip(edges[::2], edges[1::2]):
+        found.update((float(s[a]), float(s[a + int(np.argmin(distances[a:b]))]), float(s[b - 1])))
+    return sorted(found)
+
+
+def clearance_profile(model: BimanualModel, trajectory, step_rad: float,
+                      up_to: float = 0.1) -> tuple[np.ndarray, np.ndarray]:
+    """Samples a path so that no joint moves more than ``step_rad`` between samples and returns
+    (times, distances: the smallest distance between bodies at each, over the full checker's pairs (m)).
+
+    Args:
+        model: The planning model.
+        trajectory: Every plant position over time.
+        step_rad: The largest joint change between samples (rad).
+        up_to: Distances are searched up to this; farther reads as this (m).
+    """
+    coarse = np.linspace(trajectory.start_time(), trajectory.end_time(), 101)
+    q = np.array([trajectory.value(t).ravel() for t in coarse])
+    splits = np.maximum(1, np.ceil(np.abs(np.diff(q, axis=0)).max(axis=1) / step_rad)).astype(int)
+    times = np.concatenate([np.linspace(a, b, n, endpoint=False) for a, b, n in zip(coarse[:-1], coarse[1:], splits)]
+                           + [coarse[-1:]])
+    return times, np.array([model.distance(trajectory.value(t).ravel(), up_to) for t in times])
+
+
+def validate(model: BimanualModel, trajectory, step_rad: float) -> float:
+    """Returns the smallest distance between bodies along a path, sampled so that no joint moves
+    more than ``step_rad`` between samples (m; negative: the path penetrates by that much).
+
+    Args:
+        model: The planning model.
+        trajectory: Every plant position over time.
+        step_rad: The largest joint change between samples (rad).
+    """
+    return float(clearance_profile(model, trajectory, step_rad)[1].min())
