@@ -21,6 +21,8 @@ from bimanual.evaluation.compare import run_comparison
 from bimanual.evaluation.runner import TrialJob, run_benchmark
 from bimanual.evaluation.store import TRIALS_DIR, load_trial
 
+pytestmark = pytest.mark.xdist_group("dask_cluster")  # with pytest-xdist's --dist loadgroup: one cluster, one process
+
 # The cheapest real cell, cut short: a few seconds of wall time per trial.
 CELL = {"designs": ["single"], "tasks": ["crossing"]}
 TIME_LIMIT_S = 0.5
