@@ -17,7 +17,8 @@ REPO_ROOT = Path(__file__).resolve().parent.parent
 LOCK = REPO_ROOT / "requirements-lock.txt"
 
 # Distribution name -> module to import, where the two differ.
-IMPORT_NAMES = {"drake": "pydrake", "pyyaml": "yaml", "ipywidgets": "ipywidgets", "otter-grader": "otter"}
+IMPORT_NAMES = {"drake": "pydrake", "pyyaml": "yaml", "ipywidgets": "ipywidgets", "otter-grader": "otter",
+                "pytest-xdist": "xdist"}
 
 
 def _requirements() -> list[Requirement]:
