@@ -41,7 +41,7 @@ def test_only_the_iiwa_joints_move(side_by_side):
         np.testing.assert_allclose(q_arm, 0.1 * i)
 
 
-def test_the_planning_checker_leaves_out_only_base_links_against_the_scene(side_by_side):
+def test_the_planning_checker_leaves_out_base_links_against_the_scene_and_own_arm_pairs(side_by_side):
     plant, full, planning = side_by_side.plant, side_by_side.checker, side_by_side.planning_checker
     left = plant.GetModelInstanceByName("iiwa_left")
     base, wrist = plant.GetBodyByName("iiwa_link_1", left), plant.GetBodyByName("iiwa_link_6", left)
@@ -50,6 +50,8 @@ def test_the_planning_checker_leaves_out_only_base_links_against_the_scene(side_
     assert not planning.IsCollisionFilteredBetween(wrist, floor)
     right_base = plant.GetBodyByName("iiwa_link_1", plant.GetModelInstanceByName("iiwa_right"))
     assert not planning.IsCollisionFilteredBetween(base, right_base)
+    gripper = side_by_side.grippers["left"]
+    assert planning.IsCollisionFilteredBetween(base, gripper) and not full.IsCollisionFilteredBetween(base, gripper)
 
 
 def test_a_held_ball_brings_the_other_arm_closer():

@@ -7,8 +7,8 @@ both arms' joints at once, 14 iiwa joints in one plant (the grippers' fingers he
 1. ``BimanualModel``: a ``RobotDiagram`` of the scenario without its loose objects (arms, grippers,
    floor, bins), optionally a ball on each gripper for the object it holds, and two
    ``SceneGraphCollisionChecker``: ``checker`` over every body pair (to validate) and
-   ``planning_checker`` without the pairs a base link forms with the scene (to plan: fewer pairs,
-   faster distance queries).
+   ``planning_checker`` without the pairs a base link forms with the scene nor an arm's own pairs
+   (to plan: fewer pairs, faster distance queries).
 2. ``goal_configuration``: joints that put each gripper in a goal region (a box for the gripper body
    and a cone for its approach axis) with every pair of bodies ``margin_m`` apart; inverse kinematics
    from the seed, then from random restarts. A goal *region*, not a pose: two arms reaching across
@@ -166,19 +166,30 @@ class BimanualModel:
             SceneGraphCollisionChecker(model=self.diagram, robot_model_instances=robots,
                                        edge_step_size=edge_step_rad, env_collision_padding=0.0)
             for _ in range(2))
-        robot_bodies = {b for m in robots for b in self.plant.GetBodyIndices(m)}
-        scene = [self.plant.get_body(b) for m in range(self.plant.num_model_instances())
-                 for b in self.plant.GetBodyIndices(ModelInstanceIndex(m)) if b not in robot_bodies]
-        for instance in self._iiwa.values():
-            for name in BASE_LINKS:
-                for other in scene:
-                    self.planning_checker.SetCollisionFilteredBetween(self.plant.GetBodyByName(name, instance), other, True)
+        self._filter_planning_pairs(scenario)
         self._ik_context = self.plant.CreateDefaultContext()
         self._diagram_context = self.diagram.CreateDefaultContext()
         self._plant_context = self.plant.GetMyMutableContextFromRoot(self._diagram_context)
         self._query = self.diagram.GetOutputPort("scene_graph_query")
         self._body_of = {g: body.index() for body in (self.plant.get_body(BodyIndex(b)) for b in range(self.plant.num_bodies()))
                          for g in self.plant.GetCollisionGeometriesForBody(body)}
+
+    def _filter_planning_pairs(self, scenario: Scenario) -> None:
+        """Leaves out of ``planning_checker`` each arm's base links against the scene and each arm's
+        bodies against each other (its joint limits keep them apart; validation still checks them)."""
+        plant = self.plant
+        arm_bodies = {arm: [plant.get_body(b) for name in (scenario.arms[arm].iiwa, scenario.arms[arm].wsg)
+                            for b in plant.GetBodyIndices(plant.GetModelInstanceByName(name))] for arm in self.arms}
+        robot = {body.index() for bodies in arm_bodies.values() for body in bodies}
+        scene = [plant.get_body(b) for m in range(plant.num_model_instances())
+                 for b in plant.GetBodyIndices(ModelInstanceIndex(m)) if b not in robot]
+        for arm, bodies in arm_bodies.items():
+            for name in BASE_LINKS:
+                for other in scene:
+                    self.planning_checker.SetCollisionFilteredBetween(plant.GetBodyByName(name, self._iiwa[arm]), other, True)
+            for i, a in enumerate(bodies):
+                for b in bodies[i + 1:]:
+                    self.planning_checker.SetCollisionFilteredBetween(a, b, True)
 
     def full_q(self, q_arms: dict[str, np.ndarray], q_rest: np.ndarray | None = None) -> np.ndarray:
         """Returns every plant position from each arm's 7 joints (the rest from ``q_rest`` or the defaults)."""
