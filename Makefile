@@ -21,6 +21,7 @@
 # override with `make PYTHON=/path/to/python3.12`. To switch interpreters for
 # an existing venv, run `make clean` first.
 # Extra pytest arguments: make test PYTEST_ARGS='-k meshcat -x'
+# Test processes: make test TEST_WORKERS=1 (default: one per core, pytest-xdist)
 
 SHELL := /bin/bash
 .DEFAULT_GOAL := test
@@ -32,6 +33,7 @@ LOCK := requirements-lock.txt
 # so re-runs skip pip entirely.
 STAMP := $(VENV)/.installed
 PYTEST_ARGS ?= -q
+TEST_WORKERS ?= auto
 COMPARE_TRIALS ?= 3
 
 .PHONY: test demo compare lab bench lock lock-upgrade clean venv .venv
@@ -61,7 +63,7 @@ test: $(STAMP)
 	else \
 	  echo "make test: no notebooks under notebooks/ yet; running tests/ only"; \
 	fi; \
-	rc=0; $(PY) -m pytest $$args --nbmake $(PYTEST_ARGS) || rc=$$?; \
+	rc=0; $(PY) -m pytest $$args --nbmake -n $(TEST_WORKERS) --dist loadgroup $(PYTEST_ARGS) || rc=$$?; \
 	if [ $$rc -eq 5 ]; then echo "make test: no tests collected"; rc=0; fi; \
 	exit $$rc
 
