@@ -9,7 +9,8 @@ more than ``validate_step_rad`` between checks). Prints JSON: per layout, the pl
 per swap (median, p95, max; goal search included), how many solved, the smallest validated
 distance, path durations and every swap's record; ``--out`` also writes it to a file.
 
-    .venv/bin/python benchmarks/joint_planning.py [--spots 5] [--out benchmarks/results/joint_planning.json]
+    .venv/bin/python benchmarks/joint_planning.py [--spots 5] [--optimality-tolerance 1e-3]
+        [--out benchmarks/results/joint_planning.json]
 """
 
 from __future__ import annotations
@@ -118,9 +119,10 @@ def main() -> None:
     parser.add_argument("--held-radius", type=float, default=0.05, help="the held object's ball (m)")
     parser.add_argument("--seed", type=int, default=0, help="seed of the goal search's restarts")
     parser.add_argument("--layouts", nargs="+", default=list(LAYOUTS), choices=list(LAYOUTS))
+    parser.add_argument("--optimality-tolerance", type=float, help="SNOPT's major optimality tolerance")
     parser.add_argument("--out", type=Path, help="also write the JSON here")
     args = parser.parse_args()
-    params = JointSpaceParams()
+    params = JointSpaceParams(optimality_tolerance=args.optimality_tolerance)
     report = {"params": dc.asdict(params), "held_radius_m": args.held_radius, "load_average": os.getloadavg()[0],
               "provenance": provenance(),
               "layouts": {name: _summary(_swaps(name, LAYOUTS[name], args, params)) for name in args.layouts}}

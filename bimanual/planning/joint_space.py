@@ -41,7 +41,7 @@ from pydrake.multibody.parsing import ModelDirectives, ProcessModelDirectives
 from pydrake.multibody.plant import CoulombFriction
 from pydrake.multibody.tree import BodyIndex, ModelInstanceIndex
 from pydrake.planning import KinematicTrajectoryOptimization, RobotDiagramBuilder, SceneGraphCollisionChecker
-from pydrake.solvers import Solve
+from pydrake.solvers import SnoptSolver, Solve, SolverOptions
 from pydrake.trajectories import BsplineTrajectory
 
 from bimanual.station.builder import WSG_BODY
@@ -68,6 +68,8 @@ class JointSpaceParams:
         validate_step_rad: The largest joint change between two validated samples (rad).
         goal_tries: Inverse-kinematics attempts for a goal (the seed, then random restarts).
         goal_cone_rad: How far the approach axis may tilt from the goal's (rad).
+        optimality_tolerance: SNOPT's major optimality tolerance (None: its default); a path's
+            margin is checked by validation, not by optimality, so a looser one can stop sooner.
         fallback_control_points, fallback_collision_samples: The finer spline and denser bound
             tried once more, from the straight line, when the first plan fails.
         goal_lower, goal_upper: The goal box around a gripper's nominal position, in world axes,
@@ -85,6 +87,7 @@ class JointSpaceParams:
     validate_step_rad: float = 0.01
     goal_tries: int = 10
     goal_cone_rad: float = 0.3
+    optimality_tolerance: float | None = None
     fallback_control_points: int = 10
     fallback_collision_samples: int = 20
     goal_lower: tuple[float, float, float] = (-0.12, -0.15, 0.0)
@@ -404,8 +407,11 @@ def plan_joint_space(model: BimanualModel, q_start: np.ndarray, q_goal: np.ndarr
     for s in np.linspace(0.0, 1.0, params.collision_samples):
         kto.AddPathPositionConstraint(constraint, s)
     rounds, ok, nearest = 0, False, -np.inf
+    options = SolverOptions()
+    if params.optimality_tolerance is not None:
+        options.SetOption(SnoptSolver.id(), "Major optimality tolerance", params.optimality_tolerance)
     while rounds <= params.refine_rounds:
-        result = Solve(prog)
+        result = Solve(prog, None, options)
         rounds += 1
         trajectory = kto.ReconstructTrajectory(result)
         times, distances = clearance_profile(model, trajectory, params.validate_step_rad)
