@@ -185,7 +185,8 @@ def build(builder: DiagramBuilder, station: Diagram, scenario: Scenario, spawn, 
         builder.Connect(station.GetOutputPort(f"{arm.iiwa}.state_estimated"), controller.GetInputPort("iiwa_state"))
         builder.Connect(station.GetOutputPort(f"{arm.wsg}.state_measured"), controller.GetInputPort("wsg_state"))
         for camera in cameras:
-            builder.Connect(station.GetOutputPort(f"{camera.name}.point_cloud"),
+            # XYZ only: this design never reads colour, so its cameras render depth alone.
+            builder.Connect(station.GetOutputPort(f"{camera.name}.depth_point_cloud"),
                             controller.GetInputPort(f"{camera.name}.point_cloud"))
         builder.Connect(controller.GetOutputPort("X_WG_desired"), pose_controller.GetInputPort("X_WG_desired"))
         builder.Connect(controller.GetOutputPort("wsg_position"), station.GetInputPort(f"{arm.wsg}.position"))
