@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import builtins
-
 import pytest
 
 from bimanual.course import run_modes
@@ -48,16 +46,7 @@ def test_announce_prints_before_the_run(capsys):
     assert "BIMANUAL_MODE=full" in out
 
 
-def test_progress_falls_back_to_a_text_bar_without_tqdm(monkeypatch, capsys):
-    real_import = builtins.__import__
-
-    def no_tqdm(name, *args, **kwargs):
-        if name.startswith("tqdm"):
-            raise ImportError(name)
-        return real_import(name, *args, **kwargs)
-
-    monkeypatch.setattr(builtins, "__import__", no_tqdm)
+def test_progress_counts_the_items_on_a_tqdm_bar(capsys):
     assert list(progress([5, 6, 7], "seeds")) == [5, 6, 7]
     err = capsys.readouterr().err
-    assert "seeds |" in err and "| 3/3 trials" in err and err.endswith("\n")
-    assert "| 0/3 trials" in err
+    assert "seeds:" in err and "3/3" in err

@@ -4,8 +4,7 @@
 short. Otherwise ``BIMANUAL_MODE`` chooses: ``classroom`` (the default, a few minutes per
 notebook: one full trial where a notebook shows one, committed results for the benchmarks) or
 ``full`` (the notebook's own benchmarks too, tens of minutes). A long cell says how long it will
-take before it starts (``announce``) and shows a progress bar over its trials (``progress``,
-tqdm's when it is installed).
+take before it starts (``announce``) and shows a tqdm progress bar over its trials (``progress``).
 
 Typical notebook use::
 
@@ -24,6 +23,8 @@ import threading
 import time
 from enum import Enum
 from typing import Iterable, Iterator, TypeVar
+
+from tqdm.auto import tqdm
 
 from bimanual.station.visualization import SHORT_MODE_ENV, is_short_mode
 
@@ -126,8 +127,8 @@ def announce(what: str, trials: int, sim_s: float, mode: RunMode | None = None) 
 
 
 def progress(items: Iterable[T], description: str, total: int | None = None, unit: str = "trials") -> Iterator[T]:
-    """Yields the items while a progress bar counts them: tqdm's (``tqdm.auto``) when installed,
-    else a one-line text bar on stderr.
+    """Yields the items while a tqdm progress bar counts them (``tqdm.auto``: a widget in Jupyter,
+    text on a terminal).
 
     Args:
         items: What the loop runs over (e.g. the seeds).
@@ -137,11 +138,6 @@ def progress(items: Iterable[T], description: str, total: int | None = None, uni
     """
     if total is None and hasattr(items, "__len__"):
         total = len(items)  # type: ignore[arg-type]
-    try:
-        from tqdm.auto import tqdm
-    except ImportError:
-        yield from _text_bar(items, description, total, unit)
-        return
     yield from tqdm(items, desc=description, total=total, unit=unit.rstrip("s") or unit)
 
 
@@ -165,39 +161,13 @@ def simulate(trial, time_limit_s: float | None = None, step_s: float = 1.0) -> N
             break
 
 
-def _text_bar(items: Iterable[T], description: str, total: int | None, unit: str = "trials",
-              width: int = 24) -> Iterator[T]:
-    """The fallback bar: ``description |#####-----| 2/4 trials, 1:10`` redrawn in place on stderr."""
-    start = time.perf_counter()
-
-    def draw(done: int) -> None:
-        elapsed = time.perf_counter() - start
-        clock = f"{int(elapsed // 60)}:{int(elapsed % 60):02d}"
-        if total:
-            filled = round(width * done / total)
-            bar = f"|{'#' * filled}{'-' * (width - filled)}| {done}/{total}"
-        else:
-            bar = f"{done}"
-        sys.stderr.write(f"\r{description} {bar} {unit}, {clock}")
-        sys.stderr.flush()
-
-    done = 0
-    draw(done)
-    try:
-        for item in items:
-            yield item
-            done += 1
-            draw(done)
-    finally:
-        sys.stderr.write("\n")
-        sys.stderr.flush()
-
-
 class TimedBar:
     """A progress bar over trials that run elsewhere (worker processes): redrawn every second with
     the trials finished, the time elapsed and the estimate, so a long wait shows it is moving.
 
     On a stream that is not a terminal (a log file, CI) it writes one line per finished trial instead.
+    Not tqdm: a tqdm bar redraws only when a trial finishes, so a bar over three trials that take
+    minutes each in other processes would sit still; this one ticks on its own and shows the estimate.
     Use as a context manager; call ``advance`` as each trial finishes::
 
         with TimedBar(total=3, expected_s=150, description="demo") as bar:
