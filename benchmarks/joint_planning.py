@@ -9,7 +9,7 @@ more than ``validate_step_rad`` between checks). Prints JSON: per layout, the pl
 per swap (median, p95, max; goal search included), how many solved, the smallest validated
 distance, path durations and every swap's record; ``--out`` also writes it to a file.
 
-    .venv/bin/python benchmarks/joint_planning.py [--spots 5] [--optimality-tolerance 1e-3]
+    .venv/bin/python benchmarks/joint_planning.py [--spots 5] [--optimality-tolerance 1e-6]
         [--out benchmarks/results/joint_planning.json]
 """
 
@@ -119,7 +119,8 @@ def main() -> None:
     parser.add_argument("--held-radius", type=float, default=0.05, help="the held object's ball (m)")
     parser.add_argument("--seed", type=int, default=0, help="seed of the goal search's restarts")
     parser.add_argument("--layouts", nargs="+", default=list(LAYOUTS), choices=list(LAYOUTS))
-    parser.add_argument("--optimality-tolerance", type=float, help="SNOPT's major optimality tolerance")
+    parser.add_argument("--optimality-tolerance", type=float, default=JointSpaceParams().optimality_tolerance,
+                        help="SNOPT's major optimality tolerance (1e-6: SNOPT's own default)")
     parser.add_argument("--out", type=Path, help="also write the JSON here")
     args = parser.parse_args()
     params = JointSpaceParams(optimality_tolerance=args.optimality_tolerance)

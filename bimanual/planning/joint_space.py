@@ -68,8 +68,9 @@ class JointSpaceParams:
         validate_step_rad: The largest joint change between two validated samples (rad).
         goal_tries: Inverse-kinematics attempts for a goal (the seed, then random restarts).
         goal_cone_rad: How far the approach axis may tilt from the goal's (rad).
-        optimality_tolerance: SNOPT's major optimality tolerance (None: its default); a path's
-            margin is checked by validation, not by optimality, so a looser one can stop sooner.
+        optimality_tolerance: SNOPT's major optimality tolerance (None: its default, 1e-6); a path's
+            margin is checked by validation, not by optimality, so a looser one stops sooner
+            (``benchmarks/joint_planning.py`` compares the two).
         fallback_control_points, fallback_collision_samples: The finer spline and denser bound
             tried once more, from the straight line, when the first plan fails.
         goal_lower, goal_upper: The goal box around a gripper's nominal position, in world axes,
@@ -87,7 +88,7 @@ class JointSpaceParams:
     validate_step_rad: float = 0.01
     goal_tries: int = 10
     goal_cone_rad: float = 0.3
-    optimality_tolerance: float | None = None
+    optimality_tolerance: float | None = 1e-3
     fallback_control_points: int = 10
     fallback_collision_samples: int = 20
     goal_lower: tuple[float, float, float] = (-0.12, -0.15, 0.0)
