@@ -16,7 +16,10 @@ from bimanual.skills.state_machine import check_table, fire, step
 from bimanual.skills.trajectories import WSG_CLOSED, WSG_OPEN, Move, plan_moves
 from bimanual.planning.geofence import geofence_between, in_own_half, virtual_wall
 from bimanual.designs.geofenced.params import GeofenceParams
-from bimanual.designs.geofenced.workspace import arm_workspaces
+from bimanual.designs.geofenced.motions import carry_plan
+from bimanual.designs.geofenced.workspace import arm_workspaces, carry_heights, hang_below_pads
+from bimanual.skills.grasping import open_gripper
+from pydrake.perception import PointCloud
 from bimanual.evaluation.runner import build_trial
 from bimanual.station.scenario import load_scenario
 from bimanual.station.builder import make_station
@@ -31,7 +34,7 @@ def percepts(mode: Mode, t: float = 1.0, opening: float = 0.05, plan=None, **fou
     """Hand-made percepts: an arm at the origin, gripper pointing down, its memory in ``mode``."""
     memory = GeofencedMemory(mode=mode, plan=plan)
     arm = SimpleNamespace(params=GeofenceParams(), failure=None, done_time=None, emptied_at=None,
-                          workspace=SimpleNamespace(path=(RigidTransform([0.4, 0.3, 0.5]),)), picker=picker())
+                          workspace=SimpleNamespace(path=(RigidTransform([0.4, 0.3, 0.5]),), rim_z=0.2), picker=picker())
     return Percepts(arm, None, memory, t, np.zeros(7), RigidTransform(), np.array([opening, 0.0]), **found)
 
 
@@ -146,6 +149,35 @@ def test_every_path_way_point_lies_in_its_arms_half():
         assert np.all(workspace.fence.signed_distance(points) >= 0.5 * params.fence.band + params.path.side_offset - 1e-9)
         # the gripper points down along the whole path
         assert all(X.rotation().matrix()[2, 1] == pytest.approx(-1.0) for X in workspace.path)
+
+
+def test_a_held_object_reaches_below_the_pads_as_far_as_it_can_swing():
+    X_WG = RigidTransform([0.0, 0.0, 0.5])  # G_x along world x, pads 0.108 m below along G_y
+    p_WC = X_WG.multiply(open_gripper().pad_center_G)
+    points = p_WC + np.array([[0.0, 0.0, -0.15], [0.3, 0.0, 0.0], [0.0, 0.04, 0.03]])  # below, along the axis, aside
+    cloud = PointCloud(len(points))
+    cloud.mutable_xyzs()[:] = points.T
+    assert hang_below_pads(cloud, X_WG, open_gripper()) == pytest.approx(0.15)  # the point on the axis never swings
+
+
+def test_a_carry_clears_the_bin_walls_and_descends_straight_onto_its_drop_off():
+    scenario = load_scenario("shared_bin")
+    params = GeofenceParams()
+    workspace = arm_workspaces(make_station(scenario), scenario, params)["left"]
+    pad = open_gripper().pad_center_G[1]
+    for hang in (0.0, 0.08, 0.2):
+        heights = carry_heights(workspace, params.path, hang)
+        X_grasp = RigidTransform(workspace.path[0].rotation(), [0.45, 0.15, 0.15])
+        plan = carry_plan(X_grasp, workspace.path, 0.0, params.path.safe_height, params.carry, heights)
+        p = np.array([X.translation() for X in plan.poses])
+        assert plan.labels[-2:] == ["over_drop", "drop"]
+        np.testing.assert_allclose(p[-1, :2], workspace.path[-1].translation()[:2])
+        np.testing.assert_allclose(p[-2, :2], p[-1, :2])  # the last segment is vertical
+        assert np.all(p[1:-1, 2] == pytest.approx(heights.travel_z))  # sideways only at the travel height
+        lowest = p[1:, 2] - pad - hang  # the held object's lowest point at each key frame
+        assert lowest.min() >= workspace.rim_z + params.path.drop_clearance - 1e-9
+        assert heights.travel_z >= params.path.safe_height
+    assert carry_heights(workspace, params.path, 0.0).release_z == pytest.approx(workspace.path[-1].translation()[2])
 
 
 @pytest.mark.slow

@@ -24,7 +24,7 @@ from pydrake.systems.framework import Context
 
 from bimanual.designs.geofenced.motions import carry_plan, park_plan, pick_plan, recover_plan, return_plan
 from bimanual.designs.geofenced.params import GeofenceParams
-from bimanual.designs.geofenced.workspace import ArmWorkspace
+from bimanual.designs.geofenced.workspace import ArmWorkspace, carry_heights, hang_below_pads
 from bimanual.skills.bin_picking import BinPicker, PickChoice, PickState, closed_on_object
 from bimanual.skills.controller import ArmMemory, Stopwatch, holds_object
 from bimanual.skills.state_machine import Activity, Transition
@@ -51,12 +51,14 @@ class GeofencedMemory(ArmMemory):
         mode: The arm's current mode.
         picking: What its bin picking remembers (searches, failed grasps, given-up spots).
         grasp_X_WG: The current pick's grasp, None before the first.
+        hang_m: How far the current pick's object reaches below the pads (m, from its cloud).
         delivered: Objects it released over the destination.
     """
 
     mode: Mode = Mode.START
     picking: PickState = PickState()
     grasp_X_WG: RigidTransform | None = None
+    hang_m: float = 0.0
     delivered: int = 0
 
     def copy(self) -> GeofencedMemory:
@@ -183,7 +185,9 @@ def start_pick(p: Percepts) -> None:
     with p.arm.plan_watch:
         p.plan = pick_plan(p.X_WG, X_WG, p.t, p.params.carry)
     p.memory.grasp_X_WG = X_WG
-    p.why = f"grasp at {np.round(X_WG.translation(), 3)}, cost {p.choice.grasp.cost:.2f}"
+    p.memory.hang_m = hang_below_pads(p.choice.target, X_WG, p.arm.picker.gripper)
+    p.why = (f"grasp at {np.round(X_WG.translation(), 3)}, cost {p.choice.grasp.cost:.2f}, "
+             f"object {p.memory.hang_m:.3f} m below the pads")
 
 
 def retry(p: Percepts) -> None:
@@ -196,9 +200,11 @@ def retry(p: Percepts) -> None:
 
 
 def start_carry(p: Percepts) -> None:
-    """Plans the carry: up to the safe height, then along the path to the drop-off."""
+    """Plans the carry: up to a height where the object clears the bins' walls, along the path at
+    that height, and straight down over the drop-off to the object's release height."""
+    heights = carry_heights(p.arm.workspace, p.params.path, p.memory.hang_m)
     with p.arm.plan_watch:
-        p.plan = carry_plan(p.X_WG, p.arm.workspace.path, p.t, p.params.path.safe_height, p.params.carry)
+        p.plan = carry_plan(p.X_WG, p.arm.workspace.path, p.t, p.params.path.safe_height, p.params.carry, heights)
     p.why = f"holding, opening {p.wsg_state[0]:.3f} m"
 
 

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import dataclasses as dc
+
 from pydrake.math import RigidTransform
 
 from bimanual.designs.geofenced.params import CarryParams
@@ -36,21 +38,43 @@ def recover_plan(X_now: RigidTransform, t: float) -> KeyframePlan:
                                              Move("back_off", backed_off(X_now, 0.1), WSG_OPEN)])
 
 
+@dc.dataclass(frozen=True)
+class CarryHeights:
+    """The gripper heights of one carry, set by what hangs below the pads.
+
+    Attributes:
+        travel_z: The gripper's height (m) from the lift until it stands over the drop-off.
+        release_z: Its height (m) at the release, reached straight down from ``travel_z``.
+    """
+
+    travel_z: float
+    release_z: float
+
+
 def carry_plan(X_now: RigidTransform, path: tuple[RigidTransform, ...], t: float, safe_height: float,
-               carry: CarryParams) -> KeyframePlan:
-    """Lifts straight up to the safe height, then follows the pre-planned path to the drop-off.
+               carry: CarryParams, heights: CarryHeights | None = None) -> KeyframePlan:
+    """Lifts straight up to the travel height, follows the pre-planned path at that height until it
+    stands over the drop-off, then descends straight down to the release.
+
+    Nothing moves sideways below the travel height, so an object hanging below the pads meets no
+    bin wall on the way: the travel height clears the walls, the descent stays over the bin.
 
     Args:
         X_now: The gripper's pose now.
         path: The arm's path, safe location first, drop-off last.
         t: Now (s).
-        safe_height: The path's height (m).
+        safe_height: The path's height (m), the travel height without ``heights``.
         carry: The carrying speed limits.
+        heights: The travel and release heights of this carry (None: the safe height and the
+            drop-off's own height).
     """
-    X_lift = RigidTransform(X_now.rotation(), [*X_now.translation()[:2], safe_height])
-    moves = [Move("lift", X_lift, WSG_CLOSED)]
-    for i, X in enumerate(path):
-        moves.append(Move("safe" if i == 0 else f"path_{i}", closest_equivalent_grasp(X, moves[-1].pose), WSG_CLOSED))
+    heights = heights or CarryHeights(safe_height, float(path[-1].translation()[2]))
+    at = lambda X, z: RigidTransform(X.rotation(), [*X.translation()[:2], z])  # noqa: E731
+    moves = [Move("lift", at(X_now, heights.travel_z), WSG_CLOSED)]
+    way_points = [("safe" if i == 0 else f"path_{i}", at(X, heights.travel_z)) for i, X in enumerate(path[:-1])]
+    way_points += [("over_drop", at(path[-1], heights.travel_z)), ("drop", at(path[-1], heights.release_z))]
+    for label, X in way_points:
+        moves.append(Move(label, closest_equivalent_grasp(X, moves[-1].pose), WSG_CLOSED))
     return plan_moves(X_now, WSG_CLOSED, t, moves, carry.speed, carry.angular_speed)
 
 

@@ -33,7 +33,8 @@ class PathParams:
 
     safe_height: float = 0.5  # m: height of the safe location and of the path
     path_radius: float = 0.5  # m: radius of the path's arc around the arm's base
-    drop_clearance: float = 0.04  # m: the pads' height above the destination's rim at the release (what hangs below is inside)
+    drop_clearance: float = 0.03  # m: what the held object keeps above the bins' walls, in transit and at the release
+    max_hang: float = 0.25  # m: the most a held object is taken to reach below the pads (the largest objects' diagonal)
     side_offset: float = 0.16  # m: how far beyond the band, into its own half, the path and drop-off stay
 
 

@@ -15,6 +15,7 @@ from pydrake.math import RigidTransform
 from pydrake.perception import PointCloud
 from pydrake.systems.framework import Diagram
 
+from bimanual.designs.geofenced.motions import CarryHeights
 from bimanual.designs.geofenced.params import GeofenceParams, PathParams
 from bimanual.planning.geofence import Plane, geofence_between
 from bimanual.skills.controller import RegionView, down_pose
@@ -34,6 +35,7 @@ class ArmWorkspace:
         source: The source bin.
         destination: The destination bin.
         path: The pre-planned path, way points from the safe location (first) to the drop-off (last).
+        rim_z: The height (m) of the highest bin wall a carried object passes over.
     """
 
     arm_name: str
@@ -41,6 +43,7 @@ class ArmWorkspace:
     source: RegionView
     destination: RegionView
     path: tuple[RigidTransform, ...]
+    rim_z: float
 
 
 def safe_path(p_WB: np.ndarray, fence: Plane, source: RegionView, destination: RegionView,
@@ -54,8 +57,8 @@ def safe_path(p_WB: np.ndarray, fence: Plane, source: RegionView, destination: R
     normal, so every way point, and every straight segment between them (a half-space is convex),
     stays in the arm's half. Its ends are the safe location (above the source bin, toward the
     base) and the drop-off (above the arm's half of the destination bin, the pads
-    ``drop_clearance`` above its rim, so the object is released inside the bin and does not
-    bounce out). The gripper points
+    ``drop_clearance`` above its rim: the release height of an object that hangs nothing below
+    the pads; ``carry_heights`` raises it by what does). The gripper points
     down, its fingers closing along the radius.
 
     Args:
@@ -72,8 +75,7 @@ def safe_path(p_WB: np.ndarray, fence: Plane, source: RegionView, destination: R
     n = fence.normal
     into_half = lambda p: p + max(0.0, path.side_offset + 0.5 * band - fence.signed_distance(p)) * n  # noqa: E731
     p_drop = into_half(destination.center_W())
-    rim_W = destination.center_W()[2] + 0.5 * destination.region.size[2]
-    p_drop[2] = rim_W + open_gripper().pad_center_G[1] + path.drop_clearance
+    p_drop[2] = rim_height(destination) + open_gripper().pad_center_G[1] + path.drop_clearance
     start = _angle(source.center_W() - p_WB)
     sweep = (_angle(p_drop - p_WB) - start + np.pi) % (2 * np.pi) - np.pi  # the short way, in (-pi, pi]
     steps = max(2, int(np.ceil(abs(sweep) / np.deg2rad(40))))
@@ -87,6 +89,48 @@ def safe_path(p_WB: np.ndarray, fence: Plane, source: RegionView, destination: R
     for i in range(1, len(poses)):
         poses[i] = closest_equivalent_grasp(poses[i], poses[i - 1])
     return tuple(poses)
+
+
+def rim_height(view: RegionView) -> float:
+    """Returns the height (m) of a bin's highest wall: the top of its scene boxes (the region's
+    top face if it has none)."""
+    tops = [float(np.max(box.X_WB.multiply(0.5 * box.size[:, None] * _CORNERS.T)[2])) for box in view.obstacles]
+    return max(tops, default=float(view.center_W()[2] + 0.5 * view.region.size[2]))
+
+
+_CORNERS = np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)], dtype=float)
+
+
+def hang_below_pads(target: PointCloud, X_WG: RigidTransform, gripper: GripperModel) -> float:
+    """Returns how far (m) a grasped object can reach below the pads: the largest distance of its
+    points from the closing axis through the pads' centre.
+
+    A held object can only swing about that axis (the pads pin the rest), so no turn of it in the
+    grip brings a point lower than this.
+
+    Args:
+        target: The object's points at grasp time.
+        X_WG: The grasp.
+        gripper: The gripper model (its pads' centre).
+    """
+    p_WC = X_WG.multiply(gripper.pad_center_G)
+    x_W = X_WG.rotation().matrix()[:, 0]
+    r = target.xyzs().T - p_WC
+    return float(np.max(np.linalg.norm(r - np.outer(r @ x_W, x_W), axis=1), initial=0.0))
+
+
+def carry_heights(workspace: ArmWorkspace, path: PathParams, hang_m: float) -> CarryHeights:
+    """Returns the heights of a carry whose object reaches ``hang_m`` below the pads: its lowest
+    point stays ``drop_clearance`` above every bin wall on the way and at the release.
+
+    Args:
+        workspace: The arm's workspace (its bins' rim height, its drop-off).
+        path: The path's safe height and clearance.
+        hang_m: What hangs below the pads (``hang_below_pads``), capped at ``path.max_hang``.
+    """
+    pads_z = workspace.rim_z + path.drop_clearance + min(hang_m, path.max_hang) + open_gripper().pad_center_G[1]
+    release_z = max(float(workspace.path[-1].translation()[2]), pads_z)
+    return CarryHeights(float(max(path.safe_height, pads_z)), float(release_z))
 
 
 def _angle(v: np.ndarray) -> float:
@@ -121,7 +165,8 @@ def arm_workspaces(station: Diagram, scenario: Scenario, params: GeofenceParams,
     workspaces = {}
     for arm_name, arm_fence in (("left", fence), ("right", fence.flipped())):
         path = safe_path(p_WB[arm_name], arm_fence, views[source], views[destination], params.path, params.fence.band)
-        workspaces[arm_name] = ArmWorkspace(arm_name, arm_fence, views[source], views[destination], path)
+        rim_z = max(rim_height(views[source]), rim_height(views[destination]))
+        workspaces[arm_name] = ArmWorkspace(arm_name, arm_fence, views[source], views[destination], path, rim_z)
     return workspaces
 
 
