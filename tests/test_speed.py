@@ -162,3 +162,39 @@ def test_cameras_render_the_plants_state_from_their_own_scene_graph(shared_bin):
         depths.append(station.GetOutputPort(f"{region.cameras[0]}.depth_image").Eval(context).data.copy())
     closer = np.nan_to_num(depths[1], posinf=9.0) < np.nan_to_num(depths[0], posinf=9.0) - 0.01
     assert closer.sum() > 100  # the object moved into view: the render poses follow the plant's state
+
+
+def test_crop_near_the_faces_of_a_rotated_region_keeps_the_reference_points(shared_bin):
+    """Points a hair inside and outside each face of a turned region: the near-region pre-test
+    drops none that the full transform keeps."""
+    from pydrake.math import RollPitchYaw
+
+    region = load_scenario("shared_bin").regions["bin_source"]
+    X_WR = RigidTransform(RollPitchYaw(0.3, -0.2, 0.9), [0.4, -0.3, 0.2])
+    rng = np.random.default_rng(3)
+    center, half = np.asarray(region.center), 0.5 * np.asarray(region.size)
+    n = 6000
+    p_RP = rng.uniform(center - half, center + half, size=(n, 3))
+    axis = rng.integers(0, 3, n)
+    side = rng.choice([-1.0, 1.0], n)
+    p_RP[np.arange(n), axis] = center[axis] + side * half[axis] + rng.uniform(-1e-6, 1e-6, n)
+    cloud = PointCloud(n, Fields(BaseField.kXYZs))
+    cloud.mutable_xyzs()[:] = X_WR.multiply(p_RP.T).astype(np.float32)
+    expected = crop_to_region(fuse_clouds([cloud]), X_WR, region)
+    got = _crop(cloud, X_WR, region, None, 0.01)
+    assert 0.2 * n < got.size() < 0.8 * n  # points on both sides of the faces
+    np.testing.assert_array_equal(got.xyzs(), expected.xyzs())
+
+
+def test_gripper_model_of_the_parsed_plant_equals_a_fresh_parse(monkeypatch):
+    """The WSG model is parsed once and re-posed per finger position: the same boxes, to the bit,
+    as a model parsed for that position alone, whatever positions came before."""
+    from bimanual.skills import grasping
+
+    positions = [0.055, 0.0, *np.random.default_rng(0).uniform(0.0, 0.055, 6)]
+    cached = [grasping.wsg_gripper_model.__wrapped__(f) for f in positions]
+    monkeypatch.setattr(grasping, "_wsg_plant", grasping._wsg_plant.__wrapped__)  # parse at every call
+    for f, model in zip(positions, cached):
+        fresh = grasping.wsg_gripper_model.__wrapped__(f)
+        np.testing.assert_array_equal(model.boxes_G, fresh.boxes_G)
+        np.testing.assert_array_equal(model.closing_G, fresh.closing_G)

@@ -195,11 +195,7 @@ def wsg_gripper_model(finger_position: float = 0.055) -> GripperModel:
     Returns:
         The gripper model.
     """
-    builder = DiagramBuilder()
-    plant, scene_graph = AddMultibodyPlantSceneGraph(builder, 0.0)
-    (wsg,) = make_parser(plant, canonical=False).AddModels(url=BUNDLED_MODELS["wsg50"])
-    plant.Finalize()
-    context = plant.CreateDefaultContext()
+    plant, scene_graph, wsg, context = _wsg_plant()
     plant.GetJointByName("left_finger_sliding_joint").set_translation(context, -finger_position)
     plant.GetJointByName("right_finger_sliding_joint").set_translation(context, finger_position)
     inspector = scene_graph.model_inspector()
@@ -213,6 +209,20 @@ def wsg_gripper_model(finger_position: float = 0.055) -> GripperModel:
         boxes.append(_union(bounds))
         pads += [b for b, name in zip(bounds, names) if name.endswith("::pad")]
     return GripperModel(np.array(boxes), _closing_box(pads))
+
+
+@functools.cache
+def _wsg_plant() -> tuple:
+    """Returns (plant, scene_graph, model instance, plant context) of the WSG 50 model alone.
+
+    Parsed once: parsing is most of a model's cost, and each finger position only re-poses the
+    context's two finger joints (what the plant computes from them does not depend on the past).
+    """
+    builder = DiagramBuilder()
+    plant, scene_graph = AddMultibodyPlantSceneGraph(builder, 0.0)
+    (wsg,) = make_parser(plant, canonical=False).AddModels(url=BUNDLED_MODELS["wsg50"])
+    plant.Finalize()
+    return plant, scene_graph, wsg, plant.CreateDefaultContext()
 
 
 def _geometry_bounds_G(inspector: SceneGraphInspector, geometry_id, X_GB: RigidTransform) -> np.ndarray:

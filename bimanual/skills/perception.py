@@ -128,14 +128,15 @@ def _crop(cloud: PointCloud, X_WR: RigidTransform, region: Region, walls: Sequen
     """Returns the finite points of a raw cloud inside a region, less its walls if given.
 
     The same points, in the same order, as ``crop_to_region(fuse_clouds([cloud]), ...)`` then
-    ``remove_bin_walls``, in one pass: each point is transformed once and only the kept points
-    are copied (a raw cloud is every pixel of the camera; most of them are dropped).
+    ``remove_bin_walls``, in one pass: only the points near the region (``_near_region``) are
+    transformed into its frame and tested there as ``crop_to_region`` tests them, and only the
+    kept points are copied (a raw cloud is every pixel of the camera; most of them are dropped).
     """
     xyz = cloud.xyzs()
-    finite = np.flatnonzero(np.all(np.isfinite(xyz), axis=0))
-    p_RP = X_WR.inverse().multiply(xyz[:, finite]).T
+    near = _near_region(xyz, X_WR, region)
+    p_RP = X_WR.inverse().multiply(xyz[:, near]).T
     inside = box_contains(p_RP, region.center, region.size)
-    keep, p_RP = finite[inside], p_RP[inside]
+    keep, p_RP = near[inside], p_RP[inside]
     if walls is not None:
         away = _off_walls(p_RP, region, wall_margin)
         keep, p_RP = keep[away], p_RP[away]
@@ -144,6 +145,36 @@ def _crop(cloud: PointCloud, X_WR: RigidTransform, region: Region, walls: Sequen
     mask = np.zeros(cloud.size(), dtype=bool)
     mask[keep] = True
     return subset(cloud, mask)
+
+
+NEAR_REGION_MARGIN = 1e-4
+"""Growth (m) of a region's world bounding box in ``_near_region``: far more than the rounding of
+float32 coordinates and of the transform into the region's frame, so no point inside is missed."""
+
+
+def _near_region(xyz: np.ndarray, X_WR: RigidTransform, region: Region) -> np.ndarray:
+    """Returns the indices (ascending) of the points of a raw cloud in the region's world bounding box.
+
+    The box of the region's eight corners in world, grown by ``NEAR_REGION_MARGIN``, holds every
+    point inside the region, and tested on the float32 coordinates it costs a few comparisons per
+    point instead of a transform (non-finite points fail every comparison). Each axis tests only
+    the points the axes before it kept.
+
+    Args:
+        xyz: The cloud's points in world, shape (3, N) (float32, may hold non-finite points).
+        X_WR: The region frame's pose in world.
+        region: The region.
+    """
+    half = 0.5 * np.asarray(region.size, dtype=float)
+    corners = np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)]) * half + region.center
+    p_WK = X_WR.multiply(corners.T)
+    lower = p_WK.min(axis=1) - NEAR_REGION_MARGIN
+    upper = p_WK.max(axis=1) + NEAR_REGION_MARGIN
+    near = np.arange(xyz.shape[1])
+    for axis in np.argsort(upper - lower):  # the narrowest extent first: usually the most selective
+        c = xyz[axis, near] if len(near) < xyz.shape[1] else xyz[axis]
+        near = near[(c >= np.float32(lower[axis])) & (c <= np.float32(upper[axis]))]
+    return near
 
 
 def _off_walls(p_RP: np.ndarray, region: Region, margin: float) -> np.ndarray:
