@@ -10,7 +10,8 @@ import pytest
 from bimanual.course import open_box
 from bimanual.evaluation.results import TrialResult
 
-NOTEBOOKS = ["notebooks/04_geofenced_controllers.ipynb", "notebooks/06_handover_controllers.ipynb"]
+NOTEBOOKS = ["notebooks/04_geofenced_controllers.ipynb", "notebooks/06_handover_controllers.ipynb",
+             "notebooks/08_single_controller.ipynb"]
 
 
 def notebook(path, cells):
