@@ -7,6 +7,11 @@ variant the success rate with its Wilson interval, the failure reasons, each see
 and the hand-over grasp's compute time.
 
     .venv/bin/python benchmarks/handover_ablation.py [--trials 14] [--seed 0] [--workers 1] [--out FILE]
+        [--store DIR]
+
+With ``--store DIR`` every trial is saved as it finishes, one trial folder per variant under DIR
+(``bimanual.evaluation.store``), and trials already there are reused: the 4 x 140 trials of the full
+ablation can run in several sittings.
 """
 
 from __future__ import annotations
@@ -33,13 +38,27 @@ def variants(defaults: tuple[float, float, float]) -> dict[str, tuple[float, flo
     return out
 
 
-def run(trials: int, seed: int, workers: int) -> dict:
-    """Runs every variant on the same seeds; returns the JSON-ready summary."""
+def variant_folder(name: str) -> str:
+    """Returns a variant's folder name: ``"no W1 (approach)"`` -> ``"no_W1"``."""
+    return "_".join(name.split(" (")[0].split())
+
+
+def run(trials: int, seed: int, workers: int, store: Path | None = None) -> dict:
+    """Runs every variant on the same seeds; returns the JSON-ready summary.
+
+    Args:
+        trials: Trials per variant.
+        seed: The first seed.
+        workers: Trial processes.
+        store: If given, each variant's trials are kept in ``store/<variant>`` and reused.
+    """
     start = time.perf_counter()
     rows = {}
     for name, weights in variants(HandoverParams().receiver.approach.grasp_weights).items():
         params = SignalingParams(arm=changed(HandoverParams(), "receiver.approach.grasp_weights", weights))
-        report = run_benchmark("signaling", "handover", trials, seed, workers, progress=None, design_params=params)
+        out_dir = store / variant_folder(name) if store else None
+        report = run_benchmark("signaling", "handover", trials, seed, workers, progress=None, design_params=params,
+                               out_dir=out_dir)
         summary = report["summary"]
         rows[name] = {
             "weights": list(weights),
@@ -61,9 +80,10 @@ def main(argv: list[str] | None = None) -> dict:
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--workers", type=int, default=1)
     parser.add_argument("--out", type=Path, help="also write the JSON here")
+    parser.add_argument("--store", type=Path, help="keep each variant's trials here and reuse them (resumable)")
     args = parser.parse_args(argv)
     logging.getLogger("drake").setLevel(logging.ERROR)
-    result = run(args.trials, args.seed, args.workers)
+    result = run(args.trials, args.seed, args.workers, args.store)
     text = json.dumps(result, indent=2)
     print(text)
     if args.out:
