@@ -81,7 +81,7 @@ def test_one_system_reads_both_arms_grippers_and_bins(trial):
 
 def test_the_state_machine_starts_both_arms_and_the_design_is_registered(trial):
     design = get_design("single")
-    assert design.tasks == ("crossing", "shared_bin") and set(design.cannot) == {"handover"}
+    assert design.tasks == ("crossing", "shared_bin", "crossing_side_by_side") and set(design.cannot) == {"handover"}
     trial.simulate(0.6)
     modes = {arm: m.mode for arm, m in trial.controllers.controller.memories(
         trial.controllers.controller.GetMyContextFromRoot(trial.simulator.get_context())).items()}

@@ -17,6 +17,7 @@ from bimanual.designs.geofenced.controller import build as build_geofenced
 from bimanual.designs.signaling.design import build as build_signaling
 from bimanual.designs.single.clearance_points import build as build_single_clearance
 from bimanual.designs.single.controller import build as build_single
+from bimanual.designs.single_joint.controller import build as build_single_joint
 from bimanual.station.scenario import Scenario
 
 
@@ -82,6 +83,9 @@ register(Design(
         "crossing": ("its workspace is one source bin that the geofence splits between the arms, and one destination; "
                      "in crossing each arm has a source bin of its own and delivers into the other arm's, which its "
                      "controllers were not written for"),
+        "crossing_side_by_side": ("its workspace is one source bin that the geofence splits between the arms; in "
+                                  "crossing_side_by_side each arm has a source bin of its own and delivers into the "
+                                  "other arm's"),
     },
     build=build_geofenced,
 ))
@@ -96,7 +100,7 @@ _SINGLE_CANNOT = {
 register(Design(
     name="single",
     summary="one controller for both arms: joint state machine, QCQP joint paths (Algorithm 2)",
-    tasks=("crossing", "shared_bin"),
+    tasks=("crossing", "shared_bin", "crossing_side_by_side"),
     cannot=_SINGLE_CANNOT,
     build=build_single,
 ))
@@ -110,8 +114,23 @@ register(Design(
                        "one joint plan carries one arm from the bin in front to the bin behind while the other enters "
                        "the source bin, and the baseline sends every moving arm through its clearance point between "
                        "the bases, both at once, with nothing keeping them apart"),
+        "crossing_side_by_side": ("its clearance points keep only the grippers apart: with the bases side by side "
+                                  "each arm reaches across the other, and the baseline sends both through their "
+                                  "points at once, links crossing, with no whole-arm check"),
     },
     build=build_single_clearance,
+))
+register(Design(
+    name="single_joint",
+    summary="the single controller with both arms' swaps planned and commanded in joint space, whole arms apart",
+    tasks=("crossing", "crossing_side_by_side"),
+    cannot={
+        **_SINGLE_CANNOT,
+        "shared_bin": ("its joint moves end at goals near the drop-off and survey poses: in shared_bin both arms pick "
+                       "from one bin, where the single design's fence and turn-taking keep them apart, and its "
+                       "together-only schedule has no turns"),
+    },
+    build=build_single_joint,
 ))
 register(Design(
     name="signaling",
@@ -120,6 +139,8 @@ register(Design(
     cannot={
         "shared_bin": "its GIVER/RECEIVER state machine passes one object between the arms; it never shares a bin",
         "crossing": "it passes objects through the hand-over zone instead of crossing into the other arm's bin",
+        "crossing_side_by_side": ("it passes objects through the hand-over zone instead of crossing into the other "
+                                  "arm's bin"),
     },
     build=build_signaling,
 ))

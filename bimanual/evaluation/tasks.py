@@ -18,7 +18,7 @@ from bimanual.evaluation.monitors import TrialLog
 from bimanual.evaluation.transfers import transfers
 from bimanual.station.geometry import Box
 from bimanual.skills.perception import region_model_boxes
-from bimanual.station.scenario import Region, Scenario, load_scenario
+from bimanual.station.scenario import SCENARIOS_DIR, Region, Scenario, load_scenario
 from bimanual.station.spawning import object_bounds, random_object_pose, scenario_with_objects
 from bimanual.station.spawning import object_box as posed_object_box
 from bimanual.station.builder import make_station, region_pose, station_plant
@@ -231,6 +231,9 @@ TASKS: dict[str, Task] = {
                      _handover_objects),
     "crossing": Task("crossing", "each arm moves its bin's objects into the other arm's bin", "crossing", 90.0,
                      _crossing_objects, {"bin_left": "start_left", "bin_right": "start_right"}),
+    "crossing_side_by_side": Task("crossing_side_by_side", "crossing with the arms' bases side by side: they reach "
+                                  "across each other", str(SCENARIOS_DIR / "crossing_side_by_side.yaml"), 90.0,
+                                  _crossing_objects, {"bin_left": "start_left", "bin_right": "start_right"}),
 }
 
 

@@ -45,7 +45,7 @@ from pydrake.solvers import SnoptSolver, Solve, SolverOptions
 from pydrake.trajectories import BsplineTrajectory
 
 from bimanual.station.builder import WSG_BODY
-from bimanual.station.models import make_parser
+from bimanual.station.models import BUNDLED_MODELS, OBJECTS, make_parser
 from bimanual.station.scenario import Scenario
 
 BASE_LINKS = ("iiwa_link_0", "iiwa_link_1", "iiwa_link_2")
@@ -64,6 +64,7 @@ class JointSpaceParams:
         refine_rounds: The most re-solves with the constraint added where validation finds it broken.
         tolerance_m: A path is accepted when its validated distance is at least ``margin_m`` minus this (m).
         max_acceleration: Joint acceleration bound (rad/s^2): the iiwa models carry no acceleration limit.
+        velocity_scale: The fraction of the iiwa's joint velocity limits a path may use, in (0, 1].
         max_duration_s: The longest path allowed (s).
         validate_step_rad: The largest joint change between two validated samples (rad).
         goal_tries: Inverse-kinematics attempts for a goal (the seed, then random restarts).
@@ -84,6 +85,7 @@ class JointSpaceParams:
     refine_rounds: int = 4
     tolerance_m: float = 0.005
     max_acceleration: float = 4.0
+    velocity_scale: float = 1.0
     max_duration_s: float = 10.0
     validate_step_rad: float = 0.01
     goal_tries: int = 10
@@ -93,6 +95,10 @@ class JointSpaceParams:
     fallback_collision_samples: int = 20
     goal_lower: tuple[float, float, float] = (-0.12, -0.15, 0.0)
     goal_upper: tuple[float, float, float] = (0.12, 0.15, 0.15)
+
+    def __post_init__(self):
+        if not 0.0 < self.velocity_scale <= 1.0:
+            raise ValueError(f"JointSpaceParams: velocity_scale must be in (0, 1], got {self.velocity_scale}")
 
 
 @dc.dataclass(frozen=True)
@@ -141,7 +147,8 @@ class BimanualModel:
     """The planning model: both arms, their grippers and the fixed scene, with two collision checkers.
 
     Args:
-        scenario: The scenario (its loose objects, the models with a free-body pose, are left out).
+        scenario: The scenario (its loose objects are left out: the bundled objects, and any model
+            with a free-body pose).
         held_radius_m: When positive, each gripper carries a ball this big at its pads' centre, the
             object it holds as a collision body (m).
         p_GC: The pads' centre in the gripper body frame (m), where the ball sits.
@@ -152,12 +159,17 @@ class BimanualModel:
                  p_GC: tuple[float, float, float] = (0.0, 0.1, 0.0), edge_step_rad: float = 0.01):
         builder = RobotDiagramBuilder(time_step=0.0)
         self.plant = builder.plant()
-        fixed = [d for d in scenario.directives if not (d.add_model and d.add_model.default_free_body_pose)]
+        objects = {BUNDLED_MODELS[name] for name in OBJECTS}
+        fixed = [d for d in scenario.directives
+                 if not (d.add_model and (d.add_model.default_free_body_pose or d.add_model.file in objects))]
         ProcessModelDirectives(ModelDirectives(directives=fixed), self.plant, make_parser(self.plant))
         self.arms = tuple(scenario.arms)
         self._iiwa = {arm: self.plant.GetModelInstanceByName(scenario.arms[arm].iiwa) for arm in self.arms}
         self.grippers = {arm: self.plant.GetBodyByName(WSG_BODY, self.plant.GetModelInstanceByName(scenario.arms[arm].wsg))
                          for arm in self.arms}
+        self._arm_bodies = {arm: [self.plant.get_body(b) for name in (scenario.arms[arm].iiwa, scenario.arms[arm].wsg)
+                                  for b in self.plant.GetBodyIndices(self.plant.GetModelInstanceByName(name))]
+                            for arm in self.arms}
         self.held_radius_m = held_radius_m
         if held_radius_m > 0.0:
             for arm, body in self.grippers.items():
@@ -202,6 +214,11 @@ class BimanualModel:
             self.plant.SetPositionsInArray(self._iiwa[arm], np.asarray(q_arm, dtype=float), q)
         return q
 
+    def arm_indices(self, arm: str) -> np.ndarray:
+        """Returns where an arm's 7 iiwa joints sit in every plant position (indices)."""
+        indices = np.arange(self.plant.num_positions(), dtype=float)
+        return self.plant.GetPositionsFromArray(self._iiwa[arm], indices).astype(int)
+
     def arm_q(self, q: np.ndarray) -> dict[str, np.ndarray]:
         """Returns {arm: its 7 joints} from every plant position."""
         return {arm: self.plant.GetPositionsFromArray(self._iiwa[arm], q) for arm in self.arms}
@@ -210,6 +227,12 @@ class BimanualModel:
         """Returns {arm: its gripper body pose X_WG} at every plant position ``q``."""
         self.plant.SetPositions(self._ik_context, q)
         return {arm: body.EvalPoseInWorld(self._ik_context) for arm, body in self.grippers.items()}
+
+    def body_origins(self, q: np.ndarray) -> dict[str, np.ndarray]:
+        """Returns {arm: the world positions of its iiwa's and gripper's body origins at ``q``, shape (n, 3)}."""
+        self.plant.SetPositions(self._ik_context, q)
+        return {arm: np.array([body.EvalPoseInWorld(self._ik_context).translation() for body in bodies])
+                for arm, bodies in self._arm_bodies.items()}
 
     def distance(self, q: np.ndarray, up_to: float = 0.3) -> float:
         """Returns the smallest signed distance between a robot body and any other body at ``q`` (m),
@@ -356,7 +379,7 @@ def _trajectory_program(model: BimanualModel, q_start: np.ndarray, q_goal: np.nd
     fixed = model.held_fixed()
     kto.AddPositionBounds(np.where(fixed, q_start, plant.GetPositionLowerLimits()),
                           np.where(fixed, q_start, plant.GetPositionUpperLimits()))
-    speed = np.where(fixed, 0.0, np.nan_to_num(plant.GetVelocityUpperLimits(), posinf=1.0))
+    speed = np.where(fixed, 0.0, params.velocity_scale * np.nan_to_num(plant.GetVelocityUpperLimits(), posinf=1.0))
     kto.AddVelocityBounds(-speed, speed)
     kto.AddAccelerationBounds(-params.max_acceleration * np.ones(nq), params.max_acceleration * np.ones(nq))
     kto.AddDurationConstraint(0.1, params.max_duration_s)

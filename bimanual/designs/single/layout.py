@@ -26,6 +26,7 @@ from bimanual.station.scenario import Scenario
 
 SCENARIO_ROUTES: dict[str, dict[str, tuple[str, str]]] = {
     "crossing": {"left": ("bin_left", "bin_right"), "right": ("bin_right", "bin_left")},
+    "crossing_side_by_side": {"left": ("bin_left", "bin_right"), "right": ("bin_right", "bin_left")},
     "shared_bin": {"left": ("bin_source", "bin_destination"), "right": ("bin_source", "bin_destination")},
 }
 """{scenario: {arm: (source bin, destination bin)}}."""

@@ -297,6 +297,19 @@ class JointScheduler:
         Returns:
             (the plan, {arm: its finger opening along it}) or None.
         """
+        starts, ends, openings = self.move_ends(context, memories, t, moves)
+        try:
+            with self._log.plan_watch:
+                plan = plan_joint(starts, ends, t, self.layout, self.params, d)
+        except PlanningError as error:
+            self._planning_error = error
+            return None
+        return plan, openings
+
+    def move_ends(self, context: Context, memories: dict[str, SingleArmMemory], t: float, moves: dict[str, Mode]
+                  ) -> tuple[dict[str, RigidTransform], dict[str, RigidTransform], dict[str, float]]:
+        """Returns where a joint move starts and ends and how the fingers stand along it:
+        ({arm: commanded pose now}, {arm: its end pose}, {arm: its finger opening}); see ``plan_move``."""
         starts = {arm: self.senses.commanded(context, memories[arm], arm, t) for arm in memories}
         ends, openings = {}, {}
         for arm, memory in memories.items():
@@ -308,13 +321,7 @@ class JointScheduler:
             ends[arm] = self.senses.wrist_centered(arm, ends[arm], starts[arm], self.senses.q(context, arm)[-1])
             holds = arm in moves and moves[arm] in (Mode.CARRY, Mode.ASIDE) or memory.mode in HOLDING_MODES
             openings[arm] = WSG_CLOSED if holds else WSG_OPEN
-        try:
-            with self._log.plan_watch:
-                plan = plan_joint(starts, ends, t, self.layout, self.params, d)
-        except PlanningError as error:
-            self._planning_error = error
-            return None
-        return plan, openings
+        return starts, ends, openings
 
     def _check(self, context: Context, planned: Planned, t: float):
         """Predicts the whole-arm distance along a planned joint move from both arms' measured

@@ -1,0 +1,112 @@
+"""The check of every executed swap: the arms' measured joints against the planned path's margin.
+
+A planned path is validated on its *commanded* joints (every 0.01 rad, ``joint_space.validate``).
+The arms follow it with some error, so while a swap runs the controller reads both arms' measured
+joints at every control step and records, per swap: the smallest distance between bodies there
+(the planning model's full checker: arms, grippers, held balls, the scene) and each arm's tracking
+error (the largest distance between a body origin at the measured and at the commanded joints).
+Two bodies that each stray by at most e_1 and e_2 come at most e_1 + e_2 closer, so the check is::
+
+    executed minimum distance >= planned (validated) minimum distance - (e_left + e_right)
+"""
+
+from __future__ import annotations
+
+import dataclasses as dc
+
+import numpy as np
+
+from bimanual.designs.single_joint.plans import JointPathPlan
+from bimanual.planning.joint_space import BimanualModel
+
+
+@dc.dataclass
+class ExecutedSwap:
+    """One swap under way: its plans, its planning model and what has been measured so far.
+
+    Attributes:
+        record: The swap's plan record; ``finish`` adds the ``executed`` entry.
+        model: The planning model it was planned with.
+        plans: {arm: its plan}.
+        planned_min_m: The validated smallest distance along the commanded path (m).
+        until_s: When sampling stops: the path's end plus the settling time (s).
+        min_distance_m: The smallest distance at the measured joints so far (m).
+        tracking_m: {arm: its largest body-origin error so far (m)}.
+        samples: Control steps sampled.
+    """
+
+    record: dict
+    model: BimanualModel
+    plans: dict[str, JointPathPlan]
+    planned_min_m: float
+    until_s: float
+    min_distance_m: float = np.inf
+    tracking_m: dict[str, float] = dc.field(default_factory=dict)
+    samples: int = 0
+
+    def sample(self, t: float, q_measured: dict[str, np.ndarray]) -> None:
+        """Measures the distance and the tracking error at the arms' measured joints at time t."""
+        q_meas = self.model.full_q(q_measured)
+        q_cmd = self.model.full_q({arm: plan.q_at(t) for arm, plan in self.plans.items()})
+        self.min_distance_m = min(self.min_distance_m, self.model.distance(q_meas, up_to=0.1))
+        measured, commanded = self.model.body_origins(q_meas), self.model.body_origins(q_cmd)
+        for arm in self.plans:
+            error = float(np.linalg.norm(measured[arm] - commanded[arm], axis=1).max())
+            self.tracking_m[arm] = max(self.tracking_m.get(arm, 0.0), error)
+        self.samples += 1
+
+    def finish(self) -> dict:
+        """Writes and returns the swap's ``executed`` entry: the measurements, the bound and whether it held."""
+        tracking = sum(self.tracking_m.values())
+        bound = self.planned_min_m - tracking
+        entry = {"samples": self.samples, "min_distance_m": round(float(self.min_distance_m), 4),
+                 "tracking_error_m": {arm: round(e, 4) for arm, e in self.tracking_m.items()},
+                 "bound_m": round(float(bound), 4), "ok": bool(self.min_distance_m >= bound)}
+        self.record["executed"] = entry
+        return entry
+
+
+class ExecutedCheck:
+    """Runs the check of every swap, one at a time (a new swap finishes the one before).
+
+    Attributes:
+        swaps: The finished swaps' ``executed`` entries, in order.
+    """
+
+    def __init__(self, settle_s: float):
+        self._settle_s = settle_s
+        self._current: ExecutedSwap | None = None
+        self.swaps: list[dict] = []
+
+    def start(self, record: dict, model: BimanualModel, plans: dict[str, JointPathPlan], planned_min_m: float) -> None:
+        """Begins the check of a swap that starts now (finishing the previous one)."""
+        self.finish()
+        end = max(plan.end_time for plan in plans.values())
+        self._current = ExecutedSwap(record, model, plans, planned_min_m, end + self._settle_s)
+
+    def sample(self, t: float, q_measured: dict[str, np.ndarray], plans_now: dict[str, object]) -> None:
+        """Samples the current swap while it runs and its plans are still the arms' (then finishes it).
+
+        Args:
+            t: Now (s).
+            q_measured: {arm: its measured joints}.
+            plans_now: {arm: its plan now}.
+        """
+        swap = self._current
+        if swap is None:
+            return
+        if t > swap.until_s or not all(_same_path(plans_now[arm], plan) for arm, plan in swap.plans.items()):
+            self.finish()
+            return
+        swap.sample(t, q_measured)
+
+    def finish(self) -> None:
+        """Finishes the current swap's check, if any."""
+        if self._current is not None:
+            self.swaps.append(self._current.finish())
+            self._current = None
+
+
+def _same_path(plan, path_plan: JointPathPlan) -> bool:
+    """True if ``plan`` is (a copy of: contexts deep-copy their state) the arm's part of the swap's path."""
+    return isinstance(plan, JointPathPlan) and plan.t0 == path_plan.t0

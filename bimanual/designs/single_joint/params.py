@@ -1,0 +1,40 @@
+"""Settings of the ``single_joint`` design."""
+
+from __future__ import annotations
+
+import dataclasses as dc
+
+from bimanual.designs.single.params import SingleParams
+from bimanual.planning.joint_space import JointSpaceParams
+
+JOINT_PLANNING = JointSpaceParams(velocity_scale=0.5, max_acceleration=2.0,
+                                  goal_lower=(-0.06, -0.06, 0.0), goal_upper=(0.06, 0.06, 0.12))
+"""The planner's settings here: half the iiwa's joint speed and 2 rad/s^2, so a held object stays
+in the fingers, and goals searched within 6 cm of a drop-off horizontally, so a moved drop-off
+stays inside the bin."""
+
+
+@dc.dataclass(frozen=True)
+class SingleJointParams:
+    """Settings of the ``single_joint`` design.
+
+    Attributes:
+        single: The single controller's settings (its schedule ``together``: no turns).
+        joint: The joint-space planner's settings.
+        held_radius_m: The ball on a holding gripper that stands for its object in planning (m).
+        record_samples: Gripper poses sampled along each path for its record (abruptness, distances).
+        settle_s: How long after a swap's end the executed check still samples the arms (s).
+    """
+
+    single: SingleParams = SingleParams(schedule="together")
+    joint: JointSpaceParams = JOINT_PLANNING
+    held_radius_m: float = 0.05
+    record_samples: int = 41
+    settle_s: float = 0.5
+
+    def __post_init__(self) -> None:
+        if self.single.schedule != "together":
+            raise ValueError(f"SingleJointParams: single.schedule={self.single.schedule!r}; expected 'together' "
+                             "(every swap is planned for both arms at once)")
+        if self.held_radius_m < 0.0:
+            raise ValueError(f"SingleJointParams: held_radius_m must be >= 0, got {self.held_radius_m}")

@@ -1,0 +1,30 @@
+"""Releases without end-effector moves beside the other arm.
+
+A swap ends with the arms' whole bodies as close as ``margin_m`` where they reach across each
+other. The single design's release lowers the object by ``release_lower``, opens and rises again,
+all through differential IK, which would move the links (and let the redundant joint drift)
+next to the other arm. ``JointPlacer`` ends the carry at the lowered pose instead and opens there
+without moving (the controller holds the path's last joints while the fingers open).
+"""
+
+from __future__ import annotations
+
+from pydrake.math import RigidTransform
+from pydrake.systems.framework import Context
+
+from bimanual.designs.single.modes import SingleArmMemory
+from bimanual.designs.single.placing import Placer
+from bimanual.skills.trajectories import WSG_CLOSED, WSG_OPEN, KeyframePlan, Move, plan_moves, raised
+
+
+class JointPlacer(Placer):
+    """The single design's placer whose carries end where its releases open (``release_lower`` lower)."""
+
+    def drop_spot(self, context: Context, memories: dict[str, SingleArmMemory], arm: str) -> RigidTransform:
+        """Returns the single design's drop-off spot, lowered by ``release_lower``: where the carry ends."""
+        X = super().drop_spot(context, memories, arm)
+        return raised(X, X.translation()[2] - self.params.picking.release_lower)
+
+    def release(self, X_drop: RigidTransform, t: float) -> KeyframePlan:
+        """Returns the plan that opens at the carry's end and stands still while the object falls."""
+        return plan_moves(X_drop, WSG_CLOSED, t, [Move("open", X_drop, WSG_OPEN, hold=self.params.picking.release_hold_s)])

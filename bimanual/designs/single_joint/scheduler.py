@@ -1,0 +1,152 @@
+"""The joint moves of ``single_joint``: the single design's table, each move planned in joint space.
+
+``JointSpaceScheduler`` keeps ``JointScheduler``'s rows and choices (schedule ``together``: both
+arms carry at once and return at once; a done arm parks alone) and replaces how a move is planned
+and started: each arm's end pose (the drop-off spot, the survey pose, the park pose or where it
+stands) becomes its own inverse kinematics from its measured joints, and ``plan_swap`` plans both
+arms' 14 joints to those goals (moving the goals within a box where they bring the arms too close)
+with the whole arms, the grippers and, on a holding gripper, a ball for its object kept apart.
+"""
+
+from __future__ import annotations
+
+import dataclasses as dc
+
+import numpy as np
+from pydrake.systems.framework import Context
+
+from bimanual.designs.single.layout import Layout
+from bimanual.designs.single.modes import Mode, SingleArmMemory
+from bimanual.designs.single.placing import Placer
+from bimanual.designs.single.scheduler import JointScheduler
+from bimanual.designs.single.sensing import Senses
+from bimanual.designs.single.stats import TrialLog, plan_record
+from bimanual.designs.single_joint.executed import ExecutedCheck
+from bimanual.designs.single_joint.params import SingleJointParams
+from bimanual.designs.single_joint.plans import ArmKinematics, arm_path_plans, gripper_plan
+from bimanual.planning.joint_space import BimanualModel, JointSpaceParams, SwapPlan, plan_swap
+from bimanual.skills.motion import check_reachable
+from bimanual.skills.trajectories import WSG_CLOSED, pose_distance
+
+
+class JointPlanningError(RuntimeError):
+    """A joint move with no joint-space plan: a goal out of reach, or no path that keeps the margin."""
+
+
+@dc.dataclass(frozen=True)
+class PlannedSwap:
+    """A joint move planned in joint space: the plan, the model it was planned with, the openings."""
+
+    swap: SwapPlan
+    model: BimanualModel
+    openings: dict[str, float]
+    margin_m: float
+
+
+class JointSpaceScheduler(JointScheduler):
+    """Takes the single design's joint transitions with paths planned for both arms' joints.
+
+    Args:
+        layout: The layout.
+        params: The design's settings.
+        senses: What the controller reads.
+        placer: Where a carry ends.
+        log: Where plans and failures are recorded.
+        enter: The controller's ``enter(memory, arm, mode, t, plan, why)``.
+        models: {whether some arm holds an object: the planning model (with held balls, or bare)}.
+        executed: The check of the executed swaps.
+        rng: The goal search's random restarts.
+    """
+
+    def __init__(self, layout: Layout, params: SingleJointParams, senses: Senses, placer: Placer, log: TrialLog,
+                 enter, models: dict[bool, BimanualModel], executed: ExecutedCheck, rng: np.random.Generator):
+        super().__init__(layout, params.single, senses, placer, None, log, enter)
+        self.joint_params, self.models, self.executed, self._rng = params, models, executed, rng
+        self._forward = {arm: ArmKinematics(plant) for arm, plant in senses.plants.items()}
+        self._indices = {arm: models[False].arm_indices(arm) for arm in layout.order}
+        self.failed: list[dict] = []  # the joint-space plans that failed, as ``swap_record``s
+
+    def plan_move(self, context: Context, memories: dict[str, SingleArmMemory], t: float, moves: dict[str, Mode],
+                  d: float) -> PlannedSwap | None:
+        """Plans a joint move for both arms' joints; None if a goal is out of reach or no path keeps the margin.
+
+        Args:
+            context: The controller's context.
+            memories: Both arms' memories.
+            t: Now (s).
+            moves: {arm: its next mode} (see ``JointScheduler.plan_move``).
+            d: Unused: the margin is the planner's (``JointSpaceParams.margin_m``).
+        """
+        starts, ends, openings = self.move_ends(context, memories, t, moves)
+        q_now = {arm: self.senses.q(context, arm) for arm in memories}
+        q_end = {}
+        with self._log.plan_watch:
+            for arm in memories:
+                if max(pose_distance(starts[arm], ends[arm])) < 1e-3:
+                    q_end[arm] = q_now[arm]
+                    continue
+                reach = check_reachable(self.senses.plants[arm], ends[arm], q_now[arm])
+                if not reach:
+                    self._log.fail("unreachable")
+                    self._planning_error = JointPlanningError(f"{arm}: {reach.describe()}")
+                    return None
+                q_end[arm] = reach.q
+            model = self.models[any(opening == WSG_CLOSED for opening in openings.values())]
+            params = start_margin(self.joint_params.joint, model.distance(model.full_q(q_now)))
+            swap = plan_swap(model, model.full_q(q_now), model.full_q(q_end), params, self._rng)
+        if not swap.solved:
+            self._log.fail("unreachable")  # no path within the joints' reach keeps the margin
+            found = "no goal keeps the margin" if swap.path is None else (
+                f"the best path comes {swap.path.min_distance_m:.3f} m close")
+            self._planning_error = JointPlanningError(f"joint-space plan failed: {found}")
+            self.failed.append({"kind": "failed", "t_start": round(t, 3), **swap_record(swap),
+                                "start_distance_m": round(model.distance(model.full_q(q_now)), 4),
+                                "goal_distance_m": round(model.distance(model.full_q(q_end)), 4)})
+            return None
+        return PlannedSwap(swap, model, openings, params.margin_m)
+
+    def _check(self, context: Context, planned: PlannedSwap, t: float):
+        """No prediction: the path is validated along the whole arms when it is planned."""
+        return None
+
+    def _start(self, memories: dict[str, SingleArmMemory], t: float, kind: str, moves: dict[str, Mode],
+               planned: PlannedSwap, d: float, check, rejected: list[dict], together: bool = False) -> None:
+        """Starts a planned joint move: each arm follows its joints of the path; records it and starts its check."""
+        path = planned.swap.path
+        plans = arm_path_plans(path.trajectory, t, self._indices, self._forward, planned.openings, kind,
+                               self.joint_params.record_samples)
+        record = plan_record(gripper_plan(plans, self.layout.order), kind, "joint_space",
+                             self._log.plan_watch.durations[-1])
+        record["moving"] = [arm for arm, plan in plans.items() if np.abs(plan.q_at(t) - plan.q_at(plan.end_time)).max() > 1e-3]
+        record["modes"] = {arm: mode.value for arm, mode in moves.items()}
+        record["together"] = False  # no whole-arm check was needed: the path keeps the arms apart
+        record["rejected"] = []
+        record["joint_space"] = {**swap_record(planned.swap), "margin_m": planned.margin_m}
+        self._log.plans.append(record)
+        self.executed.start(record, planned.model, plans, path.min_distance_m)
+        for arm, plan in plans.items():
+            why = (f"joint-space {kind} path, {path.duration_s:.2f} s, validated distance {path.min_distance_m:.3f} m"
+                   f" (planned in {planned.swap.compute_s:.2f} s)")
+            self._enter(memories[arm], arm, moves.get(arm, memories[arm].mode), t, plan, why)
+
+
+def start_margin(params: JointSpaceParams, start_distance_m: float, floor_m: float = 0.005) -> JointSpaceParams:
+    """Returns the planner's settings for a path from joints ``start_distance_m`` apart.
+
+    The arms end a swap about ``margin_m`` apart (and follow it with an error), and a path whose
+    first point barely keeps the margin leaves the solver no room: below ``margin_m`` plus
+    ``tolerance_m`` the margin is the start's distance less ``tolerance_m``, but at least ``floor_m``.
+    """
+    if start_distance_m >= params.margin_m + params.tolerance_m:
+        return params
+    return dc.replace(params, margin_m=max(floor_m, min(params.margin_m, start_distance_m - params.tolerance_m)))
+
+
+def swap_record(swap: SwapPlan) -> dict:
+    """Returns what a trial's notes keep of one joint-space plan."""
+    path = swap.path
+    return {"solved": swap.solved, "planning_s": round(swap.compute_s, 4), "goal_s": round(swap.goal_s, 4),
+            "moved_goal": swap.moved_goal,
+            "min_distance_m": None if path is None else round(path.min_distance_m, 4),
+            "duration_s": None if path is None else round(path.duration_s, 3),
+            "rounds": None if path is None else path.rounds}

@@ -1,0 +1,152 @@
+# Scenario 'crossing_side_by_side' of the bimanual course package.
+# The crossing task with the arms' bases side by side: the bins, objects, cameras and regions of
+# 'crossing', but both iiwas stand at x = 0 facing +x, the left one at y = 0.3 and the right one
+# at y = -0.3 (as bimanual.station.scenario.with_arm_bases(crossing, ...) places them). Each arm
+# still moves the objects of its own bin (in front of it) into the other arm's bin, so the two
+# arms reach across each other: their links' top-view lines cross between the bases and the
+# bins, which a planner of the end effectors alone cannot see.
+# Units: metres and degrees. World frame: z up, floor top at z = 0.
+# Each camera body sits at the translation given and looks at the centre of the region it
+# covers: bimanual.station.geometry.look_at(p_WC, p_WT) computes such a pose.
+name: crossing_side_by_side
+plant_config:
+  time_step: 0.002
+  contact_model: point
+  discrete_contact_approximation: lagged
+# Each arm lists the cameras its own controller may read (separate-controller designs).
+arms:
+  left: {iiwa: iiwa_left, wsg: wsg_left, cameras: [camera_bin_left_0, camera_bin_left_1, camera_bin_left_2, camera_bin_right_0, camera_bin_right_1, camera_bin_right_2]}
+  right: {iiwa: iiwa_right, wsg: wsg_right, cameras: [camera_bin_left_0, camera_bin_left_1, camera_bin_left_2, camera_bin_right_0, camera_bin_right_1, camera_bin_right_2]}
+directives:
+- add_model: {name: floor, file: package://bimanual/models/table/floor.sdf}
+- add_weld: {parent: world, child: floor::floor}
+# The left arm: an iiwa 7 on the floor at y = 0.3, facing +x, and a parallel-jaw gripper on its
+# flange; its joints start as in 'crossing'.
+- add_model:
+    name: iiwa_left
+    file: package://bimanual/models/iiwa7/iiwa7.sdf
+    default_joint_positions: {iiwa_joint_1: [0.5], iiwa_joint_2: [0.1], iiwa_joint_3: [0], iiwa_joint_4: [-1.2], iiwa_joint_5: [0], iiwa_joint_6: [1.6], iiwa_joint_7: [0]}
+- add_weld:
+    parent: world
+    child: iiwa_left::iiwa_link_0
+    X_PC: {translation: [0, 0.3, 0], rotation: !Rpy {deg: [0, 0, 0]}}
+- add_model:
+    name: wsg_left
+    file: package://bimanual/models/wsg50/wsg50.sdf
+    default_joint_positions: {left_finger_sliding_joint: [-0.05], right_finger_sliding_joint: [0.05]}
+- add_weld:
+    parent: iiwa_left::iiwa_link_7
+    child: wsg_left::body
+    X_PC: {translation: [0, 0, 0.09], rotation: !Rpy {deg: [90, 0, 90]}}
+# The right arm: the same, at y = -0.3 facing +x.
+- add_model:
+    name: iiwa_right
+    file: package://bimanual/models/iiwa7/iiwa7.sdf
+    default_joint_positions: {iiwa_joint_1: [0.5], iiwa_joint_2: [0.1], iiwa_joint_3: [0], iiwa_joint_4: [-1.2], iiwa_joint_5: [0], iiwa_joint_6: [1.6], iiwa_joint_7: [0]}
+- add_weld:
+    parent: world
+    child: iiwa_right::iiwa_link_0
+    X_PC: {translation: [0, -0.3, 0], rotation: !Rpy {deg: [0, 0, 0]}}
+- add_model:
+    name: wsg_right
+    file: package://bimanual/models/wsg50/wsg50.sdf
+    default_joint_positions: {left_finger_sliding_joint: [-0.05], right_finger_sliding_joint: [0.05]}
+- add_weld:
+    parent: iiwa_right::iiwa_link_7
+    child: wsg_right::body
+    X_PC: {translation: [0, 0, 0.09], rotation: !Rpy {deg: [90, 0, 90]}}
+# Bins (inside 0.39 x 0.53 x 0.2 m, as Drake's manipulation-station bin).
+- add_model: {name: bin_left, file: package://bimanual/models/bin/bin.sdf}
+- add_weld:
+    parent: world
+    child: bin_left::bin_base
+    X_PC: {translation: [0.55, 0.28, 0], rotation: !Rpy {deg: [0, 0, 90]}}
+- add_model: {name: bin_right, file: package://bimanual/models/bin/bin.sdf}
+- add_weld:
+    parent: world
+    child: bin_right::bin_base
+    X_PC: {translation: [0.55, -0.28, 0], rotation: !Rpy {deg: [0, 0, 90]}}
+# Objects: primitive stand-ins with the YCB dimensions and masses.
+- add_model:
+    name: foam_brick
+    file: package://bimanual/models/objects/061_foam_brick.sdf
+    default_free_body_pose: {base_link: {translation: [0.5, 0.23, 0.03], rotation: !Rpy {deg: [0, 0, 0]}}}
+- add_model:
+    name: gelatin_box
+    file: package://bimanual/models/objects/009_gelatin_box.sdf
+    default_free_body_pose: {base_link_gelatin: {translation: [0.63, 0.34, 0.03], rotation: !Rpy {deg: [0, 0, 0]}}}
+- add_model:
+    name: potted_meat_can
+    file: package://bimanual/models/objects/010_potted_meat_can.sdf
+    default_free_body_pose: {base_link_meat: {translation: [0.5, -0.28, 0.06], rotation: !Rpy {deg: [90, 0, 0]}}}
+- add_model:
+    name: tomato_soup_can
+    file: package://bimanual/models/objects/005_tomato_soup_can.sdf
+    default_free_body_pose: {base_link_soup: {translation: [0.65, -0.23, 0.07], rotation: !Rpy {deg: [90, 0, 0]}}}
+# Camera bodies (visual only); each camera's optical frame is its body frame (+z forward, +y down).
+- add_model: {name: camera_bin_left_0, file: package://bimanual/models/camera/camera_box.sdf}
+- add_weld: {parent: world, child: camera_bin_left_0::base, X_PC: {translation: [0.55, -0.03, 1.15], rotation: !Rpy {deg: [-163.4, 0, 0]}}}
+- add_model: {name: camera_bin_left_1, file: package://bimanual/models/camera/camera_box.sdf}
+- add_weld: {parent: world, child: camera_bin_left_1::base, X_PC: {translation: [0.98, 0.8, 0.9], rotation: !Rpy {deg: [-139.5, 0, 140.4]}}}
+- add_model: {name: camera_bin_left_2, file: package://bimanual/models/camera/camera_box.sdf}
+- add_weld: {parent: world, child: camera_bin_left_2::base, X_PC: {translation: [0.12, 0.8, 0.9], rotation: !Rpy {deg: [-139.5, 0, -140.4]}}}
+- add_model: {name: camera_bin_right_0, file: package://bimanual/models/camera/camera_box.sdf}
+- add_weld: {parent: world, child: camera_bin_right_0::base, X_PC: {translation: [0.55, 0.03, 1.15], rotation: !Rpy {deg: [-163.4, 0, 180]}}}
+- add_model: {name: camera_bin_right_1, file: package://bimanual/models/camera/camera_box.sdf}
+- add_weld: {parent: world, child: camera_bin_right_1::base, X_PC: {translation: [0.98, -0.8, 0.9], rotation: !Rpy {deg: [-139.5, 0, 39.6]}}}
+- add_model: {name: camera_bin_right_2, file: package://bimanual/models/camera/camera_box.sdf}
+- add_weld: {parent: world, child: camera_bin_right_2::base, X_PC: {translation: [0.12, -0.8, 0.9], rotation: !Rpy {deg: [-139.5, 0, -39.6]}}}
+cameras:
+# The first camera sets the shared settings (&camera); the others merge them (<<: *camera).
+- &camera
+  name: camera_bin_left_0
+  X_PB: {base_frame: camera_bin_left_0::base}
+  width: 640
+  height: 480
+  focal: !FovDegrees {y: 45}
+  z_near: 0.1
+  z_far: 2.5
+  clipping_far: 3.0
+  rgb: true
+  depth: true
+  fps: 10.0
+  renderer_class: RenderEngineVtk
+- <<: *camera
+  name: camera_bin_left_1
+  X_PB: {base_frame: camera_bin_left_1::base}
+- <<: *camera
+  name: camera_bin_left_2
+  X_PB: {base_frame: camera_bin_left_2::base}
+- <<: *camera
+  name: camera_bin_right_0
+  X_PB: {base_frame: camera_bin_right_0::base}
+- <<: *camera
+  name: camera_bin_right_1
+  X_PB: {base_frame: camera_bin_right_1::base}
+- <<: *camera
+  name: camera_bin_right_2
+  X_PB: {base_frame: camera_bin_right_2::base}
+# Named boxes for cropping point clouds: bin interiors and work zones, with their cameras.
+regions:
+  bin_left:
+    frame: bin_left::bin_base
+    center: [0, 0, 0.11]
+    size: [0.39, 0.53, 0.19]
+    cameras: [camera_bin_left_0, camera_bin_left_1, camera_bin_left_2]
+  bin_right:
+    frame: bin_right::bin_base
+    center: [0, 0, 0.11]
+    size: [0.39, 0.53, 0.19]
+    cameras: [camera_bin_right_0, camera_bin_right_1, camera_bin_right_2]
+  # Where each bin's objects start: the half of the bin on its owner's side of the plane
+  # through the two bin centres (the owner reaches no farther).
+  start_left:
+    frame: bin_left::bin_base
+    center: [0, 0.1325, 0.11]
+    size: [0.39, 0.265, 0.19]
+    cameras: [camera_bin_left_0, camera_bin_left_1, camera_bin_left_2]
+  start_right:
+    frame: bin_right::bin_base
+    center: [0, -0.1325, 0.11]
+    size: [0.39, 0.265, 0.19]
+    cameras: [camera_bin_right_0, camera_bin_right_1, camera_bin_right_2]
