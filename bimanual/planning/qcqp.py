@@ -50,7 +50,7 @@ from bimanual.planning.geofence import Plane, geofence_between
 __all__ = [
     "Geofence", "Plane", "StepResult", "geofence_between", "solve_step_exact", "solve_step_program",
     "build_step_program", "constraint_violations", "step_cost", "default_solver", "initial_guess",
-    "random_step", "compare_solvers", "Agreement",
+    "random_step", "compare_solvers", "Agreement", "StepBatch", "solve_steps_exact",
 ]
 
 EXACT = "exact"
@@ -152,6 +152,11 @@ def constraint_violations(
         (m^2), "fence1", "fence2": how far past its margin each arm is (m, 0 without a fence)}.
     """
     p1, p2 = np.asarray(p1, dtype=float), np.asarray(p2, dtype=float)
+    return _violations(p1, p2, s1, e1, s2, e2, d, None if geofence is None else _fence_terms(geofence))
+
+
+def _violations(p1, p2, s1, e1, s2, e2, d, fence: tuple[np.ndarray, float, float] | None) -> dict[str, float]:
+    """``constraint_violations`` with the geofence as its ``_fence_terms`` (None: no fence)."""
     sq = lambda v: float(v @ v)  # noqa: E731
     out = {
         "equal1": abs(sq(p1 - s1) - sq(p1 - e1)),
@@ -160,8 +165,8 @@ def constraint_violations(
         "fence1": 0.0,
         "fence2": 0.0,
     }
-    if geofence is not None:
-        n, c, margin = _fence_terms(geofence)
+    if fence is not None:
+        n, c, margin = fence
         out["fence1"] = max(0.0, c + margin - float(n @ p1))
         out["fence2"] = max(0.0, float(n @ p2) - c + margin)
     return out
@@ -289,8 +294,10 @@ def _plane_basis(u: np.ndarray) -> np.ndarray:
     x, y, z = u
     a = np.array([0.0, z, -y]) if abs(x) < 0.9 else np.array([-z, 0.0, x])  # u x e_x or u x e_y
     a /= math.sqrt(a @ a)
-    b = np.array([y * a[2] - z * a[1], z * a[0] - x * a[2], x * a[1] - y * a[0]])  # u x a
-    return np.column_stack([a, b])
+    basis = np.empty((3, 2))  # the columns a and u x a (np.column_stack's array, without its overhead)
+    basis[:, 0] = a
+    basis[:, 1] = [y * a[2] - z * a[1], z * a[0] - x * a[2], x * a[1] - y * a[0]]
+    return basis
 
 
 def _complement(q: np.ndarray) -> np.ndarray:
@@ -359,7 +366,9 @@ def _reduce(s1, e1, s2, e2, d, fence: tuple[np.ndarray, float, float] | None) ->
     """Returns the step in reduced coordinates, or why the geofence (its ``_fence_terms``) is infeasible."""
     arm1, arm2 = _Arm.of(s1, e1), _Arm.of(s2, e2)
     k1, k2 = arm1.B.shape[1], arm2.B.shape[1]
-    reduced = _Reduced(arm1, arm2, arm1.m - arm2.m, np.hstack([arm1.B, -arm2.B]), [], d)
+    M = np.empty((3, k1 + k2))  # [B1, -B2]
+    M[:, :k1], M[:, k1:] = arm1.B, -arm2.B
+    reduced = _Reduced(arm1, arm2, arm1.m - arm2.m, M, [], d)
     if fence is None:
         return reduced
     n, c, margin = fence
@@ -572,13 +581,29 @@ def solve_step_exact(
         arm i's equality is vacuous and p_i stays at s_i unless pushed.
     """
     s1, e1, s2, e2 = _check_inputs(s1, e1, s2, e2, d)
+    found = _exact_points(s1, e1, s2, e2, d, None if geofence is None else _fence_terms(geofence))
+    if isinstance(found, str):
+        return _infeasible(found, EXACT)
+    p1, p2 = found
+    return StepResult(p1, p2, step_cost(p1, p2, s1, e1, s2, e2), True, None, EXACT)
+
+
+def _exact_points(
+    s1: np.ndarray, e1: np.ndarray, s2: np.ndarray, e2: np.ndarray, d: float, fence: tuple[np.ndarray, float, float] | None
+) -> tuple[np.ndarray, np.ndarray] | str:
+    """Returns ``solve_step_exact``'s (p1, p2) of checked inputs (``_check_inputs``), or why there are none.
+
+    Args:
+        s1, e1, s2, e2: Start and end positions, float arrays of shape (3,).
+        d: Minimum distance.
+        fence: The geofence's ``_fence_terms``, or None.
+    """
     m1, m2 = 0.5 * (s1 + e1), 0.5 * (s2 + e2)
-    fence = None if geofence is None else _fence_terms(geofence)
     if _midpoints_feasible(m1, m2, d, fence):  # the relaxation's optimum: nothing beats it
-        return StepResult(m1, m2, step_cost(m1, m2, s1, e1, s2, e2), True, None, EXACT)
+        return m1, m2
     red = _reduce(s1, e1, s2, e2, d, fence)
     if isinstance(red, str):
-        return _infeasible(red, EXACT)
+        return red
     best, best_cost = None, math.inf
     faces = [()] + [(j,) for j in range(len(red.rows))] + ([(0, 1)] if len(red.rows) == 2 else [])
     bounds: dict[tuple[int, ...], float] = {}  # sorted so: a face comes after those it lies in
@@ -591,12 +616,82 @@ def solve_step_exact(
             if x @ x < best_cost:
                 best, best_cost = x, float(x @ x)
     if best is None:
-        return _infeasible("no candidate point satisfied the constraints (numerical trouble)", EXACT)
+        return "no candidate point satisfied the constraints (numerical trouble)"
     p1, p2 = red.points(best)
-    violation = max(constraint_violations(p1, p2, s1, e1, s2, e2, d, geofence).values())
+    violation = max(_violations(p1, p2, s1, e1, s2, e2, d, fence).values())
     if violation > FEASIBILITY_TOL:
-        return _infeasible(f"the best candidate violates a constraint by {violation:.2e}", EXACT)
-    return StepResult(p1, p2, step_cost(p1, p2, s1, e1, s2, e2), True, None, EXACT)
+        return f"the best candidate violates a constraint by {violation:.2e}"
+    return p1, p2
+
+
+@dc.dataclass
+class StepBatch:
+    """The mid-points of several steps (``solve_steps_exact``).
+
+    Attributes:
+        p1, p2: Mid-points of arm 1 and arm 2, shape (K, 3) (NaN where infeasible).
+        reasons: Why each step has none (None where feasible), length K.
+    """
+
+    p1: np.ndarray
+    p2: np.ndarray
+    reasons: list[str | None]
+
+    @property
+    def feasible(self) -> np.ndarray:
+        """Which steps have mid-points, shape (K,)."""
+        return np.array([reason is None for reason in self.reasons], dtype=bool)
+
+
+_CLEAR = 1e-12
+"""Relative slack of ``solve_steps_exact``'s midpoint test: a step whose midpoints pass it by more
+than rounding can move passes ``solve_step_exact``'s own test too."""
+
+
+def solve_steps_exact(
+    s1: np.ndarray, e1: np.ndarray, s2: np.ndarray, e2: np.ndarray, d: float, geofence: Plane | None = None
+) -> StepBatch:
+    """Solves K steps with one d and geofence, each as ``solve_step_exact`` solves it.
+
+    Algorithm 2 solves a level's steps at once, and most of them are answered by their midpoints
+    (already d apart and on their sides of the fence). Those whose midpoints pass that test by
+    more than rounding (``_CLEAR``) are answered together; every other step goes through
+    ``solve_step_exact``'s own code. The points are the same, to the bit.
+
+    Args:
+        s1, e1, s2, e2: Start and end positions of arm 1's and arm 2's end effector, shape (K, 3).
+        d: Minimum distance between the end effectors (m).
+        geofence: Optional plane arm 1 stays on the positive side of, arm 2 on the other.
+
+    Returns:
+        The mid-points and reasons, in the order of the steps.
+    """
+    points = [np.asarray(p, dtype=float).reshape(-1, 3) for p in (s1, e1, s2, e2)]
+    if len({len(p) for p in points}) != 1:
+        raise ValueError(f"steps: s1, e1, s2, e2 must hold as many points, got {[len(p) for p in points]}")
+    if not all(np.isfinite(p).all() for p in points):
+        raise ValueError("steps: start and end points must be finite")
+    if not (math.isfinite(d) and d >= 0):
+        raise ValueError(f"steps: the minimum distance d must be finite and >= 0, got {d}")
+    s1, e1, s2, e2 = points
+    fence = None if geofence is None else _fence_terms(geofence)
+    m1, m2 = 0.5 * (s1 + e1), 0.5 * (s2 + e2)
+    gap2 = np.sum((m1 - m2) ** 2, axis=1)
+    clear = gap2 - d * d > _CLEAR * (gap2 + d * d)
+    if fence is not None:
+        n, c, margin = fence
+        scale = 1.0 + abs(c) + margin
+        clear &= m1 @ n - (c + margin) > _CLEAR * (scale + np.abs(m1).sum(axis=1))
+        clear &= (c - margin) - m2 @ n > _CLEAR * (scale + np.abs(m2).sum(axis=1))
+    p1, p2 = m1.copy(), m2.copy()
+    reasons: list[str | None] = [None] * len(m1)
+    for k in np.flatnonzero(~clear):
+        found = _exact_points(s1[k], e1[k], s2[k], e2[k], d, fence)
+        if isinstance(found, str):
+            p1[k], p2[k], reasons[k] = np.nan, np.nan, found
+        else:
+            p1[k], p2[k] = found
+    return StepBatch(p1, p2, reasons)
 
 
 # --- Comparing the two solvers -------------------------------------------------------------

@@ -32,7 +32,7 @@ from pydrake.geometry import Box, Meshcat, Rgba, Sphere
 from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.trajectories import PiecewisePolynomial, PiecewisePose
 
-from bimanual.planning.qcqp import Plane, StepResult, solve_step_exact
+from bimanual.planning.qcqp import Plane, StepResult, solve_step_exact, solve_steps_exact
 
 Step = Callable[..., StepResult]  # step(s1, e1, s2, e2, d, geofence) -> StepResult
 
@@ -123,9 +123,18 @@ def _slerp(X_a: RigidTransform, X_b: RigidTransform, fractions: np.ndarray) -> l
     return [RotationMatrix(q_a.slerp(float(f), q_b)) for f in fractions]
 
 
-def _poses(X_start: RigidTransform, X_end: RigidTransform, times: np.ndarray, p: np.ndarray) -> list[RigidTransform]:
-    fractions = (times - times[0]) / (times[-1] - times[0])
-    return [RigidTransform(R, p_i) for R, p_i in zip(_slerp(X_start, X_end, fractions), p)]
+def _poses(X_start: RigidTransform, X_end: RigidTransform, times: np.ndarray, p: np.ndarray,
+           rotations: list[RotationMatrix] | None = None) -> list[RigidTransform]:
+    """Returns the key frames at positions p, turned along the slerp (or by the given rotations)."""
+    if rotations is None:
+        rotations = _slerp(X_start, X_end, (times - times[0]) / (times[-1] - times[0]))
+    return [RigidTransform(R, p_i) for R, p_i in zip(rotations, p)]
+
+
+def _same_turn(X_a1: RigidTransform, X_b1: RigidTransform, X_a2: RigidTransform, X_b2: RigidTransform) -> bool:
+    """Tells whether two arms turn alike: the same start and the same end rotation, to the bit."""
+    return bool(np.array_equal(X_a1.rotation().matrix(), X_a2.rotation().matrix())
+                and np.array_equal(X_b1.rotation().matrix(), X_b2.rotation().matrix()))
 
 
 def _check_times(t_start: float, t_end: float) -> None:
@@ -165,14 +174,23 @@ def plan_recursive(
         n = len(p1)
         new1, new2 = np.empty((2 * n - 1, 3)), np.empty((2 * n - 1, 3))
         new1[::2], new2[::2] = p1, p2
-        for i in range(n - 1):
-            result = step(p1[i], p1[i + 1], p2[i], p2[i + 1], d, geofence)
-            if not result.feasible:
-                raise PlanningError(level, i, result.reason)
-            new1[2 * i + 1], new2[2 * i + 1] = result.p1, result.p2
+        if step is solve_step_exact:  # the level's steps at once: the same points, faster
+            batch = solve_steps_exact(p1[:-1], p1[1:], p2[:-1], p2[1:], d, geofence)
+            failed = [i for i, reason in enumerate(batch.reasons) if reason is not None]
+            if failed:
+                raise PlanningError(level, failed[0], batch.reasons[failed[0]])
+            new1[1::2], new2[1::2] = batch.p1, batch.p2
+        else:
+            for i in range(n - 1):
+                result = step(p1[i], p1[i + 1], p2[i], p2[i + 1], d, geofence)
+                if not result.feasible:
+                    raise PlanningError(level, i, result.reason)
+                new1[2 * i + 1], new2[2 * i + 1] = result.p1, result.p2
         p1, p2 = new1, new2
     times = np.linspace(t_start, t_end, len(p1))  # = the algorithm's repeated mid times
-    return JointPlan(times, _poses(X_start1, X_end1, times, p1), _poses(X_start2, X_end2, times, p2))
+    poses1 = _poses(X_start1, X_end1, times, p1)
+    shared = [X.rotation() for X in poses1] if _same_turn(X_start1, X_end1, X_start2, X_end2) else None
+    return JointPlan(times, poses1, _poses(X_start2, X_end2, times, p2, shared))
 
 
 WAIT_TOL = 1e-6  # start and end positions this close (m): the arm waits
