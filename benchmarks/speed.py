@@ -11,11 +11,15 @@ and where it came from:
   (``benchmarks/grasp_selection.py``), beside the paper's 2.5 s for the hand-over grasp;
 * the exact QCQP depth-5 plan (``benchmarks/qcqp_planner.py``);
 * one look of the hand-over zone's three cameras, with colour and depth only;
+* the receiver's grasp decision on the posed hand-over scene (``decision_figures``: render the
+  zone's three cameras, fuse, drop its own gripper's points, choose the grasp; the arm's IK
+  check is not included), and with ``--compare REV`` the same decision with the perception and
+  grasping modules as of REV, the two in turn, with whether they chose the same grasp;
 * 140 hand-over trials on two workers: the sum of a sweep file's trial wall times over two
   (``--sweep``, default ``benchmarks/results/signaling_handover.json``).
 
     .venv/bin/python benchmarks/speed.py [--profile benchmarks/results/trial_profile_after.json]
-        [--run-trials] [--repeats 20] [--sweep FILE] [--json OUT]
+        [--run-trials] [--repeats 20] [--sweep FILE] [--compare REV] [--json OUT]
 """
 
 from __future__ import annotations
@@ -26,7 +30,10 @@ import importlib.util
 import io
 import json
 import platform
+import statistics
+import subprocess
 import sys
+import tempfile
 import time
 from pathlib import Path
 
@@ -78,16 +85,33 @@ def trial_figures(profiles: list[dict], source: str) -> dict:
     return out
 
 
-def planner_figures(repeats: int) -> dict:
-    """Times the stand-alone grasp selections and the QCQP plan."""
+def planner_figures(repeats: int, revision: str | None = None) -> dict:
+    """Times the stand-alone grasp selections and the QCQP plan (and, with ``revision``, those of
+    that revision in turn with this version's, as ``--compare`` of each benchmark does)."""
     grasp = _benchmark("grasp_selection")
     with contextlib.redirect_stdout(io.StringIO()):
-        selection = grasp.main(["--repeats", str(repeats)])
+        selection = grasp.main(["--repeats", str(repeats)] + (["--compare", revision] if revision else []))
     qcqp = _benchmark("qcqp_planner")
     from bimanual.planning.qcqp import solve_step_exact
 
     plan_ms = qcqp.median_ms(lambda: qcqp.swap_plan(solve_step_exact), repeats)
     source = "measured now (benchmarks/grasp_selection.py, benchmarks/qcqp_planner.py)"
+    compared = {}
+    if revision:
+        side = qcqp.compare(revision, repeats)
+        then = selection["compare"]
+        compared = {
+            f"QCQP depth-5 exact plan, side by side with {revision} (ms)": {
+                "now_wall_ms": side["now_plan_wall_ms"], "now_cpu_ms": side["now_plan_cpu_ms"],
+                "then_wall_ms": side["then_plan_wall_ms"], "then_cpu_ms": side["then_plan_cpu_ms"],
+                "cpu_speed_up": round(side["then_plan_cpu_ms"] / side["now_plan_cpu_ms"], 2),
+                "same_key_frames": side["same_key_frames"], "target": QCQP_PLAN_TARGET_MS},
+            f"hand-over grasp, side by side with {revision} (s)": {
+                "now_s": selection["handover_median_s"], "now_cpu_s": selection["handover_cpu_median_s"],
+                "then_s": then["handover_median_s"], "then_cpu_s": then["handover_cpu_median_s"],
+                "target": HANDOVER_GRASP_TARGET_S},
+        }
+    plan_cpu_ms = qcqp.timed_in_turn({"plan": lambda: qcqp.swap_plan(solve_step_exact)}, repeats)["plan"]["cpu_ms"]
     return {
         "hand-over grasp, 100 candidates (s)": figure(
             selection["handover_median_s"], HANDOVER_GRASP_TARGET_S, False, source,
@@ -95,7 +119,8 @@ def planner_figures(repeats: int) -> dict:
             cpu_median_s=selection.get("handover_cpu_median_s")),
         "bin grasp, 100 candidates (s)": figure(
             selection["median_s"], BIN_GRASP_TARGET_S, False, source, cpu_median_s=selection.get("cpu_median_s")),
-        "QCQP depth-5 exact plan (ms)": figure(plan_ms, QCQP_PLAN_TARGET_MS, False, source),
+        "QCQP depth-5 exact plan (ms)": figure(plan_ms, QCQP_PLAN_TARGET_MS, False, source, cpu_median_ms=plan_cpu_ms),
+        **compared,
     }
 
 
@@ -125,6 +150,81 @@ def look_figures(repeats: int) -> dict:
                                                 "ratio_to_colour": round(colour / depth, 2)}}
 
 
+DECISION_MODULES = ("perception", "grasping", "handover_grasp")
+"""The modules of ``bimanual.skills`` a grasp decision runs through, in import order."""
+
+
+def skills_at(revision: str) -> dict:
+    """Imports ``bimanual/skills/{perception,grasping,handover_grasp}.py`` as of a git revision, each
+    importing the others of that revision (as ``<name>_at_revision``)."""
+    folder = Path(tempfile.mkdtemp(prefix="speed_"))
+    for name in DECISION_MODULES:
+        shown = subprocess.run(["git", "-C", str(ROOT), "show", f"{revision}:bimanual/skills/{name}.py"],
+                               capture_output=True, text=True)
+        if shown.returncode != 0:
+            raise SystemExit(f"--compare {revision}: git show bimanual/skills/{name}.py failed: {shown.stderr.strip()}")
+        text = shown.stdout
+        for other in DECISION_MODULES:
+            text = text.replace(f"from bimanual.skills.{other} import", f"from {other}_at_revision import")
+        (folder / f"{name}_at_revision.py").write_text(text)
+    sys.path.insert(0, str(folder))
+    return {name: importlib.import_module(f"{name}_at_revision") for name in DECISION_MODULES}
+
+
+def decision_figures(repeats: int, revision: str | None = None) -> dict:
+    """Times the receiver's grasp decision on the posed hand-over scene, each repeat on a fresh
+    context (the cameras render) and at a slightly different giver opening (as the estimate is in
+    a trial, so no gripper model is cached), with this version's modules and, with ``revision``,
+    with that revision's, the two in turn."""
+    import numpy as np
+
+    from bimanual.course.scenes import handover_scene
+    from bimanual.skills import grasping, handover_grasp, perception
+    from bimanual.skills.motion import gripper_pose
+    from bimanual.station.builder import region_pose, station_plant
+
+    scene = handover_scene("004_sugar_box")
+    station, region = scene.station, scene.scenario.regions["handover_zone"]
+    plant = station_plant(station)
+    plant_context = plant.GetMyContextFromRoot(scene.station_context)
+    X_WR = region_pose(plant, plant_context, region)
+    p_WC = [perception.camera_pose(plant, plant_context, scene.scenario.camera(c)).translation() for c in region.cameras]
+    walls = tuple(perception.region_model_boxes(station, scene.station_context, region))
+    X_WG_own = gripper_pose(plant, plant_context, scene.scenario.arms[scene.receiver])
+    versions = {"now": {"perception": perception, "grasping": grasping, "handover_grasp": handover_grasp}}
+    if revision:
+        versions[revision] = skills_at(revision)
+
+    def decide(modules: dict, k: int):
+        P, H = modules["perception"], modules["handover_grasp"]
+        context = scene.station_context.Clone()
+        clouds = [station.GetOutputPort(f"{c}.depth_point_cloud").Eval(context) for c in region.cameras]
+        cloud = P.fuse_camera_clouds(clouds, p_WC, X_WR, region, walls=walls)
+        cloud = P.subset(cloud, ~H.giver_mask(cloud.xyzs().T, X_WG_own, 0.1 - 1e-5 * k, margin=0.01))
+        opening = scene.giver_opening + 0.005 + 1e-5 * k
+        return H.select_handover_grasp(cloud, scene.X_WG_giver, opening, np.random.default_rng(k))
+
+    wall: dict[str, list[float]] = {v: [] for v in versions}
+    cpu: dict[str, list[float]] = {v: [] for v in versions}
+    chosen: dict[str, list] = {v: [] for v in versions}
+    for k in range(repeats + 1):
+        for version, modules in versions.items():
+            start, start_cpu = time.perf_counter(), time.process_time()
+            result = decide(modules, k)
+            if k > 0:  # the first round warms up
+                wall[version].append(time.perf_counter() - start)
+                cpu[version].append(time.process_time() - start_cpu)
+                chosen[version].append(None if not result.found else result.X_WG.GetAsMatrix4().tobytes())
+    out = {}
+    for version in versions:
+        name = "hand-over grasp decision: render, fuse, choose (s)" + ("" if version == "now" else f", at {version}")
+        out[name] = figure(round(statistics.median(wall[version]), 4), GRASP_DECISION_TARGET_S, False,
+                           "measured now (benchmarks/speed.py decision_figures)",
+                           cpu_median_s=round(statistics.median(cpu[version]), 4), repeats=repeats,
+                           **({} if version == "now" else {"same_grasps": chosen[version] == chosen["now"]}))
+    return out
+
+
 def sweep_figure(path: Path) -> dict:
     """Returns the wall time of a sweep's trials on two workers (minutes) as a figure."""
     report = json.loads(path.read_text())
@@ -144,6 +244,8 @@ def main(argv: list[str] | None = None) -> dict:
     parser.add_argument("--run-trials", action="store_true", help="run one trial per design here instead")
     parser.add_argument("--repeats", type=int, default=20, help="repeats of the planner timings")
     parser.add_argument("--sweep", type=Path, default=RESULTS / "signaling_handover.json")
+    parser.add_argument("--compare", metavar="REV",
+                        help="also time the planners and the grasp decision as of this git revision")
     parser.add_argument("--json", type=Path, help="also write the JSON here")
     args = parser.parse_args(argv)
     if args.repeats < 1:
@@ -160,7 +262,8 @@ def main(argv: list[str] | None = None) -> dict:
                                                     f"cProfile {'on' if profile.get('cprofile') else 'off'})")
     else:
         parser.error(f"--profile {args.profile}: no such file (or pass --run-trials)")
-    figures = {**trials, **planner_figures(args.repeats), **look_figures(max(3, args.repeats // 4))}
+    figures = {**trials, **planner_figures(args.repeats, args.compare), **look_figures(max(3, args.repeats // 4)),
+               **decision_figures(max(3, args.repeats // 2), args.compare)}
     if args.sweep.is_file():
         figures.update(sweep_figure(args.sweep))
     report = {

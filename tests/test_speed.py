@@ -198,3 +198,12 @@ def test_gripper_model_of_the_parsed_plant_equals_a_fresh_parse(monkeypatch):
         fresh = grasping.wsg_gripper_model.__wrapped__(f)
         np.testing.assert_array_equal(model.boxes_G, fresh.boxes_G)
         np.testing.assert_array_equal(model.closing_G, fresh.closing_G)
+
+
+def test_the_planner_benchmark_compares_a_revision_plan_for_plan():
+    """``qcqp_planner.py --compare REV`` times the solver of a git revision beside this one's, and
+    says whether both plan the same key frames (HEAD: the same code)."""
+    side = _benchmark("qcqp_planner").compare("HEAD", 2)
+    assert side["revision"] == "HEAD" and side["same_key_frames"] is True
+    assert {"now_plan_cpu_ms", "then_plan_cpu_ms", "now_step_wall_ms", "then_step_wall_ms"} <= set(side)
+    assert all(side[k] > 0 for k in ("now_plan_cpu_ms", "then_plan_cpu_ms"))
