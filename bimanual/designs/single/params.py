@@ -72,6 +72,8 @@ class PickingParams:
     lift_speed: float = 0.15  # m/s, of the lift and the release: slow, so the object does not swing
     min_elbow_bend: float = 0.3  # rad, least elbow bend (joint 4) of a grasp of an arm whose carries swing
     max_reach: float = 0.72  # m, farthest grasp (horizontally from the base) of such an arm
+    reach_margin: float = 0.02  # m, such an arm leans its approach out for objects beyond max_reach less this
+    max_tilt: float = 0.6  # rad, farthest such a lean turns the approach from straight down
     release_hold_s: float = 1.0  # s, the arm stands still while opening at the drop-off
     release_lower: float = 0.1  # m, how far below the drop-off pose the object is lowered before opening
 

@@ -8,7 +8,11 @@ controller's own: the reach check (the wrist turned to the middle of joint 7's r
 about the closing axis for an arm that reaches the spot but not the orientation; an arm whose
 carries swing around its base (``Layout.swings``) only takes grasps within ``max_reach`` that it
 reaches from above with the elbow bent: at a far, nearly straight reach the differential IK flips
-the elbow and cannot fold the arm again on the way to the bin behind it) and the pick's plans.
+the elbow and cannot fold the arm again on the way to the bin behind it), the approach of such an
+arm (straight down near its base; leaning out, away from the base, for an object farther than
+``max_reach``, by the tilt that brings the gripper body back within it: the wrist stays nearer the
+base and the elbow bent) and the pick's plans. Rolls about the closing axis of a swinging arm turn
+the approach the same way, out from the base.
 """
 
 from __future__ import annotations
@@ -101,7 +105,8 @@ class Picker:
         # The arm's table pauses after a fruitless search (``pause``: it stands open, RECOVER), so
         # the skill itself does not wait again.
         skill = dc.replace(params.picking.bin, min_object_points=params.ownership.min_object_points, search_pause_s=0.0)
-        self.skills = {arm: BinPicker(arm, skill, rng, self._reach_check(arm), layout.source[arm].obstacles)
+        self.skills = {arm: BinPicker(arm, skill, rng, self._reach_check(arm), layout.source[arm].obstacles,
+                                      approach=self._approach(arm))
                        for arm in layout.source}
 
     def search(self, context: Context, memories: dict[str, SingleArmMemory], arm: str, t: float) -> GraspSearch:
@@ -132,6 +137,32 @@ class Picker:
         distance = {a: float(np.linalg.norm((p_WO - p_WB)[:2])) for a, p_WB in self.layout.p_WB.items()}
         return float(distance[arm] > min(distance.values()))
 
+    def _approach(self, arm: str):
+        """Returns the arm's approach direction per object for the skill (see the module doc), or
+        None (straight down) for an arm whose carries do not swing."""
+        if not self.layout.swings(arm, self.params.layout.swing_angle):
+            return None
+        pick, p_WB = self.params.picking, self.layout.p_WB[arm]
+        depth = float(open_gripper().pad_center_G[1])  # the pads' centre lies this far along G_y from the body
+
+        def approach(target: PointCloud) -> np.ndarray:
+            out = target.xyzs().T.mean(axis=0)[:2] - p_WB[:2]
+            distance = float(np.linalg.norm(out))
+            tilt = np.arcsin(np.clip((distance - pick.max_reach + pick.reach_margin) / depth, 0.0, np.sin(pick.max_tilt)))
+            return np.array([*(np.sin(tilt) * out / max(distance, 1e-9)), -np.cos(tilt)])
+        return approach
+
+    def _rolls(self, arm: str, X_base: RigidTransform, p_GC: np.ndarray, swings: bool) -> list[float]:
+        """Returns the rolls about the closing axis to try, 0 first: both ways, or for a swinging
+        arm only the way that leans the approach out from its base."""
+        rolls = self.params.picking.reach_rolls
+        if not swings:
+            return [0.0, *[sign * r for r in rolls for sign in (1.0, -1.0)]]
+        out = X_base.multiply(p_GC)[:2] - self.layout.p_WB[arm][:2]
+        lean = [float(rolled(X_base, sign * rolls[0], p_GC).rotation().matrix()[:2, 1] @ out) for sign in (1.0, -1.0)]
+        sign = 1.0 if lean[0] >= lean[1] else -1.0
+        return [0.0, *[sign * r for r in rolls]]
+
     def _reach_check(self, arm: str):
         """Returns the arm's reach check for the skill (see the module doc)."""
         pick = self.params.picking
@@ -139,18 +170,19 @@ class Picker:
         swings = self.layout.swings(arm, self.params.layout.swing_angle)
 
         def reach(X_base: RigidTransform, q: np.ndarray, X_now: RigidTransform) -> RigidTransform | None:
-            for roll in (0.0, *[sign * r for r in pick.reach_rolls for sign in (1.0, -1.0)]):
+            for roll in self._rolls(arm, X_base, p_GC, swings):
                 X_WG = self.senses.wrist_centered(arm, rolled(X_base, roll, p_GC), X_now, q[-1])
                 poses = [X_WG, backed_off(X_WG, pick.bin.approach_distance)]
                 if swings:
                     poses += [raised(X_WG, self.params.layout.survey_z), raised(X_WG, pick.lift_z)]
                     if np.linalg.norm((X_WG.translation() - self.layout.p_WB[arm])[:2]) > pick.max_reach:
-                        return None
-                results = [check_reachable(self.senses.plants[arm], X, q) for X in poses]
+                        continue  # a roll that leans out further brings the body nearer the base
+                first = check_reachable(self.senses.plants[arm], poses[0], q)
+                if not first and first.position_error > 0.01:
+                    return None  # rolls help an arm that reaches the spot but not the orientation
+                results = [first] if not first else [first, *(check_reachable(self.senses.plants[arm], X, q) for X in poses[1:])]
                 if all(results) and (not swings or all(r.q[ELBOW] <= -pick.min_elbow_bend for r in results)):
                     return X_WG
-                if swings or not results[0] and results[0].position_error > 0.01:
-                    return None  # rolls help an arm that reaches the spot but not the orientation
             return None
         return reach
 
