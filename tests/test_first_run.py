@@ -25,6 +25,14 @@ def test_the_estimate_fits_a_coffee_break():
     assert first_run.expected_wall_s(0, 3, 10.0) == 0.0
 
 
+def test_the_estimate_grows_with_the_machines_other_load():
+    idle = first_run.expected_wall_s(3, 3, first_run.DEMO_TIME_LIMIT_S)
+    assert first_run.expected_wall_s(3, 3, first_run.DEMO_TIME_LIMIT_S, other_load=9.0) == pytest.approx(idle * 12 / 3)
+    assert first_run.expected_wall_s(1, 1, 10.0, other_load=0.5) == first_run.expected_wall_s(1, 1, 10.0)  # a core free
+    load, cores = first_run.machine_load()
+    assert load >= 0.0 and cores >= 1
+
+
 def fake_trial(job: TrialJob) -> dict:
     """A finished trial without simulating one: the record the runner would return, and the replay."""
     from pathlib import Path

@@ -14,6 +14,7 @@ several seeds, each task's own time limit) is ``make compare``.
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 import time
 from pathlib import Path
@@ -50,14 +51,33 @@ def demo_cells() -> list[Cell]:
     return cells
 
 
-def expected_wall_s(jobs: int, workers: int, time_limit_s: float) -> float:
-    """Returns the run's wall-clock estimate: rounds of ``workers`` trials at once, two cores shared."""
+def expected_wall_s(jobs: int, workers: int, time_limit_s: float, other_load: float = 0.0,
+                    cores: int = 2) -> float:
+    """Returns the run's wall-clock estimate: rounds of ``workers`` trials at once on ``cores`` cores.
+
+    Args:
+        jobs: Trials to run.
+        workers: Trials at once.
+        time_limit_s: Simulated seconds per trial, at most.
+        other_load: Processes of other work competing for the cores (the load average before the
+            run): the trials share the cores with them, so each runs slower.
+        cores: The machine's cores.
+    """
     if jobs == 0:
         return 0.0
     at_once = min(jobs, workers)
-    slowdown = max(1.0, at_once / 2.0)  # more trials at once than the two cores: each runs slower
+    slowdown = max(1.0, (at_once + max(0.0, other_load)) / cores)  # more to run than cores: each runs slower
     rounds = -(-jobs // workers)
     return rounds * slowdown * (SETUP_S_PER_TRIAL + WALL_S_PER_SIM_S * time_limit_s)
+
+
+def machine_load() -> tuple[float, int]:
+    """Returns (the one-minute load average, the cores): what the demo's trials will share the machine with."""
+    cores = os.cpu_count() or 2
+    try:
+        return os.getloadavg()[0], cores
+    except OSError:  # not available on this platform: assume an idle machine
+        return 0.0, cores
 
 
 def run_first(out_dir: str | Path = DEFAULT_OUT, workers: int = DEFAULT_WORKERS, seed: int = DEMO_SEED,
@@ -86,9 +106,11 @@ def run_first(out_dir: str | Path = DEFAULT_OUT, workers: int = DEFAULT_WORKERS,
     with locked(out_dir):
         jobs = plan_jobs(out_dir, cells, [seed], time_limit_s, DEMO_WALL_TIME_FACTOR)
         now = provenance()
-        expected = expected_wall_s(len(jobs), workers, time_limit_s)
+        load, cores = machine_load()
+        expected = expected_wall_s(len(jobs), workers, time_limit_s, load, cores)
         stream.write(f"demo: {len(jobs)} of {len(cells)} trials to run ({len(cells) - len(jobs)} already in "
-                     f"{out_dir}), {workers} at once, up to {time_limit_s:g} s simulated each\n")
+                     f"{out_dir}), {workers} at once, up to {time_limit_s:g} s simulated each; "
+                     f"load average {load:.1f} on {cores} cores before the start\n")
         with TimedBar(len(jobs), expected, "demo", stream) as bar, worker_pool(workers) as pool:
             def finish(job: TrialJob, record: dict) -> None:
                 save_trial(trial_path(out_dir, Cell(job.design, job.task), job.seed), record, job.time_limit_s, now)
@@ -141,7 +163,7 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     from bimanual.evaluation.report import format_table
 
-    print(f"demo: done in {time.perf_counter() - start:.0f} s")
+    print(f"demo: done in {time.perf_counter() - start:.0f} s (load average {machine_load()[0]:.1f} at the end)")
     print(format_table(results))
     print(what_to_open(args.out, results))
     return 0
