@@ -17,7 +17,8 @@ from bimanual.skills.trajectories import WSG_CLOSED, WSG_OPEN, Move, plan_moves
 from bimanual.planning.geofence import geofence_between, in_own_half, virtual_wall
 from bimanual.designs.geofenced.params import GeofenceParams
 from bimanual.designs.geofenced.motions import carry_plan
-from bimanual.designs.geofenced.workspace import arm_workspaces, carry_heights, hang_below_pads
+from bimanual.designs.geofenced.workspace import (arm_workspaces, carry_heights, dead_band_half_width, fence_gripper,
+                                                  fence_lean, fence_reach, hang_below_pads, lean_away)
 from bimanual.skills.grasping import open_gripper
 from pydrake.perception import PointCloud
 from bimanual.evaluation.runner import build_trial
@@ -151,6 +152,29 @@ def test_every_path_way_point_lies_in_its_arms_half():
         assert all(X.rotation().matrix()[2, 1] == pytest.approx(-1.0) for X in workspace.path)
 
 
+def test_at_the_dead_band_edge_the_leaning_gripper_stays_behind_the_virtual_wall():
+    scenario = load_scenario("shared_bin")
+    params = GeofenceParams()
+    gripper = fence_gripper(make_station(scenario), scenario, "left")
+    fence = geofence_between(np.array([0.0, 1.0, 0.0]), np.array([0.0, -1.0, 0.0]))  # the plane y = 0, normal +y
+    edge = dead_band_half_width(params, gripper)
+    assert fence_reach(gripper, 0.0)[0] == pytest.approx(np.abs(gripper.boxes_G[:, :, 2]).max())  # upright: the widest box
+    assert 0.5 * params.fence.band < edge < 0.5 * params.fence.band + fence_reach(gripper, 0.0)[0]
+    for d, leans in ((0.3, False), (edge, True)):
+        target = PointCloud(1)
+        target.mutable_xyzs()[:] = np.array([[0.5, d, 0.1]]).T
+        y_W = lean_away(fence, params, gripper, target)
+        assert (y_W[1] < 0) == leans  # near the fence the approach leans toward it
+        x_W = np.array([1.0, 0.0, 0.0])  # the housing along the fence
+        R_WG = np.column_stack([x_W, y_W, np.cross(x_W, y_W)])
+        p_WG = target.xyzs()[:, 0] - R_WG @ gripper.pad_center_G
+        corners = np.concatenate([[box[i, 0], box[j, 1], box[k, 2]] for box in gripper.boxes_G
+                                  for i in (0, 1) for j in (0, 1) for k in (0, 1)]).reshape(-1, 3)
+        y_corners = (p_WG + corners @ R_WG.T)[:, 1]
+        assert y_corners.min() >= 0.5 * params.fence.band - 1e-6  # every box behind the wall
+    assert np.rad2deg(fence_lean(gripper)) < 30.0
+
+
 def test_a_held_object_reaches_below_the_pads_as_far_as_it_can_swing():
     X_WG = RigidTransform([0.0, 0.0, 0.5])  # G_x along world x, pads 0.108 m below along G_y
     p_WC = X_WG.multiply(open_gripper().pad_center_G)
@@ -170,14 +194,29 @@ def test_a_carry_clears_the_bin_walls_and_descends_straight_onto_its_drop_off():
         X_grasp = RigidTransform(workspace.path[0].rotation(), [0.45, 0.15, 0.15])
         plan = carry_plan(X_grasp, workspace.path, 0.0, params.path.safe_height, params.carry, heights)
         p = np.array([X.translation() for X in plan.poses])
-        assert plan.labels[-2:] == ["over_drop", "drop"]
+        assert plan.labels[1:3] == ["lift", "safe"] and plan.labels[-2:] == ["over_drop", "drop"]
+        np.testing.assert_allclose(p[1, :2], p[0, :2])  # the lift is vertical, to the safe height at most
+        assert p[1, 2] == pytest.approx(min(params.path.safe_height, heights.travel_z))
         np.testing.assert_allclose(p[-1, :2], workspace.path[-1].translation()[:2])
         np.testing.assert_allclose(p[-2, :2], p[-1, :2])  # the last segment is vertical
-        assert np.all(p[1:-1, 2] == pytest.approx(heights.travel_z))  # sideways only at the travel height
-        lowest = p[1:, 2] - pad - hang  # the held object's lowest point at each key frame
+        assert np.all(p[2:-1, 2] == pytest.approx(heights.travel_z))  # across the walls at the travel height
+        lowest = p[2:, 2] - pad - hang  # the held object's lowest point from the safe location on
         assert lowest.min() >= workspace.rim_z + params.path.drop_clearance - 1e-9
         assert heights.travel_z >= params.path.safe_height
     assert carry_heights(workspace, params.path, 0.0).release_z == pytest.approx(workspace.path[-1].translation()[2])
+
+
+def test_deliveries_take_the_drop_offs_in_turn_inside_the_arms_half_of_the_destination():
+    scenario = load_scenario("shared_bin")
+    params = GeofenceParams()
+    for workspace in arm_workspaces(make_station(scenario), scenario, params).values():
+        spots = [workspace.path_to(k)[-1].translation() for k in range(4)]
+        assert len({tuple(np.round(s, 4)) for s in spots}) == 3 and np.allclose(spots[3], spots[0])
+        assert all(workspace.path_to(k)[:-1] == workspace.path[:-1] for k in range(3))
+        destination = workspace.destination
+        p_R = np.array([destination.X_WR.inverse().multiply(s) for s in spots]) - destination.region.center
+        assert np.all(np.abs(p_R[:, :2]) < 0.5 * np.array(destination.region.size[:2]) - 0.09)  # well inside
+        assert np.all(workspace.fence.signed_distance(np.array(spots)) > 0.5 * params.fence.band + params.path.side_offset - 1e-9)
 
 
 @pytest.mark.slow

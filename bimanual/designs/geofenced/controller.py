@@ -65,7 +65,7 @@ class GeofencedArmController(PlanFollowingController):
         self.arm = workspace.arm_name
         self.plant = controller_plant
         obstacles = (*workspace.source.obstacles, virtual_wall(workspace.fence, params.fence.band))
-        self.dead_band_half_width = dead_band_half_width(params)
+        self.dead_band_half_width = dead_band_half_width(params, gripper)
         self.picker = BinPicker(self.arm, params.picking, rng, default_reach(controller_plant, params.picking.approach_distance),
                                 obstacles, gripper, approach=lambda target: lean_away(workspace.fence, params, gripper, target))
         self._plant_context = controller_plant.CreateDefaultContext()
@@ -191,5 +191,6 @@ def build(builder: DiagramBuilder, station: Diagram, scenario: Scenario, spawn, 
         builder.Connect(controller.GetOutputPort("X_WG_desired"), pose_controller.GetInputPort("X_WG_desired"))
         builder.Connect(controller.GetOutputPort("wsg_position"), station.GetInputPort(f"{arm.wsg}.position"))
         controllers[arm_name] = controller
-    exempt = dead_band_objects(spawn, workspaces["left"].fence, params)
-    return GeofencedControllers(controllers, exempt, len(spawn.object_poses), dead_band_half_width(params))
+    gripper = controllers["left"].picker.gripper
+    exempt = dead_band_objects(spawn, workspaces["left"].fence, params, gripper)
+    return GeofencedControllers(controllers, exempt, len(spawn.object_poses), dead_band_half_width(params, gripper))

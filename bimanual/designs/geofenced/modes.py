@@ -201,10 +201,11 @@ def retry(p: Percepts) -> None:
 
 def start_carry(p: Percepts) -> None:
     """Plans the carry: up to a height where the object clears the bins' walls, along the path at
-    that height, and straight down over the drop-off to the object's release height."""
+    that height to this delivery's drop-off, and straight down to the object's release height."""
     heights = carry_heights(p.arm.workspace, p.params.path, p.memory.hang_m)
     with p.arm.plan_watch:
-        p.plan = carry_plan(p.X_WG, p.arm.workspace.path, p.t, p.params.path.safe_height, p.params.carry, heights)
+        p.plan = carry_plan(p.X_WG, p.arm.workspace.path_to(p.memory.delivered), p.t, p.params.path.safe_height,
+                            p.params.carry, heights)
     p.why = f"holding, opening {p.wsg_state[0]:.3f} m"
 
 

@@ -43,7 +43,7 @@ class CarryHeights:
     """The gripper heights of one carry, set by what hangs below the pads.
 
     Attributes:
-        travel_z: The gripper's height (m) from the lift until it stands over the drop-off.
+        travel_z: The gripper's height (m) from the safe location until it stands over the drop-off.
         release_z: Its height (m) at the release, reached straight down from ``travel_z``.
     """
 
@@ -53,11 +53,12 @@ class CarryHeights:
 
 def carry_plan(X_now: RigidTransform, path: tuple[RigidTransform, ...], t: float, safe_height: float,
                carry: CarryParams, heights: CarryHeights | None = None) -> KeyframePlan:
-    """Lifts straight up to the travel height, follows the pre-planned path at that height until it
-    stands over the drop-off, then descends straight down to the release.
+    """Lifts straight up to the safe height, rises to the travel height on the way to the safe
+    location (above the source bin), follows the pre-planned path at that height until it stands
+    over the drop-off, then descends straight down to the release.
 
-    Nothing moves sideways below the travel height, so an object hanging below the pads meets no
-    bin wall on the way: the travel height clears the walls, the descent stays over the bin.
+    Nothing crosses a bin wall below the travel height, so an object hanging below the pads meets
+    no wall on the way; the rise happens nearer the base, where the arm reaches higher.
 
     Args:
         X_now: The gripper's pose now.
@@ -70,7 +71,7 @@ def carry_plan(X_now: RigidTransform, path: tuple[RigidTransform, ...], t: float
     """
     heights = heights or CarryHeights(safe_height, float(path[-1].translation()[2]))
     at = lambda X, z: RigidTransform(X.rotation(), [*X.translation()[:2], z])  # noqa: E731
-    moves = [Move("lift", at(X_now, heights.travel_z), WSG_CLOSED)]
+    moves = [Move("lift", at(X_now, min(safe_height, heights.travel_z)), WSG_CLOSED)]
     way_points = [("safe" if i == 0 else f"path_{i}", at(X, heights.travel_z)) for i, X in enumerate(path[:-1])]
     way_points += [("over_drop", at(path[-1], heights.travel_z)), ("drop", at(path[-1], heights.release_z))]
     for label, X in way_points:

@@ -14,9 +14,9 @@ class FenceParams:
     Each arm keeps its gripper and wrist ``tracking_error`` away from the fence's plane (its virtual
     wall stands there), so two arms that each track their commands within that error never touch
     across it: the band the grippers may not enter is ``2 * tracking_error`` wide. Near the fence a
-    grasp turns the gripper's long housing along the fence and tilts its wrist away from it, so an
-    object is graspable once its centre lies beyond the wall by the housing's half-thickness
-    (``workspace.dead_band_half_width``).
+    grasp turns the gripper's long housing along the fence and leans its approach so the housing
+    and wrist swing away from it, so an object is graspable once its centre lies beyond the wall by
+    what the leaning gripper still reaches toward the fence (``workspace.dead_band_half_width``).
     """
 
     tracking_error: float = 0.01  # m: the pose controller's position error while picking (benchmarks/RESULTS.md)
@@ -35,6 +35,7 @@ class PathParams:
     path_radius: float = 0.5  # m: radius of the path's arc around the arm's base
     drop_clearance: float = 0.03  # m: what the held object keeps above the bins' walls, in transit and at the release
     max_hang: float = 0.25  # m: the most a held object is taken to reach below the pads (the largest objects' diagonal)
+    drop_spread: float = 0.07  # m: the drop-offs' spacing along the destination bin (three, used in turn)
     side_offset: float = 0.16  # m: how far beyond the band, into its own half, the path and drop-off stay
 
 

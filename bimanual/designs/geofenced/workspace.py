@@ -36,6 +36,8 @@ class ArmWorkspace:
         destination: The destination bin.
         path: The pre-planned path, way points from the safe location (first) to the drop-off (last).
         rim_z: The height (m) of the highest bin wall a carried object passes over.
+        drop_offs: Where successive deliveries are released, in turn (the path's last pose first),
+            spread along the destination bin so the objects do not pile up on one spot.
     """
 
     arm_name: str
@@ -44,6 +46,13 @@ class ArmWorkspace:
     destination: RegionView
     path: tuple[RigidTransform, ...]
     rim_z: float
+    drop_offs: tuple[RigidTransform, ...] = ()
+
+    def path_to(self, delivery: int) -> tuple[RigidTransform, ...]:
+        """Returns the path whose drop-off is the one for the ``delivery``-th delivery (from 0)."""
+        if not self.drop_offs:
+            return self.path
+        return (*self.path[:-1], self.drop_offs[delivery % len(self.drop_offs)])
 
 
 def safe_path(p_WB: np.ndarray, fence: Plane, source: RegionView, destination: RegionView,
@@ -91,6 +100,21 @@ def safe_path(p_WB: np.ndarray, fence: Plane, source: RegionView, destination: R
     return tuple(poses)
 
 
+def drop_offs(path: tuple[RigidTransform, ...], fence: Plane, spread: float) -> tuple[RigidTransform, ...]:
+    """Returns the drop-offs an arm uses in turn: its path's last pose, then that pose moved
+    ``spread`` either way along the fence (the destination bin's length in the arm's half).
+
+    Args:
+        path: The arm's path (drop-off last).
+        fence: The geofence.
+        spread: The distance between neighbouring drop-offs (m); 0 for one drop-off.
+    """
+    X_drop = path[-1]
+    along = np.cross([0.0, 0.0, 1.0], fence.normal)
+    return tuple(RigidTransform(X_drop.rotation(), X_drop.translation() + k * spread * along)
+                 for k in ((0.0, -1.0, 1.0) if spread > 0 else (0.0,)))
+
+
 def rim_height(view: RegionView) -> float:
     """Returns the height (m) of a bin's highest wall: the top of its scene boxes (the region's
     top face if it has none)."""
@@ -129,7 +153,7 @@ def carry_heights(workspace: ArmWorkspace, path: PathParams, hang_m: float) -> C
         hang_m: What hangs below the pads (``hang_below_pads``), capped at ``path.max_hang``.
     """
     pads_z = workspace.rim_z + path.drop_clearance + min(hang_m, path.max_hang) + open_gripper().pad_center_G[1]
-    release_z = max(float(workspace.path[-1].translation()[2]), pads_z)
+    release_z = max(float(workspace.path[-1].translation()[2]), pads_z)  # every drop-off lies as high
     return CarryHeights(float(max(path.safe_height, pads_z)), float(release_z))
 
 
@@ -166,7 +190,8 @@ def arm_workspaces(station: Diagram, scenario: Scenario, params: GeofenceParams,
     for arm_name, arm_fence in (("left", fence), ("right", fence.flipped())):
         path = safe_path(p_WB[arm_name], arm_fence, views[source], views[destination], params.path, params.fence.band)
         rim_z = max(rim_height(views[source]), rim_height(views[destination]))
-        workspaces[arm_name] = ArmWorkspace(arm_name, arm_fence, views[source], views[destination], path, rim_z)
+        workspaces[arm_name] = ArmWorkspace(arm_name, arm_fence, views[source], views[destination], path, rim_z,
+                                            drop_offs(path, arm_fence, params.path.drop_spread))
     return workspaces
 
 
@@ -207,49 +232,76 @@ def fence_gripper(station: Diagram, scenario: Scenario, arm_name: str) -> Grippe
     return GripperModel(np.concatenate([gripper.boxes_G, wrist[None]]), gripper.closing_G)
 
 
+def fence_reach(gripper: GripperModel, lean: float | np.ndarray) -> np.ndarray:
+    """Returns how far (m) the gripper reaches toward the fence beyond its pads' centre, with its
+    long housing (G_x) along the fence and its approach leaning ``lean`` (rad) toward the fence.
+
+    Leaning turns the gripper about G_x through the pads' centre: a corner r (from the pads'
+    centre, in G) reaches r_y sin(lean) + r_z cos(lean) toward the fence, so the housing and the
+    wrist above the pads swing away while the fingertips below swing closer. Either side of G_z
+    may face the fence (the finger-swapped twin); the one reaching less counts.
+
+    Args:
+        gripper: The gripper model (``fence_gripper``: its boxes and the wrist).
+        lean: The approach's lean, one angle or an array.
+    """
+    corners = np.array([[x, y, z] for x in (0, 1) for y in (0, 1) for z in (0, 1)])
+    r = np.concatenate([box[corners, [0, 1, 2]] for box in gripper.boxes_G]) - gripper.pad_center_G
+    lean = np.atleast_1d(np.asarray(lean, dtype=float))
+    reach = [np.max(r[:, 1][None] * np.sin(lean)[:, None] + side * r[:, 2][None] * np.cos(lean)[:, None], axis=1)
+             for side in (1.0, -1.0)]
+    return np.minimum(*reach)
+
+
+def fence_lean(gripper: GripperModel, max_lean: float = np.pi / 4) -> float:
+    """Returns the lean (rad) at which the gripper reaches least toward the fence (``fence_reach``),
+    searched in steps of half a degree up to ``max_lean``."""
+    leans = np.arange(0.0, max_lean, np.deg2rad(0.5))
+    return float(leans[np.argmin(fence_reach(gripper, leans))])
+
+
 def dead_band_half_width(params: GeofenceParams, gripper: GripperModel | None = None) -> float:
     """Returns how close to the fence (m) an object's centre may lie and still be graspable.
 
     A grasp from above with the gripper's long housing along the fence has its pads' centre over
-    the object's centre and its housing (the widest of the gripper's boxes across the closing and
-    approach axes, G_z) reaching toward the fence; the housing must stay beyond the virtual wall,
-    ``tracking_error`` from the plane. The wrist above it tilts away (the roll search).
+    the object's centre; leaning its approach toward the fence (``fence_lean``) swings the housing
+    and wrist away until the fingertips reach no farther than they must. That reach
+    (``fence_reach``) must stay behind the virtual wall, ``tracking_error`` from the plane.
 
     Args:
         params: The design's settings.
-        gripper: The gripper model (the open WSG by default).
+        gripper: The gripper model (``fence_gripper``; the open WSG without its wrist by default).
     """
-    boxes = (gripper or open_gripper()).boxes_G
-    return 0.5 * params.fence.band + float(np.max(np.abs(boxes[:, :, 2])))
+    gripper = gripper or open_gripper()
+    return 0.5 * params.fence.band + float(fence_reach(gripper, fence_lean(gripper))[0])
 
 
 def lean_away(fence: Plane, params: GeofenceParams, gripper: GripperModel, target: PointCloud) -> np.ndarray:
-    """Returns the approach direction for a grasp on ``target``: straight down, or leaning away from
-    the fence just enough that the wrist above an object at the fence clears the virtual wall.
+    """Returns the approach direction for a grasp on ``target``: straight down, or leaning toward
+    the fence (fingers toward it, housing and wrist away) just enough that a gripper with its pads
+    over the object's centre stays behind the virtual wall, at most ``fence_lean``.
 
-    With the pads over the object's centre, at distance d from the plane, the wrist (the last of
-    the gripper's boxes, ``fence_gripper``) spans d -/+ its half-width w, h above the pads; leaning
-    the approach by phi moves it h sin(phi) away, so phi = asin((wall + w - d) / h) clears the wall.
     The grasp search's rolls still try other tilts around it.
 
     Args:
         fence: The geofence, normal into the arm's half.
         params: The design's settings.
-        gripper: ``fence_gripper``'s model (its last box is the wrist).
+        gripper: ``fence_gripper``'s model.
         target: The object's points.
 
     Returns:
         The approach direction G_y (unit, world).
     """
-    wrist = gripper.boxes_G[-1]
-    w, h = 0.5 * float(wrist[1, 2] - wrist[0, 2]), float(gripper.pad_center_G[1] - wrist[1, 1])
     d = float(fence.signed_distance(target.xyzs().T.mean(axis=0)))
-    lean = np.arcsin(np.clip((0.5 * params.fence.band + w - d) / h, 0.0, 1.0))
+    leans = np.arange(0.0, fence_lean(gripper) + 1e-9, np.deg2rad(0.5))
+    clear = 0.5 * params.fence.band + fence_reach(gripper, leans) <= d
+    lean = leans[np.argmax(clear)] if clear.any() else leans[-1]
     return np.array([0.0, 0.0, -np.cos(lean)]) - np.sin(lean) * fence.normal  # fingers toward the fence, wrist away
 
 
-def dead_band_objects(spawn, fence: Plane, params: GeofenceParams) -> list[str]:
-    """Returns the objects whose centres start in the dead area (neither arm will pick them)."""
-    reach = dead_band_half_width(params)
+def dead_band_objects(spawn, fence: Plane, params: GeofenceParams, gripper: GripperModel | None = None) -> list[str]:
+    """Returns the objects whose centres start in the dead area (neither arm will pick them);
+    ``gripper`` as in ``dead_band_half_width``."""
+    reach = dead_band_half_width(params, gripper)
     return sorted(name for name, X_WO in spawn.object_poses.items()
                   if abs(fence.signed_distance(X_WO.translation())) <= reach)
