@@ -1,0 +1,177 @@
+"""Design single_joint (bimanual.designs.single_joint) and task crossing_side_by_side."""
+
+from __future__ import annotations
+
+import dataclasses as dc
+
+import numpy as np
+import pytest
+from pydrake.common.value import AbstractValue
+from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.primitives import ConstantValueSource, ConstantVectorSource
+from pydrake.math import BsplineBasis
+from pydrake.trajectories import BsplineTrajectory
+
+from bimanual.designs.registry import get_design
+from bimanual.designs.single_joint.command import JointCommandSelector
+from bimanual.designs.single_joint.executed import ExecutedCheck, ExecutedSwap
+from bimanual.designs.single_joint.params import SingleJointParams
+from bimanual.designs.single_joint.plans import ArmKinematics, JointPathPlan, arm_path_plans, hold_joints, standing_still
+from bimanual.designs.single_joint.scheduler import start_margin
+from bimanual.designs.single.params import SingleParams
+from bimanual.evaluation.compare import comparison_matrix
+from bimanual.evaluation.tasks import get_task
+from bimanual.planning.joint_space import BimanualModel, JointSpaceParams
+from bimanual.skills.motion import arm_controller_plant
+from bimanual.skills.trajectories import WSG_CLOSED, WSG_OPEN, Move, plan_moves, raised
+from bimanual.station.builder import base_pose, make_station, station_plant
+from bimanual.station.scenario import load_scenario, with_arm_bases
+
+SIDE_BY_SIDE = {"left": ([0.0, 0.3, 0.0], 0.0), "right": ([0.0, -0.3, 0.0], 0.0)}
+
+
+@pytest.fixture(scope="module")
+def scenario():
+    return load_scenario(get_task("crossing_side_by_side").scenario)
+
+
+@pytest.fixture(scope="module")
+def model(scenario) -> BimanualModel:
+    return BimanualModel(scenario)
+
+
+@pytest.fixture(scope="module")
+def kinematics(scenario) -> dict[str, ArmKinematics]:
+    station = make_station(scenario)
+    return {arm: ArmKinematics(arm_controller_plant(station, scenario, arm)) for arm in scenario.arms}
+
+
+def _path(model: BimanualModel, q_from: dict, q_to: dict, duration: float = 2.0) -> BsplineTrajectory:
+    """A straight joint-space path between two positions of both arms, as a cubic B-spline."""
+    a, b = model.full_q(q_from), model.full_q(q_to)
+    basis = BsplineBasis(4, 6, initial_parameter_value=0.0, final_parameter_value=duration)
+    return BsplineTrajectory(basis, [(a + (b - a) * s).reshape(-1, 1) for s in np.linspace(0, 1, 6)])
+
+
+def test_the_task_s_scenario_places_the_bases_as_with_arm_bases_does(scenario):
+    moved = with_arm_bases(load_scenario("crossing"), SIDE_BY_SIDE)
+    file_plant, moved_plant = station_plant(make_station(scenario)), station_plant(make_station(moved))
+    for arm in scenario.arms:
+        X_file, X_moved = base_pose(file_plant, scenario.arms[arm]), base_pose(moved_plant, moved.arms[arm])
+        assert X_file.IsNearlyEqualTo(X_moved, 1e-12), arm
+    assert scenario.name == "crossing_side_by_side" and set(scenario.regions) == set(moved.regions)
+    task = get_task("crossing_side_by_side")
+    assert task.time_limit_s == get_task("crossing").time_limit_s
+    assert task.start_regions == get_task("crossing").start_regions
+
+
+def test_the_new_cells_are_in_the_comparison():
+    cells = {(c.design, c.task): c for c in comparison_matrix()}
+    for key in (("single_joint", "crossing"), ("single_joint", "crossing_side_by_side"),
+                ("single", "crossing_side_by_side")):
+        assert cells[key].attempted, key
+    assert not cells[("single_joint", "shared_bin")].attempted
+    assert get_design("single_joint").cannot["handover"] == get_design("single").cannot["handover"]
+
+
+def test_params_keep_the_together_schedule():
+    assert SingleJointParams().single.schedule == "together"
+    with pytest.raises(ValueError, match="single.schedule='checked'; expected 'together'"):
+        SingleJointParams(single=SingleParams())
+    with pytest.raises(ValueError, match="velocity_scale must be in \\(0, 1\\], got 0.0"):
+        JointSpaceParams(velocity_scale=0.0)
+
+
+@pytest.mark.parametrize("use_planned, expected", [(True, 2.0), (False, 1.0)])
+def test_the_selector_passes_the_planned_joints_only_while_a_path_runs(use_planned, expected):
+    builder = DiagramBuilder()
+    selector = builder.AddSystem(JointCommandSelector(7))
+    builder.Connect(builder.AddSystem(ConstantVectorSource(np.ones(7))).get_output_port(),
+                    selector.GetInputPort("diff_ik.joint_positions"))
+    builder.Connect(builder.AddSystem(ConstantVectorSource(np.full(7, 2.0))).get_output_port(),
+                    selector.GetInputPort("planned.joint_positions"))
+    builder.Connect(builder.AddSystem(ConstantValueSource(AbstractValue.Make(use_planned))).get_output_port(),
+                    selector.GetInputPort("use_planned"))
+    diagram = builder.Build()
+    context = diagram.CreateDefaultContext()
+    value = selector.GetOutputPort("iiwa.position").Eval(selector.GetMyContextFromRoot(context))
+    assert value == pytest.approx(np.full(7, expected))
+
+
+def test_a_close_start_lowers_the_margin_to_what_the_arms_have():
+    params = JointSpaceParams()
+    assert start_margin(params, 0.1) is params
+    assert start_margin(params, params.margin_m + params.tolerance_m) is params
+    assert start_margin(params, 0.02).margin_m == pytest.approx(0.02 - params.tolerance_m)
+    assert start_margin(params, 0.0).margin_m == pytest.approx(0.005)  # the floor
+
+
+def test_arm_plans_follow_the_path_and_hold_its_end(model, kinematics):
+    q0 = {arm: np.array([0.0, 0.3, 0.0, -1.4, 0.0, 1.2, 0.0]) for arm in model.arms}
+    q1 = {arm: q + np.array([0.4, 0.1, 0.0, 0.2, 0.0, -0.1, 0.3]) for arm, q in q0.items()}
+    path = _path(model, q0, q1)
+    indices = {arm: model.arm_indices(arm) for arm in model.arms}
+    plans = arm_path_plans(path, 5.0, indices, kinematics, {"left": WSG_CLOSED, "right": WSG_OPEN}, "carry", 11)
+    for arm, plan in plans.items():
+        assert plan.times[0] == 5.0 and plan.end_time == pytest.approx(7.0)
+        assert plan.q_at(4.0) == pytest.approx(q0[arm]) and plan.q_at(9.0) == pytest.approx(q1[arm])
+        assert plan.pose_at(6.0).IsNearlyEqualTo(kinematics[arm](plan.q_at(6.0)), 1e-12)
+        assert plan.poses[-1].IsNearlyEqualTo(kinematics[arm](q1[arm]), 1e-9)
+    assert plans["left"].opening_at(6.0) == WSG_CLOSED and plans["right"].opening_at(6.0) == WSG_OPEN
+    X_end = plans["left"].poses[-1]
+    release = plan_moves(X_end, WSG_CLOSED, 7.0, [Move("open", X_end, WSG_OPEN, hold=1.0)])
+    assert standing_still(release, X_end)
+    moved = plan_moves(X_end, WSG_CLOSED, 7.0, [Move("up", raised(X_end, X_end.translation()[2] + 0.05), WSG_CLOSED)])
+    assert not standing_still(moved, X_end)
+    hold = hold_joints(plans["left"], release)
+    assert isinstance(hold, JointPathPlan) and hold.end_time == release.end_time
+    for t in (7.0, 7.5, release.end_time + 1.0):
+        assert hold.q_at(t) == pytest.approx(q1["left"])
+    assert hold.opening_at(release.end_time) == WSG_OPEN
+
+
+def test_the_executed_check_bounds_the_distance_by_the_tracking_errors(model, kinematics):
+    q0 = {arm: np.array([0.0, 0.3, 0.0, -1.4, 0.0, 1.2, 0.0]) for arm in model.arms}
+    q1 = {arm: q + 0.2 for arm, q in q0.items()}
+    path = _path(model, q0, q1)
+    indices = {arm: model.arm_indices(arm) for arm in model.arms}
+    plans = arm_path_plans(path, 0.0, indices, kinematics, {arm: WSG_OPEN for arm in model.arms}, "return", 5)
+    check = ExecutedCheck(settle_s=0.5)
+    record = {}
+    check.start(record, model, plans, planned_min_m=0.05)
+    check.sample(1.0, {arm: plans[arm].q_at(1.0) for arm in model.arms}, plans)  # on the path: no error
+    off = {arm: plans[arm].q_at(1.5) + (0.02 if arm == "left" else 0.0) for arm in model.arms}
+    check.sample(1.5, off, {arm: dc.replace(plan) for arm, plan in plans.items()})  # copies are the same path
+    check.sample(3.0, off, plans)  # after the settling time: finished
+    assert len(check.swaps) == 1 and record["executed"] is check.swaps[0]
+    entry = record["executed"]
+    assert entry["samples"] == 2
+    assert entry["tracking_error_m"]["right"] == 0.0 and entry["tracking_error_m"]["left"] > 0.0
+    assert entry["bound_m"] == pytest.approx(0.05 - entry["tracking_error_m"]["left"], abs=1e-4)
+    assert entry["min_distance_m"] == pytest.approx(min(model.distance(model.full_q(q), 0.1) for q in (
+        {arm: plans[arm].q_at(1.0) for arm in model.arms}, off)), abs=1e-4)
+    swap = ExecutedSwap({}, model, plans, planned_min_m=0.05, until_s=1.0, min_distance_m=0.01,
+                        tracking_m={"left": 0.01, "right": 0.01})
+    assert swap.finish()["ok"] is False  # 0.01 m < 0.05 - 0.02 m
+
+
+@pytest.mark.slow
+def test_a_side_by_side_swap_runs_both_arms_at_once_and_keeps_its_margin():
+    from bimanual.evaluation.runner import build_trial
+
+    trial = build_trial("single_joint", "crossing_side_by_side", 0)
+    trial.simulate(12.0)  # picks, the first swap (both carry at once) and the releases
+    controller = trial.controllers.controller
+    controller.executed.finish()
+    swaps = [p for p in controller.log.plans if "joint_space" in p]
+    assert swaps and swaps[0]["kind"] == "carry" and sorted(swaps[0]["moving"]) == ["left", "right"]
+    assert controller.failure is None and not controller.scheduler.failed
+    first = swaps[0]
+    assert first["joint_space"]["min_distance_m"] >= first["joint_space"]["margin_m"] - JointSpaceParams().tolerance_m
+    executed = first["executed"]
+    assert executed["samples"] > 10 and executed["ok"]
+    tracking = sum(executed["tracking_error_m"].values())
+    assert trial.monitor.log.arm_contacts() == 0
+    assert trial.monitor.log.min_arm_distance() >= first["joint_space"]["margin_m"] - JointSpaceParams().tolerance_m - tracking
+    notes = trial.controllers.stats().notes["joint_space"]
+    assert notes["swaps"] >= 1 and notes["executed_ok"] and len(notes["planning_s"]) >= 1
