@@ -207,3 +207,18 @@ def test_the_planner_benchmark_compares_a_revision_plan_for_plan():
     assert side["revision"] == "HEAD" and side["same_key_frames"] is True
     assert {"now_plan_cpu_ms", "then_plan_cpu_ms", "now_step_wall_ms", "then_step_wall_ms"} <= set(side)
     assert all(side[k] > 0 for k in ("now_plan_cpu_ms", "then_plan_cpu_ms"))
+
+
+def test_a_transform_of_some_columns_equals_those_columns_of_the_whole():
+    """``_crop`` transforms only the points near the region: what ``RigidTransform.multiply``
+    gives a column does not depend on the others (whatever the number of columns)."""
+    from pydrake.math import RollPitchYaw
+
+    rng = np.random.default_rng(0)
+    for _ in range(20):
+        X = RigidTransform(RollPitchYaw(*rng.uniform(-3, 3, 3)), rng.uniform(-1, 1, 3)).inverse()
+        p = rng.uniform(-2, 2, (3, 3000)).astype(np.float32)
+        whole = X.multiply(p)
+        for n in (1, 2, 5, 13, 17, 257):
+            columns = np.sort(rng.choice(3000, n, replace=False))
+            np.testing.assert_array_equal(X.multiply(p[:, columns]), whole[:, columns])

@@ -20,7 +20,9 @@ Two solvers return the same ``StepResult``:
   and, where it is too close, every KKT point on the sphere |p1 - p2| = d comes from a 1-D
   "secular" equation (as in the trust-region subproblem) solved by bracketing, including the
   degenerate ("hard") cases where whole circles of points tie. The best feasible candidate is
-  the global optimum.
+  the global optimum. ``solve_steps_exact`` solves many steps with one d and geofence, as
+  Algorithm 2 does at each level: the steps answered by their midpoints together, the others
+  each by the same code.
 
 The geofence is any ``bimanual.planning.geofence.Plane`` (e.g. ``geofence_between`` of the two arm
 bases, re-exported here) or a ``Geofence``, the same plane with a margin; None means no fence.
