@@ -8,10 +8,10 @@ from bimanual.designs.single.params import SingleParams
 from bimanual.planning.joint_space import JointSpaceParams
 
 JOINT_PLANNING = JointSpaceParams(velocity_scale=0.5, max_acceleration=2.0,
-                                  goal_lower=(-0.06, -0.06, 0.0), goal_upper=(0.06, 0.06, 0.12))
+                                  goal_lower=(-0.06, -0.1, 0.0), goal_upper=(0.06, 0.1, 0.2))
 """The planner's settings here: half the iiwa's joint speed and 2 rad/s^2, so a held object stays
-in the fingers, and goals searched within 6 cm of a drop-off horizontally, so a moved drop-off
-stays inside the bin."""
+in the fingers, and goals searched within 6 cm of a drop-off along x and 10 cm along y (the bins'
+long side in both crossing layouts), up to 20 cm higher, so a moved drop-off stays over the bin."""
 
 
 @dc.dataclass(frozen=True)

@@ -1,0 +1,101 @@
+"""Summary of ``single_joint`` trials (and any other design's, for comparison) from compare folders.
+
+Reads every trial file of one or more ``compare``/``benchmark --out`` folders and prints JSON, per
+(design, task): success, contacts, makespans, the joint moves (together or one arm), and for
+``single_joint`` the planning time per swap (median, p95, max; failed plans included), how often a
+goal was moved, the solves per path, the validated and the executed minimum distances, the largest
+tracking error and whether every executed swap kept its bound (``designs/single_joint/executed``).
+
+    .venv/bin/python benchmarks/single_joint.py DIR [DIR ...] [--json benchmarks/results/single_joint.json]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import statistics
+from collections import Counter, defaultdict
+from pathlib import Path
+
+import numpy as np
+
+
+def _percentiles(values: list[float]) -> dict | None:
+    if not values:
+        return None
+    return {"median": round(statistics.median(values), 3), "p95": round(float(np.percentile(values, 95)), 3),
+            "max": round(max(values), 3), "count": len(values)}
+
+
+def joint_space_summary(trials: list[dict]) -> dict:
+    """Returns the joint-space part of a cell's summary (``single_joint`` trials)."""
+    swaps = [p for t in trials for p in t["details"]["joint_plans"] if "joint_space" in p]
+    failed = [f for t in trials for f in t["details"]["joint_space"]["failed_plans"]]
+    executed = [p["executed"] for p in swaps if "executed" in p]
+    planning = [p["joint_space"]["planning_s"] for p in swaps] + [f["planning_s"] for f in failed]
+    return {
+        "swaps": len(swaps),
+        "failed_plans": len(failed),
+        "planning_s": _percentiles(planning),
+        "goal_search_s": _percentiles([p["joint_space"]["goal_s"] for p in swaps]),
+        "moved_goal": sum(p["joint_space"]["moved_goal"] for p in swaps),
+        "solves_per_path": dict(sorted(Counter(p["joint_space"]["rounds"] for p in swaps).items())),
+        "path_duration_s": _percentiles([p["duration_s"] for p in swaps]),
+        "validated_min_distance_m": min((p["joint_space"]["min_distance_m"] for p in swaps), default=None),
+        "executed_min_distance_m": min((e["min_distance_m"] for e in executed), default=None),
+        "max_tracking_error_m": max((max(e["tracking_error_m"].values()) for e in executed), default=None),
+        "executed_checked": len(executed),
+        "executed_ok": sum(e["ok"] for e in executed),
+        "smallest_margin_over_bound_m": min((round(e["min_distance_m"] - e["bound_m"], 4) for e in executed),
+                                            default=None),
+    }
+
+
+def cell_summary(trials: list[dict]) -> dict:
+    """Returns one (design, task) cell's summary."""
+    makespans = [t["makespan_s"] for t in trials if t["makespan_s"] is not None]
+    plans = [p for t in trials for p in t["details"].get("joint_plans", [])]
+    summary = {
+        "seeds": sorted(t["seed"] for t in trials),
+        "success": sum(t["success"] for t in trials),
+        "trials": len(trials),
+        "failures": sorted(t["failure"] for t in trials if t["failure"]),
+        "arm_contacts": sum(t["arm_contacts"] for t in trials),
+        "min_arm_distance_m": min((t["min_arm_distance_m"] for t in trials if t["min_arm_distance_m"] is not None),
+                                  default=None),
+        "makespan_s": _percentiles(makespans),
+        "objects_delivered": sum(t["objects_delivered"] for t in trials),
+        "objects_total": sum(t["objects_total"] for t in trials),
+        "together_moves": sum(len(p.get("moving", [])) > 1 for p in plans),
+        "one_arm_moves": sum(len(p.get("moving", [])) == 1 for p in plans),
+        "wall_time_s": _percentiles([t["wall_time_s"] for t in trials]),
+    }
+    if all("joint_space" in t["details"] for t in trials):
+        summary["joint_space"] = joint_space_summary(trials)
+    return summary
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("dirs", nargs="+", type=Path, help="compare or benchmark --out folders")
+    parser.add_argument("--json", type=Path, help="also write the JSON here")
+    args = parser.parse_args()
+    cells: dict[str, list[dict]] = defaultdict(list)
+    measured: dict[str, set] = defaultdict(set)
+    for folder in args.dirs:
+        for path in sorted((folder / "trials").glob("*.json")):
+            stored = json.loads(path.read_text())
+            trial = stored["trial"]
+            key = f"{trial['design']}__{trial['task']}"
+            cells[key].append(trial)
+            measured[key].add((stored["measured"]["git_commit"], stored["measured"]["measured_at"][:10]))
+    report = {key: {**cell_summary(trials), "measured": sorted(f"{c} {d}" for c, d in measured[key])}
+              for key, trials in sorted(cells.items())}
+    text = json.dumps(report, indent=1)
+    print(text)
+    if args.json:
+        args.json.write_text(text + "\n")
+
+
+if __name__ == "__main__":
+    main()
