@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import argparse
 import concurrent.futures as futures
+import functools
 import json
 import sys
 
@@ -34,9 +35,9 @@ TOUCH_GAP = 0.01
 """Largest gap (m) between the footprints of an object and the one it is laid against."""
 
 
-def _sample(model: str, rng: np.random.Generator, x_range: tuple[float, float]) -> RigidTransform:
-    """Returns a random resting pose (stable face down, random yaw) whose footprint lies in the half."""
-    poses = resting_poses(model)
+def _sample(poses: list, rng: np.random.Generator, x_range: tuple[float, float]) -> RigidTransform:
+    """Returns a random resting pose of an object (one of its ``resting_poses``, random yaw) whose
+    footprint lies in the half."""
     pose = poses[int(rng.integers(len(poses)))]
     yaw = RotationMatrix.MakeZRotation(rng.uniform(-np.pi, np.pi))
     corners = np.array([[sx, sy] for sx in (-0.5, 0.5) for sy in (-0.5, 0.5)]) * pose.size_W[:2]
@@ -52,6 +53,13 @@ def _gap(a: np.ndarray, b: np.ndarray) -> float:
     return float(np.max(np.maximum(a[0, :2] - b[1, :2], b[0, :2] - a[1, :2])))
 
 
+@functools.lru_cache(maxsize=1)
+def _bins() -> tuple:
+    """Returns ``shared_bin``'s scenario, its regions' poses and their fixtures (built once: a station)."""
+    base = load_scenario(TASKS["shared_bin"].scenario)
+    return (base, *region_frames(base))
+
+
 def clutter_scene(seed: int, tries: int = 400) -> Spawn:
     """Returns a ``shared_bin`` scene whose six objects lie in the left half of the source bin as a
     pile: each object touches one placed before it (a footprint within ``TOUCH_GAP`` of it, none
@@ -64,8 +72,7 @@ def clutter_scene(seed: int, tries: int = 400) -> Spawn:
     """
     rng = np.random.default_rng(seed)
     task = TASKS["shared_bin"]
-    base = load_scenario(task.scenario)
-    X_WR, fixtures = region_frames(base)
+    base, X_WR, fixtures = _bins()
     region = base.regions["bin_source"]
     x_range = tuple(X_WR["bin_source"].translation()[0] + np.array([-0.5, 0.5]) * region.size[0])
     floor_z = X_WR["bin_source"].translation()[2] + region.center[2] - 0.5 * region.size[2]
@@ -74,12 +81,10 @@ def clutter_scene(seed: int, tries: int = 400) -> Spawn:
     stacked: list[bool] = []
     poses = {}
     for name, (model, _, _) in chosen.items():
-        best = None  # (rank, X_WO, lift): touching first, then the lowest stack
+        best, resting = None, resting_poses(model)  # best: (rank, X_WO, lift), touching first, then the lowest stack
         for _ in range(tries):
-            X_WO = _sample(model, rng, x_range)
+            X_WO = _sample(resting, rng, x_range)
             X_WO = RigidTransform(X_WO.rotation(), X_WO.translation() + [0.0, 0.0, floor_z])
-            if inside_fixtures(posed_object_box(model, X_WO), fixtures["bin_source"]):
-                continue
             box = object_box(model, X_WO)
             gaps = [_gap(box, other) for other in boxes]
             below = [i for i, g in enumerate(gaps) if g < 0.0]
@@ -91,9 +96,10 @@ def clutter_scene(seed: int, tries: int = 400) -> Spawn:
             else:
                 lift = max(boxes[i][1, 2] for i in below) + 0.005 - box[0, 2]
                 candidate = (10.0 + lift, X_WO, lift)
-            if best is None or candidate[0] < best[0]:
+            if (best is None or candidate[0] < best[0]) and \
+                    not inside_fixtures(posed_object_box(model, X_WO), fixtures["bin_source"]):
                 best = candidate
-            if best[0] == 0.0:
+            if best is not None and best[0] == 0.0:
                 break
         if best is None:
             raise ValueError(f"clutter scene of seed {seed}: no pose of {name} fits the half of the bin")
