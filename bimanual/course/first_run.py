@@ -20,7 +20,7 @@ import time
 from pathlib import Path
 from typing import Callable, TextIO
 
-from bimanual.course.run_modes import SETUP_S_PER_TRIAL, WALL_S_PER_SIM_S, TimedBar
+from bimanual.course.run_modes import SETUP_S_PER_TRIAL, TimedBar
 from bimanual.evaluation.compare import REPORT_FILE, Cell, comparison_matrix, plan_jobs, replay_path, trial_path, write_results
 from bimanual.evaluation.results import TrialResult
 from bimanual.evaluation.runner import TrialJob, run_jobs, worker_pool
@@ -36,6 +36,9 @@ shared bin is partly cleared (its whole run takes about a minute)."""
 DEFAULT_OUT = Path("out") / "demo"
 DEFAULT_WORKERS = 3
 """One worker process per trial, so all three run at once."""
+CPU_S_PER_SIM_S = 1.5
+"""CPU seconds one simulated second of a demo trial takes on this machine's cores, besides its
+``SETUP_S_PER_TRIAL`` (the three trials together: about 175 CPU seconds for 98 simulated)."""
 DEMO_WALL_TIME_FACTOR = 30.0
 """A demo trial is stopped only if it takes 30 times its simulated time: far beyond the compare
 default, so that a machine busy with other work slows the demo down but does not cut it short."""
@@ -55,6 +58,9 @@ def expected_wall_s(jobs: int, workers: int, time_limit_s: float, other_load: fl
                     cores: int = 2) -> float:
     """Returns the run's wall-clock estimate: rounds of ``workers`` trials at once on ``cores`` cores.
 
+    The trials are CPU-bound: each takes ``SETUP_S_PER_TRIAL + CPU_S_PER_SIM_S * time_limit_s``
+    of CPU time, and runs slower by the number of processes per core (its own round's and the others').
+
     Args:
         jobs: Trials to run.
         workers: Trials at once.
@@ -68,7 +74,7 @@ def expected_wall_s(jobs: int, workers: int, time_limit_s: float, other_load: fl
     at_once = min(jobs, workers)
     slowdown = max(1.0, (at_once + max(0.0, other_load)) / cores)  # more to run than cores: each runs slower
     rounds = -(-jobs // workers)
-    return rounds * slowdown * (SETUP_S_PER_TRIAL + WALL_S_PER_SIM_S * time_limit_s)
+    return rounds * slowdown * (SETUP_S_PER_TRIAL + CPU_S_PER_SIM_S * time_limit_s)
 
 
 def machine_load() -> tuple[float, int]:
