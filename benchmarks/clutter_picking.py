@@ -10,6 +10,7 @@ the bin, deliveries, drops and the objects left behind; and the totals. Each tri
 to stderr as it finishes.
 
     python benchmarks/clutter_picking.py [--trials 20] [--seed 0] [--workers 1] [--wall-time-factor 8]
+    python benchmarks/clutter_picking.py --summarize STDERR_FILE   # the totals of a run stopped early
 """
 
 from __future__ import annotations
@@ -131,6 +132,44 @@ def clutter_trial(seed: int, wall_time_factor: float | None = WALL_TIME_FACTOR) 
             "sim_time_s": result.sim_time_s, "wall_time_s": result.wall_time_s}
 
 
+def summarize(trials: list[dict]) -> dict:
+    """Returns the benchmark's totals over per-trial records (``clutter_trial``), with the records."""
+    trials = sorted(trials, key=lambda t: t["seed"])
+    attempted = sum(t["picks_attempted"] for t in trials)
+    delivered = sum(t["delivered"] for t in trials)
+    return {
+        "benchmark": "clutter_picking", "trials": len(trials), "seeds": [t["seed"] for t in trials],
+        "picks_attempted": attempted, "objects_delivered": delivered,
+        "pick_success_rate": round(delivered / attempted, 3) if attempted else None,
+        "carried": sum(t["carried"] for t in trials), "drops": sum(len(t["drops"]) for t in trials),
+        "objects_left_behind": sum(len(t["objects_left"]) for t in trials),
+        "trials_cleared": sum(not t["objects_left"] for t in trials),
+        "per_trial": trials}
+
+
+def read_trials(path: str) -> list[dict]:
+    """Returns the per-trial records among the lines of an earlier run's stderr (one JSON object a line).
+
+    Raises:
+        SystemExit: the file does not exist or holds no trial record.
+    """
+    try:
+        lines = open(path).read().splitlines()
+    except OSError as error:
+        raise SystemExit(f"--summarize {path}: {error.strerror}")
+    trials = []
+    for line in lines:
+        try:
+            record = json.loads(line)
+        except json.JSONDecodeError:
+            continue  # a warning or a progress line
+        if isinstance(record, dict) and "seed" in record and "picks_attempted" in record:
+            trials.append(record)
+    if not trials:
+        raise SystemExit(f"--summarize {path}: no trial record (a line with 'seed' and 'picks_attempted')")
+    return trials
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--trials", type=int, default=20)
@@ -139,24 +178,19 @@ def main() -> None:
     parser.add_argument("--wall-time-factor", type=float, default=WALL_TIME_FACTOR,
                         help="stop a trial whose wall time passes this many times its simulated time limit "
                              "(a busy machine needs more than the default)")
+    parser.add_argument("--summarize", metavar="FILE",
+                        help="run nothing: total the trial lines an earlier run printed to stderr (a run stopped early)")
     args = parser.parse_args()
+    if args.summarize:
+        print(json.dumps(summarize(read_trials(args.summarize)), indent=1))
+        return
     seeds = range(args.seed, args.seed + args.trials)
     trials = []
     with futures.ProcessPoolExecutor(args.workers) as pool:
         for future in futures.as_completed([pool.submit(clutter_trial, seed, args.wall_time_factor) for seed in seeds]):
             trials.append(future.result())
             print(json.dumps(trials[-1]), file=sys.stderr, flush=True)  # each trial as it finishes: none is lost
-    trials.sort(key=lambda t: t["seed"])
-    attempted = sum(t["picks_attempted"] for t in trials)
-    delivered = sum(t["delivered"] for t in trials)
-    print(json.dumps({
-        "benchmark": "clutter_picking", "trials": len(trials),
-        "picks_attempted": attempted, "objects_delivered": delivered,
-        "pick_success_rate": round(delivered / attempted, 3) if attempted else None,
-        "carried": sum(t["carried"] for t in trials), "drops": sum(len(t["drops"]) for t in trials),
-        "objects_left_behind": sum(len(t["objects_left"]) for t in trials),
-        "trials_cleared": sum(not t["objects_left"] for t in trials),
-        "per_trial": trials}, indent=1))
+    print(json.dumps(summarize(trials), indent=1))
 
 
 if __name__ == "__main__":

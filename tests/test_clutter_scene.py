@@ -4,6 +4,7 @@ left half of the source bin, each touching another, at most two deep, none start
 from __future__ import annotations
 
 import importlib.util
+import json
 from pathlib import Path
 
 import numpy as np
@@ -52,3 +53,17 @@ def test_the_pile_lies_in_the_left_half_touching_and_at_most_two_deep(clutter, s
 def test_the_scene_is_seeded(clutter):
     a, b = clutter.clutter_scene(5), clutter.clutter_scene(5)
     assert all(np.allclose(a.object_poses[n].GetAsMatrix4(), b.object_poses[n].GetAsMatrix4()) for n in a.object_poses)
+
+
+def test_a_stopped_run_is_totalled_from_its_trial_lines(clutter, tmp_path):
+    lines = tmp_path / "stderr.txt"
+    trial = {"picks_attempted": 3, "delivered": 2, "carried": 3, "objects_left": ["a"],
+             "drops": [{"object_name": "a", "phase": "carry"}]}
+    lines.write_text("a warning\n" + "\n".join(json.dumps({"seed": s, **trial}) for s in (4, 2)) + "\n")
+    totals = clutter.summarize(clutter.read_trials(str(lines)))
+    assert totals["seeds"] == [2, 4] and totals["picks_attempted"] == 6 and totals["objects_delivered"] == 4
+    assert totals["pick_success_rate"] == round(4 / 6, 3) and totals["drops"] == 2
+    assert totals["objects_left_behind"] == 2 and totals["trials_cleared"] == 0
+    (tmp_path / "empty.txt").write_text("nothing\n")
+    with pytest.raises(SystemExit, match="no trial record"):
+        clutter.read_trials(str(tmp_path / "empty.txt"))
