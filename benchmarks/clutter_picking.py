@@ -6,7 +6,8 @@ them, and else lies on the objects of the floor layer, so the pile is at most tw
 at rest. The geofenced design runs it: the left arm clears the pile with the shared bin-picking
 skill; the right arm's half is empty and it parks.
 Prints JSON: per trial the picks attempted (searches that chose a grasp), the carries that left
-the bin, deliveries, drops and the objects left behind; and the totals. Each trial's line also goes
+the bin, deliveries, drops, arm contacts, the objects left behind and the skill's decision trace;
+and the totals. Each trial's line also goes
 to stderr as it finishes.
 
     python benchmarks/clutter_picking.py [--trials 20] [--seed 0] [--workers 1] [--wall-time-factor 8]
@@ -129,7 +130,9 @@ def clutter_trial(seed: int, wall_time_factor: float | None = WALL_TIME_FACTOR) 
     return {"seed": seed, "success": result.success, "failure": result.failure, "picks_attempted": len(picks),
             "carried": details.get("carried", 0), "delivered": result.objects_delivered,
             "drops": details.get("drops", []), "objects_left": left_behind, "exempt": details["exempt"],
-            "sim_time_s": result.sim_time_s, "wall_time_s": result.wall_time_s}
+            "sim_time_s": result.sim_time_s, "wall_time_s": result.wall_time_s,
+            "arm_contacts": result.arm_contacts,
+            "picking": details.get("picking", [])}  # the decision trace: what each search saw, tried and chose
 
 
 def summarize(trials: list[dict]) -> dict:
