@@ -30,6 +30,7 @@ FAILURES = (
     "collision",  # the two arms touched
     "objects left",  # the controllers finished but objects they had to move are not delivered
     "unreachable",  # a target pose the arm could not reach
+    "planning failed",  # single controllers: no joint plan of both arms was found
     "timeout",  # the time limit passed before the task was done
     "wall_time_exceeded",  # the runner stopped the trial: its wall time passed the budget
     "error",  # the trial raised (a bug, not a task failure): the traceback is in details["traceback"]

@@ -95,7 +95,7 @@ class JointSpaceScheduler(JointScheduler):
             params = start_margin(self.joint_params.joint, model.distance(model.full_q(q_now)))
             swap = plan_swap(model, model.full_q(q_now), model.full_q(q_end), params, self._rng)
         if not swap.solved:
-            self._log.fail("unreachable")  # no path within the joints' reach keeps the margin
+            self._log.fail("planning failed")  # no path within the joints' reach keeps the margin
             found = "no goal keeps the margin" if swap.path is None else (
                 f"the best path comes {swap.path.min_distance_m:.3f} m close")
             self._planning_error = JointPlanningError(f"joint-space plan failed: {found}")
