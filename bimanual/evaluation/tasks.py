@@ -237,19 +237,6 @@ TASKS: dict[str, Task] = {
 }
 
 
-def cluttered_spawn(seed: int) -> Spawn:
-    """Returns a ``shared_bin`` scene whose six objects all start in the left half of the source bin,
-    0.25 m wide: they touch and pile up, and the left arm alone must clear them (the clutter
-    benchmark, ``benchmarks/clutter_picking.py``).
-
-    Args:
-        seed: The scene's seed.
-    """
-    region = load_scenario("shared_bin").regions["bin_source"]
-    half = dc.replace(region, center=[0.0, 0.135, region.center[2]], size=[region.size[0], 0.25, region.size[2]])
-    return TASKS["shared_bin"].spawn(seed, placement={"bin_source": half})
-
-
 def get_task(name: str) -> Task:
     """Returns the task called ``name``; ValueError lists the valid tasks."""
     if name not in TASKS:
