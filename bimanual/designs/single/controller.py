@@ -189,17 +189,49 @@ def build(builder: DiagramBuilder, station: Diagram, scenario: Scenario, spawn, 
         The controllers, for the runner.
     """
     layout = layout_for(station, scenario, params)
+    pose_controllers, cameras, controller_plants = add_arm_wiring(builder, station, scenario, layout)
+    controller = builder.AddSystem(SingleController(
+        layout, controller_plants, cameras, np.random.default_rng(rng.integers(2**32)), params,
+        ArmClearance(station, scenario, controller_plants)))
+    controller.set_name("single_controller")
+    connect_controller(builder, station, scenario, controller, pose_controllers, cameras)
+    return SingleControllers(controller)
+
+
+def add_arm_wiring(builder: DiagramBuilder, station: Diagram, scenario: Scenario, layout: Layout):
+    """Adds each arm's pose controller and names the cameras its controller reads.
+
+    Args:
+        builder: The builder holding the station.
+        station: The station.
+        scenario: Its scenario.
+        layout: The design's layout (each arm's source region and its cameras).
+
+    Returns:
+        ({arm: pose controller}, {arm: its source's cameras}, {arm: its controller plant}).
+    """
     plant = station_plant(station)
     plant_context = plant.CreateDefaultContext()
     pose_controllers = {arm: add_pose_controller(builder, station, scenario, arm) for arm in layout.source}
     cameras = {arm: [CameraView(c, camera_pose(plant, plant_context, scenario.camera(c)).translation())
                      for c in layout.source[arm].region.cameras]
                for arm in layout.source}
-    controller_plants = {arm: pc.controller_plant() for arm, pc in pose_controllers.items()}
-    controller = builder.AddSystem(SingleController(
-        layout, controller_plants, cameras, np.random.default_rng(rng.integers(2**32)), params,
-        ArmClearance(station, scenario, controller_plants)))
-    controller.set_name("single_controller")
+    return pose_controllers, cameras, {arm: pc.controller_plant() for arm, pc in pose_controllers.items()}
+
+
+def connect_controller(builder: DiagramBuilder, station: Diagram, scenario: Scenario, controller,
+                       pose_controllers: dict, cameras: dict[str, list[CameraView]]) -> None:
+    """Connects a both-arm controller: the arms' states and the clouds in, the gripper poses and openings out.
+
+    Args:
+        builder: The builder holding the station and the controller.
+        station: The station.
+        scenario: Its scenario.
+        controller: The controller (ports ``<arm>.iiwa_state``, ``<arm>.wsg_state``, ``<camera>.point_cloud``
+            in; ``<arm>.X_WG_desired``, ``<arm>.wsg_position`` out).
+        pose_controllers: {arm: its pose controller}.
+        cameras: {arm: the cameras it reads}.
+    """
     for arm, pose_controller in pose_controllers.items():
         config = scenario.arms[arm]
         builder.Connect(station.GetOutputPort(f"{config.iiwa}.state_estimated"), controller.GetInputPort(f"{arm}.iiwa_state"))
@@ -208,4 +240,3 @@ def build(builder: DiagramBuilder, station: Diagram, scenario: Scenario, spawn, 
         builder.Connect(controller.GetOutputPort(f"{arm}.wsg_position"), station.GetInputPort(f"{config.wsg}.position"))
     for camera in {c.name for views in cameras.values() for c in views}:
         builder.Connect(station.GetOutputPort(f"{camera}.point_cloud"), controller.GetInputPort(f"{camera}.point_cloud"))
-    return SingleControllers(controller)

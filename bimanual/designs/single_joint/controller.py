@@ -18,7 +18,8 @@ from pydrake.multibody.plant import MultibodyPlant
 from pydrake.systems.framework import BasicVector, Context, Diagram, DiagramBuilder
 
 from bimanual.designs.base import ControllerStats
-from bimanual.designs.single.controller import SingleController, SingleControllers
+from bimanual.designs.single.controller import (SingleController, SingleControllers, add_arm_wiring,
+                                                connect_controller)
 from bimanual.designs.single.layout import Layout, layout_for
 from bimanual.designs.single.modes import SingleArmMemory
 from bimanual.designs.single_joint.command import JointCommandSelector
@@ -30,10 +31,7 @@ from bimanual.designs.single_joint.scheduler import JointSpaceScheduler
 from bimanual.planning.joint_space import BimanualModel
 from bimanual.skills.controller import CameraView
 from bimanual.skills.grasping import open_gripper
-from bimanual.skills.motion import add_pose_controller
 from bimanual.skills.trajectories import KeyframePlan
-from bimanual.skills.perception import camera_pose
-from bimanual.station.builder import station_plant
 from bimanual.station.scenario import Scenario
 
 
@@ -156,13 +154,7 @@ def build(builder: DiagramBuilder, station: Diagram, scenario: Scenario, spawn, 
     # The unfenced layout whatever the schedule (drop-offs toward the bases, as ``single`` checked has
     # them): the paths keep the whole arms apart, so no plan needs the geofence.
     layout = layout_for(station, scenario, dc.replace(params.single, schedule="checked"))
-    plant = station_plant(station)
-    plant_context = plant.CreateDefaultContext()
-    pose_controllers = {arm: add_pose_controller(builder, station, scenario, arm) for arm in layout.source}
-    cameras = {arm: [CameraView(c, camera_pose(plant, plant_context, scenario.camera(c)).translation())
-                     for c in layout.source[arm].region.cameras]
-               for arm in layout.source}
-    controller_plants = {arm: pc.controller_plant() for arm, pc in pose_controllers.items()}
+    pose_controllers, cameras, controller_plants = add_arm_wiring(builder, station, scenario, layout)
     p_GC = tuple(float(v) for v in open_gripper().pad_center_G)
     models = {True: BimanualModel(scenario, params.held_radius_m, p_GC), False: BimanualModel(scenario)}
     controller = builder.AddSystem(SingleJointController(
@@ -177,10 +169,5 @@ def build(builder: DiagramBuilder, station: Diagram, scenario: Scenario, spawn, 
         builder.Connect(controller.GetOutputPort(f"{arm}.use_joint_path"), selector.GetInputPort("use_planned"))
         builder.Connect(controller.GetOutputPort(f"{arm}.use_joint_path"), pose_controller.GetInputPort("use_robot_state"))
         builder.Connect(selector.GetOutputPort("iiwa.position"), station.GetInputPort(f"{config.iiwa}.position"))
-        builder.Connect(station.GetOutputPort(f"{config.iiwa}.state_estimated"), controller.GetInputPort(f"{arm}.iiwa_state"))
-        builder.Connect(station.GetOutputPort(f"{config.wsg}.state_measured"), controller.GetInputPort(f"{arm}.wsg_state"))
-        builder.Connect(controller.GetOutputPort(f"{arm}.X_WG_desired"), pose_controller.GetInputPort("X_WG_desired"))
-        builder.Connect(controller.GetOutputPort(f"{arm}.wsg_position"), station.GetInputPort(f"{config.wsg}.position"))
-    for camera in {c.name for views in cameras.values() for c in views}:
-        builder.Connect(station.GetOutputPort(f"{camera}.point_cloud"), controller.GetInputPort(f"{camera}.point_cloud"))
+    connect_controller(builder, station, scenario, controller, pose_controllers, cameras)
     return SingleJointControllers(controller)
