@@ -65,3 +65,18 @@ def meshcat():
     from pydrake.geometry import StartMeshcat
 
     return StartMeshcat()
+
+
+def pytest_collection_modifyitems(config, items):
+    """Runs the long items first: notebooks, then tests marked ``slow``, then the rest.
+
+    pytest-xdist hands tests to its workers in collection order, so a long test collected last
+    leaves the other worker idle at the end; longest-first keeps both busy until the end. The sort
+    is stable, so each group keeps pytest's order (and every worker collects the same order).
+    """
+    def rank(item) -> int:
+        if item.nodeid.endswith(".ipynb") or ".ipynb::" in item.nodeid:
+            return 0
+        return 1 if item.get_closest_marker("slow") else 2
+
+    items.sort(key=rank)

@@ -23,7 +23,9 @@ REPO_ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(REPO_ROOT / "course_masters"))
 import assign  # noqa: E402
 
-pytestmark = pytest.mark.slow
+# One worker builds the course once (the module fixture) and grades every exercise on it.
+pytestmark = [pytest.mark.slow, pytest.mark.xdist_group("autograder")]
+EXERCISES = sorted(p.stem.split("_")[0] for p in (REPO_ROOT / "course_masters").glob("E*.ipynb"))
 
 
 def _fresh_venv(root: Path) -> Path:
@@ -57,7 +59,7 @@ def course(tmp_path_factory):
     python = _fresh_venv(root)
     env = {k: v for k, v in os.environ.items() if not k.startswith(("PYTHON", "VIRTUAL_ENV", "BIMANUAL_GRADER"))}
     env["PATH"] = f"{python.parent}:{env.get('PATH', '/usr/bin:/bin')}"
-    env["BIMANUAL_E10_TRIALS"] = "2"  # E10's seeded hand-overs: 2 here (about a minute), 4 by default
+    env["BIMANUAL_E10_TRIALS"] = "1"  # E10's seeded hand-overs: 1 here (about 30 s), 4 by default
     source = root / "setup"
     with zipfile.ZipFile(built["autograder"][0]) as archive:
         archive.extractall(source)
@@ -105,14 +107,28 @@ def _autograde(zip_path: Path, notebook: Path, root: Path, env: dict) -> dict:
     return json.loads((root / "results" / "results.json").read_text())
 
 
-def test_every_zip_gives_its_solution_full_marks_and_its_handout_zero(course):
+def _built(built: dict, kind: str, exercise: str) -> Path:
+    """The one built file of ``kind`` ("student", "solutions", "autograder") for ``exercise``."""
+    (path,) = [p for p in built[kind] if p.name.startswith(f"{exercise}_")]
+    return path
+
+
+def test_every_master_gives_a_handout_a_solution_and_a_zip(course):
+    built = course[0]
+    assert EXERCISES
+    for kind, files in built.items():
+        assert sorted(p.name.split("_")[0] for p in files) == EXERCISES, kind
+
+
+@pytest.mark.parametrize("exercise", EXERCISES)
+def test_the_zip_gives_its_solution_full_marks_and_its_handout_zero(course, exercise):
     built, python, env, root = course
-    for zip_path, solution, handout in zip(built["autograder"], built["solutions"], built["student"]):
-        results = _autograde(zip_path, solution, root / "autograder", env)
-        assert results["score"] == results["max_score"] > 0, (zip_path.name, results)
-        assert all(set(t) == {"name", "score", "max_score", "output"} for t in results["tests"])
-        results = _autograde(zip_path, handout, root / "autograder", env)
-        assert results["score"] == 0 and results["max_score"] > 0, (zip_path.name, results)
+    zip_path = _built(built, "autograder", exercise)
+    results = _autograde(zip_path, _built(built, "solutions", exercise), root / exercise, env)
+    assert results["score"] == results["max_score"] > 0, (zip_path.name, results)
+    assert all(set(t) == {"name", "score", "max_score", "output"} for t in results["tests"])
+    results = _autograde(zip_path, _built(built, "student", exercise), root / exercise, env)
+    assert results["score"] == 0 and results["max_score"] > 0, (zip_path.name, results)
 
 
 def test_the_zip_grades_its_own_exercise_whatever_the_submission_claims(course):

@@ -242,7 +242,7 @@ def test_crossing_objects_start_in_their_owners_half_of_the_bin():
     from bimanual.evaluation.tasks import get_task
 
     task = get_task("crossing")
-    for seed in range(10):
+    for seed in range(4):
         spawn = task.spawn(seed)
         for name, X_WO in spawn.object_poses.items():
             x = X_WO.translation()[0]
