@@ -13,6 +13,10 @@ from bimanual.evaluation.results import TrialResult
 NOTEBOOKS = ["notebooks/04_geofenced_controllers.ipynb", "notebooks/06_handover_controllers.ipynb",
              "notebooks/08_single_controller.ipynb"]
 
+MINIMAL_LINE_LIMITS = [  # (notebook, most lines its minimal cells may hold in all): a controller to hold in mind
+    ("notebooks/06_handover_controllers.ipynb", 110),
+]
+
 
 def notebook(path, cells):
     nb = nbformat.v4.new_notebook()
@@ -47,6 +51,21 @@ def test_minimal_design_says_what_is_missing(tmp_path):
 def test_the_course_notebooks_minimal_controllers_load(repo_root, path):
     design = open_box.minimal_design(repo_root / path)
     assert design.name.startswith("minimal_")
+
+
+def test_minimal_lines_counts_every_line_of_the_tagged_cells(tmp_path):
+    path = notebook(tmp_path / "nb.ipynb", [
+        ("x = 1\ny = 2\nz = 3", []),
+        ('def f():\n    """Docstring."""\n\n    return 1', ["minimal"]),
+        ("MINIMAL = None\n", ["minimal", "other"]),
+    ])
+    assert open_box.minimal_lines(path) == 5
+
+
+@pytest.mark.parametrize("path, limit", MINIMAL_LINE_LIMITS)
+def test_the_minimal_controllers_stay_small(repo_root, path, limit):
+    lines = open_box.minimal_lines(repo_root / path)
+    assert lines <= limit, f"{path}: its 'minimal' cells hold {lines} lines in all, more than {limit}"
 
 
 def result(seed, success, failure=None, delivered=6):

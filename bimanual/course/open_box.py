@@ -49,6 +49,15 @@ def minimal_cells(notebook: str | Path) -> list[str]:
     return sources
 
 
+def minimal_lines(notebook: str | Path) -> int:
+    """Returns how many lines a notebook's ``minimal`` cells hold in all, blank lines and docstrings included.
+
+    Raises:
+        ValueError: the file is not a notebook, or it has no such cell.
+    """
+    return sum(len(source.splitlines()) for source in minimal_cells(notebook))
+
+
 def minimal_design(notebook: str | Path) -> Design:
     """Runs a notebook's ``minimal`` cells and returns the ``Design`` they name ``MINIMAL``.
 
