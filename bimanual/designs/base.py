@@ -44,6 +44,28 @@ class Controllers(Protocol):
         """The controllers' own measurements, read after the simulation."""
 
 
+class UntilDone:
+    """Plan-following controllers as the runner sees them: finished once every arm of each is in
+    the mode ``done`` with its plan over; they report no measurements but ``notes``.
+
+    Args:
+        controllers: {name: controller}, each with ``memories(context)`` ({arm: ArmMemory}).
+        done: The mode of an arm with nothing left to do.
+        notes: Facts for the trial's record (e.g. ``exempt_objects``).
+    """
+
+    def __init__(self, controllers: dict, done, notes: dict | None = None):
+        self.controllers, self.done, self.notes = controllers, done, dict(notes or {})
+
+    def finished(self, root_context: Context) -> bool:
+        t = root_context.get_time()
+        return all(m.mode is self.done and m.plan_done(t) for c in self.controllers.values()
+                   for m in c.memories(c.GetMyContextFromRoot(root_context)).values())
+
+    def stats(self) -> ControllerStats:
+        return ControllerStats(notes=dict(self.notes))
+
+
 def input_sources(diagram: Diagram, system) -> dict[str, tuple[str, str]]:
     """Returns what feeds each input port of a system inside a diagram.
 

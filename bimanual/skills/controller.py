@@ -1,7 +1,8 @@
 """What every arm controller does, whatever the design: see, choose a grasp, move, check the grip.
 
-These are plain functions and a small LeafSystem base; the design modules (``geofenced``,
-``signaling``, ``single``) arrange them into state machines.
+These are plain functions and two small LeafSystem bases (following key-frame plans, and reading
+the arms' ports); the design modules (``geofenced``, ``signaling``, ``single``) arrange them into
+state machines.
 """
 
 from __future__ import annotations
@@ -22,7 +23,7 @@ from bimanual.skills.motion import gripper_frame
 from bimanual.station.geometry import Box
 from bimanual.skills.perception import fuse_camera_clouds
 from bimanual.station.scenario import Region
-from bimanual.skills.trajectories import KeyframePlan
+from bimanual.skills.trajectories import WSG_OPEN, KeyframePlan
 
 GRIP_MIN_OPENING = 0.004  # m: a closed gripper whose fingers are farther apart than this holds something
 
@@ -184,3 +185,93 @@ class PlanFollowingController(LeafSystem):
     def initial_opening(self, arm: str) -> float:
         """The finger opening commanded before the first plan."""
         return 0.1
+
+
+@dc.dataclass
+class StepPercepts:
+    """One arm's view of one control step of a ``SensingController``, for its transition table:
+    the guards read it, the mode's activity leaves what it found in ``choice``, and a row's action
+    leaves the plan of the mode entered in ``plan`` (None: keep the current one).
+
+    Attributes:
+        controller: The controller (its skills and inputs serve the activity and the actions).
+        context: The controller's context this step.
+        memory: The arm's memory (the copy this step updates).
+        arm: The arm.
+        t: Now (s).
+        X_WG: The gripper's measured pose.
+    """
+
+    controller: "SensingController"
+    context: Context
+    memory: ArmMemory
+    arm: str
+    t: float
+    X_WG: RigidTransform
+    choice: object = None
+    plan: KeyframePlan | None = None
+
+    @property
+    def q(self) -> np.ndarray:
+        """The arm's measured joint positions."""
+        return self.controller.q(self.context, self.arm)
+
+    @property
+    def plan_done(self) -> bool:
+        """True once the arm's current plan has ended."""
+        return self.memory.plan_done(self.t)
+
+
+class SensingController(PlanFollowingController):
+    """A PlanFollowingController that reads its arms, grippers and cameras on named input ports.
+
+    Per arm ``iiwa_state`` ([q, v]) and ``wsg_state`` ([opening, rate]), prefixed ``<arm>.`` when
+    it drives two arms like the outputs, and one ``<camera>.point_cloud`` per camera any arm reads.
+    Before an arm's first plan it is commanded to stay where it is, fingers open. Subclasses
+    implement ``step``.
+
+    Args:
+        plants: {arm: its controller plant} (forward kinematics of its joints).
+        cameras: {arm: the cameras it reads}.
+        period_s: The control period (s).
+        memory: Makes an arm's memory.
+    """
+
+    def __init__(self, plants: dict[str, MultibodyPlant], cameras: dict[str, list[CameraView]],
+                 period_s: float = 0.05, memory: Callable[[], ArmMemory] = ArmMemory):
+        super().__init__(tuple(plants), period_s, memory)
+        self.plants, self.cameras = plants, cameras
+        self._plant_contexts = {arm: plant.CreateDefaultContext() for arm, plant in plants.items()}
+        prefix = (lambda arm: "") if len(plants) == 1 else (lambda arm: f"{arm}.")
+        self._iiwa = {arm: self.DeclareVectorInputPort(f"{prefix(arm)}iiwa_state", 2 * plant.num_positions())
+                      for arm, plant in plants.items()}
+        self._wsg = {arm: self.DeclareVectorInputPort(f"{prefix(arm)}wsg_state", 2) for arm in plants}
+        self._clouds = {name: self.DeclareAbstractInputPort(f"{name}.point_cloud", AbstractValue.Make(PointCloud()))
+                        for name in sorted({c.name for views in cameras.values() for c in views})}
+
+    def q(self, context: Context, arm: str) -> np.ndarray:
+        """Returns the arm's measured joint positions."""
+        return self._iiwa[arm].Eval(context)[: self.plants[arm].num_positions()]
+
+    def wsg(self, context: Context, arm: str) -> np.ndarray:
+        """Returns the arm's gripper state [opening (m), opening rate (m/s)]."""
+        return self._wsg[arm].Eval(context)
+
+    def X_WG(self, context: Context, arm: str) -> RigidTransform:
+        """Returns the arm's measured gripper pose (forward kinematics of its joints)."""
+        return gripper_pose(self.plants[arm], self._plant_contexts[arm], self.q(context, arm))
+
+    def region_cloud(self, context: Context, arm: str, view: RegionView) -> PointCloud:
+        """Returns a region's cloud, walls and floor removed, fused from the cameras the arm reads."""
+        views = self.cameras[arm]
+        return region_cloud_from([self._clouds[c.name].Eval(context) for c in views], views, view)
+
+    def percepts(self, context: Context, memory: ArmMemory, arm: str) -> StepPercepts:
+        """Returns the arm's percepts at this step (its measured gripper pose, its memory, now)."""
+        return StepPercepts(self, context, memory, arm, context.get_time(), self.X_WG(context, arm))
+
+    def initial_pose(self, context: Context, arm: str) -> RigidTransform:
+        return self.X_WG(context, arm)
+
+    def initial_opening(self, arm: str) -> float:
+        return WSG_OPEN

@@ -168,6 +168,29 @@ def build(builder: DiagramBuilder, station: Diagram, scenario: Scenario, spawn, 
     Returns:
         The controllers, for the runner.
     """
+    controllers = add_arm_controllers(builder, station, scenario, rng, params)
+    gripper = controllers["left"].picker.gripper
+    exempt = dead_band_objects(spawn, controllers["left"].workspace.fence, params, gripper)
+    return GeofencedControllers(controllers, exempt, len(spawn.object_poses), dead_band_half_width(params, gripper))
+
+
+def add_arm_controllers(builder: DiagramBuilder, station: Diagram, scenario: Scenario, rng: np.random.Generator,
+                        params: GeofenceParams = GeofenceParams(),
+                        controller_type: type = GeofencedArmController) -> dict:
+    """Adds one controller per arm, each wired to its own arm, gripper and source-bin cameras only.
+
+    Args:
+        builder: The builder holding the station.
+        station: The station.
+        scenario: Its scenario.
+        rng: The trial's random generator (each arm's grasp sampling draws its own seed from it).
+        params: The design's settings.
+        controller_type: Makes an arm's controller from (workspace, controller plant, cameras, rng,
+            gripper, params), with ``GeofencedArmController``'s ports.
+
+    Returns:
+        {arm: its controller}, named ``<arm>.geofenced_controller``.
+    """
     workspaces = arm_workspaces(station, scenario, params)
     plant = station_plant(station)
     plant_context = plant.CreateDefaultContext()
@@ -178,7 +201,7 @@ def build(builder: DiagramBuilder, station: Diagram, scenario: Scenario, spawn, 
         source_cameras = [c for c in arm.cameras if c in workspace.source.region.cameras]
         cameras = [CameraView(c, camera_pose(plant, plant_context, scenario.camera(c)).translation())
                    for c in source_cameras]
-        controller = builder.AddSystem(GeofencedArmController(
+        controller = builder.AddSystem(controller_type(
             workspace, pose_controller.controller_plant(), cameras,
             np.random.default_rng(rng.integers(2**32)), fence_gripper(station, scenario, arm_name), params))
         controller.set_name(f"{arm_name}.geofenced_controller")
@@ -191,6 +214,4 @@ def build(builder: DiagramBuilder, station: Diagram, scenario: Scenario, spawn, 
         builder.Connect(controller.GetOutputPort("X_WG_desired"), pose_controller.GetInputPort("X_WG_desired"))
         builder.Connect(controller.GetOutputPort("wsg_position"), station.GetInputPort(f"{arm.wsg}.position"))
         controllers[arm_name] = controller
-    gripper = controllers["left"].picker.gripper
-    exempt = dead_band_objects(spawn, workspaces["left"].fence, params, gripper)
-    return GeofencedControllers(controllers, exempt, len(spawn.object_poses), dead_band_half_width(params, gripper))
+    return controllers

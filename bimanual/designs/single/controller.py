@@ -188,14 +188,35 @@ def build(builder: DiagramBuilder, station: Diagram, scenario: Scenario, spawn, 
     Returns:
         The controllers, for the runner.
     """
+    def checked(layout, plants, cameras, rng, params):
+        return SingleController(layout, plants, cameras, rng, params, ArmClearance(station, scenario, plants))
+
+    return SingleControllers(add_controller(builder, station, scenario, rng, params, checked))
+
+
+def add_controller(builder: DiagramBuilder, station: Diagram, scenario: Scenario, rng: np.random.Generator,
+                   params: SingleParams = SingleParams(), controller_type=SingleController):
+    """Adds one controller of both arms, wired to both arms, both grippers and both source bins' cameras.
+
+    Args:
+        builder: The builder holding the station.
+        station: The station.
+        scenario: Its scenario (one of ``layout.SCENARIO_ROUTES``).
+        rng: The trial's random generator (the controller's grasp sampling draws its seed from it).
+        params: The design's settings (the layout's among them).
+        controller_type: Makes the controller from (layout, {arm: controller plant}, {arm: cameras},
+            rng, params), with ``SingleController``'s ports.
+
+    Returns:
+        The controller, named ``single_controller``.
+    """
     layout = layout_for(station, scenario, params)
     pose_controllers, cameras, controller_plants = add_arm_wiring(builder, station, scenario, layout)
-    controller = builder.AddSystem(SingleController(
-        layout, controller_plants, cameras, np.random.default_rng(rng.integers(2**32)), params,
-        ArmClearance(station, scenario, controller_plants)))
+    controller = builder.AddSystem(controller_type(
+        layout, controller_plants, cameras, np.random.default_rng(rng.integers(2**32)), params))
     controller.set_name("single_controller")
     connect_controller(builder, station, scenario, controller, pose_controllers, cameras)
-    return SingleControllers(controller)
+    return controller
 
 
 def add_arm_wiring(builder: DiagramBuilder, station: Diagram, scenario: Scenario, layout: Layout):

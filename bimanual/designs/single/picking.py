@@ -203,19 +203,13 @@ class Picker:
         memory.grasp_at = X_WG.multiply(wsg_gripper_model(0.0).pad_center_G)  # where the pads close, on the object
         memory.grasp_X_WG = X_WG
         memory.carried_colour = object_colour(search.target)
-        return plan_moves(X_now, WSG_OPEN, t, [
-            Move("above", raised(X_WG, max(self.params.layout.survey_z, X_now.translation()[2])), WSG_OPEN),
-            Move("pre_grasp", backed_off(X_WG, 0.1), WSG_OPEN),
-            Move("grasp", X_WG, WSG_OPEN),
-            Move("close", X_WG, WSG_CLOSED, hold=0.6),
-        ], max_angular_speed=self.params.planning.max_angular_speed)
+        return grasp_plan(X_now, X_WG, t, self.params)
 
     def lift(self, context: Context, arm: str, X_grasp: RigidTransform, t: float) -> KeyframePlan:
         """Returns the plan that lifts the object straight up and holds it at the survey pose."""
         X_lift = raised(X_grasp, self.params.picking.lift_z)
         X_hold = self.senses.wrist_centered(arm, self.layout.survey[arm], X_lift, self.senses.q(context, arm)[-1])
-        return plan_moves(X_grasp, WSG_CLOSED, t, [Move("lift", X_lift, WSG_CLOSED), Move("hold", X_hold, WSG_CLOSED)],
-                          max_speed=self.params.picking.lift_speed)
+        return lift_plan(X_grasp, X_hold, t, self.params)
 
     def back_off(self, X_grasp: RigidTransform, t: float) -> KeyframePlan:
         """Returns the plan that opens at an empty grasp and rises to the survey height."""
@@ -237,3 +231,22 @@ class Picker:
         X_park = self.senses.wrist_centered(arm, self.layout.park[arm], X_now, self.senses.q(context, arm)[-1])
         return plan_moves(X_now, WSG_OPEN, t, [Move("park", X_park, WSG_OPEN)],
                           max_angular_speed=self.params.planning.max_angular_speed)
+
+
+def grasp_plan(X_now: RigidTransform, X_WG: RigidTransform, t: float, params: SingleParams) -> KeyframePlan:
+    """Returns the plan from X_now to above the grasp X_WG (at the survey height at least), down to
+    it along its approach axis, and closing the fingers on the object."""
+    return plan_moves(X_now, WSG_OPEN, t, [
+        Move("above", raised(X_WG, max(params.layout.survey_z, X_now.translation()[2])), WSG_OPEN),
+        Move("pre_grasp", backed_off(X_WG, 0.1), WSG_OPEN),
+        Move("grasp", X_WG, WSG_OPEN),
+        Move("close", X_WG, WSG_CLOSED, hold=0.6),
+    ], max_angular_speed=params.planning.max_angular_speed)
+
+
+def lift_plan(X_grasp: RigidTransform, X_hold: RigidTransform, t: float, params: SingleParams) -> KeyframePlan:
+    """Returns the plan that lifts a grasped object straight up to ``lift_z`` and then holds it at
+    X_hold, at the lift speed (slow, so the object does not swing)."""
+    X_lift = raised(X_grasp, params.picking.lift_z)
+    return plan_moves(X_grasp, WSG_CLOSED, t, [Move("lift", X_lift, WSG_CLOSED), Move("hold", X_hold, WSG_CLOSED)],
+                      max_speed=params.picking.lift_speed)

@@ -60,8 +60,14 @@ class Placer:
 
     def release(self, X_drop: RigidTransform, t: float) -> KeyframePlan:
         """Returns the plan that lowers the object, opens and stands still while it falls, and rises again."""
-        pick = self.params.picking
-        X_low = raised(X_drop, X_drop.translation()[2] - pick.release_lower)
-        return plan_moves(X_drop, WSG_CLOSED, t, [Move("lower", X_low, WSG_CLOSED),
-                                                  Move("open", X_low, WSG_OPEN, hold=pick.release_hold_s),
-                                                  Move("raise", X_drop, WSG_OPEN)], max_speed=pick.lift_speed)
+        return release_plan(X_drop, t, self.params)
+
+
+def release_plan(X_drop: RigidTransform, t: float, params: SingleParams) -> KeyframePlan:
+    """Returns the plan that lowers the object from X_drop by ``release_lower``, opens and stands
+    still while it falls, and rises back to X_drop, at the lift speed."""
+    pick = params.picking
+    X_low = raised(X_drop, X_drop.translation()[2] - pick.release_lower)
+    return plan_moves(X_drop, WSG_CLOSED, t, [Move("lower", X_low, WSG_CLOSED),
+                                              Move("open", X_low, WSG_OPEN, hold=pick.release_hold_s),
+                                              Move("raise", X_drop, WSG_OPEN)], max_speed=pick.lift_speed)
