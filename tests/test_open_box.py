@@ -15,6 +15,8 @@ NOTEBOOKS = ["notebooks/04_geofenced_controllers.ipynb", "notebooks/06_handover_
 
 MINIMAL_LINE_LIMITS = [  # (notebook, most lines its minimal cells may hold in all): a controller to hold in mind
     ("notebooks/06_handover_controllers.ipynb", 110),
+    ("notebooks/04_geofenced_controllers.ipynb", 110),
+    ("notebooks/08_single_controller.ipynb", 110),
 ]
 
 
