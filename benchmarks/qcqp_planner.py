@@ -3,14 +3,16 @@
 Prints JSON: median wall times (ms) of one step (the crossing scenario's bin swap, the hardest
 case: the distance constraint is active and the optimum is degenerate; and random steps) and
 of a depth-5 plan of that swap, for ``solve_step_exact`` and ``solve_step_program`` side by
-side; the program's solver; and how often the two agree on seeded random steps. Beside the wall
-times, ``plan_depth5_exact_cpu_ms`` is the plan's median CPU time (on a shared machine it
-depends less on what else runs). ``--compare REV`` also times the exact step and plan of
-``bimanual/planning/{qcqp,recursive_planner}.py`` as they are at git revision REV, the two
-versions in turn on every repeat, checks that both plan the same key frames and adds their
-medians under ``compare``.
+side; the program's solver; how the plan's steps were answered (by their midpoints, by the
+distance sphere's closed-form optimum, or by the face enumeration); and how often the two solvers
+agree on seeded random steps. Beside the wall times, ``plan_depth5_exact_cpu_ms`` is the plan's
+median CPU time (on a shared machine it depends less on what else runs). ``--compare REV`` also
+times the exact step and plan of ``bimanual/planning/{qcqp,recursive_planner}.py`` as they are at
+git revision REV, the two versions in turn on every repeat, checks that both plan the same key
+frames (within 1e-12) and adds their medians under ``compare``.
 
-    .venv/bin/python benchmarks/qcqp_planner.py [--repeats 20] [--instances 300] [--seed 0] [--compare REV]
+    .venv/bin/python benchmarks/qcqp_planner.py [--repeats 20] [--instances 300] [--seed 0]
+        [--compare REV] [--json FILE]
 """
 
 from __future__ import annotations
@@ -35,6 +37,7 @@ from bimanual.planning.qcqp import Geofence, compare_solvers, default_solver, ra
 from bimanual.planning.recursive_planner import plan_recursive
 
 D = 0.2  # m, minimum end-effector distance
+SAME_TOL = 1e-12  # key frames of two versions this close (pose matrices, max entry): the same plan
 P_BIN_LEFT = np.array([0.55, 0.28, 0.68])  # crossing: bin centres at the default gripper height
 P_BIN_RIGHT = np.array([0.55, -0.28, 0.68])
 WALL = Geofence.through(0.5 * (P_BIN_LEFT + P_BIN_RIGHT), [1.0, 0.0, 0.0])  # splits both bins
@@ -101,11 +104,36 @@ def compare(revision: str, repeats: int) -> dict:
         "then_step": lambda: qcqp_then.solve_step_exact(*swap),
     }, repeats)
     now, then = swap_plan(solve_step_exact), swap_plan(qcqp_then.solve_step_exact, planner=planner_then.plan_recursive)
-    same = all(np.array_equal(a.GetAsMatrix4(), b.GetAsMatrix4())
-               for a, b in zip(now.poses1 + now.poses2, then.poses1 + then.poses2))
-    return {"revision": revision, "same_key_frames": same, **{
+    difference = max(float(np.abs(a.GetAsMatrix4() - b.GetAsMatrix4()).max())
+                     for a, b in zip(now.poses1 + now.poses2, then.poses1 + then.poses2))
+    return {"revision": revision, "same_key_frames": difference <= SAME_TOL, "key_frames_max_difference": difference,
+            "repeats": repeats, **{
         f"{version}_{what}_{kind}": value
         for key, row in times.items() for version, what in [key.split("_")] for kind, value in row.items()}}
+
+
+def answered_by() -> dict[str, int]:
+    """Counts how the depth-5 swap plan's steps are answered: by their midpoints, by the distance
+    sphere's closed-form optimum (``qcqp._sphere_optimum``) or by the face enumeration."""
+    from bimanual.planning import qcqp
+
+    closed_form, enumerated, counts = qcqp._sphere_optimum, qcqp._enumerated_points, {"closed_form": 0, "enumerated": 0}
+
+    def counted_closed_form(*args):
+        found = closed_form(*args)
+        counts["closed_form"] += found is not None
+        return found
+
+    def counted_enumerated(*args):
+        counts["enumerated"] += 1
+        return enumerated(*args)
+
+    qcqp._sphere_optimum, qcqp._enumerated_points = counted_closed_form, counted_enumerated
+    try:
+        steps = len(swap_plan(solve_step_exact).times) - 2  # 1 + 2 + ... + 16
+    finally:
+        qcqp._sphere_optimum, qcqp._enumerated_points = closed_form, enumerated
+    return {"midpoints": steps - counts["closed_form"] - counts["enumerated"], **counts}
 
 
 def main(argv: list[str] | None = None) -> dict:
@@ -114,6 +142,7 @@ def main(argv: list[str] | None = None) -> dict:
     parser.add_argument("--instances", type=int, default=300)
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--compare", metavar="REV", help="also time the exact solver as of this git revision")
+    parser.add_argument("--json", type=Path, help="also write the JSON here")
     args = parser.parse_args(argv)
     rng = np.random.default_rng(args.seed)
     instances = [random_step(rng) for _ in range(args.instances)]
@@ -134,6 +163,7 @@ def main(argv: list[str] | None = None) -> dict:
     agreement = compare_solvers(instances)
     result.update({
         "plan_depth5_key_frames": len(swap_plan(solve_step_exact).times),
+        "plan_depth5_steps_answered_by": answered_by(),
         "agreement_instances": agreement.instances,
         "agreement_converged": agreement.converged,
         "agreement_agreeing": agreement.agreeing,
@@ -145,6 +175,8 @@ def main(argv: list[str] | None = None) -> dict:
     })
     if args.compare:
         result["compare"] = compare(args.compare, args.repeats)
+    if args.json:
+        args.json.write_text(json.dumps(result, indent=2) + "\n")
     print(json.dumps(result))
     return result
 

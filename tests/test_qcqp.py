@@ -420,3 +420,87 @@ def test_abruptness_is_zero_on_a_straight_path_and_grows_with_bumps(crossing):
     assert max(smooth.acceleration + smooth.jerk + smooth.velocity_jump) < 1e-9
     bumpy = abruptness(plan(crossing, 5))
     assert min(bumpy.acceleration) > 0.1 and min(bumpy.velocity_jump) > 0.01
+
+
+# --- The closed-form sphere optimum against the enumeration --------------------------------
+
+
+def step_cases(seed: int, count: int) -> list[tuple]:
+    """Returns ``random_step``'s steps, and near-swaps with walls (the steps of crossing plans)."""
+    rng = np.random.default_rng(seed)
+    cases = [random_step(rng) for _ in range(count)]
+    for _ in range(count // 2):
+        s1, s2 = rng.uniform(-0.4, 0.4, (2, 3))
+        e1, e2 = s2 + rng.normal(scale=0.05, size=3), s1 + rng.normal(scale=0.05, size=3)
+        wall = Geofence.through(0.5 * (s1 + s2), s1 - s2, rng.choice([0.0, 0.02])) if rng.random() < 0.5 else None
+        cases.append((s1, e1, s2, e2, rng.uniform(0.05, 0.4), wall))
+    return cases
+
+
+def test_the_sphere_optimum_is_the_enumerations_answer_to_1e_12():
+    """Wherever the closed form answers a step, the face enumeration returns the same points."""
+    from bimanual.planning import qcqp
+
+    answered = pushed = 0
+    for s1, e1, s2, e2, d, fence in step_cases(seed=21, count=3000):
+        s1, e1, s2, e2 = (np.asarray(p, dtype=float) for p in (s1, e1, s2, e2))
+        terms = None if fence is None else qcqp._fence_terms(fence)
+        if qcqp._midpoints_feasible(0.5 * (s1 + e1), 0.5 * (s2 + e2), d, terms):
+            continue
+        pushed += 1
+        fast = qcqp._sphere_optimum(s1, e1, s2, e2, d, terms)
+        if fast is None:
+            continue
+        answered += 1
+        reference = qcqp._enumerated_points(s1, e1, s2, e2, d, terms)
+        np.testing.assert_allclose(fast[0], reference[0], rtol=0, atol=1e-12)
+        np.testing.assert_allclose(fast[1], reference[1], rtol=0, atol=1e-12)
+    assert pushed > 1500 and answered > pushed // 4
+
+
+def test_the_sphere_optimum_leaves_degenerate_steps_to_the_enumeration():
+    from bimanual.planning import qcqp
+
+    a, b = np.array([0.55, 0.28, 0.68]), np.array([0.55, -0.28, 0.68])
+    wall = qcqp._fence_terms(Geofence.through(0.5 * (a + b), [1.0, 0.0, 0.0]))
+    assert qcqp._sphere_optimum(a, b, b, a, D, wall) is None  # midpoints coincide: a circle of optima
+    assert qcqp._sphere_optimum(a, a, b, b + [0, 0.01, 0], 0.6, None) is None  # arm 1 at rest
+    near = b + [0.0, 0.05, 0.0]  # parallel paths 0.51 m apart, d = 0.6: pushed apart along y
+    p1, p2 = qcqp._sphere_optimum(a, a + [0.1, 0, 0], near, near + [0.1, 0, 0], 0.6, None)
+    np.testing.assert_allclose([p1[1], p2[1]], [0.325, -0.275], atol=1e-12)
+    margin = qcqp._fence_terms(Geofence.through(0.5 * (a + near), [0.0, 1.0, 0.0], 0.35))
+    assert qcqp._sphere_optimum(a, a + [0.1, 0, 0], near, near + [0.1, 0, 0], 0.6, margin) is None  # fence pushes
+
+
+def test_plans_are_the_enumerations_key_frames_to_1e_12(monkeypatch):
+    """Algorithm 2 with the closed form plans what it plans with the enumeration alone."""
+    from bimanual.planning import qcqp
+
+    from qcqp_fixtures import plans
+
+    cases = plans(seed=4, count=25)
+    closed_form, answered = qcqp._sphere_optimum, []
+
+    def counted(*args):
+        found = closed_form(*args)
+        answered.append(found is not None)
+        return found
+
+    monkeypatch.setattr(qcqp, "_sphere_optimum", counted)
+    fast = [plan_recursive(*case[:5], 0.0, 4.0, *case[5:]) if _plannable(case) else None for case in cases]
+    assert sum(answered) > 20
+    monkeypatch.setattr(qcqp, "_sphere_optimum", lambda *args: None)
+    for case, quick in zip(cases, fast):
+        if quick is None:
+            continue
+        slow = plan_recursive(*case[:5], 0.0, 4.0, *case[5:])
+        for X_q, X_s in zip(quick.poses1 + quick.poses2, slow.poses1 + slow.poses2):
+            np.testing.assert_allclose(X_q.GetAsMatrix4(), X_s.GetAsMatrix4(), rtol=0, atol=1e-12)
+
+
+def _plannable(case: tuple) -> bool:
+    try:
+        plan_recursive(*case[:5], 0.0, 4.0, *case[5:])
+    except PlanningError:
+        return False
+    return True

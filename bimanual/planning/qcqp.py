@@ -603,6 +603,14 @@ def _exact_points(
     m1, m2 = 0.5 * (s1 + e1), 0.5 * (s2 + e2)
     if _midpoints_feasible(m1, m2, d, fence):  # the relaxation's optimum: nothing beats it
         return m1, m2
+    return _sphere_optimum(s1, e1, s2, e2, d, fence) or _enumerated_points(s1, e1, s2, e2, d, fence)
+
+
+def _enumerated_points(
+    s1: np.ndarray, e1: np.ndarray, s2: np.ndarray, e2: np.ndarray, d: float, fence: tuple[np.ndarray, float, float] | None
+) -> tuple[np.ndarray, np.ndarray] | str:
+    """Returns ``_exact_points``' answer of a step whose midpoints are not feasible, from every
+    face's KKT points (``_face``): the general solver, for every case."""
     red = _reduce(s1, e1, s2, e2, d, fence)
     if isinstance(red, str):
         return red
@@ -624,6 +632,178 @@ def _exact_points(
     if violation > FEASIBILITY_TOL:
         return f"the best candidate violates a constraint by {violation:.2e}"
     return p1, p2
+
+
+# --- The distance sphere's global optimum in closed form -----------------------------------
+
+_PARALLEL = 1e-24  # 1 - |n1.n2| at most this: the arms' planes are parallel (sigma_min <= 1e-12)
+_SPLIT = 1e-7  # eigenvalue gaps above this: never merged by ``_sphere_candidates`` (below 1e-9)
+_REGULAR = 1e-14  # a group's A above this: a regular term of the secular equation (hard: <= 1e-18)
+_NEGLIGIBLE = 1e-22  # a group's A below this: a hard term, left out as ``_sphere_candidates`` does
+_TOP = 1e-8  # A of the largest eigenvalue above this: the root keeps clear of its pole
+_INSIDE = 1e-9  # |D|^2 below d^2 - this (m^2): the midpoints are too close, by more than rounding
+_FENCE_CLEAR = 1e-9  # the optimum keeps this much more than its margin from the fence (m)
+
+
+def _dot(u: tuple[float, ...], v: tuple[float, ...]) -> float:
+    return u[0] * v[0] + u[1] * v[1] + u[2] * v[2]
+
+
+def _cross(u: tuple[float, ...], v: tuple[float, ...]) -> tuple[float, float, float]:
+    return (u[1] * v[2] - u[2] * v[1], u[2] * v[0] - u[0] * v[2], u[0] * v[1] - u[1] * v[0])
+
+
+def _unit(u: tuple[float, ...]) -> tuple[float, float, float]:
+    length = math.sqrt(_dot(u, u))
+    return (u[0] / length, u[1] / length, u[2] / length)
+
+
+def _eigenpairs(n1: tuple[float, ...], n2: tuple[float, ...]) -> tuple[list[float], list[tuple], bool] | None:
+    """Returns the eigenpairs of S = P1 + P2 = 2I - n1 n1^T - n2 n2^T, in closed form.
+
+    S = M M^T for ``_Reduced``'s M = [B1, -B2]: its eigenvalues are M's squared singular
+    values. With c = n1.n2 and g = sign(c): 2 along n1 x n2 (the planes' common line),
+    1 + |c| along n1 - g n2, and 1 - |c| = |n1 - g n2|^2 / 2 along n1 + g n2. Parallel planes
+    have 2 twice (any basis of the common plane) and 0.
+
+    Args:
+        n1, n2: Both arms' unit directions e - s.
+
+    Returns:
+        (values, vectors, parallel): eigenvalues, descending, and unit eigenvectors; or None
+        where two eigenvalues are close to ``_sphere_candidates``' merging threshold.
+    """
+    c = _dot(n1, n2)
+    g = 1.0 if c >= 0.0 else -1.0
+    v_minus = (n1[0] - g * n2[0], n1[1] - g * n2[1], n1[2] - g * n2[2])
+    u_small = _unit((n1[0] + g * n2[0], n1[1] + g * n2[1], n1[2] + g * n2[2]))
+    small = 0.5 * _dot(v_minus, v_minus)
+    if small <= _PARALLEL:
+        top = _unit(_cross(u_small, (1.0, 0.0, 0.0) if abs(u_small[0]) < 0.9 else (0.0, 1.0, 0.0)))
+        return [2.0, 2.0, small], [top, _cross(u_small, top), u_small], True
+    if small <= _SPLIT or 2.0 * abs(c) <= _SPLIT:
+        return None
+    return [2.0, 2.0 - small, small], [_unit(_cross(n1, n2)), _unit(v_minus), u_small], False
+
+
+def _largest_root(const: float, A: list[float], s: list[float], d2: float) -> float:
+    """Returns lam in (0, 1/2) with g(lam) = const + sum_j A_j / (1 - lam s_j)^2 - d^2 = 0 (s_0 = 2).
+
+    g increases from const + sum(A) - d^2 < 0 to +inf there, convexly: its root is
+    ``_secular_roots``' root above the largest pole (mu = 1/lam). Newton starts where the terms
+    of that pole alone reach d^2 - const - (the other A_j), at or right of the root (the other
+    terms are at least their A_j), and from there descends to it without overshooting: it stops
+    where g is no longer positive or the step is below rounding.
+    """
+    top = sum(a for a, sj in zip(A, s) if sj == s[0])
+    lam = 0.5 * (1.0 - math.sqrt(top / (d2 - const - (sum(A) - top))))
+    for _ in range(100):
+        f, slope = const - d2, 0.0
+        for a, sj in zip(A, s):
+            inv = 1.0 / (1.0 - lam * sj)
+            term = a * inv * inv
+            f += term
+            slope += 2.0 * term * sj * inv
+        if f <= 0.0:
+            return lam
+        step = f / slope
+        lam -= step
+        if step <= 4e-16 * lam:
+            break
+    return lam
+
+
+def _sphere_optimum(
+    s1: np.ndarray, e1: np.ndarray, s2: np.ndarray, e2: np.ndarray, d: float,
+    fence: tuple[np.ndarray, float, float] | None,
+) -> tuple[np.ndarray, np.ndarray] | None:
+    """Returns ``_enumerated_points``' answer where it is the distance sphere's global optimum.
+
+    In world coordinates, with n_i arm i's unit direction, P_i = I - n_i n_i^T the projector on
+    its bisector plane, S = P1 + P2 and D = m1 - m2, the KKT points of min |y1|^2 + |y2|^2 on
+    |D + y1 - y2| = d (y_i in plane i: ``_sphere_candidates`` with no fence row active) are
+
+        y1 = P1 w,  y2 = -P2 w,  w = sum_j u_j a_j / (mu - s_j),  a_j = u_j.D,
+
+    over S's eigenpairs (s_j, u_j) (``_eigenpairs``), mu a root of the secular equation
+    |mu w|^2 = d^2. The root above S's largest eigenvalue is the global minimum (its multiplier
+    keeps the Lagrangian convex: the S-lemma). Where that point keeps both arms off the fence's
+    margin, no face holding a fence row does better: it is the step's answer, rescaled onto the
+    sphere as ``_onto_sphere`` does.
+
+    Returns:
+        (p1, p2), or None for a step near a case the enumeration treats apart (an arm at rest,
+        midpoints d apart, a hard or nearly hard term, eigenvalues near its merging threshold,
+        a point on the fence's margin): ``_enumerated_points`` answers those.
+    """
+    s1, e1, s2, e2 = s1.tolist(), e1.tolist(), s2.tolist(), e2.tolist()
+    m1 = [0.5 * (s + e) for s, e in zip(s1, e1)]
+    m2 = [0.5 * (s + e) for s, e in zip(s2, e2)]
+    D = [a - b for a, b in zip(m1, m2)]
+    u1, u2 = [e - s for s, e in zip(s1, e1)], [e - s for s, e in zip(s2, e2)]
+    if _dot(D, D) >= d * d - _INSIDE or min(_dot(u1, u1), _dot(u2, u2)) <= 1e-18:
+        return None
+    n1, n2 = _unit(u1), _unit(u2)
+    eigen = _eigenpairs(n1, n2)
+    if eigen is None:
+        return None
+    s, U, parallel = eigen
+    a = [_dot(u, D) for u in U]
+    terms = _secular_terms(a, parallel)
+    if terms is None:
+        return None
+    weights, const = terms
+    mu = 1.0 / _largest_root(const, weights, s, d * d)
+    w = [0.0, 0.0, 0.0]
+    for aj, sj, u, weight in zip(a, s, U, weights):
+        if weight > 0.0:
+            f = aj / (mu - sj)
+            w = [wi + f * ui for wi, ui in zip(w, u)]
+    t1, t2 = _dot(n1, w), _dot(n2, w)
+    y1 = [wi - t1 * ni for wi, ni in zip(w, n1)]
+    y2 = [t2 * ni - wi for wi, ni in zip(w, n2)]
+    alpha = _sphere_scale(D, [a - b for a, b in zip(y1, y2)], d)
+    p1 = [m + alpha * y for m, y in zip(m1, y1)]
+    p2 = [m + alpha * y for m, y in zip(m2, y2)]
+    if fence is not None:
+        n, c, margin = fence
+        n = n.tolist()
+        if not (_dot(n, p1) - (c + margin) > _FENCE_CLEAR and (c - margin) - _dot(n, p2) > _FENCE_CLEAR):
+            return None
+    return np.array(p1), np.array(p2)
+
+
+def _secular_terms(a: list[float], parallel: bool) -> tuple[list[float], float] | None:
+    """Returns the weights A_j and the constant of ``_largest_root``'s secular equation.
+
+    The terms are ``_sphere_candidates``' own: for parallel planes the common plane's two
+    eigenvalues are one group and the zero singular value's term a constant; a hard term
+    (A_j below ``_NEGLIGIBLE``) is left out.
+
+    Args:
+        a: D's components along ``_eigenpairs``' eigenvectors.
+        parallel: Whether the planes are parallel.
+
+    Returns:
+        (weights, const), or None where the largest eigenvalue's term is too small to keep the
+        root clear of its pole or a term is near the hard-case threshold.
+    """
+    A = [aj * aj for aj in a]
+    if parallel:
+        return (A[:2] + [0.0], A[2]) if A[0] + A[1] > _TOP else None
+    if A[0] <= _TOP or any(_NEGLIGIBLE <= x <= _REGULAR for x in A):
+        return None
+    return [x if x > _REGULAR else 0.0 for x in A], 0.0
+
+
+def _sphere_scale(D: list[float], w: list[float], d: float) -> float:
+    """Returns ``_onto_sphere``'s scale: alpha closest to 1 with |D + alpha w| = d."""
+    aa, bb, cc = _dot(w, w), _dot(D, w), _dot(D, D) - d * d
+    disc = bb * bb - aa * cc
+    if aa < 1e-300 or disc < 0:
+        return 1.0
+    alphas = ((-bb + math.sqrt(disc)) / aa, (-bb - math.sqrt(disc)) / aa)
+    return min(alphas, key=lambda alpha: abs(alpha - 1.0))
 
 
 @dc.dataclass
@@ -657,8 +837,9 @@ def solve_steps_exact(
 
     Algorithm 2 solves a level's steps at once, and most of them are answered by their midpoints
     (already d apart and on their sides of the fence). Those whose midpoints pass that test by
-    more than rounding (``_CLEAR``) are answered together; every other step goes through
-    ``solve_step_exact``'s own code. The points are the same, to the bit.
+    more than rounding (``_CLEAR``: gap^2 - d^2 > _CLEAR (gap^2 + d^2), and as much on each side
+    of the fence) are answered together; every other step goes through ``solve_step_exact``'s
+    own code. The points are the same, to the bit.
 
     Args:
         s1, e1, s2, e2: Start and end positions of arm 1's and arm 2's end effector, shape (K, 3).
@@ -671,20 +852,19 @@ def solve_steps_exact(
     points = [np.asarray(p, dtype=float).reshape(-1, 3) for p in (s1, e1, s2, e2)]
     if len({len(p) for p in points}) != 1:
         raise ValueError(f"steps: s1, e1, s2, e2 must hold as many points, got {[len(p) for p in points]}")
-    if not all(np.isfinite(p).all() for p in points):
+    if not np.isfinite(np.concatenate(points)).all():
         raise ValueError("steps: start and end points must be finite")
     if not (math.isfinite(d) and d >= 0):
         raise ValueError(f"steps: the minimum distance d must be finite and >= 0, got {d}")
     s1, e1, s2, e2 = points
     fence = None if geofence is None else _fence_terms(geofence)
     m1, m2 = 0.5 * (s1 + e1), 0.5 * (s2 + e2)
-    gap2 = np.sum((m1 - m2) ** 2, axis=1)
-    clear = gap2 - d * d > _CLEAR * (gap2 + d * d)
-    if fence is not None:
+    gap = m1 - m2
+    clear = np.einsum("ij,ij->i", gap, gap) > d * d * ((1.0 + _CLEAR) / (1.0 - _CLEAR))
+    if fence is not None:  # each side's slack is at least _CLEAR * (1 + |c| + margin + |m_i|_1)
         n, c, margin = fence
-        scale = 1.0 + abs(c) + margin
-        clear &= m1 @ n - (c + margin) > _CLEAR * (scale + np.abs(m1).sum(axis=1))
-        clear &= (c - margin) - m2 @ n > _CLEAR * (scale + np.abs(m2).sum(axis=1))
+        slack = _CLEAR * (1.0 + abs(c) + margin + 3.0 * max(np.abs(m1).max(), np.abs(m2).max()))
+        clear &= (m1 @ n > c + margin + slack) & (m2 @ n < c - margin - slack)
     p1, p2 = m1.copy(), m2.copy()
     reasons: list[str | None] = [None] * len(m1)
     for k in np.flatnonzero(~clear):
