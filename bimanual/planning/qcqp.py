@@ -616,9 +616,10 @@ def _enumerated_points(
         return red
     best, best_cost = None, math.inf
     faces = [()] + [(j,) for j in range(len(red.rows))] + ([(0, 1)] if len(red.rows) == 2 else [])
+    face_bounds = {face: _face_bound(red, face) for face in faces}
     bounds: dict[tuple[int, ...], float] = {}  # sorted so: a face comes after those it lies in
-    for active in sorted(faces, key=lambda face: _face_bound(red, face)):
-        bound = max([_face_bound(red, active)] + [b for face, b in bounds.items() if set(face) <= set(active)])
+    for active in sorted(faces, key=face_bounds.__getitem__):
+        bound = max([face_bounds[active]] + [b for face, b in bounds.items() if set(face) <= set(active)])
         if bound >= best_cost - 1e-14:  # no point of this face can do better
             continue
         candidates, bounds[active] = _face(red, active)
@@ -741,7 +742,8 @@ def _sphere_optimum(
     m2 = [0.5 * (s + e) for s, e in zip(s2, e2)]
     D = [a - b for a, b in zip(m1, m2)]
     u1, u2 = [e - s for s, e in zip(s1, e1)], [e - s for s, e in zip(s2, e2)]
-    if _dot(D, D) >= d * d - _INSIDE or min(_dot(u1, u1), _dot(u2, u2)) <= 1e-18:
+    gap2 = _dot(D, D)  # at least the largest eigenvalue's term a_0^2
+    if not _TOP < gap2 < d * d - _INSIDE or min(_dot(u1, u1), _dot(u2, u2)) <= 1e-18:
         return None
     n1, n2 = _unit(u1), _unit(u2)
     eigen = _eigenpairs(n1, n2)
@@ -856,8 +858,14 @@ def solve_steps_exact(
         raise ValueError("steps: start and end points must be finite")
     if not (math.isfinite(d) and d >= 0):
         raise ValueError(f"steps: the minimum distance d must be finite and >= 0, got {d}")
-    s1, e1, s2, e2 = points
-    fence = None if geofence is None else _fence_terms(geofence)
+    return _solve_steps(*points, d, None if geofence is None else _fence_terms(geofence))
+
+
+def _solve_steps(
+    s1: np.ndarray, e1: np.ndarray, s2: np.ndarray, e2: np.ndarray, d: float, fence: tuple[np.ndarray, float, float] | None
+) -> StepBatch:
+    """``solve_steps_exact`` of checked inputs: float arrays (K, 3), d finite and >= 0, the
+    geofence as its ``_fence_terms`` (None: no fence)."""
     m1, m2 = 0.5 * (s1 + e1), 0.5 * (s2 + e2)
     gap = m1 - m2
     clear = np.einsum("ij,ij->i", gap, gap) > d * d * ((1.0 + _CLEAR) / (1.0 - _CLEAR))

@@ -25,6 +25,7 @@ step L.
 from __future__ import annotations
 
 import dataclasses as dc
+import math
 from collections.abc import Callable
 
 import numpy as np
@@ -32,7 +33,7 @@ from pydrake.geometry import Box, Meshcat, Rgba, Sphere
 from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.trajectories import PiecewisePolynomial, PiecewisePose
 
-from bimanual.planning.qcqp import Plane, StepResult, solve_step_exact, solve_steps_exact
+from bimanual.planning.qcqp import Plane, StepResult, _fence_terms, _solve_steps, solve_step_exact
 
 Step = Callable[..., StepResult]  # step(s1, e1, s2, e2, d, geofence) -> StepResult
 
@@ -133,8 +134,7 @@ def _poses(X_start: RigidTransform, X_end: RigidTransform, times: np.ndarray, p:
 
 def _same_turn(X_a1: RigidTransform, X_b1: RigidTransform, X_a2: RigidTransform, X_b2: RigidTransform) -> bool:
     """Tells whether two arms turn alike: the same start and the same end rotation, to the bit."""
-    return bool(np.array_equal(X_a1.rotation().matrix(), X_a2.rotation().matrix())
-                and np.array_equal(X_b1.rotation().matrix(), X_b2.rotation().matrix()))
+    return X_a1.rotation().IsExactlyEqualTo(X_a2.rotation()) and X_b1.rotation().IsExactlyEqualTo(X_b2.rotation())
 
 
 def _check_times(t_start: float, t_end: float) -> None:
@@ -170,12 +170,18 @@ def plan_recursive(
     _check_times(t_start, t_end)
     p1 = np.array([X_start1.translation(), X_end1.translation()])
     p2 = np.array([X_start2.translation(), X_end2.translation()])
+    if step is solve_step_exact and depth > 0:  # solve_steps_exact's checks, once for all levels
+        if not (np.isfinite(p1).all() and np.isfinite(p2).all()):
+            raise ValueError(f"plan: start and end positions must be finite, got {p1.tolist()}, {p2.tolist()}")
+        if not (math.isfinite(d) and d >= 0):
+            raise ValueError(f"plan: the minimum distance d must be finite and >= 0, got {d}")
+        fence = None if geofence is None else _fence_terms(geofence)
     for level in range(1, int(depth) + 1):
         n = len(p1)
         new1, new2 = np.empty((2 * n - 1, 3)), np.empty((2 * n - 1, 3))
         new1[::2], new2[::2] = p1, p2
         if step is solve_step_exact:  # the level's steps at once: the same points, faster
-            batch = solve_steps_exact(p1[:-1], p1[1:], p2[:-1], p2[1:], d, geofence)
+            batch = _solve_steps(p1[:-1], p1[1:], p2[:-1], p2[1:], d, fence)
             failed = [i for i, reason in enumerate(batch.reasons) if reason is not None]
             if failed:
                 raise PlanningError(level, failed[0], batch.reasons[failed[0]])
