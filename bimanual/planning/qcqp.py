@@ -20,9 +20,12 @@ Two solvers return the same ``StepResult``:
   and, where it is too close, every KKT point on the sphere |p1 - p2| = d comes from a 1-D
   "secular" equation (as in the trust-region subproblem) solved by bracketing, including the
   degenerate ("hard") cases where whole circles of points tie. The best feasible candidate is
-  the global optimum. ``solve_steps_exact`` solves many steps with one d and geofence, as
-  Algorithm 2 does at each level: the steps answered by their midpoints together, the others
-  each by the same code.
+  the global optimum. Most steps need none of that: when the sphere's own global optimum (one
+  root of the secular equation, above its largest pole) keeps both arms off the fence, it is the
+  answer, and ``_sphere_optimum`` computes it in closed form (the same points, to rounding); the
+  enumeration answers the rest. ``solve_steps_exact`` solves many steps with one d and
+  geofence, as Algorithm 2 does at each level: the steps answered by their midpoints together,
+  the others each by the same code.
 
 The geofence is any ``bimanual.planning.geofence.Plane`` (e.g. ``geofence_between`` of the two arm
 bases, re-exported here) or a ``Geofence``, the same plane with a margin; None means no fence.
@@ -873,7 +876,7 @@ def _solve_steps(
         n, c, margin = fence
         slack = _CLEAR * (1.0 + abs(c) + margin + 3.0 * max(np.abs(m1).max(), np.abs(m2).max()))
         clear &= (m1 @ n > c + margin + slack) & (m2 @ n < c - margin - slack)
-    p1, p2 = m1.copy(), m2.copy()
+    p1, p2 = m1, m2  # the midpoints, where the other steps write their points
     reasons: list[str | None] = [None] * len(m1)
     for k in np.flatnonzero(~clear):
         found = _exact_points(s1[k], e1[k], s2[k], e2[k], d, fence)
