@@ -37,9 +37,11 @@ class SignalingParams:
 
     Attributes:
         arm: The controllers' settings (``HandoverParams``), the same for both.
-        controller_types: (arm name, controller class) pairs: those arms get that class (a subclass of
-            ``HandoverArmController``, e.g. one whose RECEIVER takes its next mode from a course
-            exercise's policy) instead of ``HandoverArmController``.
+        controller_types: (arm name, controller class) pairs: those arms get that class instead of
+            ``HandoverArmController``: a subclass (e.g. one whose RECEIVER takes its next mode from a
+            course exercise's policy) or a class of its own with its constructor, its ports and the
+            attributes the design reads (``bin_cameras``, ``zone_cameras``, ``arm``, ``record``,
+            ``memory``), like notebook 06's minimal controller.
     """
 
     arm: HandoverParams = HandoverParams()
@@ -150,7 +152,8 @@ def add_arm_controller(builder: DiagramBuilder, station: Diagram, scenario: Scen
         workspace: The arm's workspace (``arm_workspaces``).
         rng: The trial's random generator: the controller's own generator is seeded from it.
         params: The controller's settings.
-        controller_type: The controller's class (a subclass changes what the arm does).
+        controller_type: The controller's class (one with ``HandoverArmController``'s constructor and
+            ports changes what the arm does).
 
     Returns:
         The controller.
