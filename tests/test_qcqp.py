@@ -504,3 +504,11 @@ def _plannable(case: tuple) -> bool:
     except PlanningError:
         return False
     return True
+
+
+def test_a_plan_rejects_a_bad_distance_or_position():
+    start, end = RigidTransform([0.5, 0.3, 0.6]), RigidTransform([0.5, -0.3, 0.6])
+    with pytest.raises(ValueError, match="minimum distance d must be finite and >= 0, got nan"):
+        plan_recursive(start, end, end, start, 3, 0.0, 1.0, float("nan"))
+    with pytest.raises(ValueError, match="start and end positions must be finite"):
+        plan_recursive(RigidTransform([np.inf, 0.0, 0.0]), end, end, start, 3, 0.0, 1.0, D)
