@@ -296,13 +296,100 @@ def test_cloud_checks_decide_as_every_point_in_every_frame(seed):
     fast_ok, fast_closing = checks.feasible(R, p)
     np.testing.assert_array_equal(fast_ok, ok)
     np.testing.assert_array_equal(fast_closing, closing[ok])
-    few = np.flatnonzero(ok)[:3]  # few poses: only the points within reach are tested
+    few = np.flatnonzero(ok)[:3]
     few_ok, few_closing = checks.feasible(R[few], p[few])
     np.testing.assert_array_equal(few_ok, ok[few])
     np.testing.assert_array_equal(few_closing, closing[few][ok[few]])
-    assert len(checks._within_reach(R[few], p[few])) < 0.7 * len(p_WP)
+    unsampled_ok, unsampled_closing = checks.feasible(R, p, sample=False)
+    np.testing.assert_array_equal(unsampled_ok, ok)
+    np.testing.assert_array_equal(unsampled_closing, closing[ok])
+    fast_collide, fast_closing = checks.masks(R, p)
+    np.testing.assert_array_equal(fast_collide, collide)
+    np.testing.assert_array_equal(fast_closing, closing)
     np.testing.assert_array_equal(cloud_feasible(R, p, p_WP, gripper, params)[1], closing)
     assert not (checks.touch_sample(R, p) & ~collide).any()  # a sampled touch is a touch
+    none_collide, none_closing = checks.masks(R[:0], p[:0])
+    assert none_collide.shape == (0,) and none_closing.shape == (0, len(p_WP))
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_grid_checks_decide_as_every_point_in_every_frame_on_random_poses(seed):
+    """Poses of every orientation near a noisy cloud, cells of several sizes: the grid's pairs
+    give the dense masks to the bit (points on cell borders and box faces included)."""
+    from bimanual.skills.grasping import CloudChecks
+
+    rng = np.random.default_rng(seed)
+    cloud = box_surface_cloud([0.06, 0.12, 0.08], RigidTransform(RollPitchYaw(*rng.uniform(-1, 1, 3)), [0.3, 0, 0.1]))
+    p_WP = cloud.xyzs().T.astype(float) + rng.normal(scale=0.002, size=(cloud.size(), 3))
+    p_WP[:50] = np.round(p_WP[:50] / 0.015) * 0.015  # on cell corners
+    gripper, params = open_gripper(), GraspParams()
+    R = np.array([RollPitchYaw(*a).ToRotationMatrix().matrix() for a in rng.uniform(-np.pi, np.pi, (60, 3))])
+    p = p_WP[rng.integers(len(p_WP), size=60)] - R @ gripper.pad_center_G + rng.normal(scale=0.02, size=(60, 3))
+    collide, closing = _reference_masks(R, p, p_WP, gripper, params)
+    assert 5 <= collide.sum() <= 55 and closing.sum() > 100  # both verdicts, points between the pads
+    for cell in (0.005, 0.015, 0.05):
+        fast_collide, fast_closing = CloudChecks(p_WP, gripper, params, cell=cell).masks(R, p)
+        np.testing.assert_array_equal(fast_collide, collide)
+        np.testing.assert_array_equal(fast_closing, closing)
+
+
+def test_point_grid_holds_every_point_once_in_its_cell():
+    from bimanual.skills.grasping import _PointGrid
+
+    p_WP = np.random.default_rng(5).uniform(-0.2, 0.3, (700, 3))
+    grid = _PointGrid(p_WP, 0.04)
+    assert sorted(grid.members) == list(range(len(p_WP))) and grid.count.sum() == len(p_WP)
+    cell = np.repeat(np.arange(len(grid.count)), grid.count)
+    centers = grid.centers.T.astype(float)[cell]
+    assert np.all(np.abs(p_WP[grid.members] - centers) <= 0.02 + 1e-6)
+    m, n = grid.points_of(np.array([0, 0, 3]), np.array([1, 4, 1]))
+    assert list(m) == [0] * (grid.count[1] + grid.count[4]) + [3] * grid.count[1]
+    assert set(n[m == 3]) == set(grid.members[grid.start[1]:grid.start[1] + grid.count[1]])
+    assert len(_PointGrid(np.zeros((0, 3)), 0.04).count) == 0
+
+
+def test_pair_coordinates_equal_the_dense_coordinates_to_the_bit():
+    from bimanual.skills.grasping import _coordinates, _pair_coordinates, _pair_order_holds
+
+    assert _pair_order_holds()
+    rng = np.random.default_rng(3)
+    R = rng.normal(size=(50, 3, 3)).astype(np.float32)
+    offset, P = rng.normal(size=(3, 50)).astype(np.float32), rng.normal(size=(3, 400)).astype(np.float32)
+    m, n = np.sort(rng.integers(50, size=3000)), rng.integers(400, size=3000)
+    np.testing.assert_array_equal(_pair_coordinates(R, offset, P, m, n), _coordinates(R, offset, P)[:, m, n])
+
+
+def test_cloud_arrays_drop_rows_without_finite_points_and_normals():
+    from bimanual.skills.grasping import _cloud_arrays
+
+    cloud = box_surface_cloud([0.05, 0.05, 0.05], spacing=0.01)
+    xyz, normals = cloud.mutable_xyzs(), cloud.mutable_normals()
+    xyz[0, 3], normals[2, 7], normals[:, 9] = np.nan, np.inf, 0.0
+    p_WP, n_WP = cloud.xyzs().T.astype(float), cloud.normals().T.astype(float)
+    keep = np.all(np.isfinite(p_WP), axis=1) & np.all(np.isfinite(n_WP), axis=1)
+    keep &= np.linalg.norm(n_WP, axis=1) > 0.5
+    for rows in (None, np.arange(cloud.size()) % 3 > 0):
+        mask = keep if rows is None else keep & rows
+        p, n = _cloud_arrays(cloud, rows)
+        np.testing.assert_array_equal(p, p_WP[mask])
+        np.testing.assert_array_equal(n, n_WP[mask] / np.linalg.norm(n_WP[mask], axis=1, keepdims=True))
+    p, n = _cloud_arrays(box_surface_cloud([0.05, 0.05, 0.05], spacing=0.01))  # nothing to drop
+    assert len(p) == cloud.size() and np.allclose(np.linalg.norm(n, axis=1), 1.0)
+
+
+def test_points_in_boxes_is_the_plain_box_test():
+    from bimanual.skills.perception import points_in_boxes
+
+    rng = np.random.default_rng(4)
+    p_WP = rng.uniform(-0.3, 0.3, (2000, 3))
+    boxes = [Box(RigidTransform(RollPitchYaw(*rng.uniform(-1, 1, 3)), rng.uniform(-0.1, 0.1, 3)), rng.uniform(0.05, 0.3, 3))
+             for _ in range(3)]
+    expected = np.zeros(len(p_WP), dtype=bool)
+    for box in boxes:
+        p_BP = box.X_WB.inverse().multiply(p_WP.T).T
+        expected |= np.all(np.abs(p_BP) <= 0.5 * np.asarray(box.size) + 0.01, axis=1)
+    assert 100 < expected.sum() < 1900
+    np.testing.assert_array_equal(points_in_boxes(p_WP, boxes, 0.01), expected)
 
 
 def test_float32_bounds_decide_as_the_float64_bounds():
@@ -337,3 +424,4 @@ def test_closing_extent_and_pairs_equal_the_dense_computation():
     np.testing.assert_array_equal(hi, np.where(closing, x, -np.inf).max(axis=1))
     for m, n in zip(nonzero_pairs(closing), np.nonzero(closing)):
         np.testing.assert_array_equal(m, n)
+    np.testing.assert_array_equal(closing_extent(R, p_WG, closing, p_WP, nonzero_pairs(closing))[0], lo)

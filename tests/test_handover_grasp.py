@@ -523,3 +523,87 @@ def test_the_split_gives_the_givers_arm_behind_its_palm_to_the_giver(station_sce
     in_front = X.multiply(np.array([[0.0, palm_front + 0.08, 0.0]]).T).T
     mask = giver_mask(np.vstack([behind, in_front]), X, scene.giver_opening)
     assert list(mask) == [True, True, False]
+
+
+# ---------------------------------------------------------------------------------------------
+# The fast checks decide exactly as their plain reference computations
+
+
+def _station_candidates(scene, cloud, seed: int, count: int = 100):
+    """Seeded candidates of the station scene, and the split's object and giver points."""
+    from bimanual.skills.grasping import _cloud_arrays
+    from bimanual.skills.handover_grasp import candidate_poses
+
+    params = HandoverGraspParams()
+    on_giver = giver_mask(cloud.xyzs().T, scene.X_WG_giver, scene.giver_opening, margin=params.split_margin)
+    p_WO, n_WO = _cloud_arrays(cloud, ~on_giver)
+    p_WL = cloud.xyzs().T[on_giver].astype(float)
+    index = np.random.default_rng(seed).integers(len(p_WO), size=count)
+    R_WG, p_WG = candidate_poses(p_WO[index], n_WO[index], open_gripper(), params)
+    return R_WG, p_WG, p_WO, n_WO, p_WL, index
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_candidate_checks_decide_as_every_point_in_every_frame(station_scene, seed):
+    from bimanual.skills.grasping import _box_tests, _inside, points_in_gripper_frames, scene_free
+    from bimanual.skills.handover_grasp import check_handover_candidates, handover_hull, reaches_into_hull
+
+    scene, cloud = station_scene
+    params, gripper = HandoverGraspParams(), open_gripper()
+    R_WG, p_WG, p_WO, _, p_WL, _ = _station_candidates(scene, cloud, seed)
+    giver = gripper_boxes(scene.X_WG_giver, wsg_gripper_model(0.5 * scene.giver_opening))
+    rejections, closing = check_handover_candidates(R_WG, p_WG, p_WO, p_WL, scene.X_WG_giver, giver, gripper, params)
+    xyz = points_in_gripper_frames(R_WG, p_WG, np.concatenate([p_WO, p_WL]))  # every point, every frame
+    abs_xyz = [np.abs(xyz[0]), None, np.abs(xyz[2])]
+    touching = np.zeros(xyz.shape[1:], dtype=bool)
+    for bounds, mirror in _box_tests(gripper.swept(params.approach_distance)):
+        touching |= _inside(xyz, abs_xyz, bounds, mirror)
+    between = _inside(xyz, abs_xyz, gripper.closing_G)
+    n = len(p_WO)
+    np.testing.assert_array_equal(rejections["collision"], touching.any(axis=1))
+    np.testing.assert_array_equal(rejections["between_fingers"], between[:, n:].any(axis=1))
+    np.testing.assert_array_equal(rejections["few_points"], between[:, :n].sum(axis=1) < params.min_points)
+    np.testing.assert_array_equal(closing, between[:, :n])
+    scene_params = params.grasp_params()
+    np.testing.assert_array_equal(rejections["scene"], ~scene_free(R_WG, p_WG, gripper, scene_params, giver, 0.0))
+    hull = handover_hull(p_WO, scene.X_WG_giver, params)
+    np.testing.assert_array_equal(rejections["object_hull"], reaches_into_hull(R_WG, p_WG, gripper, hull, 0.002))
+    for name in ("collision", "between_fingers", "scene"):
+        assert rejections[name].any() and not rejections[name].all()
+
+
+def test_hull_check_samples_the_boxes_as_box_samples_does(station_scene):
+    from bimanual.skills.grasping import rotated
+    from bimanual.skills.handover_grasp import box_samples, handover_hull, reaches_into_hull
+
+    scene, cloud = station_scene
+    R_WG, p_WG, p_WO, _, _, _ = _station_candidates(scene, cloud, 4)
+    gripper = open_gripper()
+    hull = handover_hull(p_WO, scene.X_WG_giver, HandoverGraspParams())
+    p_WQ = p_WG[:, None] + rotated(R_WG, box_samples(gripper.boxes_G))
+    signed = np.max(p_WQ @ hull.normals.T + hull.offsets, axis=-1)  # every sample, every facet
+    expected = np.any(signed < -0.002, axis=1)
+    assert expected.any() and not expected.all()
+    np.testing.assert_array_equal(reaches_into_hull(R_WG, p_WG, gripper, hull, 0.002), expected)
+
+
+def test_face_shares_count_as_every_pair(station_scene):
+    scene, cloud = station_scene
+    _, _, p_WO, n_WO, _, index = _station_candidates(scene, cloud, 5)
+    p_WS, n_WS = p_WO[index], n_WO[index]
+    radius, angle = 0.01, np.deg2rad(25.0)
+    near = np.linalg.norm(p_WS[:, None] - p_WO[None], axis=2) <= radius  # every pair
+    alike = near & ((n_WS @ n_WO.T) >= np.cos(angle))
+    expected = alike.sum(axis=1) / near.sum(axis=1)
+    shares = face_shares(p_WS, n_WS, p_WO, n_WO, radius, angle)
+    np.testing.assert_array_equal(shares, expected)
+    assert (shares < 0.9).any() and (shares == 1.0).any()
+
+
+def test_object_centre_is_the_box_around_the_points_and_their_mirror_images(station_scene):
+    from bimanual.skills.handover_grasp import object_center
+
+    scene, cloud = station_scene
+    _, _, p_WO, _, _, _ = _station_candidates(scene, cloud, 0)
+    both = np.concatenate([p_WO, mirrored(p_WO, scene.X_WG_giver)])
+    np.testing.assert_array_equal(object_center(p_WO, scene.X_WG_giver), 0.5 * (both.min(axis=0) + both.max(axis=0)))

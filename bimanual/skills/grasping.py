@@ -304,14 +304,15 @@ def select_grasp(
         return GraspResult.none(f"the target has {len(p_WT)} points with normals, fewer than {params.min_points}")
     a_W = None if approach_W is None else _unit(np.asarray(approach_W, dtype=float))
     R_WG, p_WG = sample_candidates(p_WT, n_WT, rng, num_candidates, gripper, params, a_W)
-    index, roll, closing = first_feasible_rolls(R_WG, p_WG, p_WP, gripper, params, obstacles, floor_z)
+    checks = CloudChecks(p_WP, gripper, params)  # one grid of the cloud for every check below
+    index, roll, closing = first_feasible_rolls(R_WG, p_WG, p_WP, gripper, params, obstacles, floor_z, checks)
     if len(index) == 0:
         return GraspResult.none("no candidate is collision-free with enough points between the fingers", num_candidates)
     R, p = R_WG[index, roll], p_WG[index, roll]
     if params.deepen:
-        p, closing = deepen_candidates(R, p, closing, p_WP, gripper, params, obstacles, floor_z)
+        p, closing = deepen_candidates(R, p, closing, p_WP, gripper, params, obstacles, floor_z, checks)
     if params.center:
-        p, closing = center_candidates(R, p, closing, p_WP, gripper, params, obstacles, floor_z)
+        p, closing = center_candidates(R, p, closing, p_WP, gripper, params, obstacles, floor_z, checks)
     terms = cost_terms(R, p, closing, p_WP, n_WP, gripper, a_W, prefer, params.object_radius, p_WT)
     return _result(R, p, closing, terms, params, num_candidates, p_WP)
 
@@ -329,9 +330,13 @@ def _cloud_arrays(cloud: PointCloud, rows: np.ndarray | None = None) -> tuple[np
     n_WP = cloud.normals().T.astype(float)
     if rows is not None:
         p_WP, n_WP = p_WP[rows], n_WP[rows]
-    keep = np.all(np.isfinite(p_WP), axis=1) & np.all(np.isfinite(n_WP), axis=1)
-    keep &= np.linalg.norm(n_WP, axis=1) > 0.5
-    return p_WP[keep], n_WP[keep] / np.linalg.norm(n_WP[keep], axis=1, keepdims=True)
+    length = np.linalg.norm(n_WP, axis=1)
+    keep = length > 0.5  # False for NaN; the points' coordinates below, axis by axis
+    for axis in range(3):
+        keep &= np.isfinite(p_WP[:, axis]) & np.isfinite(n_WP[:, axis])
+    if keep.all():  # the usual case: no copies
+        return p_WP, n_WP / length[:, None]
+    return p_WP[keep], n_WP[keep] / length[keep][:, None]
 
 
 def _unit(v: np.ndarray) -> np.ndarray:
@@ -410,6 +415,7 @@ def first_feasible_rolls(
     params: GraspParams,
     obstacles: Sequence[Box] = (),
     floor_z: float | None = 0.0,
+    checks: CloudChecks | None = None,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Finds each candidate's first feasible roll (placement), trying them in order.
 
@@ -425,6 +431,7 @@ def first_feasible_rolls(
         params: Search settings.
         obstacles: Scene boxes.
         floor_z: Floor height, or None.
+        checks: The cloud checks of ``p_WP`` (default: made here).
 
     Returns:
         (index, roll, closing): the feasible candidates, their first feasible roll, and which
@@ -433,7 +440,7 @@ def first_feasible_rolls(
     K, R = p_WG.shape[:2]
     free = scene_free(R_WG.reshape(-1, 3, 3), p_WG.reshape(-1, 3), gripper, params, obstacles, floor_z)
     free = free.reshape(K, R)
-    checks = CloudChecks(p_WP, gripper, params)
+    checks = checks or CloudChecks(p_WP, gripper, params)
     roll = np.full(K, -1)
     closing = np.zeros((K, len(p_WP)), dtype=bool)
     first = 0
@@ -457,6 +464,8 @@ def check_candidates(
     params: GraspParams,
     obstacles: Sequence[Box] = (),
     floor_z: float | None = 0.0,
+    checks: CloudChecks | None = None,
+    sample: bool = True,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Checks poses against the scene and the cloud.
 
@@ -468,6 +477,8 @@ def check_candidates(
         params: Search settings (margins, approach distance, fewest points).
         obstacles: Scene boxes.
         floor_z: Floor height, or None.
+        checks: The cloud checks of ``p_WP`` (default: made here).
+        sample: Try a sample of the cloud first (``CloudChecks.feasible``).
 
     Returns:
         (feasible, closing): feasible mask, shape (M,), and which points lie between the
@@ -476,7 +487,8 @@ def check_candidates(
     feasible = scene_free(R_WG, p_WG, gripper, params, obstacles, floor_z)
     closing = np.zeros((len(p_WG), len(p_WP)), dtype=bool)
     index = np.flatnonzero(feasible)
-    ok, closing[index[ok]] = CloudChecks(p_WP, gripper, params).feasible(R_WG[index], p_WG[index])
+    checks = checks or CloudChecks(p_WP, gripper, params)
+    ok, closing[index[ok]] = checks.feasible(R_WG[index], p_WG[index], sample)
     feasible[index[~ok]] = False
     return feasible, closing
 
@@ -498,10 +510,12 @@ class CloudChecks:
 
     A pose is infeasible if one point touches its swept gripper, and most poses touch a dozen
     points or more, so every ``stride``-th point of the cloud finds most collisions
-    (``touch_sample``); the poses it clears are checked on the points within reach of the
-    gripper (a ball around its boxes), which settles them and gives their points between the
-    pads (``feasible``). Each pair (pose, point) is tested as ``_cloud_masks`` tests it (the
-    same float32 coordinates, ``_coordinates``), so the verdicts are ``cloud_feasible``'s.
+    (``touch_sample``). The exact check (``masks``, and ``feasible`` for the poses the sample
+    clears) tests only the points near each pose: the cloud is bucketed in cubic cells
+    (``_PointGrid``), a cell's points are tested for a pose only if the cell's centre lies in one
+    of the pose's boxes grown by the cell's half diagonal, and those (pose, point) pairs are
+    tested one by one. Each pair is tested as ``_cloud_masks`` tests it (the same float32
+    coordinates, ``_pair_coordinates``), so the verdicts are ``cloud_feasible``'s.
 
     Args:
         p_WP: The cloud's points, shape (N, 3).
@@ -509,21 +523,30 @@ class CloudChecks:
         params: Approach distance and fewest points between the pads.
         stride: Spacing of the sample's points.
         block: Pairs (pose, point) tested at once (bounds the temporaries).
+        cell: The grid's cell size (m). Measured on the bin and hand-over clouds (100
+            candidates): 1.5 cm leaves about 8% of the pairs to test; smaller cells leave fewer
+            but cost more in the cells' own test.
     """
 
     def __init__(self, p_WP: np.ndarray, gripper: GripperModel, params: GraspParams, stride: int = 8,
-                 block: int = 1 << 16):
+                 block: int = 1 << 16, cell: float = 0.015):
         self.p_WP = np.asarray(p_WP, dtype=float)
         self.gripper, self.params = gripper, params
         self._P = np.ascontiguousarray(self.p_WP.T, dtype=np.float32)
-        self._coordinates = np.ascontiguousarray(self.p_WP.T)
         self._samples = [np.ascontiguousarray(self._P[:, ::s]) for s in (4 * stride, stride) if len(self.p_WP) >= 8 * s]
         self._plan = _BoxPlan.of(gripper, params.approach_distance)
-        bounds = np.concatenate([gripper.swept(params.approach_distance), gripper.closing_G[None]])
-        lower, upper = bounds[:, 0].min(axis=0), bounds[:, 1].max(axis=0)
-        self._center_G = 0.5 * (lower + upper)
-        self._radius = float(np.linalg.norm(0.5 * (upper - lower))) + 1e-4  # beyond float32 rounding
+        self._cell = cell
         self._block = block
+
+    @functools.cached_property
+    def _grid(self) -> _PointGrid:
+        """The cloud's cells, and the test of which cells a pose's boxes may reach."""
+        return _PointGrid(self.p_WP, self._cell)
+
+    @functools.cached_property
+    def _cell_plan(self) -> _BoxPlan:
+        """The box tests grown by a cell's half diagonal (and a margin far beyond float32 rounding)."""
+        return _BoxPlan.of(self.gripper, self.params.approach_distance, grow=0.5 * np.sqrt(3.0) * self._cell + 1e-4)
 
     def touch_sample(self, R_WG: np.ndarray, p_WG: np.ndarray) -> np.ndarray:
         """Returns which poses touch one of the sampled points (so they are infeasible), shape (M,).
@@ -540,67 +563,151 @@ class CloudChecks:
             touch[rows] = touching.any(axis=1)
         return touch
 
-    def feasible(self, R_WG: np.ndarray, p_WG: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def feasible(self, R_WG: np.ndarray, p_WG: np.ndarray, sample: bool = True) -> tuple[np.ndarray, np.ndarray]:
         """Returns ``cloud_feasible``'s verdict, and the closing masks of the feasible poses only.
 
         Args:
             R_WG: Rotations, shape (M, 3, 3).
             p_WG: Positions, shape (M, 3).
+            sample: Settle the poses that touch a sampled point first (``touch_sample``): worth
+                it where many poses collide, wasted where few do.
 
         Returns:
             (ok, closing): shape (M,), and which points lie between the pads of each feasible
             pose, in order, shape (number of feasible poses, N).
         """
         ok = np.zeros(len(p_WG), dtype=bool)
-        rows = np.flatnonzero(~self.touch_sample(R_WG, p_WG))
-        if len(rows) == 0:
-            return ok, np.zeros((0, len(self.p_WP)), dtype=bool)
-        columns = self._within_reach(R_WG[rows], p_WG[rows])
-        R, offset = _frames_f32(R_WG[rows], p_WG[rows])
-        touching, between = self.classify(R, offset, None if columns is None else np.take(self._P, columns, axis=1))
-        good = ~touching.any(axis=1) & (np.count_nonzero(between, axis=1) >= self.params.min_points)
+        rows = np.flatnonzero(~self.touch_sample(R_WG, p_WG)) if sample else np.arange(len(p_WG))
+        collide, closing = self.masks(R_WG[rows], p_WG[rows])
+        good = ~collide & (np.count_nonzero(closing, axis=1) >= self.params.min_points)
         ok[rows[good]] = True
-        if columns is None:
-            return ok, between[good]
-        closing = np.zeros((int(good.sum()), len(self.p_WP)), dtype=bool)
-        closing[:, columns] = between[good]
-        return ok, closing
+        return ok, closing[good]
 
     def masks(self, R_WG: np.ndarray, p_WG: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Returns ``_cloud_masks``' (collide, closing) of every pose with the whole cloud."""
-        R, offset = _frames_f32(R_WG, p_WG)
-        touching, closing = self.classify(R, offset)
-        return touching.any(axis=1), closing
+        """Returns ``_cloud_masks``' (collide, closing) of every pose with the whole cloud.
 
-    def classify(self, R: np.ndarray, offset: np.ndarray, columns: np.ndarray | None = None
-                 ) -> tuple[np.ndarray, np.ndarray]:
+        Returns:
+            (collide, closing): shape (M,) and (M, N).
+        """
+        if len(R_WG) == 0:
+            return np.zeros(0, dtype=bool), np.zeros((0, len(self.p_WP)), dtype=bool)
+        R, offset = _frames_f32(R_WG, p_WG)
+        if not _pair_order_holds():  # pairs would not be tested to the bit: every pair, densely
+            touching, closing = self.classify(R, offset)
+            return touching.any(axis=1), closing
+        cell_touching, cell_between = self.classify(R, offset, self._grid.centers, self._cell_plan)
+        m, n = self._grid.points_of(*nonzero_pairs(cell_touching | cell_between))
+        touching, between = self._plan.classify(_pair_coordinates(R, offset, self._P, m, n))
+        collide = np.zeros(len(R), dtype=bool)
+        collide[m[touching]] = True
+        closing = np.zeros((len(R), len(self.p_WP)), dtype=bool)
+        closing[m[between], n[between]] = True
+        return collide, closing
+
+    def classify(self, R: np.ndarray, offset: np.ndarray, columns: np.ndarray | None = None,
+                 plan: _BoxPlan | None = None) -> tuple[np.ndarray, np.ndarray]:
         """Returns (touching, between) of every pose with the points ``columns`` (float32, (3, C)).
 
         Runs a few poses at a time: arrays of more than about 100 kB are fresh memory from the
         system at every allocation (a page fault per 4 kB), smaller ones are reused.
+
+        Args:
+            R: Rotations in float32, shape (M, 3, 3).
+            offset: ``_frames_f32``'s origin terms, shape (3, M).
+            columns: The points (default: the whole cloud).
+            plan: The box tests (default: the gripper's).
         """
         P = self._P if columns is None else columns
+        plan = plan or self._plan
         touching = np.empty((len(R), P.shape[1]), dtype=bool)
         between = np.empty_like(touching)
         rows = max(1, self._block // max(P.shape[1], 1))
         for start in range(0, len(R), rows):
             part = slice(start, start + rows)
             xyz = _coordinates(R[part], offset[:, part], P)
-            touching[part], between[part] = self._plan.classify(xyz)
+            touching[part], between[part] = plan.classify(xyz)
         return touching, between
 
-    def _within_reach(self, R_WG: np.ndarray, p_WG: np.ndarray) -> np.ndarray | None:
-        """Returns the indices of the points within the boxes' bounding ball of any pose (None: all)."""
-        if len(p_WG) > 16:  # the balls of many poses cover most of the cloud
-            return None
-        centers = p_WG + R_WG @ self._center_G
-        near = np.zeros(len(self.p_WP), dtype=bool)
-        for center in centers:
-            squared = np.square(self._coordinates[0] - center[0])
-            squared += np.square(self._coordinates[1] - center[1])
-            squared += np.square(self._coordinates[2] - center[2])
-            near |= squared <= self._radius**2
-        return None if near.mean() > 0.7 else np.flatnonzero(near)
+
+class _PointGrid:
+    """A cloud's points bucketed in cubic cells of one size (``CloudChecks``' exact check).
+
+    Attributes:
+        centers: The centres of the cells that hold points, float32, shape (3, C).
+        members: The points' indices, cell by cell, shape (N,).
+        start: Where each cell's points begin in ``members``, shape (C,).
+        count: How many points each cell holds, shape (C,).
+    """
+
+    def __init__(self, p_WP: np.ndarray, cell: float):
+        index = np.floor(np.ascontiguousarray(p_WP.T) / cell).astype(np.int64)  # each point's cell, (3, N)
+        low = index.min(axis=1, keepdims=True) if index.shape[1] else np.zeros((3, 1), dtype=np.int64)
+        index -= low
+        size = index.max(axis=1) + 1 if index.shape[1] else np.ones(3, dtype=np.int64)
+        key = (index[0] * size[1] + index[1]) * size[2] + index[2]
+        self.members = np.argsort(key, kind="stable")
+        key = key[self.members]
+        self.start = np.flatnonzero(np.concatenate(([True], key[1:] != key[:-1]))) if len(key) else key
+        self.count = np.diff(np.append(self.start, len(key)))
+        corner = index[:, self.members[self.start]] + low
+        self.centers = np.ascontiguousarray((corner + 0.5) * cell, dtype=np.float32)
+
+    def points_of(self, m: np.ndarray, c: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Returns the pairs (pose, point) of every point in cell ``c[i]`` for pose ``m[i]``.
+
+        Args:
+            m: Poses, shape (Q,), in increasing order.
+            c: Their cells, shape (Q,).
+
+        Returns:
+            (poses, points): shape (P,) each, poses in increasing order.
+        """
+        count = self.count[c]
+        first = np.cumsum(count) - count  # where each cell's points begin in the output
+        position = np.arange(int(count.sum())) + np.repeat(self.start[c] - first, count)
+        return np.repeat(m, count), self.members[position]
+
+
+def _pair_coordinates(R: np.ndarray, offset: np.ndarray, P: np.ndarray, m: np.ndarray,
+                      n: np.ndarray) -> np.ndarray:
+    """Returns points ``n`` in the frames of poses ``m``, shape (3, Q), equal to the bit to
+    ``_coordinates(R, offset, P)[:, m, n]``.
+
+    numpy's float32 einsum of ``_coordinates`` sums the three products in order, (0 + 1) + 2,
+    and so does this (checked at first use, ``_pair_order_holds``).
+
+    Args:
+        R: Rotations in float32, shape (M, 3, 3).
+        offset: ``_frames_f32``'s origin terms, shape (3, M).
+        P: Points in float32, shape (3, N).
+        m: Poses, shape (Q,), in increasing order (their rows are repeated, not gathered).
+        n: Points, shape (Q,).
+    """
+    repeats = np.bincount(m, minlength=len(R))
+    R_m = np.repeat(R.reshape(len(R), 9).T, repeats, axis=1)  # row 3 j + a: R[m, j, a]
+    offset_m = np.repeat(offset, repeats, axis=1)
+    P_n = [np.take(P[j], n) for j in range(3)]
+    xyz = np.empty((3, len(m)), dtype=np.float32)
+    for a in range(3):
+        np.multiply(R_m[a], P_n[0], out=xyz[a])
+        xyz[a] += R_m[3 + a] * P_n[1]
+        xyz[a] += R_m[6 + a] * P_n[2]
+        xyz[a] -= offset_m[a]
+    return xyz
+
+
+@functools.cache
+def _pair_order_holds() -> bool:
+    """Tells whether ``_pair_coordinates`` equals ``_coordinates`` here, to the bit."""
+    rng = np.random.default_rng(0)
+    for poses, points in ((1, 5), (37, 101), (200, 333)):
+        R = rng.normal(size=(poses, 3, 3)).astype(np.float32)
+        offset = rng.normal(size=(3, poses)).astype(np.float32)
+        P = np.ascontiguousarray(rng.normal(size=(3, points)), dtype=np.float32)
+        m, n = nonzero_pairs(np.ones((poses, points), dtype=bool))
+        if not np.array_equal(_pair_coordinates(R, offset, P, m, n), _coordinates(R, offset, P).reshape(3, -1)):
+            return False
+    return True
 
 
 class _BoxPlan:
@@ -616,17 +723,25 @@ class _BoxPlan:
         self._boxes = [self._axis_tests(bounds, mirrored, atol) for bounds, mirrored in [*tests, (closing, False)]]
 
     @classmethod
-    @functools.lru_cache(maxsize=8)
+    @functools.lru_cache(maxsize=16)
     def _cached(cls, data: bytes, closing: bytes, shape: tuple[int, ...]) -> _BoxPlan:
         """Returns the plan of swept boxes and a closing box given as bytes (one per gripper shape)."""
         boxes = np.frombuffer(data).reshape(shape)
         return cls(_box_tests(boxes), np.frombuffer(closing).reshape(2, 3))
 
     @classmethod
-    def of(cls, gripper: GripperModel, approach_distance: float) -> _BoxPlan:
-        """Returns the plan of a gripper swept back by ``approach_distance`` (cached)."""
-        swept = np.ascontiguousarray(gripper.swept(approach_distance), dtype=float)
-        return cls._cached(swept.tobytes(), np.ascontiguousarray(gripper.closing_G, dtype=float).tobytes(), swept.shape)
+    def of(cls, gripper: GripperModel, approach_distance: float, grow: float = 0.0) -> _BoxPlan:
+        """Returns the plan of a gripper swept back by ``approach_distance`` (cached).
+
+        Args:
+            gripper: The gripper model.
+            approach_distance: How far back along -G_y its boxes are swept (m).
+            grow: Every box (and the closing box) grown by this on each side (m).
+        """
+        growth = np.array([-grow, grow])[:, None]
+        swept = np.ascontiguousarray(gripper.swept(approach_distance) + growth, dtype=float)
+        closing = np.ascontiguousarray(gripper.closing_G + growth, dtype=float)
+        return cls._cached(swept.tobytes(), closing.tobytes(), swept.shape)
 
     @staticmethod
     def _axis_tests(bounds: np.ndarray, mirrored: bool, atol: float) -> list[tuple[int, bool, np.float32, np.float32]]:
@@ -947,6 +1062,7 @@ def deepen_candidates(
     params: GraspParams,
     obstacles: Sequence[Box],
     floor_z: float | None,
+    checks: CloudChecks | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Pushes feasible poses along their approach axis +G_y so the pads sit well on the object.
 
@@ -957,7 +1073,7 @@ def deepen_candidates(
     the move only if it stays feasible (else half of it, else none).
 
     Args:
-        R_WG, p_WG, closing, p_WP, gripper, params, obstacles, floor_z: As for ``center_candidates``.
+        R_WG, p_WG, closing, p_WP, gripper, params, obstacles, floor_z, checks: As for ``center_candidates``.
 
     Returns:
         (p_WG, closing) after deepening.
@@ -971,7 +1087,9 @@ def deepen_candidates(
         if len(todo) == 0:
             break
         shifted = p_WG[todo] + (fraction * wanted[todo])[:, None] * R_WG[todo, :, 1]
-        ok, closing_shifted = check_candidates(R_WG[todo], shifted, p_WP, gripper, params, obstacles, floor_z)
+        # Moved feasible poses seldom touch the cloud (none of about 40 per bin selection): no sample first.
+        ok, closing_shifted = check_candidates(R_WG[todo], shifted, p_WP, gripper, params, obstacles, floor_z,
+                                               checks, sample=False)
         p_out[todo[ok]], closing_out[todo[ok]] = shifted[ok], closing_shifted[ok]
         todo = todo[~ok]
     return p_out, closing_out
@@ -983,8 +1101,8 @@ def nonzero_pairs(mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return np.divmod(index, mask.shape[1]) if mask.shape[1] else (index, index)
 
 
-def closing_extent(R_WG: np.ndarray, p_WG: np.ndarray, closing: np.ndarray,
-                   p_WP: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def closing_extent(R_WG: np.ndarray, p_WG: np.ndarray, closing: np.ndarray, p_WP: np.ndarray,
+                   pairs: tuple[np.ndarray, np.ndarray] | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Returns where the points between each pose's pads begin and end along its G_x.
 
     Args:
@@ -992,17 +1110,18 @@ def closing_extent(R_WG: np.ndarray, p_WG: np.ndarray, closing: np.ndarray,
         p_WG: Positions, shape (M, 3).
         closing: Which points lie between the pads, shape (M, N).
         p_WP: The points, shape (N, 3).
+        pairs: ``nonzero_pairs(closing)``, where the caller has it already.
 
     Returns:
         (lo, hi): gripper-frame x of the nearest and farthest such point, shape (M,) each
         (inf and -inf where none lies between the pads).
     """
-    m, n = nonzero_pairs(closing)
+    m, n = nonzero_pairs(closing) if pairs is None else pairs
     x = _along(R_WG[:, :, 0], p_WG, p_WP, m, n)
     lo, hi = np.full(len(closing), np.inf), np.full(len(closing), -np.inf)
     if len(m):
-        rows, start = np.unique(m, return_index=True)
-        lo[rows], hi[rows] = np.minimum.reduceat(x, start), np.maximum.reduceat(x, start)
+        start = np.flatnonzero(np.concatenate(([True], m[1:] != m[:-1])))  # each pose's first pair (m is sorted)
+        lo[m[start]], hi[m[start]] = np.minimum.reduceat(x, start), np.maximum.reduceat(x, start)
     return lo, hi
 
 
@@ -1025,6 +1144,7 @@ def center_candidates(
     params: GraspParams,
     obstacles: Sequence[Box],
     floor_z: float | None,
+    checks: CloudChecks | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Shifts feasible poses along G_x to centre the points between the pads.
 
@@ -1035,14 +1155,15 @@ def center_candidates(
         p_WG: Positions, shape (F, 3).
         closing: Which points lie between the pads, shape (F, N).
         p_WP: Cloud points, shape (N, 3).
-        gripper, params, obstacles, floor_z: As for ``check_candidates``.
+        gripper, params, obstacles, floor_z, checks: As for ``check_candidates``.
 
     Returns:
         (p_WG, closing) after centring.
     """
     lo, hi = closing_extent(R_WG, p_WG, closing, p_WP)
     shifted = p_WG + (0.5 * (lo + hi) - gripper.pad_center_G[0])[:, None] * R_WG[:, :, 0]
-    ok, closing_shifted = check_candidates(R_WG, shifted, p_WP, gripper, params, obstacles, floor_z)
+    ok, closing_shifted = check_candidates(R_WG, shifted, p_WP, gripper, params, obstacles, floor_z, checks,
+                                           sample=False)  # as in deepen_candidates: few collide
     return np.where(ok[:, None], shifted, p_WG), np.where(ok[:, None], closing_shifted, closing)
 
 

@@ -105,6 +105,7 @@ a centre standing above the pads tips over), instead of to whichever was sampled
 from __future__ import annotations
 
 import dataclasses as dc
+import functools
 from collections.abc import Callable, Sequence
 
 import numpy as np
@@ -118,7 +119,6 @@ from bimanual.skills.grasping import (
     GripperModel,
     _cloud_arrays,
     closing_extent,
-    cloud_feasible,
     gripper_boxes,
     nonzero_pairs,
     open_gripper,
@@ -474,6 +474,14 @@ def box_samples(boxes_G: np.ndarray) -> np.ndarray:
     return (boxes_G[:, None, 0] + t[None] * (boxes_G[:, None, 1] - boxes_G[:, None, 0])).reshape(-1, 3)
 
 
+@functools.lru_cache(maxsize=8)
+def _box_samples_of(data: bytes, shape: tuple[int, ...]) -> np.ndarray:
+    """``box_samples`` of boxes given as bytes: a gripper has few shapes, each is sampled once."""
+    samples = box_samples(np.frombuffer(data).reshape(shape))
+    samples.flags.writeable = False
+    return samples
+
+
 @dc.dataclass(frozen=True)
 class Hull:
     """A convex hull as facets n . p + d <= 0 (inside), with its vertices' bounding box.
@@ -531,9 +539,14 @@ def reaches_into_hull(
     inside = np.zeros(len(p_WG), dtype=bool)
     if hull is None:
         return inside
-    p_WQ = p_WG[:, None] + rotated(R_WG, box_samples(gripper.boxes_G))  # (M, S, 3)
-    # Only samples within the hull's vertices' bounding box can be inside: test those alone.
-    m, s = nonzero_pairs(np.all(np.abs(p_WQ - hull.center) <= hull.half, axis=-1))
+    boxes = np.ascontiguousarray(gripper.boxes_G, dtype=float)
+    p_WQ = p_WG[:, None] + rotated(R_WG, _box_samples_of(boxes.tobytes(), boxes.shape))  # (M, S, 3)
+    # Only samples within the hull's vertices' bounding box can be inside: test those alone
+    # (the box axis by axis: numpy's all() over an axis of three is slower than two ands).
+    in_box = np.abs(p_WQ[..., 0] - hull.center[0]) <= hull.half[0]
+    for axis in (1, 2):
+        in_box &= np.abs(p_WQ[..., axis] - hull.center[axis]) <= hull.half[axis]
+    m, s = nonzero_pairs(in_box)
     signed = p_WQ[m, s] @ hull.normals.T + hull.offsets  # (Q, F)
     inside[m[signed.max(axis=1) < -margin]] = True
     return inside
@@ -569,29 +582,33 @@ def check_handover_candidates(
         box or the floor), object_hull (a box reaches into the object's hull); and which
         object points lie between the pads, shape (M, N).
     """
-    return _checked(R_WG, p_WG, p_W_object, p_W_giver, giver, gripper, params,
-                    handover_hull(p_W_object, X_WG_giver, params))
+    checks = CloudChecks(np.concatenate([p_W_object, p_W_giver]), gripper, params.grasp_params())
+    return _checked(R_WG, p_WG, len(p_W_object), checks, giver, params, handover_hull(p_W_object, X_WG_giver, params))
 
 
 def handover_hull(p_W_object: np.ndarray, X_WG_giver: RigidTransform, params: HandoverGraspParams) -> Hull | None:
     """Returns the hull the candidates must keep out of (``check_hull``, ``mirror_hull``), or None."""
+    return _hull_of(p_W_object, mirrored(p_W_object, X_WG_giver) if params.mirror_hull else None, params)
+
+
+def _hull_of(p_W_object: np.ndarray, p_W_mirror: np.ndarray | None, params: HandoverGraspParams) -> Hull | None:
+    """``handover_hull`` with the mirror images given (None: the object's points alone)."""
     if not params.check_hull:
         return None
-    mirror = [mirrored(p_W_object, X_WG_giver)] if params.mirror_hull else []
-    return object_hull(np.concatenate([p_W_object, *mirror]))
+    return object_hull(p_W_object if p_W_mirror is None else np.concatenate([p_W_object, p_W_mirror]))
 
 
 def _checked(
-    R_WG: np.ndarray, p_WG: np.ndarray, p_W_object: np.ndarray, p_W_giver: np.ndarray, giver: Sequence[Box],
-    gripper: GripperModel, params: HandoverGraspParams, hull: Hull | None,
+    R_WG: np.ndarray, p_WG: np.ndarray, n: int, checks: CloudChecks, giver: Sequence[Box],
+    params: HandoverGraspParams, hull: Hull | None,
 ) -> tuple[dict[str, np.ndarray], np.ndarray]:
-    """``check_handover_candidates`` with the object's hull given (``handover_hull``)."""
-    grasp_params = params.grasp_params()
-    touch_free, closing = cloud_feasible(R_WG, p_WG, np.concatenate([p_W_object, p_W_giver]), gripper, grasp_params)
-    n = len(p_W_object)
+    """``check_handover_candidates`` on the cloud checks of the object's ``n`` points followed by
+    the giver's, with the object's hull given (``handover_hull``)."""
+    grasp_params, gripper = checks.params, checks.gripper
+    collide, closing = checks.masks(R_WG, p_WG)
     obstacles = list(giver) if params.avoid_giver_boxes else []
     rejections = {
-        "collision": ~touch_free,
+        "collision": collide,
         "between_fingers": closing[:, n:].any(axis=1),
         "few_points": np.count_nonzero(closing[:, :n], axis=1) < params.min_points,
         "scene": ~scene_free(R_WG, p_WG, gripper, grasp_params, obstacles, params.floor_z),
@@ -624,7 +641,7 @@ def pad_offsets(
 
 
 def pad_gaps(R_WG: np.ndarray, p_WG: np.ndarray, closing: np.ndarray, p_WP: np.ndarray,
-             gripper: GripperModel) -> np.ndarray:
+             gripper: GripperModel, pairs: tuple[np.ndarray, np.ndarray] | None = None) -> np.ndarray:
     """Returns how far short of the pads' ends, along the approach G_y, the points between them
     stop: the larger of the gaps at the back (palm side) and at the front (fingertips).
 
@@ -634,14 +651,15 @@ def pad_gaps(R_WG: np.ndarray, p_WG: np.ndarray, closing: np.ndarray, p_WP: np.n
         closing: Which points lie between the pads, shape (M, N).
         p_WP: The points, shape (N, 3).
         gripper: The gripper model (its ``closing_G`` spans the pads along y).
+        pairs: ``nonzero_pairs(closing)``, where the caller has it already.
 
     Returns:
         Gaps (m), shape (M,); the pads' length where no point lies between them.
     """
-    lowest, highest = closing_extent(R_WG[:, :, [1, 0, 2]], p_WG, closing, p_WP)  # along G_y
+    lowest, highest = closing_extent(R_WG[:, :, [1, 0, 2]], p_WG, closing, p_WP, pairs)  # along G_y
     back, front = gripper.closing_G[:, 1]
     gaps = np.maximum(lowest - back, front - highest)
-    return np.where(closing.any(axis=1), gaps, front - back)
+    return np.where(np.isfinite(lowest), gaps, front - back)  # lowest is inf where no point is between
 
 
 def levers(R_WG: np.ndarray, p_WG: np.ndarray, p_WC: np.ndarray, gripper: GripperModel) -> np.ndarray:
@@ -669,19 +687,21 @@ def levers(R_WG: np.ndarray, p_WG: np.ndarray, p_WC: np.ndarray, gripper: Grippe
     return np.hypot(np.hypot(r[:, 0], r[:, 1]), np.maximum(across[:, 2], 0.0))
 
 
-def widths(R_WG: np.ndarray, closing: np.ndarray, p_WP: np.ndarray) -> np.ndarray:
+def widths(R_WG: np.ndarray, closing: np.ndarray, p_WP: np.ndarray,
+           pairs: tuple[np.ndarray, np.ndarray] | None = None) -> np.ndarray:
     """Returns the extent along each candidate's closing axis G_x of the points between its pads.
 
     Args:
         R_WG: Rotations, shape (M, 3, 3).
         closing: Which points lie between the pads, shape (M, N).
         p_WP: The points, shape (N, 3).
+        pairs: ``nonzero_pairs(closing)``, where the caller has it already.
 
     Returns:
         Widths (m), shape (M,); 0 where no point lies between the pads.
     """
-    lower, upper = closing_extent(R_WG, np.zeros((len(R_WG), 3)), closing, p_WP)
-    return np.where(closing.any(axis=1), upper - lower, 0.0)
+    lower, upper = closing_extent(R_WG, np.zeros((len(R_WG), 3)), closing, p_WP, pairs)
+    return np.where(np.isfinite(lower), upper - lower, 0.0)  # lower is inf where no point is between
 
 
 def lever_limits(width: np.ndarray, params: HandoverGraspParams) -> np.ndarray:
@@ -713,11 +733,11 @@ def face_shares(p_WS: np.ndarray, n_WS: np.ndarray, p_WO: np.ndarray, n_WO: np.n
     Returns:
         Shares in [0, 1], shape (K,) (1 for a point with no neighbours but itself).
     """
-    # A KD-tree finds the pairs within the radius (and a hair beyond); each is decided by the
-    # distance np.linalg.norm gives it, which is the same for a pair alone as in the full array.
-    lists = cKDTree(p_WO).query_ball_point(p_WS, radius + 1e-6)
-    k = np.repeat(np.arange(len(p_WS)), [len(found) for found in lists])
-    n = np.concatenate([np.asarray(found, dtype=np.intp) for found in lists]) if len(k) else k
+    # Two KD-trees find the pairs within the radius (and a hair beyond) as arrays, with no Python
+    # list per point; each is decided by the distance np.linalg.norm gives it, which is the same
+    # for a pair alone as in the full array.
+    pairs = cKDTree(p_WS).sparse_distance_matrix(cKDTree(p_WO), radius + 1e-6, output_type="ndarray")
+    k, n = pairs["i"].astype(np.intp), pairs["j"].astype(np.intp)
     near = np.linalg.norm(p_WS[k] - p_WO[n], axis=1) <= radius
     k, n = k[near], n[near]
     alike = (n_WS @ n_WO.T)[k, n] >= np.cos(angle)
@@ -750,8 +770,14 @@ def centered_positions(R_WG: np.ndarray, p_WG: np.ndarray, closing: np.ndarray, 
 def object_center(p_WO: np.ndarray, X_WG_giver: RigidTransform) -> np.ndarray:
     """Returns the centre of the bounding box of the object's points and their mirror images
     across the giver's closing mid-plane (``mirrored``): an estimate of its centre of mass."""
-    both = np.concatenate([p_WO, mirrored(p_WO, X_WG_giver)])
-    return 0.5 * (both.min(axis=0) + both.max(axis=0))
+    return _center_of(p_WO, mirrored(p_WO, X_WG_giver))
+
+
+def _center_of(p_WO: np.ndarray, p_W_mirror: np.ndarray) -> np.ndarray:
+    """``object_center`` with the mirror images given."""
+    lower = np.minimum(p_WO.min(axis=0), p_W_mirror.min(axis=0))
+    upper = np.maximum(p_WO.max(axis=0), p_W_mirror.max(axis=0))
+    return 0.5 * (lower + upper)
 
 
 def rank(costs: np.ndarray, tie_break: np.ndarray, tie_tol: float) -> np.ndarray:
@@ -814,36 +840,35 @@ def select_handover_grasp(
     p_WS, n_WS = p_WO[index], n_WO[index]
     R_WG, p_WG = candidate_poses(p_WS, n_WS, gripper, params)
     giver = gripper_boxes(X_WG_giver, giver_gripper(0.5 * float(giver_opening)))
-    hull = handover_hull(p_WO, X_WG_giver, params)
-    rejections, closing = _checked(R_WG, p_WG, p_WO, p_WL, giver, gripper, params, hull)
+    p_W_mirror = mirrored(p_WO, X_WG_giver)  # the object's unseen far side (the hull, the centre)
+    hull = _hull_of(p_WO, p_W_mirror if params.mirror_hull else None, params)
+    checks = CloudChecks(np.concatenate([p_WO, p_WL]), gripper, params.grasp_params())  # object points first
+    rejections, closing = _checked(R_WG, p_WG, len(p_WO), checks, giver, params, hull)
     if params.center:
-        _center_feasible(R_WG, p_WG, closing, rejections, p_WO, p_WL, hull, giver, gripper, params)
+        _center_feasible(R_WG, p_WG, closing, rejections, p_WO, checks, hull, giver, params)
     offsets, lever, width = _hold_rejections(R_WG, p_WG, closing, rejections, p_WS, n_WS, p_WO, n_WO,
-                                             X_WG_giver, gripper, params)
+                                             _center_of(p_WO, p_W_mirror), gripper, params)
     return _scored(R_WG, p_WG, p_WS, n_WS, rejections, offsets, lever, width, X_WG_giver, params, sizes)
 
 
 def _center_feasible(
     R_WG: np.ndarray, p_WG: np.ndarray, closing: np.ndarray, rejections: dict[str, np.ndarray],
-    p_WO: np.ndarray, p_WL: np.ndarray, hull: Hull | None, giver: list[Box],
-    gripper: GripperModel, params: HandoverGraspParams,
+    p_WO: np.ndarray, checks: CloudChecks, hull: Hull | None, giver: list[Box], params: HandoverGraspParams,
 ) -> None:
     """Moves each candidate to centre the points between its pads, where the moved pose is feasible.
 
     Only the candidates ``centered_positions`` moves are checked again (those of
-    ``check_handover_candidates``, the cheap ones first, and a pose fails at its first failed
-    check); ``p_WG``, ``closing`` and ``rejections`` are updated in place for those whose centred
-    pose passes every check.
+    ``check_handover_candidates``, the scene and the hull first, and a pose fails at its first
+    failed check); ``p_WG``, ``closing`` and ``rejections`` are updated in place for those whose
+    centred pose passes every check.
     """
     p_WC, moved = centered_positions(R_WG, p_WG, closing, p_WO, params.min_seen_width)
     m = np.flatnonzero(moved)
-    grasp_params = params.grasp_params()
+    grasp_params, gripper = checks.params, checks.gripper
     obstacles = list(giver) if params.avoid_giver_boxes else []
     m = m[scene_free(R_WG[m], p_WC[m], gripper, grasp_params, obstacles, params.floor_z)]
     m = m[~reaches_into_hull(R_WG[m], p_WC[m], gripper, hull, params.hull_margin)]
-    checks = CloudChecks(np.concatenate([p_WO, p_WL]), gripper, grasp_params)
-    m = m[~checks.touch_sample(R_WG[m], p_WC[m])]
-    collide, between = checks.masks(R_WG[m], p_WC[m])
+    collide, between = checks.masks(R_WG[m], p_WC[m])  # few collide here: no sample first
     n = len(p_WO)
     ok = ~collide & ~between[:, n:].any(axis=1) & (np.count_nonzero(between[:, :n], axis=1) >= params.min_points)
     keep = m[ok]
@@ -855,9 +880,11 @@ def _center_feasible(
 def _hold_rejections(
     R_WG: np.ndarray, p_WG: np.ndarray, closing: np.ndarray, rejections: dict[str, np.ndarray],
     p_WS: np.ndarray, n_WS: np.ndarray, p_WO: np.ndarray, n_WO: np.ndarray,
-    X_WG_giver: RigidTransform, gripper: GripperModel, params: HandoverGraspParams,
+    p_WC: np.ndarray, gripper: GripperModel, params: HandoverGraspParams,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Adds the checks of how the pads would hold the object: "lever", "shallow" and "edge".
+
+    ``p_WC`` is the object's estimated centre (``object_center``).
 
     Edge candidates are rejected only while some candidate passes every other check: they are a
     last resort.
@@ -866,10 +893,11 @@ def _hold_rejections(
         (pad offsets, levers, widths) of every candidate (``pad_offsets``, ``levers``, ``widths``).
     """
     offsets = pad_offsets(R_WG, p_WG, closing, p_WO, gripper)
-    lever = levers(R_WG, p_WG, object_center(p_WO, X_WG_giver), gripper)
-    width = widths(R_WG, closing, p_WO)
+    lever = levers(R_WG, p_WG, p_WC, gripper)
+    pairs = nonzero_pairs(closing)  # (candidate, object point) between its pads, for both extents
+    width = widths(R_WG, closing, p_WO, pairs)
     rejections["lever"] = lever > lever_limits(width, params)
-    gaps = pad_gaps(R_WG, p_WG, closing, p_WO, gripper)
+    gaps = pad_gaps(R_WG, p_WG, closing, p_WO, gripper, pairs)
     rejections["shallow"] = gaps > (np.inf if params.max_pad_gap is None else params.max_pad_gap)
     edge = face_shares(p_WS, n_WS, p_WO, n_WO, params.face_radius, params.face_angle) < params.min_face_share
     others = ~np.any(list(rejections.values()), axis=0)

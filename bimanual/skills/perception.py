@@ -336,9 +336,14 @@ def points_in_boxes(p_WP: np.ndarray, boxes: Sequence[Box], margin: float = 0.0)
         Boolean mask, shape (N,).
     """
     inside = np.zeros(len(p_WP), dtype=bool)
+    xyz_W = np.asarray(p_WP, dtype=float).T  # (3, N)
     for box in boxes:
-        p_BP = box.X_WB.inverse().multiply(np.asarray(p_WP, dtype=float).T).T
-        inside |= np.all(np.abs(p_BP) <= 0.5 * np.asarray(box.size) + margin, axis=1)
+        p_BP = box.X_WB.inverse().multiply(xyz_W)  # (3, N)
+        half = 0.5 * np.asarray(box.size) + margin
+        in_box = np.abs(p_BP[0]) <= half[0]  # axis by axis: faster than all() over an axis of three
+        for axis in (1, 2):
+            in_box &= np.abs(p_BP[axis]) <= half[axis]
+        inside |= in_box
     return inside
 
 
