@@ -1,8 +1,7 @@
 """Benchmark: how well the bin-picking skill's segmentation separates the objects of a cluttered pile.
 
-The skill splits a bin's cloud into objects by short hops between points
-(``bimanual.skills.perception.object_members``). Objects that touch come out as one segment, and a
-grasp chosen on such a segment can close between two objects. This benchmark counts that on the
+Split into objects by short hops between points alone (``perception.object_members``), objects that
+touch come out as one segment, and a grasp chosen on such a segment can close between two objects. This benchmark counts that on the
 cluttered piles of ``benchmarks/clutter_picking.py`` (six objects touching and stacked in the left
 half of the source bin), as the left arm of ``geofenced`` sees them at the start of a trial.
 
@@ -11,16 +10,17 @@ nearest to it (within 2 cm). A segment is *merged* when two objects each hold at
 10% of it; an object is *split* when two segments each hold at least 15 of its points; an object is
 *visible* with at least 20 points in the cloud.
 
-Beside the skill's segmentation it scores a candidate, ``crease_members``: points on a concave crease
-(neighbours whose normals turn toward each other by more than ``--crease-angle``) link no points,
-and each joins the segment of its nearest linked neighbour afterwards. Prints JSON.
+It scores hops alone (``object_members``) beside the skill's crease cut (``segmentation.crease_members``:
+no hop from a point on a concave crease, where normals turn toward each other by more than
+``--crease-angle``, and pieces under ``--min-segment-points`` joined to their neighbour). Prints JSON.
 
-    .venv/bin/python benchmarks/segmentation.py [--seeds 0 1 2 3 4 5] [--crease-angle 20]
+    .venv/bin/python benchmarks/segmentation.py [--seeds 0 1 2 3 4 5] [--crease-angle 20] [--min-segment-points 150]
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses as dc
 import json
 import logging
 import sys
@@ -28,9 +28,6 @@ import time
 from pathlib import Path
 
 import numpy as np
-from scipy.sparse import coo_matrix
-from scipy.sparse.csgraph import connected_components
-from scipy.spatial import cKDTree
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from clutter_picking import clutter_scene  # noqa: E402
@@ -38,6 +35,7 @@ from clutter_picking import clutter_scene  # noqa: E402
 from bimanual.evaluation.compare import provenance  # noqa: E402
 from bimanual.evaluation.runner import build_trial  # noqa: E402
 from bimanual.skills.perception import object_members  # noqa: E402
+from bimanual.skills.segmentation import CreaseCut, crease_members  # noqa: E402
 from bimanual.station.builder import station_plant  # noqa: E402
 
 MIN_SHARE_POINTS = 15
@@ -66,40 +64,6 @@ def true_labels(trial, p_WP: np.ndarray, names: list[str], reach: float = 0.02) 
     return labels
 
 
-def crease_members(p_WP: np.ndarray, n_WP: np.ndarray, spacing: float = 0.012, min_points: int = 20,
-                   angle_deg: float = 20.0, concavity: float = 0.1) -> list[np.ndarray]:
-    """The candidate segmentation: short hops, but no hop from a point on a concave crease.
-
-    Args:
-        p_WP: Points, shape (N, 3).
-        n_WP: Their unit outward normals, shape (N, 3).
-        spacing: Largest hop (m), as in ``object_members``.
-        min_points: Smaller segments are dropped.
-        angle_deg: A hop is on a crease when its normals differ by more than this...
-        concavity: ...and turn toward each other: (n_i - n_j) . (p_i - p_j) / |p_i - p_j| < -concavity.
-
-    Returns:
-        Each segment's point indices, largest first.
-    """
-    if len(p_WP) == 0:
-        return []
-    pairs = cKDTree(p_WP).query_pairs(spacing, output_type="ndarray")
-    i, j = pairs[:, 0], pairs[:, 1]
-    d = p_WP[i] - p_WP[j]
-    turn = np.einsum("ij,ij->i", n_WP[i] - n_WP[j], d) / np.linalg.norm(d, axis=1)
-    on_crease = (turn < -concavity) & (np.einsum("ij,ij->i", n_WP[i], n_WP[j]) < np.cos(np.radians(angle_deg)))
-    crease = np.zeros(len(p_WP), dtype=bool)
-    crease[i[on_crease]] = crease[j[on_crease]] = True
-    link = ~crease[i] & ~crease[j]
-    graph = coo_matrix((np.ones(link.sum()), (i[link], j[link])), shape=(len(p_WP), len(p_WP)))
-    count, labels = connected_components(graph, directed=False)
-    core = np.flatnonzero(~crease)
-    if len(core) and crease.any():
-        labels[crease] = labels[core[cKDTree(p_WP[core]).query(p_WP[crease])[1]]]
-    sizes = np.bincount(labels, minlength=count)
-    return [np.flatnonzero(labels == label) for label in np.argsort(-sizes, kind="stable") if sizes[label] >= min_points]
-
-
 def score(segments: list[np.ndarray], labels: np.ndarray, num_objects: int) -> dict:
     """Returns the segment count and the merged segments and split objects among them."""
     merged = 0
@@ -110,7 +74,7 @@ def score(segments: list[np.ndarray], labels: np.ndarray, num_objects: int) -> d
     return {"segments": len(segments), "merged_segments": merged, "split_objects": split}
 
 
-def scene(seed: int, angle_deg: float) -> dict:
+def scene(seed: int, cut: CreaseCut) -> dict:
     """Scores both segmentations on one pile, as the left arm sees it at the start."""
     spawn = clutter_scene(seed)
     trial = build_trial("geofenced", "shared_bin", seed, spawn=spawn)
@@ -123,25 +87,27 @@ def scene(seed: int, angle_deg: float) -> dict:
     hops = object_members(cloud)
     hops_s = time.process_time() - start
     start = time.process_time()
-    creases = crease_members(p_WP, n_WP, angle_deg=angle_deg)
+    creases = crease_members(p_WP, n_WP, cut)
     creases_s = time.process_time() - start
     visible = int(sum(np.sum(labels == k) >= 20 for k in range(len(names))))
     return {"seed": seed, "points": len(p_WP), "visible_objects": visible,
-            "skill": {**score(hops, labels, len(names)), "cpu_s": round(hops_s, 4)},
+            "hops_only": {**score(hops, labels, len(names)), "cpu_s": round(hops_s, 4)},
             "crease_cut": {**score(creases, labels, len(names)), "cpu_s": round(creases_s, 4)}}
 
 
 def main(argv: list[str] | None = None) -> dict:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2, 3, 4, 5])
-    parser.add_argument("--crease-angle", type=float, default=20.0, help="degrees (the candidate's crease test)")
+    parser.add_argument("--crease-angle", type=float, default=CreaseCut.angle_deg, help="degrees (the crease test)")
+    parser.add_argument("--min-segment-points", type=int, default=CreaseCut.min_segment_points)
     parser.add_argument("--json", type=Path, help="also write the JSON here")
     args = parser.parse_args(argv)
     logging.getLogger("drake").setLevel(logging.ERROR)
-    scenes = [scene(seed, args.crease_angle) for seed in args.seeds]
+    cut = CreaseCut(angle_deg=args.crease_angle, min_segment_points=args.min_segment_points)
+    scenes = [scene(seed, cut) for seed in args.seeds]
     totals = {name: {key: sum(s[name][key] for s in scenes) for key in ("segments", "merged_segments", "split_objects")}
-              for name in ("skill", "crease_cut")}
-    result = {"benchmark": "segmentation", "seeds": args.seeds, "crease_angle_deg": args.crease_angle,
+              for name in ("hops_only", "crease_cut")}
+    result = {"benchmark": "segmentation", "seeds": args.seeds, "crease_cut": dc.asdict(cut),
               "visible_objects": sum(s["visible_objects"] for s in scenes), "totals": totals, "scenes": scenes,
               "measured": provenance()}
     text = json.dumps(result, indent=2)

@@ -45,8 +45,11 @@ def test_a_reachable_grasp_is_chosen_on_the_free_object_and_traced():
     assert choice.X_WG is not None and choice.why == "" and choice.state.searches == 0
     assert choice.target.xyzs()[2].max() == pytest.approx(0.095, abs=1e-6)  # B's top
     (decision,) = p.trace_records()
-    # A and B touch: the cloud shows them as one object; C stands apart
-    assert decision["outcome"] == "grasp" and decision["objects"] == 2 and decision["grasp_at"] is not None
+    # B lies on A: the crease where they meet tells them apart; C stands apart
+    assert decision["outcome"] == "grasp" and decision["objects"] == 3 and decision["grasp_at"] is not None
+    by_gaps = picker(creases=None)
+    by_gaps.choose(cloud, None, np.zeros(7), RigidTransform(), 1.0, PickState())
+    assert by_gaps.trace_records()[0]["objects"] == 2  # by gaps alone, A and B are one object
 
 
 def test_after_a_failed_grip_the_next_grasp_differs():

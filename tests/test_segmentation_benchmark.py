@@ -1,9 +1,11 @@
-"""benchmarks/segmentation.py: the candidate crease cut and the scoring, on synthetic clouds."""
+"""The crease cut (bimanual.skills.segmentation) and benchmarks/segmentation.py's scoring, on synthetic clouds."""
 
 import importlib.util
 from pathlib import Path
 
 import numpy as np
+
+from bimanual.skills.segmentation import CreaseCut, crease_members
 
 SCRIPT = Path(__file__).resolve().parent.parent / "benchmarks" / "segmentation.py"
 spec = importlib.util.spec_from_file_location("segmentation_benchmark", SCRIPT)
@@ -27,7 +29,7 @@ def step_scene(spacing: float = 0.005):
 
 def test_the_crease_between_two_objects_is_cut_and_an_objects_own_edge_is_not():
     p, n, labels = step_scene()
-    segments = segmentation.crease_members(p, n, spacing=0.008)
+    segments = crease_members(p, n, CreaseCut(min_segment_points=20), spacing=0.008)
     assert segmentation.score(segments, labels, 2) == {"segments": 2, "merged_segments": 0, "split_objects": 0}
     one = [np.arange(len(p))]  # what hops alone give: one segment
     assert segmentation.score(one, labels, 2) == {"segments": 1, "merged_segments": 1, "split_objects": 0}

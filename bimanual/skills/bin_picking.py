@@ -27,7 +27,8 @@ from pydrake.perception import PointCloud
 from bimanual.skills.controller import holds_object
 from bimanual.skills.grasping import GraspParams, GraspResult, GripperModel, closest_equivalent_grasp, open_gripper, select_grasp
 from bimanual.skills.motion import check_reachable
-from bimanual.skills.perception import segment_objects, subset
+from bimanual.skills.perception import subset
+from bimanual.skills.segmentation import CreaseCut, segment
 from bimanual.skills.trajectories import WSG_OPEN, backed_off
 from bimanual.station.geometry import Box
 
@@ -50,6 +51,8 @@ class PickingParams:
         prefer: Where on the object to grasp (``grasping.PREFERENCES``).
         cover_radius: An object with another object's points above it within this horizontal
             distance (m) of its own points is covered: it goes after the uncovered ones.
+        creases: Where touching objects are told apart (``segmentation.CreaseCut``; None: by gaps
+            between them alone).
         grasp: The grasp sampler's settings.
     """
 
@@ -64,6 +67,7 @@ class PickingParams:
     approach_distance: float = 0.1
     prefer: str | None = None
     cover_radius: float = 0.01
+    creases: CreaseCut | None = CreaseCut()
     grasp: GraspParams = GraspParams()
 
 
@@ -270,7 +274,7 @@ class BinPicker:
             why = "none of its objects is left" + (f" but the {len(state.given_up)} it gave up on" if state.given_up else "")
             self._record(t, 0, (), "nothing left", state)
             return PickChoice(None, None, None, why, True, 0, False, state)
-        objects = free_first(segment_objects(subset(cloud, mine)), self.params.cover_radius,
+        objects = free_first(segment(subset(cloud, mine), self.params.creases), self.params.cover_radius,
                              prefer or self.prefer_object) or [subset(cloud, mine)]
         X_WG, target, grasp, tried = self._search(cloud, objects, q, X_now, state)
         if X_WG is not None:
