@@ -13,7 +13,8 @@ Each selection uses a different seed. Prints JSON: ``median_s``/``p95_s`` (bin) 
 (the process's CPU time: what the selection costs when other processes share the cores), the
 number of candidates and the cloud sizes. ``--compare REV`` also times the two modules as they
 are at git revision REV on the same inputs, each seed by both in turn, and adds their medians
-under ``compare``.
+under ``compare``, with how many seeds gave the same result in both (``identical_results``: the
+chosen pose, its cost and every candidate's pose and cost, to the bit).
 
     .venv/bin/python benchmarks/grasp_selection.py [--repeats 30] [--candidates 100] [--object 003_cracker_box]
     .venv/bin/python benchmarks/grasp_selection.py --compare HEAD~5
@@ -47,20 +48,41 @@ MODULES = ("grasping", "handover_grasp")
 
 def time_calls(calls: dict[str, Callable[[int], object]], repeats: int) -> dict[str, dict]:
     """Returns, per call, the median and 95th percentile wall time (s) of ``call(seed)`` over
-    seeds and the median CPU time of the process; the calls take turns on each seed."""
+    seeds and the median CPU time of the process; the calls take turns on each seed.
+
+    With more than one call, each call but the first also gets ``identical_results``: on how
+    many seeds its result equals the first call's (``same_result``).
+    """
     for call in calls.values():
         call(repeats)  # warm up (caches, first allocations) on a seed not timed
     wall: dict[str, list[float]] = {name: [] for name in calls}
     cpu: dict[str, list[float]] = {name: [] for name in calls}
+    results: dict[str, list[object]] = {name: [] for name in calls}
     for seed in range(repeats):
         for name, call in calls.items():
             start, start_cpu = time.perf_counter(), time.process_time()
-            call(seed)
+            results[name].append(call(seed))
             wall[name].append(time.perf_counter() - start)
             cpu[name].append(time.process_time() - start_cpu)
-    return {name: {"median_s": round(statistics.median(wall[name]), 5),
-                   "p95_s": round(float(np.percentile(wall[name], 95)), 5),
-                   "cpu_median_s": round(statistics.median(cpu[name]), 5)} for name in calls}
+    timing = {name: {"median_s": round(statistics.median(wall[name]), 5),
+                     "p95_s": round(float(np.percentile(wall[name], 95)), 5),
+                     "cpu_median_s": round(statistics.median(cpu[name]), 5)} for name in calls}
+    first, *others = calls
+    for name in others:
+        timing[name]["identical_results"] = sum(map(same_result, results[first], results[name]))
+    return timing
+
+
+def same_result(a, b) -> bool:
+    """Tells whether two grasp results (``GraspResult`` or ``HandoverGraspResult``, any version)
+    chose the same pose at the same cost from the same candidates, to the bit."""
+    if a.found != b.found or a.reason != b.reason:
+        return False
+    chosen = [None if r.X_WG is None else r.X_WG.GetAsMatrix4() for r in (a, b)]
+    if (chosen[0] is None) != (chosen[1] is None) or (chosen[0] is not None and not np.array_equal(*chosen)):
+        return False
+    return (np.array_equal(a.cost, b.cost) and np.array_equal(a.candidate_costs, b.candidate_costs)
+            and np.array_equal(a.candidate_X_WG, b.candidate_X_WG))
 
 
 def modules_at(revision: str) -> dict[str, ModuleType]:

@@ -327,8 +327,8 @@ def test_grid_checks_decide_as_every_point_in_every_frame_on_random_poses(seed):
     p = p_WP[rng.integers(len(p_WP), size=60)] - R @ gripper.pad_center_G + rng.normal(scale=0.02, size=(60, 3))
     collide, closing = _reference_masks(R, p, p_WP, gripper, params)
     assert 5 <= collide.sum() <= 55 and closing.sum() > 100  # both verdicts, points between the pads
-    for cell in (0.005, 0.015, 0.05):
-        fast_collide, fast_closing = CloudChecks(p_WP, gripper, params, cell=cell).masks(R, p)
+    for cell, block in ((0.005, 1 << 16), (0.015, 1 << 16), (0.015, 3000), (0.05, 1)):  # a few poses at a time too
+        fast_collide, fast_closing = CloudChecks(p_WP, gripper, params, block=block, cell=cell).masks(R, p)
         np.testing.assert_array_equal(fast_collide, collide)
         np.testing.assert_array_equal(fast_closing, closing)
 

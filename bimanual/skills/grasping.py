@@ -595,13 +595,18 @@ class CloudChecks:
         if not _pair_order_holds():  # pairs would not be tested to the bit: every pair, densely
             touching, closing = self.classify(R, offset)
             return touching.any(axis=1), closing
-        cell_touching, cell_between = self.classify(R, offset, self._grid.centers, self._cell_plan)
-        m, n = self._grid.points_of(*nonzero_pairs(cell_touching | cell_between))
-        touching, between = self._plan.classify(_pair_coordinates(R, offset, self._P, m, n))
         collide = np.zeros(len(R), dtype=bool)
-        collide[m[touching]] = True
         closing = np.zeros((len(R), len(self.p_WP)), dtype=bool)
-        closing[m[between], n[between]] = True
+        grid = self._grid
+        rows = max(1, self._block // max(len(grid.count), 1))  # poses at a time: bounded temporaries
+        for start in range(0, len(R), rows):
+            part = slice(start, start + rows)
+            # The cells each pose's grown boxes reach, then every point of those cells, pair by pair.
+            cell_touching, cell_between = self.classify(R[part], offset[:, part], grid.centers, self._cell_plan)
+            m, n = grid.points_of(*nonzero_pairs(cell_touching | cell_between))
+            touching, between = self._plan.classify(_pair_coordinates(R[part], offset[:, part], self._P, m, n))
+            collide[start + m[touching]] = True
+            closing[start + m[between], n[between]] = True
         return collide, closing
 
     def classify(self, R: np.ndarray, offset: np.ndarray, columns: np.ndarray | None = None,
