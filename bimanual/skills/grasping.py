@@ -21,9 +21,10 @@ about the closing axis when lifted)
 
 and the cheapest wins. Everything is batched with numpy over candidates. The cloud check
 (``CloudChecks``) tries a sample of the cloud first, since a colliding pose touches many points,
-and the whole cloud (within the gripper's reach) only for the poses the sample clears; the
-points are expressed in the gripper frames in float32 blocks of poses, and each test decides
-exactly as on every point in every frame at once (``points_in_gripper_frames``).
+and for the poses the sample clears only the points in the cells of a grid of the cloud that
+the gripper's boxes reach (about one pair (pose, point) in twelve); the points are expressed in
+the gripper frames in float32, and each test decides exactly as on every point in every frame
+at once (``points_in_gripper_frames``).
 
     result = select_grasp(cloud, np.random.default_rng(0), obstacles=boxes)
     if result.found: X_WG = result.X_WG
@@ -515,7 +516,10 @@ class CloudChecks:
     (``_PointGrid``), a cell's points are tested for a pose only if the cell's centre lies in one
     of the pose's boxes grown by the cell's half diagonal, and those (pose, point) pairs are
     tested one by one. Each pair is tested as ``_cloud_masks`` tests it (the same float32
-    coordinates, ``_pair_coordinates``), so the verdicts are ``cloud_feasible``'s.
+    coordinates, ``_pair_coordinates``), so the verdicts are ``cloud_feasible``'s. (A KD-tree's
+    ball query does not help here: the ball around the swept gripper, 15 cm in radius, holds most
+    of a bin's or a hand-over zone's cloud, while its long thin boxes reach about one cell in
+    twelve.)
 
     Args:
         p_WP: The cloud's points, shape (N, 3).
@@ -540,7 +544,7 @@ class CloudChecks:
 
     @functools.cached_property
     def _grid(self) -> _PointGrid:
-        """The cloud's cells, and the test of which cells a pose's boxes may reach."""
+        """The cloud's cells (made at the first exact check, then shared by every later one)."""
         return _PointGrid(self.p_WP, self._cell)
 
     @functools.cached_property

@@ -868,7 +868,7 @@ def _center_feasible(
     obstacles = list(giver) if params.avoid_giver_boxes else []
     m = m[scene_free(R_WG[m], p_WC[m], gripper, grasp_params, obstacles, params.floor_z)]
     m = m[~reaches_into_hull(R_WG[m], p_WC[m], gripper, hull, params.hull_margin)]
-    collide, between = checks.masks(R_WG[m], p_WC[m])  # few collide here: no sample first
+    collide, between = checks.masks(R_WG[m], p_WC[m])  # no sample first: about 2 in 60 collide here
     n = len(p_WO)
     ok = ~collide & ~between[:, n:].any(axis=1) & (np.count_nonzero(between[:, :n], axis=1) >= params.min_points)
     keep = m[ok]
