@@ -382,8 +382,8 @@ def test_points_in_boxes_is_the_plain_box_test():
 
     rng = np.random.default_rng(4)
     p_WP = rng.uniform(-0.3, 0.3, (2000, 3))
-    boxes = [Box(RigidTransform(RollPitchYaw(*rng.uniform(-1, 1, 3)), rng.uniform(-0.1, 0.1, 3)), rng.uniform(0.05, 0.3, 3))
-             for _ in range(3)]
+    boxes = [Box(RigidTransform(RollPitchYaw(*rng.uniform(-1, 1, 3)), rng.uniform(-0.1, 0.1, 3)),
+                 rng.uniform(0.05, 0.3, 3)) for _ in range(3)]
     expected = np.zeros(len(p_WP), dtype=bool)
     for box in boxes:
         p_BP = box.X_WB.inverse().multiply(p_WP.T).T
