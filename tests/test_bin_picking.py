@@ -10,6 +10,7 @@ from pydrake.math import RigidTransform
 from bimanual.skills.bin_picking import (BinPicker, PickingParams, PickState, closed_on_object, covered,
                                          free_first, same_grasp)
 from bimanual.skills.perception import segment_objects
+from bimanual.skills.segmentation import CreaseCut
 from bimanual.skills.trajectories import WSG_OPEN
 from tests.test_grasping import _concatenate, box_surface_cloud
 
@@ -40,14 +41,14 @@ def test_the_top_of_a_pile_goes_first_and_a_covered_object_last():
 
 def test_a_reachable_grasp_is_chosen_on_the_free_object_and_traced():
     cloud = _concatenate(pile())
-    p = picker()
+    p = picker(creases=CreaseCut())
     choice = p.choose(cloud, None, np.zeros(7), RigidTransform(), 1.0, PickState())
     assert choice.X_WG is not None and choice.why == "" and choice.state.searches == 0
     assert choice.target.xyzs()[2].max() == pytest.approx(0.095, abs=1e-6)  # B's top
     (decision,) = p.trace_records()
     # B lies on A: the crease where they meet tells them apart; C stands apart
     assert decision["outcome"] == "grasp" and decision["objects"] == 3 and decision["grasp_at"] is not None
-    by_gaps = picker(creases=None)
+    by_gaps = picker()
     by_gaps.choose(cloud, None, np.zeros(7), RigidTransform(), 1.0, PickState())
     assert by_gaps.trace_records()[0]["objects"] == 2  # by gaps alone, A and B are one object
 

@@ -51,8 +51,9 @@ class PickingParams:
         prefer: Where on the object to grasp (``grasping.PREFERENCES``).
         cover_radius: An object with another object's points above it within this horizontal
             distance (m) of its own points is covered: it goes after the uncovered ones.
-        creases: Where touching objects are told apart (``segmentation.CreaseCut``; None: by gaps
-            between them alone).
+        creases: Where touching objects are told apart (``segmentation.CreaseCut``; None, the
+            default: by gaps between them alone). The crease cut separates most touching objects
+            of a pile but has not yet picked more of them (benchmarks/RESULTS.md, "Segmentation").
         grasp: The grasp sampler's settings.
     """
 
@@ -67,7 +68,7 @@ class PickingParams:
     approach_distance: float = 0.1
     prefer: str | None = None
     cover_radius: float = 0.01
-    creases: CreaseCut | None = CreaseCut()
+    creases: CreaseCut | None = None
     grasp: GraspParams = GraspParams()
 
 

@@ -8,8 +8,8 @@ concave crease links no point, and joins the segment of its nearest linked neigh
 A curved object can show a valley of its own (a bottle's neck), and box edges leave slivers, so
 a piece smaller than ``min_segment_points`` joins the neighbour it shares most hops with.
 
-On the clutter piles of ``benchmarks/segmentation.py`` this leaves 4 of 60 objects merged with a
-neighbour instead of 16 of 33 segments (benchmarks/RESULTS.md, "Segmentation of a cluttered pile").
+On the clutter piles of ``benchmarks/segmentation.py`` it leaves 4 merged segments instead of 16
+(60 objects); the bin-picking skill uses it where a design asks (``PickingParams.creases``).
 """
 
 from __future__ import annotations

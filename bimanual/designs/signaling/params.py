@@ -55,8 +55,8 @@ class GiverPickParams:
         """Returns the shared bin-picking skill's settings for the GIVER's pick (its upper half grasped:
         the object hangs from the pads all the way to the hand-over).
 
-        No crease cut (``creases=None``): its bin holds one object, so there is nothing to tell
-        apart, and a crease cut would split a curved one (a bottle) into pieces."""
+        No crease cut (``creases=None``) even where a design turns it on: its bin holds one object,
+        so there is nothing to tell apart, and a crease cut would split a curved one (a bottle)."""
         return PickingParams(min_object_points=min_object_points, objects_per_search=self.objects_per_search,
                              max_grasp_searches=motion.max_grasp_searches, search_pause_s=self.still_interval_s,
                              max_attempts=self.max_attempts, approach_distance=motion.approach_distance,
