@@ -10,8 +10,6 @@ along a pre-planned path on its own side. Its behaviour is the table in ``modes`
 from __future__ import annotations
 
 import numpy as np
-from pydrake.common.value import AbstractValue
-from pydrake.math import RigidTransform
 from pydrake.perception import PointCloud
 from pydrake.systems.framework import Context, Diagram, DiagramBuilder
 
@@ -23,22 +21,15 @@ from bimanual.designs.geofenced.workspace import (ArmWorkspace, arm_workspaces, 
 from bimanual.planning.geofence import virtual_wall
 from bimanual.skills import state_machine
 from bimanual.skills.bin_picking import BinPicker, default_reach
-from bimanual.skills.controller import (
-    CameraView,
-    PlanFollowingController,
-    Stopwatch,
-    gripper_pose,
-    region_cloud_from,
-)
+from bimanual.skills.controller import CameraView, SensingController, Stopwatch
 from bimanual.skills.grasping import GripperModel, remove_gripper_points
 from bimanual.skills.motion import add_pose_controller
 from bimanual.skills.perception import camera_pose, subset
-from bimanual.skills.trajectories import WSG_OPEN
 from bimanual.station.builder import station_plant
 from bimanual.station.scenario import Scenario
 
 
-class GeofencedArmController(PlanFollowingController):
+class GeofencedArmController(SensingController):
     """One arm's controller in the geofenced design: runs ``modes.TABLE`` every ``period_s``.
 
     .. pydrake_system::
@@ -60,7 +51,8 @@ class GeofencedArmController(PlanFollowingController):
 
     def __init__(self, workspace: ArmWorkspace, controller_plant, cameras: list[CameraView],
                  rng: np.random.Generator, gripper: GripperModel, params: GeofenceParams = GeofenceParams()):
-        super().__init__((workspace.arm_name,), params.period_s, memory=GeofencedMemory)
+        super().__init__({workspace.arm_name: controller_plant}, {workspace.arm_name: cameras}, params.period_s,
+                         memory=GeofencedMemory)
         self.workspace, self.params = workspace, params
         self.arm = workspace.arm_name
         self.plant = controller_plant
@@ -68,12 +60,6 @@ class GeofencedArmController(PlanFollowingController):
         self.dead_band_half_width = dead_band_half_width(params, gripper)
         self.picker = BinPicker(self.arm, params.picking, rng, default_reach(controller_plant, params.picking.approach_distance),
                                 obstacles, gripper, approach=lambda target: lean_away(workspace.fence, params, gripper, target))
-        self._plant_context = controller_plant.CreateDefaultContext()
-        self._cameras = cameras
-        self._iiwa_state = self.DeclareVectorInputPort("iiwa_state", 2 * controller_plant.num_positions())
-        self._wsg_state = self.DeclareVectorInputPort("wsg_state", 2)
-        self._clouds = [self.DeclareAbstractInputPort(f"{camera.name}.point_cloud", AbstractValue.Make(PointCloud()))
-                        for camera in cameras]
         self.grasp_watch, self.plan_watch = Stopwatch(), Stopwatch()
         self.done_time: float | None = None
         self.emptied_at: float | None = None  # when it found its half empty (s): it idles from then on
@@ -89,18 +75,8 @@ class GeofencedArmController(PlanFollowingController):
 
     def percepts(self, context: Context, memory: GeofencedMemory) -> Percepts:
         """Returns what the arm senses now: its joints, its gripper pose, its fingers."""
-        q = self._q(context)
-        return Percepts(self, context, memory, context.get_time(), q,
-                        gripper_pose(self.plant, self._plant_context, q), self._wsg_state.Eval(context))
-
-    def _q(self, context: Context) -> np.ndarray:
-        return self._iiwa_state.Eval(context)[: self.plant.num_positions()]
-
-    def initial_pose(self, context: Context, arm: str) -> RigidTransform:
-        return gripper_pose(self.plant, self._plant_context, self._q(context))
-
-    def initial_opening(self, arm: str) -> float:
-        return WSG_OPEN
+        return Percepts(self, context, memory, context.get_time(), self.q(context, self.arm),
+                        self.X_WG(context, self.arm), self.wsg(context, self.arm))
 
     def source_cloud(self, context: Context) -> tuple[PointCloud, np.ndarray]:
         """Returns the source bin's cloud (walls removed, its own gripper's points dropped) on the
@@ -109,9 +85,8 @@ class GeofencedArmController(PlanFollowingController):
         wall (the other half, the other arm) are left out: no grasp that keeps behind the wall can
         touch them.
         """
-        clouds = [port.Eval(context) for port in self._clouds]
-        cloud = region_cloud_from(clouds, self._cameras, self.workspace.source)
-        cloud = remove_gripper_points(cloud, self.initial_pose(context, self.arm), self.picker.gripper)
+        cloud = self.region_cloud(context, self.arm, self.workspace.source)
+        cloud = remove_gripper_points(cloud, self.X_WG(context, self.arm), self.picker.gripper)
         d = self.workspace.fence.signed_distance(cloud.xyzs().T)
         mine = d > 0.5 * self.params.fence.band
         return subset(cloud, mine), d[mine] > self.dead_band_half_width
