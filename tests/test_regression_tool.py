@@ -54,3 +54,17 @@ def test_a_trial_recorded_on_one_side_only_is_missing(tmp_path):
     after.mkdir()
     assert regression.diff(before, after)["missing"] == ["single__crossing__0.json"]
     assert regression.main(["diff", str(before), str(after)]) == 1
+
+
+def test_record_budgets_trials_as_the_runner_does_and_refuses_a_negative_budget(tmp_path, capsys):
+    import inspect
+
+    import pytest
+
+    from bimanual.evaluation.runner import WALL_TIME_FACTOR
+
+    assert inspect.signature(regression.record).parameters["wall_time_factor"].default == WALL_TIME_FACTOR
+    with pytest.raises(SystemExit):
+        regression.main(["record", str(tmp_path / "r"), "--wall-time-factor", "-1"])
+    assert "--wall-time-factor -1.0: expected a number >= 0" in capsys.readouterr().err
+    assert not (tmp_path / "r").exists()

@@ -36,15 +36,16 @@ def cells() -> list[tuple[str, str]]:
     return [(c.design, c.task) for c in comparison_matrix() if c.attempted]
 
 
-def run_one(design: str, task: str, seed: int) -> dict:
-    """Runs one trial; returns its JSON record."""
+def run_one(design: str, task: str, seed: int, wall_time_factor: float | None) -> dict:
+    """Runs one trial (wall-time budget: ``wall_time_factor`` times its time limit); returns its JSON record."""
     from bimanual.evaluation.runner import quiet_drake_warnings, run_trial
 
     with quiet_drake_warnings():
-        return run_trial(design, task, seed).to_json()
+        return run_trial(design, task, seed, wall_time_factor=wall_time_factor).to_json()
 
 
-def record(out: Path, seeds: list[int], workers: int, only: list[str] | None = None) -> None:
+def record(out: Path, seeds: list[int], workers: int, only: list[str] | None = None,
+           wall_time_factor: float | None = 8.0) -> None:
     """Runs every cell's seeds into ``out``, one file per trial, skipping those already there.
 
     Args:
@@ -52,13 +53,16 @@ def record(out: Path, seeds: list[int], workers: int, only: list[str] | None = N
         seeds: The seeds of every cell.
         workers: Worker processes.
         only: Only these cells (``<design>__<task>``); None for all.
+        wall_time_factor: Each trial's wall-time budget in multiples of its time limit (None: none;
+            on a busy machine a budget can end a trial that would have finished, and the recordings
+            then differ for the machine's sake).
     """
     out.mkdir(parents=True, exist_ok=True)
     chosen = [(d, t) for d, t in cells() if only is None or f"{d}__{t}" in only]
     jobs = [(d, t, s) for d, t in chosen for s in seeds if not (out / f"{d}__{t}__{s}.json").exists()]
     print(f"regression: {len(jobs)} trials to run into {out}", file=sys.stderr)
     with futures.ProcessPoolExecutor(max_workers=workers) as pool:
-        pending = {pool.submit(run_one, *job): job for job in jobs}
+        pending = {pool.submit(run_one, *job, wall_time_factor): job for job in jobs}
         for done, future in enumerate(futures.as_completed(pending), start=1):
             design, task, seed = pending[future]
             trial = future.result()
@@ -123,12 +127,16 @@ def main(argv: list[str] | None = None) -> int:
     rec.add_argument("--seeds", type=int, default=10, help="seeds 0..N-1 (default 10)")
     rec.add_argument("--workers", type=int, default=2)
     rec.add_argument("--cells", nargs="+", help="only these cells (<design>__<task>)")
+    rec.add_argument("--wall-time-factor", type=float, default=8.0,
+                     help="each trial's wall-time budget in multiples of its time limit (0: none)")
     cmp = commands.add_parser("diff", help="compare two recordings")
     cmp.add_argument("before", type=Path)
     cmp.add_argument("after", type=Path)
     args = parser.parse_args(argv)
     if args.command == "record":
-        record(args.out, list(range(args.seeds)), args.workers, args.cells)
+        if args.wall_time_factor < 0:
+            parser.error(f"--wall-time-factor {args.wall_time_factor}: expected a number >= 0 (0: no budget)")
+        record(args.out, list(range(args.seeds)), args.workers, args.cells, args.wall_time_factor or None)
         return 0
     report = diff(args.before, args.after)
     print(json.dumps(report, indent=2))
