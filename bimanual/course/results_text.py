@@ -5,7 +5,7 @@ Typed by hand, such a number goes stale when the benchmark is re-run; rendered f
 file, it cannot. This module loads the result files into typed summaries and formats them::
 
     from bimanual.course.results_text import load_benchmark, rate_text
-    rate_text(load_benchmark("signaling_handover"))   # '136/140 (97%, 95% CI 93-99%)'
+    rate_text(load_benchmark("signaling_handover"))   # 'K/N (R%, 95% CI L-H%)'
 
 Every loader raises :class:`ResultsError` with the file and the key when a file is missing or
 does not have the expected shape.
@@ -155,7 +155,7 @@ def percent(x: float) -> str:
 
 
 def rate_text(run: BenchmarkSummary | AblationVariant) -> str:
-    """``'136/140 (97%, 95% CI 93-99%)'``: successes, rate and Wilson interval."""
+    """``'K/N (R%, 95% CI L-H%)'``: successes, rate and Wilson interval."""
     low, high = run.ci95
     return (f"{run.successes}/{run.trials} ({percent(run.successes / run.trials)}, "
             f"95% CI {100 * low:.0f}-{100 * high:.0f}%)")
