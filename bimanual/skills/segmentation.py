@@ -93,13 +93,13 @@ def _absorb_small_pieces(labels: np.ndarray, i: np.ndarray, j: np.ndarray, min_s
     return labels
 
 
-def segment(cloud: PointCloud, cut: CreaseCut | None = CreaseCut(), spacing: float = 0.012,
+def segment(cloud: PointCloud, cut: CreaseCut | None = None, spacing: float = 0.012,
             min_points: int = 20) -> list[PointCloud]:
     """Returns the objects of a cloud (bin walls removed) as clouds (all fields kept), largest first.
 
     Args:
         cloud: A cloud with normals, e.g. a bin's fused cloud.
-        cut: Where hops stop (None: hops alone, ``perception.object_members``).
+        cut: Where hops stop (None, the skill's default: hops alone, ``perception.object_members``).
         spacing: Largest hop within one object (m).
         min_points: Smaller objects are dropped as noise.
     """
