@@ -6,8 +6,9 @@ import json
 
 import pytest
 
-from bimanual.course.results_text import (HEADLINES, ResultsError, ablation_table, ablation_verdict, failures_text,
-                                          headline_table, load_ablation, load_benchmark, rate_text)
+from bimanual.course.results_text import (HEADLINES, ResultsError, ablation_by_object, ablation_table, ablation_verdict,
+                                          failures_text, headline_table, load_ablation, load_benchmark,
+                                          paired_difference, rate_text)
 
 
 def _benchmark(successes: list[bool], failures: dict) -> dict:
@@ -54,6 +55,33 @@ def test_the_ablation_verdict_separates_only_non_overlapping_intervals(tmp_path)
     assert "*no W2 (normal)*: 137/140 (98%, 95% CI 94-99%), cannot be told apart from" in verdict
     assert "no term of Eq. 1 is shown to matter" not in verdict
     assert "| no W1 (approach) | (0.0, 1.0, 0.5) | 100/140" in ablation_table(ablation)
+    assert "McNemar" not in verdict and ablation_by_object(ablation) == ""  # no per-seed outcomes in this file
+
+
+def _outcomes(failing: set[int], trials: int = 140) -> dict[str, str]:
+    return {str(seed): "dropped" if seed in failing else "success" for seed in range(trials)}
+
+
+def test_the_paired_test_separates_what_overlapping_intervals_cannot(tmp_path):
+    base_failures = set(range(0, 140, 14))                      # 10 failures: 130/140
+    lost = base_failures | {1, 15, 29, 43, 57, 71, 85, 99}      # the same 10, and 8 more: 122/140
+    same_count = (base_failures - {0, 14}) | {1, 15}            # 10 failures, 2 of them elsewhere
+    data = {"seed": 0, "trials": 140, "wall_s": 1.0, "variants": {
+        "all terms": {**_variant([1, 1, 0.5], 130, 140, [0.87, 0.96]), "outcomes": _outcomes(base_failures)},
+        "no W1 (approach)": {**_variant([0, 1, 0.5], 122, 140, [0.80, 0.92]), "outcomes": _outcomes(lost)},
+        "no W2 (normal)": {**_variant([1, 0, 0.5], 130, 140, [0.87, 0.96]), "outcomes": _outcomes(same_count)}}}
+    (tmp_path / "handover_ablation.json").write_text(json.dumps(data))
+    ablation = load_ablation(tmp_path)
+    base, no_w1, no_w2 = ablation.variants
+    paired = paired_difference(base, no_w1)
+    assert (paired.seeds, paired.only_reference, paired.only_variant) == (140, 8, 0)
+    assert paired.p_value == pytest.approx(2 * 0.5 ** 8)
+    assert paired_difference(base, no_w2).p_value == 1.0      # 2 lost, 2 won
+    verdict = ablation_verdict(ablation)
+    assert "*no W1 (approach)*: 122/140" in verdict and "p = 0.01), differs from *all terms*" in verdict
+    assert "2 lost, 2 won; McNemar's exact test p = 1.00), cannot be told apart from" in verdict
+    rows = ablation_by_object(ablation).splitlines()
+    assert len(rows) == 2 + 7 and rows[2].startswith("| 003_cracker_box | 10/20 | 10/20 | 12/20")
 
 
 def test_the_committed_results_load():

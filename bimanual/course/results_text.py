@@ -15,8 +15,12 @@ from __future__ import annotations
 
 import json
 import statistics
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
+
+from scipy.stats import binomtest
+
+from bimanual.evaluation.tasks import handover_object
 
 RESULTS_DIR = Path(__file__).resolve().parents[2] / "benchmarks" / "results"
 
@@ -62,6 +66,21 @@ class AblationVariant:
     ci95: tuple[float, float]
     failures: dict[str, int]
     median_grasp_s: float | None
+    outcomes: dict[int, str] = field(default_factory=dict)  # seed -> "success" or the failure reason
+
+
+@dataclass(frozen=True)
+class PairedDifference:
+    """Where a variant and the reference disagree on the seeds both ran (McNemar's exact test).
+
+    The variants run the same seeds, so the seeds on which both succeed or both fail say nothing
+    about the difference; the test asks whether the disagreeing seeds split unevenly.
+    """
+
+    seeds: int               # seeds both ran
+    only_reference: int      # seeds the reference succeeds on and the variant fails
+    only_variant: int        # seeds the variant succeeds on and the reference fails
+    p_value: float           # two-sided exact binomial test of the split (1.0 when none disagree)
 
 
 @dataclass(frozen=True)
@@ -142,7 +161,8 @@ def load_ablation(results_dir: Path | None = None, name: str = "handover_ablatio
             name=variant, weights=weights, trials=int(_get(row, "trials", path)),
             successes=int(_get(row, "successes", path)), ci95=_ci(_get(row, "success_ci95", path), path),
             failures={str(k): int(v) for k, v in (row.get("failures") or {}).items()},
-            median_grasp_s=statistics.median(grasp) if grasp else None))
+            median_grasp_s=statistics.median(grasp) if grasp else None,
+            outcomes={int(seed): str(outcome) for seed, outcome in (row.get("outcomes") or {}).items()}))
     if not variants:
         raise ResultsError(f"{path}: 'variants' is empty")
     return Ablation(first_seed=int(_get(data, "seed", path)), trials=int(_get(data, "trials", path)),
@@ -198,20 +218,71 @@ def ablation_table(ablation: Ablation) -> str:
     return "\n".join(lines)
 
 
-def ablation_verdict(ablation: Ablation) -> str:
-    """What the ablation shows about each term, read from the intervals (no typed numbers).
+def paired_difference(reference: AblationVariant, variant: AblationVariant) -> PairedDifference | None:
+    """Compares two variants seed by seed; None when the file holds no per-seed outcomes.
 
-    A variant differs from "all terms" only when the two Wilson intervals do not overlap; with
-    overlapping intervals the run cannot separate the term from noise, and the sentence says so.
+    Args:
+        reference: Usually "all terms".
+        variant: The variant to compare.
+
+    Returns:
+        The disagreeing seeds each way and McNemar's exact p-value.
+    """
+    seeds = sorted(set(reference.outcomes) & set(variant.outcomes))
+    if not seeds:
+        return None
+    ok_reference = [reference.outcomes[s] == "success" for s in seeds]
+    ok_variant = [variant.outcomes[s] == "success" for s in seeds]
+    only_reference = sum(a and not b for a, b in zip(ok_reference, ok_variant))
+    only_variant = sum(b and not a for a, b in zip(ok_reference, ok_variant))
+    disagree = only_reference + only_variant
+    p_value = binomtest(only_variant, disagree, 0.5).pvalue if disagree else 1.0
+    return PairedDifference(len(seeds), only_reference, only_variant, float(p_value))
+
+
+def ablation_verdict(ablation: Ablation, alpha: float = 0.05) -> str:
+    """What the ablation shows about each term, read from the data (no typed numbers).
+
+    A variant differs from "all terms" when the two Wilson intervals do not overlap, or when the
+    seeds on which they disagree split unevenly (``paired_difference``, p < ``alpha``); otherwise
+    the run cannot separate the term from noise, and the sentence says so.
     """
     base, others = ablation.variants[0], ablation.variants[1:]
-    parts = [f"{ablation.trials} trials per variant ({seeds_text(ablation.first_seed, ablation.trials)})."]
-    separated = [v for v in others if not intervals_overlap(v.ci95, base.ci95)]
+    parts = [f"{ablation.trials} trials per variant ({seeds_text(ablation.first_seed, ablation.trials)}); "
+             f"*{base.name}*: {rate_text(base)}."]
+    separated = []
     for v in others:
-        verb = "differs from" if v in separated else "cannot be told apart from"
-        parts.append(f"*{v.name}*: {rate_text(v)}, {verb} *{base.name}* ({rate_text(base)}).")
+        paired = paired_difference(base, v)
+        differs = not intervals_overlap(v.ci95, base.ci95) or (paired is not None and paired.p_value < alpha)
+        separated += [v] if differs else []
+        verb = "differs from" if differs else "cannot be told apart from"
+        seeds = "" if paired is None else (f" (on the same seeds: {paired.only_reference} lost, "
+                                           f"{paired.only_variant} won; McNemar's exact test p = {paired.p_value:.2f})")
+        parts.append(f"*{v.name}*: {rate_text(v)}{seeds}, {verb} *{base.name}*.")
     if not separated:
-        parts.append("At this many seeds no term of Eq. 1 is shown to matter for the success rate: "
-                     "the intervals overlap. Compare the failure reasons and the grasp times instead, "
-                     "or run more seeds (`benchmarks/handover_ablation.py --trials 140`).")
+        parts.append("At this many seeds no term of Eq. 1 is shown to matter for the success rate: neither "
+                     "the intervals nor the seeds the variants disagree on separate them. Compare the failure "
+                     "reasons, the objects and the grasp times instead, or run more seeds "
+                     "(`benchmarks/handover_ablation.py --trials N`).")
     return " ".join(parts)
+
+
+def ablation_by_object(ablation: Ablation) -> str:
+    """The ablation per handed-over object, as a Markdown table of successes per variant.
+
+    Returns:
+        One row per object (in the order the seeds cycle through them), one column per variant;
+        an empty string when the file holds no per-seed outcomes.
+    """
+    if not all(v.outcomes for v in ablation.variants):
+        return ""
+    objects = list(dict.fromkeys(handover_object(s) for s in sorted(ablation.variants[0].outcomes)))
+    lines = ["| object | " + " | ".join(v.name for v in ablation.variants) + " |",
+             "| --- |" + " --- |" * len(ablation.variants)]
+    for name in objects:
+        cells = []
+        for v in ablation.variants:
+            ran = [o for s, o in v.outcomes.items() if handover_object(s) == name]
+            cells.append(f"{sum(o == 'success' for o in ran)}/{len(ran)}")
+        lines.append(f"| {name} | " + " | ".join(cells) + " |")
+    return "\n".join(lines)

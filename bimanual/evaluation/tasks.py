@@ -211,8 +211,13 @@ def _shared_bin_objects(rng: np.random.Generator, seed: int) -> dict[str, tuple[
     return {name: (model, "bin_source", "bin_destination") for name, model in _random_objects(rng, 6, "object")}
 
 
+def handover_object(seed: int) -> str:
+    """Returns the object a ``handover`` trial hands over: consecutive seeds cycle through ``OBJECTS``."""
+    return OBJECTS[seed % len(OBJECTS)]
+
+
 def _handover_objects(rng: np.random.Generator, seed: int) -> dict[str, tuple[str, str, str]]:
-    model = OBJECTS[seed % len(OBJECTS)]  # consecutive seeds cycle through the objects
+    model = handover_object(seed)
     return {f"object_{model}": (model, "bin_left", "bin_right")}
 
 
