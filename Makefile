@@ -20,7 +20,7 @@
 # Python: tools/find_python.sh picks a Python >= 3.12 (Drake 1.58 needs it);
 # override with `make PYTHON=/path/to/python3.12`. To switch interpreters for
 # an existing venv, run `make clean` first.
-# Extra pytest arguments: make test PYTEST_ARGS='-k meshcat -x'
+# Extra pytest arguments: make test PYTEST_ARGS='-k meshcat -x' (default: quiet, the 25 slowest listed)
 # Test processes: make test TEST_WORKERS=1 (default: one per core, pytest-xdist)
 
 SHELL := /bin/bash
@@ -32,7 +32,7 @@ LOCK := requirements-lock.txt
 # The stamp is newer than pyproject.toml and the lock once they are installed,
 # so re-runs skip pip entirely.
 STAMP := $(VENV)/.installed
-PYTEST_ARGS ?= -q
+PYTEST_ARGS ?= -q --durations=25
 TEST_WORKERS ?= auto
 COMPARE_TRIALS ?= 3
 
