@@ -14,10 +14,14 @@ Each selection uses a different seed. Prints JSON: ``median_s``/``p95_s`` (bin) 
 number of candidates and the cloud sizes. ``--compare REV`` also times the two modules as they
 are at git revision REV on the same inputs, each seed by both in turn, and adds their medians
 under ``compare``, with how many seeds gave the same result in both (``identical_results``: the
-chosen pose, its cost and every candidate's pose and cost, to the bit).
+chosen pose, its cost and every candidate's pose and cost, to the bit). ``--extent`` also times
+the bin selection with the candidates on the object's extent (``grasping.ExtentParams``, as the
+geofenced design picks) on the same seeds, under ``extent``, and both selections again with a
+geofence's virtual wall 2 cm beside the object (``fence_beside``), where those candidates are
+placed (an object with no wall near gets none), under ``fence``.
 
     .venv/bin/python benchmarks/grasp_selection.py [--repeats 30] [--candidates 100] [--object 003_cracker_box]
-    .venv/bin/python benchmarks/grasp_selection.py --compare HEAD~5
+    .venv/bin/python benchmarks/grasp_selection.py --compare HEAD~5 --extent
 """
 
 from __future__ import annotations
@@ -40,6 +44,8 @@ import bimanual.skills.grasping as grasping
 import bimanual.skills.handover_grasp as handover_grasp
 from bimanual.course.scenes import handover_scene
 from bimanual.evaluation.lift_trial import bin_grasp_inputs
+from bimanual.planning.geofence import Plane, virtual_wall
+from bimanual.station.geometry import Box
 from bimanual.station.models import OBJECTS
 from bimanual.station.spawning import object_scene
 
@@ -100,16 +106,32 @@ def modules_at(revision: str) -> dict[str, ModuleType]:
     return {name: importlib.import_module(f"{name}_at_revision") for name in MODULES}
 
 
-def bin_case(object_name: str, repeats: int, candidates: int, versions: dict[str, dict[str, ModuleType]]) -> dict:
-    """Times grasp selection on the cloud of a bin holding one object, with each version's module."""
+def fence_beside(cloud, gap: float = 0.02) -> Box:
+    """Returns a geofence's virtual wall (``planning.geofence.virtual_wall``, 2 cm band) whose face
+    lies ``gap`` beside the cloud's lowest y, the cloud on its side."""
+    band = 0.02
+    y = float(cloud.xyzs()[1].min()) - gap - 0.5 * band
+    return virtual_wall(Plane(np.array([0.0, 1.0, 0.0]), y), band)
+
+
+def bin_case(object_name: str, repeats: int, candidates: int, versions: dict[str, dict[str, ModuleType]],
+             extent: bool = False, fence: bool = False) -> dict:
+    """Times grasp selection on the cloud of a bin holding one object, with each version's module
+    (and, with ``extent``, the current one with ``ExtentParams`` too, as ``extent``); with
+    ``fence``, a virtual wall stands beside the object (``fence_beside``)."""
     cloud, walls = bin_grasp_inputs(object_scene(object_name, np.random.default_rng(0)))
+    walls = [*walls, fence_beside(cloud)] if fence else walls
 
-    def select(module: ModuleType) -> Callable[[int], object]:
+    def select(module: ModuleType, params=None) -> Callable[[int], object]:
         gripper = module.open_gripper()
+        options = {} if params is None else {"params": params}
         return lambda seed: module.select_grasp(cloud, np.random.default_rng(seed), candidates, obstacles=walls,
-                                                gripper=gripper)
+                                                gripper=gripper, **options)
 
-    timing = time_calls({version: select(m["grasping"]) for version, m in versions.items()}, repeats)
+    calls = {version: select(m["grasping"]) for version, m in versions.items()}
+    if extent:
+        calls["extent"] = select(grasping, grasping.GraspParams(extent=grasping.ExtentParams()))
+    timing = time_calls(calls, repeats)
     timing["current"]["points"] = cloud.size()
     return timing
 
@@ -156,11 +178,12 @@ def main(argv: list[str] | None = None) -> dict:
     parser.add_argument("--object", default="003_cracker_box", choices=OBJECTS, help="the object in the bin")
     parser.add_argument("--handover-object", default="004_sugar_box", choices=OBJECTS)
     parser.add_argument("--compare", metavar="REV", help="also time the modules as of this git revision")
+    parser.add_argument("--extent", action="store_true", help="also time the bin selection with ExtentParams")
     args = parser.parse_args(argv)
     versions = {"current": {"grasping": grasping, "handover_grasp": handover_grasp}}
     if args.compare:
         versions[args.compare] = modules_at(args.compare)
-    bins = bin_case(args.object, args.repeats, args.candidates, versions)
+    bins = bin_case(args.object, args.repeats, args.candidates, versions, args.extent)
     handovers = handover_case(args.handover_object, args.repeats, args.candidates, versions)
     result = {
         "benchmark": "grasp_selection",
@@ -171,6 +194,10 @@ def main(argv: list[str] | None = None) -> dict:
         "handover_object": args.handover_object,
         **handovers["current"],
     }
+    if args.extent:
+        result["extent"] = bins["extent"]
+        fenced = bin_case(args.object, args.repeats, args.candidates, versions, extent=True, fence=True)
+        result["fence"] = {version: {k: v for k, v in t.items() if k != "points"} for version, t in fenced.items()}
     if args.compare:
         result["compare"] = {"revision": args.compare, **bins[args.compare], **handovers[args.compare]}
     print(json.dumps(result, indent=2))

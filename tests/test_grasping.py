@@ -7,6 +7,7 @@ from pydrake.math import RigidTransform, RollPitchYaw
 from pydrake.perception import BaseField, Fields, PointCloud
 
 from bimanual.skills.grasping import (
+    ExtentParams,
     GraspParams,
     GraspResult,
     boxes_overlap,
@@ -17,7 +18,11 @@ from bimanual.skills.grasping import (
     remove_gripper_points,
     select_grasp,
     wsg_gripper_model,
+    extent_axes,
+    scene_free,
 )
+from bimanual.planning.geofence import Plane, virtual_wall
+from bimanual.skills.perception import subset
 from bimanual.evaluation.lift_trial import lift_trial, select_bin_grasp
 from bimanual.station.models import BUNDLED_MODELS, OBJECTS
 from bimanual.station.geometry import Box
@@ -112,6 +117,97 @@ def test_slides_reach_a_slim_box_standing_by_two_walls():
     assert fingers_straddle(slid.X_WG, Box(X_WB, size), open_gripper())
     assert not any(gripper_overlaps(slid.X_WG, wall, open_gripper()) for wall in walls)
     assert abs(slid.X_WG.rotation().col(0)[0]) > 0.95  # across the slab's 2.8 cm
+
+
+def _box_beside(size, yaw: float, low_corner: dict[int, float], spacing: float = 0.004) -> tuple[RigidTransform, PointCloud]:
+    """A box on the floor at ``yaw``, placed so its corners' largest world coordinate along each
+    axis in ``low_corner`` equals the value given (its far corner there), and its cloud."""
+    size = np.asarray(size)
+    X_WB = RigidTransform(RollPitchYaw(0.0, 0.0, yaw), [0.0, 0.0, 0.5 * size[2]])
+    corners = X_WB.multiply((np.array(np.meshgrid(*[[-0.5, 0.5]] * 3)).reshape(3, -1).T * size).T)
+    p = X_WB.translation()
+    for axis, value in low_corner.items():
+        p[axis] += value - corners[axis].max()
+    X_WB = RigidTransform(X_WB.rotation(), p)
+    return X_WB, box_surface_cloud(size, X_WB, spacing=spacing)
+
+
+FENCE = Plane(np.array([0.0, 1.0, 0.0]), 0.0)  # the arm's half is y > 0; its virtual wall stands at y = 1 cm
+
+
+@pytest.mark.parametrize("size, yaw, y", [((0.05, 0.09, 0.06), 1.0, 0.035), ((0.06, 0.1, 0.05), 1.2, 0.04)])
+def test_a_box_at_an_angle_beside_the_fence_is_grasped_along_it_only_from_its_extent(size, yaw, y):
+    # The box's centre lies 3.5-4 cm from the fence, its long side 20-30 degrees off the fence,
+    # its part beyond the virtual wall unseen; a bin wall stands 2 cm beyond its far end. Each
+    # face normal's closing axis puts the housing (14.6 cm along G_x) into the virtual wall or
+    # the bin wall; closing along the fence, the gripper fits.
+    size = np.asarray(size)
+    X_WB, _ = _box_beside(size, yaw, {0: 0.575})
+    X_WB = RigidTransform(X_WB.rotation(), [X_WB.translation()[0], y, 0.5 * size[2]])
+    cloud = box_surface_cloud(size, X_WB, spacing=0.004)
+    cloud = subset(cloud, FENCE.signed_distance(cloud.xyzs().T) > 0.01)
+    walls = [Box(RigidTransform([0.5, 0.2, -0.0075]), np.array([0.49, 0.63, 0.015])),
+             Box(RigidTransform([0.62, 0.2, 0.105]), np.array([0.05, 0.63, 0.21])), virtual_wall(FENCE, 0.02)]
+    approach = np.array([0.0, -np.sin(0.15), -np.cos(0.15)])  # leaning toward the fence (``lean_away``)
+    kwargs = dict(obstacles=walls, approach_W=approach, gripper=open_gripper())
+    for seed in range(3):
+        normals = select_grasp(cloud, np.random.default_rng(seed), **kwargs)
+        assert not normals.found, normals.X_WG
+        result = select_grasp(cloud, np.random.default_rng(seed), params=GraspParams(extent=ExtentParams()), **kwargs)
+        assert result.found, result.reason
+        assert not any(gripper_overlaps(result.X_WG, wall, open_gripper()) for wall in walls)
+        assert fingers_straddle(result.X_WG, Box(X_WB, size - 0.006), open_gripper())  # within the cloud's spacing
+        assert abs(result.X_WG.rotation().col(0)[0]) > 0.9  # closing along the fence
+
+
+def test_a_box_at_an_angle_in_a_bin_corner_is_grasped_only_from_its_extent():
+    # A slab stands at 57 degrees 1 cm from one wall and 5 mm from the other, its wall-side
+    # faces unseen: the normals' axes put a finger or the housing into a wall.
+    size = np.array([0.035, 0.09, 0.09])
+    X_WB, cloud = _box_beside(size, 1.0, {0: 0.11, 1: 0.115})
+    cloud = subset(cloud, (cloud.xyzs()[0] < 0.118) & (cloud.xyzs()[1] < 0.118))
+    walls = [Box(RigidTransform([0.0, 0.0, -0.0075]), np.array([0.49, 0.63, 0.015])),
+             Box(RigidTransform([0.145, 0.0, 0.105]), np.array([0.05, 0.63, 0.21])),
+             Box(RigidTransform([0.0, 0.145, 0.105]), np.array([0.39, 0.05, 0.21]))]
+    for seed in range(3):
+        normals = select_grasp(cloud, np.random.default_rng(seed), obstacles=walls, gripper=open_gripper())
+        assert not normals.found, normals.X_WG
+        result = select_grasp(cloud, np.random.default_rng(seed), obstacles=walls, gripper=open_gripper(),
+                              params=GraspParams(extent=ExtentParams()))
+        assert result.found, result.reason
+        assert not any(gripper_overlaps(result.X_WG, wall, open_gripper()) for wall in walls)
+        assert fingers_straddle(result.X_WG, Box(X_WB, size - 0.006), open_gripper())
+
+
+def test_extent_axes_are_the_principal_axes_the_walls_and_a_fan():
+    size = np.array([0.04, 0.12, 0.05])
+    X_WB, cloud = _box_beside(size, 0.3, {})
+    wall = virtual_wall(FENCE, 0.02)
+    far = Box(RigidTransform([0.0, -2.0, 0.1]), np.array([0.05, 0.05, 0.2]))
+    axes = extent_axes(cloud.xyzs().T.astype(float), [wall, far], ExtentParams(yaws=4, wall_reach=0.2))
+    assert axes.shape == (2 + 1 + 4, 3) and np.allclose(axes[:, 2], 0.0) and np.allclose(np.linalg.norm(axes, axis=1), 1.0)
+    assert abs(axes[0] @ X_WB.rotation().col(0)) > 0.999  # the narrow side first
+    assert abs(axes[1] @ X_WB.rotation().col(1)) > 0.999
+    assert abs(axes[2][0]) > 0.999  # along the fence; the far box adds none
+    assert len(extent_axes(cloud.xyzs().T.astype(float), [far], ExtentParams())) == 0  # no wall near: none
+
+
+def test_extent_candidates_are_off_by_default_and_leave_the_normals_search_as_it_is():
+    cloud = box_surface_cloud([0.05, 0.15, 0.06], RigidTransform(RollPitchYaw(0, 0, 0.3), [0.0, 0.0, 0.03]))
+    wall = [Box(RigidTransform([0.0, 0.12, 0.1]), np.array([0.4, 0.05, 0.2]))]  # 9.5 cm from its centre
+    plain = select_grasp(cloud, np.random.default_rng(4), obstacles=wall)
+    explicit = select_grasp(cloud, np.random.default_rng(4), obstacles=wall, params=GraspParams(extent=None))
+    assert plain.X_WG.IsExactlyEqualTo(explicit.X_WG) and np.array_equal(plain.candidate_costs, explicit.candidate_costs)
+    extent = GraspParams(extent=ExtentParams())
+    alone = select_grasp(cloud, np.random.default_rng(4), params=extent)  # no wall near: the normals alone
+    assert alone.num_candidates == 100 and np.array_equal(alone.candidate_costs, select_grasp(
+        cloud, np.random.default_rng(4)).candidate_costs)
+    extended = select_grasp(cloud, np.random.default_rng(4), obstacles=wall, params=extent)
+    assert extended.num_candidates > plain.num_candidates and extended.num_feasible > plain.num_feasible
+    assert extended.cost <= plain.cost  # the normals' candidates are all still there
+    poses = extended.candidate_X_WG
+    R, p = poses[:, :3, :3], poses[:, :3, 3]
+    assert scene_free(R, p, open_gripper(), GraspParams(), (), 0.0).all()
 
 
 def test_same_seed_same_grasp_and_seeds_differ():

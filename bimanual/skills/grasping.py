@@ -19,7 +19,10 @@ feasible), and is scored by
 of those in the preferred half with ``prefer``; a grasp far from it lets the object pivot
 about the closing axis when lifted)
 
-and the cheapest wins. Everything is batched with numpy over candidates. The cloud check
+and the cheapest wins. With ``GraspParams.extent`` set, further candidates take their closing
+axis from the object's own horizontal extent instead of a normal (``extent_candidates``): beside
+a wall or the fence, where every face normal puts a finger or the housing into the wall, they
+close along the wall with the housing beside it. Everything is batched with numpy over candidates. The cloud check
 (``CloudChecks``) tries a sample of the cloud first, since a colliding pose touches many points,
 and for the poses the sample clears only the points in the cells of a grid of the cloud that
 the gripper's boxes reach (about one pair (pose, point) in twelve); the points are expressed in
@@ -92,6 +95,34 @@ class GripperModel:
 
 
 @dc.dataclass(frozen=True)
+class ExtentParams:
+    """Candidates placed on the object's horizontal extent (``extent_candidates``), for objects
+    beside bin walls and the fence.
+
+    A sampled point's normal gives closing axes square to one of the object's faces. Beside a
+    wall that face is not square to, each of them puts a finger, or the gripper's long housing
+    (which lies along the closing axis), into the wall, and the axis that fits, along the wall, is
+    never sampled. These candidates take the closing axis G_x, horizontal, from the object's
+    principal axes in the floor plane, from the faces of the walls near it (the housing along
+    the wall), and from an even fan of yaws between; they put the pads' centre over the middle of
+    the object's extent at its top, and slide it along G_x and across it, away from a wall.
+
+    Attributes:
+        yaws: Closing axes evenly spaced over half a turn, besides the principal axes and walls.
+        along: Offsets of the pads' centre along G_x from the extent's middle (m): where a wall
+            or a neighbour leaves one finger no room, the object still fits between the pads.
+        across: Slides of the pads' centre across G_x, horizontal (m): the housing away from a wall.
+        wall_reach: A scene box whose nearest vertical face lies within this distance (m) of the
+            object's centre adds the directions along that face.
+    """
+
+    yaws: int = 6
+    along: tuple[float, ...] = (0.0, 0.02, -0.02)
+    across: tuple[float, ...] = (0.0, 0.015, -0.015)
+    wall_reach: float = 0.12
+
+
+@dc.dataclass(frozen=True)
 class GraspParams:
     """Settings of the candidate search and the cost weights.
 
@@ -115,6 +146,8 @@ class GraspParams:
         object_radius: Cloud points this close to a grasp centre (m) make up "the object" for
             the balance term.
         w_antipodal, w_orientation, w_preference, w_centering, w_balance: Cost weights.
+        extent: Also try candidates on the object's horizontal extent (``ExtentParams``; None:
+            sampled points' normals alone).
     """
 
     num_rolls: int = 7
@@ -134,6 +167,7 @@ class GraspParams:
     w_centering: float = 1.0
     w_balance: float = 1.0
     object_radius: float = 0.15
+    extent: ExtentParams | None = None
 
     def weights(self) -> np.ndarray:
         """Returns the weights in ``COST_TERMS`` order."""
@@ -306,16 +340,38 @@ def select_grasp(
     a_W = None if approach_W is None else _unit(np.asarray(approach_W, dtype=float))
     R_WG, p_WG = sample_candidates(p_WT, n_WT, rng, num_candidates, gripper, params, a_W)
     checks = CloudChecks(p_WP, gripper, params)  # one grid of the cloud for every check below
+    if params.extent is not None:
+        R_WE, p_WE = extent_candidates(p_WT, gripper, params, a_W, obstacles)
+        (R_WG, p_WG), num_candidates = _joined(R_WG, p_WG, R_WE, p_WE), num_candidates + len(p_WE)
     index, roll, closing = first_feasible_rolls(R_WG, p_WG, p_WP, gripper, params, obstacles, floor_z, checks)
-    if len(index) == 0:
-        return GraspResult.none("no candidate is collision-free with enough points between the fingers", num_candidates)
     R, p = R_WG[index, roll], p_WG[index, roll]
+    if len(p) == 0:
+        return GraspResult.none("no candidate is collision-free with enough points between the fingers", num_candidates)
     if params.deepen:
         p, closing = deepen_candidates(R, p, closing, p_WP, gripper, params, obstacles, floor_z, checks)
     if params.center:
         p, closing = center_candidates(R, p, closing, p_WP, gripper, params, obstacles, floor_z, checks)
     terms = cost_terms(R, p, closing, p_WP, n_WP, gripper, a_W, prefer, params.object_radius, p_WT)
     return _result(R, p, closing, terms, params, num_candidates, p_WP)
+
+
+def _joined(R_a: np.ndarray, p_a: np.ndarray, R_b: np.ndarray, p_b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Returns two sets of candidates (rows of placements) as one, for one ``first_feasible_rolls``.
+
+    A set with fewer placements per candidate is padded with repeats of each row's last one (a
+    repeat is feasible only if the placement it repeats is, so it is never a row's first).
+    """
+    if len(p_b) == 0:
+        return R_a, p_a
+    width = max(p_a.shape[1], p_b.shape[1])
+
+    def padded(R: np.ndarray, p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        extra = width - p.shape[1]
+        return (np.concatenate([R, np.repeat(R[:, -1:], extra, axis=1)], axis=1),
+                np.concatenate([p, np.repeat(p[:, -1:], extra, axis=1)], axis=1))
+
+    (R_a, p_a), (R_b, p_b) = padded(R_a, p_a), padded(R_b, p_b)
+    return np.concatenate([R_a, R_b]), np.concatenate([p_a, p_b])
 
 
 def _cloud_arrays(cloud: PointCloud, rows: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
@@ -373,26 +429,133 @@ def sample_candidates(
     index = rng.integers(len(p_WP), size=num_candidates)
     side = rng.choice([-1.0, 1.0], size=num_candidates)  # -1: the point at the left pad
     Gx = side[:, None] * n_WP[index]  # the left pad's inward direction is +G_x = -n
-    Gy0 = _approach_perpendicular(Gx, approach_W, rng)
-    Gz0 = np.cross(Gx, Gy0)
-    roll = roll_angles(params)
-    c, s = np.cos(roll)[None, :, None], np.sin(roll)[None, :, None]
-    Gy = c * Gy0[:, None] + s * Gz0[:, None]
-    Gz = c * Gz0[:, None] - s * Gy0[:, None]
-    R_WG = np.stack([np.broadcast_to(Gx[:, None], Gy.shape), Gy, Gz], axis=-1)
+    R_WG = _rolled(Gx, _approach_perpendicular(Gx, approach_W, rng), params)  # (K, R, 3, 3)
     inner = gripper.closing_G[:, 0]  # the pads' inner faces along x: [left, right]
     depth = params.finger_clearance + np.asarray(params.slides, dtype=float)  # (S,)
     x_S = np.where(side[:, None] < 0, inner[0] + depth, inner[1] - depth)  # (K, S)
     p_GS = np.stack([x_S, np.full_like(x_S, gripper.pad_center_G[1]), np.zeros_like(x_S)], axis=-1)
     p_WG = p_WP[index][:, None, None] - np.einsum("krij,ksj->ksri", R_WG, p_GS)  # (K, S, R, 3)
     S = len(depth)
-    return np.tile(R_WG, (1, S, 1, 1)), p_WG.reshape(len(index), S * len(roll), 3)
+    return np.tile(R_WG, (1, S, 1, 1)), p_WG.reshape(len(index), S * R_WG.shape[1], 3)
+
+
+def _rolled(Gx: np.ndarray, Gy0: np.ndarray, params: GraspParams) -> np.ndarray:
+    """Returns the rotations [G_x, G_y, G_z] of closing axes G_x at every roll (``roll_angles``)
+    about them from the approach axes Gy0 (unit, perpendicular to G_x), shape (K, R, 3, 3)."""
+    Gz0 = np.cross(Gx, Gy0)
+    roll = roll_angles(params)
+    c, s = np.cos(roll)[None, :, None], np.sin(roll)[None, :, None]
+    Gy = c * Gy0[:, None] + s * Gz0[:, None]
+    Gz = c * Gz0[:, None] - s * Gy0[:, None]
+    return np.stack([np.broadcast_to(Gx[:, None], Gy.shape), Gy, Gz], axis=-1)
 
 
 def roll_angles(params: GraspParams) -> np.ndarray:
     """Returns the roll angles to try, in [-max_roll, max_roll], smallest magnitude first."""
     roll = np.linspace(-params.max_roll, params.max_roll, params.num_rolls)
     return roll[np.argsort(np.abs(roll), kind="stable")]
+
+
+def extent_candidates(
+    p_WT: np.ndarray,
+    gripper: GripperModel,
+    params: GraspParams,
+    approach_W: np.ndarray | None,
+    obstacles: Sequence[Box] = (),
+) -> tuple[np.ndarray, np.ndarray]:
+    """Places candidates on an object's horizontal extent (``ExtentParams``), from above.
+
+    An object with no wall within ``extent.wall_reach`` gets none: away from walls the normals'
+    candidates fit. Each closing axis (``extent_axes``) along which the object's points in the
+    strip the pads sweep span less than the pads' gap is tried with the pads' centre at the object's top over the middle of the
+    object's extent along the axis and across it, then at each offset along it (one candidate
+    each), each slid across it (smallest first), at every roll about G_x through the pads' centre
+    around the preferred approach; ``first_feasible_rolls`` keeps each candidate's first feasible
+    placement.
+
+    Args:
+        p_WT: The object's points, shape (N, 3).
+        gripper: The gripper model.
+        params: Search settings (``params.extent`` must be set; the rolls).
+        approach_W: Preferred approach direction (unit), or None for straight down.
+        obstacles: Scene boxes (their faces near the object add closing axes).
+
+    Returns:
+        (R_WG, p_WG): shape (D * A, C * R, 3, 3) and (D * A, C * R, 3) for D axes, A offsets
+        along, C across and R rolls, in the order tried: every roll at the first slide across,
+        then at the next (as ``sample_candidates`` orders its slides).
+    """
+    extent = params.extent
+    P = np.ascontiguousarray(p_WT.T)  # (3, N): the reductions below run along contiguous rows
+    Gx = extent_axes(p_WT, obstacles, extent)[:, :2]  # (D, 2)
+    across_W = np.stack([-Gx[:, 1], Gx[:, 0]], axis=1)
+    u, w = Gx @ P[:2], across_W @ P[:2]  # (D, N)
+    w_mid = 0.5 * (w.min(axis=1) + w.max(axis=1)) if P.shape[1] else np.zeros(len(Gx))
+    along, across = np.asarray(extent.along, dtype=float), np.asarray(extent.across, dtype=float)
+    w_C = w_mid[:, None] + across[None]  # (D, C)
+    # The points in the strip the pads sweep at each slide: the object must fit between the pads there.
+    strip = np.abs(w[:, None] - w_C[:, :, None]) <= gripper.closing_G[1, 2]  # (D, C, N)
+    lo, hi = np.where(strip, u[:, None], np.inf).min(axis=2), np.where(strip, u[:, None], -np.inf).max(axis=2)
+    fits = (hi - lo < gripper.opening).any(axis=1)
+    Gx, across_W, w_C, lo, hi = Gx[fits], across_W[fits], w_C[fits], lo[fits], hi[fits]
+    u_mid = np.where(np.isfinite(lo + hi), 0.5 * (lo + hi), 0.5 * (lo.min(axis=1) + hi.max(axis=1))[:, None])
+    u_C = u_mid[:, None] + along[None, :, None]  # (D, A, C)
+    p_WC = np.zeros((len(Gx), len(along), len(across), 3))
+    p_WC[..., :2] = u_C[..., None] * Gx[:, None, None] + w_C[:, None, :, None] * across_W[:, None, None]
+    p_WC[..., 2] = P[2].max() if P.shape[1] else 0.0
+    Gx = np.concatenate([Gx, np.zeros((len(Gx), 1))], axis=1)
+    a_W = np.array([0.0, 0.0, -1.0]) if approach_W is None else approach_W
+    R = _rolled(Gx, _unit(a_W - (Gx @ a_W)[:, None] * Gx), params)  # (D, R, 3, 3); a_W is not horizontal
+    p_WG = p_WC[:, :, :, None] - (R @ gripper.pad_center_G)[:, None, None]  # (D, A, C, R, 3)
+    D, A, C, num_rolls = len(Gx), len(along), len(across), R.shape[1]
+    R_WG = np.broadcast_to(R[:, None, None], (D, A, C, num_rolls, 3, 3))
+    return R_WG.reshape(D * A, C * num_rolls, 3, 3), p_WG.reshape(D * A, C * num_rolls, 3)
+
+
+def extent_axes(p_WT: np.ndarray, obstacles: Sequence[Box], extent: ExtentParams) -> np.ndarray:
+    """Returns horizontal closing axes for ``extent_candidates``, unit, shape (D, 3).
+
+    In order: the object's principal axes in the floor plane (narrow side first), the
+    directions along the nearest vertical face of every scene box within ``extent.wall_reach``
+    of the object's centre, and ``extent.yaws`` axes evenly spaced over half a turn; none if
+    no such wall is near.
+
+    Args:
+        p_WT: The object's points, shape (N, 3).
+        obstacles: Scene boxes.
+        extent: The settings.
+    """
+    P = np.ascontiguousarray(p_WT.T)
+    walls = _wall_directions(P.mean(axis=1), obstacles, extent.wall_reach)
+    if len(walls) == 0 or P.shape[1] == 0:
+        return np.zeros((0, 3))
+    xy = P[:2] - P[:2].mean(axis=1, keepdims=True)
+    _, principal = np.linalg.eigh(xy @ xy.T)  # columns: narrow side's axis first
+    yaw = np.arange(extent.yaws) * np.pi / max(extent.yaws, 1)
+    axes = [principal.T, walls, np.stack([np.cos(yaw), np.sin(yaw)], axis=1)]
+    planar = np.concatenate(axes)
+    return np.concatenate([planar, np.zeros((len(planar), 1))], axis=1)
+
+
+def _wall_directions(p_WC: np.ndarray, obstacles: Sequence[Box], reach: float) -> np.ndarray:
+    """Returns, in the floor plane, the direction along the nearest face of each box within
+    ``reach`` of p_WC whose nearest face is vertical, shape (W, 2).
+
+    Args:
+        p_WC: The object's centre.
+        obstacles: Scene boxes.
+        reach: Largest distance (m) from p_WC to a box.
+    """
+    if not obstacles:
+        return np.zeros((0, 2))
+    R_WB = np.array([box.X_WB.rotation().matrix() for box in obstacles])  # (O, 3, 3)
+    p_WB = np.array([box.X_WB.translation() for box in obstacles])
+    gap = np.abs(np.einsum("oji,oj->oi", R_WB, p_WC - p_WB)) - 0.5 * np.array([box.size for box in obstacles])
+    nearest = np.argmax(gap, axis=1)  # the face the centre lies farthest outside of (or least inside)
+    normal = R_WB[np.arange(len(obstacles)), :, nearest]  # (O, 3)
+    near = (np.linalg.norm(np.maximum(gap, 0.0), axis=1) <= reach) & (np.abs(normal[:, 2]) < 0.5)
+    along = np.stack([-normal[near, 1], normal[near, 0]], axis=1)
+    return along / np.linalg.norm(along, axis=1, keepdims=True)
 
 
 def _approach_perpendicular(Gx: np.ndarray, approach_W: np.ndarray | None, rng: np.random.Generator) -> np.ndarray:

@@ -5,6 +5,7 @@ from __future__ import annotations
 import dataclasses as dc
 
 from bimanual.skills.bin_picking import PickingParams
+from bimanual.skills.grasping import ExtentParams, GraspParams
 
 
 @dc.dataclass(frozen=True)
@@ -54,7 +55,8 @@ class GeofenceParams:
     """Settings of the geofenced design."""
 
     fence: FenceParams = FenceParams()
-    picking: PickingParams = PickingParams()
+    # Grasps beside the fence and the bin walls close along them (``grasping.ExtentParams``).
+    picking: PickingParams = PickingParams(grasp=GraspParams(extent=ExtentParams()))
     path: PathParams = PathParams()
     carry: CarryParams = CarryParams()
     settle_s: float = 0.5  # s: wait this long at the start for the spawned objects to settle
