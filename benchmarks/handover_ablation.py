@@ -3,8 +3,9 @@
 Runs the ``signaling`` design on the ``handover`` task with the receiver's weights
 (W1, W2, W3) at their defaults and with each weight set to zero in turn, on the same seeds
 (seed S, S+1, ...: the handover task cycles through the seven objects), and prints JSON: per
-variant the success rate with its Wilson interval, the failure reasons, each seed's outcome
-and the hand-over grasp's compute time.
+variant the success rate with its Wilson interval, the failure reasons, each seed's outcome,
+the seeds whose trial is the same as with all terms (the same robot behaviour: equal records but for
+compute times, ``evaluation.results.comparable``) and the hand-over grasp's compute time.
 
     .venv/bin/python benchmarks/handover_ablation.py [--trials 14] [--seed 0] [--workers 1] [--out FILE]
         [--store DIR]
@@ -22,10 +23,11 @@ import logging
 import time
 from pathlib import Path
 
-from bimanual.evaluation.compare import provenance
-from bimanual.designs.signaling.params import HandoverParams, changed
-from bimanual.evaluation.runner import run_benchmark
 from bimanual.designs.signaling.design import SignalingParams
+from bimanual.designs.signaling.params import HandoverParams, changed
+from bimanual.evaluation.compare import provenance
+from bimanual.evaluation.results import comparable
+from bimanual.evaluation.runner import run_benchmark
 
 
 def variants(defaults: tuple[float, float, float]) -> dict[str, tuple[float, float, float]]:
@@ -53,13 +55,15 @@ def run(trials: int, seed: int, workers: int, store: Path | None = None) -> dict
         store: If given, each variant's trials are kept in ``store/<variant>`` and reused.
     """
     start = time.perf_counter()
-    rows = {}
+    rows, reference = {}, None
     for name, weights in variants(HandoverParams().receiver.approach.grasp_weights).items():
         params = SignalingParams(arm=changed(HandoverParams(), "receiver.approach.grasp_weights", weights))
         out_dir = store / variant_folder(name) if store else None
         report = run_benchmark("signaling", "handover", trials, seed, workers, progress=None, design_params=params,
                                out_dir=out_dir)
         summary = report["summary"]
+        behaviour = {r["seed"]: comparable(r) for r in report["trials"]}
+        reference = reference or behaviour  # the first variant, all terms
         rows[name] = {
             "weights": list(weights),
             "successes": sum(r["success"] for r in report["trials"]),
@@ -68,6 +72,7 @@ def run(trials: int, seed: int, workers: int, store: Path | None = None) -> dict
             "success_ci95": summary["success_ci95"],
             "failures": summary["failures"],
             "outcomes": {str(r["seed"]): r["failure"] or "success" for r in report["trials"]},
+            "same_trial_as_all_terms": sum(behaviour[s] == reference.get(s) for s in behaviour),
             "handover_grasp_s": [t for r in report["trials"] for t in r["details"].get("handover_grasp_s", [])],
         }
     return {"benchmark": "handover_ablation", "seed": seed, "trials": trials, "variants": rows,

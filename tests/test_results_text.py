@@ -67,7 +67,8 @@ def test_the_paired_test_separates_what_overlapping_intervals_cannot(tmp_path):
     lost = base_failures | {1, 15, 29, 43, 57, 71, 85, 99}      # the same 10, and 8 more: 122/140
     same_count = (base_failures - {0, 14}) | {1, 15}            # 10 failures, 2 of them elsewhere
     data = {"seed": 0, "trials": 140, "wall_s": 1.0, "variants": {
-        "all terms": {**_variant([1, 1, 0.5], 130, 140, [0.87, 0.96]), "outcomes": _outcomes(base_failures)},
+        "all terms": {**_variant([1, 1, 0.5], 130, 140, [0.87, 0.96]), "outcomes": _outcomes(base_failures),
+                      "same_trial_as_all_terms": 140},
         "no W1 (approach)": {**_variant([0, 1, 0.5], 122, 140, [0.80, 0.92]), "outcomes": _outcomes(lost)},
         "no W2 (normal)": {**_variant([1, 0, 0.5], 130, 140, [0.87, 0.96]), "outcomes": _outcomes(same_count)}}}
     (tmp_path / "handover_ablation.json").write_text(json.dumps(data))
@@ -80,6 +81,8 @@ def test_the_paired_test_separates_what_overlapping_intervals_cannot(tmp_path):
     verdict = ablation_verdict(ablation)
     assert "*no W1 (approach)*: 122/140" in verdict and "p = 0.01), differs from *all terms*" in verdict
     assert "2 lost, 2 won; McNemar's exact test p = 1.00), cannot be told apart from" in verdict
+    assert "| all terms | (1.0, 1.0, 0.5) | 130/140 (93%, 95% CI 87-96%) | dropped x10 | 140/140 | 450 ms |" in ablation_table(ablation)
+    assert "| no W1 (approach) | (0.0, 1.0, 0.5) | 122/140 (87%, 95% CI 80-92%) | dropped x18 | - |" in ablation_table(ablation)
     rows = ablation_by_object(ablation).splitlines()
     assert len(rows) == 2 + 7 and rows[2].startswith("| 003_cracker_box | 10/20 | 10/20 | 12/20")
 

@@ -24,9 +24,7 @@ import json
 import sys
 from pathlib import Path
 
-# Fields that measure the computer, not the robots.
-WALL_CLOCK_FIELDS = ("wall_time_s",)  # and every key ending in "compute_s"
-TIMING_LISTS = ("grasp_compute_s", "plan_compute_s", "handover_grasp_s")
+from bimanual.evaluation.results import comparable, differences
 
 
 def cells() -> list[tuple[str, str]]:
@@ -70,33 +68,6 @@ def record(out: Path, seeds: list[int], workers: int, only: list[str] | None = N
             path.write_text(json.dumps(trial, indent=2, sort_keys=True) + "\n")
             print(f"[{done}/{len(jobs)}] {path.name}: success={trial['success']} "
                   f"{trial['wall_time_s']:.0f} s", file=sys.stderr)
-
-
-def comparable(value: object) -> object:
-    """Returns a JSON value without the fields that measure the computer (timing lists become counts)."""
-    if isinstance(value, list):
-        return [comparable(v) for v in value]
-    if not isinstance(value, dict):
-        return value
-    kept = {}
-    for key, v in value.items():
-        if key in WALL_CLOCK_FIELDS or key.endswith("compute_s") and key not in TIMING_LISTS:
-            continue
-        if key in TIMING_LISTS and isinstance(v, (list, dict)):
-            kept[key] = {k: len(x) for k, x in v.items()} if isinstance(v, dict) else len(v)
-        else:
-            kept[key] = comparable(v)
-    return kept
-
-
-def differences(a: object, b: object, where: str = "") -> list[str]:
-    """Returns the paths at which two JSON values differ."""
-    if isinstance(a, dict) and isinstance(b, dict):
-        return [path for key in sorted(set(a) | set(b))
-                for path in differences(a.get(key), b.get(key), f"{where}.{key}" if where else key)]
-    if isinstance(a, list) and isinstance(b, list) and len(a) == len(b):
-        return [path for i, (x, y) in enumerate(zip(a, b)) for path in differences(x, y, f"{where}[{i}]")]
-    return [] if a == b else [where or "(root)"]
 
 
 def diff(before: Path, after: Path) -> dict:

@@ -67,6 +67,7 @@ class AblationVariant:
     failures: dict[str, int]
     median_grasp_s: float | None
     outcomes: dict[int, str] = field(default_factory=dict)  # seed -> "success" or the failure reason
+    same_trials: int | None = None  # seeds whose trial did exactly what the all-terms trial did
 
 
 @dataclass(frozen=True)
@@ -162,7 +163,8 @@ def load_ablation(results_dir: Path | None = None, name: str = "handover_ablatio
             successes=int(_get(row, "successes", path)), ci95=_ci(_get(row, "success_ci95", path), path),
             failures={str(k): int(v) for k, v in (row.get("failures") or {}).items()},
             median_grasp_s=statistics.median(grasp) if grasp else None,
-            outcomes={int(seed): str(outcome) for seed, outcome in (row.get("outcomes") or {}).items()}))
+            outcomes={int(seed): str(outcome) for seed, outcome in (row.get("outcomes") or {}).items()},
+            same_trials=None if row.get("same_trial_as_all_terms") is None else int(row["same_trial_as_all_terms"])))
     if not variants:
         raise ResultsError(f"{path}: 'variants' is empty")
     return Ablation(first_seed=int(_get(data, "seed", path)), trials=int(_get(data, "trials", path)),
@@ -209,12 +211,15 @@ def intervals_overlap(a: tuple[float, float], b: tuple[float, float]) -> bool:
 
 
 def ablation_table(ablation: Ablation) -> str:
-    """The ablation as a Markdown table: variant, weights, success with interval, failures, grasp time."""
-    lines = ["| variant | (W1, W2, W3) | success (95% CI) | failures | hand-over grasp (median) |",
-             "| --- | --- | --- | --- | --- |"]
+    """The ablation as a Markdown table: variant, weights, success with interval, failures, how many trials
+    did exactly what the all-terms trial of their seed did (the same grasps, the same motion), grasp time."""
+    lines = ["| variant | (W1, W2, W3) | success (95% CI) | failures | trials the same as all terms "
+             "| hand-over grasp (median) |",
+             "| --- | --- | --- | --- | --- | --- |"]
     for v in ablation.variants:
         grasp = "-" if v.median_grasp_s is None else f"{1e3 * v.median_grasp_s:.0f} ms"
-        lines.append(f"| {v.name} | {v.weights} | {rate_text(v)} | {failures_text(v.failures)} | {grasp} |")
+        same = "-" if v.same_trials is None else f"{v.same_trials}/{v.trials}"
+        lines.append(f"| {v.name} | {v.weights} | {rate_text(v)} | {failures_text(v.failures)} | {same} | {grasp} |")
     return "\n".join(lines)
 
 

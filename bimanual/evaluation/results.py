@@ -283,3 +283,38 @@ def write_json(path: str | Path, data: dict) -> Path:
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text(json.dumps(data, indent=2) + "\n")
     return path
+
+
+# Fields that measure the computer, not the robots.
+WALL_CLOCK_FIELDS = ("wall_time_s",)  # and every key ending in "compute_s"
+TIMING_LISTS = ("grasp_compute_s", "plan_compute_s", "handover_grasp_s")
+
+
+def comparable(value: object) -> object:
+    """Returns a JSON value without the fields that measure the computer (timing lists become counts).
+
+    Two trial records whose comparable values are equal record the same robot behaviour.
+    """
+    if isinstance(value, list):
+        return [comparable(v) for v in value]
+    if not isinstance(value, dict):
+        return value
+    kept = {}
+    for key, v in value.items():
+        if key in WALL_CLOCK_FIELDS or key.endswith("compute_s") and key not in TIMING_LISTS:
+            continue
+        if key in TIMING_LISTS and isinstance(v, (list, dict)):
+            kept[key] = {k: len(x) for k, x in v.items()} if isinstance(v, dict) else len(v)
+        else:
+            kept[key] = comparable(v)
+    return kept
+
+
+def differences(a: object, b: object, where: str = "") -> list[str]:
+    """Returns the paths at which two JSON values differ."""
+    if isinstance(a, dict) and isinstance(b, dict):
+        return [path for key in sorted(set(a) | set(b))
+                for path in differences(a.get(key), b.get(key), f"{where}.{key}" if where else key)]
+    if isinstance(a, list) and isinstance(b, list) and len(a) == len(b):
+        return [path for i, (x, y) in enumerate(zip(a, b)) for path in differences(x, y, f"{where}[{i}]")]
+    return [] if a == b else [where or "(root)"]
