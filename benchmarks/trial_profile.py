@@ -7,7 +7,9 @@ other Python updates and the monitors. The split comes from timers wrapped aroun
 functions for the length of the run; each category counts its own time only (a grasp search
 inside a controller update is grasp time, not controller time), and physics is the simulated
 span minus every timed Python callback inside it. The process's CPU time is given beside the wall
-time: on a shared machine it depends less on what else runs. With ``--cprofile`` (the default) the run is
+time: on a shared machine it depends less on what else runs; so does the machine's load average
+(1-minute, at the start and the end). The simulator's step count, its integrator's derivative
+evaluations and the diagram's continuous state size tell how much integration the physics did. With ``--cprofile`` (the default) the run is
 also profiled and the top functions by cumulative time are listed. Prints JSON; ``--json``
 writes it to a file too.
 
@@ -25,6 +27,7 @@ import dataclasses as dc
 import functools
 import importlib
 import json
+import os
 import platform
 import pstats
 import subprocess
@@ -189,6 +192,9 @@ class Profile:
     calls: dict[str, int]
     grasp_compute_median_s: float | None
     untimed_python_in_simulator_s: float | None
+    simulator_steps: int
+    derivative_evaluations: int
+    continuous_states: int
     top_functions: list[dict]
     missing: list[str]
 
@@ -271,6 +277,9 @@ def profile_trial(design: str, task: str, seed: int, top: int = 25, use_cprofile
         grasp_compute_median_s=float(np.median(grasp)) if grasp else None,
         untimed_python_in_simulator_s=None if profiler is None else round(
             _python_inside(profiler, "runner.py", "simulate") - during_sim, 3),
+        simulator_steps=trial.simulator.get_num_steps_taken(),
+        derivative_evaluations=trial.simulator.get_integrator().get_num_derivative_evaluations(),
+        continuous_states=trial.simulator.get_context().num_continuous_states(),
         top_functions=_top_functions(profiler, top) if profiler is not None else [],
         missing=missing,
     )
@@ -307,7 +316,7 @@ def main(argv: list[str] | None = None) -> dict:
         cells = [(args.design, task)]
     from bimanual.evaluation.runner import quiet_drake_warnings
 
-    profiles = []
+    profiles, load_before = [], os.getloadavg()
     for design, task in cells:
         with quiet_drake_warnings():
             profiles.append(profile_trial(design, task, args.seed, args.top, not args.no_cprofile, args.record))
@@ -321,6 +330,7 @@ def main(argv: list[str] | None = None) -> dict:
         "commit": _commit(package),
         "date": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
         "cprofile": not args.no_cprofile,
+        "load_average_1min": [round(load_before[0], 2), round(os.getloadavg()[0], 2)],
         "machine": f"{platform.machine()}, {platform.python_version()}",
         "profiles": [dc.asdict(p) for p in profiles],
     }

@@ -44,6 +44,13 @@ def _output_names(system) -> set[str]:
     return {system.get_output_port(i).get_name() for i in range(system.num_output_ports())}
 
 
+def test_station_has_no_continuous_state(built):
+    """The plant and the drivers are discrete: the simulator steps from event to event, no integrator between."""
+    _, _, context = built
+    assert context.num_continuous_states() == 0
+    assert context.num_discrete_state_groups() > 0
+
+
 def test_station_has_plant_instances_and_ports(built):
     scenario, station, _ = built
     plant = station_plant(station)

@@ -26,7 +26,6 @@ from pydrake.lcm import DrakeLcm
 from pydrake.manipulation import (
     MakeMultibodyStateToWsgStateSystem,
     SchunkWsgPositionController,
-    SimIiwaDriver,
 )
 from pydrake.math import RigidTransform
 from pydrake.multibody.parsing import GetScopedFrameByName, ModelDirectives, ProcessModelDirectives
@@ -38,6 +37,7 @@ from pydrake.systems.primitives import ConstantVectorSource, SharedPointerSystem
 from pydrake.systems.rendering import MultibodyPositionToGeometryPose
 from pydrake.systems.sensors import ApplyCameraConfig, CameraConfig, PixelType, RgbdSensor
 
+from bimanual.station.iiwa_driver import DiscreteIiwaDriver
 from bimanual.station.models import make_parser, resolve_model_uri, use_canonical_models
 from bimanual.station.scenario import ArmConfig, Region, Scenario, ScenarioError, load_scenario
 
@@ -123,8 +123,14 @@ def add_iiwa_driver(
     scenario: Scenario,
     canonical: bool,
     drake_models: str | Path | None,
-) -> SimIiwaDriver:
-    """Adds pydrake's SimIiwaDriver for one arm and exports its ports as ``<iiwa>.<port>``.
+) -> DiscreteIiwaDriver:
+    """Adds one arm's iiwa driver and exports its ports as ``<iiwa>.<port>``.
+
+    The driver is pydrake's ``SimIiwaDriver`` (position control, as on the real iiwa) with its
+    PID integral and external-torque filter updated at the plant's time step
+    (``DiscreteIiwaDriver``): the station then has no continuous state, and the Simulator steps
+    from event to event with no integrator in between, which takes about two thirds of the CPU
+    time of a trial's simulation (``benchmarks/RESULTS.md``, *Trial speed*).
 
     Args:
         builder: The station's builder (the plant is already finalized).
@@ -140,12 +146,17 @@ def add_iiwa_driver(
     iiwa = plant.GetModelInstanceByName(arm.iiwa)
     controller_plant = make_controller_plant(plant, arm, scenario, canonical, drake_models)
     SharedPointerSystem.AddToBuilder(builder, controller_plant)  # the diagram keeps it alive
-    driver = SimIiwaDriver.AddToBuilder(builder, plant, iiwa, arm.driver, controller_plant)
-    driver.set_name(f"{arm.iiwa}.driver")
-    for i in range(driver.num_input_ports()):
-        port = driver.get_input_port(i)
-        if not builder.IsConnectedOrExported(port):  # the plant already feeds the others
-            builder.ExportInput(port, f"{arm.iiwa}.{port.get_name()}")
+    try:
+        driver = DiscreteIiwaDriver(controller_plant, plant.time_step(), arm.driver.ext_joint_filter_tau,
+                                    arm.driver.desired_kp_gains)
+    except ValueError as e:
+        raise ScenarioError(f"scenario '{scenario.name}': arms: {arm.iiwa}.driver: {e}") from None
+    builder.AddNamedSystem(f"{arm.iiwa}.driver", driver)
+    builder.Connect(plant.get_state_output_port(iiwa), driver.GetInputPort("state"))
+    builder.Connect(plant.get_generalized_contact_forces_output_port(iiwa),
+                    driver.GetInputPort("generalized_contact_forces"))
+    builder.Connect(driver.GetOutputPort("actuation"), plant.get_actuation_input_port(iiwa))
+    builder.ExportInput(driver.GetInputPort("position"), f"{arm.iiwa}.position")
     for i in range(driver.num_output_ports()):
         port = driver.get_output_port(i)
         builder.ExportOutput(port, f"{arm.iiwa}.{port.get_name()}")

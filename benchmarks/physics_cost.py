@@ -1,0 +1,145 @@
+"""Benchmark: what a trial's simulation costs per simulated second, with each driver and integrator.
+
+Runs one seeded trial per variant, each in its own process, one after another (``--repeats``
+rounds), and prints per run the CPU seconds per simulated second of the simulation (the build
+left out), the simulator's steps, its integrator's derivative evaluations and the trial's
+outcome. The variants:
+
+* ``discrete``: the station as built (``DiscreteIiwaDriver``: no continuous state, so no
+  integrator runs);
+* ``sim_iiwa_rk3``: pydrake's ``SimIiwaDriver`` (a PID integral and a torque filter, 28
+  continuous states) under Drake's default integrator (RK3, error-controlled);
+* ``sim_iiwa_rk2`` and ``sim_iiwa_euler``: the same driver under a fixed-step integrator
+  (``SimulatorConfig``: ``runge_kutta2`` or ``explicit_euler``, ``max_step_size`` = the plant's
+  time step, no error control).
+
+    .venv/bin/python benchmarks/physics_cost.py [--design signaling] [--task handover] [--seed 0]
+        [--sim-seconds S] [--variants discrete sim_iiwa_rk3 ...] [--repeats 1] [--json FILE]
+"""
+
+import argparse
+import json
+import os
+import platform
+import statistics
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+VARIANTS = ("discrete", "sim_iiwa_rk3", "sim_iiwa_rk2", "sim_iiwa_euler")
+_SCHEMES = {"sim_iiwa_rk2": "runge_kutta2", "sim_iiwa_euler": "explicit_euler"}
+
+
+def _add_sim_iiwa_driver(builder, plant, arm, scenario, canonical, drake_models):
+    """Adds pydrake's SimIiwaDriver in place of the station's driver, with the same exported ports."""
+    from pydrake.manipulation import SimIiwaDriver
+    from pydrake.systems.primitives import SharedPointerSystem
+
+    from bimanual.station.builder import make_controller_plant
+
+    controller_plant = make_controller_plant(plant, arm, scenario, canonical, drake_models)
+    SharedPointerSystem.AddToBuilder(builder, controller_plant)
+    driver = SimIiwaDriver.AddToBuilder(builder, plant, plant.GetModelInstanceByName(arm.iiwa), arm.driver,
+                                        controller_plant)
+    builder.ExportInput(driver.GetInputPort("position"), f"{arm.iiwa}.position")
+    for i in range(driver.num_output_ports()):
+        builder.ExportOutput(driver.get_output_port(i), f"{arm.iiwa}.{driver.get_output_port(i).get_name()}")
+    return driver
+
+
+def run_variant(variant: str, design: str, task: str, seed: int, sim_seconds: float | None) -> dict:
+    """Runs one trial of one variant in this process; returns its figures."""
+    from pydrake.systems.analysis import ApplySimulatorConfig, SimulatorConfig
+
+    import bimanual.station.builder as station_builder
+    from bimanual.evaluation.runner import build_trial, quiet_drake_warnings
+
+    if variant != "discrete":
+        station_builder.add_iiwa_driver = _add_sim_iiwa_driver
+    cpu_start = time.process_time()
+    trial = build_trial(design, task, seed)
+    build_cpu_s = time.process_time() - cpu_start
+    if variant in _SCHEMES:
+        time_step = station_builder.station_plant(trial.station).time_step()
+        ApplySimulatorConfig(SimulatorConfig(integration_scheme=_SCHEMES[variant], max_step_size=time_step,
+                                             use_error_control=False), trial.simulator)
+    cpu_start, wall_start = time.process_time(), time.perf_counter()
+    with quiet_drake_warnings():
+        trial.simulate(sim_seconds)
+    cpu_s, wall_s = time.process_time() - cpu_start, time.perf_counter() - wall_start
+    result = trial.result(wall_s)
+    simulator = trial.simulator
+    sim_s = simulator.get_context().get_time()
+    return {
+        "variant": variant, "integrator": type(simulator.get_integrator()).__name__,
+        "continuous_states": simulator.get_context().num_continuous_states(),
+        "sim_s": round(sim_s, 3), "build_cpu_s": round(build_cpu_s, 2), "cpu_s": round(cpu_s, 2),
+        "wall_s": round(wall_s, 2), "cpu_per_sim_s": round(cpu_s / sim_s, 4),
+        "steps": simulator.get_num_steps_taken(),
+        "derivative_evaluations": simulator.get_integrator().get_num_derivative_evaluations(),
+        "success": result.success, "failure": result.failure, "makespan_s": result.makespan_s,
+        "grasp_compute_s": sum(result.grasp_compute_s),
+    }
+
+
+def _in_subprocess(variant: str, args: argparse.Namespace) -> dict:
+    """Runs ``run_variant`` in a fresh Python process (no caches warmed by an earlier variant)."""
+    command = [sys.executable, __file__, "--one", variant, "--design", args.design, "--task", args.task,
+               "--seed", str(args.seed)] + ([] if args.sim_seconds is None else ["--sim-seconds", str(args.sim_seconds)])
+    done = subprocess.run(command, capture_output=True, text=True, env={**os.environ, "PYTHONPATH": str(ROOT)})
+    if done.returncode != 0:
+        raise RuntimeError(f"variant {variant} failed: {done.stderr.strip().splitlines()[-1:]}")
+    return json.loads(done.stdout.strip().splitlines()[-1])
+
+
+def _commit() -> str | None:
+    try:
+        return subprocess.run(["git", "rev-parse", "HEAD"], cwd=ROOT, capture_output=True, text=True,
+                              check=True).stdout.strip()
+    except (OSError, subprocess.CalledProcessError):
+        return None
+
+
+def main(argv: list[str] | None = None) -> dict:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--design", default="signaling")
+    parser.add_argument("--task", default="handover")
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--sim-seconds", type=float, help="simulate this long (default: the whole trial)")
+    parser.add_argument("--variants", nargs="+", choices=VARIANTS, default=list(VARIANTS))
+    parser.add_argument("--repeats", type=int, default=1, help="rounds of all variants, in turn")
+    parser.add_argument("--json", type=Path, help="also write the JSON here")
+    parser.add_argument("--one", choices=VARIANTS, help=argparse.SUPPRESS)  # a child process's variant
+    args = parser.parse_args(argv)
+    if args.one is not None:
+        figures = run_variant(args.one, args.design, args.task, args.seed, args.sim_seconds)
+        print(json.dumps(figures))
+        return figures
+    if args.repeats < 1 or args.seed < 0 or (args.sim_seconds is not None and not args.sim_seconds > 0):
+        parser.error("--repeats must be >= 1, --seed >= 0 and --sim-seconds > 0")
+    load_before = os.getloadavg()
+    runs = []
+    for _ in range(args.repeats):
+        for variant in args.variants:
+            runs.append(_in_subprocess(variant, args))
+            print(json.dumps(runs[-1]), file=sys.stderr)
+    medians = {v: statistics.median(r["cpu_per_sim_s"] for r in runs if r["variant"] == v) for v in args.variants}
+    report = {
+        "benchmark": "physics_cost", "design": args.design, "task": args.task, "seed": args.seed,
+        "commit": _commit(), "date": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
+        "load_average_1min": [round(load_before[0], 2), round(os.getloadavg()[0], 2)],
+        "cpu_per_sim_s_median": {v: round(m, 4) for v, m in medians.items()},
+        "runs": runs, "machine": f"{platform.machine()}, {platform.python_version()}",
+    }
+    text = json.dumps(report, indent=1)
+    print(text)
+    if args.json is not None:
+        args.json.parent.mkdir(parents=True, exist_ok=True)
+        args.json.write_text(text + "\n")
+    return report
+
+
+if __name__ == "__main__":
+    main()
