@@ -100,7 +100,11 @@ def test_a_pick_that_holds_carries_and_a_carry_short_of_the_drop_off_parks():
     assert fire(TABLE, Mode.PICK, percepts(Mode.PICK, opening=0.05)).target is Mode.CARRY
     far = plan_moves(RigidTransform(), WSG_CLOSED, 0.0, [Move("drop", RigidTransform([0.0, 0.0, 0.3]), WSG_CLOSED)])
     assert fire(TABLE, Mode.CARRY, percepts(Mode.CARRY, t=0.1, plan=far)) is None  # still on the way
-    assert fire(TABLE, Mode.CARRY, percepts(Mode.CARRY, t=far.end_time, plan=far)).target is Mode.DONE
+    short = fire(TABLE, Mode.CARRY, percepts(Mode.CARRY, t=far.end_time, plan=far))
+    assert short.target is Mode.CARRY and short.action.__name__ == "carry_other_way"  # once: the wrist turned round
+    p = percepts(Mode.CARRY, t=far.end_time, plan=far)
+    p.memory.turned = True
+    assert fire(TABLE, Mode.CARRY, p).target is Mode.DONE
     here = plan_moves(RigidTransform(), WSG_CLOSED, 0.0, [Move("drop", RigidTransform(), WSG_OPEN, hold=0.5)])
     assert fire(TABLE, Mode.CARRY, percepts(Mode.CARRY, t=here.end_time, plan=here)).target is Mode.RETURN
 
@@ -204,6 +208,26 @@ def test_a_carry_clears_the_bin_walls_and_descends_straight_onto_its_drop_off():
         assert lowest.min() >= workspace.rim_z + params.path.drop_clearance - 1e-9
         assert heights.travel_z >= params.path.safe_height
     assert carry_heights(workspace, params.path, 0.0).release_z == pytest.approx(workspace.path[-1].translation()[2])
+
+
+def test_a_carry_turned_the_other_way_holds_alike_with_the_wrist_half_a_turn_round():
+    scenario = load_scenario("shared_bin")
+    params = GeofenceParams()
+    workspace = arm_workspaces(make_station(scenario), scenario, params)["right"]
+    X_grasp = RigidTransform(workspace.path[0].rotation(), [0.45, -0.15, 0.15])
+    usual = carry_plan(X_grasp, workspace.path, 0.0, params.path.safe_height, params.carry)
+    for turn in (1.0, -1.0):
+        other = carry_plan(X_grasp, workspace.path, 0.0, params.path.safe_height, params.carry, turn=turn)
+        assert other.labels == [*usual.labels[:2], "turn", *usual.labels[2:]]
+        quarter = usual.poses[1].rotation().InvertAndCompose(other.poses[2].rotation()).ToAngleAxis()
+        assert quarter.angle() == pytest.approx(0.5 * np.pi) and quarter.axis() @ [0.0, turn, 0.0] == pytest.approx(1.0)
+        for X_usual, X_other in zip(usual.poses[2:], other.poses[3:]):
+            np.testing.assert_allclose(X_other.translation(), X_usual.translation())  # the same way points
+            half = X_usual.rotation().InvertAndCompose(X_other.rotation()).ToAngleAxis()
+            assert half.angle() == pytest.approx(np.pi) and abs(half.axis()[1]) == pytest.approx(1.0)  # about G_y
+        steps = [a.rotation().InvertAndCompose(b.rotation()).ToAngleAxis().angle()
+                 for a, b in zip(other.poses[1:], other.poses[2:])]
+        assert max(steps) < 0.5 * np.pi + 0.2  # no half turn between two key frames: its way is never in doubt
 
 
 def test_deliveries_take_the_drop_offs_in_turn_inside_the_arms_half_of_the_destination():

@@ -53,6 +53,7 @@ class GeofencedMemory(ArmMemory):
         grasp_X_WG: The current pick's grasp, None before the first.
         hang_m: How far the current pick's object reaches below the pads (m, from its cloud).
         delivered: Objects it released over the destination.
+        turned: The current carry is already re-planned with the wrist turned the other way.
     """
 
     mode: Mode = Mode.START
@@ -60,6 +61,7 @@ class GeofencedMemory(ArmMemory):
     grasp_X_WG: RigidTransform | None = None
     hang_m: float = 0.0
     delivered: int = 0
+    turned: bool = False
 
     def copy(self) -> GeofencedMemory:
         """Returns a copy to update (every field is immutable or replaced, never mutated)."""
@@ -202,11 +204,27 @@ def retry(p: Percepts) -> None:
 def start_carry(p: Percepts) -> None:
     """Plans the carry: up to a height where the object clears the bins' walls, along the path at
     that height to this delivery's drop-off, and straight down to the object's release height."""
+    _plan_carry(p)
+    p.why = f"holding, opening {p.wsg_state[0]:.3f} m"
+
+
+def carry_other_way(p: Percepts) -> None:
+    """Re-plans a carry that stopped short of its drop-off from where the gripper stands, each way
+    point turned half a turn about the approach axis: the same hold, the wrist turning the other
+    way. A carry round the base turns the gripper, and can take the last wrist joint to its limit
+    and stall there; the turn runs away from that limit (the joint turns the gripper about +G_y)."""
+    miss = p.drop_off_miss_m
+    _plan_carry(p, turn=-1.0 if p.q[6] > 0.0 else 1.0)
+    p.why = f"stopped {miss:.2f} m short of the drop-off: turns the wrist the other way"
+
+
+def _plan_carry(p: Percepts, turn: float = 0.0) -> None:
+    """Plans this delivery's carry from the gripper's pose now (``carry_plan``)."""
     heights = carry_heights(p.arm.workspace, p.params.path, p.memory.hang_m)
     with p.arm.plan_watch:
         p.plan = carry_plan(p.X_WG, p.arm.workspace.path_to(p.memory.delivered), p.t, p.params.path.safe_height,
-                            p.params.carry, heights)
-    p.why = f"holding, opening {p.wsg_state[0]:.3f} m"
+                            p.params.carry, heights, turn)
+    p.memory.turned = bool(turn)
 
 
 def stop_unreachable(p: Percepts) -> None:
@@ -236,6 +254,7 @@ TABLE = (
     Transition(Mode.CHOOSE,  lambda p: p.choice and p.choice.X_WG is not None, Mode.PICK, start_pick,    "reachable grasp"),
     Transition(Mode.PICK,    lambda p: p.plan_done and not p.closed_on_object, Mode.RECOVER, retry,    "closed on nothing"),
     Transition(Mode.PICK,    lambda p: p.plan_done,                    Mode.CARRY,   start_carry,      "holds"),
+    Transition(Mode.CARRY,   lambda p: _missed_drop_off(p) and not p.memory.turned, Mode.CARRY, carry_other_way, "short: wrist the other way"),
     Transition(Mode.CARRY,   _missed_drop_off,                         Mode.DONE,    stop_unreachable, "missed the drop-off"),
     Transition(Mode.CARRY,   lambda p: p.plan_done,                    Mode.RETURN,  release,          "at the drop-off"),
     Transition(Mode.RECOVER, lambda p: p.plan_done,                    Mode.CHOOSE,  None,             "recover done"),

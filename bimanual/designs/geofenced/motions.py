@@ -4,10 +4,11 @@ from __future__ import annotations
 
 import dataclasses as dc
 
-from pydrake.math import RigidTransform
+import numpy as np
+from pydrake.math import RigidTransform, RotationMatrix
 
 from bimanual.designs.geofenced.params import CarryParams
-from bimanual.skills.grasping import closest_equivalent_grasp
+from bimanual.skills.grasping import closest_equivalent_grasp, flipped_grasp
 from bimanual.skills.picking import LIFT_SPEED
 from bimanual.skills.trajectories import (
     GRIP_DURATION,
@@ -52,7 +53,7 @@ class CarryHeights:
 
 
 def carry_plan(X_now: RigidTransform, path: tuple[RigidTransform, ...], t: float, safe_height: float,
-               carry: CarryParams, heights: CarryHeights | None = None) -> KeyframePlan:
+               carry: CarryParams, heights: CarryHeights | None = None, turn: float = 0.0) -> KeyframePlan:
     """Lifts straight up to the safe height, rises to the travel height on the way to the safe
     location (above the source bin), follows the pre-planned path at that height until it stands
     over the drop-off, then descends straight down to the release.
@@ -68,14 +69,21 @@ def carry_plan(X_now: RigidTransform, path: tuple[RigidTransform, ...], t: float
         carry: The carrying speed limits.
         heights: The travel and release heights of this carry (None: the safe height and the
             drop-off's own height).
+        turn: +1 or -1 to take every way point in its finger-swapped form other than the one
+            nearest the gripper now (the same hold, the wrist half a turn round), turning there
+            through a quarter turn about +G_y (+1) or -G_y (-1) after the lift; 0 for none.
     """
     heights = heights or CarryHeights(safe_height, float(path[-1].translation()[2]))
     at = lambda X, z: RigidTransform(X.rotation(), [*X.translation()[:2], z])  # noqa: E731
     moves = [Move("lift", at(X_now, min(safe_height, heights.travel_z)), WSG_CLOSED)]
+    if turn:
+        moves.append(Move("turn", moves[0].pose @ RigidTransform(RotationMatrix.MakeYRotation(0.5 * np.pi * turn)),
+                          WSG_CLOSED))
     way_points = [("safe" if i == 0 else f"path_{i}", at(X, heights.travel_z)) for i, X in enumerate(path[:-1])]
     way_points += [("over_drop", at(path[-1], heights.travel_z)), ("drop", at(path[-1], heights.release_z))]
     for label, X in way_points:
-        moves.append(Move(label, closest_equivalent_grasp(X, moves[-1].pose), WSG_CLOSED))
+        twin = flipped_grasp(closest_equivalent_grasp(X, moves[0].pose)) if turn and label == "safe" else None
+        moves.append(Move(label, twin or closest_equivalent_grasp(X, moves[-1].pose), WSG_CLOSED))
     return plan_moves(X_now, WSG_CLOSED, t, moves, carry.speed, carry.angular_speed)
 
 
