@@ -29,6 +29,7 @@ import contextlib
 import importlib.util
 import io
 import json
+import os
 import platform
 import statistics
 import subprocess
@@ -237,6 +238,15 @@ def sweep_figure(path: Path) -> dict:
         "sum of the trials' wall times / 2", measured=report.get("measured"))}
 
 
+def _commit() -> str | None:
+    """Returns the HEAD commit of the package's git work tree (None outside git)."""
+    try:
+        return subprocess.run(["git", "rev-parse", "HEAD"], cwd=ROOT, capture_output=True, text=True,
+                              check=True).stdout.strip()
+    except (OSError, subprocess.CalledProcessError):
+        return None
+
+
 def main(argv: list[str] | None = None) -> dict:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--profile", type=Path, default=RESULTS / "trial_profile_after.json",
@@ -250,6 +260,7 @@ def main(argv: list[str] | None = None) -> dict:
     args = parser.parse_args(argv)
     if args.repeats < 1:
         parser.error(f"--repeats must be >= 1, got {args.repeats}")
+    load_before = os.getloadavg()[0]
     if args.run_trials:
         with contextlib.redirect_stdout(io.StringIO()):
             profile = _benchmark("trial_profile").main(["--no-cprofile"])
@@ -269,6 +280,8 @@ def main(argv: list[str] | None = None) -> dict:
     report = {
         "benchmark": "speed",
         "date": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
+        "commit": _commit(),
+        "load_average_1min": [round(load_before, 2), round(os.getloadavg()[0], 2)],
         "machine": f"{platform.machine()}, {platform.python_version()}",
         "paper_handover_grasp_s": PAPER_HANDOVER_GRASP_S,
         "figures": figures,

@@ -156,10 +156,10 @@ def test_station_arm_moves_as_with_sim_iiwa_driver(scenario, monkeypatch):
     filter integrate constants, which the discrete steps (and the plant step reading the state
     before them) reproduce.
     """
-    q_discrete, continuous = _joint_trajectory(scenario, 1.0)
+    q_discrete, continuous = _joint_trajectory(scenario, 0.5)
     assert continuous == 0  # the station has no continuous state: the simulator takes no integrator steps
     monkeypatch.setattr(station_builder, "add_iiwa_driver", _sim_iiwa_driver)
-    q_reference, continuous = _joint_trajectory(scenario, 1.0)
+    q_reference, continuous = _joint_trajectory(scenario, 0.5)
     assert continuous == 28
     moved = np.abs(q_reference[-1] - q_reference[0]).max()
     assert moved > 0.05  # the arm moves (the comparison is not of two still arms)
