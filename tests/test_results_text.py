@@ -69,7 +69,8 @@ def test_the_paired_test_separates_what_overlapping_intervals_cannot(tmp_path):
     data = {"seed": 0, "trials": 140, "wall_s": 1.0, "variants": {
         "all terms": {**_variant([1, 1, 0.5], 130, 140, [0.87, 0.96]), "outcomes": _outcomes(base_failures),
                       "same_trial_as_all_terms": 140},
-        "no W1 (approach)": {**_variant([0, 1, 0.5], 122, 140, [0.80, 0.92]), "outcomes": _outcomes(lost)},
+        "no W1 (approach)": {**_variant([0, 1, 0.5], 122, 140, [0.80, 0.92]), "outcomes": _outcomes(lost),
+                             "same_trial_as_all_terms": 100},
         "no W2 (normal)": {**_variant([1, 0, 0.5], 130, 140, [0.87, 0.96]), "outcomes": _outcomes(same_count)}}}
     (tmp_path / "handover_ablation.json").write_text(json.dumps(data))
     ablation = load_ablation(tmp_path)
@@ -81,8 +82,10 @@ def test_the_paired_test_separates_what_overlapping_intervals_cannot(tmp_path):
     verdict = ablation_verdict(ablation)
     assert "*no W1 (approach)*: 122/140" in verdict and "p = 0.01), differs from *all terms*" in verdict
     assert "2 lost, 2 won; McNemar's exact test p = 1.00), cannot be told apart from" in verdict
+    assert "Its robots do something other than with *all terms* on 40 of the 140 seeds." in verdict
     assert "| all terms | (1.0, 1.0, 0.5) | 130/140 (93%, 95% CI 87-96%) | dropped x10 | 140/140 | 450 ms |" in ablation_table(ablation)
-    assert "| no W1 (approach) | (0.0, 1.0, 0.5) | 122/140 (87%, 95% CI 80-92%) | dropped x18 | - |" in ablation_table(ablation)
+    assert "| no W1 (approach) | (0.0, 1.0, 0.5) | 122/140 (87%, 95% CI 80-92%) | dropped x18 | 100/140 |" in ablation_table(ablation)
+    assert "| no W2 (normal) | (1.0, 0.0, 0.5) | 130/140 (93%, 95% CI 87-96%) | dropped x10 | - |" in ablation_table(ablation)
     rows = ablation_by_object(ablation).splitlines()
     assert len(rows) == 2 + 7 and rows[2].startswith("| 003_cracker_box | 10/20 | 10/20 | 12/20")
 

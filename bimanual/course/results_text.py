@@ -263,7 +263,10 @@ def ablation_verdict(ablation: Ablation, alpha: float = 0.05) -> str:
         verb = "differs from" if differs else "cannot be told apart from"
         seeds = "" if paired is None else (f" (on the same seeds: {paired.only_reference} lost, "
                                            f"{paired.only_variant} won; McNemar's exact test p = {paired.p_value:.2f})")
-        parts.append(f"*{v.name}*: {rate_text(v)}{seeds}, {verb} *{base.name}*.")
+        changed = "" if v.same_trials is None else (
+            f" Its robots do something other than with *{base.name}* on {v.trials - v.same_trials} of the "
+            f"{v.trials} seeds.")
+        parts.append(f"*{v.name}*: {rate_text(v)}{seeds}, {verb} *{base.name}*.{changed}")
     if not separated:
         parts.append("At this many seeds no term of Eq. 1 is shown to matter for the success rate: neither "
                      "the intervals nor the seeds the variants disagree on separate them. Compare the failure "
