@@ -4,7 +4,7 @@ import numpy as np
 from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.perception import BaseField, Fields, PointCloud
 
-from bimanual.skills.perception import crop_to_region, fuse_clouds
+from bimanual.skills.perception import crop_to_region, fuse_camera_clouds, fuse_clouds
 from bimanual.station.scenario import Region, load_scenario
 from bimanual.station.builder import make_station, region_pose, station_plant
 
@@ -30,6 +30,21 @@ def test_fuse_drops_only_non_finite_points():
     b = _cloud(np.array([[np.nan, np.nan, np.nan], [2, 2, 2.0]]))
     fused = fuse_clouds([a, b])
     np.testing.assert_allclose(fused.xyzs().T, [[0, 0, 0], [1, 1, 1], [2, 2, 2]])
+
+
+def test_depth_only_cameras_fuse_when_one_sees_nothing_of_the_region():
+    # A depth cloud (<camera>.depth_point_cloud) has no RGB; a camera whose crop is empty must give a
+    # cloud with the same fields as the others, or Concatenate refuses to fuse them.
+    region = Region(frame="world", center=[0, 0, 0.05], size=[0.2, 0.2, 0.1])
+    rng = np.random.default_rng(0)
+    plane = np.c_[rng.uniform(-0.09, 0.09, (400, 2)), np.full(400, 0.02)]
+    seen, unseen = PointCloud(400, Fields(BaseField.kXYZs)), PointCloud(1, Fields(BaseField.kXYZs))
+    seen.mutable_xyzs()[:] = plane.T
+    unseen.mutable_xyzs()[:] = [[1.0], [1.0], [1.0]]  # outside the region
+    for clouds in ([seen, unseen], [unseen, seen], [unseen]):
+        fused = fuse_camera_clouds(clouds, [np.array([0, 0, 1.0])] * len(clouds), RigidTransform(), region)
+        assert fused.has_normals() and not fused.has_rgbs()
+        assert (fused.size() > 100) == (seen in clouds)
 
 
 def test_fused_bin_cloud_holds_every_camera():

@@ -213,7 +213,7 @@ def fuse_camera_clouds(
         wall_margin: How far (m) kept points stay from the walls and floor.
 
     Returns:
-        A world-frame cloud with XYZs, RGBs and unit normals.
+        A world-frame cloud with XYZs, unit normals and, when the cameras' clouds have them, RGBs.
     """
     per_camera = [camera_cloud(c, X_WR, region, p, voxel_size, normal_radius, walls, wall_margin)
                   for c, p in zip(clouds, p_WC)]
@@ -402,8 +402,13 @@ def _normalize_normals(cloud: PointCloud) -> None:
 
 
 def _with_normals(cloud: PointCloud) -> PointCloud:
-    """Returns an empty-or-not copy of a cloud that has XYZ, RGB and normal fields."""
-    fields = Fields(BaseField.kXYZs | BaseField.kRGBs | BaseField.kNormals)
+    """Returns an empty-or-not copy of a cloud with a normal field added, and RGB where the cloud has it.
+
+    The fields follow the camera's (``<camera>.depth_point_cloud`` has no RGB), so ``Concatenate``,
+    which needs every cloud to have the same fields, fuses an empty camera with the others.
+    """
+    colour = BaseField.kRGBs if cloud.has_rgbs() else BaseField.kNone
+    fields = Fields(BaseField.kXYZs | colour | BaseField.kNormals)
     copy = PointCloud(cloud.size(), fields)
     copy.mutable_xyzs()[:] = cloud.xyzs()
     if cloud.has_rgbs():
