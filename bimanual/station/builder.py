@@ -129,8 +129,10 @@ def add_iiwa_driver(
     The driver is pydrake's ``SimIiwaDriver`` (position control, as on the real iiwa) with its
     PID integral and external-torque filter updated at the plant's time step
     (``DiscreteIiwaDriver``): the station then has no continuous state, and the Simulator steps
-    from event to event with no integrator in between, which takes about two thirds of the CPU
-    time of a trial's simulation (``benchmarks/RESULTS.md``, *Trial speed*).
+    from event to event with no integrator in between. Measured on a whole hand-over trial, its
+    simulation takes 0.62 of the CPU time it takes with ``SimIiwaDriver`` under Drake's default
+    integrator, and 0.67 of it under fixed-step explicit Euler (``benchmarks/physics_cost.py``;
+    ``benchmarks/RESULTS.md``, *Trial speed*).
 
     Args:
         builder: The station's builder (the plant is already finalized).
