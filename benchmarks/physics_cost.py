@@ -27,6 +27,8 @@ import sys
 import time
 from pathlib import Path
 
+from bimanual.evaluation.store import provenance
+
 ROOT = Path(__file__).resolve().parent.parent
 VARIANTS = ("discrete", "sim_iiwa_rk3", "sim_iiwa_rk2", "sim_iiwa_euler")
 _SCHEMES = {"sim_iiwa_rk2": "runge_kutta2", "sim_iiwa_euler": "explicit_euler"}
@@ -94,14 +96,6 @@ def _in_subprocess(variant: str, args: argparse.Namespace) -> dict:
     return json.loads(done.stdout.strip().splitlines()[-1])
 
 
-def _commit() -> str | None:
-    try:
-        return subprocess.run(["git", "rev-parse", "HEAD"], cwd=ROOT, capture_output=True, text=True,
-                              check=True).stdout.strip()
-    except (OSError, subprocess.CalledProcessError):
-        return None
-
-
 def main(argv: list[str] | None = None) -> dict:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--design", default="signaling")
@@ -128,7 +122,7 @@ def main(argv: list[str] | None = None) -> dict:
     medians = {v: statistics.median(r["cpu_per_sim_s"] for r in runs if r["variant"] == v) for v in args.variants}
     report = {
         "benchmark": "physics_cost", "design": args.design, "task": args.task, "seed": args.seed,
-        "commit": _commit(), "date": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
+        "commit": provenance()["git_commit"], "date": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
         "load_average_1min": [round(load_before[0], 2), round(os.getloadavg()[0], 2)],
         "cpu_per_sim_s_median": {v: round(m, 4) for v, m in medians.items()},
         "runs": runs, "machine": f"{platform.machine()}, {platform.python_version()}",

@@ -38,6 +38,8 @@ import tempfile
 import time
 from pathlib import Path
 
+from bimanual.evaluation.store import provenance
+
 ROOT = Path(__file__).resolve().parent.parent
 RESULTS = ROOT / "benchmarks" / "results"
 
@@ -238,15 +240,6 @@ def sweep_figure(path: Path) -> dict:
         "sum of the trials' wall times / 2", measured=report.get("measured"))}
 
 
-def _commit() -> str | None:
-    """Returns the HEAD commit of the package's git work tree (None outside git)."""
-    try:
-        return subprocess.run(["git", "rev-parse", "HEAD"], cwd=ROOT, capture_output=True, text=True,
-                              check=True).stdout.strip()
-    except (OSError, subprocess.CalledProcessError):
-        return None
-
-
 def main(argv: list[str] | None = None) -> dict:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--profile", type=Path, default=RESULTS / "trial_profile_after.json",
@@ -280,7 +273,7 @@ def main(argv: list[str] | None = None) -> dict:
     report = {
         "benchmark": "speed",
         "date": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
-        "commit": _commit(),
+        "commit": provenance()["git_commit"],
         "load_average_1min": [round(load_before, 2), round(os.getloadavg()[0], 2)],
         "machine": f"{platform.machine()}, {platform.python_version()}",
         "paper_handover_grasp_s": PAPER_HANDOVER_GRASP_S,
