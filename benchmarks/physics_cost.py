@@ -34,23 +34,6 @@ VARIANTS = ("discrete", "sim_iiwa_rk3", "sim_iiwa_rk2", "sim_iiwa_euler")
 _SCHEMES = {"sim_iiwa_rk2": "runge_kutta2", "sim_iiwa_euler": "explicit_euler"}
 
 
-def _add_sim_iiwa_driver(builder, plant, arm, scenario, canonical, drake_models):
-    """Adds pydrake's SimIiwaDriver in place of the station's driver, with the same exported ports."""
-    from pydrake.manipulation import SimIiwaDriver
-    from pydrake.systems.primitives import SharedPointerSystem
-
-    from bimanual.station.builder import make_controller_plant
-
-    controller_plant = make_controller_plant(plant, arm, scenario, canonical, drake_models)
-    SharedPointerSystem.AddToBuilder(builder, controller_plant)
-    driver = SimIiwaDriver.AddToBuilder(builder, plant, plant.GetModelInstanceByName(arm.iiwa), arm.driver,
-                                        controller_plant)
-    builder.ExportInput(driver.GetInputPort("position"), f"{arm.iiwa}.position")
-    for i in range(driver.num_output_ports()):
-        builder.ExportOutput(driver.get_output_port(i), f"{arm.iiwa}.{driver.get_output_port(i).get_name()}")
-    return driver
-
-
 def run_variant(variant: str, design: str, task: str, seed: int, sim_seconds: float | None) -> dict:
     """Runs one trial of one variant in this process; returns its figures."""
     from pydrake.systems.analysis import ApplySimulatorConfig, SimulatorConfig
@@ -59,7 +42,7 @@ def run_variant(variant: str, design: str, task: str, seed: int, sim_seconds: fl
     from bimanual.evaluation.runner import build_trial, quiet_drake_warnings
 
     if variant != "discrete":
-        station_builder.add_iiwa_driver = _add_sim_iiwa_driver
+        station_builder.add_iiwa_driver = station_builder.add_sim_iiwa_driver
     cpu_start = time.process_time()
     trial = build_trial(design, task, seed)
     build_cpu_s = time.process_time() - cpu_start

@@ -116,18 +116,6 @@ def test_bad_gains_name_the_key(controller_plant):
         DiscreteIiwaDriver(controller_plant, 0.0, FILTER_TAU)
 
 
-def _sim_iiwa_driver(builder, plant, arm, scenario, canonical, drake_models):
-    """The station's driver as pydrake builds it (for the comparison below)."""
-    controller_plant = station_builder.make_controller_plant(plant, arm, scenario, canonical, drake_models)
-    station_builder.SharedPointerSystem.AddToBuilder(builder, controller_plant)
-    driver = SimIiwaDriver.AddToBuilder(builder, plant, plant.GetModelInstanceByName(arm.iiwa), arm.driver,
-                                        controller_plant)
-    builder.ExportInput(driver.GetInputPort("position"), f"{arm.iiwa}.position")
-    for i in range(driver.num_output_ports()):
-        builder.ExportOutput(driver.get_output_port(i), f"{arm.iiwa}.{driver.get_output_port(i).get_name()}")
-    return driver
-
-
 def _joint_trajectory(scenario, seconds: float) -> tuple[np.ndarray, int]:
     """Moves the left arm's joints by 0.1-0.3 rad (a step command) in a station; returns (q samples, xc size)."""
     builder = DiagramBuilder()
@@ -158,7 +146,7 @@ def test_station_arm_moves_as_with_sim_iiwa_driver(scenario, monkeypatch):
     """
     q_discrete, continuous = _joint_trajectory(scenario, 0.5)
     assert continuous == 0  # the station has no continuous state: the simulator takes no integrator steps
-    monkeypatch.setattr(station_builder, "add_iiwa_driver", _sim_iiwa_driver)
+    monkeypatch.setattr(station_builder, "add_iiwa_driver", station_builder.add_sim_iiwa_driver)
     q_reference, continuous = _joint_trajectory(scenario, 0.5)
     assert continuous == 28
     moved = np.abs(q_reference[-1] - q_reference[0]).max()

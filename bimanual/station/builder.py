@@ -26,6 +26,7 @@ from pydrake.lcm import DrakeLcm
 from pydrake.manipulation import (
     MakeMultibodyStateToWsgStateSystem,
     SchunkWsgPositionController,
+    SimIiwaDriver,
 )
 from pydrake.math import RigidTransform
 from pydrake.multibody.parsing import GetScopedFrameByName, ModelDirectives, ProcessModelDirectives
@@ -164,6 +165,29 @@ def add_iiwa_driver(
         builder.ExportOutput(port, f"{arm.iiwa}.{port.get_name()}")
     return driver
 
+
+
+def add_sim_iiwa_driver(
+    builder: DiagramBuilder,
+    plant: MultibodyPlant,
+    arm: ArmConfig,
+    scenario: Scenario,
+    canonical: bool,
+    drake_models: str | Path | None,
+):
+    """Adds pydrake's own ``SimIiwaDriver`` (continuous PID integral and torque filter) with the ports
+    ``add_iiwa_driver`` exports: the reference the discrete driver is measured and tested against.
+
+    Args and Returns: as ``add_iiwa_driver``.
+    """
+    controller_plant = make_controller_plant(plant, arm, scenario, canonical, drake_models)
+    SharedPointerSystem.AddToBuilder(builder, controller_plant)  # the diagram keeps it alive
+    driver = SimIiwaDriver.AddToBuilder(builder, plant, plant.GetModelInstanceByName(arm.iiwa), arm.driver,
+                                        controller_plant)
+    builder.ExportInput(driver.GetInputPort("position"), f"{arm.iiwa}.position")
+    for i in range(driver.num_output_ports()):
+        builder.ExportOutput(driver.get_output_port(i), f"{arm.iiwa}.{driver.get_output_port(i).get_name()}")
+    return driver
 
 def make_controller_plant(
     plant: MultibodyPlant,
