@@ -13,11 +13,17 @@ outcome. The variants:
   (``SimulatorConfig``: ``runge_kutta2`` or ``explicit_euler``, ``max_step_size`` = the plant's
   time step, no error control).
 
+``--time-steps`` and ``--contact-approximations`` run each variant once per plant setting (the
+scenario's ``plant_config`` with ``time_step`` and ``discrete_contact_approximation`` replaced;
+the drivers take the plant's step), so the plant's own settings compare the same way.
+
     .venv/bin/python benchmarks/physics_cost.py [--design signaling] [--task handover] [--seed 0]
-        [--sim-seconds S] [--variants discrete sim_iiwa_rk3 ...] [--repeats 1] [--json FILE]
+        [--sim-seconds S] [--variants discrete sim_iiwa_rk3 ...] [--time-steps 0.002 0.004]
+        [--contact-approximations lagged similar sap] [--repeats 1] [--json FILE]
 """
 
 import argparse
+import dataclasses as dc
 import json
 import os
 import platform
@@ -32,10 +38,29 @@ from bimanual.evaluation.store import provenance
 ROOT = Path(__file__).resolve().parent.parent
 VARIANTS = ("discrete", "sim_iiwa_rk3", "sim_iiwa_rk2", "sim_iiwa_euler")
 _SCHEMES = {"sim_iiwa_rk2": "runge_kutta2", "sim_iiwa_euler": "explicit_euler"}
+APPROXIMATIONS = ("tamsi", "sap", "similar", "lagged")
 
 
-def run_variant(variant: str, design: str, task: str, seed: int, sim_seconds: float | None) -> dict:
-    """Runs one trial of one variant in this process; returns its figures."""
+def _override_plant(time_step: float | None, approximation: str | None) -> None:
+    """Makes the trials' stations use this plant time step and contact approximation (None: the scenario's)."""
+    import bimanual.evaluation.runner as runner
+
+    make_station = runner.make_station
+
+    def with_plant(scenario, *args, **kwargs):
+        config = dc.replace(scenario.plant_config)
+        if time_step is not None:
+            config.time_step = time_step
+        if approximation is not None:
+            config.discrete_contact_approximation = approximation
+        return make_station(dc.replace(scenario, plant_config=config), *args, **kwargs)
+
+    runner.make_station = with_plant
+
+
+def run_variant(variant: str, design: str, task: str, seed: int, sim_seconds: float | None,
+                time_step: float | None = None, approximation: str | None = None) -> dict:
+    """Runs one trial of one variant in this process (with the plant settings given); returns its figures."""
     from pydrake.systems.analysis import ApplySimulatorConfig, SimulatorConfig
 
     import bimanual.station.builder as station_builder
@@ -43,6 +68,7 @@ def run_variant(variant: str, design: str, task: str, seed: int, sim_seconds: fl
 
     if variant != "discrete":
         station_builder.add_iiwa_driver = station_builder.add_sim_iiwa_driver
+    _override_plant(time_step, approximation)
     cpu_start = time.process_time()
     trial = build_trial(design, task, seed)
     build_cpu_s = time.process_time() - cpu_start
@@ -57,8 +83,11 @@ def run_variant(variant: str, design: str, task: str, seed: int, sim_seconds: fl
     result = trial.result(wall_s)
     simulator = trial.simulator
     sim_s = simulator.get_context().get_time()
+    plant = station_builder.station_plant(trial.station)
     return {
-        "variant": variant, "integrator": type(simulator.get_integrator()).__name__,
+        "variant": variant, "time_step": plant.time_step(),
+        "contact_approximation": plant.get_discrete_contact_approximation().name.removeprefix("k").lower(),
+        "integrator": type(simulator.get_integrator()).__name__,
         "continuous_states": simulator.get_context().num_continuous_states(),
         "sim_s": round(sim_s, 3), "build_cpu_s": round(build_cpu_s, 2), "cpu_s": round(cpu_s, 2),
         "wall_s": round(wall_s, 2), "cpu_per_sim_s": round(cpu_s / sim_s, 4),
@@ -69,14 +98,21 @@ def run_variant(variant: str, design: str, task: str, seed: int, sim_seconds: fl
     }
 
 
-def _in_subprocess(variant: str, args: argparse.Namespace) -> dict:
+def _in_subprocess(variant: str, args: argparse.Namespace, time_step: float | None, approximation: str | None) -> dict:
     """Runs ``run_variant`` in a fresh Python process (no caches warmed by an earlier variant)."""
     command = [sys.executable, __file__, "--one", variant, "--design", args.design, "--task", args.task,
                "--seed", str(args.seed)] + ([] if args.sim_seconds is None else ["--sim-seconds", str(args.sim_seconds)])
+    command += ([] if time_step is None else ["--time-steps", str(time_step)]) + (
+        [] if approximation is None else ["--contact-approximations", approximation])
     done = subprocess.run(command, capture_output=True, text=True, env={**os.environ, "PYTHONPATH": str(ROOT)})
     if done.returncode != 0:
         raise RuntimeError(f"variant {variant} failed: {done.stderr.strip().splitlines()[-1:]}")
     return json.loads(done.stdout.strip().splitlines()[-1])
+
+
+def _key(run: dict, plant_settings: bool) -> str:
+    """Names a run's setting: ``variant``, or with plant settings ``variant/time_step/approximation``."""
+    return f"{run['variant']}/{run['time_step']:g}/{run['contact_approximation']}" if plant_settings else run["variant"]
 
 
 def main(argv: list[str] | None = None) -> dict:
@@ -86,23 +122,32 @@ def main(argv: list[str] | None = None) -> dict:
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--sim-seconds", type=float, help="simulate this long (default: the whole trial)")
     parser.add_argument("--variants", nargs="+", choices=VARIANTS, default=list(VARIANTS))
+    parser.add_argument("--time-steps", type=float, nargs="+", help="plant time steps (s) to run each variant with")
+    parser.add_argument("--contact-approximations", nargs="+", choices=APPROXIMATIONS,
+                        help="discrete contact approximations to run each variant with")
     parser.add_argument("--repeats", type=int, default=1, help="rounds of all variants, in turn")
     parser.add_argument("--json", type=Path, help="also write the JSON here")
     parser.add_argument("--one", choices=VARIANTS, help=argparse.SUPPRESS)  # a child process's variant
     args = parser.parse_args(argv)
+    steps, approximations = args.time_steps or [None], args.contact_approximations or [None]
+    if any(h is not None and not 0 < h <= 0.02 for h in steps):
+        parser.error(f"--time-steps must be in (0, 0.02] s, got {args.time_steps}")
     if args.one is not None:
-        figures = run_variant(args.one, args.design, args.task, args.seed, args.sim_seconds)
+        figures = run_variant(args.one, args.design, args.task, args.seed, args.sim_seconds, steps[0], approximations[0])
         print(json.dumps(figures))
         return figures
     if args.repeats < 1 or args.seed < 0 or (args.sim_seconds is not None and not args.sim_seconds > 0):
         parser.error("--repeats must be >= 1, --seed >= 0 and --sim-seconds > 0")
     load_before = os.getloadavg()
     runs = []
+    settings = [(v, h, a) for v in args.variants for h in steps for a in approximations]
     for _ in range(args.repeats):
-        for variant in args.variants:
-            runs.append(_in_subprocess(variant, args))
+        for variant, time_step, approximation in settings:
+            runs.append(_in_subprocess(variant, args, time_step, approximation))
             print(json.dumps(runs[-1]), file=sys.stderr)
-    medians = {v: statistics.median(r["cpu_per_sim_s"] for r in runs if r["variant"] == v) for v in args.variants}
+    plant_settings = args.time_steps is not None or args.contact_approximations is not None
+    keys = dict.fromkeys(_key(r, plant_settings) for r in runs)
+    medians = {k: statistics.median(r["cpu_per_sim_s"] for r in runs if _key(r, plant_settings) == k) for k in keys}
     report = {
         "benchmark": "physics_cost", "design": args.design, "task": args.task, "seed": args.seed,
         "commit": provenance()["git_commit"], "date": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),

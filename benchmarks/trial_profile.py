@@ -15,6 +15,11 @@ writes it to a file too.
 
     .venv/bin/python benchmarks/trial_profile.py [--design signaling] [--task handover] [--seed 0]
         [--top 25] [--no-cprofile] [--json benchmarks/results/trial_profile.json] [--record DIR]
+        [--split decision]
+
+``--split decision`` instead splits the CPU time of the trial's grasp decisions (the trial JSON's
+``grasp_compute_s``: look, fuse, choose) into rendering, fusing and cropping, the own-gripper and
+opening estimates, segmentation, candidate selection and the IK checks.
 
 With no ``--design`` it profiles geofenced/shared_bin, signaling/handover and single/crossing,
 one after another in this process.
@@ -86,12 +91,44 @@ CATEGORIES = {
 """Each category's functions, as ``module:qualified name``. Names that a version of the package
 does not have are skipped (and listed in the output as ``missing``)."""
 
+DECISION_CATEGORIES = {
+    "render": (
+        "bimanual.designs.signaling.arm_controller:HandoverArmController._cloud",
+        "bimanual.designs.geofenced.controller:GeofencedArmController.source_cloud",
+        "bimanual.designs.single.sensing:Senses.source_cloud",
+    ),
+    "fuse_crop": ("bimanual.skills.perception:fuse_camera_clouds",),
+    "own_gripper_and_opening": (
+        "bimanual.skills.handover_grasp:giver_mask",
+        "bimanual.designs.signaling.receiver_grasp:estimate_giver_opening",
+        "bimanual.skills.grasping:remove_gripper_points",
+    ),
+    "segmentation": (
+        "bimanual.skills.segmentation:segment",
+        "bimanual.skills.bin_picking:free_first",
+        "bimanual.skills.bin_picking:BinPicker.takeable",
+        "bimanual.skills.perception:object_members",
+    ),
+    "candidates": (
+        "bimanual.skills.grasping:select_grasp",
+        "bimanual.skills.handover_grasp:select_handover_grasp",
+    ),
+    "ik_checks": (
+        "bimanual.skills.bin_picking:BinPicker._reachable",
+        "bimanual.skills.picking:least_travel_grasp",
+        "bimanual.designs.signaling.receiver_grasp:first_reachable",
+    ),
+}
+"""``--split decision``: the parts of a grasp decision (look, fuse, choose), each its own CPU time.
+The render category is the cameras' port evaluations (rendering and the depth image's cloud)."""
+
 
 class CategoryClock:
     """Accumulates each category's own wall time: entering a nested category pauses the outer one."""
 
-    def __init__(self) -> None:
+    def __init__(self, now: Callable[[], float] = time.perf_counter) -> None:
         self.seconds: dict[str, float] = {}
+        self._now = now
         self.calls: dict[str, int] = {}
         self._stack: list[tuple[str, float]] = []
 
@@ -99,7 +136,7 @@ class CategoryClock:
         """Returns ``function`` timed under ``category``."""
         @functools.wraps(function)
         def timed(*args, **kwargs):
-            now = time.perf_counter()
+            now = self._now()
             if self._stack:
                 outer, since = self._stack[-1]
                 self.seconds[outer] = self.seconds.get(outer, 0.0) + now - since
@@ -108,7 +145,7 @@ class CategoryClock:
             try:
                 return function(*args, **kwargs)
             finally:
-                end = time.perf_counter()
+                end = self._now()
                 _, since = self._stack.pop()
                 self.seconds[category] = self.seconds.get(category, 0.0) + end - since
                 if self._stack:
@@ -134,14 +171,19 @@ def _resolve(target: str) -> tuple[object, str, Callable] | None:
     return None if function is None else (owner, attribute, function)
 
 
-def install_timers(clock: CategoryClock) -> tuple[list[Callable[[], None]], list[str]]:
+def install_timers(clock: CategoryClock, categories: dict[str, tuple[str, ...]] = CATEGORIES,
+                   ) -> tuple[list[Callable[[], None]], list[str]]:
     """Wraps every category's functions, in their classes and wherever a module imported them.
+
+    Args:
+        clock: The clock the wrapped functions report to.
+        categories: Each category's functions (``CATEGORIES`` or ``DECISION_CATEGORIES``).
 
     Returns:
         (undo callbacks, targets not found).
     """
     undo, missing = [], []
-    for category, targets in CATEGORIES.items():
+    for category, targets in categories.items():
         for target in targets:
             found = _resolve(target)
             if found is None:
@@ -167,7 +209,7 @@ def _import_designs() -> None:
             get_design(design)
         except ValueError:
             pass
-    for target in (t for targets in CATEGORIES.values() for t in targets):
+    for target in (t for c in (CATEGORIES, DECISION_CATEGORIES) for targets in c.values() for t in targets):
         try:
             importlib.import_module(target.partition(":")[0])
         except ImportError:
@@ -285,6 +327,79 @@ def profile_trial(design: str, task: str, seed: int, top: int = 25, use_cprofile
     )
 
 
+@dc.dataclass
+class DecisionSplit:
+    """One trial's grasp decisions (the ``Stopwatch``es of ``grasp_compute_s``) split by part, in CPU seconds."""
+
+    design: str
+    task: str
+    seed: int
+    success: bool
+    decisions: int
+    decision_cpu_s: list[float]
+    decision_cpu_median_s: float | None
+    split_cpu_s: dict[str, float]
+    calls: dict[str, int]
+    missing: list[str]
+
+
+def _cpu_stopwatches() -> Callable[[], None]:
+    """Makes every ``Stopwatch`` time CPU instead of wall time; returns the undo callback."""
+    from bimanual.skills.controller import Stopwatch
+
+    enter, leave = Stopwatch.__enter__, Stopwatch.__exit__
+
+    def cpu_enter(watch):
+        watch._start = time.process_time()
+        return watch
+
+    def cpu_exit(watch, *exc):
+        watch.durations.append(time.process_time() - watch._start)
+
+    Stopwatch.__enter__, Stopwatch.__exit__ = cpu_enter, cpu_exit
+
+    def undo() -> None:
+        Stopwatch.__enter__, Stopwatch.__exit__ = enter, leave
+
+    return undo
+
+
+def split_decisions(design: str, task: str, seed: int, sim_seconds: float | None = None) -> DecisionSplit:
+    """Runs one trial and splits the CPU time of its grasp decisions into ``DECISION_CATEGORIES``.
+
+    The stopwatches behind ``grasp_compute_s`` time CPU for the run, so the decisions' total and
+    the parts compare (the parts run only inside decisions; what they leave is the controllers' own
+    Python around them).
+
+    Args:
+        design: The design.
+        task: The task.
+        seed: The seed.
+        sim_seconds: Simulate this long (default: the whole trial).
+    """
+    import numpy as np
+    from bimanual.evaluation import runner
+
+    _import_designs()
+    clock = CategoryClock(time.process_time)
+    undo, missing = install_timers(clock, DECISION_CATEGORIES)
+    undo.append(_cpu_stopwatches())
+    try:
+        trial = runner.build_trial(design, task, seed)
+        trial.simulate(sim_seconds)
+    finally:
+        for restore in undo:
+            restore()
+    result = trial.result(0.0)
+    cpu = list(result.grasp_compute_s)
+    split = {c: round(clock.seconds.get(c, 0.0), 3) for c in DECISION_CATEGORIES}
+    split["other"] = round(sum(cpu) - sum(split.values()), 3)
+    return DecisionSplit(design=design, task=task, seed=seed, success=result.success, decisions=len(cpu),
+                         decision_cpu_s=[round(t, 4) for t in cpu],
+                         decision_cpu_median_s=float(np.median(cpu)) if cpu else None,
+                         split_cpu_s=split, calls=dict(clock.calls), missing=missing)
+
+
 def _commit(folder: Path) -> str | None:
     """Returns the HEAD commit of the git work tree holding ``folder`` (None outside git)."""
     try:
@@ -303,6 +418,8 @@ def main(argv: list[str] | None = None) -> dict:
     parser.add_argument("--no-cprofile", action="store_true", help="timers only (no cProfile overhead)")
     parser.add_argument("--json", type=Path, help="also write the JSON here")
     parser.add_argument("--record", type=Path, help="also write each trial's record into this folder")
+    parser.add_argument("--split", choices=("trial", "decision"), default="trial",
+                        help="split the whole trial's wall time, or its grasp decisions' CPU time")
     args = parser.parse_args(argv)
     if args.seed < 0 or args.top < 0:
         parser.error(f"--seed and --top must be >= 0, got {args.seed} and {args.top}")
@@ -319,8 +436,11 @@ def main(argv: list[str] | None = None) -> dict:
     profiles, load_before = [], os.getloadavg()
     for design, task in cells:
         with quiet_drake_warnings():
-            profiles.append(profile_trial(design, task, args.seed, args.top, not args.no_cprofile, args.record))
-        print(f"{design}/{task} seed {args.seed}: {profiles[-1].wall_time_s:.1f} s wall", file=sys.stderr)
+            if args.split == "decision":
+                profiles.append(split_decisions(design, task, args.seed))
+            else:
+                profiles.append(profile_trial(design, task, args.seed, args.top, not args.no_cprofile, args.record))
+        print(f"{design}/{task} seed {args.seed} done", file=sys.stderr)
     import bimanual
 
     package = Path(bimanual.__file__).resolve().parent
@@ -329,7 +449,8 @@ def main(argv: list[str] | None = None) -> dict:
         "package": str(package),
         "commit": _commit(package),
         "date": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
-        "cprofile": not args.no_cprofile,
+        "split": args.split,
+        "cprofile": not args.no_cprofile and args.split == "trial",
         "load_average_1min": [round(load_before[0], 2), round(os.getloadavg()[0], 2)],
         "machine": f"{platform.machine()}, {platform.python_version()}",
         "profiles": [dc.asdict(p) for p in profiles],

@@ -109,7 +109,8 @@ def test_profile_categories_count_their_own_time_only():
 def test_every_profiled_function_exists():
     profile = _trial_profile()
     profile._import_designs()
-    missing = [t for targets in profile.CATEGORIES.values() for t in targets if profile._resolve(t) is None]
+    missing = [t for categories in (profile.CATEGORIES, profile.DECISION_CATEGORIES)
+               for targets in categories.values() for t in targets if profile._resolve(t) is None]
     assert missing == []
 
 
