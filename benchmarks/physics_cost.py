@@ -23,6 +23,7 @@ the drivers take the plant's step), so the plant's own settings compare the same
 """
 
 import argparse
+import copy
 import dataclasses as dc
 import json
 import os
@@ -48,7 +49,7 @@ def _override_plant(time_step: float | None, approximation: str | None) -> None:
     make_station = runner.make_station
 
     def with_plant(scenario, *args, **kwargs):
-        config = dc.replace(scenario.plant_config)
+        config = copy.deepcopy(scenario.plant_config)
         if time_step is not None:
             config.time_step = time_step
         if approximation is not None:
