@@ -9,8 +9,13 @@ more than ``validate_step_rad`` between checks). Prints JSON: per layout, the pl
 per swap (median, p95, max; goal search included), how many solved, the smallest validated
 distance, path durations and every swap's record; ``--out`` also writes it to a file.
 
+``--collision-samples 8 16`` plans every swap once with each number of first-solve collision
+samples, one right after the other (the same swap, the same load), and reports each variant
+apart, with its CPU time per swap (``time.process_time``) beside the wall time. ``--design``
+plans with the ``single_joint`` design's settings (``JOINT_PLANNING``: half speed, 2 rad/s^2).
+
     .venv/bin/python benchmarks/joint_planning.py [--spots 5] [--optimality-tolerance 1e-6]
-        [--out benchmarks/results/joint_planning.json]
+        [--collision-samples 8 16] [--design] [--out benchmarks/results/joint_planning.json]
 """
 
 from __future__ import annotations
@@ -20,6 +25,7 @@ import dataclasses as dc
 import json
 import os
 import statistics
+import time
 from pathlib import Path
 from typing import NamedTuple
 
@@ -27,8 +33,9 @@ import numpy as np
 
 from bimanual.designs.single.layout import layout_for
 from bimanual.designs.single.params import SingleParams
+from bimanual.designs.single_joint.params import JOINT_PLANNING
 from bimanual.evaluation.store import provenance
-from bimanual.planning.joint_space import BimanualModel, JointSpaceParams, plan_swap
+from bimanual.planning.joint_space import BimanualModel, HeldObject, JointSpaceParams, plan_swap
 from bimanual.skills.grasping import open_gripper
 from bimanual.skills.motion import arm_controller_plant, check_reachable
 from bimanual.station.builder import make_station, station_plant
@@ -49,10 +56,12 @@ class SwapRecord(NamedTuple):
     solved: bool
     moved_goal: bool
     compute_s: float
+    cpu_s: float
     goal_s: float
     min_distance_m: float | None
     duration_s: float | None
     rounds: int | None
+    solver_success: bool | None
 
 
 def _arm_joints(scenario, spots: int):
@@ -69,42 +78,60 @@ def _arm_joints(scenario, spots: int):
     return arms, survey, drops
 
 
-def _swaps(name: str, bases: dict, args: argparse.Namespace, params: JointSpaceParams) -> list[SwapRecord]:
+def _timed(model, q_start, q_goal, params, rng):
+    """Returns (the plan, its CPU time in s)."""
+    started = time.process_time()
+    plan = plan_swap(model, q_start, q_goal, params, rng)
+    return plan, time.process_time() - started
+
+
+def _swaps(name: str, bases: dict, args: argparse.Namespace,
+           variants: dict[str, JointSpaceParams]) -> dict[str, list[SwapRecord]]:
     scenario = load_scenario("crossing")
     if bases:
         scenario = with_arm_bases(scenario, bases)
     arms, survey, drops = _arm_joints(scenario, args.spots)
-    p_GC = tuple(float(v) for v in open_gripper().pad_center_G)
-    models = {True: BimanualModel(scenario, args.held_radius, p_GC), False: BimanualModel(scenario)}
-    rng = np.random.default_rng(args.seed)
-    records = []
+    held = HeldObject.sphere(open_gripper().pad_center_G, args.held_radius)
+    model = BimanualModel(scenario)
+    records = {variant: [] for variant in variants}
     for i in range(len(drops[arms[0]])):
         for j in range(len(drops[arms[1]])):
             q_drop = {arms[0]: drops[arms[0]][i], arms[1]: drops[arms[1]][j]}
-            out = plan_swap(models[True], models[True].full_q(survey), models[True].full_q(q_drop), params, rng)
-            records.append(_record((i, j), True, out))
-            if out.q_goal is not None:
-                back = plan_swap(models[False], out.q_goal, models[False].full_q(survey), params, rng)
-                records.append(_record((i, j), False, back))
-            print(f"{name} {i},{j}: " + ", ".join(f"{r.compute_s:.2f} s {r.solved}" for r in records[-2:]), flush=True)
+            for variant, params in variants.items():
+                rng = np.random.default_rng([args.seed, i, j])  # each variant's goal search draws the same restarts
+                model.hold({arm: held for arm in arms})
+                out, cpu = _timed(model, model.full_q(survey), model.full_q(q_drop), params, rng)
+                records[variant].append(_record((i, j), True, out, cpu))
+                if out.q_goal is not None:
+                    model.hold({})
+                    back, cpu = _timed(model, out.q_goal, model.full_q(survey), params, rng)
+                    records[variant].append(_record((i, j), False, back, cpu))
+                print(f"{name} {variant} {i},{j}: " + ", ".join(
+                    f"{r.cpu_s:.2f} s CPU {r.solved} ({r.rounds} solves)" for r in records[variant][-2:]), flush=True)
     return records
 
 
-def _record(spots, holding, plan) -> SwapRecord:
+def _record(spots, holding, plan, cpu_s: float) -> SwapRecord:
     path = plan.path
-    return SwapRecord(spots, holding, plan.solved, plan.moved_goal, plan.compute_s, plan.goal_s,
+    return SwapRecord(spots, holding, plan.solved, plan.moved_goal, plan.compute_s, cpu_s, plan.goal_s,
                       None if path is None else path.min_distance_m, None if path is None else path.duration_s,
-                      None if path is None else path.rounds)
+                      None if path is None else path.rounds, None if path is None else path.solver_success)
+
+
+def _percentiles(values: list[float]) -> dict:
+    return {"median": statistics.median(values), "p95": float(np.percentile(values, 95)), "max": max(values)}
 
 
 def _summary(records: list[SwapRecord]) -> dict:
-    times = sorted(r.compute_s for r in records)
     solved = [r for r in records if r.solved]
     return {
         "swaps": len(records),
         "solved": len(solved),
+        "solved_though_snopt_did_not": sum(r.solved and r.solver_success is False for r in records),
         "moved_goal": sum(r.moved_goal for r in records),
-        "planning_s": {"median": statistics.median(times), "p95": float(np.percentile(times, 95)), "max": times[-1]},
+        "planning_s": _percentiles([r.compute_s for r in records]),
+        "planning_cpu_s": _percentiles([r.cpu_s for r in records]),
+        "solves_per_path": {str(k): sum(r.rounds == k for r in records) for k in sorted({r.rounds for r in records if r.rounds})},
         "goal_search_s_median": statistics.median(r.goal_s for r in records),
         "min_distance_m": min((r.min_distance_m for r in records if r.min_distance_m is not None), default=None),
         "duration_s_median": statistics.median(r.duration_s for r in solved) if solved else None,
@@ -121,12 +148,19 @@ def main() -> None:
     parser.add_argument("--layouts", nargs="+", default=list(LAYOUTS), choices=list(LAYOUTS))
     parser.add_argument("--optimality-tolerance", type=float, default=JointSpaceParams().optimality_tolerance,
                         help="SNOPT's major optimality tolerance (1e-6: SNOPT's own default)")
+    parser.add_argument("--collision-samples", type=int, nargs="+",
+                        help="first-solve collision samples of each variant (default: the settings' own)")
+    parser.add_argument("--design", action="store_true", help="the single_joint design's planner settings")
     parser.add_argument("--out", type=Path, help="also write the JSON here")
     args = parser.parse_args()
-    params = JointSpaceParams(optimality_tolerance=args.optimality_tolerance)
-    report = {"params": dc.asdict(params), "held_radius_m": args.held_radius, "load_average": os.getloadavg()[0],
-              "provenance": provenance(),
-              "layouts": {name: _summary(_swaps(name, LAYOUTS[name], args, params)) for name in args.layouts}}
+    base = dc.replace(JOINT_PLANNING if args.design else JointSpaceParams(), optimality_tolerance=args.optimality_tolerance)
+    variants = {f"samples_{n}": dc.replace(base, collision_samples=n)
+                for n in (args.collision_samples or [base.collision_samples])}
+    layouts = {name: _swaps(name, LAYOUTS[name], args, variants) for name in args.layouts}
+    report = {"params": {variant: dc.asdict(params) for variant, params in variants.items()},
+              "held_radius_m": args.held_radius, "load_average": os.getloadavg()[0], "provenance": provenance(),
+              "layouts": {name: {variant: _summary(records) for variant, records in by_variant.items()}
+                          for name, by_variant in layouts.items()}}
     text = json.dumps(report, indent=1)
     print(text)
     if args.out:

@@ -5,16 +5,19 @@ from __future__ import annotations
 import numpy as np
 import pytest
 from pydrake.math import RigidTransform
-from pydrake.trajectories import PiecewisePolynomial
+from pydrake.math import BsplineBasis
+from pydrake.trajectories import BsplineTrajectory, PiecewisePolynomial
 
 from bimanual.planning.joint_space import (
     BimanualModel,
     GoalRegion,
+    HeldObject,
     JointSpaceParams,
     _dips,
     clearance_profile,
     plan_joint_space,
     validate,
+    within_limits,
 )
 from bimanual.station.scenario import load_scenario, with_arm_bases
 
@@ -54,18 +57,54 @@ def test_the_planning_checker_leaves_out_base_links_against_the_scene_and_own_ar
     assert planning.IsCollisionFilteredBetween(base, gripper) and not full.IsCollisionFilteredBetween(base, gripper)
 
 
-def test_a_held_ball_brings_the_other_arm_closer():
-    scenario = with_arm_bases(load_scenario("crossing"), SIDE_BY_SIDE)
-    bare, holding = BimanualModel(scenario), BimanualModel(scenario, held_radius_m=0.05)
-    q = bare.plant.GetDefaultPositions()
+def test_a_held_box_that_sticks_out_of_its_ball_is_kept_apart(side_by_side):
+    model, params = side_by_side, JointSpaceParams()
+    q = model.plant.GetDefaultPositions()
+    p_GC = (0.0, 0.1, 0.0)
+    X_WG = model.gripper_poses(q)["left"]
+    assert X_WG.rotation().matrix()[2, 1] < -0.9  # G_y points down here: a long box along it reaches the floor
+    reach = X_WG.multiply(np.array(p_GC))[2] + 0.05  # from the pads' centre to below the floor, m
+    box = HeldObject((0.0, 0.1 + 0.5 * reach, 0.0), (0.06, reach + 0.1, 0.06))
+    constraint = model.distance_constraint(params)
+    try:
+        model.hold({"left": HeldObject.sphere(p_GC, 0.05)})
+        ball = model.distance(q)
+        assert ball >= params.margin_m and constraint.CheckSatisfied(q)
+        model.hold({"left": box})
+        assert model.distance(q) < 0.0 and not constraint.CheckSatisfied(q)
+        assert not model.checker.CheckConfigCollisionFree(q) and model.held == {"left": box}
+    finally:
+        model.hold({})
+    assert model.distance(q) == pytest.approx(ball) and constraint.CheckSatisfied(q)
 
-    def nearest_to_gripper(model: BimanualModel) -> float:
-        clearance = model.checker.CalcRobotClearance(q, 2.0)
-        pair = {model.grippers["left"].index(), model.plant.GetBodyByName("floor").index()}
-        return min(d for r, o, d in zip(clearance.robot_indices(), clearance.other_indices(), clearance.distances())
-                   if {r, o} == pair)
 
-    assert nearest_to_gripper(holding) < nearest_to_gripper(bare) - 0.01
+def test_held_object_from_points_is_their_padded_box_cut_around_the_pads():
+    p_GO = np.array([[-0.03, 0.08, -0.02], [0.03, 0.2, 0.05]])
+    held = HeldObject.from_points(p_GO, padding_m=0.01)
+    assert held.center_G == pytest.approx((0.0, 0.14, 0.015)) and held.size == pytest.approx((0.08, 0.14, 0.09))
+    far = HeldObject.from_points(np.vstack([p_GO, [[0.0, 0.6, 0.0]]]), 0.01, p_GC=np.array([0.0, 0.1, 0.0]))
+    assert far.center_G[1] + 0.5 * far.size[1] == pytest.approx(0.25)  # cut 15 cm past the pads
+    assert HeldObject.sphere((0.0, 0.1, 0.0), 0.05).shape().radius() == pytest.approx(0.05)
+    with pytest.raises(ValueError, match="no points"):
+        HeldObject.from_points(np.zeros((0, 3)))
+    with pytest.raises(ValueError, match="size positive"):
+        HeldObject((0.0, 0.0, 0.0), (0.1, 0.0, 0.1))
+
+
+def _rest_to_rest(q0: np.ndarray, q1: np.ndarray, duration: float) -> BsplineTrajectory:
+    """A cubic B-spline from q0 to q1 at rest at both ends (its first and last two control points equal)."""
+    basis = BsplineBasis(4, 6, initial_parameter_value=0.0, final_parameter_value=duration)
+    return BsplineTrajectory(basis, [c.reshape(-1, 1) for c in (q0, q0, q0 + (q1 - q0) / 3,
+                                                               q0 + 2 * (q1 - q0) / 3, q1, q1)])
+
+
+def test_within_limits_checks_the_ends_and_the_joint_rates(side_by_side):
+    params = JointSpaceParams(velocity_scale=0.5, max_acceleration=2.0)
+    q0 = side_by_side.plant.GetDefaultPositions()
+    q1 = side_by_side.full_q({arm: np.zeros(7) for arm in side_by_side.arms})
+    assert within_limits(side_by_side, _rest_to_rest(q0, q1, 4.0), q0, q1, params)
+    assert not within_limits(side_by_side, _rest_to_rest(q0, q1, 0.5), q0, q1, params)  # too fast
+    assert not within_limits(side_by_side, _rest_to_rest(q0, q1, 4.0), q0, q1 + 0.01, params)  # off its end
 
 
 def test_clearance_profile_steps_no_joint_more_than_the_step(side_by_side):
@@ -120,3 +159,34 @@ def test_side_by_side_swap_is_planned_with_the_arms_kept_apart(side_by_side):
     for arm in side_by_side.arms:
         offset = X_WG[arm].translation() - X_nominal[arm].translation()
         assert np.all(offset >= np.array(params.goal_lower) - 1e-4) and np.all(offset <= np.array(params.goal_upper) + 1e-4)
+
+
+def test_a_validated_path_is_taken_though_snopt_stops_short(side_by_side, monkeypatch):
+    import bimanual.planning.joint_space as joint_space
+    from pydrake.solvers import SolutionResult
+
+    def stops_short(prog, guess=None, options=None):  # every solve with the distance ends on SNOPT's iteration limit
+        result = joint_space_solve(prog, guess, options)
+        if options is not None:
+            result.set_solution_result(SolutionResult.kIterationLimit)
+        return result
+
+    joint_space_solve = joint_space.Solve
+    monkeypatch.setattr(joint_space, "Solve", stops_short)
+    q0 = side_by_side.plant.GetDefaultPositions()
+    q_arms = side_by_side.arm_q(q0)
+    q1 = side_by_side.full_q({"left": q_arms["left"] + np.array([0.3, 0.1, 0.0, 0.1, 0.0, 0.0, 0.2])}, q0)
+    params = JointSpaceParams(refine_rounds=1)
+    path = plan_joint_space(side_by_side, q0, q1, params)
+    assert path.solved and not path.solver_success and path.rounds == 1
+    assert path.min_distance_m >= params.margin_m - params.tolerance_m
+    assert within_limits(side_by_side, path.trajectory, q0, q1, params)
+    apart = JointSpaceParams(refine_rounds=1, margin_m=path.min_distance_m + 0.05)  # validation fails: not taken
+    assert not plan_joint_space(side_by_side, q0, q1, apart).solved
+
+
+def test_a_model_made_with_a_held_radius_starts_with_a_ball_in_each_gripper():
+    scenario = with_arm_bases(load_scenario("crossing"), SIDE_BY_SIDE)
+    model = BimanualModel(scenario, held_radius_m=0.05, p_GC=(0.0, 0.1, 0.0))
+    assert model.held == {arm: HeldObject.sphere((0.0, 0.1, 0.0), 0.05) for arm in model.arms}
+    assert len(model.checker.GetAllAddedCollisionShapes()[BimanualModel.HELD_GROUP]) == 2

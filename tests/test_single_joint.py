@@ -175,3 +175,31 @@ def test_a_side_by_side_swap_runs_both_arms_at_once_and_keeps_its_margin():
     assert trial.monitor.log.min_arm_distance() >= first["joint_space"]["margin_m"] - JointSpaceParams().tolerance_m - tracking
     notes = trial.controllers.stats().notes["joint_space"]
     assert notes["swaps"] >= 1 and notes["executed_ok"] and len(notes["planning_s"]) >= 1
+
+
+def test_side_by_side_deliveries_land_apart_from_the_objects_still_to_be_picked(scenario):
+    from bimanual.designs.single.layout import layout_for
+
+    layout = layout_for(make_station(scenario), scenario, dc.replace(SingleJointParams().single, schedule="checked"))
+    start = get_task("crossing_side_by_side").start_placement(scenario)
+    for arm in layout.order:
+        destination = layout.destination[arm]
+        owner_start = start[destination.name]  # the start region is in the bin's frame (the task checks it)
+        p_WS = destination.X_WR.multiply(np.asarray(owner_start.center, dtype=float))
+        half_W = 0.5 * np.abs(destination.X_WR.rotation().matrix()) @ np.asarray(owner_start.size, dtype=float)
+        assert p_WS[0] - half_W[0] == pytest.approx(0.55)  # the half of the bin away from the bases
+        for X in layout.drop_spots(arm):  # the horizontal gap between each drop-off and the owner's start box
+            gap = np.maximum(np.abs(X.translation() - p_WS)[:2] - half_W[:2], 0.0)
+            assert np.linalg.norm(gap) >= 0.07, (arm, X.translation())
+
+
+def test_the_picker_keeps_the_grasped_object_s_box_in_the_gripper_frame():
+    from pydrake.math import RigidTransform, RollPitchYaw
+
+    from bimanual.designs.single_joint.holding import held_box
+
+    X_WG = RigidTransform(RollPitchYaw(np.pi / 2, 0.0, 0.3), [0.5, -0.2, 0.3])
+    p_GO = np.array([[-0.04, 0.06, -0.1], [0.04, 0.18, 0.1], [0.0, 0.1, 0.0]])  # a box longer than a 5 cm ball
+    box = held_box(X_WG, X_WG.multiply(p_GO.T).T, 0.01, np.array([0.0, 0.1, 0.0]))
+    assert box.center_G == pytest.approx((0.0, 0.12, 0.0), abs=1e-9)
+    assert box.size == pytest.approx((0.1, 0.14, 0.22), abs=1e-9) and not box.ball

@@ -5,10 +5,11 @@ The QCQP (``bimanual.planning.qcqp``) keeps the two *end effectors* apart; the p
 both arms' joints at once, 14 iiwa joints in one plant (the grippers' fingers held where they are):
 
 1. ``BimanualModel``: a ``RobotDiagram`` of the scenario without its loose objects (arms, grippers,
-   floor, bins), optionally a ball on each gripper for the object it holds, and two
-   ``SceneGraphCollisionChecker``: ``checker`` over every body pair (to validate) and
-   ``planning_checker`` without the pairs a base link forms with the scene nor an arm's own pairs
-   (to plan: fewer pairs, faster distance queries).
+   floor, bins) and two ``SceneGraphCollisionChecker``: ``checker`` over every body pair (to
+   validate) and ``planning_checker`` without the pairs a base link forms with the scene nor an
+   arm's own pairs (to plan: fewer pairs, faster distance queries). ``hold`` puts each held object
+   on its gripper as a collision box (``HeldObject``: the extent its grasp saw, in the gripper
+   frame), added to both checkers' contexts, so the distances count it as part of the arm.
 2. ``goal_configuration``: joints that put each gripper in a goal region (a box for the gripper body
    and a cone for its approach axis) with every pair of bodies ``margin_m`` apart; inverse kinematics
    from the seed, then from random restarts. A goal *region*, not a pose: two arms reaching across
@@ -29,7 +30,7 @@ import dataclasses as dc
 import time
 
 import numpy as np
-from pydrake.geometry import Sphere
+from pydrake.geometry import Box, Sphere
 from pydrake.math import RigidTransform
 from pydrake.multibody.inverse_kinematics import (
     AngleBetweenVectorsConstraint,
@@ -38,8 +39,7 @@ from pydrake.multibody.inverse_kinematics import (
     PositionConstraint,
 )
 from pydrake.multibody.parsing import ModelDirectives, ProcessModelDirectives
-from pydrake.multibody.plant import CoulombFriction
-from pydrake.multibody.tree import BodyIndex, ModelInstanceIndex
+from pydrake.multibody.tree import ModelInstanceIndex
 from pydrake.planning import KinematicTrajectoryOptimization, RobotDiagramBuilder, SceneGraphCollisionChecker
 from pydrake.solvers import SnoptSolver, Solve, SolverOptions
 from pydrake.trajectories import BsplineTrajectory
@@ -72,6 +72,8 @@ class JointSpaceParams:
         optimality_tolerance: SNOPT's major optimality tolerance (None: its default, 1e-6); a path's
             margin is checked by validation, not by optimality, so a looser one stops sooner
             (``benchmarks/joint_planning.py`` compares the two).
+        major_iterations_limit: SNOPT's major iterations limit per solve (None: its default); a
+            solve it stops there still gives a path, taken when validation passes (``plan_joint_space``).
         fallback_control_points, fallback_collision_samples: The finer spline and denser bound
             tried once more, from the straight line, when the first plan fails.
         goal_lower, goal_upper: The goal box around a gripper's nominal position, in world axes,
@@ -91,6 +93,7 @@ class JointSpaceParams:
     goal_tries: int = 10
     goal_cone_rad: float = 0.3
     optimality_tolerance: float | None = 1e-3
+    major_iterations_limit: int | None = None
     fallback_control_points: int = 10
     fallback_collision_samples: int = 20
     goal_lower: tuple[float, float, float] = (-0.12, -0.15, 0.0)
@@ -125,10 +128,12 @@ class JointSpacePath:
 
     Attributes:
         trajectory: Every plant position over time (starts at 0 s).
-        solved: Whether the last solve met every constraint and validation found the margin kept.
+        solved: Whether validation found the margin kept along a path within the limits (see
+            ``plan_joint_space``).
         min_distance_m: The smallest distance along the path, from ``validate`` (m).
         compute_s: The wall time of the plan, validation included (s).
         rounds: The solves with the distance constraint (1 plus the refinements).
+        solver_success: Whether SNOPT reported the last solve solved.
     """
 
     trajectory: BsplineTrajectory
@@ -136,11 +141,67 @@ class JointSpacePath:
     min_distance_m: float
     compute_s: float
     rounds: int = 1
+    solver_success: bool = True
 
     @property
     def duration_s(self) -> float:
         """The path's duration (s)."""
         return float(self.trajectory.end_time())
+
+
+@dc.dataclass(frozen=True)
+class HeldObject:
+    """An object in a gripper's fingers, as a collision body fixed to the gripper body G.
+
+    Attributes:
+        center_G: The box's centre in the gripper body frame (m).
+        size: The box's full extents along G's axes (m).
+        ball: A ball of diameter ``size[0]`` instead of a box: the stand-in when the extent is unknown.
+    """
+
+    center_G: tuple[float, float, float]
+    size: tuple[float, float, float]
+    ball: bool = False
+
+    def __post_init__(self):
+        if np.shape(self.center_G) != (3,) or np.shape(self.size) != (3,) or np.any(np.asarray(self.size) <= 0.0):
+            raise ValueError(f"HeldObject: center_G and size need 3 values each, size positive; got "
+                             f"center_G={self.center_G}, size={self.size}")
+
+    @classmethod
+    def from_points(cls, p_GO: np.ndarray, padding_m: float = 0.01, p_GC: np.ndarray | None = None,
+                    max_half_m: float = 0.15) -> "HeldObject":
+        """Returns the box around an object's points in the gripper frame, grown by ``padding_m``.
+
+        Args:
+            p_GO: The object's points in G, shape (N, 3) (the cloud its grasp was chosen on).
+            padding_m: Added on every side: the object may shift in the fingers and the cloud
+                misses its hidden faces (m).
+            p_GC: The pads' centre in G; with it, the box is cut to ``max_half_m`` around it on each
+                axis (a cloud that took in a neighbour does not make the box the neighbour's size).
+            max_half_m: See ``p_GC`` (m).
+
+        Raises:
+            ValueError: no points.
+        """
+        p_GO = np.asarray(p_GO, dtype=float).reshape(-1, 3)
+        if p_GO.shape[0] == 0:
+            raise ValueError("HeldObject.from_points: the object has no points")
+        lower, upper = p_GO.min(axis=0) - padding_m, p_GO.max(axis=0) + padding_m
+        if p_GC is not None:
+            lower = np.maximum(lower, np.asarray(p_GC) - max_half_m)
+            upper = np.minimum(upper, np.asarray(p_GC) + max_half_m)
+        upper = np.maximum(upper, lower + 1e-3)
+        return cls(tuple(0.5 * (lower + upper)), tuple(upper - lower))
+
+    @classmethod
+    def sphere(cls, p_GC, radius_m: float) -> "HeldObject":
+        """Returns a ball of ``radius_m`` at the pads' centre ``p_GC``."""
+        return cls(tuple(float(v) for v in p_GC), (2.0 * radius_m,) * 3, ball=True)
+
+    def shape(self):
+        """Returns the Drake shape (in its own frame, centred on ``center_G``)."""
+        return Sphere(0.5 * self.size[0]) if self.ball else Box(*self.size)
 
 
 class BimanualModel:
@@ -149,11 +210,17 @@ class BimanualModel:
     Args:
         scenario: The scenario (its loose objects are left out: the bundled objects, and any model
             with a free-body pose).
-        held_radius_m: When positive, each gripper carries a ball this big at its pads' centre, the
-            object it holds as a collision body (m).
-        p_GC: The pads' centre in the gripper body frame (m), where the ball sits.
+        held_radius_m: When positive, each gripper starts out holding a ball this big at ``p_GC``
+            (``hold`` sets what they hold afterwards) (m).
+        p_GC: The pads' centre in the gripper body frame, where that ball sits (m).
         edge_step_rad: The collision checkers' edge step (rad).
+
+    Attributes:
+        held: {arm: the object its gripper holds now (``hold``)}.
     """
+
+    HELD_GROUP = "held"
+    """The checkers' geometry group of the held objects."""
 
     def __init__(self, scenario: Scenario, held_radius_m: float = 0.0,
                  p_GC: tuple[float, float, float] = (0.0, 0.1, 0.0), edge_step_rad: float = 0.01):
@@ -170,11 +237,7 @@ class BimanualModel:
         self._arm_bodies = {arm: [self.plant.get_body(b) for name in (scenario.arms[arm].iiwa, scenario.arms[arm].wsg)
                                   for b in self.plant.GetBodyIndices(self.plant.GetModelInstanceByName(name))]
                             for arm in self.arms}
-        self.held_radius_m = held_radius_m
-        if held_radius_m > 0.0:
-            for arm, body in self.grippers.items():
-                self.plant.RegisterCollisionGeometry(body, RigidTransform(np.asarray(p_GC, dtype=float)),
-                                                     Sphere(held_radius_m), f"held_{arm}", CoulombFriction())
+        self.held: dict[str, HeldObject] = {}
         self.plant.Finalize()
         self.diagram = builder.Build()
         robots = [self.plant.GetModelInstanceByName(name) for arm in scenario.arms.values() for name in (arm.iiwa, arm.wsg)]
@@ -184,11 +247,23 @@ class BimanualModel:
             for _ in range(2))
         self._filter_planning_pairs(scenario)
         self._ik_context = self.plant.CreateDefaultContext()
-        self._diagram_context = self.diagram.CreateDefaultContext()
-        self._plant_context = self.plant.GetMyMutableContextFromRoot(self._diagram_context)
-        self._query = self.diagram.GetOutputPort("scene_graph_query")
-        self._body_of = {g: body.index() for body in (self.plant.get_body(BodyIndex(b)) for b in range(self.plant.num_bodies()))
-                         for g in self.plant.GetCollisionGeometriesForBody(body)}
+        self._distance_context = self.checker.MakeStandaloneModelContext()  # it carries the held objects too
+        self._body_of: dict = {}
+        if held_radius_m > 0.0:
+            self.hold({arm: HeldObject.sphere(p_GC, held_radius_m) for arm in self.arms})
+
+    def hold(self, held: dict[str, HeldObject]) -> None:
+        """Makes ``held`` the objects in the grippers ({arm: its object}; an arm left out holds
+        nothing), for both checkers' distances and the constraints made from them."""
+        if held == self.held:
+            return
+        for checker in (self.checker, self.planning_checker):
+            checker.RemoveAllAddedCollisionShapes(self.HELD_GROUP)
+            for arm, obj in held.items():
+                if not checker.AddCollisionShapeToBody(self.HELD_GROUP, self.grippers[arm], obj.shape(),
+                                                       RigidTransform(np.asarray(obj.center_G, dtype=float))):
+                    raise RuntimeError(f"BimanualModel.hold: the checker refused the held object of '{arm}'")
+        self.held = dict(held)
 
     def _filter_planning_pairs(self, scenario: Scenario) -> None:
         """Leaves out of ``planning_checker`` each arm's base links against the scene and each arm's
@@ -238,19 +313,28 @@ class BimanualModel:
         """Returns the smallest signed distance between a robot body and any other body at ``q`` (m),
         over every pair the full checker does not filter, capped at ``up_to``.
 
-        The scene graph's own query, without the checker's Jacobians: the cheap check for validation.
+        The scene graph's own query on the full checker's context (held objects included),
+        without the checker's Jacobians: the cheap check for validation.
         """
-        self.plant.SetPositions(self._plant_context, q)
+        self.checker.UpdateContextPositions(self._distance_context, q)
+        query = self._distance_context.GetQueryObject()
         nearest = up_to
-        for pair in self._query.Eval(self._diagram_context).ComputeSignedDistancePairwiseClosestPoints(up_to):
-            if pair.distance < nearest and self._checked(pair.id_A, pair.id_B):
+        for pair in query.ComputeSignedDistancePairwiseClosestPoints(up_to):
+            if pair.distance < nearest and self._checked(query, pair.id_A, pair.id_B):
                 nearest = pair.distance
         return float(nearest)
 
-    def _checked(self, id_A, id_B) -> bool:
+    def _checked(self, query, id_A, id_B) -> bool:
         """True if the full checker checks the pair of geometries (a robot's, and not filtered)."""
-        a, b = self._body_of.get(id_A), self._body_of.get(id_B)
-        return a is not None and b is not None and a != b and not self.checker.IsCollisionFilteredBetween(a, b)
+        a, b = self._body(query, id_A), self._body(query, id_B)
+        return a != b and not self.checker.IsCollisionFilteredBetween(a, b)
+
+    def _body(self, query, geometry_id):
+        """Returns the index of the body a geometry is fixed to (held objects' geometries included)."""
+        if geometry_id not in self._body_of:
+            frame = query.inspector().GetFrameId(geometry_id)
+            self._body_of[geometry_id] = self.plant.GetBodyFromFrameId(frame).index()
+        return self._body_of[geometry_id]
 
     def distance_constraint(self, params: JointSpaceParams) -> MinimumDistanceLowerBoundConstraint:
         """Returns the constraint that keeps every planned pair of bodies ``params.margin_m`` apart."""
@@ -412,8 +496,9 @@ def plan_joint_space(model: BimanualModel, q_start: np.ndarray, q_goal: np.ndarr
             its end), which spares a separate inverse kinematics for the goal.
 
     Returns:
-        The path, validated (``solved`` is False when a solve failed or the margin is still broken
-        after the refinements; ``min_distance_m`` says by how much).
+        The path, validated (``solved`` is False when the margin is still broken after the
+        refinements, ``min_distance_m`` says by how much, or when a solve SNOPT did not report
+        solved leaves the path off its ends or limits).
     """
     started = time.perf_counter()
     for name, q in (("q_start", q_start), ("q_goal", q_goal)):
@@ -434,19 +519,45 @@ def plan_joint_space(model: BimanualModel, q_start: np.ndarray, q_goal: np.ndarr
     options = SolverOptions()
     if params.optimality_tolerance is not None:
         options.SetOption(SnoptSolver.id(), "Major optimality tolerance", params.optimality_tolerance)
+    if params.major_iterations_limit is not None:
+        options.SetOption(SnoptSolver.id(), "Major iterations limit", params.major_iterations_limit)
     while rounds <= params.refine_rounds:
         result = Solve(prog, None, options)
         rounds += 1
         trajectory = kto.ReconstructTrajectory(result)
         times, distances = clearance_profile(model, trajectory, params.validate_step_rad)
         nearest = float(distances.min())
-        ok = result.is_success() and nearest >= params.margin_m - params.tolerance_m
+        # The distance is what validation measured, densely, on the path itself; SNOPT's own verdict
+        # adds nothing to it. A solve it did not report solved (it stops on its iteration limit or
+        # an infeasibility it cannot resolve at its sample points) is still taken when the path
+        # meets its ends and limits (``within_limits``): only the fixed-end paths, whose ends are known.
+        kept = nearest >= params.margin_m - params.tolerance_m
+        ok = kept and (result.is_success() or (goals is None and within_limits(model, trajectory, q_start, q_goal, params)))
         if ok or rounds > params.refine_rounds:
             break
         for s in _dips(times / trajectory.end_time(), distances, params.margin_m):
             kto.AddPathPositionConstraint(constraint, s)
         kto.SetInitialGuess(trajectory)
-    return JointSpacePath(trajectory, ok, nearest, time.perf_counter() - started, rounds)
+    return JointSpacePath(trajectory, ok, nearest, time.perf_counter() - started, rounds, result.is_success())
+
+
+def within_limits(model: BimanualModel, trajectory, q_start: np.ndarray, q_goal: np.ndarray,
+                  params: JointSpaceParams, samples: int = 201, tolerance: float = 1e-3) -> bool:
+    """True if a path starts at ``q_start`` and ends at ``q_goal`` at rest, and keeps the joint
+    position limits, the velocity limits (scaled by ``velocity_scale``) and the acceleration bound
+    at ``samples`` times, each within ``tolerance`` (rad, rad/s, rad/s^2; relative for the rates)."""
+    plant = model.plant
+    t = np.linspace(trajectory.start_time(), trajectory.end_time(), samples)
+    q = np.array([trajectory.value(s).ravel() for s in t])
+    v = np.array([trajectory.EvalDerivative(s, 1).ravel() for s in t])
+    a = np.array([trajectory.EvalDerivative(s, 2).ravel() for s in t])
+    speed = params.velocity_scale * np.nan_to_num(plant.GetVelocityUpperLimits(), posinf=np.inf)
+    ends = (np.abs(q[0] - q_start).max() <= tolerance and np.abs(q[-1] - q_goal).max() <= tolerance
+            and np.abs(v[[0, -1]]).max() <= tolerance)
+    positions = np.all(q >= plant.GetPositionLowerLimits() - tolerance) and np.all(q <= plant.GetPositionUpperLimits() + tolerance)
+    rates = np.all(np.abs(v) <= speed * (1 + tolerance) + tolerance) and np.all(
+        np.abs(a) <= params.max_acceleration * (1 + tolerance) + tolerance)
+    return bool(ends and positions and rates)
 
 
 def _dips(s: np.ndarray, distances: np.ndarray, margin: float) -> list[float]:

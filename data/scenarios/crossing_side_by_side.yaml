@@ -138,11 +138,13 @@ regions:
     center: [0, 0, 0.11]
     size: [0.39, 0.53, 0.19]
     cameras: [camera_bin_right_0, camera_bin_right_1, camera_bin_right_2]
-  # Where each bin's objects start: the half of the bin on its owner's side of the plane
-  # through the two bin centres (the owner reaches no farther).
+  # Where each bin's objects start: the half of the bin away from the bases (x > 0.55), which its
+  # owner reaches straight down from above; the other arm delivers into the half toward the bases
+  # (the unfenced layout's drop-offs), which it reaches across, so a delivery lands apart from the
+  # objects still to be picked there.
   start_left:
     frame: bin_left::bin_base
-    center: [0, 0.1325, 0.11]
+    center: [0, -0.1325, 0.11]
     size: [0.39, 0.265, 0.19]
     cameras: [camera_bin_left_0, camera_bin_left_1, camera_bin_left_2]
   start_right:

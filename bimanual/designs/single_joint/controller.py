@@ -24,13 +24,13 @@ from bimanual.designs.single.layout import Layout, layout_for
 from bimanual.designs.single.modes import SingleArmMemory
 from bimanual.designs.single_joint.command import JointCommandSelector
 from bimanual.designs.single_joint.executed import ExecutedCheck
+from bimanual.designs.single_joint.holding import JointPicker
 from bimanual.designs.single_joint.params import SingleJointParams
 from bimanual.designs.single_joint.placing import JointPlacer
 from bimanual.designs.single_joint.plans import JointPathPlan, hold_joints, standing_still
 from bimanual.designs.single_joint.scheduler import JointSpaceScheduler
 from bimanual.planning.joint_space import BimanualModel
 from bimanual.skills.controller import CameraView
-from bimanual.skills.grasping import open_gripper
 from bimanual.skills.trajectories import KeyframePlan
 from bimanual.station.scenario import Scenario
 
@@ -61,13 +61,16 @@ class SingleJointController(SingleController):
 
     def __init__(self, layout: Layout, controller_plants: dict[str, MultibodyPlant],
                  cameras: dict[str, list[CameraView]], rng: np.random.Generator, params: SingleJointParams,
-                 models: dict[bool, BimanualModel]):
+                 model: BimanualModel):
         super().__init__(layout, controller_plants, cameras, rng, params.single, clearance=None)
         self.joint_params = params
         self.executed = ExecutedCheck(params.settle_s)
+        self.picker = JointPicker(layout, params.single, self.senses, self.ownership, rng, self.log,
+                                  padding_m=params.held_padding_m, fallback_radius_m=params.held_radius_m)
         self.placer = JointPlacer(layout, params.single, self.senses, self.ownership)
-        self.scheduler = JointSpaceScheduler(layout, params, self.senses, self.placer, self.log, self.enter, models,
-                                             self.executed, np.random.default_rng(rng.integers(2**32)))
+        self.scheduler = JointSpaceScheduler(layout, params, self.senses, self.placer, self.log, self.enter, model,
+                                             self.picker.held_object, self.executed,
+                                             np.random.default_rng(rng.integers(2**32)))
         plan_only = {self.time_ticket(), self.all_state_ticket()}  # never the inputs: no loop through the station
         for arm in self.arms:
             size = controller_plants[arm].num_positions()
@@ -155,10 +158,8 @@ def build(builder: DiagramBuilder, station: Diagram, scenario: Scenario, spawn, 
     # them): the paths keep the whole arms apart, so no plan needs the geofence.
     layout = layout_for(station, scenario, dc.replace(params.single, schedule="checked"))
     pose_controllers, cameras, controller_plants = add_arm_wiring(builder, station, scenario, layout)
-    p_GC = tuple(float(v) for v in open_gripper().pad_center_G)
-    models = {True: BimanualModel(scenario, params.held_radius_m, p_GC), False: BimanualModel(scenario)}
     controller = builder.AddSystem(SingleJointController(
-        layout, controller_plants, cameras, np.random.default_rng(rng.integers(2**32)), params, models))
+        layout, controller_plants, cameras, np.random.default_rng(rng.integers(2**32)), params, BimanualModel(scenario)))
     controller.set_name("single_joint_controller")
     for arm, pose_controller in pose_controllers.items():
         config = scenario.arms[arm]

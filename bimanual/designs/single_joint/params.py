@@ -21,7 +21,9 @@ class SingleJointParams:
     Attributes:
         single: The single controller's settings (its schedule ``together``: no turns).
         joint: The joint-space planner's settings.
-        held_radius_m: The ball on a holding gripper that stands for its object in planning (m).
+        held_radius_m: The ball at the pads that stands for a held object whose grasp left no points (m).
+        held_padding_m: Added on every side of a held object's box (``JointPicker``): it may shift
+            in the fingers, and the cloud misses its hidden faces (m).
         record_samples: Gripper poses sampled along each path for its record (abruptness, distances).
         settle_s: How long after a swap's end the executed check still samples the arms (s).
     """
@@ -29,6 +31,7 @@ class SingleJointParams:
     single: SingleParams = SingleParams(schedule="together")
     joint: JointSpaceParams = JOINT_PLANNING
     held_radius_m: float = 0.05
+    held_padding_m: float = 0.01
     record_samples: int = 41
     settle_s: float = 0.5
 
@@ -38,3 +41,5 @@ class SingleJointParams:
                              "(every swap is planned for both arms at once)")
         if self.held_radius_m < 0.0:
             raise ValueError(f"SingleJointParams: held_radius_m must be >= 0, got {self.held_radius_m}")
+        if self.held_padding_m < 0.0:
+            raise ValueError(f"SingleJointParams: held_padding_m must be >= 0, got {self.held_padding_m}")

@@ -5,12 +5,13 @@ arms carry at once and return at once; a done arm parks alone) and replaces how 
 and started: each arm's end pose (the drop-off spot, the survey pose, the park pose or where it
 stands) becomes its own inverse kinematics from its measured joints, and ``plan_swap`` plans both
 arms' 14 joints to those goals (moving the goals within a box where they bring the arms too close)
-with the whole arms, the grippers and, on a holding gripper, a ball for its object kept apart.
+with the whole arms, the grippers and, on a holding gripper, its object's box (``holding``) kept apart.
 """
 
 from __future__ import annotations
 
 import dataclasses as dc
+from typing import Callable
 
 import numpy as np
 from pydrake.systems.framework import Context
@@ -24,7 +25,7 @@ from bimanual.designs.single.stats import TrialLog, plan_record
 from bimanual.designs.single_joint.executed import ExecutedCheck
 from bimanual.designs.single_joint.params import SingleJointParams
 from bimanual.designs.single_joint.plans import ArmKinematics, arm_path_plans, gripper_plan
-from bimanual.planning.joint_space import BimanualModel, JointSpaceParams, SwapPlan, plan_swap
+from bimanual.planning.joint_space import BimanualModel, HeldObject, JointSpaceParams, SwapPlan, plan_swap
 from bimanual.skills.motion import check_reachable
 from bimanual.skills.trajectories import WSG_CLOSED, pose_distance
 
@@ -53,17 +54,20 @@ class JointSpaceScheduler(JointScheduler):
         placer: Where a carry ends.
         log: Where plans and failures are recorded.
         enter: The controller's ``enter(memory, arm, mode, t, plan, why)``.
-        models: {whether some arm holds an object: the planning model (with held balls, or bare)}.
+        model: The planning model.
+        held_object: The object an arm's memory holds, as its collision body (``JointPicker.held_object``).
         executed: The check of the executed swaps.
         rng: The goal search's random restarts.
     """
 
     def __init__(self, layout: Layout, params: SingleJointParams, senses: Senses, placer: Placer, log: TrialLog,
-                 enter, models: dict[bool, BimanualModel], executed: ExecutedCheck, rng: np.random.Generator):
+                 enter, model: BimanualModel, held_object: Callable[[SingleArmMemory], HeldObject],
+                 executed: ExecutedCheck, rng: np.random.Generator):
         super().__init__(layout, params.single, senses, placer, None, log, enter)
-        self.joint_params, self.models, self.executed, self._rng = params, models, executed, rng
+        self.joint_params, self.model, self.executed, self._rng = params, model, executed, rng
+        self._held_object = held_object
         self._forward = {arm: ArmKinematics(plant) for arm, plant in senses.plants.items()}
-        self._indices = {arm: models[False].arm_indices(arm) for arm in layout.order}
+        self._indices = {arm: model.arm_indices(arm) for arm in layout.order}
         self.failed: list[dict] = []  # the joint-space plans that failed, as ``swap_record``s
 
     def plan_move(self, context: Context, memories: dict[str, SingleArmMemory], t: float, moves: dict[str, Mode],
@@ -91,7 +95,8 @@ class JointSpaceScheduler(JointScheduler):
                     self._planning_error = JointPlanningError(f"{arm}: {reach.describe()}")
                     return None
                 q_end[arm] = reach.q
-            model = self.models[any(opening == WSG_CLOSED for opening in openings.values())]
+            model = self.model
+            model.hold({arm: self._held_object(memories[arm]) for arm in memories if openings[arm] == WSG_CLOSED})
             params = start_margin(self.joint_params.joint, model.distance(model.full_q(q_now)))
             swap = plan_swap(model, model.full_q(q_now), model.full_q(q_end), params, self._rng)
         if not swap.solved:
@@ -121,7 +126,8 @@ class JointSpaceScheduler(JointScheduler):
         record["modes"] = {arm: mode.value for arm, mode in moves.items()}
         record["together"] = False  # no whole-arm check was needed: the path keeps the arms apart
         record["rejected"] = []
-        record["joint_space"] = {**swap_record(planned.swap), "margin_m": planned.margin_m}
+        record["joint_space"] = {**swap_record(planned.swap), "margin_m": planned.margin_m,
+                                 "held_m": {arm: [round(v, 3) for v in held.size] for arm, held in planned.model.held.items()}}
         self._log.plans.append(record)
         self.executed.start(record, planned.model, plans, path.min_distance_m)
         for arm, plan in plans.items():
@@ -149,4 +155,5 @@ def swap_record(swap: SwapPlan) -> dict:
             "moved_goal": swap.moved_goal,
             "min_distance_m": None if path is None else round(path.min_distance_m, 4),
             "duration_s": None if path is None else round(path.duration_s, 3),
-            "rounds": None if path is None else path.rounds}
+            "rounds": None if path is None else path.rounds,
+            "solver_success": None if path is None else path.solver_success}
