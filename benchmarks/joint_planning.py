@@ -35,7 +35,7 @@ from bimanual.designs.single.layout import layout_for
 from bimanual.designs.single.params import SingleParams
 from bimanual.designs.single_joint.params import JOINT_PLANNING
 from bimanual.evaluation.store import provenance
-from bimanual.planning.joint_space import BimanualModel, HeldObject, JointSpaceParams, plan_swap
+from bimanual.planning.joint_space import BimanualModel, HeldObject, JointSpaceParams, plan_swap, within_limits
 from bimanual.skills.grasping import open_gripper
 from bimanual.skills.motion import arm_controller_plant, check_reachable
 from bimanual.station.builder import make_station, station_plant
@@ -62,6 +62,7 @@ class SwapRecord(NamedTuple):
     duration_s: float | None
     rounds: int | None
     solver_success: bool | None
+    within_limits: bool | None  # the path meets its ends and limits (``joint_space.within_limits``)
 
 
 def _arm_joints(scenario, spots: int):
@@ -100,22 +101,24 @@ def _swaps(name: str, bases: dict, args: argparse.Namespace,
             for variant, params in variants.items():
                 rng = np.random.default_rng([args.seed, i, j])  # each variant's goal search draws the same restarts
                 model.hold({arm: held for arm in arms})
-                out, cpu = _timed(model, model.full_q(survey), model.full_q(q_drop), params, rng)
-                records[variant].append(_record((i, j), True, out, cpu))
+                q_start = model.full_q(survey)
+                out, cpu = _timed(model, q_start, model.full_q(q_drop), params, rng)
+                records[variant].append(_record((i, j), True, out, cpu, model, q_start, params))
                 if out.q_goal is not None:
                     model.hold({})
-                    back, cpu = _timed(model, out.q_goal, model.full_q(survey), params, rng)
-                    records[variant].append(_record((i, j), False, back, cpu))
+                    back, cpu = _timed(model, out.q_goal, q_start, params, rng)
+                    records[variant].append(_record((i, j), False, back, cpu, model, out.q_goal, params))
                 print(f"{name} {variant} {i},{j}: " + ", ".join(
                     f"{r.cpu_s:.2f} s CPU {r.solved} ({r.rounds} solves)" for r in records[variant][-2:]), flush=True)
     return records
 
 
-def _record(spots, holding, plan, cpu_s: float) -> SwapRecord:
+def _record(spots, holding, plan, cpu_s: float, model, q_start, params) -> SwapRecord:
     path = plan.path
+    limits = None if path is None else within_limits(model, path.trajectory, q_start, plan.q_goal, params)
     return SwapRecord(spots, holding, plan.solved, plan.moved_goal, plan.compute_s, cpu_s, plan.goal_s,
                       None if path is None else path.min_distance_m, None if path is None else path.duration_s,
-                      None if path is None else path.rounds, None if path is None else path.solver_success)
+                      None if path is None else path.rounds, None if path is None else path.solver_success, limits)
 
 
 def _percentiles(values: list[float]) -> dict:
@@ -128,6 +131,7 @@ def _summary(records: list[SwapRecord]) -> dict:
         "swaps": len(records),
         "solved": len(solved),
         "solved_though_snopt_did_not": sum(r.solved and r.solver_success is False for r in records),
+        "snopt_solved_off_limits": sum(bool(r.solver_success) and r.within_limits is False for r in records),
         "moved_goal": sum(r.moved_goal for r in records),
         "planning_s": _percentiles([r.compute_s for r in records]),
         "planning_cpu_s": _percentiles([r.cpu_s for r in records]),
