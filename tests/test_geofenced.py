@@ -3,6 +3,7 @@ the arms apart; a seeded trial delivers its objects without a contact or a fence
 
 from __future__ import annotations
 
+import dataclasses as dc
 from types import SimpleNamespace
 
 import numpy as np
@@ -18,7 +19,8 @@ from bimanual.planning.geofence import geofence_between, in_own_half, virtual_wa
 from bimanual.designs.geofenced.params import GeofenceParams
 from bimanual.designs.geofenced.motions import carry_plan
 from bimanual.designs.geofenced.workspace import (arm_workspaces, carry_heights, dead_band_half_width, fence_gripper,
-                                                  fence_lean, fence_reach, hang_below_pads, lean_away)
+                                                  fence_lean, fence_reach, floor_height, hang_below_pads, lean_away,
+                                                  lowest_clear_bottom, reach_from_pads)
 from bimanual.skills.grasping import open_gripper
 from pydrake.perception import PointCloud
 from bimanual.evaluation.runner import build_trial
@@ -43,6 +45,16 @@ def picker():
     """A picking skill like the controller's, with no reach check needed."""
     from bimanual.skills.bin_picking import BinPicker
     return BinPicker("left", GeofenceParams().picking, np.random.default_rng(0), lambda X, q, X_now: X)
+
+
+def cylinder_points(p_top: np.ndarray, radius: float, height: float) -> PointCloud:
+    """Points on an upright cylinder's side, its top's centre at ``p_top`` (a can between the pads)."""
+    angle, z = np.meshgrid(np.linspace(0.0, 2.0 * np.pi, 24, endpoint=False), np.linspace(0.0, -height, 11))
+    points = np.stack([p_top[0] + radius * np.cos(angle.ravel()), p_top[1] + radius * np.sin(angle.ravel()),
+                       p_top[2] + z.ravel()], axis=1)
+    cloud = PointCloud(len(points))
+    cloud.mutable_xyzs()[:] = points.T
+    return cloud
 
 
 def choice(state: PickState = PickState(), **fields) -> PickChoice:
@@ -208,6 +220,54 @@ def test_a_carry_clears_the_bin_walls_and_descends_straight_onto_its_drop_off():
         assert lowest.min() >= workspace.rim_z + params.path.drop_clearance - 1e-9
         assert heights.travel_z >= params.path.safe_height
     assert carry_heights(workspace, params.path, 0.0).release_z == pytest.approx(workspace.path[-1].translation()[2])
+
+
+def test_a_small_object_is_released_low_in_the_destination_and_a_long_one_above_the_rim():
+    scenario = load_scenario("shared_bin")
+    params = GeofenceParams()
+    workspace = arm_workspaces(make_station(scenario), scenario, params)["left"]
+    pad = open_gripper().pad_center_G[1]
+    floor_z = floor_height(workspace.destination)
+    X_grasp = RigidTransform(workspace.path[0].rotation(), [0.45, 0.15, 0.15])
+    can = cylinder_points(X_grasp.multiply(open_gripper().pad_center_G), radius=0.033, height=0.1)
+    reach, hang = reach_from_pads(can, X_grasp, open_gripper()), hang_below_pads(can, X_grasp, open_gripper())
+    assert reach[0] == pytest.approx(0.073, abs=1e-3) and reach[1] == pytest.approx(0.033, abs=2e-3)  # the housing, the can
+    low = carry_heights(workspace, params.path, hang, reach, workspace.drop_offs[0])
+    assert low.release_z == pytest.approx(floor_z + params.path.drop_clearance + hang + pad, abs=2e-3)  # just above the floor
+    assert lowest_clear_bottom(workspace.destination, workspace.drop_offs[1], reach, params.path.wall_margin) > floor_z + 0.02
+    long = carry_heights(workspace, params.path, 0.2, np.array([0.1, 0.08]), workspace.drop_offs[0])
+    assert long.release_z == pytest.approx(workspace.rim_z + params.path.drop_clearance + 0.2 + pad)  # it would meet a wall
+    off = dc.replace(params.path, release_inside=False)
+    assert carry_heights(workspace, off, hang, reach, workspace.drop_offs[0]).release_z >= workspace.rim_z + pad
+
+
+def test_a_release_happens_where_an_object_under_the_drop_off_stops_the_descent():
+    over, drop = RigidTransform([0.0, 0.0, 0.5]), RigidTransform([0.0, 0.0, 0.2])
+    plan = plan_moves(over, WSG_CLOSED, 0.0, [Move("over_drop", over, WSG_CLOSED), Move("drop", drop, WSG_CLOSED)])
+    p = percepts(Mode.CARRY, t=plan.end_time, plan=plan)
+    p.X_WG = RigidTransform([0.01, 0.0, 0.33])  # stopped on the way down
+    assert p.drop_off_miss_m == pytest.approx(0.01)
+    assert fire(TABLE, Mode.CARRY, p).target is Mode.RETURN
+    p.X_WG = RigidTransform([0.0, 0.08, 0.33])  # off the descent
+    assert fire(TABLE, Mode.CARRY, p).action.__name__ == "carry_other_way"
+
+
+def test_a_carry_starts_and_stops_at_each_key_frame_without_a_jolt():
+    scenario = load_scenario("shared_bin")
+    params = GeofenceParams()
+    workspace = arm_workspaces(make_station(scenario), scenario, params)["left"]
+    X_grasp = RigidTransform(workspace.path[0].rotation(), [0.45, 0.15, 0.15])
+    plan = carry_plan(X_grasp, workspace.path, 0.0, params.path.safe_height, params.carry)
+    assert plan.smooth
+    for t0, t1 in zip(plan.times[1:-1], plan.times[2:]):
+        if t1 - t0 < 0.05:
+            continue
+        near = [plan.pose_at(t).translation() for t in (t0, t0 + 0.01, t1 - 0.01, t1)]
+        middle = [plan.pose_at(t).translation() for t in (0.5 * (t0 + t1) - 0.005, 0.5 * (t0 + t1) + 0.005)]
+        speed_ends = max(np.linalg.norm(near[1] - near[0]), np.linalg.norm(near[3] - near[2])) / 0.01
+        speed_middle = np.linalg.norm(middle[1] - middle[0]) / 0.01
+        assert speed_ends < 0.05 * max(speed_middle, 1e-3) + 1e-6  # at rest at both key frames
+        assert speed_middle <= params.carry.speed + 1e-3
 
 
 def test_a_carry_turned_the_other_way_holds_alike_with_the_wrist_half_a_turn_round():

@@ -521,3 +521,32 @@ def test_closing_extent_and_pairs_equal_the_dense_computation():
     for m, n in zip(nonzero_pairs(closing), np.nonzero(closing)):
         np.testing.assert_array_equal(m, n)
     np.testing.assert_array_equal(closing_extent(R, p_WG, closing, p_WP, nonzero_pairs(closing))[0], lo)
+
+
+@pytest.mark.parametrize("near, found", [(0.02, False), (0.035, False), (0.04, True)])
+def test_a_sugar_box_flat_along_the_fence_is_grasped_only_with_room_for_a_finger_behind_the_wall(near, found):
+    # 17.5 cm along the fence (wider than the pads' 11.3 cm opening), 8.9 cm across it: only a
+    # closing axis across the fence fits, and its fence-side finger (1.5 cm) must stay behind the
+    # virtual wall 1 cm from the fence. No lean of the approach or extent candidate changes that.
+    size = np.array([0.175, 0.089, 0.038])
+    X_WB = RigidTransform([0.5, near + 0.5 * size[1], 0.5 * size[2]])
+    cloud = box_surface_cloud(size, X_WB, spacing=0.004)
+    cloud = subset(cloud, FENCE.signed_distance(cloud.xyzs().T) > 0.01)
+    walls = [Box(RigidTransform([0.5, 0.2, -0.0075]), np.array([0.49, 0.63, 0.015])), virtual_wall(FENCE, 0.02)]
+    for lean in (0.0, 0.4):
+        approach = np.array([0.0, -np.sin(lean), -np.cos(lean)])
+        result = select_grasp(cloud, np.random.default_rng(0), obstacles=walls, approach_W=approach,
+                              gripper=open_gripper(), params=GraspParams(extent=ExtentParams()))
+        assert result.found == found, result.reason
+        if found:
+            assert abs(result.X_WG.rotation().col(0)[1]) > 0.99  # across the fence
+            assert not any(gripper_overlaps(result.X_WG, wall, open_gripper()) for wall in walls)
+
+
+def test_a_box_lying_flat_wider_than_the_opening_has_no_grasp_from_above():
+    # A cracker box on its largest face: 16 by 21 cm, both wider than the pads' 11.3 cm opening.
+    cloud = box_surface_cloud([0.21, 0.16, 0.06], RigidTransform(RollPitchYaw(0, 0, 0.4), [0.5, 0.15, 0.03]), spacing=0.004)
+    floor = [Box(RigidTransform([0.5, 0.2, -0.0075]), np.array([0.49, 0.63, 0.015]))]
+    result = select_grasp(cloud, np.random.default_rng(0), obstacles=floor, gripper=open_gripper(),
+                          params=GraspParams(extent=ExtentParams()))
+    assert not result.found and "collision-free with enough points" in result.reason

@@ -24,7 +24,7 @@ from pydrake.systems.framework import Context
 
 from bimanual.designs.geofenced.motions import carry_plan, park_plan, pick_plan, recover_plan, return_plan
 from bimanual.designs.geofenced.params import GeofenceParams
-from bimanual.designs.geofenced.workspace import ArmWorkspace, carry_heights, hang_below_pads
+from bimanual.designs.geofenced.workspace import ArmWorkspace, carry_heights, hang_below_pads, reach_from_pads
 from bimanual.skills.bin_picking import BinPicker, PickChoice, PickState, closed_on_object
 from bimanual.skills.controller import ArmMemory, Stopwatch, holds_object
 from bimanual.skills.state_machine import Activity, Transition
@@ -52,6 +52,8 @@ class GeofencedMemory(ArmMemory):
         picking: What its bin picking remembers (searches, failed grasps, given-up spots).
         grasp_X_WG: The current pick's grasp, None before the first.
         hang_m: How far the current pick's object reaches below the pads (m, from its cloud).
+        reach_m: How far it, or the gripper, reaches from the pads' centre horizontally, [along the
+            closing axis, across it] (m, from its cloud).
         delivered: Objects it released over the destination.
         turned: The current carry is already re-planned with the wrist turned the other way.
     """
@@ -60,6 +62,7 @@ class GeofencedMemory(ArmMemory):
     picking: PickState = PickState()
     grasp_X_WG: RigidTransform | None = None
     hang_m: float = 0.0
+    reach_m: np.ndarray | None = None
     delivered: int = 0
     turned: bool = False
 
@@ -138,8 +141,17 @@ class Percepts:
 
     @property
     def drop_off_miss_m(self) -> float:
-        """How far the gripper is from the current plan's last key frame (m)."""
-        return float(np.linalg.norm(self.X_WG.translation() - self.memory.plan.poses[-1].translation()))
+        """How far the gripper is (m) from the current plan's last key frame, or from the straight
+        descent onto it (from the key frame ``over_drop``): an object already lying under the
+        drop-off may stop the descent, and the release happens where it stopped."""
+        plan, p = self.memory.plan, self.X_WG.translation()
+        end = plan.poses[-1].translation()
+        if "over_drop" not in plan.labels:
+            return float(np.linalg.norm(p - end))
+        top = plan.pose("over_drop").translation()
+        d = top - end
+        s = float(np.clip((p - end) @ d / max(float(d @ d), 1e-12), 0.0, 1.0))
+        return float(np.linalg.norm(p - (end + s * d)))
 
 
 # -- the CHOOSE activity ------------------------------------------------------------------------
@@ -188,6 +200,7 @@ def start_pick(p: Percepts) -> None:
         p.plan = pick_plan(p.X_WG, X_WG, p.t, p.params.carry)
     p.memory.grasp_X_WG = X_WG
     p.memory.hang_m = hang_below_pads(p.choice.target, X_WG, p.arm.picker.gripper)
+    p.memory.reach_m = reach_from_pads(p.choice.target, X_WG, p.arm.picker.gripper)
     p.why = (f"grasp at {np.round(X_WG.translation(), 3)}, cost {p.choice.grasp.cost:.2f}, "
              f"object {p.memory.hang_m:.3f} m below the pads")
 
@@ -220,10 +233,10 @@ def carry_other_way(p: Percepts) -> None:
 
 def _plan_carry(p: Percepts, turn: float = 0.0) -> None:
     """Plans this delivery's carry from the gripper's pose now (``carry_plan``)."""
-    heights = carry_heights(p.arm.workspace, p.params.path, p.memory.hang_m)
+    path = p.arm.workspace.path_to(p.memory.delivered)
+    heights = carry_heights(p.arm.workspace, p.params.path, p.memory.hang_m, p.memory.reach_m, path[-1])
     with p.arm.plan_watch:
-        p.plan = carry_plan(p.X_WG, p.arm.workspace.path_to(p.memory.delivered), p.t, p.params.path.safe_height,
-                            p.params.carry, heights, turn)
+        p.plan = carry_plan(p.X_WG, path, p.t, p.params.path.safe_height, p.params.carry, heights, turn)
     p.memory.turned = bool(turn)
 
 

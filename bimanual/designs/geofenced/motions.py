@@ -84,15 +84,15 @@ def carry_plan(X_now: RigidTransform, path: tuple[RigidTransform, ...], t: float
     for label, X in way_points:
         twin = flipped_grasp(closest_equivalent_grasp(X, moves[0].pose)) if turn and label == "safe" else None
         moves.append(Move(label, twin or closest_equivalent_grasp(X, moves[-1].pose), WSG_CLOSED))
-    return plan_moves(X_now, WSG_CLOSED, t, moves, carry.speed, carry.angular_speed)
+    return plan_moves(X_now, WSG_CLOSED, t, moves, carry.speed, carry.angular_speed, smooth=carry.smooth)
 
 
 def return_plan(X_now: RigidTransform, carried: KeyframePlan, t: float) -> KeyframePlan:
-    """Opens over the drop-off, then reverses the carry's path back to the safe location."""
-    X_drop = carried.poses[-1]
+    """Opens where the gripper stands (on its descent to the drop-off, or at it), then reverses the
+    carry's path back to the safe location."""
     back = [Move(label, X, WSG_OPEN) for label, X in zip(reversed(carried.labels[1:-1]),
                                                             reversed(carried.poses[1:-1]))]
-    return plan_moves(X_now, WSG_CLOSED, t, [Move("release", X_drop, WSG_OPEN, hold=GRIP_DURATION), *back])
+    return plan_moves(X_now, WSG_CLOSED, t, [Move("release", X_now, WSG_OPEN, hold=GRIP_DURATION), *back])
 
 
 def park_plan(X_now: RigidTransform, X_safe: RigidTransform, t: float) -> KeyframePlan:

@@ -38,6 +38,10 @@ class PathParams:
     max_hang: float = 0.25  # m: the most a held object is taken to reach below the pads (the largest objects' diagonal)
     drop_spread: float = 0.07  # m: the drop-offs' spacing along the destination bin (three, used in turn)
     side_offset: float = 0.16  # m: how far beyond the band, into its own half, the path and drop-off stay
+    # Release inside the destination bin, the held object's lowest point ``drop_clearance`` above as low a
+    # point as its walls leave room for (``workspace.lowest_clear_bottom``); False: above the rim.
+    release_inside: bool = True
+    wall_margin: float = 0.01  # m: what a held object lowered into the destination keeps from its walls
 
 
 @dc.dataclass(frozen=True)
@@ -47,7 +51,8 @@ class CarryParams:
     lift_height: float = 0.1  # m: the first, slow lift right after the grasp
     speed: float = 0.3  # m/s: gripper speed limit while carrying
     angular_speed: float = 0.8  # rad/s: gripper angular speed limit while carrying
-    arrival_tolerance: float = 0.05  # m: how close to the drop-off the gripper must be to release
+    arrival_tolerance: float = 0.05  # m: how close to the drop-off's straight descent the gripper must be to release
+    smooth: bool = True  # minimum-jerk segments: the carry starts and stops at each key frame without a jolt
 
 
 @dc.dataclass(frozen=True)

@@ -11,7 +11,7 @@ import dataclasses as dc
 
 import numpy as np
 from pydrake.geometry import Box as BoxShape
-from pydrake.math import RigidTransform
+from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.perception import PointCloud
 from pydrake.systems.framework import Diagram
 
@@ -19,9 +19,10 @@ from bimanual.designs.geofenced.motions import CarryHeights
 from bimanual.designs.geofenced.params import GeofenceParams, PathParams
 from bimanual.planning.geofence import Plane, geofence_between
 from bimanual.skills.controller import RegionView, down_pose
-from bimanual.skills.grasping import GripperModel, closest_equivalent_grasp, open_gripper
+from bimanual.skills.grasping import GripperModel, boxes_overlap, closest_equivalent_grasp, open_gripper
 from bimanual.skills.perception import region_model_boxes
 from bimanual.station.builder import IIWA_LINK_FLANGE, WSG_BODY, base_pose, region_pose, station_plant
+from bimanual.station.geometry import Box
 from bimanual.station.scenario import Scenario
 
 
@@ -143,17 +144,88 @@ def hang_below_pads(target: PointCloud, X_WG: RigidTransform, gripper: GripperMo
     return float(np.max(np.linalg.norm(r - np.outer(r @ x_W, x_W), axis=1), initial=0.0))
 
 
-def carry_heights(workspace: ArmWorkspace, path: PathParams, hang_m: float) -> CarryHeights:
+def reach_from_pads(target: PointCloud, X_WG: RigidTransform, gripper: GripperModel) -> np.ndarray:
+    """Returns how far (m) a grasped object, or the gripper holding it, reaches from the pads'
+    centre, horizontally: along the closing axis (the pads pin the object there: no swing in the
+    grip changes it) and across it (as grasped).
+
+    Args:
+        target: The object's points at grasp time.
+        X_WG: The grasp (its approach about straight down).
+        gripper: The gripper model (its pads' centre).
+
+    Returns:
+        [along, across] (m).
+    """
+    r = target.xyzs().T - X_WG.multiply(gripper.pad_center_G)
+    x = X_WG.rotation().matrix()[:, 0].copy()
+    x[2] = 0.0
+    x /= max(np.linalg.norm(x), 1e-9)
+    along = r[:, :2] @ x[:2]
+    across = np.linalg.norm(r[:, :2] - np.outer(along, x[:2]), axis=1)
+    r_G = np.abs(gripper.boxes_G - gripper.pad_center_G).max(axis=(0, 1))  # the fingers and housing
+    return np.array([np.max(np.abs(along), initial=r_G[0]), np.max(across, initial=r_G[2])])
+
+
+def floor_height(view: RegionView) -> float:
+    """Returns the height (m) of a bin's floor: the lowest top of its scene boxes (the region's
+    bottom face if it has none)."""
+    tops = [float(np.max(box.X_WB.multiply(0.5 * box.size[:, None] * _CORNERS.T)[2])) for box in view.obstacles]
+    return min(tops, default=float(view.center_W()[2] - 0.5 * view.region.size[2]))
+
+
+def lowest_clear_bottom(view: RegionView, X_drop: RigidTransform, reach_m: np.ndarray, margin: float,
+                        steps: int = 20) -> float:
+    """Returns how low (m) a held object's bottom may go, lowered straight down at the drop-off,
+    and stay clear of the bin's walls (its floor if nothing is in the way, its rim at worst).
+
+    The object stays within ``reach_m`` = [along, across] of the pads' centre (``reach_from_pads``);
+    a box that long and wide (plus ``margin`` each side), from the bottom up to the rim, must meet no
+    scene box (a leaning wall leaves more room higher up).
+
+    Args:
+        view: The destination bin.
+        X_drop: The gripper's pose at the drop-off (its approach straight down).
+        reach_m: The held object's reach from the pads' centre.
+        margin: Clearance kept from the walls (m).
+        steps: Heights tried between the floor and the rim.
+    """
+    floor_z, rim_z = floor_height(view), rim_height(view)
+    x = X_drop.rotation().matrix()[:, 0]
+    R = RotationMatrix.MakeZRotation(float(np.arctan2(x[1], x[0]))).matrix()
+    p = X_drop.translation()
+    walls = [(w.X_WB.rotation().matrix(), w.X_WB.translation(), 0.5 * w.size) for w in view.obstacles]
+    for bottom in np.linspace(floor_z + 1e-3, rim_z, steps):
+        half = np.array([reach_m[0] + margin, reach_m[1] + margin, 0.5 * (rim_z - bottom)])
+        centre = np.array([p[0], p[1], 0.5 * (bottom + rim_z)])
+        if not any(bool(boxes_overlap(R, centre, half, *wall)) for wall in walls):
+            return float(bottom)
+    return rim_z
+
+
+def carry_heights(workspace: ArmWorkspace, path: PathParams, hang_m: float, reach_m: np.ndarray | None = None,
+                  X_drop: RigidTransform | None = None) -> CarryHeights:
     """Returns the heights of a carry whose object reaches ``hang_m`` below the pads: its lowest
-    point stays ``drop_clearance`` above every bin wall on the way and at the release.
+    point stays ``drop_clearance`` above every bin wall on the way, and at the release above the
+    rim or, lowered between the destination's walls, above as low a point as they leave room for
+    (``lowest_clear_bottom``): a short fall, after which a tall object neither bounces nor tips out.
 
     Args:
         workspace: The arm's workspace (its bins' rim height, its drop-off).
         path: The path's safe height and clearance.
         hang_m: What hangs below the pads (``hang_below_pads``), capped at ``path.max_hang``.
+        reach_m: The held object's horizontal reach (``reach_from_pads``); None: the release
+            stays above the rim.
+        X_drop: This carry's drop-off (default: the path's last pose).
     """
-    pads_z = workspace.rim_z + path.drop_clearance + min(hang_m, path.max_hang) + open_gripper().pad_center_G[1]
-    release_z = max(float(workspace.path[-1].translation()[2]), pads_z)  # every drop-off lies as high
+    hang = min(hang_m, path.max_hang)
+    pad = open_gripper().pad_center_G[1]
+    pads_z = workspace.rim_z + path.drop_clearance + hang + pad
+    X_drop = X_drop or workspace.path[-1]
+    release_z = max(float(X_drop.translation()[2]), pads_z)  # every drop-off lies as high
+    if path.release_inside and reach_m is not None and hang_m <= path.max_hang:
+        bottom = lowest_clear_bottom(workspace.destination, X_drop, reach_m, path.wall_margin)
+        release_z = min(release_z, bottom + path.drop_clearance + hang + pad)
     return CarryHeights(float(max(path.safe_height, pads_z)), float(release_z))
 
 
