@@ -177,12 +177,14 @@ def test_a_validated_path_is_taken_though_snopt_stops_short(side_by_side, monkey
     q_arms = side_by_side.arm_q(q0)
     q1 = side_by_side.full_q({"left": q_arms["left"] + np.array([0.3, 0.1, 0.0, 0.1, 0.0, 0.0, 0.2])}, q0)
     params = JointSpaceParams(refine_rounds=1)
-    path = plan_joint_space(side_by_side, q0, q1, params)
+    free = plan_joint_space(side_by_side, q0, q1, params)  # far from everything: the first path keeps the margin
+    assert free.solved and free.solver_success and free.rounds == 0
+    path = plan_joint_space(side_by_side, q0, q1, params, guess=_rest_to_rest(q0, q1, 3.0))  # a solve with the distance
     assert path.solved and not path.solver_success and path.rounds == 1
     assert path.min_distance_m >= params.margin_m - params.tolerance_m
     assert within_limits(side_by_side, path.trajectory, q0, q1, params)
     apart = JointSpaceParams(refine_rounds=1, margin_m=path.min_distance_m + 0.05)  # validation fails: not taken
-    assert not plan_joint_space(side_by_side, q0, q1, apart).solved
+    assert not plan_joint_space(side_by_side, q0, q1, apart, guess=_rest_to_rest(q0, q1, 3.0)).solved
 
 
 def test_a_model_made_with_a_held_radius_starts_with_a_ball_in_each_gripper():

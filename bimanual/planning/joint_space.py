@@ -17,9 +17,9 @@ both arms' joints at once, 14 iiwa joints in one plant (the grippers' fingers he
 3. ``plan_joint_space``: Drake's ``KinematicTrajectoryOptimization`` (a B-spline in joint space):
    shortest duration and path within the iiwa's position and velocity limits and an acceleration
    bound, first without collisions, then with ``MinimumDistanceLowerBoundConstraint`` at
-   ``collision_samples`` points; then a refinement: the path is validated densely and the constraint
-   added where the validated distance dips below the margin, until it holds or ``refine_rounds``
-   runs out.
+   ``collision_samples`` points (none when the first path keeps the margin already); then a
+   refinement: the path is validated densely and the constraint added where the validated distance
+   dips below the margin, until it holds or ``refine_rounds`` runs out.
 4. ``validate``: the path sampled so that no joint moves more than ``validate_step_rad`` between
    samples, each checked with the full collision checker.
 """
@@ -60,7 +60,9 @@ class JointSpaceParams:
         margin_m: The least signed distance between any two bodies that may touch (m).
         influence_m: Distances beyond ``margin_m`` plus this do not enter the constraint (m).
         control_points: The B-spline's control points.
-        collision_samples: Where along the path (evenly in the path parameter) the distance is bound first.
+        collision_samples: Where along the path (evenly in the path parameter) the distance is bound
+            first: enough that validation seldom finds a dip between them, since every re-solve
+            costs more than the samples (``benchmarks/joint_planning.py --collision-samples``).
         refine_rounds: The most re-solves with the constraint added where validation finds it broken.
         tolerance_m: A path is accepted when its validated distance is at least ``margin_m`` minus this (m).
         max_acceleration: Joint acceleration bound (rad/s^2): the iiwa models carry no acceleration limit.
@@ -83,7 +85,7 @@ class JointSpaceParams:
     margin_m: float = 0.02
     influence_m: float = 0.05
     control_points: int = 6
-    collision_samples: int = 8
+    collision_samples: int = 24
     refine_rounds: int = 4
     tolerance_m: float = 0.005
     max_acceleration: float = 4.0
@@ -95,7 +97,7 @@ class JointSpaceParams:
     optimality_tolerance: float | None = 1e-3
     major_iterations_limit: int | None = None
     fallback_control_points: int = 10
-    fallback_collision_samples: int = 20
+    fallback_collision_samples: int = 40
     goal_lower: tuple[float, float, float] = (-0.12, -0.15, 0.0)
     goal_upper: tuple[float, float, float] = (0.12, 0.15, 0.15)
 
@@ -132,7 +134,8 @@ class JointSpacePath:
             ``plan_joint_space``).
         min_distance_m: The smallest distance along the path, from ``validate`` (m).
         compute_s: The wall time of the plan, validation included (s).
-        rounds: The solves with the distance constraint (1 plus the refinements).
+        rounds: The solves with the distance constraint (1 plus the refinements; 0 when the
+            shortest path without it keeps the margin).
         solver_success: Whether SNOPT reported the last solve solved.
     """
 
@@ -510,7 +513,14 @@ def plan_joint_space(model: BimanualModel, q_start: np.ndarray, q_goal: np.ndarr
     if guess is None:
         line = [(q_start + (q_goal - q_start) * s).reshape(-1, 1) for s in np.linspace(0.0, 1.0, params.control_points)]
         kto.SetInitialGuess(BsplineTrajectory(kto.basis(), line))
-        guess = kto.ReconstructTrajectory(Solve(prog))
+        free = Solve(prog)
+        guess = kto.ReconstructTrajectory(free)
+        # The cheap first check: a shortest path that keeps the margin without the distance
+        # constraint needs no solve with it (validated densely like every other path).
+        nearest = validate(model, guess, params.validate_step_rad)
+        if (free.is_success() and goals is None and nearest >= params.margin_m - params.tolerance_m
+                and within_limits(model, guess, q_start, q_goal, params)):
+            return JointSpacePath(guess, True, nearest, time.perf_counter() - started, 0, True)
     kto.SetInitialGuess(guess)
     constraint = model.distance_constraint(params)
     for s in np.linspace(0.0, 1.0, params.collision_samples):
