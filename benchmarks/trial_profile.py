@@ -113,14 +113,12 @@ DECISION_CATEGORIES = {
         "bimanual.skills.grasping:select_grasp",
         "bimanual.skills.handover_grasp:select_handover_grasp",
     ),
-    "ik_checks": (
-        "bimanual.skills.bin_picking:BinPicker._reachable",
-        "bimanual.skills.picking:least_travel_grasp",
-        "bimanual.designs.signaling.receiver_grasp:first_reachable",
-    ),
+    "ik_checks": ("bimanual.skills.bin_picking:BinPicker._reachable",),
 }
 """``--split decision``: the parts of a grasp decision (look, fuse, choose), each its own CPU time.
-The render category is the cameras' port evaluations (rendering and the depth image's cloud)."""
+The render category is the cameras' port evaluations (rendering and the depth image's cloud). The
+hand-over receiver's reach checks (``receiver_grasp.first_reachable``) are planning time, outside
+``grasp_compute_s``, and are not counted."""
 
 
 class CategoryClock:

@@ -106,6 +106,33 @@ def test_profile_categories_count_their_own_time_only():
     assert 0.05 <= clock.seconds["outer"] < 0.09  # the nested call's time is not the outer's
 
 
+def test_decision_split_stopwatches_time_cpu_and_are_restored():
+    from bimanual.skills.controller import Stopwatch
+
+    undo = _trial_profile()._cpu_stopwatches()
+    try:
+        watch = Stopwatch()
+        with watch:
+            time.sleep(0.05)  # wall time passes, hardly any CPU time
+    finally:
+        undo()
+    assert watch.durations[0] < 0.02
+    wall = Stopwatch()
+    with wall:
+        time.sleep(0.05)
+    assert wall.durations[0] >= 0.05
+
+
+def test_physics_cost_plant_override_sets_the_trials_time_step_and_contact_approximation(monkeypatch):
+    import bimanual.evaluation.runner as runner
+
+    monkeypatch.setattr(runner, "make_station", runner.make_station)  # restored after the test
+    _benchmark("physics_cost")._override_plant(0.004, "similar")
+    plant = station_plant(runner.make_station(load_scenario("handover")))
+    assert plant.time_step() == 0.004
+    assert plant.get_discrete_contact_approximation().name == "kSimilar"
+
+
 def test_every_profiled_function_exists():
     profile = _trial_profile()
     profile._import_designs()
