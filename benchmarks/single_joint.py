@@ -4,7 +4,8 @@ Reads every trial file of one or more ``compare``/``benchmark --out`` folders an
 (design, task): success, contacts, makespans, the joint moves (together or one arm), and for
 ``single_joint`` the planning time per swap (median, p95, max; failed plans included), how often a
 goal was moved, the solves per path, the validated and the executed minimum distances, the largest
-tracking error and whether every executed swap kept its bound (``designs/single_joint/executed``).
+tracking error and whether every executed swap kept its bound (``designs/single_joint/executed``),
+the swaps taken though SNOPT did not report them solved, and the held objects' boxes (longest side).
 
     .venv/bin/python benchmarks/single_joint.py DIR [DIR ...] [--json benchmarks/results/single_joint.json]
 """
@@ -40,6 +41,8 @@ def joint_space_summary(trials: list[dict]) -> dict:
         "goal_search_s": _percentiles([p["joint_space"]["goal_s"] for p in swaps]),
         "moved_goal": sum(p["joint_space"]["moved_goal"] for p in swaps),
         "solves_per_path": dict(sorted(Counter(p["joint_space"]["rounds"] for p in swaps).items())),
+        "taken_though_snopt_did_not_solve": sum(p["joint_space"].get("solver_success") is False for p in swaps),
+        "held_object_box_m": _percentiles([max(size) for p in swaps for size in p["joint_space"].get("held_m", {}).values()]),
         "path_duration_s": _percentiles([p["duration_s"] for p in swaps]),
         "validated_min_distance_m": min((p["joint_space"]["min_distance_m"] for p in swaps), default=None),
         "executed_min_distance_m": min((e["min_distance_m"] for e in executed), default=None),
