@@ -10,12 +10,14 @@ per swap (median, p95, max; goal search included), how many solved, the smallest
 distance, path durations and every swap's record; ``--out`` also writes it to a file.
 
 ``--collision-samples 8 16`` plans every swap once with each number of first-solve collision
-samples, one right after the other (the same swap, the same load), and reports each variant
-apart, with its CPU time per swap (``time.process_time``) beside the wall time. ``--design``
-plans with the ``single_joint`` design's settings (``JOINT_PLANNING``: half speed, 2 rad/s^2).
+samples (``--major-iterations-limit 100 1000``: with each of SNOPT's iteration limits; both: every
+pair), one right after the other (the same swap, the same load), and reports each variant apart,
+with its CPU time per swap (``time.process_time``) beside the wall time. ``--design`` plans with
+the ``single_joint`` design's settings (``JOINT_PLANNING``: half speed, 2 rad/s^2).
 
     .venv/bin/python benchmarks/joint_planning.py [--spots 5] [--optimality-tolerance 1e-6]
-        [--collision-samples 8 16] [--design] [--out benchmarks/results/joint_planning.json]
+        [--collision-samples 8 16] [--major-iterations-limit 100 1000] [--design]
+        [--out benchmarks/results/joint_planning.json]
 """
 
 from __future__ import annotations
@@ -154,12 +156,15 @@ def main() -> None:
                         help="SNOPT's major optimality tolerance (1e-6: SNOPT's own default)")
     parser.add_argument("--collision-samples", type=int, nargs="+",
                         help="first-solve collision samples of each variant (default: the settings' own)")
+    parser.add_argument("--major-iterations-limit", type=int, nargs="+",
+                        help="SNOPT's major iterations limit of each variant (default: the settings' own)")
     parser.add_argument("--design", action="store_true", help="the single_joint design's planner settings")
     parser.add_argument("--out", type=Path, help="also write the JSON here")
     args = parser.parse_args()
     base = dc.replace(JOINT_PLANNING if args.design else JointSpaceParams(), optimality_tolerance=args.optimality_tolerance)
-    variants = {f"samples_{n}": dc.replace(base, collision_samples=n)
-                for n in (args.collision_samples or [base.collision_samples])}
+    variants = {f"samples_{n}_iterations_{limit}": dc.replace(base, collision_samples=n, major_iterations_limit=limit)
+                for n in (args.collision_samples or [base.collision_samples])
+                for limit in (args.major_iterations_limit or [base.major_iterations_limit])}
     layouts = {name: _swaps(name, LAYOUTS[name], args, variants) for name in args.layouts}
     report = {"params": {variant: dc.asdict(params) for variant, params in variants.items()},
               "held_radius_m": args.held_radius, "load_average": os.getloadavg()[0], "provenance": provenance(),
