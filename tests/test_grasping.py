@@ -350,6 +350,28 @@ def test_crossing_objects_start_in_their_owners_half_of_the_bin():
         dc.replace(task, start_regions={"bin_left": "start_right"}).spawn(0)
 
 
+def test_region_frames_are_computed_once_per_scenario(monkeypatch):
+    """A second ask for the same scenario builds no station; a scenario with moved bases gets its own frames."""
+    from bimanual.evaluation import tasks
+    from bimanual.station.scenario import load_scenario, with_arm_bases
+
+    crossing = load_scenario("crossing")
+    poses, boxes = tasks.region_frames(crossing)
+    moved = with_arm_bases(crossing, {"left": ([0.0, 0.1, 0.0], 0.0)})
+    moved_poses, _ = tasks.region_frames(moved)
+
+    def no_station(*args, **kwargs):
+        raise AssertionError("region_frames built a station for a scenario it has seen")
+
+    monkeypatch.setattr(tasks, "make_station", no_station)
+    again, again_boxes = tasks.region_frames(load_scenario("crossing"))
+    assert set(again) == set(poses) and all(again[n].IsExactlyEqualTo(poses[n]) for n in poses)
+    assert [len(b) for b in again_boxes.values()] == [len(b) for b in boxes.values()]
+    assert set(moved_poses) == set(poses)
+    with pytest.raises(AssertionError, match="built a station"):
+        tasks.region_frames(with_arm_bases(crossing, {"left": ([0.0, 0.2, 0.0], 0.0)}))
+
+
 # ---------------------------------------------------------------------------------------------
 # The fast cloud and scene checks decide exactly as their reference computations
 

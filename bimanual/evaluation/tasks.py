@@ -10,10 +10,11 @@ import dataclasses as dc
 from typing import Callable, Sequence
 
 import numpy as np
+from pydrake.common.yaml import yaml_dump_typed
 from pydrake.math import RigidTransform
 
 from bimanual.skills.grasping import boxes_overlap
-from bimanual.station.models import OBJECTS
+from bimanual.station.models import OBJECTS, use_canonical_models
 from bimanual.evaluation.monitors import TrialLog
 from bimanual.evaluation.transfers import transfers
 from bimanual.station.geometry import Box
@@ -192,13 +193,27 @@ def inside_fixtures(box: Box, fixtures: Sequence[Box]) -> bool:
 
 def region_frames(scenario: Scenario) -> tuple[dict[str, RigidTransform], dict[str, list[Box]]]:
     """Returns {region name: X_WR} (regions are on welded frames) and {region name: the collision
-    boxes of the model it lies in} (a bin's floor, walls and ramp; none for a world region)."""
-    station = make_station(scenario)
-    context = station.CreateDefaultContext()
-    plant = station_plant(station)
-    plant_context = plant.GetMyContextFromRoot(context)
-    poses = {name: region_pose(plant, plant_context, region) for name, region in scenario.regions.items()}
-    return poses, {name: region_model_boxes(station, context, region) for name, region in scenario.regions.items()}
+    boxes of the model it lies in} (a bin's floor, walls and ramp; none for a world region).
+
+    Both depend only on the scenario's welded models, so they are computed once per scenario (and
+    model mode) in a process, from a station without cameras: every trial, spawn and notebook that
+    asks again gets the stored answer instead of a second station build.
+    """
+    key = (yaml_dump_typed(scenario), use_canonical_models(None))
+    if key not in _REGION_FRAMES:
+        station = make_station(dc.replace(scenario, cameras=[]))
+        context = station.CreateDefaultContext()
+        plant = station_plant(station)
+        plant_context = plant.GetMyContextFromRoot(context)
+        _REGION_FRAMES[key] = (
+            {name: region_pose(plant, plant_context, region) for name, region in scenario.regions.items()},
+            {name: region_model_boxes(station, context, region) for name, region in scenario.regions.items()})
+    poses, boxes = _REGION_FRAMES[key]
+    return dict(poses), {name: list(found) for name, found in boxes.items()}
+
+
+_REGION_FRAMES: dict[tuple[str, bool], tuple[dict[str, RigidTransform], dict[str, list[Box]]]] = {}
+"""``region_frames``' answers, by (the scenario as YAML, canonical models or not)."""
 
 
 def _random_objects(rng: np.random.Generator, count: int, prefix: str) -> list[tuple[str, str]]:
