@@ -74,8 +74,10 @@ class JointSpaceParams:
         optimality_tolerance: SNOPT's major optimality tolerance (None: its default, 1e-6); a path's
             margin is checked by validation, not by optimality, so a looser one stops sooner
             (``benchmarks/joint_planning.py`` compares the two).
-        major_iterations_limit: SNOPT's major iterations limit per solve (None: its default); a
-            solve it stops there still gives a path, taken when validation passes (``plan_joint_space``).
+        major_iterations_limit: SNOPT's major iterations limit per solve (None: its default, 1000):
+            a bound on a solve that wanders; one stopped there still gives a path, taken when
+            validation passes (``plan_joint_space``). The swaps of ``benchmarks/joint_planning.py``
+            converge well within it.
         fallback_control_points, fallback_collision_samples: The finer spline and denser bound
             tried once more, from the straight line, when the first plan fails.
         goal_lower, goal_upper: The goal box around a gripper's nominal position, in world axes,
@@ -95,7 +97,7 @@ class JointSpaceParams:
     goal_tries: int = 10
     goal_cone_rad: float = 0.3
     optimality_tolerance: float | None = 1e-3
-    major_iterations_limit: int | None = None
+    major_iterations_limit: int | None = 150
     fallback_control_points: int = 10
     fallback_collision_samples: int = 40
     goal_lower: tuple[float, float, float] = (-0.12, -0.15, 0.0)
