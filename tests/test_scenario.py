@@ -96,7 +96,7 @@ def test_region_with_an_unknown_camera(tmp_path):
 
 
 def test_bad_value_type_is_reported_with_the_file(tmp_path):
-    path = _variant(tmp_path, "time_step: 0.002", "time_step: fast")
+    path = _variant(tmp_path, "time_step: 0.003", "time_step: fast")
     with pytest.raises(ScenarioError, match=r"variant\.yaml: .*"):
         load_scenario(path)
 
@@ -124,8 +124,8 @@ def test_arm_bases_can_be_moved_in_a_copy():
 
 
 @pytest.mark.parametrize("old, new, message", [
-    ("time_step: 0.002", "time_step: -0.002", r"plant_config\.time_step: -0\.002; expected a number > 0"),
-    ("time_step: 0.002", "time_step: .nan", r"plant_config\.time_step: nan; expected a finite number"),
+    ("time_step: 0.003", "time_step: -0.002", r"plant_config\.time_step: -0\.002; expected a number > 0"),
+    ("time_step: 0.003", "time_step: .nan", r"plant_config\.time_step: nan; expected a finite number"),
     ("contact_model: point", "contact_model: springy", r"plant_config: Drake refuses it: Unknown contact_model"),
     ("X_PC: {translation: [0, 0.5, 0]", "X_PC: {translation: [0, .nan, 0]",
      r"directives\[\d+\]\.add_weld\.X_PC\.translation\[1\]: nan; expected a finite number"),

@@ -10,7 +10,10 @@
 # covers: bimanual.station.geometry.look_at(p_WC, p_WT) computes such a pose.
 name: crossing
 plant_config:
-  time_step: 0.002
+  # 3 ms: the trials take less CPU than at 2 ms and the spot-checked seeds end as they did;
+  # at 4 ms an object dropped into a bin can sink through its 15 mm floor
+  # (benchmarks/RESULTS.md, "Trial speed").
+  time_step: 0.003
   contact_model: point
   discrete_contact_approximation: lagged
 # Each arm lists the cameras its own controller may read (separate-controller designs).
