@@ -68,15 +68,33 @@ def meshcat():
 
 
 def pytest_collection_modifyitems(config, items):
-    """Runs the long items first: notebooks, then tests marked ``slow``, then the rest.
+    """Runs the long items first (notebooks, then tests marked ``slow``, then the rest) and keeps
+    each module's session-scoped fixtures to one test process.
 
     pytest-xdist hands tests to its workers in collection order, so a long test collected last
     leaves the other worker idle at the end; longest-first keeps both busy until the end. The sort
     is stable, so each group keeps pytest's order (and every worker collects the same order).
+
+    A fixture a test module defines with ``scope="session"`` (a built trial, a station) is built
+    once per worker process that runs a test using it; ``--dist loadgroup`` sends every test of the
+    module that uses one to the same worker (``xdist_group``), so it is built once in all.
     """
     def rank(item) -> int:
         if item.nodeid.endswith(".ipynb") or ".ipynb::" in item.nodeid:
             return 0
         return 1 if item.get_closest_marker("slow") else 2
 
+    for item in items:
+        if item.get_closest_marker("xdist_group") is None and _uses_own_session_fixture(item):
+            item.add_marker(pytest.mark.xdist_group(f"session-fixtures:{item.nodeid.split('::')[0]}"))
     items.sort(key=rank)
+
+
+def _uses_own_session_fixture(item) -> bool:
+    """True if a test uses a session-scoped fixture defined in its own module (not in conftest)."""
+    info = getattr(item, "_fixtureinfo", None)
+    module = item.nodeid.split("::")[0]
+    if info is None or not module.endswith(".py"):
+        return False
+    return any(definition.scope == "session" and definition.baseid == module
+               for definitions in info.name2fixturedefs.values() for definition in definitions)

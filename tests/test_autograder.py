@@ -44,7 +44,7 @@ def _fresh_venv(root: Path) -> Path:
     return python
 
 
-@pytest.fixture(scope="module")
+@pytest.fixture(scope="session")
 def course(tmp_path_factory):
     """The built course and a fresh venv in which the first zip's setup.sh installed the wheel."""
     root = tmp_path_factory.mktemp("course")

@@ -16,7 +16,7 @@ from bimanual.station.models import OBJECTS
 SCRIPT = Path(__file__).resolve().parent.parent / "benchmarks" / "clutter_picking.py"
 
 
-@pytest.fixture(scope="module")
+@pytest.fixture(scope="session")
 def clutter():
     """The benchmark script as a module (its station is built once for all the scenes)."""
     spec = importlib.util.spec_from_file_location("benchmark_clutter_picking", SCRIPT)

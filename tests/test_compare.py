@@ -91,7 +91,7 @@ def test_cells_that_cannot_be_attempted_are_reported_with_their_reason(tmp_path)
     assert "not attempted: " in format_table(results)
 
 
-@pytest.fixture(scope="module")
+@pytest.fixture(scope="session")
 def resumed(tmp_path_factory):
     """One time-limited trial, then the same folder asked for two: the second run adds one trial."""
     out = tmp_path_factory.mktemp("compare")

@@ -17,7 +17,7 @@ sys.modules[_SPEC.name] = fuzz  # dataclasses look their module up while the cla
 _SPEC.loader.exec_module(fuzz)
 
 
-@pytest.fixture(scope="module")
+@pytest.fixture(scope="session")
 def folder(tmp_path_factory) -> Path:
     return tmp_path_factory.mktemp("fuzz")
 
@@ -34,7 +34,7 @@ def test_plausibly_edited_scenarios_that_load_build_a_station(folder, text):
     assert fuzz.check_scenario_text(text, folder, build_station=True) in ("valid", "clear error")
 
 
-@pytest.fixture(scope="module")
+@pytest.fixture(scope="session")
 def paths(folder) -> dict[str, str]:
     return fuzz.make_paths(folder)
 

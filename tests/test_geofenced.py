@@ -28,7 +28,7 @@ from bimanual.station.scenario import load_scenario
 from bimanual.station.builder import make_station
 
 
-@pytest.fixture(scope="module")
+@pytest.fixture(scope="session")
 def trial():
     return build_trial("geofenced", "shared_bin", seed=0)
 

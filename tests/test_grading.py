@@ -32,7 +32,7 @@ def exercise_of(path: Path) -> str:
     return path.name.split("_")[0]
 
 
-@pytest.fixture(scope="module")
+@pytest.fixture(scope="session")
 def solutions(tmp_path_factory) -> dict[str, Path]:
     """The masters' solutions, built as ``assign`` builds them (without the wheel and zips)."""
     out = tmp_path_factory.mktemp("solutions")
@@ -103,7 +103,7 @@ def choose_design(props):
 """An E5 answer that gets the 'single' and 'geofenced' rules right and misses 'signaling'."""
 
 
-@pytest.fixture(scope="module")
+@pytest.fixture(scope="session")
 def honest(tmp_path_factory) -> dict[str, float]:
     path = write(tmp_path_factory.mktemp("honest"), "E5_honest.ipynb", HONEST_E5)
     return {t.name: t.score for t in grade(path, "E5").tests}

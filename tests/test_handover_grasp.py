@@ -88,12 +88,12 @@ def synthetic_scene() -> dict:
     return dict(cloud=cloud, p_object=p_O, p_giver=p_L, object_box=obj)
 
 
-@pytest.fixture(scope="module")
+@pytest.fixture(scope="session")
 def synthetic() -> dict:
     return synthetic_scene()
 
 
-@pytest.fixture(scope="module")
+@pytest.fixture(scope="session")
 def station_scene():
     scene = handover_scene("004_sugar_box", giver="left")
     return scene, scene.cloud()

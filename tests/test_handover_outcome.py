@@ -10,7 +10,7 @@ from bimanual.skills.trajectories import WSG_OPEN
 DT = 0.05
 
 
-@pytest.fixture(scope="module")
+@pytest.fixture(scope="session")
 def spawn():
     return get_task("handover").spawn(0)
 

@@ -19,12 +19,12 @@ TIME_STEP = 0.002
 FILTER_TAU = 0.01
 
 
-@pytest.fixture(scope="module")
+@pytest.fixture(scope="session")
 def scenario():
     return load_scenario("handover")
 
 
-@pytest.fixture(scope="module")
+@pytest.fixture(scope="session")
 def controller_plant(scenario):
     return arm_controller_plant(make_station(scenario), scenario, "left")
 

@@ -24,7 +24,7 @@ from bimanual.station.scenario import load_scenario, with_arm_bases
 SIDE_BY_SIDE = {"left": ([0.0, 0.3, 0.0], 0.0), "right": ([0.0, -0.3, 0.0], 0.0)}
 
 
-@pytest.fixture(scope="module")
+@pytest.fixture(scope="session")
 def side_by_side() -> BimanualModel:
     return BimanualModel(with_arm_bases(load_scenario("crossing"), SIDE_BY_SIDE))
 

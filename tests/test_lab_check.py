@@ -12,7 +12,7 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1]
 
 
-@pytest.fixture(scope="module")
+@pytest.fixture(scope="session")
 def lab_check():
     spec = importlib.util.spec_from_file_location("lab_check", ROOT / "tools" / "lab_check.py")
     module = importlib.util.module_from_spec(spec)

@@ -271,7 +271,7 @@ def test_every_canonical_twin_parses():
 # ------------------------------------------------------- iiwa 7
 
 
-@pytest.fixture(scope="module")
+@pytest.fixture(scope="session")
 def iiwa_pair():
     """(bundled, canonical) iiwa plants with iiwa_link_0 welded to the world."""
     shared_or_skip()

@@ -112,7 +112,7 @@ def _run_both_arms(scenario_name: str) -> dict:
     return result
 
 
-@pytest.fixture(scope="module", params=["handover", "crossing"])
+@pytest.fixture(scope="session", params=["handover", "crossing"])
 def both_arms(request):
     return request.param, _run_both_arms(request.param)
 

@@ -19,7 +19,7 @@ from bimanual.station.spawning import object_bounds, object_body, object_scene
 SUGAR = "004_sugar_box"
 
 
-@pytest.fixture(scope="module")
+@pytest.fixture(scope="session")
 def sugar_scene():
     """The sugar box lying flat in the middle of bin_left, settled."""
     region_z = 0.015  # bin floor top in bin_base

@@ -247,7 +247,7 @@ class Comparison:
                        np.linalg.norm(self.exact[i].p2 - self.program[i].p2)) <= 1e-6]
 
 
-@pytest.fixture(scope="module")
+@pytest.fixture(scope="session")
 def comparison() -> Comparison:
     rng = np.random.default_rng(20240607)
     instances = [random_step(rng) for _ in range(RANDOM_INSTANCES)]
@@ -312,7 +312,7 @@ def test_exact_beats_a_multistart_program():
 # --- Algorithm 2 ---------------------------------------------------------------------------
 
 
-@pytest.fixture(scope="module")
+@pytest.fixture(scope="session")
 def crossing() -> dict:
     """Both arms swap bins in the crossing scenario: bin centres (from the scenario's welds,
     bin_left at (0.55, 0.28), bin_right at (0.55, -0.28)) at the default gripper height."""

@@ -10,7 +10,7 @@ from qcqp_fixtures import FIXTURE, differences, fence_row, plan_outputs, plans, 
 RECORDED = dict(np.load(FIXTURE))
 
 
-@pytest.fixture(scope="module")
+@pytest.fixture(scope="session")
 def instances():
     return steps()
 

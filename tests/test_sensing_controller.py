@@ -23,7 +23,7 @@ class Idle(SensingController):
         pass
 
 
-@pytest.fixture(scope="module")
+@pytest.fixture(scope="session")
 def plants():
     scenario = load_scenario("crossing")
     station = make_station(scenario)

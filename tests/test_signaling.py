@@ -36,7 +36,7 @@ from bimanual.skills.trajectories import Move, plan_moves, raised
 SUCCESS_SEED = 0  # 003_cracker_box (seeds cycle through the objects)
 
 
-@pytest.fixture(scope="module")
+@pytest.fixture(scope="session")
 def trial():
     return build_trial("signaling", "handover", seed=0)
 

@@ -50,12 +50,12 @@ from bimanual.station.builder import make_station
 SEED = 0  # a seed whose crossing trial succeeds (see the README for the 20-trial rate)
 
 
-@pytest.fixture(scope="module")
+@pytest.fixture(scope="session")
 def trial():
     return build_trial("single", "crossing", seed=0)
 
 
-@pytest.fixture(scope="module")
+@pytest.fixture(scope="session")
 def station():
     scenario = load_scenario("crossing")
     return make_station(scenario), scenario

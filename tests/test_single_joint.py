@@ -30,17 +30,17 @@ from bimanual.station.scenario import load_scenario, with_arm_bases
 SIDE_BY_SIDE = {"left": ([0.0, 0.3, 0.0], 0.0), "right": ([0.0, -0.3, 0.0], 0.0)}
 
 
-@pytest.fixture(scope="module")
+@pytest.fixture(scope="session")
 def scenario():
     return load_scenario(get_task("crossing_side_by_side").scenario)
 
 
-@pytest.fixture(scope="module")
+@pytest.fixture(scope="session")
 def model(scenario) -> BimanualModel:
     return BimanualModel(scenario)
 
 
-@pytest.fixture(scope="module")
+@pytest.fixture(scope="session")
 def kinematics(scenario) -> dict[str, ArmKinematics]:
     station = make_station(scenario)
     return {arm: ArmKinematics(arm_controller_plant(station, scenario, arm)) for arm in scenario.arms}

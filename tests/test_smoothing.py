@@ -26,13 +26,13 @@ def pose(p, yaw: float = 0.0) -> RigidTransform:
     return RigidTransform(RollPitchYaw(np.pi / 2, 0, np.pi / 2 + yaw), np.asarray(p, dtype=float))
 
 
-@pytest.fixture(scope="module")
+@pytest.fixture(scope="session")
 def swap() -> JointPlan:
     """Algorithm 2's fenced bin swap, over 3 s (the distance constraint is active in the middle)."""
     return plan_recursive(pose(P_LEFT), pose(P_RIGHT, 0.5), pose(P_RIGHT, 0.3), pose(P_LEFT), 4, 1.0, 4.0, D, WALL)
 
 
-@pytest.fixture(scope="module")
+@pytest.fixture(scope="session")
 def smoothed(swap) -> JointPlan:
     return smooth_plan(swap, D, WALL, SPEED)
 

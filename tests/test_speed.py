@@ -19,7 +19,7 @@ from bimanual.station.scenario import load_scenario
 ROOT = Path(__file__).resolve().parent.parent
 
 
-@pytest.fixture(scope="module")
+@pytest.fixture(scope="session")
 def shared_bin():
     station = make_station("shared_bin")
     return station, station.CreateDefaultContext()

@@ -28,7 +28,7 @@ CAMERA_OUTPUTS = ("rgb_image", "depth_image", "point_cloud")
 STATION_OUTPUTS = ("body_poses", "query_object", "contact_results", "plant_state")
 
 
-@pytest.fixture(scope="module", params=SCENARIO_NAMES)
+@pytest.fixture(scope="session", params=SCENARIO_NAMES)
 def built(request):
     """(scenario, station, context) for each named scenario, built once per module."""
     scenario = load_scenario(request.param)

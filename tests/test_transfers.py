@@ -10,7 +10,7 @@ from bimanual.evaluation.tasks import get_task
 DT = 0.05
 
 
-@pytest.fixture(scope="module")
+@pytest.fixture(scope="session")
 def spawn():
     return get_task("shared_bin").spawn(0)
 
