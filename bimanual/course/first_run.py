@@ -36,9 +36,10 @@ shared bin is partly cleared (its whole run takes about a minute)."""
 DEFAULT_OUT = Path("out") / "demo"
 DEFAULT_WORKERS = 3
 """One worker process per trial, so all three run at once."""
-CPU_S_PER_SIM_S = 1.5
+CPU_S_PER_SIM_S = 0.75
 """CPU seconds one simulated second of a demo trial takes on this machine's cores, besides its
-``SETUP_S_PER_TRIAL`` (the three trials together: about 175 CPU seconds for 98 simulated)."""
+``SETUP_S_PER_TRIAL`` (the three trials' simulations together: about 73 CPU seconds for 98
+simulated, ``benchmarks/RESULTS.md``, *Trial speed*)."""
 DEMO_WALL_TIME_FACTOR = 30.0
 """A demo trial is stopped only if it takes 30 times its simulated time: far beyond the compare
 default, so that a machine busy with other work slows the demo down but does not cut it short."""
