@@ -35,11 +35,11 @@ from pydrake.perception import BaseField, DepthImageToPointCloud
 from pydrake.systems.framework import Context, Diagram, DiagramBuilder
 from pydrake.systems.lcm import LcmBuses
 from pydrake.systems.primitives import ConstantVectorSource, SharedPointerSystem
-from pydrake.systems.rendering import MultibodyPositionToGeometryPose
 from pydrake.systems.sensors import ApplyCameraConfig, CameraConfig, PixelType, RgbdSensor
 
 from bimanual.station.iiwa_driver import DiscreteIiwaDriver
 from bimanual.station.models import make_parser, resolve_model_uri, use_canonical_models
+from bimanual.station.render_scene import add_render_scene, camera_in_world
 from bimanual.station.scenario import ArmConfig, Region, Scenario, ScenarioError, load_scenario
 
 IIWA_LINK_BASE = "iiwa_link_0"
@@ -84,9 +84,10 @@ def make_station(
     lcm_buses = LcmBuses()
     lcm_buses.Add("default", DrakeLcm(LcmBuses.kLcmUrlMemqNull))  # cameras publish nowhere
     if scenario.cameras:
-        render_plant, render_graph = add_render_scene(builder, plant, directives, canonical, drake_models)
+        render_graph = add_render_scene(builder, plant, scene_graph)
+        plant_context = plant.CreateDefaultContext()
         for camera in scenario.cameras:
-            add_camera(builder, camera, lcm_buses, render_plant, render_graph)
+            add_camera(builder, camera_in_world(camera, plant, plant_context), lcm_buses, plant, render_graph)
 
     builder.ExportOutput(plant.get_body_poses_output_port(), "body_poses")
     builder.ExportOutput(scene_graph.get_query_output_port(), "query_object")
@@ -268,45 +269,12 @@ def add_wsg_driver(builder: DiagramBuilder, plant: MultibodyPlant, arm: ArmConfi
     return controller
 
 
-def add_render_scene(builder: DiagramBuilder, plant: MultibodyPlant, directives: ModelDirectives, canonical: bool,
-                     drake_models: str | Path | None) -> tuple[MultibodyPlant, SceneGraph]:
-    """Adds the cameras' own SceneGraph, posed from the plant's state only when a camera renders.
-
-    A render engine in the plant's SceneGraph would have every geometry's pose pushed into it
-    whenever the plant's geometry poses update, that is at every contact query of every time
-    step, while the cameras render only when a controller looks. So the cameras render from a
-    second SceneGraph holding the same models (parsed from the same directives into a plant
-    kept outside the diagram, for its geometry and kinematics only), whose poses
-    (``MultibodyPositionToGeometryPose`` of the plant's state) are computed on demand.
-
-    Args:
-        builder: The station's builder.
-        plant: The station's (finalized) plant.
-        directives: The scenario's model directives, as the plant loaded them.
-        canonical: Whether canonical models are loaded.
-        drake_models: Local drake_models path in canonical mode.
-
-    Returns:
-        (the render plant, the render SceneGraph, named ``render_scene_graph``).
-    """
-    render_graph = builder.AddSystem(SceneGraph())
-    render_graph.set_name("render_scene_graph")
-    render_plant = MultibodyPlant(time_step=plant.time_step())
-    render_plant.RegisterAsSourceForSceneGraph(render_graph)
-    ProcessModelDirectives(directives, render_plant, make_parser(render_plant, canonical=canonical,
-                                                                 drake_models=drake_models))
-    render_plant.Finalize()
-    SharedPointerSystem.AddToBuilder(builder, render_plant)  # the diagram keeps it alive
-    to_poses = builder.AddSystem(MultibodyPositionToGeometryPose(render_plant, input_multibody_state=True))
-    to_poses.set_name("render_poses")
-    builder.Connect(plant.get_state_output_port(), to_poses.get_input_port())
-    builder.Connect(to_poses.get_output_port(), render_graph.get_source_pose_port(render_plant.get_source_id()))
-    return render_plant, render_graph
-
-
 def add_camera(builder: DiagramBuilder, camera: CameraConfig, lcm_buses: LcmBuses,
-               render_plant: MultibodyPlant | None = None, render_graph: SceneGraph | None = None) -> RgbdSensor:
+               plant: MultibodyPlant | None = None, render_graph: SceneGraph | None = None) -> RgbdSensor:
     """Adds an RGB-D camera (ApplyCameraConfig) and its world-frame point clouds.
+
+    The station's cameras render from ``render_graph`` (``station.render_scene``), posed in the
+    world frame (``camera_in_world``); ``plant`` resolves the camera's base frame.
 
     Exports ``<camera>.rgb_image``, ``<camera>.depth_image``, ``<camera>.point_cloud`` (XYZ and
     RGB, in the world frame) and ``<camera>.depth_point_cloud`` (the same points, XYZ only). A
@@ -316,7 +284,7 @@ def add_camera(builder: DiagramBuilder, camera: CameraConfig, lcm_buses: LcmBuse
     Returns:
         The RgbdSensor.
     """
-    ApplyCameraConfig(config=camera, builder=builder, lcm_buses=lcm_buses, plant=render_plant, scene_graph=render_graph)
+    ApplyCameraConfig(config=camera, builder=builder, lcm_buses=lcm_buses, plant=plant, scene_graph=render_graph)
     sensor = builder.GetSubsystemByName(f"rgbd_sensor_{camera.name}")
     builder.ExportOutput(sensor.color_image_output_port(), f"{camera.name}.rgb_image")
     builder.ExportOutput(sensor.depth_image_32F_output_port(), f"{camera.name}.depth_image")
