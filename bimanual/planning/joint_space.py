@@ -527,12 +527,7 @@ def plan_joint_space(model: BimanualModel, q_start: np.ndarray, q_goal: np.ndarr
     constraint = model.distance_constraint(params)
     for s in np.linspace(0.0, 1.0, params.collision_samples):
         kto.AddPathPositionConstraint(constraint, s)
-    rounds, ok, nearest = 0, False, -np.inf
-    options = SolverOptions()
-    if params.optimality_tolerance is not None:
-        options.SetOption(SnoptSolver.id(), "Major optimality tolerance", params.optimality_tolerance)
-    if params.major_iterations_limit is not None:
-        options.SetOption(SnoptSolver.id(), "Major iterations limit", params.major_iterations_limit)
+    rounds, ok, nearest, options = 0, False, -np.inf, _snopt_options(params)
     while rounds <= params.refine_rounds:
         result = Solve(prog, None, options)
         rounds += 1
@@ -551,6 +546,16 @@ def plan_joint_space(model: BimanualModel, q_start: np.ndarray, q_goal: np.ndarr
             kto.AddPathPositionConstraint(constraint, s)
         kto.SetInitialGuess(trajectory)
     return JointSpacePath(trajectory, ok, nearest, time.perf_counter() - started, rounds, result.is_success())
+
+
+def _snopt_options(params: JointSpaceParams) -> SolverOptions:
+    """Returns SNOPT's options for the solves with the distance constraint."""
+    options = SolverOptions()
+    if params.optimality_tolerance is not None:
+        options.SetOption(SnoptSolver.id(), "Major optimality tolerance", params.optimality_tolerance)
+    if params.major_iterations_limit is not None:
+        options.SetOption(SnoptSolver.id(), "Major iterations limit", params.major_iterations_limit)
+    return options
 
 
 def within_limits(model: BimanualModel, trajectory, q_start: np.ndarray, q_goal: np.ndarray,
