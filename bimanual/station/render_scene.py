@@ -8,8 +8,8 @@ same shapes, poses in their frames and properties), one frame per body, and its 
 the plant's body poses, computed on demand (``RenderPoses``).
 
 Copying the geometry takes milliseconds. The other way to a second SceneGraph, parsing the
-scenario's models again into a plant of its own, took about 1 s of the station's 2.5 s build
-(``benchmarks/station.py``). The images are those of such a parse up to float32 rounding (a depth
+scenario's models again into a plant of its own, took about 0.8 s of CPU of a 1.6-1.9 s station
+build (``benchmarks/station.py``; ``benchmarks/RESULTS.md``, *Station build and simulation speed*). The images are those of such a parse up to float32 rounding (a depth
 differs by at most a few µm in a few pixels: the renderer orders its geometry by id).
 """
 
