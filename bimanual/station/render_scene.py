@@ -9,8 +9,9 @@ the plant's body poses, computed on demand (``RenderPoses``).
 
 Copying the geometry takes milliseconds. The other way to a second SceneGraph, parsing the
 scenario's models again into a plant of its own, took about 0.8 s of CPU of a 1.6-1.9 s station
-build (``benchmarks/station.py``; ``benchmarks/RESULTS.md``, *Station build and simulation speed*). The images are those of such a parse up to float32 rounding (a depth
-differs by at most a few µm in a few pixels: the renderer orders its geometry by id).
+build (``benchmarks/station.py``; ``benchmarks/RESULTS.md``, *Station build and simulation
+speed*). The images are those of such a parse up to float32 rounding (a depth differs by at most
+a few tens of µm in a few pixels: the renderer orders its geometry by id).
 """
 
 from __future__ import annotations
