@@ -46,7 +46,7 @@ class RenderPoses(LeafSystem):
         self.DeclareAbstractOutputPort("geometry_pose", lambda: AbstractValue.Make(FramePoseVector()), self._calc)
 
     def _calc(self, context, output) -> None:
-        X_WB = self.get_input_port().Eval(context)
+        X_WB = self.GetInputPort("body_poses").Eval(context)
         poses = output.get_mutable_value()
         poses.clear()
         for body_index, frame_id in self._frames.items():
@@ -81,8 +81,8 @@ def add_render_scene(builder: DiagramBuilder, plant: MultibodyPlant, scene_graph
             _register_copy(render_graph, source_id, frames.get(body.index()), inspector, geometry_id)
     poses = builder.AddSystem(RenderPoses(plant, frames))
     poses.set_name("render_poses")
-    builder.Connect(plant.get_body_poses_output_port(), poses.get_input_port())
-    builder.Connect(poses.get_output_port(), render_graph.get_source_pose_port(source_id))
+    builder.Connect(plant.get_body_poses_output_port(), poses.GetInputPort("body_poses"))
+    builder.Connect(poses.GetOutputPort("geometry_pose"), render_graph.get_source_pose_port(source_id))
     return render_graph
 
 
