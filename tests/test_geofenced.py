@@ -8,7 +8,7 @@ from types import SimpleNamespace
 
 import numpy as np
 import pytest
-from pydrake.math import RigidTransform
+from pydrake.math import RigidTransform, RotationMatrix
 
 from bimanual.designs.base import input_sources
 from bimanual.designs.geofenced.modes import ACTIVITIES, TABLE, GeofencedMemory, Mode, Percepts
@@ -18,14 +18,14 @@ from bimanual.skills.trajectories import WSG_CLOSED, WSG_OPEN, Move, plan_moves
 from bimanual.planning.geofence import geofence_between, in_own_half, virtual_wall
 from bimanual.designs.geofenced.params import GeofenceParams
 from bimanual.designs.geofenced.motions import carry_plan
-from bimanual.designs.geofenced.workspace import (arm_workspaces, carry_heights, dead_band_half_width, fence_gripper,
-                                                  fence_lean, fence_reach, floor_height, hang_below_pads, lean_away,
-                                                  lowest_clear_bottom, reach_from_pads)
-from bimanual.skills.grasping import open_gripper
+from bimanual.designs.geofenced.workspace import (FenceGripper, arm_workspaces, carry_heights, dead_band_half_width,
+                                                  fence_gripper, fence_lean, fence_reach, floor_height,
+                                                  hang_below_pads, lean_away, lowest_clear_bottom, reach_from_pads)
+from bimanual.skills.grasping import GripperModel, gripper_overlaps, open_gripper, scene_free
 from pydrake.perception import PointCloud
 from bimanual.evaluation.runner import build_trial
 from bimanual.station.scenario import load_scenario
-from bimanual.station.builder import make_station
+from bimanual.station.builder import make_station, station_plant
 
 
 @pytest.fixture(scope="session")
@@ -189,6 +189,63 @@ def test_at_the_dead_band_edge_the_leaning_gripper_stays_behind_the_virtual_wall
         y_corners = (p_WG + corners @ R_WG.T)[:, 1]
         assert y_corners.min() >= 0.5 * params.fence.band - 1e-6  # every box behind the wall
     assert np.rad2deg(fence_lean(gripper)) < 30.0
+
+
+@pytest.fixture(scope="module")
+def shared_bin_station():
+    scenario = load_scenario("shared_bin")
+    return scenario, make_station(scenario)
+
+
+def link_6_box_W(station, scenario, X_WG: RigidTransform, q7: float) -> np.ndarray:
+    """The corners in world of the left arm's link 6 collision box, its gripper at X_WG and its
+    last joint at q7 (link 6's pose relative to the gripper depends on q7 alone)."""
+    plant = station_plant(station)
+    arm = scenario.arms["left"]
+    iiwa = plant.GetModelInstanceByName(arm.iiwa)
+    context = plant.CreateDefaultContext()
+    plant.SetPositions(context, iiwa, np.r_[np.zeros(6), q7])
+    link_6 = plant.GetBodyByName("iiwa_link_6", iiwa)
+    X_G6 = plant.CalcRelativeTransform(context, plant.GetFrameByName("body", plant.GetModelInstanceByName(arm.wsg)),
+                                       link_6.body_frame())
+    inspector = station.GetSubsystemByName("scene_graph").model_inspector()
+    (geometry,) = plant.GetCollisionGeometriesForBody(link_6)
+    half = 0.5 * np.array(inspector.GetShape(geometry).size())
+    unit = np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)], dtype=float)
+    return (X_WG @ X_G6 @ inspector.GetPoseInFrame(geometry)).multiply((unit * half).T).T
+
+
+def test_the_fence_check_bounds_link_6_at_every_angle_of_the_last_joint(shared_bin_station):
+    scenario, station = shared_bin_station
+    gripper = fence_gripper(station, scenario, "left")
+    assert isinstance(gripper, FenceGripper) and len(gripper.boxes_G) == gripper.hand_boxes + 1
+    sweep = gripper.boxes_G[-1]
+    lowest = []
+    for q7 in np.linspace(-3.0, 3.0, 61):
+        p_G6 = link_6_box_W(station, scenario, RigidTransform(), q7)
+        assert np.all(p_G6 >= sweep[0] - 1e-9) and np.all(p_G6 <= sweep[1] + 1e-9)
+        lowest.append(p_G6[:, 2].min())
+    assert min(lowest) == pytest.approx(sweep[0, 2], abs=1e-3)  # the bound is reached: no wider than link 6 turns
+    assert sweep[1, 2] > gripper.hand_G[:, 1, 2].max() + 0.04  # link 6 reaches farther aside than the hand
+
+
+def test_a_grasp_whose_hand_keeps_the_fence_but_link_6_crosses_it_is_refused(shared_bin_station):
+    scenario, station = shared_bin_station
+    params = GeofenceParams()
+    gripper = fence_gripper(station, scenario, "left")
+    hand = GripperModel(gripper.hand_G, gripper.closing_G)
+    fence = geofence_between(np.array([0.0, 1.0, 0.0]), np.array([0.0, -1.0, 0.0]))  # the plane y = 0, normal +y
+    wall = virtual_wall(fence, params.fence.band)
+    R_WG = RotationMatrix(np.column_stack([[1.0, 0.0, 0.0], [0.0, 0.0, -1.0], [0.0, 1.0, 0.0]]))  # down, housing along x
+    for d, crosses in ((0.08, True), (0.2, False)):  # the pads' centre's distance from the fence
+        X_WG = RigidTransform(R_WG, np.array([0.5, d, 0.1]) - R_WG.multiply(gripper.pad_center_G))
+        p_W6 = link_6_box_W(station, scenario, X_WG, q7=0.8)  # a corner of link 6 toward the fence
+        assert (fence.signed_distance(p_W6).min() < 0.5 * params.fence.band) == crosses
+        assert not gripper_overlaps(X_WG, wall, hand)  # the hand alone keeps behind the virtual wall
+        assert gripper_overlaps(X_WG, wall, gripper) == crosses  # with link 6's sweep it is refused
+        scene = scene_free(X_WG.rotation().matrix()[None], X_WG.translation()[None], gripper,
+                           params.picking.grasp, [wall], None)
+        assert bool(scene[0]) != crosses  # the grasp search's own check agrees
 
 
 def test_a_held_object_reaches_below_the_pads_as_far_as_it_can_swing():

@@ -145,9 +145,9 @@ def hang_below_pads(target: PointCloud, X_WG: RigidTransform, gripper: GripperMo
 
 
 def reach_from_pads(target: PointCloud, X_WG: RigidTransform, gripper: GripperModel) -> np.ndarray:
-    """Returns how far (m) a grasped object, or the gripper holding it, reaches from the pads'
-    centre, horizontally: along the closing axis (the pads pin the object there: no swing in the
-    grip changes it) and across it (as grasped).
+    """Returns how far (m) a grasped object, or the gripper's hand holding it (``FenceGripper.hand_G``;
+    link 6, higher up, is left out), reaches from the pads' centre, horizontally: along the closing
+    axis (the pads pin the object there: no swing in the grip changes it) and across it (as grasped).
 
     Args:
         target: The object's points at grasp time.
@@ -163,7 +163,8 @@ def reach_from_pads(target: PointCloud, X_WG: RigidTransform, gripper: GripperMo
     x /= max(np.linalg.norm(x), 1e-9)
     along = r[:, :2] @ x[:2]
     across = np.linalg.norm(r[:, :2] - np.outer(along, x[:2]), axis=1)
-    r_G = np.abs(gripper.boxes_G - gripper.pad_center_G).max(axis=(0, 1))  # the fingers and housing
+    hand = gripper.hand_G if isinstance(gripper, FenceGripper) else gripper.boxes_G
+    r_G = np.abs(hand - gripper.pad_center_G).max(axis=(0, 1))  # the fingers, housing and flange
     return np.array([np.max(np.abs(along), initial=r_G[0]), np.max(across, initial=r_G[2])])
 
 
@@ -267,41 +268,110 @@ def arm_workspaces(station: Diagram, scenario: Scenario, params: GeofenceParams,
     return workspaces
 
 
-def fence_gripper(station: Diagram, scenario: Scenario, arm_name: str) -> GripperModel:
-    """Returns the open gripper's boxes plus the arm's wrist (the flange link's collision boxes),
-    all in the gripper frame G: the shape a grasp near the fence must keep out of the band.
+@dc.dataclass(frozen=True)
+class FenceGripper(GripperModel):
+    """The shape a grasp near the fence keeps out of the band, as boxes in the gripper frame G.
+
+    ``boxes_G`` holds the open gripper's boxes and the flange link's (they turn with G: the hand),
+    then the box bounding link 6 at every angle of joint 7 (it turns about the approach axis
+    relative to G, and nothing but the arm's own posture fixes that angle).
+
+    Attributes:
+        hand_boxes: How many of ``boxes_G``, from the first, belong to the hand.
+    """
+
+    hand_boxes: int = 0
+
+    @property
+    def hand_G(self) -> np.ndarray:
+        """The hand's boxes (the gripper and flange, without link 6's sweep), shape (B, 2, 3)."""
+        return self.boxes_G[: self.hand_boxes]
+
+
+def fence_gripper(station: Diagram, scenario: Scenario, arm_name: str) -> FenceGripper:
+    """Returns the open gripper's boxes, the arm's wrist (the flange link's collision boxes) and
+    the volume link 6 sweeps about joint 7 (``swept_about_joint``), all in the gripper frame G.
 
     Two wrists above grasps on either side of the fence would meet long before the fingers do;
-    with the wrist in the check a grasp near the fence tilts it away.
+    link 6, wider than the flange, reaches farther toward the fence than the wrist it carries.
+    With both in the check a grasp near the fence leans them away.
 
     Args:
         station: The station.
         scenario: Its scenario.
         arm_name: The arm.
+
+    Raises:
+        ValueError: a link in the check has collision geometry other than boxes.
     """
     plant = station_plant(station)
     arm = scenario.arms[arm_name]
+    iiwa = plant.GetModelInstanceByName(arm.iiwa)
     inspector = station.GetSubsystemByName("scene_graph").model_inspector()
     context = plant.CreateDefaultContext()
     frame_G = plant.GetFrameByName(WSG_BODY, plant.GetModelInstanceByName(arm.wsg))
-    flange = plant.GetBodyByName(IIWA_LINK_FLANGE, plant.GetModelInstanceByName(arm.iiwa))
+    flange = plant.GetBodyByName(IIWA_LINK_FLANGE, iiwa)
     X_GF = plant.CalcRelativeTransform(context, frame_G, flange.body_frame())
+    gripper = open_gripper()
+    boxes = [gripper.boxes_G]
+    flange_corners = _collision_corners(plant, inspector, flange, arm.iiwa)
+    if len(flange_corners):
+        points = X_GF.multiply(flange_corners.T).T
+        boxes.append(np.array([[points.min(axis=0), points.max(axis=0)]]))
+    hand = sum(len(b) for b in boxes)
+    joint = plant.GetJointByName(IIWA_JOINT_WRIST, iiwa)
+    link_corners = _collision_corners(plant, inspector, joint.parent_body(), arm.iiwa)
+    if len(link_corners):
+        boxes.append(swept_about_joint(plant, context, joint, frame_G, link_corners)[None])
+    return FenceGripper(np.concatenate(boxes), gripper.closing_G, hand_boxes=hand)
+
+
+IIWA_JOINT_WRIST = "iiwa_joint_7"
+"""The arm's last joint: it turns the flange and gripper about the approach axis relative to link 6."""
+
+
+def swept_about_joint(plant, context, joint, frame_G, corners_P: np.ndarray) -> np.ndarray:
+    """Returns the box in G that bounds the parent link's points at every angle of a revolute joint
+    whose child is fixed to G: the link turns about the joint's axis relative to G, so its points
+    fill a cylinder about that axis (the farthest point's radius, the points' span along it), and
+    the box is that cylinder's bounds in G (exact along any direction across the axis or along it).
+
+    Args:
+        plant: The plant.
+        context: Its context (the joint's angle is not read: any angle gives the same volume).
+        joint: The revolute joint.
+        frame_G: The gripper frame, fixed to the joint's child.
+        corners_P: The parent link's collision box corners in the parent's body frame, shape (N, 3).
+
+    Returns:
+        [lower corner, upper corner] in G, shape (2, 3).
+    """
+    X_FP = joint.frame_on_parent().GetFixedPoseInBodyFrame().inverse()
+    axis = np.asarray(joint.revolute_axis(), dtype=float)
+    p_F = X_FP.multiply(corners_P.T).T  # about the axis through F's origin (= the child frame M's)
+    along = p_F @ axis
+    radius = float(np.max(np.linalg.norm(p_F - np.outer(along, axis), axis=1)))
+    X_GM = plant.CalcRelativeTransform(context, frame_G, joint.frame_on_child())
+    a_G = X_GM.rotation().multiply(axis)
+    ends = X_GM.translation() + np.outer([along.min(), along.max()], a_G)
+    side = radius * np.sqrt(np.clip(1.0 - a_G**2, 0.0, 1.0))
+    return np.array([ends.min(axis=0) - side, ends.max(axis=0) + side])
+
+
+def _collision_corners(plant, inspector, body, model: str) -> np.ndarray:
+    """Returns the corners of a body's collision boxes in its body frame, shape (8 * boxes, 3).
+
+    Raises:
+        ValueError: the body has collision geometry other than boxes.
+    """
     corners = []
-    for geometry in plant.GetCollisionGeometriesForBody(flange):
+    for geometry in plant.GetCollisionGeometriesForBody(body):
         shape = inspector.GetShape(geometry)
         if not isinstance(shape, BoxShape):
-            raise ValueError(f"{arm.iiwa}::{IIWA_LINK_FLANGE}: collision geometry {inspector.GetName(geometry)} "
+            raise ValueError(f"{model}::{body.name()}: collision geometry {inspector.GetName(geometry)} "
                              f"is a {type(shape).__name__}; the fence check expects boxes")
-        half = 0.5 * np.array(shape.size())
-        unit = np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)], dtype=float)
-        X_GB = X_GF @ inspector.GetPoseInFrame(geometry)
-        corners.append(X_GB.multiply((unit * half).T).T)
-    gripper = open_gripper()
-    if not corners:
-        return gripper
-    points = np.vstack(corners)
-    wrist = np.array([points.min(axis=0), points.max(axis=0)])
-    return GripperModel(np.concatenate([gripper.boxes_G, wrist[None]]), gripper.closing_G)
+        corners.append(inspector.GetPoseInFrame(geometry).multiply((_CORNERS * 0.5 * np.array(shape.size())).T).T)
+    return np.concatenate(corners) if corners else np.zeros((0, 3))
 
 
 def fence_reach(gripper: GripperModel, lean: float | np.ndarray) -> np.ndarray:
