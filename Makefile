@@ -1,7 +1,8 @@
 # bimanual -- developer entry points.
 #
 #   make            same as `make test`
-#   make .venv      create/refresh the virtualenv (also: make venv)
+#   make .venv      create/refresh the virtualenv (also: make venv); installs the lock's
+#                   pins with uv (about 10x faster than pip here), or with pip without uv
 #   make test       unit tests + every notebook under notebooks/ (nbmake)
 #   make demo       a first run that fits a coffee break (about 3 minutes here): one short
 #                   trial of each design on its own task, three at once, with a progress
@@ -32,6 +33,7 @@ LOCK := requirements-lock.txt
 # The stamp is newer than pyproject.toml and the lock once they are installed,
 # so re-runs skip pip entirely.
 STAMP := $(VENV)/.installed
+LOCK_ARGS := $(if $(wildcard $(LOCK)),-c $(LOCK))
 PYTEST_ARGS ?= -q --durations=25
 TEST_WORKERS ?= auto
 COMPARE_TRIALS ?= 3
@@ -50,8 +52,13 @@ $(STAMP): pyproject.toml $(wildcard $(LOCK)) tools/find_python.sh
 	  "$$base" -m venv $(VENV); \
 	fi; \
 	echo "bimanual: venv python is $$($(PY) -c 'import sys; print(sys.executable, sys.version.split()[0])')"; \
-	$(PY) -m pip install -q --upgrade pip; \
-	$(PY) -m pip install -q $(if $(wildcard $(LOCK)),-c $(LOCK)) -e '.[dev]'; \
+	if $(PY) -m pip install -q uv && \
+	   UV_LINK_MODE=copy $(PY) -m uv pip install -q --python $(PY) $(LOCK_ARGS) -e '.[dev]'; then :; \
+	else \
+	  echo "bimanual: uv unavailable; installing with pip"; \
+	  $(PY) -m pip install -q --upgrade pip; \
+	  $(PY) -m pip install -q $(LOCK_ARGS) -e '.[dev]'; \
+	fi; \
 	touch $@
 
 # Runs tests/ and, when there are any, the notebooks. pytest's exit code 5
