@@ -20,6 +20,7 @@ from bimanual.skills.grasping import (
     wsg_gripper_model,
     extent_axes,
     scene_free,
+    wall_offsets,
 )
 from bimanual.planning.geofence import Plane, virtual_wall
 from bimanual.skills.perception import subset
@@ -545,11 +546,12 @@ def test_closing_extent_and_pairs_equal_the_dense_computation():
     np.testing.assert_array_equal(closing_extent(R, p_WG, closing, p_WP, nonzero_pairs(closing))[0], lo)
 
 
-@pytest.mark.parametrize("near, found", [(0.02, False), (0.035, False), (0.04, True)])
+@pytest.mark.parametrize("near, found", [(0.02, False), (0.03, False), (0.035, True), (0.04, True)])
 def test_a_sugar_box_flat_along_the_fence_is_grasped_only_with_room_for_a_finger_behind_the_wall(near, found):
     # 17.5 cm along the fence (wider than the pads' 11.3 cm opening), 8.9 cm across it: only a
     # closing axis across the fence fits, and its fence-side finger (1.5 cm) must stay behind the
-    # virtual wall 1 cm from the fence. No lean of the approach or extent candidate changes that.
+    # virtual wall 1 cm from the fence. From 3.5 cm the slide fitted to the wall leaves it room;
+    # no lean of the approach or extent candidate finds room closer than that.
     size = np.array([0.175, 0.089, 0.038])
     X_WB = RigidTransform([0.5, near + 0.5 * size[1], 0.5 * size[2]])
     cloud = box_surface_cloud(size, X_WB, spacing=0.004)
@@ -563,6 +565,47 @@ def test_a_sugar_box_flat_along_the_fence_is_grasped_only_with_room_for_a_finger
         if found:
             assert abs(result.X_WG.rotation().col(0)[1]) > 0.99  # across the fence
             assert not any(gripper_overlaps(result.X_WG, wall, open_gripper()) for wall in walls)
+
+
+def test_a_box_on_its_edge_a_finger_from_a_wall_is_grasped_only_with_the_slide_fitted_to_the_wall():
+    # A cracker box on its long edge, its 6 cm side across a bin wall 2.2 cm away (the wall-side
+    # face unseen). The finger (1.5 cm) fits into the gap only with the pads' centre slid off the
+    # wall by the gap the gripper needs (``wall_offsets``); the fixed 2 cm steps along the axis
+    # leave it in the wall or on the box. From 2 cm no slide fits.
+    size = np.array([0.06, 0.21, 0.16])
+    walls = [Box(RigidTransform([0.55, 0.0, 0.008]), np.array([0.49, 0.63, 0.015])),
+             Box(RigidTransform([0.33, 0.0, 0.105]), np.array([0.05, 0.63, 0.21]))]
+    for gap, found in ((0.022, True), (0.02, False)):
+        X_WB = RigidTransform([0.355 + gap + 0.5 * size[0], 0.1, 0.0155 + 0.5 * size[2]])
+        cloud = box_surface_cloud(size, X_WB, spacing=0.004, faces=("+x", "+y", "-y", "+z"))
+        for seed in range(3):
+            steps = select_grasp(cloud, np.random.default_rng(seed), obstacles=walls, gripper=open_gripper(),
+                                 params=GraspParams(extent=ExtentParams(fit_walls=False)))
+            assert not steps.found, steps.X_WG
+            fitted = select_grasp(cloud, np.random.default_rng(seed), obstacles=walls, gripper=open_gripper(),
+                                  params=GraspParams(extent=ExtentParams()))
+            assert fitted.found == found, (gap, fitted.reason)
+            if found:
+                assert not any(gripper_overlaps(fitted.X_WG, wall, open_gripper()) for wall in walls)
+                assert fingers_straddle(fitted.X_WG, Box(X_WB, size - 0.006), open_gripper())
+                assert abs(fitted.X_WG.rotation().col(0)[0]) > 0.95  # across the box's 6 cm, toward the wall
+
+
+def test_wall_offsets_slide_off_the_walls_an_axis_runs_into_only():
+    gripper, params = open_gripper(), GraspParams(extent=ExtentParams())
+    walls = [Box(RigidTransform([0.33, 0.0, 0.105]), np.array([0.05, 0.63, 0.21])),   # face at x = 0.355
+             Box(RigidTransform([0.55, 0.29, 0.105]), np.array([0.39, 0.05, 0.21]))]  # face at y = 0.265
+    R_x = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, 1.0], [0.0, -1.0, 0.0]])  # G_x along +x, G_y down
+    R_y = np.array([[0.0, 0.0, -1.0], [1.0, 0.0, 0.0], [0.0, -1.0, 0.0]])  # G_x along +y, G_y down
+    p_WC = np.array([[0.40, 0.20, 0.1], [0.40, 0.20, 0.1]])
+    slide = wall_offsets(np.array([R_x, R_y]), p_WC, gripper, params, walls, params.extent)
+    need = 0.073 + params.scene_margin + params.extent.fit_gap  # the housing's end from the pads' centre, the gap
+    np.testing.assert_allclose(slide[0, 0], 0.355 + need - 0.40, atol=1e-6)  # off the x wall, along +G_x
+    np.testing.assert_allclose(slide[1, 1], -(0.20 + need - 0.265), atol=1e-6)  # off the y wall, along -G_x
+    assert np.isnan(slide[1, 0]) and np.isnan(slide[0, 1])  # an axis along a wall: no slide moves off it
+    far = wall_offsets(np.array([R_x]), np.array([[0.50, 0.10, 0.1]]), gripper, params, walls,
+                       ExtentParams(wall_reach=0.3))
+    assert far.shape == (1, 2) and np.isnan(far).all()  # 14.5 cm from the x wall the housing clears it
 
 
 def test_a_box_lying_flat_wider_than_the_opening_has_no_grasp_from_above():

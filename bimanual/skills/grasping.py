@@ -114,12 +114,18 @@ class ExtentParams:
         across: Slides of the pads' centre across G_x, horizontal (m): the housing away from a wall.
         wall_reach: A scene box whose nearest vertical face lies within this distance (m) of the
             object's centre adds the directions along that face.
+        fit_walls: Also slide the pads' centre along G_x to where the gripper just clears each
+            near wall the closing axis runs into (``wall_offsets``): an object standing a finger's
+            width from a wall fits between the pads there, and the fixed ``along`` steps miss it.
+        fit_gap: How far (m) beyond ``GraspParams.scene_margin`` the fitted gripper keeps from the wall.
     """
 
     yaws: int = 6
     along: tuple[float, ...] = (0.0, 0.02, -0.02)
     across: tuple[float, ...] = (0.0, 0.015, -0.015)
     wall_reach: float = 0.12
+    fit_walls: bool = True
+    fit_gap: float = 0.002
 
 
 @dc.dataclass(frozen=True)
@@ -491,7 +497,7 @@ def extent_candidates(
     across_W = np.stack([-Gx[:, 1], Gx[:, 0]], axis=1)
     u, w = Gx @ P[:2], across_W @ P[:2]  # (D, N)
     w_mid = 0.5 * (w.min(axis=1) + w.max(axis=1)) if P.shape[1] else np.zeros(len(Gx))
-    along, across = np.asarray(extent.along, dtype=float), np.asarray(extent.across, dtype=float)
+    across = np.asarray(extent.across, dtype=float)
     w_C = w_mid[:, None] + across[None]  # (D, C)
     # The points in the strip the pads sweep at each slide: the object must fit between the pads there.
     strip = np.abs(w[:, None] - w_C[:, :, None]) <= gripper.closing_G[1, 2]  # (D, C, N)
@@ -499,17 +505,85 @@ def extent_candidates(
     fits = (hi - lo < gripper.opening).any(axis=1)
     Gx, across_W, w_C, lo, hi = Gx[fits], across_W[fits], w_C[fits], lo[fits], hi[fits]
     u_mid = np.where(np.isfinite(lo + hi), 0.5 * (lo + hi), 0.5 * (lo.min(axis=1) + hi.max(axis=1))[:, None])
-    u_C = u_mid[:, None] + along[None, :, None]  # (D, A, C)
-    p_WC = np.zeros((len(Gx), len(along), len(across), 3))
-    p_WC[..., :2] = u_C[..., None] * Gx[:, None, None] + w_C[:, None, :, None] * across_W[:, None, None]
-    p_WC[..., 2] = P[2].max() if P.shape[1] else 0.0
     Gx = np.concatenate([Gx, np.zeros((len(Gx), 1))], axis=1)
     a_W = np.array([0.0, 0.0, -1.0]) if approach_W is None else approach_W
     R = _rolled(Gx, _unit(a_W - (Gx @ a_W)[:, None] * Gx), params)  # (D, R, 3, 3); a_W is not horizontal
+    z_top = P[2].max() if P.shape[1] else 0.0
+    along = np.broadcast_to(np.asarray(extent.along, dtype=float), (len(Gx), len(extent.along)))
+    if extent.fit_walls and len(Gx):
+        p_WM = np.zeros((len(Gx), 3))  # the pads' centre over the extent's middle, unslid
+        p_WM[:, :2] = u_mid[:, :1] * Gx[:, :2] + w_C[:, :1] * across_W
+        p_WM[:, 2] = z_top
+        fitted = wall_offsets(R[:, 0], p_WM, gripper, params, obstacles, extent)  # (D, W), NaN: no slide
+        along = np.concatenate([along, fitted], axis=1)
+    u_C = u_mid[:, None] + along[:, :, None]  # (D, A, C)
+    p_WC = np.zeros((*u_C.shape, 3))
+    p_WC[..., :2] = u_C[..., None] * Gx[:, None, None, :2] + w_C[:, None, :, None] * across_W[:, None, None]
+    p_WC[..., 2] = z_top
     p_WG = p_WC[:, :, :, None] - (R @ gripper.pad_center_G)[:, None, None]  # (D, A, C, R, 3)
-    D, A, C, num_rolls = len(Gx), len(along), len(across), R.shape[1]
+    D, A, C, num_rolls = len(Gx), along.shape[1], len(across), R.shape[1]
     R_WG = np.broadcast_to(R[:, None, None], (D, A, C, num_rolls, 3, 3))
-    return R_WG.reshape(D * A, C * num_rolls, 3, 3), p_WG.reshape(D * A, C * num_rolls, 3)
+    keep = np.isfinite(along).reshape(D * A)  # a fitted slide where no wall needs one: no candidate
+    return R_WG.reshape(D * A, C * num_rolls, 3, 3)[keep], p_WG.reshape(D * A, C * num_rolls, 3)[keep]
+
+
+def wall_offsets(
+    R_WG: np.ndarray,
+    p_WC: np.ndarray,
+    gripper: GripperModel,
+    params: GraspParams,
+    obstacles: Sequence[Box],
+    extent: ExtentParams,
+) -> np.ndarray:
+    """Returns, per closing axis and near wall, the slide along G_x that puts the gripper just
+    clear of the wall, shape (D, W); NaN where the gripper clears that wall already, where the
+    axis runs along the wall, or where the slide would leave the pads' centre beyond the pads.
+
+    The gripper's extent toward a wall (its support in the wall's normal) comes from its boxes
+    swept back along the approach; the slide moves the pads' centre away from the wall along
+    G_x until that extent ends ``scene_margin + fit_gap`` before the wall's face.
+
+    Args:
+        R_WG: One rotation per closing axis, shape (D, 3, 3).
+        p_WC: The pads' centre per axis before the slide, shape (D, 3).
+        gripper: The gripper model.
+        params: The margin, the approach distance.
+        obstacles: Scene boxes (those within ``extent.wall_reach`` whose nearest face is vertical count).
+        extent: The settings.
+    """
+    faces = _wall_faces(p_WC.mean(axis=0), obstacles, extent.wall_reach)
+    if len(faces) == 0:
+        return np.zeros((len(R_WG), 0))
+    normal, p_WF = faces[:, :3], faces[:, 3:]  # outward unit normals and a point on each face
+    boxes = gripper.swept(params.approach_distance)  # (B, 2, 3)
+    centre, half = boxes.mean(axis=1), 0.5 * (boxes[:, 1] - boxes[:, 0])
+    corners = (centre[:, None] + half[:, None] * _unit_corners()[None]).reshape(-1, 3) - gripper.pad_center_G
+    reach = np.einsum("dij,cj,wi->dwc", R_WG, corners, -normal).max(axis=2)  # (D, W): toward each wall
+    clear = np.einsum("dwi,wi->dw", p_WC[:, None] - p_WF[None], normal) - reach  # the gap left now
+    need = params.scene_margin + extent.fit_gap - clear
+    along = R_WG[:, :, 0] @ normal.T  # (D, W): how much a slide along G_x moves off each wall
+    with np.errstate(divide="ignore", invalid="ignore"):
+        slide = need / along
+    useless = (need <= 0.0) | (np.abs(along) < 0.3) | (np.abs(slide) > 0.5 * gripper.opening)
+    return np.where(useless, np.nan, slide)
+
+
+def _wall_faces(p_WC: np.ndarray, obstacles: Sequence[Box], reach: float) -> np.ndarray:
+    """Returns the nearest face of each box within ``reach`` of p_WC whose nearest face is
+    vertical, as [outward unit normal, a point on the face], shape (W, 6)."""
+    if not obstacles:
+        return np.zeros((0, 6))
+    R_WB = np.array([box.X_WB.rotation().matrix() for box in obstacles])  # (O, 3, 3)
+    p_WB = np.array([box.X_WB.translation() for box in obstacles])
+    half = 0.5 * np.array([box.size for box in obstacles])
+    local = np.einsum("oji,oj->oi", R_WB, p_WC - p_WB)
+    gap = np.abs(local) - half
+    nearest = np.argmax(gap, axis=1)
+    rows = np.arange(len(obstacles))
+    normal = R_WB[rows, :, nearest] * np.sign(local[rows, nearest])[:, None]
+    near = (np.linalg.norm(np.maximum(gap, 0.0), axis=1) <= reach) & (np.abs(normal[:, 2]) < 0.5)
+    p_WF = p_WB + normal * half[rows, nearest][:, None]
+    return np.concatenate([normal, p_WF], axis=1)[near]
 
 
 def extent_axes(p_WT: np.ndarray, obstacles: Sequence[Box], extent: ExtentParams) -> np.ndarray:
