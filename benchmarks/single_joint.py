@@ -1,10 +1,11 @@
 """Summary of ``single_joint`` trials (and any other design's, for comparison) from compare folders.
 
 Reads every trial file of one or more ``compare``/``benchmark --out`` folders and prints JSON, per
-(design, task): success, contacts, makespans, the joint moves (together or one arm), and for
-``single_joint`` the planning time per swap (median, p95, max; failed plans included), how often a
-goal was moved, the solves per path, the validated and the executed minimum distances, the largest
-tracking error and whether every executed swap kept its bound (``designs/single_joint/executed``),
+(design, task): success, contacts, makespans, the joint moves (together, taking turns within the
+move, or one arm), and for ``single_joint`` the planning time per swap (median, p95, max; failed
+plans included), how often a goal was moved, which attempt gave each path (the nominal goal, a goal
+with more room, the arms taking turns), the solves per path, the validated and the executed minimum
+distances, the largest tracking error and whether every executed swap kept its bound (``designs/single_joint/executed``),
 the swaps taken though SNOPT did not report them solved, and the held objects' boxes (longest side).
 
     .venv/bin/python benchmarks/single_joint.py DIR [DIR ...] [--json benchmarks/results/single_joint.json]
@@ -40,6 +41,8 @@ def joint_space_summary(trials: list[dict]) -> dict:
         "planning_s": _percentiles(planning),
         "goal_search_s": _percentiles([p["joint_space"]["goal_s"] for p in swaps]),
         "moved_goal": sum(p["joint_space"]["moved_goal"] for p in swaps),
+        "attempts": dict(sorted(Counter(p["joint_space"].get("attempt", "nominal") for p in swaps).items())),
+        "turns": sum(bool(p["joint_space"].get("turn_order")) for p in swaps),
         "solves_per_path": dict(sorted(Counter(p["joint_space"]["rounds"] for p in swaps).items())),
         "taken_though_snopt_did_not_solve": sum(p["joint_space"].get("solver_success") is False for p in swaps),
         "held_object_box_m": _percentiles([max(size) for p in swaps for size in p["joint_space"].get("held_m", {}).values()]),
@@ -52,6 +55,11 @@ def joint_space_summary(trials: list[dict]) -> dict:
         "smallest_margin_over_bound_m": min((round(e["min_distance_m"] - e["bound_m"], 4) for e in executed),
                                             default=None),
     }
+
+
+def _turns(plan: dict) -> bool:
+    """True if a joint move's arms took turns within it (``joint_space.plan_turns``)."""
+    return bool(plan.get("joint_space", {}).get("turn_order"))
 
 
 def cell_summary(trials: list[dict]) -> dict:
@@ -69,7 +77,8 @@ def cell_summary(trials: list[dict]) -> dict:
         "makespan_s": _percentiles(makespans),
         "objects_delivered": sum(t["objects_delivered"] for t in trials),
         "objects_total": sum(t["objects_total"] for t in trials),
-        "together_moves": sum(len(p.get("moving", [])) > 1 for p in plans),
+        "together_moves": sum(len(p.get("moving", [])) > 1 and not _turns(p) for p in plans),
+        "turn_moves": sum(_turns(p) for p in plans),
         "one_arm_moves": sum(len(p.get("moving", [])) == 1 for p in plans),
         "wall_time_s": _percentiles([t["wall_time_s"] for t in trials]),
     }

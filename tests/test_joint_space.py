@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import dataclasses as dc
+
 import numpy as np
 import pytest
 from pydrake.math import RigidTransform
@@ -192,3 +194,62 @@ def test_a_model_made_with_a_held_radius_starts_with_a_ball_in_each_gripper():
     model = BimanualModel(scenario, held_radius_m=0.05, p_GC=(0.0, 0.1, 0.0))
     assert model.held == {arm: HeldObject.sphere((0.0, 0.1, 0.0), 0.05) for arm in model.arms}
     assert len(model.checker.GetAllAddedCollisionShapes()[BimanualModel.HELD_GROUP]) == 2
+
+
+def test_joined_paths_keep_each_shape_one_after_the_other():
+    from bimanual.planning.joint_space import join_paths
+
+    first, second = _rest_to_rest(np.zeros(2), np.ones(2), 1.0), _rest_to_rest(np.ones(2), np.array([2.0, 1.0]), 2.0)
+    joined = join_paths(first, second)
+    assert joined.end_time() == pytest.approx(3.0)
+    for t in (0.0, 0.3, 1.0):
+        np.testing.assert_allclose(joined.value(t), first.value(t), atol=1e-12)
+    for t in (1.5, 2.2, 3.0):
+        np.testing.assert_allclose(joined.value(t), second.value(t - 1.0), atol=1e-12)
+    np.testing.assert_allclose(joined.EvalDerivative(1.0, 1), 0.0, atol=1e-12)  # at rest where they meet
+
+
+def test_a_swap_no_together_path_solves_takes_another_goal_then_turns(side_by_side, monkeypatch):
+    import bimanual.planning.joint_space as joint_space
+
+    calls = []
+    plan_both = joint_space._plan_both
+
+    def together_fails(model, q_start, q_goal, params, still=()):  # a path moving both arms at once never keeps the margin
+        calls.append(still)
+        path = plan_both(model, q_start, q_goal, params, still)
+        return path if still else dc.replace(path, solved=False)
+
+    monkeypatch.setattr(joint_space, "_plan_both", together_fails)
+    q0 = side_by_side.plant.GetDefaultPositions()
+    q_arms = side_by_side.arm_q(q0)
+    step = np.array([0.2, 0.1, 0.0, 0.1, 0.0, 0.0, 0.2])
+    q1 = side_by_side.full_q({arm: q + step for arm, q in q_arms.items()}, q0)
+    params = JointSpaceParams(goal_tries=1)
+    plan = joint_space.plan_swap(side_by_side, q0, q1, params, np.random.default_rng(0))
+    assert plan.solved and plan.attempt == "turns" and plan.turn_order == tuple(side_by_side.arms)
+    assert calls[:2] == [(), ()]  # the nominal goal, then a goal with more room, both arms at once
+    trajectory = plan.path.trajectory
+    np.testing.assert_allclose(trajectory.value(trajectory.end_time()).ravel(), plan.q_goal, atol=1e-6)
+    first, second = (side_by_side.arm_indices(arm) for arm in plan.turn_order)
+    times = np.linspace(0.0, trajectory.end_time(), 200)
+    moving = np.abs(np.array([trajectory.EvalDerivative(t, 1).ravel() for t in times])) > 1e-9
+    assert moving[:, first].any() and moving[:, second].any()
+    assert not np.any(moving[:, first].any(axis=1) & moving[:, second].any(axis=1))  # one arm at a time
+    assert validate(side_by_side, trajectory, params.validate_step_rad) >= params.margin_m - params.tolerance_m
+    alone = joint_space.plan_swap(side_by_side, q0, q1, dc.replace(params, turns=False), np.random.default_rng(0))
+    assert not alone.solved and alone.attempt == "retry_goal" and alone.turn_order == ()
+
+
+def test_a_goal_an_arm_s_own_ik_missed_is_searched_around_its_pose(side_by_side):
+    from bimanual.planning.joint_space import plan_swap
+
+    q0 = side_by_side.plant.GetDefaultPositions()
+    q_arms = side_by_side.arm_q(q0)
+    q_far = side_by_side.full_q({"left": q_arms["left"] + np.array([0.3, 0.1, 0.0, 0.1, 0.0, 0.0, 0.2])}, q0)
+    X_missed = side_by_side.gripper_poses(q_far)["left"]
+    params = JointSpaceParams(goal_lower=(-0.02,) * 3, goal_upper=(0.02,) * 3)
+    plan = plan_swap(side_by_side, q0, q0, params, np.random.default_rng(0), missed={"left": X_missed})
+    assert plan.moved_goal and plan.solved  # the nominal joints (the IK's best: here the start) are not the goal
+    offset = side_by_side.gripper_poses(plan.q_goal)["left"].translation() - X_missed.translation()
+    assert np.all(np.abs(offset) <= 0.02 + 1e-4)

@@ -31,7 +31,7 @@ import time
 
 import numpy as np
 from pydrake.geometry import Box, Sphere
-from pydrake.math import RigidTransform
+from pydrake.math import BsplineBasis, RigidTransform
 from pydrake.multibody.inverse_kinematics import (
     AngleBetweenVectorsConstraint,
     InverseKinematics,
@@ -63,6 +63,11 @@ class JointSpaceParams:
         collision_samples: Where along the path (evenly in the path parameter) the distance is bound
             first: enough that validation seldom finds a dip between them, since every re-solve
             costs more than the samples (``benchmarks/joint_planning.py --collision-samples``).
+        sample_spacing: How the ``collision_samples`` spread along the path parameter: "even", or
+            "ends" (s = (1 - cos(pi u)) / 2 for even u: denser near the ends, where the arms start and
+            end closest).
+        free_dips: Whether the first solve also bounds the distance where the shortest path without
+            it breaks the margin (``_dips`` of its validation): that is where the arms come close.
         refine_rounds: The most re-solves with the constraint added where validation finds it broken.
         tolerance_m: A path is accepted when its validated distance is at least ``margin_m`` minus this (m).
         max_acceleration: Joint acceleration bound (rad/s^2): the iiwa models carry no acceleration limit.
@@ -82,12 +87,19 @@ class JointSpaceParams:
             tried once more, from the straight line, when the first plan fails.
         goal_lower, goal_upper: The goal box around a gripper's nominal position, in world axes,
             searched when the nominal goal has the arms too close (m).
+        retry_goal_room_m: When no path reaches the goal (or no goal is found), another goal is
+            searched in the same box with twice the tries, keeping ``margin_m`` plus this between
+            the bodies: more room at the end leaves the path more room (m).
+        turns: When no path moves both arms at once, whether the arms may take turns within the
+            swap (one arm moves to its goal while the other holds still, then the other).
     """
 
     margin_m: float = 0.02
     influence_m: float = 0.05
     control_points: int = 6
     collision_samples: int = 24
+    sample_spacing: str = "even"
+    free_dips: bool = False
     refine_rounds: int = 4
     tolerance_m: float = 0.005
     max_acceleration: float = 4.0
@@ -102,8 +114,12 @@ class JointSpaceParams:
     fallback_collision_samples: int = 40
     goal_lower: tuple[float, float, float] = (-0.12, -0.15, 0.0)
     goal_upper: tuple[float, float, float] = (0.12, 0.15, 0.15)
+    retry_goal_room_m: float = 0.03
+    turns: bool = True
 
     def __post_init__(self):
+        if self.sample_spacing not in ("even", "ends"):
+            raise ValueError(f"JointSpaceParams: sample_spacing must be 'even' or 'ends', got {self.sample_spacing!r}")
         if not 0.0 < self.velocity_scale <= 1.0:
             raise ValueError(f"JointSpaceParams: velocity_scale must be in (0, 1], got {self.velocity_scale}")
 
@@ -407,8 +423,11 @@ class SwapPlan:
         path: The planned path (None when no goal was found).
         q_goal: Every plant position at the end (None when no goal was found).
         moved_goal: Whether the nominal goal had the arms too close and a goal in the region was searched.
-        goal_s: The wall time of the goal search (s).
+        goal_s: The wall time of the goal searches (s).
         compute_s: The wall time of the whole plan (s).
+        attempt: Which of ``plan_swap``'s attempts gave it: "nominal" (the nominal goal, or one
+            searched near it), "retry_goal" (a goal with more room) or "turns".
+        turn_order: With turns, the arms in the order they move; otherwise empty (both at once).
     """
 
     path: JointSpacePath | None
@@ -416,6 +435,8 @@ class SwapPlan:
     moved_goal: bool
     goal_s: float
     compute_s: float
+    attempt: str = "nominal"
+    turn_order: tuple[str, ...] = ()
 
     @property
     def solved(self) -> bool:
@@ -424,9 +445,13 @@ class SwapPlan:
 
 
 def plan_swap(model: BimanualModel, q_start: np.ndarray, q_nominal: np.ndarray, params: JointSpaceParams,
-              rng: np.random.Generator) -> SwapPlan:
+              rng: np.random.Generator, missed: dict[str, RigidTransform] | None = None) -> SwapPlan:
     """Plans both arms from ``q_start`` to their nominal goal joints, or, where those put the arms
     closer than the margin, to joints with each gripper in a box around its nominal pose.
+
+    A swap is not lost to one plan: when no path keeps the margin (or no goal does), it searches
+    another goal with more room (``retry_goal_room_m``) and plans to it, and then, with
+    ``params.turns``, lets the arms take turns within the swap (``plan_turns``).
 
     Args:
         model: The planning model.
@@ -435,37 +460,117 @@ def plan_swap(model: BimanualModel, q_start: np.ndarray, q_nominal: np.ndarray, 
             alone, blind to the other arm).
         params: The planner's settings.
         rng: The goal search's random restarts come from it.
+        missed: {arm: its goal pose} for the arms whose own inverse kinematics missed it (their
+            nominal joints its best attempt): the goal is searched, their boxes around these poses.
 
     Returns:
-        The plan.
+        The plan (the last attempt's when none solved).
     """
     started = time.perf_counter()
-    q_goal, moved = q_nominal, model.distance(q_nominal) < params.margin_m
+    missed = missed or {}
+    q_goal, moved = q_nominal, bool(missed) or model.distance(q_nominal) < params.margin_m
     if moved:
-        X_WG = model.gripper_poses(q_nominal)
-        goals = {arm: GoalRegion(X_WG[arm], params.goal_lower, params.goal_upper) for arm in model.arms}
-        q_goal = goal_configuration(model, goals, q_nominal, params, rng, guesses=(q_start,))
+        q_goal = _search_goal(model, q_start, q_nominal, params, rng, missed)
     goal_s = time.perf_counter() - started
-    path = None
-    if q_goal is not None:
-        path = plan_joint_space(model, q_start, q_goal, params)
-        if not path.solved:
-            finer = dc.replace(params, control_points=params.fallback_control_points,
-                               collision_samples=params.fallback_collision_samples)
-            path = plan_joint_space(model, q_start, q_goal, finer)
-    return SwapPlan(path, q_goal, moved, goal_s, time.perf_counter() - started)
+    path = _plan_both(model, q_start, q_goal, params) if q_goal is not None else None
+    plan = SwapPlan(path, q_goal, moved, goal_s, time.perf_counter() - started)
+    if plan.solved:
+        return plan
+    searched = time.perf_counter()
+    roomy = dc.replace(params, margin_m=params.margin_m + params.retry_goal_room_m, goal_tries=2 * params.goal_tries)
+    q_roomy = _search_goal(model, q_start, q_nominal, roomy, rng, missed)
+    goal_s += time.perf_counter() - searched
+    if q_roomy is not None:
+        q_goal, path = q_roomy, _plan_both(model, q_start, q_roomy, params)
+        plan = SwapPlan(path, q_goal, True, goal_s, time.perf_counter() - started, "retry_goal")
+        if plan.solved:
+            return plan
+    if params.turns and q_goal is not None:
+        order, path = plan_turns(model, q_start, q_goal, params)
+        plan = SwapPlan(path, q_goal, plan.moved_goal, goal_s, time.perf_counter() - started, "turns", order)
+    return plan
+
+
+def _search_goal(model: BimanualModel, q_start: np.ndarray, q_nominal: np.ndarray, params: JointSpaceParams,
+                 rng: np.random.Generator, missed: dict[str, RigidTransform]) -> np.ndarray | None:
+    """Returns goal joints with each gripper in the box around its nominal pose, or its ``missed`` pose
+    (``goal_configuration``)."""
+    X_WG = {**model.gripper_poses(q_nominal), **missed}
+    goals = {arm: GoalRegion(X_WG[arm], params.goal_lower, params.goal_upper) for arm in model.arms}
+    return goal_configuration(model, goals, q_nominal, params, rng, guesses=(q_start,))
+
+
+def _plan_both(model: BimanualModel, q_start: np.ndarray, q_goal: np.ndarray, params: JointSpaceParams,
+               still: tuple[str, ...] = ()) -> JointSpacePath:
+    """Plans a path (``plan_joint_space``), and once more on the finer spline and denser bound when it fails."""
+    path = plan_joint_space(model, q_start, q_goal, params, still=still)
+    if not path.solved:
+        finer = dc.replace(params, control_points=params.fallback_control_points,
+                           collision_samples=params.fallback_collision_samples)
+        path = plan_joint_space(model, q_start, q_goal, finer, still=still)
+    return path
+
+
+def plan_turns(model: BimanualModel, q_start: np.ndarray, q_goal: np.ndarray, params: JointSpaceParams
+               ) -> tuple[tuple[str, ...], JointSpacePath | None]:
+    """Plans the arms taking turns: one arm to its goal joints while the other holds still, then the
+    other; each order of the arms in turn, the first whose two paths both keep the margin.
+
+    Args:
+        model: The planning model.
+        q_start, q_goal: Every plant position at the ends (at rest there).
+        params: The planner's settings.
+
+    Returns:
+        (the arms in the order they move, the two paths joined into one, or the last failed leg),
+        or ((), None) when no arm moves or the halfway joints break the margin in every order.
+    """
+    moving = [arm for arm in model.arms if np.abs(q_start[model.arm_indices(arm)] - q_goal[model.arm_indices(arm)]).max() > 1e-6]
+    best: tuple[tuple[str, ...], JointSpacePath | None] = ((), None)
+    for order in ([moving, moving[::-1]] if len(moving) == 2 else []):
+        first, second = order
+        q_half = q_start.copy()
+        q_half[model.arm_indices(first)] = q_goal[model.arm_indices(first)]
+        if model.distance(q_half) < params.margin_m - params.tolerance_m:
+            continue
+        legs = []
+        for q_a, q_b, still in ((q_start, q_half, (second,)), (q_half, q_goal, (first,))):
+            legs.append(_plan_both(model, q_a, q_b, params, still=still))
+            if not legs[-1].solved:
+                break
+        if all(leg.solved for leg in legs) and len(legs) == 2:
+            joined = JointSpacePath(join_paths(legs[0].trajectory, legs[1].trajectory), True,
+                                    min(leg.min_distance_m for leg in legs), sum(leg.compute_s for leg in legs),
+                                    sum(leg.rounds for leg in legs), all(leg.solver_success for leg in legs))
+            return tuple(order), joined
+        best = (tuple(order), legs[-1])
+    return best
+
+
+def join_paths(first: BsplineTrajectory, second: BsplineTrajectory) -> BsplineTrajectory:
+    """Returns ``second`` after ``first`` as one B-spline (both of one order, clamped, and ``second``
+    starting where ``first`` ends): the knots meet with full multiplicity, so each keeps its shape."""
+    order = first.basis().order()
+    if second.basis().order() != order:
+        raise ValueError(f"join_paths: orders {order} and {second.basis().order()} differ")
+    t1 = first.end_time()
+    knots = list(first.basis().knots()) + [t1 + k - second.start_time() for k in second.basis().knots()[order:]]
+    return BsplineTrajectory(BsplineBasis(order, knots), list(first.control_points()) + list(second.control_points()))
 
 
 def _trajectory_program(model: BimanualModel, q_start: np.ndarray, q_goal: np.ndarray,
-                        params: JointSpaceParams, goals: dict[str, GoalRegion] | None = None
-                        ) -> KinematicTrajectoryOptimization:
+                        params: JointSpaceParams, goals: dict[str, GoalRegion] | None = None,
+                        still: tuple[str, ...] = ()) -> KinematicTrajectoryOptimization:
     """Returns the B-spline program between two rest configurations, without the distance constraint
-    (with ``goals``, the path ends anywhere in them instead of at ``q_goal``)."""
+    (with ``goals``, the path ends anywhere in them instead of at ``q_goal``; the arms in ``still``
+    held at their start)."""
     plant, nq = model.plant, q_start.size
     kto = KinematicTrajectoryOptimization(nq, params.control_points, 4)
     kto.AddDurationCost(1.0)
     kto.AddPathLengthCost(1.0)
     fixed = model.held_fixed()
+    for arm in still:
+        fixed[model.arm_indices(arm)] = True
     kto.AddPositionBounds(np.where(fixed, q_start, plant.GetPositionLowerLimits()),
                           np.where(fixed, q_start, plant.GetPositionUpperLimits()))
     speed = np.where(fixed, 0.0, params.velocity_scale * np.nan_to_num(plant.GetVelocityUpperLimits(), posinf=1.0))
@@ -488,7 +593,7 @@ def _trajectory_program(model: BimanualModel, q_start: np.ndarray, q_goal: np.nd
 
 def plan_joint_space(model: BimanualModel, q_start: np.ndarray, q_goal: np.ndarray, params: JointSpaceParams,
                      guess: BsplineTrajectory | None = None,
-                     goals: dict[str, GoalRegion] | None = None) -> JointSpacePath:
+                     goals: dict[str, GoalRegion] | None = None, still: tuple[str, ...] = ()) -> JointSpacePath:
     """Plans both arms from ``q_start`` to ``q_goal`` (every plant position), whole arms apart.
 
     Args:
@@ -499,6 +604,7 @@ def plan_joint_space(model: BimanualModel, q_start: np.ndarray, q_goal: np.ndarr
             collisions, solved first from the straight line.
         goals: {arm: its goal region}: the path ends anywhere in them (``q_goal`` only the guess of
             its end), which spares a separate inverse kinematics for the goal.
+        still: The arms held at their start joints (``plan_turns``).
 
     Returns:
         The path, validated (``solved`` is False when the margin is still broken after the
@@ -510,8 +616,9 @@ def plan_joint_space(model: BimanualModel, q_start: np.ndarray, q_goal: np.ndarr
         if np.shape(q) != (model.plant.num_positions(),):
             raise ValueError(f"plan_joint_space: {name} has {np.size(q)} positions; the planning model has "
                              f"{model.plant.num_positions()}")
-    kto = _trajectory_program(model, q_start, q_goal, params, goals)
+    kto = _trajectory_program(model, q_start, q_goal, params, goals, still)
     prog = kto.get_mutable_prog()
+    guess_is_free = guess is None
     if guess is None:
         line = [(q_start + (q_goal - q_start) * s).reshape(-1, 1) for s in np.linspace(0.0, 1.0, params.control_points)]
         kto.SetInitialGuess(BsplineTrajectory(kto.basis(), line))
@@ -519,13 +626,17 @@ def plan_joint_space(model: BimanualModel, q_start: np.ndarray, q_goal: np.ndarr
         guess = kto.ReconstructTrajectory(free)
         # The cheap first check: a shortest path that keeps the margin without the distance
         # constraint needs no solve with it (validated densely like every other path).
-        nearest = validate(model, guess, params.validate_step_rad)
+        free_times, free_distances = clearance_profile(model, guess, params.validate_step_rad)
+        nearest = float(free_distances.min())
         if (free.is_success() and goals is None and nearest >= params.margin_m - params.tolerance_m
                 and within_limits(model, guess, q_start, q_goal, params)):
             return JointSpacePath(guess, True, nearest, time.perf_counter() - started, 0, True)
     kto.SetInitialGuess(guess)
     constraint = model.distance_constraint(params)
-    for s in np.linspace(0.0, 1.0, params.collision_samples):
+    samples = list(collision_samples(params))
+    if params.free_dips and guess_is_free:
+        samples += _dips(free_times / guess.end_time(), free_distances, params.margin_m)
+    for s in sorted(set(samples)):
         kto.AddPathPositionConstraint(constraint, s)
     rounds, ok, nearest, options = 0, False, -np.inf, _snopt_options(params)
     while rounds <= params.refine_rounds:
@@ -546,6 +657,12 @@ def plan_joint_space(model: BimanualModel, q_start: np.ndarray, q_goal: np.ndarr
             kto.AddPathPositionConstraint(constraint, s)
         kto.SetInitialGuess(trajectory)
     return JointSpacePath(trajectory, ok, nearest, time.perf_counter() - started, rounds, result.is_success())
+
+
+def collision_samples(params: JointSpaceParams) -> np.ndarray:
+    """Returns where along the path parameter (in [0, 1]) the first solve bounds the distance."""
+    u = np.linspace(0.0, 1.0, params.collision_samples)
+    return u if params.sample_spacing == "even" else 0.5 * (1.0 - np.cos(np.pi * u))
 
 
 def _snopt_options(params: JointSpaceParams) -> SolverOptions:

@@ -131,6 +131,7 @@ def joint_space_notes(controller: SingleJointController) -> dict:
         "failed_plans": controller.scheduler.failed,
         "planning_s": planning,
         "planning_s_median": float(np.median(planning)) if planning else None,
+        "turns": sum(bool(p["joint_space"]["turn_order"]) for p in plans),
         "validated_min_distance_m": min((p["joint_space"]["min_distance_m"] for p in plans), default=None),
         "executed_min_distance_m": min((e["min_distance_m"] for e in executed), default=None),
         "max_tracking_error_m": max((max(e["tracking_error_m"].values(), default=0.0) for e in executed), default=None),

@@ -6,6 +6,10 @@ and started: each arm's end pose (the drop-off spot, the survey pose, the park p
 stands) becomes its own inverse kinematics from its measured joints, and ``plan_swap`` plans both
 arms' 14 joints to those goals (moving the goals within a box where they bring the arms too close)
 with the whole arms, the grippers and, on a holding gripper, its object's box (``holding``) kept apart.
+An end pose an arm's own inverse kinematics misses is searched for in joint space around it; a
+failed path is planned again to a goal with more room, then with the arms taking turns within the
+move (``plan_swap``; each plan records which attempt it took). A path on which a gripper holds an
+object is planned slower and gentler (``SingleJointParams.planning``).
 """
 
 from __future__ import annotations
@@ -14,6 +18,7 @@ import dataclasses as dc
 from typing import Callable
 
 import numpy as np
+from pydrake.math import RigidTransform
 from pydrake.systems.framework import Context
 
 from bimanual.designs.single.layout import Layout
@@ -83,22 +88,26 @@ class JointSpaceScheduler(JointScheduler):
         """
         starts, ends, openings = self.move_ends(context, memories, t, moves)
         q_now = {arm: self.senses.q(context, arm) for arm in memories}
-        q_end = {}
+        q_end, missed = {}, {}
         with self._log.plan_watch:
             for arm in memories:
                 if max(pose_distance(starts[arm], ends[arm])) < 1e-3:
                     q_end[arm] = q_now[arm]
                     continue
                 reach = check_reachable(self.senses.plants[arm], ends[arm], q_now[arm])
-                if not reach:
-                    self._log.fail("unreachable")
-                    self._planning_error = JointPlanningError(f"{arm}: {reach.describe()}")
-                    return None
                 q_end[arm] = reach.q
+                if not reach:  # the goal search looks around the pose, both arms' joints at once
+                    missed[arm] = self._model_pose(arm, ends[arm], reach.q)
             model = self.model
             model.hold({arm: self._held_object(memories[arm]) for arm in memories if openings[arm] == WSG_CLOSED})
-            params = start_margin(self.joint_params.joint, model.distance(model.full_q(q_now)))
-            swap = plan_swap(model, model.full_q(q_now), model.full_q(q_end), params, self._rng)
+            planning = self.joint_params.planning(holding=bool(model.held))
+            params = start_margin(planning, model.distance(model.full_q(q_now)))
+            swap = plan_swap(model, model.full_q(q_now), model.full_q(q_end), params, self._rng, missed)
+        if not swap.solved and missed and swap.q_goal is None:
+            self._log.fail("unreachable")
+            self._planning_error = JointPlanningError("; ".join(
+                f"{arm}: no joints near {np.round(X.translation(), 3).tolist()} keep the margin" for arm, X in missed.items()))
+            return None
         if not swap.solved:
             self._log.fail("planning failed")  # no path within the joints' reach keeps the margin
             found = "no goal keeps the margin" if swap.path is None else (
@@ -109,6 +118,11 @@ class JointSpaceScheduler(JointScheduler):
                                 "goal_distance_m": round(model.distance(model.full_q(q_end)), 4)})
             return None
         return PlannedSwap(swap, model, openings, params.margin_m)
+
+    def _model_pose(self, arm: str, X_WG: RigidTransform, q_arm: np.ndarray) -> RigidTransform:
+        """Returns the planning model's gripper body pose where the controller's gripper frame is at ``X_WG``."""
+        X_WGm = self.model.gripper_poses(self.model.full_q({arm: q_arm}))[arm]
+        return X_WG @ self._forward[arm](q_arm).inverse() @ X_WGm
 
     def _check(self, context: Context, planned: PlannedSwap, t: float):
         """No prediction: the path is validated along the whole arms when it is planned."""
@@ -152,7 +166,7 @@ def swap_record(swap: SwapPlan) -> dict:
     """Returns what a trial's notes keep of one joint-space plan."""
     path = swap.path
     return {"solved": swap.solved, "planning_s": round(swap.compute_s, 4), "goal_s": round(swap.goal_s, 4),
-            "moved_goal": swap.moved_goal,
+            "moved_goal": swap.moved_goal, "attempt": swap.attempt, "turn_order": list(swap.turn_order),
             "min_distance_m": None if path is None else round(path.min_distance_m, 4),
             "duration_s": None if path is None else round(path.duration_s, 3),
             "rounds": None if path is None else path.rounds,
