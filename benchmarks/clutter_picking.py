@@ -5,7 +5,8 @@ Each trial lays ``shared_bin``'s six objects in the left arm's half of the sourc
 them, and else lies on the objects of the floor layer, so the pile is at most two deep and starts
 at rest. The geofenced design runs it: the left arm clears the pile with the shared bin-picking
 skill; the right arm's half is empty and it parks.
-Prints JSON: per trial the picks attempted (searches that chose a grasp), the carries that left
+Prints JSON: per trial the picks attempted (searches that chose a grasp), the grips that closed on
+nothing or slipped (as the skill's trace records them), the carries that left
 the bin, deliveries, drops, arm contacts, the objects left behind and the skill's decision trace;
 and the totals. Each trial's line also goes
 to stderr as it finishes.
@@ -126,8 +127,10 @@ def clutter_trial(seed: int, wall_time_factor: float | None = WALL_TIME_FACTOR) 
     result = run_trial("geofenced", "shared_bin", seed, spawn=spawn, wall_time_factor=wall_time_factor)
     details = result.details
     picks = [d for d in details.get("picking", []) if d["outcome"] == "grasp"]
+    grips_failed = [d for d in details.get("picking", []) if d["outcome"] in ("grip failed", "spot given up")]
     left_behind = [n for n in spawn.destinations if n not in details["delivered"] and n not in details["exempt"]]
     return {"seed": seed, "success": result.success, "failure": result.failure, "picks_attempted": len(picks),
+            "grips_failed": len(grips_failed),
             "carried": details.get("carried", 0), "delivered": result.objects_delivered,
             "drops": details.get("drops", []), "objects_left": left_behind, "exempt": details["exempt"],
             "sim_time_s": result.sim_time_s, "wall_time_s": result.wall_time_s,
@@ -144,6 +147,7 @@ def summarize(trials: list[dict]) -> dict:
         "benchmark": "clutter_picking", "trials": len(trials), "seeds": [t["seed"] for t in trials],
         "picks_attempted": attempted, "objects_delivered": delivered,
         "pick_success_rate": round(delivered / attempted, 3) if attempted else None,
+        "grips_failed": sum(t.get("grips_failed", 0) for t in trials),
         "carried": sum(t["carried"] for t in trials), "drops": sum(len(t["drops"]) for t in trials),
         "objects_left_behind": sum(len(t["objects_left"]) for t in trials),
         "trials_cleared": sum(not t["objects_left"] for t in trials),

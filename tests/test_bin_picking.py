@@ -68,8 +68,10 @@ def test_a_spot_is_given_up_after_max_attempts_and_then_nothing_is_left():
     p = picker(max_attempts=2)
     state, spot = PickState(), np.array([0.0, 0.0, 0.03])
     for attempt in (1, 2):
-        state, attempts, gave_up = p.failed_grasp(state, RigidTransform(spot), spot)
+        state, attempts, gave_up = p.failed_grasp(state, RigidTransform(spot), spot, t=float(attempt))
         assert attempts == attempt and gave_up == (attempt == 2)
+    assert [(d["t"], d["outcome"], d["tried"][0][1]) for d in p.trace_records()] == \
+        [(1.0, "grip failed", "attempt 1 near this spot"), (2.0, "spot given up", "attempt 2 near this spot")]
     assert len(state.given_up) == 1 and not p.takeable(cloud, state).any()
     choice = p.choose(cloud, None, np.zeros(7), RigidTransform(), 1.0, state)
     assert choice.nothing_left and "but the 1 it gave up on" in choice.why

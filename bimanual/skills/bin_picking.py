@@ -126,7 +126,9 @@ class Decision:
         arm: Which arm.
         objects: How many objects it saw that it may take.
         tried: Per object tried, in order: its top point (m) and the outcome ("grasp" or why not).
-        outcome: "grasp", "nothing left", "no grasp" or "gave up" (on the objects tried).
+        outcome: "grasp", "nothing left", "no grasp" or "gave up" (on the objects tried); for a grip
+            that closed on nothing or slipped (``BinPicker.failed_grasp``), "grip failed" or "spot
+            given up" (``tried`` then holds the pads' centre and the attempt near it).
         grasp_at: The chosen grasp's position (m), or None.
         cost: The chosen grasp's cost, or None.
         searches: Fruitless searches in a row after this one.
@@ -335,13 +337,16 @@ class BinPicker:
                 return X_WG, ""
         return None, f"none of the {len(order)} cheapest grasps is reachable"
 
-    def failed_grasp(self, state: PickState, X_WG: RigidTransform, p_WC: np.ndarray) -> tuple[PickState, int, bool]:
-        """Counts a grip that closed on nothing or slipped.
+    def failed_grasp(self, state: PickState, X_WG: RigidTransform, p_WC: np.ndarray,
+                     t: float | None = None) -> tuple[PickState, int, bool]:
+        """Counts a grip that closed on nothing or slipped, and traces it ("grip failed", or
+        "spot given up" after ``max_attempts``, with the pads' centre and the attempt).
 
         Args:
             state: The picking state.
             X_WG: The grasp that failed.
             p_WC: Where its pads closed (the pads' centre).
+            t: Now (s); default: the time of the search that chose the grasp (the trace's last).
 
         Returns:
             (the new state, failed attempts near p_WC, True if the arm gave up on that spot).
@@ -350,10 +355,15 @@ class BinPicker:
         failed = (*state.failed_at, np.asarray(p_WC, dtype=float))
         attempts = int(sum(np.linalg.norm(f - p_WC) <= radius for f in failed))
         state = dc.replace(state, failed_grasps=(*state.failed_grasps, X_WG), failed_at=failed)
-        if attempts < self.params.max_attempts:
-            return state, attempts, False
-        return dc.replace(state, failed_at=tuple(f for f in failed if np.linalg.norm(f - p_WC) > radius),
-                          given_up=(*state.given_up, np.asarray(p_WC, dtype=float))), attempts, True
+        gave_up = attempts >= self.params.max_attempts
+        if gave_up:
+            state = dc.replace(state, failed_at=tuple(f for f in failed if np.linalg.norm(f - p_WC) > radius),
+                               given_up=(*state.given_up, np.asarray(p_WC, dtype=float)))
+        t = t if t is not None else (self.trace[-1].t if self.trace else 0.0)
+        at = tuple(np.round(np.asarray(p_WC, dtype=float), 3).tolist())
+        self._record(t, 0, ((at, f"attempt {attempts} near this spot"),), "spot given up" if gave_up else "grip failed",
+                     state, X_WG)
+        return state, attempts, gave_up
 
     def _record(self, t: float, objects: int, tried: tuple, outcome: str, state: PickState,
                 X_WG: RigidTransform | None = None, cost: float | None = None) -> None:
