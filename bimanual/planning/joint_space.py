@@ -17,7 +17,8 @@ both arms' joints at once, 14 iiwa joints in one plant (the grippers' fingers he
 3. ``plan_joint_space``: Drake's ``KinematicTrajectoryOptimization`` (a B-spline in joint space):
    shortest duration and path within the iiwa's position and velocity limits and an acceleration
    bound, first without collisions, then with ``MinimumDistanceLowerBoundConstraint`` at
-   ``collision_samples`` points (none when the first path keeps the margin already); then a
+   ``collision_samples`` points and where the first path breaks the margin (none when it keeps
+   it already); then a
    refinement: the path is validated densely and the constraint added where the validated distance
    dips below the margin, until it holds or ``refine_rounds`` runs out.
 4. ``validate``: the path sampled so that no joint moves more than ``validate_step_rad`` between
@@ -67,7 +68,8 @@ class JointSpaceParams:
             "ends" (s = (1 - cos(pi u)) / 2 for even u: denser near the ends, where the arms start and
             end closest).
         free_dips: Whether the first solve also bounds the distance where the shortest path without
-            it breaks the margin (``_dips`` of its validation): that is where the arms come close.
+            it breaks the margin (``_dips`` of its validation): that is where the arms come close,
+            and fewer paths need a re-solve (``benchmarks/joint_planning.py --free-dips``).
         refine_rounds: The most re-solves with the constraint added where validation finds it broken.
         tolerance_m: A path is accepted when its validated distance is at least ``margin_m`` minus this (m).
         max_acceleration: Joint acceleration bound (rad/s^2): the iiwa models carry no acceleration limit.
@@ -99,7 +101,7 @@ class JointSpaceParams:
     control_points: int = 6
     collision_samples: int = 24
     sample_spacing: str = "even"
-    free_dips: bool = False
+    free_dips: bool = True
     refine_rounds: int = 4
     tolerance_m: float = 0.005
     max_acceleration: float = 4.0
