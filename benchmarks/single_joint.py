@@ -2,8 +2,8 @@
 
 Reads every trial file of one or more ``compare``/``benchmark --out`` folders and prints JSON, per
 (design, task): success, contacts, makespans, the joint moves (together, taking turns within the
-move, or one arm), and for ``single_joint`` the planning time per swap (median, p95, max; failed
-plans included), how often a goal was moved, which attempt gave each path (the nominal goal, a goal
+move, or one arm), and for ``single_joint`` the planning time per swap (wall and CPU: median, p95, max;
+failed plans included), how often a goal was moved, which attempt gave each path (the nominal goal, a goal
 with more room, the arms taking turns), the solves per path, the validated and the executed minimum
 distances, the largest tracking error and whether every executed swap kept its bound (``designs/single_joint/executed``),
 the swaps taken though SNOPT did not report them solved, and the held objects' boxes (longest side).
@@ -39,6 +39,8 @@ def joint_space_summary(trials: list[dict]) -> dict:
         "swaps": len(swaps),
         "failed_plans": len(failed),
         "planning_s": _percentiles(planning),
+        "planning_cpu_s": _percentiles([r["planning_cpu_s"] for r in [p["joint_space"] for p in swaps] + failed
+                                        if "planning_cpu_s" in r]),
         "goal_search_s": _percentiles([p["joint_space"]["goal_s"] for p in swaps]),
         "moved_goal": sum(p["joint_space"]["moved_goal"] for p in swaps),
         "attempts": dict(sorted(Counter(p["joint_space"].get("attempt", "nominal") for p in swaps).items())),

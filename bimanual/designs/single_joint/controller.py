@@ -131,6 +131,7 @@ def joint_space_notes(controller: SingleJointController) -> dict:
         "failed_plans": controller.scheduler.failed,
         "planning_s": planning,
         "planning_s_median": float(np.median(planning)) if planning else None,
+        "planning_cpu_s": [p["joint_space"]["planning_cpu_s"] for p in plans] + [f["planning_cpu_s"] for f in controller.scheduler.failed],
         "turns": sum(bool(p["joint_space"]["turn_order"]) for p in plans),
         "validated_min_distance_m": min((p["joint_space"]["min_distance_m"] for p in plans), default=None),
         "executed_min_distance_m": min((e["min_distance_m"] for e in executed), default=None),

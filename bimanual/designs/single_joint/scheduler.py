@@ -15,6 +15,7 @@ object is planned slower and gentler (``SingleJointParams.planning``).
 from __future__ import annotations
 
 import dataclasses as dc
+import time
 from typing import Callable
 
 import numpy as np
@@ -41,12 +42,14 @@ class JointPlanningError(RuntimeError):
 
 @dc.dataclass(frozen=True)
 class PlannedSwap:
-    """A joint move planned in joint space: the plan, the model it was planned with, the openings."""
+    """A joint move planned in joint space: the plan, the model it was planned with, the openings, the
+    margin it kept and the plan's CPU time (s)."""
 
     swap: SwapPlan
     model: BimanualModel
     openings: dict[str, float]
     margin_m: float
+    cpu_s: float
 
 
 class JointSpaceScheduler(JointScheduler):
@@ -102,7 +105,9 @@ class JointSpaceScheduler(JointScheduler):
             model.hold({arm: self._held_object(memories[arm]) for arm in memories if openings[arm] == WSG_CLOSED})
             planning = self.joint_params.planning(holding=bool(model.held))
             params = start_margin(planning, model.distance(model.full_q(q_now)))
+            cpu = time.process_time()
             swap = plan_swap(model, model.full_q(q_now), model.full_q(q_end), params, self._rng, missed)
+            cpu = time.process_time() - cpu
         if not swap.solved and missed and swap.q_goal is None:
             self._log.fail("unreachable")
             self._planning_error = JointPlanningError("; ".join(
@@ -113,11 +118,11 @@ class JointSpaceScheduler(JointScheduler):
             found = "no goal keeps the margin" if swap.path is None else (
                 f"the best path comes {swap.path.min_distance_m:.3f} m close")
             self._planning_error = JointPlanningError(f"joint-space plan failed: {found}")
-            self.failed.append({"kind": "failed", "t_start": round(t, 3), **swap_record(swap),
+            self.failed.append({"kind": "failed", "t_start": round(t, 3), **swap_record(swap, cpu),
                                 "start_distance_m": round(model.distance(model.full_q(q_now)), 4),
                                 "goal_distance_m": round(model.distance(model.full_q(q_end)), 4)})
             return None
-        return PlannedSwap(swap, model, openings, params.margin_m)
+        return PlannedSwap(swap, model, openings, params.margin_m, cpu)
 
     def _model_pose(self, arm: str, X_WG: RigidTransform, q_arm: np.ndarray) -> RigidTransform:
         """Returns the planning model's gripper body pose where the controller's gripper frame is at ``X_WG``."""
@@ -140,7 +145,7 @@ class JointSpaceScheduler(JointScheduler):
         record["modes"] = {arm: mode.value for arm, mode in moves.items()}
         record["together"] = False  # no whole-arm check was needed: the path keeps the arms apart
         record["rejected"] = []
-        record["joint_space"] = {**swap_record(planned.swap), "margin_m": planned.margin_m,
+        record["joint_space"] = {**swap_record(planned.swap, planned.cpu_s), "margin_m": planned.margin_m,
                                  "held_m": {arm: [round(v, 3) for v in held.size] for arm, held in planned.model.held.items()}}
         self._log.plans.append(record)
         self.executed.start(record, planned.model, plans, path.min_distance_m)
@@ -162,10 +167,11 @@ def start_margin(params: JointSpaceParams, start_distance_m: float, floor_m: flo
     return dc.replace(params, margin_m=max(floor_m, min(params.margin_m, start_distance_m - params.tolerance_m)))
 
 
-def swap_record(swap: SwapPlan) -> dict:
-    """Returns what a trial's notes keep of one joint-space plan."""
+def swap_record(swap: SwapPlan, cpu_s: float) -> dict:
+    """Returns what a trial's notes keep of one joint-space plan (``cpu_s``: its CPU time, s)."""
     path = swap.path
-    return {"solved": swap.solved, "planning_s": round(swap.compute_s, 4), "goal_s": round(swap.goal_s, 4),
+    return {"solved": swap.solved, "planning_s": round(swap.compute_s, 4), "planning_cpu_s": round(cpu_s, 4),
+            "goal_s": round(swap.goal_s, 4),
             "moved_goal": swap.moved_goal, "attempt": swap.attempt, "turn_order": list(swap.turn_order),
             "min_distance_m": None if path is None else round(path.min_distance_m, 4),
             "duration_s": None if path is None else round(path.duration_s, 3),
