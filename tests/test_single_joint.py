@@ -204,32 +204,3 @@ def test_the_picker_keeps_the_grasped_object_s_box_in_the_gripper_frame():
     assert box.center_G == pytest.approx((0.0, 0.12, 0.0), abs=1e-9)
     assert box.size == pytest.approx((0.1, 0.14, 0.22), abs=1e-9) and not box.ball
 
-
-def test_a_path_holding_an_object_keeps_the_gentler_bounds(model):
-    from bimanual.planning.joint_space import HeldObject, plan_joint_space, within_limits
-
-    params = SingleJointParams()
-    gentle, free = params.planning(holding=True), params.planning(holding=False)
-    assert free is params.joint and gentle.velocity_scale == params.holding_velocity_scale
-    assert gentle.max_acceleration == params.holding_max_acceleration < free.max_acceleration
-    q0 = model.plant.GetDefaultPositions()
-    q1 = model.full_q({"left": model.arm_q(q0)["left"] + np.array([0.6, 0.2, 0.0, 0.3, 0.0, 0.0, 0.0])}, q0)
-    model.hold({"left": HeldObject.sphere((0.0, 0.1, 0.0), 0.04)})
-    peaks = {}
-    try:
-        for name, settings in (("gentle", gentle), ("free", free)):
-            path = plan_joint_space(model, q0, q1, settings)
-            assert path.solved and within_limits(model, path.trajectory, q0, q1, settings)
-            t = np.linspace(0.0, path.duration_s, 101)
-            qdd = np.array([path.trajectory.EvalDerivative(s, 2).ravel() for s in t])
-            assert np.abs(qdd).max() <= settings.max_acceleration * 1.01
-            p = np.array([model.gripper_poses(path.trajectory.value(s).ravel())["left"].translation() for s in t])
-            peaks[name] = np.linalg.norm(np.diff(p, 2, axis=0), axis=1).max() / (t[1] - t[0]) ** 2
-    finally:
-        model.hold({})
-    assert peaks["gentle"] < 0.6 * peaks["free"]  # the gripper's own acceleration follows the joints'
-
-
-def test_holding_bounds_must_be_positive():
-    with pytest.raises(ValueError, match="holding_velocity_scale must be in \\(0, 1\\]"):
-        SingleJointParams(holding_velocity_scale=1.5)

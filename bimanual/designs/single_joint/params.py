@@ -14,12 +14,6 @@ in the fingers, and goals searched within 6 cm of a drop-off along x and 10 cm a
 long side in both crossing layouts), up to 20 cm higher, so a moved drop-off stays over the bin."""
 
 
-HOLDING_PLANNING = (0.3, 1.0)
-"""(velocity_scale, max_acceleration) of a path on which a gripper holds an object: a third of the
-iiwa's joint speed and 1 rad/s^2. An object the fingers hold away from its centre of mass turns
-about the fingers' axis when the gripper swings fast; a gentler carry gives it less to turn with."""
-
-
 @dc.dataclass(frozen=True)
 class SingleJointParams:
     """Settings of the ``single_joint`` design.
@@ -27,8 +21,6 @@ class SingleJointParams:
     Attributes:
         single: The single controller's settings (its schedule ``together``: no turns).
         joint: The joint-space planner's settings.
-        holding_velocity_scale, holding_max_acceleration: ``joint``'s ``velocity_scale`` and
-            ``max_acceleration`` on a path on which a gripper holds an object (``HOLDING_PLANNING``).
         held_radius_m: The ball at the pads that stands for a held object whose grasp left no points (m).
         held_padding_m: Added on every side of a held object's box (``JointPicker``): it may shift
             in the fingers, and the cloud misses its hidden faces (m).
@@ -38,8 +30,6 @@ class SingleJointParams:
 
     single: SingleParams = SingleParams(schedule="together")
     joint: JointSpaceParams = JOINT_PLANNING
-    holding_velocity_scale: float = HOLDING_PLANNING[0]
-    holding_max_acceleration: float = HOLDING_PLANNING[1]
     held_radius_m: float = 0.05
     held_padding_m: float = 0.01
     record_samples: int = 41
@@ -49,17 +39,7 @@ class SingleJointParams:
         if self.single.schedule != "together":
             raise ValueError(f"SingleJointParams: single.schedule={self.single.schedule!r}; expected 'together' "
                              "(every swap is planned for both arms at once)")
-        if not 0.0 < self.holding_velocity_scale <= 1.0 or self.holding_max_acceleration <= 0.0:
-            raise ValueError(f"SingleJointParams: holding_velocity_scale must be in (0, 1] and holding_max_acceleration "
-                             f"> 0, got {self.holding_velocity_scale} and {self.holding_max_acceleration}")
         if self.held_radius_m < 0.0:
             raise ValueError(f"SingleJointParams: held_radius_m must be >= 0, got {self.held_radius_m}")
         if self.held_padding_m < 0.0:
             raise ValueError(f"SingleJointParams: held_padding_m must be >= 0, got {self.held_padding_m}")
-
-    def planning(self, holding: bool) -> JointSpaceParams:
-        """Returns the planner's settings for a path, gentler when a gripper holds an object."""
-        if not holding:
-            return self.joint
-        return dc.replace(self.joint, velocity_scale=min(self.joint.velocity_scale, self.holding_velocity_scale),
-                          max_acceleration=min(self.joint.max_acceleration, self.holding_max_acceleration))

@@ -8,8 +8,7 @@ arms' 14 joints to those goals (moving the goals within a box where they bring t
 with the whole arms, the grippers and, on a holding gripper, its object's box (``holding``) kept apart.
 An end pose an arm's own inverse kinematics misses is searched for in joint space around it; a
 failed path is planned again to a goal with more room, then with the arms taking turns within the
-move (``plan_swap``; each plan records which attempt it took). A path on which a gripper holds an
-object is planned slower and gentler (``SingleJointParams.planning``).
+move (``plan_swap``; each plan records which attempt it took).
 """
 
 from __future__ import annotations
@@ -103,8 +102,7 @@ class JointSpaceScheduler(JointScheduler):
                     missed[arm] = self._model_pose(arm, ends[arm], reach.q)
             model = self.model
             model.hold({arm: self._held_object(memories[arm]) for arm in memories if openings[arm] == WSG_CLOSED})
-            planning = self.joint_params.planning(holding=bool(model.held))
-            params = start_margin(planning, model.distance(model.full_q(q_now)))
+            params = start_margin(self.joint_params.joint, model.distance(model.full_q(q_now)))
             cpu = time.process_time()
             swap = plan_swap(model, model.full_q(q_now), model.full_q(q_end), params, self._rng, missed)
             cpu = time.process_time() - cpu
