@@ -8,8 +8,12 @@ import pytest
 from pydrake.math import RigidTransform
 
 from bimanual.skills.bin_picking import (BinPicker, PickingParams, PickState, closed_on_object, covered,
-                                         free_first, same_grasp)
-from bimanual.skills.perception import segment_objects
+                                         free_first, same_grasp, seen_whole)
+from bimanual.skills.controller import RegionView
+from bimanual.skills.grasping import _overlaps_in_G, fingers_straddle, open_gripper
+from bimanual.skills.perception import segment_objects, subset
+from bimanual.station.geometry import Box
+from bimanual.station.scenario import Region
 from bimanual.skills.segmentation import CreaseCut
 from bimanual.skills.trajectories import WSG_OPEN
 from tests.test_grasping import _concatenate, box_surface_cloud
@@ -121,3 +125,25 @@ def test_closed_on_object_rejects_empty_and_jammed_fingers():
     assert closed_on_object(np.array([0.05, 0.0]))
     assert not closed_on_object(np.array([0.001, 0.0]))  # closed on nothing
     assert not closed_on_object(np.array([WSG_OPEN + 0.003, 0.0]))  # never closed (a finger on a wall)
+
+
+def test_a_box_rising_above_the_bin_walls_is_grasped_below_its_top_only_when_seen_whole():
+    # A box 25 cm tall stands in a bin whose region ends at its walls' height, 20.5 cm. Cut there,
+    # its top is unseen and the grasp goes 2 cm below the cut: the palm lands inside the box.
+    # Seen whole (``seen_whole``), the grasp holds the box below its real top, the palm above it.
+    size = np.array([0.06, 0.16, 0.25])
+    box = Box(RigidTransform([0.0, 0.0, 0.5 * size[2]]), size)
+    cloud = box_surface_cloud(size, box.X_WB, spacing=0.004)
+    view = RegionView("bin", Region(center=[0.0, 0.0, 0.11], size=[0.39, 0.53, 0.19]), RigidTransform())
+    tall = seen_whole(view, PickingParams().headroom)
+    assert tall.region.size[2] == pytest.approx(0.29) and tall.region.center[2] - 0.5 * tall.region.size[2] == pytest.approx(0.015)
+    grasps = {}
+    for name, v in (("cut", view), ("whole", tall)):
+        top = v.region.center[2] + 0.5 * v.region.size[2]
+        seen = subset(cloud, cloud.xyzs()[2] <= top)
+        choice = picker().choose(seen, None, np.zeros(7), RigidTransform(), 1.0, PickState())
+        grasps[name] = choice.X_WG
+    gripper = open_gripper()
+    assert _overlaps_in_G(grasps["cut"], gripper.boxes_G, box).any()  # the palm or a finger inside the box
+    assert not _overlaps_in_G(grasps["whole"], gripper.boxes_G, box).any()
+    assert fingers_straddle(grasps["whole"], Box(box.X_WB, size - 0.006), open_gripper())

@@ -24,7 +24,7 @@ import numpy as np
 from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.perception import PointCloud
 
-from bimanual.skills.controller import holds_object
+from bimanual.skills.controller import RegionView, holds_object
 from bimanual.skills.grasping import GraspParams, GraspResult, GripperModel, closest_equivalent_grasp, open_gripper, select_grasp
 from bimanual.skills.motion import check_reachable
 from bimanual.skills.perception import subset
@@ -54,6 +54,9 @@ class PickingParams:
         creases: Where touching objects are told apart (``segmentation.CreaseCut``; None, the
             default: by gaps between them alone). The crease cut separates most touching objects
             of a pile but has not yet picked more of them (benchmarks/RESULTS.md, "Segmentation").
+        headroom: How far (m) above its region a bin's cloud reaches (``seen_whole``): an object
+            standing on another rises above the bin's walls, and cut at the walls' height its top
+            is unseen, so a grasp would close inside it.
         grasp: The grasp sampler's settings.
     """
 
@@ -69,6 +72,7 @@ class PickingParams:
     prefer: str | None = None
     cover_radius: float = 0.01
     creases: CreaseCut | None = None
+    headroom: float = 0.1
     grasp: GraspParams = GraspParams()
 
 
@@ -147,6 +151,19 @@ class Decision:
 Reach = Callable[[RigidTransform, np.ndarray, RigidTransform], RigidTransform | None]
 """A design's reach check: (candidate X_WG, joints q now, gripper pose now) -> the pose to execute
 (e.g. the finger-swapped twin or a rolled variant) or None if the arm cannot take it."""
+
+
+def seen_whole(view: RegionView, headroom: float) -> RegionView:
+    """Returns a bin's view with its region reaching ``headroom`` (m) higher, for the cloud it is
+    picked from: objects stacked above the walls are seen whole, tops and all.
+
+    Only the top grows: the walls and floor are removed as before (``perception._off_walls`` keeps
+    no margin from the region's top).
+    """
+    region = view.region
+    center = np.asarray(region.center, dtype=float) + [0.0, 0.0, 0.5 * headroom]
+    size = np.asarray(region.size, dtype=float) + [0.0, 0.0, headroom]
+    return dc.replace(view, region=dc.replace(region, center=center.tolist(), size=size.tolist()))
 
 
 def closed_on_object(wsg_state: np.ndarray, open_margin: float = 0.005) -> bool:

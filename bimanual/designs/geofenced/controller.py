@@ -20,7 +20,7 @@ from bimanual.designs.geofenced.workspace import (ArmWorkspace, arm_workspaces, 
                                                   dead_band_objects, fence_gripper, lean_away)
 from bimanual.planning.geofence import virtual_wall
 from bimanual.skills import state_machine
-from bimanual.skills.bin_picking import BinPicker, default_reach
+from bimanual.skills.bin_picking import BinPicker, default_reach, seen_whole
 from bimanual.skills.controller import CameraView, SensingController, Stopwatch
 from bimanual.skills.grasping import GripperModel, remove_gripper_points
 from bimanual.skills.motion import add_pose_controller
@@ -83,9 +83,9 @@ class GeofencedArmController(SensingController):
         arm's side of its virtual wall, and which of those points are the arm's to take: those
         beyond the dead band, where the housing turned along the fence still fits. Points beyond the
         wall (the other half, the other arm) are left out: no grasp that keeps behind the wall can
-        touch them.
+        touch them. The cloud reaches ``picking.headroom`` above the bin: a stacked object is seen whole.
         """
-        cloud = self.region_cloud(context, self.arm, self.workspace.source)
+        cloud = self.region_cloud(context, self.arm, seen_whole(self.workspace.source, self.params.picking.headroom))
         cloud = remove_gripper_points(cloud, self.X_WG(context, self.arm), self.picker.gripper)
         d = self.workspace.fence.signed_distance(cloud.xyzs().T)
         mine = d > 0.5 * self.params.fence.band
