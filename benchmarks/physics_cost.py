@@ -16,10 +16,14 @@ outcome. The variants:
 ``--time-steps`` and ``--contact-approximations`` run each variant once per plant setting (the
 scenario's ``plant_config`` with ``time_step`` and ``discrete_contact_approximation`` replaced;
 the drivers take the plant's step), so the plant's own settings compare the same way.
+``--diff-ik-periods`` runs each once per differential-IK period (every arm's ``PoseController``
+built with that ``time_step``): a period that is a multiple of the plant's step puts both on the
+same simulator steps.
 
     .venv/bin/python benchmarks/physics_cost.py [--design signaling] [--task handover] [--seed 0]
         [--sim-seconds S] [--variants discrete sim_iiwa_rk3 ...] [--time-steps 0.002 0.004]
-        [--contact-approximations lagged similar sap] [--repeats 1] [--json FILE]
+        [--contact-approximations lagged similar sap] [--diff-ik-periods 0.005 0.006] [--repeats 1]
+        [--json FILE]
 """
 
 import argparse
@@ -59,9 +63,24 @@ def _override_plant(time_step: float | None, approximation: str | None) -> None:
     runner.make_station = with_plant
 
 
+def _override_diff_ik_period(period: float | None) -> None:
+    """Makes every ``PoseController`` built from here on run its differential IK every ``period`` s (None: as built)."""
+    if period is None:
+        return
+    from bimanual.skills.motion import PoseController
+
+    init = PoseController.__init__
+
+    def with_period(self, controller_plant, time_step=0.005, *args, **kwargs):
+        init(self, controller_plant, period, *args, **kwargs)
+
+    PoseController.__init__ = with_period
+
+
 def run_variant(variant: str, design: str, task: str, seed: int, sim_seconds: float | None,
-                time_step: float | None = None, approximation: str | None = None) -> dict:
-    """Runs one trial of one variant in this process (with the plant settings given); returns its figures."""
+                time_step: float | None = None, approximation: str | None = None,
+                diff_ik_period: float | None = None) -> dict:
+    """Runs one trial of one variant in this process (with the plant and IK settings given); returns its figures."""
     from pydrake.systems.analysis import ApplySimulatorConfig, SimulatorConfig
 
     import bimanual.station.builder as station_builder
@@ -70,6 +89,7 @@ def run_variant(variant: str, design: str, task: str, seed: int, sim_seconds: fl
     if variant != "discrete":
         station_builder.add_iiwa_driver = station_builder.add_sim_iiwa_driver
     _override_plant(time_step, approximation)
+    _override_diff_ik_period(diff_ik_period)
     cpu_start = time.process_time()
     trial = build_trial(design, task, seed)
     build_cpu_s = time.process_time() - cpu_start
@@ -86,7 +106,7 @@ def run_variant(variant: str, design: str, task: str, seed: int, sim_seconds: fl
     sim_s = simulator.get_context().get_time()
     plant = station_builder.station_plant(trial.station)
     return {
-        "variant": variant, "time_step": plant.time_step(),
+        "variant": variant, "time_step": plant.time_step(), "diff_ik_period": diff_ik_period,
         "contact_approximation": plant.get_discrete_contact_approximation().name.removeprefix("k").lower(),
         "integrator": type(simulator.get_integrator()).__name__,
         "continuous_states": simulator.get_context().num_continuous_states(),
@@ -99,12 +119,14 @@ def run_variant(variant: str, design: str, task: str, seed: int, sim_seconds: fl
     }
 
 
-def _in_subprocess(variant: str, args: argparse.Namespace, time_step: float | None, approximation: str | None) -> dict:
+def _in_subprocess(variant: str, args: argparse.Namespace, time_step: float | None, approximation: str | None,
+                   diff_ik_period: float | None = None) -> dict:
     """Runs ``run_variant`` in a fresh Python process (no caches warmed by an earlier variant)."""
     command = [sys.executable, __file__, "--one", variant, "--design", args.design, "--task", args.task,
                "--seed", str(args.seed)] + ([] if args.sim_seconds is None else ["--sim-seconds", str(args.sim_seconds)])
     command += ([] if time_step is None else ["--time-steps", str(time_step)]) + (
         [] if approximation is None else ["--contact-approximations", approximation])
+    command += [] if diff_ik_period is None else ["--diff-ik-periods", str(diff_ik_period)]
     done = subprocess.run(command, capture_output=True, text=True, env={**os.environ, "PYTHONPATH": str(ROOT)})
     if done.returncode != 0:
         raise RuntimeError(f"variant {variant} failed: {done.stderr.strip().splitlines()[-1:]}")
@@ -112,8 +134,11 @@ def _in_subprocess(variant: str, args: argparse.Namespace, time_step: float | No
 
 
 def _key(run: dict, plant_settings: bool) -> str:
-    """Names a run's setting: ``variant``, or with plant settings ``variant/time_step/approximation``."""
-    return f"{run['variant']}/{run['time_step']:g}/{run['contact_approximation']}" if plant_settings else run["variant"]
+    """Names a run's setting: ``variant``, or with plant settings ``variant/time_step/approximation/diff_ik_period``."""
+    if not plant_settings:
+        return run["variant"]
+    period = "built" if run["diff_ik_period"] is None else f"{run['diff_ik_period']:g}"
+    return f"{run['variant']}/{run['time_step']:g}/{run['contact_approximation']}/{period}"
 
 
 def main(argv: list[str] | None = None) -> dict:
@@ -126,27 +151,30 @@ def main(argv: list[str] | None = None) -> dict:
     parser.add_argument("--time-steps", type=float, nargs="+", help="plant time steps (s) to run each variant with")
     parser.add_argument("--contact-approximations", nargs="+", choices=APPROXIMATIONS,
                         help="discrete contact approximations to run each variant with")
+    parser.add_argument("--diff-ik-periods", type=float, nargs="+", help="differential-IK periods (s) to run each variant with")
     parser.add_argument("--repeats", type=int, default=1, help="rounds of all variants, in turn")
     parser.add_argument("--json", type=Path, help="also write the JSON here")
     parser.add_argument("--one", choices=VARIANTS, help=argparse.SUPPRESS)  # a child process's variant
     args = parser.parse_args(argv)
     steps, approximations = args.time_steps or [None], args.contact_approximations or [None]
-    if any(h is not None and not 0 < h <= 0.02 for h in steps):
-        parser.error(f"--time-steps must be in (0, 0.02] s, got {args.time_steps}")
+    periods = args.diff_ik_periods or [None]
+    if any(h is not None and not 0 < h <= 0.02 for h in steps + periods):
+        parser.error(f"--time-steps and --diff-ik-periods must be in (0, 0.02] s, got {args.time_steps}, {args.diff_ik_periods}")
     if args.one is not None:
-        figures = run_variant(args.one, args.design, args.task, args.seed, args.sim_seconds, steps[0], approximations[0])
+        figures = run_variant(args.one, args.design, args.task, args.seed, args.sim_seconds, steps[0], approximations[0],
+                              periods[0])
         print(json.dumps(figures))
         return figures
     if args.repeats < 1 or args.seed < 0 or (args.sim_seconds is not None and not args.sim_seconds > 0):
         parser.error("--repeats must be >= 1, --seed >= 0 and --sim-seconds > 0")
     load_before = os.getloadavg()
     runs = []
-    settings = [(v, h, a) for v in args.variants for h in steps for a in approximations]
+    settings = [(v, h, a, p) for v in args.variants for h in steps for a in approximations for p in periods]
     for _ in range(args.repeats):
-        for variant, time_step, approximation in settings:
-            runs.append(_in_subprocess(variant, args, time_step, approximation))
+        for variant, time_step, approximation, period in settings:
+            runs.append(_in_subprocess(variant, args, time_step, approximation, period))
             print(json.dumps(runs[-1]), file=sys.stderr)
-    plant_settings = args.time_steps is not None or args.contact_approximations is not None
+    plant_settings = any(a is not None for a in (args.time_steps, args.contact_approximations, args.diff_ik_periods))
     keys = dict.fromkeys(_key(r, plant_settings) for r in runs)
     medians = {k: statistics.median(r["cpu_per_sim_s"] for r in runs if _key(r, plant_settings) == k) for k in keys}
     report = {

@@ -250,3 +250,13 @@ def test_a_transform_of_some_columns_equals_those_columns_of_the_whole():
         for n in (1, 2, 5, 13, 17, 257):
             columns = np.sort(rng.choice(3000, n, replace=False))
             np.testing.assert_array_equal(X.multiply(p[:, columns]), whole[:, columns])
+
+
+def test_physics_cost_diff_ik_override_sets_every_pose_controllers_period(monkeypatch, shared_bin):
+    from bimanual.skills.motion import PoseController, arm_controller_plant
+
+    monkeypatch.setattr(PoseController, "__init__", PoseController.__init__)  # restored after the test
+    _benchmark("physics_cost")._override_diff_ik_period(0.006)
+    controller_plant = arm_controller_plant(shared_bin[0], load_scenario("shared_bin"), "left")
+    controller = PoseController(controller_plant, time_step=0.005)
+    assert controller.integrator().get_parameters().get_time_step() == 0.006
