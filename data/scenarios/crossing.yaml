@@ -101,11 +101,13 @@ directives:
 - add_weld: {parent: world, child: camera_bin_right_2::base, X_PC: {translation: [0.12, -0.8, 0.9], rotation: !Rpy {deg: [-139.5, 0, -39.6]}}}
 cameras:
 # The first camera sets the shared settings (&camera); the others merge them (<<: *camera).
+# 320x240: a look renders and fuses in about a third of the CPU time 640x480 takes, and the
+# grasps picked from the coarser clouds hold (benchmarks/RESULTS.md, "Trial speed").
 - &camera
   name: camera_bin_left_0
   X_PB: {base_frame: camera_bin_left_0::base}
-  width: 640
-  height: 480
+  width: 320
+  height: 240
   focal: !FovDegrees {y: 45}
   z_near: 0.1
   z_far: 2.5
