@@ -509,13 +509,8 @@ def extent_candidates(
     a_W = np.array([0.0, 0.0, -1.0]) if approach_W is None else approach_W
     R = _rolled(Gx, _unit(a_W - (Gx @ a_W)[:, None] * Gx), params)  # (D, R, 3, 3); a_W is not horizontal
     z_top = P[2].max() if P.shape[1] else 0.0
-    along = np.broadcast_to(np.asarray(extent.along, dtype=float), (len(Gx), len(extent.along)))
-    if extent.fit_walls and len(Gx):
-        p_WM = np.zeros((len(Gx), 3))  # the pads' centre over the extent's middle, unslid
-        p_WM[:, :2] = u_mid[:, :1] * Gx[:, :2] + w_C[:, :1] * across_W
-        p_WM[:, 2] = z_top
-        fitted = wall_offsets(R[:, 0], p_WM, gripper, params, obstacles, extent)  # (D, W), NaN: no slide
-        along = np.concatenate([along, fitted], axis=1)
+    p_WM = np.concatenate([u_mid[:, :1] * Gx[:, :2] + w_C[:, :1] * across_W, np.full((len(Gx), 1), z_top)], axis=1)
+    along = _along_offsets(R[:, 0], p_WM, gripper, params, obstacles)  # p_WM: the pads' centre unslid
     u_C = u_mid[:, None] + along[:, :, None]  # (D, A, C)
     p_WC = np.zeros((*u_C.shape, 3))
     p_WC[..., :2] = u_C[..., None] * Gx[:, None, None, :2] + w_C[:, None, :, None] * across_W[:, None, None]
@@ -525,6 +520,23 @@ def extent_candidates(
     R_WG = np.broadcast_to(R[:, None, None], (D, A, C, num_rolls, 3, 3))
     keep = np.isfinite(along).reshape(D * A)  # a fitted slide where no wall needs one: no candidate
     return R_WG.reshape(D * A, C * num_rolls, 3, 3)[keep], p_WG.reshape(D * A, C * num_rolls, 3)[keep]
+
+
+def _along_offsets(R_WG: np.ndarray, p_WM: np.ndarray, gripper: GripperModel, params: GraspParams,
+                   obstacles: Sequence[Box]) -> np.ndarray:
+    """Returns the slides along G_x tried per closing axis, shape (D, A): ``extent.along``, then
+    with ``extent.fit_walls`` one per near wall (``wall_offsets``; NaN where none is needed).
+
+    Args:
+        R_WG: One rotation per closing axis, shape (D, 3, 3).
+        p_WM: The pads' centre per axis over the extent's middle, shape (D, 3).
+        gripper, params, obstacles: As for ``extent_candidates``.
+    """
+    extent = params.extent
+    along = np.broadcast_to(np.asarray(extent.along, dtype=float), (len(R_WG), len(extent.along)))
+    if not extent.fit_walls or len(R_WG) == 0:
+        return along
+    return np.concatenate([along, wall_offsets(R_WG, p_WM, gripper, params, obstacles, extent)], axis=1)
 
 
 def wall_offsets(
