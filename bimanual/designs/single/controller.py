@@ -77,7 +77,8 @@ class SingleController(PlanFollowingController):
         for camera in {c.name: c for views in cameras.values() for c in views}.values():
             self.DeclareAbstractInputPort(f"{camera.name}.point_cloud", AbstractValue.Make(PointCloud()))
         self.log = TrialLog(max_tracking_error={arm: 0.0 for arm in arms})
-        self.senses = Senses(self, controller_plants, cameras, layout, params.picking.bin.give_up_radius)
+        self.senses = Senses(self, controller_plants, cameras, layout, params.picking.bin.give_up_radius,
+                             params.picking.bin.headroom)
         self.ownership = Ownership(layout, params.ownership, self.senses.source_cloud)
         self.picker = Picker(layout, params, self.senses, self.ownership, rng, self.log)
         self.placer = Placer(layout, params, self.senses, self.ownership)

@@ -31,7 +31,7 @@ from bimanual.designs.single.params import SingleParams
 from bimanual.designs.single.sensing import Senses
 from bimanual.designs.single.stats import TrialLog
 from bimanual.skills.bin_picking import BinPicker, PickChoice, rolled
-from bimanual.skills.grasping import open_gripper, wsg_gripper_model
+from bimanual.skills.grasping import ExtentParams, open_gripper, wsg_gripper_model
 from bimanual.skills.motion import check_reachable
 from bimanual.skills.trajectories import WSG_CLOSED, WSG_OPEN, KeyframePlan, Move, backed_off, plan_moves, raised
 
@@ -105,8 +105,11 @@ class Picker:
         # The arm's table pauses after a fruitless search (``pause``: it stands open, RECOVER), so
         # the skill itself does not wait again.
         skill = dc.replace(params.picking.bin, min_object_points=params.ownership.min_object_points, search_pause_s=0.0)
-        self.skills = {arm: BinPicker(arm, skill, rng, self._reach_check(arm), layout.source[arm].obstacles,
-                                      approach=self._approach(arm))
+        # A shared bin holds a pile against its walls: grasps there also close along the walls
+        # (``grasping.ExtentParams``); its cloud reaches above them (``Senses``, ``headroom``).
+        piled = dc.replace(skill, grasp=dc.replace(skill.grasp, extent=skill.grasp.extent or ExtentParams()))
+        self.skills = {arm: BinPicker(arm, piled if layout.shares(arm) else skill, rng, self._reach_check(arm),
+                                      layout.source[arm].obstacles, approach=self._approach(arm))
                        for arm in layout.source}
 
     def search(self, context: Context, memories: dict[str, SingleArmMemory], arm: str, t: float) -> GraspSearch:

@@ -12,6 +12,7 @@ from bimanual.designs.single.joint_plans import approach_turn, wrist_sign
 from bimanual.designs.single.layout import Layout
 from bimanual.designs.single.modes import SingleArmMemory
 from bimanual.designs.single.ownership import given_up_points
+from bimanual.skills.bin_picking import seen_whole
 from bimanual.skills.controller import CameraView, gripper_pose, region_cloud_from
 from bimanual.skills.grasping import flipped_grasp
 from bimanual.skills.perception import subset
@@ -26,12 +27,15 @@ class Senses:
         cameras: {arm: the cameras of its source bin}.
         layout: The layout (each arm's source bin).
         give_up_radius: Points this close to a given-up spot leave the cloud with their object (m).
+        headroom: How far above a shared source bin its cloud reaches (m, ``bin_picking.seen_whole``):
+            objects piled in it rise above its walls.
     """
 
     def __init__(self, system: LeafSystem, plants: dict[str, MultibodyPlant], cameras: dict[str, list[CameraView]],
-                 layout: Layout, give_up_radius: float):
+                 layout: Layout, give_up_radius: float, headroom: float = 0.0):
         self._system, self.plants, self._cameras = system, plants, cameras
         self._layout, self._give_up_radius = layout, give_up_radius
+        self._source = {arm: seen_whole(view, headroom) if layout.shares(arm) else view for arm, view in layout.source.items()}
         self._plant_contexts = {arm: plant.CreateDefaultContext() for arm, plant in plants.items()}
         self._q7_sign = {arm: wrist_sign(plant, self._plant_contexts[arm]) for arm, plant in plants.items()}
 
@@ -61,7 +65,7 @@ class Senses:
         """The arm's source bin's cloud, walls removed, minus the objects it gave up on."""
         cameras = self._cameras[arm]
         clouds = [self._system.GetInputPort(f"{c.name}.point_cloud").Eval(context) for c in cameras]
-        cloud = region_cloud_from(clouds, cameras, self._layout.source[arm])
+        cloud = region_cloud_from(clouds, cameras, self._source[arm])
         if not memory.picking.given_up:
             return cloud
         return subset(cloud, ~given_up_points(cloud, np.array(memory.picking.given_up), self._give_up_radius))
