@@ -156,7 +156,8 @@ def _bins(scenario):
 
 
 def test_point_clouds_lie_on_known_geometry(built):
-    """Points inside the bins are within 2 mm of the scene's collision geometry."""
+    """Points inside the bins are within 3 mm of the scene's collision geometry (the bin cameras
+    render 320x240, a pixel about 3.5 mm wide on the bin floor)."""
     scenario, station, context = built
     query: QueryObject = station.GetOutputPort("query_object").Eval(context)
     plant = station_plant(station)
@@ -173,7 +174,7 @@ def test_point_clouds_lie_on_known_geometry(built):
                 min((abs(d.distance) for d in query.ComputeSignedDistanceToPoint(p, 0.01)), default=np.inf)
                 for p in sample
             ]
-            assert np.max(distances) < 2e-3, f"{camera}: a point is {np.max(distances) * 1e3:.1f} mm off"
+            assert np.max(distances) < 3e-3, f"{camera}: a point is {np.max(distances) * 1e3:.1f} mm off"
 
 
 @pytest.mark.parametrize("name", SCENARIO_NAMES)

@@ -91,11 +91,14 @@ directives:
 - add_weld: {parent: world, child: camera_handover_2::base, X_PC: {translation: [0.739, -0.658, 0.8], rotation: !Rpy {deg: [-119.7, 0, 20]}}}
 cameras:
 # The first camera sets the shared settings (&camera); the others merge them (<<: *camera).
+# The bin cameras render 320x240: a bin look renders and fuses in about a third of the CPU time
+# 640x480 takes, and the giver's grasps hold. The zone cameras keep 640x480: the receiver's grasp
+# on the held object is chosen from their clouds (benchmarks/RESULTS.md, "Trial speed").
 - &camera
   name: camera_bin_left_0
   X_PB: {base_frame: camera_bin_left_0::base}
-  width: 640
-  height: 480
+  width: 320
+  height: 240
   focal: !FovDegrees {y: 45}
   z_near: 0.1
   z_far: 2.5
@@ -121,12 +124,18 @@ cameras:
   X_PB: {base_frame: camera_bin_right_2::base}
 - <<: *camera
   name: camera_handover_0
+  width: 640
+  height: 480
   X_PB: {base_frame: camera_handover_0::base}
 - <<: *camera
   name: camera_handover_1
+  width: 640
+  height: 480
   X_PB: {base_frame: camera_handover_1::base}
 - <<: *camera
   name: camera_handover_2
+  width: 640
+  height: 480
   X_PB: {base_frame: camera_handover_2::base}
 # Named boxes for cropping point clouds: bin interiors and work zones, with their cameras.
 regions:
