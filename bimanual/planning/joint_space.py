@@ -620,25 +620,19 @@ def plan_joint_space(model: BimanualModel, q_start: np.ndarray, q_goal: np.ndarr
                              f"{model.plant.num_positions()}")
     kto = _trajectory_program(model, q_start, q_goal, params, goals, still)
     prog = kto.get_mutable_prog()
-    guess_is_free = guess is None
+    dips: list[float] = []
     if guess is None:
-        line = [(q_start + (q_goal - q_start) * s).reshape(-1, 1) for s in np.linspace(0.0, 1.0, params.control_points)]
-        kto.SetInitialGuess(BsplineTrajectory(kto.basis(), line))
-        free = Solve(prog)
-        guess = kto.ReconstructTrajectory(free)
-        # The cheap first check: a shortest path that keeps the margin without the distance
-        # constraint needs no solve with it (validated densely like every other path).
-        free_times, free_distances = clearance_profile(model, guess, params.validate_step_rad)
-        nearest = float(free_distances.min())
-        if (free.is_success() and goals is None and nearest >= params.margin_m - params.tolerance_m
+        guess, solved, (times, distances) = _free_path(kto, model, q_start, q_goal, params)
+        nearest = float(distances.min())
+        # The cheap first check: a shortest path that keeps the margin needs no solve with the distance.
+        if (solved and goals is None and nearest >= params.margin_m - params.tolerance_m
                 and within_limits(model, guess, q_start, q_goal, params)):
             return JointSpacePath(guess, True, nearest, time.perf_counter() - started, 0, True)
+        if params.free_dips:
+            dips = _dips(times / guess.end_time(), distances, params.margin_m)
     kto.SetInitialGuess(guess)
     constraint = model.distance_constraint(params)
-    samples = list(collision_samples(params))
-    if params.free_dips and guess_is_free:
-        samples += _dips(free_times / guess.end_time(), free_distances, params.margin_m)
-    for s in sorted(set(samples)):
+    for s in sorted(set(collision_samples(params)) | set(dips)):
         kto.AddPathPositionConstraint(constraint, s)
     rounds, ok, nearest, options = 0, False, -np.inf, _snopt_options(params)
     while rounds <= params.refine_rounds:
@@ -659,6 +653,17 @@ def plan_joint_space(model: BimanualModel, q_start: np.ndarray, q_goal: np.ndarr
             kto.AddPathPositionConstraint(constraint, s)
         kto.SetInitialGuess(trajectory)
     return JointSpacePath(trajectory, ok, nearest, time.perf_counter() - started, rounds, result.is_success())
+
+
+def _free_path(kto: KinematicTrajectoryOptimization, model: BimanualModel, q_start: np.ndarray,
+               q_goal: np.ndarray, params: JointSpaceParams):
+    """Returns the shortest path without the distance constraint (solved from the straight line in
+    joint space), whether SNOPT reported it solved, and its clearance profile (``clearance_profile``)."""
+    line = [(q_start + (q_goal - q_start) * s).reshape(-1, 1) for s in np.linspace(0.0, 1.0, params.control_points)]
+    kto.SetInitialGuess(BsplineTrajectory(kto.basis(), line))
+    free = Solve(kto.get_mutable_prog())
+    path = kto.ReconstructTrajectory(free)
+    return path, free.is_success(), clearance_profile(model, path, params.validate_step_rad)
 
 
 def collision_samples(params: JointSpaceParams) -> np.ndarray:
