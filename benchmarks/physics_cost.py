@@ -16,9 +16,9 @@ outcome. The variants:
 ``--time-steps`` and ``--contact-approximations`` run each variant once per plant setting (the
 scenario's ``plant_config`` with ``time_step`` and ``discrete_contact_approximation`` replaced;
 the drivers take the plant's step), so the plant's own settings compare the same way.
-``--diff-ik-periods`` runs each once per differential-IK period (every arm's ``PoseController``
-built with that ``time_step``): a period that is a multiple of the plant's step puts both on the
-same simulator steps.
+``--diff-ik-periods`` runs each once per arm command period (every arm's differential IK and its
+driver's velocity interpolator at that period, in place of ``command_period``'s rule): a period
+that is a multiple of the plant's step puts both on the plant's simulator steps.
 
     .venv/bin/python benchmarks/physics_cost.py [--design signaling] [--task handover] [--seed 0]
         [--sim-seconds S] [--variants discrete sim_iiwa_rk3 ...] [--time-steps 0.002 0.004]
@@ -64,17 +64,17 @@ def _override_plant(time_step: float | None, approximation: str | None) -> None:
 
 
 def _override_diff_ik_period(period: float | None) -> None:
-    """Makes every ``PoseController`` built from here on run its differential IK every ``period`` s (None: as built)."""
+    """Makes the arms' command period ``period`` s from here on (None: ``command_period``'s rule).
+
+    The period is both the differential IK's and the iiwa drivers' velocity interpolator's, which
+    differences the IK's command.
+    """
     if period is None:
         return
-    from bimanual.skills.motion import PoseController
+    import bimanual.skills.motion as motion
+    import bimanual.station.iiwa_driver as iiwa_driver
 
-    init = PoseController.__init__
-
-    def with_period(self, controller_plant, time_step=0.005, *args, **kwargs):
-        init(self, controller_plant, period, *args, **kwargs)
-
-    PoseController.__init__ = with_period
+    motion.command_period = iiwa_driver.command_period = lambda time_step, nominal=period: period
 
 
 def run_variant(variant: str, design: str, task: str, seed: int, sim_seconds: float | None,
@@ -112,6 +112,7 @@ def run_variant(variant: str, design: str, task: str, seed: int, sim_seconds: fl
         "continuous_states": simulator.get_context().num_continuous_states(),
         "sim_s": round(sim_s, 3), "build_cpu_s": round(build_cpu_s, 2), "cpu_s": round(cpu_s, 2),
         "wall_s": round(wall_s, 2), "cpu_per_sim_s": round(cpu_s / sim_s, 4),
+        "steps_per_sim_s": round(simulator.get_num_steps_taken() / sim_s, 1),
         "steps": simulator.get_num_steps_taken(),
         "derivative_evaluations": simulator.get_integrator().get_num_derivative_evaluations(),
         "success": result.success, "failure": result.failure, "makespan_s": result.makespan_s,
