@@ -252,11 +252,19 @@ def test_a_transform_of_some_columns_equals_those_columns_of_the_whole():
             np.testing.assert_array_equal(X.multiply(p[:, columns]), whole[:, columns])
 
 
-def test_physics_cost_diff_ik_override_sets_every_pose_controllers_period(monkeypatch, shared_bin):
-    from bimanual.skills.motion import PoseController, arm_controller_plant
+def test_physics_cost_diff_ik_override_sets_the_ik_and_the_drivers_interpolator_period(monkeypatch):
+    import bimanual.skills.motion as motion
+    import bimanual.station.iiwa_driver as iiwa_driver
+    from pydrake.systems.framework import DiagramBuilder
 
-    monkeypatch.setattr(PoseController, "__init__", PoseController.__init__)  # restored after the test
-    _benchmark("physics_cost")._override_diff_ik_period(0.006)
-    controller_plant = arm_controller_plant(shared_bin[0], load_scenario("shared_bin"), "left")
-    controller = PoseController(controller_plant, time_step=0.005)
-    assert controller.integrator().get_parameters().get_time_step() == 0.006
+    monkeypatch.setattr(motion, "command_period", motion.command_period)  # restored after the test
+    monkeypatch.setattr(iiwa_driver, "command_period", iiwa_driver.command_period)
+    _benchmark("physics_cost")._override_diff_ik_period(0.005)
+    scenario = load_scenario("handover")
+    builder = DiagramBuilder()
+    station = builder.AddSystem(make_station(scenario))
+    controller = motion.add_pose_controller(builder, station, scenario, "left")
+    assert controller.integrator().get_parameters().get_time_step() == 0.005
+    interpolator = station.GetSubsystemByName("iiwa_left.driver").GetSubsystemByName("velocity_interpolator")
+    derivative = next(s for s in interpolator.GetSystems() if s.GetUniquePeriodicDiscreteUpdateAttribute())
+    assert derivative.GetUniquePeriodicDiscreteUpdateAttribute().period_sec() == 0.005
