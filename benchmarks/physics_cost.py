@@ -19,10 +19,13 @@ the drivers take the plant's step), so the plant's own settings compare the same
 ``--diff-ik-periods`` runs each once per arm command period (every arm's differential IK and its
 driver's velocity interpolator at that period, in place of ``command_period``'s rule): a period
 that is a multiple of the plant's step puts both on the plant's simulator steps.
+``--side-by-side`` runs those periods' trials in one process, in alternating turns of 0.5
+simulated seconds, each ``--repeats`` time its own process, so the machine's load falls on all alike.
 
     .venv/bin/python benchmarks/physics_cost.py [--design signaling] [--task handover] [--seed 0]
         [--sim-seconds S] [--variants discrete sim_iiwa_rk3 ...] [--time-steps 0.002 0.004]
-        [--contact-approximations lagged similar sap] [--diff-ik-periods 0.005 0.006] [--repeats 1]
+        [--contact-approximations lagged similar sap] [--diff-ik-periods 0.005 0.006] [--side-by-side]
+        [--repeats 1]
         [--json FILE]
 """
 
@@ -64,17 +67,52 @@ def _override_plant(time_step: float | None, approximation: str | None) -> None:
 
 
 def _override_diff_ik_period(period: float | None) -> None:
-    """Makes the arms' command period ``period`` s from here on (None: ``command_period``'s rule).
+    """Makes the arms' command period ``period`` s from here on (None: as built, 5 ms).
 
-    The period is both the differential IK's and the iiwa drivers' velocity interpolator's, which
-    differences the IK's command.
+    The period is both every ``PoseController``'s differential IK's and the iiwa drivers' velocity
+    interpolator's (it differences the IK's command, so the two keep one period).
     """
     if period is None:
         return
-    import bimanual.skills.motion as motion
     import bimanual.station.iiwa_driver as iiwa_driver
+    from bimanual.skills.motion import PoseController
 
-    motion.command_period = iiwa_driver.command_period = lambda time_step, nominal=period: period
+    init = PoseController.__init__
+
+    def with_period(self, controller_plant, time_step=0.005, *args, **kwargs):
+        init(self, controller_plant, period, *args, **kwargs)
+
+    PoseController.__init__ = with_period
+    iiwa_driver.kIiwaLcmStatusPeriod = period
+
+
+def side_by_side(design: str, task: str, seed: int, sim_seconds: float, periods: list[float],
+                 chunk_s: float = 0.5) -> list[dict]:
+    """Runs one trial per command period in this process, in turns of ``chunk_s`` simulated seconds.
+
+    Turns alternate in order and in reverse, so a change in the machine's load falls on every
+    period alike; each trial's CPU is summed over its own turns.
+
+    Returns:
+        Per period: its CPU seconds and simulator steps per simulated second.
+    """
+    from bimanual.evaluation.runner import build_trial, quiet_drake_warnings
+
+    trials, cpu = [], [0.0] * len(periods)
+    for period in periods:
+        _override_diff_ik_period(period)
+        trials.append(build_trial(design, task, seed))
+        trials[-1].simulator.Initialize()
+    turns = max(1, round(sim_seconds / chunk_s))
+    with quiet_drake_warnings():
+        for k in range(turns):
+            for i in (range(len(periods)) if k % 2 == 0 else reversed(range(len(periods)))):
+                start = time.process_time()
+                trials[i].simulator.AdvanceTo((k + 1) * sim_seconds / turns)
+                cpu[i] += time.process_time() - start
+    return [{"diff_ik_period": period, "sim_s": sim_seconds, "cpu_per_sim_s": round(c / sim_seconds, 4),
+             "steps_per_sim_s": round(t.simulator.get_num_steps_taken() / sim_seconds, 1)}
+            for period, t, c in zip(periods, trials, cpu)]
 
 
 def run_variant(variant: str, design: str, task: str, seed: int, sim_seconds: float | None,
@@ -134,6 +172,19 @@ def _in_subprocess(variant: str, args: argparse.Namespace, time_step: float | No
     return json.loads(done.stdout.strip().splitlines()[-1])
 
 
+def _side_by_side_in_subprocess(args: argparse.Namespace) -> list[dict]:
+    """Runs ``side_by_side`` for the ``--diff-ik-periods`` in a fresh Python process; returns its runs."""
+    command = [sys.executable, __file__, "--one", "discrete", "--side-by-side", "--design", args.design,
+               "--task", args.task, "--seed", str(args.seed), "--sim-seconds", str(args.sim_seconds),
+               "--diff-ik-periods", *map(str, args.diff_ik_periods)]
+    done = subprocess.run(command, capture_output=True, text=True, env={**os.environ, "PYTHONPATH": str(ROOT)})
+    if done.returncode != 0:
+        raise RuntimeError(f"side by side failed: {done.stderr.strip().splitlines()[-1:]}")
+    runs = json.loads(done.stdout.strip().splitlines()[-1])
+    print(json.dumps(runs), file=sys.stderr)
+    return [{"variant": f"discrete/side_by_side/{run['diff_ik_period']:g}", **run} for run in runs]
+
+
 def _key(run: dict, plant_settings: bool) -> str:
     """Names a run's setting: ``variant``, or with plant settings ``variant/time_step/approximation/diff_ik_period``."""
     if not plant_settings:
@@ -142,7 +193,8 @@ def _key(run: dict, plant_settings: bool) -> str:
     return f"{run['variant']}/{run['time_step']:g}/{run['contact_approximation']}/{period}"
 
 
-def main(argv: list[str] | None = None) -> dict:
+def _parser() -> argparse.ArgumentParser:
+    """Returns the command line's parser."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--design", default="signaling")
     parser.add_argument("--task", default="handover")
@@ -153,14 +205,27 @@ def main(argv: list[str] | None = None) -> dict:
     parser.add_argument("--contact-approximations", nargs="+", choices=APPROXIMATIONS,
                         help="discrete contact approximations to run each variant with")
     parser.add_argument("--diff-ik-periods", type=float, nargs="+", help="differential-IK periods (s) to run each variant with")
+    parser.add_argument("--side-by-side", action="store_true",
+                        help="the --diff-ik-periods' trials in one process, in alternating turns (needs --sim-seconds)")
     parser.add_argument("--repeats", type=int, default=1, help="rounds of all variants, in turn")
     parser.add_argument("--json", type=Path, help="also write the JSON here")
     parser.add_argument("--one", choices=VARIANTS, help=argparse.SUPPRESS)  # a child process's variant
+    return parser
+
+
+def main(argv: list[str] | None = None) -> dict:
+    parser = _parser()
     args = parser.parse_args(argv)
     steps, approximations = args.time_steps or [None], args.contact_approximations or [None]
     periods = args.diff_ik_periods or [None]
     if any(h is not None and not 0 < h <= 0.02 for h in steps + periods):
         parser.error(f"--time-steps and --diff-ik-periods must be in (0, 0.02] s, got {args.time_steps}, {args.diff_ik_periods}")
+    if args.side_by_side and (args.diff_ik_periods is None or args.sim_seconds is None):
+        parser.error("--side-by-side needs --diff-ik-periods and --sim-seconds")
+    if args.one is not None and args.side_by_side:
+        figures = side_by_side(args.design, args.task, args.seed, args.sim_seconds, periods)
+        print(json.dumps(figures))
+        return figures
     if args.one is not None:
         figures = run_variant(args.one, args.design, args.task, args.seed, args.sim_seconds, steps[0], approximations[0],
                               periods[0])
@@ -172,10 +237,14 @@ def main(argv: list[str] | None = None) -> dict:
     runs = []
     settings = [(v, h, a, p) for v in args.variants for h in steps for a in approximations for p in periods]
     for _ in range(args.repeats):
+        if args.side_by_side:
+            runs += _side_by_side_in_subprocess(args)
+            continue
         for variant, time_step, approximation, period in settings:
             runs.append(_in_subprocess(variant, args, time_step, approximation, period))
             print(json.dumps(runs[-1]), file=sys.stderr)
-    plant_settings = any(a is not None for a in (args.time_steps, args.contact_approximations, args.diff_ik_periods))
+    plant_settings = not args.side_by_side and any(
+        a is not None for a in (args.time_steps, args.contact_approximations, args.diff_ik_periods))
     keys = dict.fromkeys(_key(r, plant_settings) for r in runs)
     medians = {k: statistics.median(r["cpu_per_sim_s"] for r in runs if _key(r, plant_settings) == k) for k in keys}
     report = {

@@ -253,18 +253,19 @@ def test_a_transform_of_some_columns_equals_those_columns_of_the_whole():
 
 
 def test_physics_cost_diff_ik_override_sets_the_ik_and_the_drivers_interpolator_period(monkeypatch):
-    import bimanual.skills.motion as motion
     import bimanual.station.iiwa_driver as iiwa_driver
     from pydrake.systems.framework import DiagramBuilder
 
-    monkeypatch.setattr(motion, "command_period", motion.command_period)  # restored after the test
-    monkeypatch.setattr(iiwa_driver, "command_period", iiwa_driver.command_period)
-    _benchmark("physics_cost")._override_diff_ik_period(0.005)
+    from bimanual.skills.motion import PoseController, add_pose_controller
+
+    monkeypatch.setattr(PoseController, "__init__", PoseController.__init__)  # restored after the test
+    monkeypatch.setattr(iiwa_driver, "kIiwaLcmStatusPeriod", iiwa_driver.kIiwaLcmStatusPeriod)
+    _benchmark("physics_cost")._override_diff_ik_period(0.006)
     scenario = load_scenario("handover")
     builder = DiagramBuilder()
     station = builder.AddSystem(make_station(scenario))
-    controller = motion.add_pose_controller(builder, station, scenario, "left")
-    assert controller.integrator().get_parameters().get_time_step() == 0.005
+    controller = add_pose_controller(builder, station, scenario, "left")
+    assert controller.integrator().get_parameters().get_time_step() == 0.006
     interpolator = station.GetSubsystemByName("iiwa_left.driver").GetSubsystemByName("velocity_interpolator")
-    derivative = next(s for s in interpolator.GetSystems() if s.GetUniquePeriodicDiscreteUpdateAttribute())
-    assert derivative.GetUniquePeriodicDiscreteUpdateAttribute().period_sec() == 0.005
+    periods = [s.GetUniquePeriodicDiscreteUpdateAttribute() for s in interpolator.GetSystems()]
+    assert [a.period_sec() for a in periods if a is not None] == [0.006]

@@ -44,7 +44,6 @@ from pydrake.trajectories import PiecewisePolynomial, PiecewisePose
 
 from bimanual.station.scenario import ArmConfig, Scenario
 from bimanual.station.builder import IIWA_LINK_BASE, WSG_BODY, make_controller_plant, station_plant
-from bimanual.station.iiwa_driver import command_period
 from bimanual.skills.trajectories import pose_distance
 
 POSITION_TOLERANCE = 1e-3  # m: check_reachable's position tolerance
@@ -448,7 +447,7 @@ def add_pose_controller(
     station: Diagram,
     scenario: Scenario,
     arm_name: str,
-    time_step: float | None = None,
+    time_step: float = 0.005,
     joint_velocity_scale: float = 1.0,
     joint_centering_gain: float = 1.0,
     position_tolerance: float = TRACKING_POSITION_TOLERANCE,
@@ -467,8 +466,7 @@ def add_pose_controller(
         station: The station (``make_station(scenario)``).
         scenario: Its scenario.
         arm_name: ``left`` or ``right``.
-        time_step: Differential IK period (s); default ``command_period`` of the plant's step (5 ms
-            rounded to whole plant steps, the period the station's drivers difference the command at).
+        time_step: Differential IK period (s).
         joint_velocity_scale: Fraction of the model's joint velocity limits to use.
         joint_centering_gain: Null-space pull (1/s) toward the arm's default posture.
         position_tolerance: ``tracking_ok`` position tolerance (m).
@@ -482,8 +480,6 @@ def add_pose_controller(
     arm = _arm(scenario, arm_name)
     plant = station_plant(station)
     q_default = plant.GetDefaultPositions(plant.GetModelInstanceByName(arm.iiwa))
-    if time_step is None:
-        time_step = command_period(plant.time_step()) if plant.time_step() > 0 else 0.005
     controller = builder.AddSystem(
         PoseController(
             arm_controller_plant(station, scenario, arm_name, canonical, drake_models),

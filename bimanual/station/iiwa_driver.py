@@ -46,29 +46,6 @@ IIWA_DEFAULT_KP = (2000.0, 1500.0, 1500.0, 1500.0, 1500.0, 500.0, 500.0)
 IIWA_KI = 1.0
 
 
-def command_period(time_step: float, nominal: float = kIiwaLcmStatusPeriod) -> float:
-    """Returns an arm's position-command period: the plant's step times the whole number nearest ``nominal``.
-
-    The differential IK sends a position command, and the driver's velocity interpolator
-    differences it, once per period. On the plant's steps, their events fall on the steps the
-    simulator takes anyway; a period off them (5 ms on a 3 ms plant) adds a stop, with its
-    next-event search, time advance and cache invalidation, at each event between two steps.
-
-    Args:
-        time_step: The plant's time step (s), > 0.
-        nominal: The period wanted (s), > 0 (default: the iiwa's 5 ms status period).
-
-    Returns:
-        The period (s), at least one plant step.
-
-    Raises:
-        ValueError: ``time_step`` or ``nominal`` is not > 0.
-    """
-    if not time_step > 0 or not nominal > 0:
-        raise ValueError(f"command_period: time_step {time_step} and nominal {nominal}: expected numbers > 0")
-    return time_step * max(1, round(nominal / time_step))
-
-
 def pid_gains(kp: np.ndarray | list[float] | None, num_positions: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Returns SimIiwaDriver's (kp, ki, kd): the given or default kp, critical damping, ki = 1.
 
@@ -148,7 +125,7 @@ class DiscreteIiwaDriver(Diagram):
                                                                                      time_period))
         builder.ExportInput(contact.get_input_port(), "generalized_contact_forces")
         desired = builder.AddNamedSystem("velocity_interpolator", StateInterpolatorWithDiscreteDerivative(
-            n, command_period(time_period), suppress_initial_transient=True))
+            n, kIiwaLcmStatusPeriod, suppress_initial_transient=True))
         builder.ExportInput(desired.get_input_port(), "position")
         force = self._add_inverse_dynamics(builder, controller_plant, desired, discrete_pid(kp, ki, kd, time_period))
         commanded = builder.AddNamedSystem("commanded_demultiplexer", Demultiplexer(2 * n, n))
