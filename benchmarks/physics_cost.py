@@ -77,13 +77,16 @@ def _override_diff_ik_period(period: float | None) -> None:
     import bimanual.station.iiwa_driver as iiwa_driver
     from bimanual.skills.motion import PoseController
 
+    iiwa_driver.kIiwaLcmStatusPeriod = period
+    if getattr(PoseController.__init__, "takes_driver_period", False):
+        return
     init = PoseController.__init__
 
     def with_period(self, controller_plant, time_step=0.005, *args, **kwargs):
-        init(self, controller_plant, period, *args, **kwargs)
+        init(self, controller_plant, iiwa_driver.kIiwaLcmStatusPeriod, *args, **kwargs)
 
+    with_period.takes_driver_period = True
     PoseController.__init__ = with_period
-    iiwa_driver.kIiwaLcmStatusPeriod = period
 
 
 def side_by_side(design: str, task: str, seed: int, sim_seconds: float, periods: list[float],

@@ -260,7 +260,9 @@ def test_physics_cost_diff_ik_override_sets_the_ik_and_the_drivers_interpolator_
 
     monkeypatch.setattr(PoseController, "__init__", PoseController.__init__)  # restored after the test
     monkeypatch.setattr(iiwa_driver, "kIiwaLcmStatusPeriod", iiwa_driver.kIiwaLcmStatusPeriod)
-    _benchmark("physics_cost")._override_diff_ik_period(0.006)
+    physics_cost = _benchmark("physics_cost")
+    physics_cost._override_diff_ik_period(0.003)
+    physics_cost._override_diff_ik_period(0.006)  # a later override replaces the earlier
     scenario = load_scenario("handover")
     builder = DiagramBuilder()
     station = builder.AddSystem(make_station(scenario))
