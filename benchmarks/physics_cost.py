@@ -19,6 +19,7 @@ the drivers take the plant's step), so the plant's own settings compare the same
 ``--diff-ik-periods`` runs each once per arm command period (every arm's differential IK and its
 driver's velocity interpolator at that period, in place of ``command_period``'s rule): a period
 that is a multiple of the plant's step puts both on the plant's simulator steps.
+``--list-events`` prints the trial's periodic discrete updates (system, period, offset).
 ``--side-by-side`` runs those periods' trials in one process, in alternating turns of 0.5
 simulated seconds, each ``--repeats`` time its own process, so the machine's load falls on all alike.
 
@@ -175,6 +176,38 @@ def _in_subprocess(variant: str, args: argparse.Namespace, time_step: float | No
     return json.loads(done.stdout.strip().splitlines()[-1])
 
 
+def periodic_events(design: str, task: str, seed: int) -> list[dict]:
+    """Lists the trial diagram's leaf systems with a periodic discrete update: path, period and offset (s).
+
+    pydrake exposes only a leaf's unique periodic discrete update, so the Python systems' periodic
+    publish and unrestricted updates (the design controllers', the trial monitor's) are not listed;
+    the steps per simulated second show their effect.
+    """
+    from pydrake.multibody.plant import MultibodyPlant
+    from pydrake.systems.framework import Diagram
+
+    from bimanual.evaluation.runner import build_trial
+
+    def leaves(system, path=""):
+        path = f"{path}/{system.get_name()}"
+        if isinstance(system, Diagram):
+            for child in system.GetSystems():
+                yield from leaves(child, path)
+        else:
+            yield path, system
+
+    events = []
+    for path, leaf in leaves(build_trial(design, task, seed).diagram):
+        attribute = leaf.GetUniquePeriodicDiscreteUpdateAttribute()
+        if isinstance(leaf, MultibodyPlant) and leaf.time_step() > 0:
+            period = (leaf.time_step(), 0.0)  # the plant's step, not reported as a unique update
+        else:
+            period = None if attribute is None else (attribute.period_sec(), attribute.offset_sec())
+        if period is not None:
+            events.append({"system": path, "type": type(leaf).__name__, "period_s": period[0], "offset_s": period[1]})
+    return events
+
+
 def _side_by_side_in_subprocess(args: argparse.Namespace) -> list[dict]:
     """Runs ``side_by_side`` for the ``--diff-ik-periods`` in a fresh Python process; returns its runs."""
     command = [sys.executable, __file__, "--one", "discrete", "--side-by-side", "--design", args.design,
@@ -210,6 +243,7 @@ def _parser() -> argparse.ArgumentParser:
     parser.add_argument("--diff-ik-periods", type=float, nargs="+", help="differential-IK periods (s) to run each variant with")
     parser.add_argument("--side-by-side", action="store_true",
                         help="the --diff-ik-periods' trials in one process, in alternating turns (needs --sim-seconds)")
+    parser.add_argument("--list-events", action="store_true", help="print the trial's periodic discrete updates and exit")
     parser.add_argument("--repeats", type=int, default=1, help="rounds of all variants, in turn")
     parser.add_argument("--json", type=Path, help="also write the JSON here")
     parser.add_argument("--one", choices=VARIANTS, help=argparse.SUPPRESS)  # a child process's variant
@@ -225,6 +259,10 @@ def main(argv: list[str] | None = None) -> dict:
         parser.error(f"--time-steps and --diff-ik-periods must be in (0, 0.02] s, got {args.time_steps}, {args.diff_ik_periods}")
     if args.side_by_side and (args.diff_ik_periods is None or args.sim_seconds is None):
         parser.error("--side-by-side needs --diff-ik-periods and --sim-seconds")
+    if args.list_events:
+        events = periodic_events(args.design, args.task, args.seed)
+        print(json.dumps(events, indent=1))
+        return {"periodic_events": events}
     if args.one is not None and args.side_by_side:
         figures = side_by_side(args.design, args.task, args.seed, args.sim_seconds, periods)
         print(json.dumps(figures))
