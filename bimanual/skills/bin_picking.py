@@ -159,8 +159,8 @@ def seen_whole(view: RegionView, headroom: float) -> RegionView:
     """Returns a bin's view with its region reaching ``headroom`` (m) higher, for the cloud it is
     picked from: objects stacked above the walls are seen whole, tops and all.
 
-    Only the top grows: the walls and floor are removed as for the region itself (``perception._off_walls`` keeps
-    no margin from the region's top).
+    Only the top grows: the walls and floor are removed as for the region itself
+    (``perception._off_walls`` keeps no margin from the region's top).
     """
     region = view.region
     center = np.asarray(region.center, dtype=float) + [0.0, 0.0, 0.5 * headroom]
