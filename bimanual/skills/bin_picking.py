@@ -10,7 +10,7 @@ finds nothing is counted and the next one waits ``search_pause_s`` (the objects 
 changes) with more candidates; after ``max_grasp_searches`` in a row the arm gives up on the
 objects it tried, with the reason, and goes on with the others. ``failed_grasp`` counts a grip that closed on nothing or slipped: after ``max_attempts``
 near one spot the arm gives up on that spot. Every search leaves a ``Decision`` in ``trace``:
-what it saw, what it tried and rejected and why, and what it chose; a grip that failed is traced too.
+what it saw, what it tried and rejected and why, and what it chose; a grip that failed is recorded there too.
 The cloud a design picks from reaches ``headroom`` above the bin (``seen_whole``): objects stacked
 above the walls keep their tops.
 
