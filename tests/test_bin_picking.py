@@ -61,8 +61,9 @@ def test_after_a_failed_grip_the_next_grasp_differs():
     cloud = box_surface_cloud([0.06, 0.05, 0.06], RigidTransform([0.0, 0.0, 0.03]))
     p = picker()
     first = p.choose(cloud, None, np.zeros(7), RigidTransform(), 1.0, PickState())
-    state, attempts, gave_up = p.failed_grasp(first.state, first.X_WG, first.X_WG.translation())
+    state, attempts, gave_up = p.failed_grasp(first.state, first.X_WG, first.X_WG.translation(), t=3.0)
     assert (attempts, gave_up) == (1, False)
+    assert p.trace_records()[-1]["t"] == 3.0  # the grip's own time, not the search's (1.0)
     second = p.choose(cloud, None, np.zeros(7), RigidTransform(), 2.0, state)
     assert second.X_WG is not None and not same_grasp(second.X_WG, first.X_WG)
 

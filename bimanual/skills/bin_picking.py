@@ -357,7 +357,7 @@ class BinPicker:
         return None, f"none of the {len(order)} cheapest grasps is reachable"
 
     def failed_grasp(self, state: PickState, X_WG: RigidTransform, p_WC: np.ndarray,
-                     t: float | None = None) -> tuple[PickState, int, bool]:
+                     t: float) -> tuple[PickState, int, bool]:
         """Counts a grip that closed on nothing or slipped, and traces it ("grip failed", or
         "spot given up" after ``max_attempts``, with the pads' centre and the attempt).
 
@@ -365,7 +365,7 @@ class BinPicker:
             state: The picking state.
             X_WG: The grasp that failed.
             p_WC: Where its pads closed (the pads' centre).
-            t: Now (s); default: the time of the search that chose the grasp (the trace's last).
+            t: Now (s): when the grip failed.
 
         Returns:
             (the new state, failed attempts near p_WC, True if the arm gave up on that spot).
@@ -378,7 +378,6 @@ class BinPicker:
         if gave_up:
             state = dc.replace(state, failed_at=tuple(f for f in failed if np.linalg.norm(f - p_WC) > radius),
                                given_up=(*state.given_up, np.asarray(p_WC, dtype=float)))
-        t = t if t is not None else (self.trace[-1].t if self.trace else 0.0)
         at = tuple(np.round(np.asarray(p_WC, dtype=float), 3).tolist())
         self._record(t, 0, ((at, f"attempt {attempts} near this spot"),), "spot given up" if gave_up else "grip failed",
                      state, X_WG)

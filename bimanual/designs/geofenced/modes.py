@@ -209,7 +209,7 @@ def retry(p: Percepts) -> None:
     """Counts the failed grasp (the skill gives its spot up after ``max_attempts``), opens and backs off."""
     X_WG = p.memory.grasp_X_WG
     p.memory.picking, attempts, gave_up = p.arm.picker.failed_grasp(p.memory.picking, X_WG,
-                                                                   X_WG.multiply(p.arm.picker.gripper.pad_center_G))
+                                                                   X_WG.multiply(p.arm.picker.gripper.pad_center_G), p.t)
     p.plan = recover_plan(p.X_WG, p.t)
     p.why = f"fingers closed on nothing (attempt {attempts}{', gives the spot up' if gave_up else ''})"
 

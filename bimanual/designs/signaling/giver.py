@@ -212,7 +212,8 @@ def _count_failed_grasp(p: Percepts) -> None:
     """Counts a grasp that closed on nothing, here and in the picking skill (which tries unlike grasps next)."""
     p.memory.pick_attempts += 1
     X_WG = p.memory.grasp_X_WG
-    p.memory.picking = p.arm.picker.failed_grasp(p.memory.picking, X_WG, X_WG.multiply(p.arm.picker.gripper.pad_center_G))[0]
+    p_WC = X_WG.multiply(p.arm.picker.gripper.pad_center_G)
+    p.memory.picking = p.arm.picker.failed_grasp(p.memory.picking, X_WG, p_WC, p.t)[0]
 
 
 def open_and_back_off(p: Percepts) -> None:

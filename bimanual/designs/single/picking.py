@@ -194,7 +194,7 @@ class Picker:
         ``max_attempts`` near one spot the arm gives up on that object. Returns the failed attempts
         near the spot."""
         memory.picking, attempts, gave_up = self.skills[arm].failed_grasp(memory.picking, memory.grasp_X_WG,
-                                                                          np.asarray(memory.grasp_at))
+                                                                          np.asarray(memory.grasp_at), t)
         if gave_up:
             self._log.gave_up.append({"arm": arm, "at": np.round(memory.grasp_at, 3).tolist(), "t": round(t, 2)})
             self._log.fail("grasp failed")  # the spot and count are in gave_up
