@@ -103,19 +103,15 @@ def test_designs():
 
 
 def test_a_stuck_trial_ends_at_its_wall_time_budget(test_designs):
-    start = time.perf_counter()
     result = run_trial("stuck", "shared_bin", 0, time_limit_s=4.0, wall_time_factor=0.25, wall_time_floor_s=0.0)
-    assert time.perf_counter() - start < 30
     assert result.failure == "wall_time_exceeded" and not result.success
     assert 0 < result.sim_time_s < 1.0  # the 1 s budget holds 200 ms of this trial's simulation at most
     assert TrialResult.from_json(json.loads(json.dumps(result.to_json()))) == result
 
 
 def test_a_trial_stuck_inside_one_step_is_interrupted_at_twice_its_budget(test_designs):
-    start = time.perf_counter()
     result = run_trial("hanging", "shared_bin", 0, time_limit_s=4.0, wall_time_factor=0.25, wall_time_floor_s=0.0)
-    assert time.perf_counter() - start < 30
-    assert result.failure == "wall_time_exceeded" and result.sim_time_s < 0.02
+    assert result.failure == "wall_time_exceeded" and result.sim_time_s < 0.02  # returned at all: interrupted
 
 
 def test_a_raising_trial_is_an_error_record(test_designs):
@@ -192,7 +188,7 @@ WORKERS_SCRIPT = textwrap.dedent("""
     from test_sweeps import canned_trial
 
     def slow(design_name, task_name, seed, **kwargs):
-        time.sleep(0.3 if seed < 2 else 30.0)
+        time.sleep(0.3 if seed < 2 else 3600.0)
         return canned_trial(design_name, task_name, seed)
 
     runner.run_trial = slow
@@ -212,11 +208,12 @@ def test_ctrl_c_to_the_parent_keeps_finished_trials_and_stops_the_workers(tmp_pa
     trials = tmp_path / "trials"
     while time.monotonic() < deadline and len(list(trials.glob("*.json")) if trials.exists() else []) < 2:
         time.sleep(0.1)
-    time.sleep(0.5)  # seeds 2 and 3 are running (30 s each)
+    time.sleep(0.5)  # seeds 2 and 3 are running (an hour each)
     process.send_signal(signal.SIGINT)
-    start = time.monotonic()
-    output, _ = process.communicate(timeout=30)
-    assert time.monotonic() - start < 10  # the running trials are not waited for
+    try:
+        output, _ = process.communicate(timeout=60)  # ends only if the running trials are not waited for
+    finally:
+        process.kill()
     assert "interrupted" in output
     assert sorted(p.name for p in trials.glob("*.json")) == [f"geofenced__shared_bin__{s}.json" for s in (0, 1)]
 
