@@ -254,15 +254,18 @@ class BinPicker:
         gripper: The gripper shape the candidates are checked with (open fingers by default).
         prefer_object: The design's object preference (see ``free_first``).
         approach: The preferred approach direction for an object (default: straight down).
+        admit: Which candidate poses X_WG, shape (M, 4, 4), the design admits (a vectorized check of
+            its own bound, e.g. more of the arm against one obstacle); None: all.
     """
 
     def __init__(self, arm: str, params: PickingParams, rng: np.random.Generator, reach: Reach,
                  obstacles: Sequence[Box] = (), gripper: GripperModel | None = None,
                  prefer_object: Callable[[PointCloud], float] | None = None,
-                 approach: Callable[[PointCloud], np.ndarray] | None = None):
+                 approach: Callable[[PointCloud], np.ndarray] | None = None,
+                 admit: Callable[[np.ndarray], np.ndarray] | None = None):
         self.arm, self.params, self._rng, self._reach = arm, params, rng, reach
         self.obstacles, self.gripper = tuple(obstacles), gripper or open_gripper()
-        self.prefer_object, self.approach = prefer_object, approach
+        self.prefer_object, self.approach, self.admit = prefer_object, approach, admit
         self.trace: list[Decision] = []
 
     def takeable(self, cloud: PointCloud, state: PickState) -> np.ndarray:
@@ -342,13 +345,18 @@ class BinPicker:
     def _reachable(self, grasp: GraspResult, q: np.ndarray, X_now: RigidTransform,
                    state: PickState) -> tuple[RigidTransform | None, str]:
         """Returns (the cheapest candidate the arm reaches, "") or (None, why): candidates like a
-        failed grasp go last."""
+        failed grasp go last, those the design does not admit are left out."""
         costs = np.asarray(grasp.candidate_costs, dtype=float).copy()
+        if self.admit is not None:
+            costs[~np.asarray(self.admit(grasp.candidate_X_WG), dtype=bool)] = np.inf
+            if not np.isfinite(costs).any():
+                return None, f"the design admits none of the {len(costs)} collision-free grasps"
         for index in range(len(costs)):
             X = RigidTransform(RotationMatrix(grasp.candidate_X_WG[index][:3, :3]), grasp.candidate_X_WG[index][:3, 3])
             if any(same_grasp(X, failed) for failed in state.failed_grasps):
                 costs[index] += 1e6
         order = np.argsort(costs, kind="stable")[: self.params.reach_checks]
+        order = order[np.isfinite(costs[order])]
         for index in order:
             X = grasp.candidate_X_WG[index]
             X_WG = self._reach(RigidTransform(RotationMatrix(X[:3, :3]), X[:3, 3]), q, X_now)
