@@ -4,7 +4,9 @@ import numpy as np
 from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.perception import BaseField, Fields, PointCloud
 
-from bimanual.skills.perception import crop_to_region, fuse_camera_clouds, fuse_clouds
+from bimanual.skills.perception import (camera_cloud, crop_to_region, exact_normal_clearance, fuse_camera_clouds,
+                                        fuse_clouds, points_in_boxes)
+from bimanual.station.geometry import Box
 from bimanual.station.scenario import Region, load_scenario
 from bimanual.station.builder import make_station, region_pose, station_plant
 
@@ -45,6 +47,38 @@ def test_depth_only_cameras_fuse_when_one_sees_nothing_of_the_region():
         fused = fuse_camera_clouds(clouds, [np.array([0, 0, 1.0])] * len(clouds), RigidTransform(), region)
         assert fused.has_normals() and not fused.has_rgbs()
         assert (fused.size() > 100) == (seen in clouds)
+
+
+def _bent_sheet(rng: np.random.Generator, n: int = 6000) -> PointCloud:
+    """A cloud on a sheet folded along x = 0 (a roof: z = 0.05 - 0.3 |x|), XYZ only."""
+    xy = rng.uniform(-0.09, 0.09, (n, 2))
+    cloud = PointCloud(n, Fields(BaseField.kXYZs))
+    cloud.mutable_xyzs()[:] = np.c_[xy, 0.05 - 0.3 * np.abs(xy[:, 0])].T
+    return cloud
+
+
+def test_no_normal_boxes_keep_the_normals_away_from_them():
+    # Points inside a no_normals box get no fit (a unit normal toward the camera); every point
+    # farther than the fit's radius from the box has the normal it has without the box, and the
+    # fused points exact_normal_clearance away from it too.
+    region = Region(frame="world", center=[0, 0, 0.03], size=[0.2, 0.2, 0.1])
+    raw, p_WC = _bent_sheet(np.random.default_rng(3)), np.array([0.0, 0.0, 1.0])
+    box = Box(RigidTransform([0.02, 0.0, 0.04]), np.array([0.06, 0.3, 0.1]))
+    plain = camera_cloud(raw, RigidTransform(), region, p_WC, 0.005, 0.01)
+    skipped = camera_cloud(raw, RigidTransform(), region, p_WC, 0.005, 0.01, no_normals=[box])
+    np.testing.assert_array_equal(plain.xyzs(), skipped.xyzs())
+    p_WP = plain.xyzs().T
+    inside, far = points_in_boxes(p_WP, [box]), ~points_in_boxes(p_WP, [box], margin=0.01)
+    assert inside.sum() > 300 and far.sum() > 300
+    np.testing.assert_array_equal(skipped.normals()[:, far], plain.normals()[:, far])
+    toward = p_WC[:, None] - p_WP[inside].T
+    np.testing.assert_allclose(skipped.normals()[:, inside], toward / np.linalg.norm(toward, axis=0), atol=1e-6)
+    assert not np.allclose(skipped.normals()[:, inside], plain.normals()[:, inside], atol=0.05)
+    fused = [fuse_camera_clouds([raw], [p_WC], RigidTransform(), region, no_normals=boxes) for boxes in ([], [box])]
+    np.testing.assert_array_equal(fused[0].xyzs(), fused[1].xyzs())
+    clear = ~points_in_boxes(fused[0].xyzs().T, [box], margin=exact_normal_clearance())
+    assert clear.sum() > 100
+    np.testing.assert_array_equal(fused[0].normals()[:, clear], fused[1].normals()[:, clear])
 
 
 def test_fused_bin_cloud_holds_every_camera():

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import dataclasses as dc
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from enum import Enum
 
 import numpy as np
@@ -50,9 +50,12 @@ class RegionView:
         return self.X_WR.multiply(np.asarray(self.region.center, dtype=float))
 
 
-def region_cloud_from(clouds: list[PointCloud], cameras: list[CameraView], view: RegionView) -> PointCloud:
-    """Returns a region's fused cloud, bin walls and floor removed, from cameras' raw clouds."""
-    return fuse_camera_clouds(clouds, [c.p_WC for c in cameras], view.X_WR, view.region, walls=view.obstacles)
+def region_cloud_from(clouds: list[PointCloud], cameras: list[CameraView], view: RegionView,
+                      no_normals: Sequence[Box] = ()) -> PointCloud:
+    """Returns a region's fused cloud, bin walls and floor removed, from cameras' raw clouds (the
+    points in ``no_normals`` boxes get no normal fit: ``fuse_camera_clouds``)."""
+    return fuse_camera_clouds(clouds, [c.p_WC for c in cameras], view.X_WR, view.region, walls=view.obstacles,
+                              no_normals=no_normals)
 
 
 def gripper_pose(controller_plant: MultibodyPlant, plant_context: Context, q: np.ndarray) -> RigidTransform:

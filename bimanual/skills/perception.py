@@ -94,11 +94,16 @@ def camera_cloud(
     normal_radius: float,
     walls: Sequence[Box] | None = None,
     wall_margin: float = 0.01,
+    no_normals: Sequence[Box] = (),
 ) -> PointCloud:
     """Crops one camera's world-frame cloud to a region and gives it outward normals.
 
     Normals come from a plane fit to each point's neighbourhood (``EstimateNormals``) and
-    are turned toward the camera that saw the point (``FlipNormalsTowardPoint``).
+    are turned toward the camera that saw the point (``FlipNormalsTowardPoint``). The points
+    inside a ``no_normals`` box get no fit (their normal points at the camera), which saves the
+    fit where no consumer reads a normal (e.g. an arm's own gripper). A point farther than
+    ``normal_radius`` from every such box has every neighbour of its fit outside them, so its
+    normal is the one it gets without the boxes.
 
     Args:
         cloud: The camera's ``<camera>.point_cloud`` (world frame; may hold non-finite points).
@@ -110,17 +115,36 @@ def camera_cloud(
         walls: If given, the bin's walls and floor (and these boxes) are removed first
             (``remove_bin_walls``): they are most of the points, so the normal fit gets cheaper.
         wall_margin: How far (m) kept points stay from the walls and floor.
+        no_normals: Boxes whose points get no plane fit (see above).
 
     Returns:
-        The cropped cloud with unit normals (points whose normal could not be fit dropped).
+        The cropped cloud with unit normals (points outside the ``no_normals`` boxes whose
+        normal could not be fit dropped).
     """
     cropped = _crop(cloud, X_WR, region, walls, wall_margin)
     if cropped.size() == 0:
         return _with_normals(cropped)
     thinned = cropped.VoxelizedDownSample(0.5 * voxel_size)
-    thinned.EstimateNormals(radius=normal_radius, num_closest=30)
-    thinned.FlipNormalsTowardPoint(np.asarray(p_WC, dtype=np.float32))
+    skip = points_in_boxes(thinned.xyzs().T, no_normals) if no_normals else np.zeros(thinned.size(), dtype=bool)
+    fit = subset(thinned, ~skip) if skip.any() else thinned
+    fit.EstimateNormals(radius=normal_radius, num_closest=30)
+    fit.FlipNormalsTowardPoint(np.asarray(p_WC, dtype=np.float32))
+    if fit is not thinned:
+        thinned = _with_normals(thinned)
+        thinned.mutable_normals()[:, ~skip] = fit.normals()
+        toward = np.asarray(p_WC, dtype=np.float32)[:, None] - thinned.xyzs()[:, skip]
+        thinned.mutable_normals()[:, skip] = toward / np.maximum(np.linalg.norm(toward, axis=0), 1e-9)
     return subset(thinned, np.all(np.isfinite(thinned.normals()), axis=0))
+
+
+def exact_normal_clearance(voxel_size: float = 0.005, normal_radius: float = 0.01) -> float:
+    """Returns how far (m) a fused point must lie from every ``no_normals`` box to keep its normal.
+
+    A fused point averages the points of its voxel (``fuse_camera_clouds``), which lie within
+    the voxel's diagonal of it; each of those keeps its normal at ``normal_radius`` from the
+    boxes (``camera_cloud``).
+    """
+    return normal_radius + float(np.sqrt(3.0)) * voxel_size
 
 
 def _crop(cloud: PointCloud, X_WR: RigidTransform, region: Region, walls: Sequence[Box] | None,
@@ -195,6 +219,7 @@ def fuse_camera_clouds(
     normal_radius: float = 0.01,
     walls: Sequence[Box] | None = None,
     wall_margin: float = 0.01,
+    no_normals: Sequence[Box] = (),
 ) -> PointCloud:
     """Returns a region's fused cloud with outward normals, from its cameras' raw clouds.
 
@@ -211,11 +236,13 @@ def fuse_camera_clouds(
         normal_radius: Neighbourhood radius of the normal fit (m).
         walls: If given, remove the bin's walls and floor and these boxes (``camera_cloud``).
         wall_margin: How far (m) kept points stay from the walls and floor.
+        no_normals: Boxes whose points get no plane fit (``camera_cloud``): the fused points
+            ``exact_normal_clearance`` or farther from them have the normals they have without.
 
     Returns:
         A world-frame cloud with XYZs, unit normals and, when the cameras' clouds have them, RGBs.
     """
-    per_camera = [camera_cloud(c, X_WR, region, p, voxel_size, normal_radius, walls, wall_margin)
+    per_camera = [camera_cloud(c, X_WR, region, p, voxel_size, normal_radius, walls, wall_margin, no_normals)
                   for c, p in zip(clouds, p_WC)]
     fused = Concatenate(per_camera).VoxelizedDownSample(voxel_size) if per_camera else _with_normals(PointCloud(0))
     _normalize_normals(fused)

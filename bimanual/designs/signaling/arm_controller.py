@@ -9,6 +9,8 @@ into ``Percepts`` and runs its role's table (``giver.GIVER_TABLE`` or
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.math import RigidTransform
@@ -28,6 +30,7 @@ from bimanual.skills import state_machine
 from bimanual.skills.controller import CameraView, PlanFollowingController, RegionView, region_cloud_from
 from bimanual.skills.state_machine import Transition
 from bimanual.skills.trajectories import WSG_OPEN
+from bimanual.station.geometry import Box
 
 TABLES = {GIVER: (GIVER_TABLE, GIVER_ACTIVITIES), RECEIVER: (RECEIVER_TABLE, RECEIVER_ACTIVITIES)}
 """Each role's transition table and activities."""
@@ -111,12 +114,13 @@ class HandoverArmController(PlanFollowingController):
             peer_in_position=peer_signal(self, context, "peer_in_position"),
             peer_grasped=peer_signal(self, context, "peer_grasped"),
             bin_cloud=lambda: self._cloud(context, self.bin_cameras, ws.own_bin),
-            zone_cloud=lambda: self._cloud(context, self.zone_cameras, ws.zone),
+            zone_cloud=lambda no_normals=(): self._cloud(context, self.zone_cameras, ws.zone, no_normals),
         )
 
-    def _cloud(self, context: Context, cameras: list[CameraView], view: RegionView) -> PointCloud:
+    def _cloud(self, context: Context, cameras: list[CameraView], view: RegionView,
+               no_normals: Sequence[Box] = ()) -> PointCloud:
         clouds = [self.GetInputPort(f"{c.name}.point_cloud").Eval(context) for c in cameras]
-        return region_cloud_from(clouds, cameras, view)
+        return region_cloud_from(clouds, cameras, view, no_normals)
 
     def step(self, context: Context, memories: dict[str, HandoverMemory]) -> None:
         """Runs its role's table once: the mode's activity, then the first row whose guard holds."""

@@ -36,7 +36,8 @@ class Percepts:
         peer_in_position: The other controller's ``in_position``.
         peer_grasped: The other controller's ``grasped``.
         bin_cloud: Returns its bin's fused cloud (renders its cameras: only activities call it).
-        zone_cloud: Returns the hand-over zone's fused cloud.
+        zone_cloud: Returns the hand-over zone's fused cloud; its argument, boxes whose points
+            need no normals (``fuse_camera_clouds``'s ``no_normals``), defaults to none.
         grasp: The GIVER's bin grasp, once found.
         grasp_pose: Its reachable pose X_WG.
         no_grasp: Why a finished bin search found nothing (None: it did not fail).
@@ -56,7 +57,7 @@ class Percepts:
     peer_in_position: bool = False
     peer_grasped: bool = False
     bin_cloud: Callable[[], PointCloud] | None = None
-    zone_cloud: Callable[[], PointCloud] | None = None
+    zone_cloud: Callable[..., PointCloud] | None = None
     grasp: GraspResult | None = None
     grasp_pose: RigidTransform | None = None
     no_grasp: str | None = None

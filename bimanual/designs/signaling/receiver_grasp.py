@@ -19,8 +19,9 @@ from bimanual.designs.signaling.memory import HandoverChoice
 from bimanual.designs.signaling.percepts import Percepts
 from bimanual.skills.grasping import (GripperModel, gripper_boxes, gripper_overlaps, open_gripper, touching_opening,
                                       wsg_gripper_model)
-from bimanual.skills.handover_grasp import HandoverGraspParams, HandoverGraspResult, giver_mask, select_handover_grasp
-from bimanual.skills.perception import subset
+from bimanual.skills.handover_grasp import (HandoverGraspParams, HandoverGraspResult, giver_boxes, giver_mask,
+                                            select_handover_grasp)
+from bimanual.skills.perception import exact_normal_clearance, subset
 from bimanual.skills.picking import least_travel_grasp
 from bimanual.skills.trajectories import WSG_OPEN
 from bimanual.station.geometry import Box
@@ -95,9 +96,34 @@ def rank_handover_grasps(p: Percepts, cloud: PointCloud) -> tuple[HandoverGraspR
     opening = estimate_giver_opening(cloud.xyzs().T, ws.X_WG_peer_handover) if perception.estimate_opening else None
     p.arm.record.opening_estimates.append(opening)
     giver_opening = WSG_OPEN if opening is None else min(WSG_OPEN, opening + perception.opening_margin)
-    w1, w2, w3 = p.params.receiver.approach.grasp_weights
-    params = HandoverGraspParams(w1=w1, w2=w2, w3=w3, approach_W=tuple(ws.approach_W), fallback_W=tuple(ws.fallback_W))
+    params = handover_grasp_params(p)
     return select_handover_grasp(cloud, ws.X_WG_peer_handover, giver_opening, p.arm.rng, params), params
+
+
+def handover_grasp_params(p: Percepts) -> HandoverGraspParams:
+    """Returns the hand-over grasp's settings: the arm's cost weights and its workspace's approach."""
+    ws = p.arm.workspace
+    w1, w2, w3 = p.params.receiver.approach.grasp_weights
+    return HandoverGraspParams(w1=w1, w2=w2, w3=w3, approach_W=tuple(ws.approach_W), fallback_W=tuple(ws.fallback_W))
+
+
+def no_normal_boxes(p: Percepts) -> list[Box]:
+    """Returns the boxes of the zone whose points need no normals: deep inside the two grippers.
+
+    The RECEIVER drops the points of its own gripper and arm (``giver_mask`` at its pose and
+    opening, grown by ``own_gripper_margin``) and reads only the positions of the giver's
+    (``select_handover_grasp``'s split, grown by ``split_margin``; the opening estimate). Its
+    boxes and the giver's palm and arm box (its fingers move with the opening, which the cloud
+    estimates) are grown by those margins less ``exact_normal_clearance``, so every point whose
+    normal is read keeps the normal it has without them.
+    """
+    clearance = exact_normal_clearance()
+    own = giver_boxes(p.X_WG, p.wsg[0])
+    giver = giver_boxes(p.arm.workspace.X_WG_peer_handover, WSG_OPEN)
+    grown = ([(b, p.params.perception.own_gripper_margin - clearance) for b in own]
+             + [(b, handover_grasp_params(p).split_margin - clearance) for b in (giver[0], giver[-1])])
+    boxes = [Box(b.X_WB, np.asarray(b.size) + 2.0 * g) for b, g in grown]
+    return [b for b in boxes if np.all(b.size > 0.0)]
 
 
 def first_reachable(p: Percepts, result: HandoverGraspResult, params: HandoverGraspParams) -> HandoverChoice | None:
@@ -127,7 +153,7 @@ def choose_handover_grasp(p: Percepts) -> HandoverChoice | None:
     """Returns a reachable hand-over grasp from a fresh zone cloud, or None."""
     arm = p.arm
     with arm.grasp_watch, arm.handover_watch:
-        ranked = rank_handover_grasps(p, p.zone_cloud())
+        ranked = rank_handover_grasps(p, p.zone_cloud(no_normal_boxes(p)))
     if ranked is None or not ranked[0].found:
         return None
     with arm.plan_watch:
