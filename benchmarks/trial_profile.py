@@ -97,7 +97,9 @@ DECISION_CATEGORIES = {
         "bimanual.designs.geofenced.controller:GeofencedArmController.source_cloud",
         "bimanual.designs.single.sensing:Senses.source_cloud",
     ),
-    "fuse_crop": ("bimanual.skills.perception:fuse_camera_clouds",),
+    "crop": ("bimanual.skills.perception:_crop",),
+    "normals": ("bimanual.skills.perception:fit_normals",),
+    "fuse": ("bimanual.skills.perception:fuse_camera_clouds",),
     "own_gripper_and_opening": (
         "bimanual.skills.handover_grasp:giver_mask",
         "bimanual.designs.signaling.receiver_grasp:estimate_giver_opening",
@@ -116,7 +118,11 @@ DECISION_CATEGORIES = {
     "ik_checks": ("bimanual.skills.bin_picking:BinPicker._reachable",),
 }
 """``--split decision``: the parts of a grasp decision (look, fuse, choose), each its own CPU time.
-The render category is the cameras' port evaluations (rendering and the depth image's cloud). The
+The render category is the cameras' port evaluations (rendering and the depth image's cloud: depth
+only for ``signaling`` and ``geofenced``, which read ``<camera>.depth_point_cloud``, colour and depth
+for ``single``, whose ownership reads the colours); crop is each camera's crop to the region (less
+its walls), normals the 2.5 mm thinning's plane fit, fuse the rest of ``fuse_camera_clouds`` (the
+thinning, the fused 5 mm down-sampling and the normals' renormalization). The
 hand-over receiver's reach checks (``receiver_grasp.first_reachable``) are planning time, outside
 ``grasp_compute_s``, and are not counted."""
 

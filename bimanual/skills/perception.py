@@ -124,17 +124,34 @@ def camera_cloud(
     cropped = _crop(cloud, X_WR, region, walls, wall_margin)
     if cropped.size() == 0:
         return _with_normals(cropped)
-    thinned = cropped.VoxelizedDownSample(0.5 * voxel_size)
-    skip = points_in_boxes(thinned.xyzs().T, no_normals) if no_normals else np.zeros(thinned.size(), dtype=bool)
-    fit = subset(thinned, ~skip) if skip.any() else thinned
+    thinned = fit_normals(cropped.VoxelizedDownSample(0.5 * voxel_size), p_WC, normal_radius, no_normals)
+    return subset(thinned, np.all(np.isfinite(thinned.normals()), axis=0))
+
+
+def fit_normals(cloud: PointCloud, p_WC: np.ndarray, normal_radius: float, no_normals: Sequence[Box] = ()) -> PointCloud:
+    """Returns a cloud with normals fit to its points' neighbourhoods, turned toward the camera.
+
+    Args:
+        cloud: A thinned camera cloud (world frame).
+        p_WC: The camera's position in world.
+        normal_radius: Neighbourhood radius of the plane fit (m).
+        no_normals: The points inside these boxes get no fit: their normal points at the camera.
+
+    Returns:
+        ``cloud`` itself with normals added, or, with points skipped, a copy (non-finite normals
+        where a fit failed).
+    """
+    skip = points_in_boxes(cloud.xyzs().T, no_normals) if no_normals else np.zeros(cloud.size(), dtype=bool)
+    fit = subset(cloud, ~skip) if skip.any() else cloud
     fit.EstimateNormals(radius=normal_radius, num_closest=30)
     fit.FlipNormalsTowardPoint(np.asarray(p_WC, dtype=np.float32))
-    if fit is not thinned:
-        thinned = _with_normals(thinned)
-        thinned.mutable_normals()[:, ~skip] = fit.normals()
-        toward = np.asarray(p_WC, dtype=np.float32)[:, None] - thinned.xyzs()[:, skip]
-        thinned.mutable_normals()[:, skip] = toward / np.maximum(np.linalg.norm(toward, axis=0), 1e-9)
-    return subset(thinned, np.all(np.isfinite(thinned.normals()), axis=0))
+    if fit is cloud:
+        return cloud
+    out = _with_normals(cloud)
+    out.mutable_normals()[:, ~skip] = fit.normals()
+    toward = np.asarray(p_WC, dtype=np.float32)[:, None] - out.xyzs()[:, skip]
+    out.mutable_normals()[:, skip] = toward / np.maximum(np.linalg.norm(toward, axis=0), 1e-9)
+    return out
 
 
 def exact_normal_clearance(voxel_size: float = 0.005, normal_radius: float = 0.01) -> float:
