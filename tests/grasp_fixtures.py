@@ -10,7 +10,7 @@ selection can be checked to choose exactly what the recorded one chose
 
 Record again only when a change of the selection's results is intended:
 
-    .venv/bin/python tests/grasp_fixtures.py [--out tests/data/grasp_fixtures.npz]
+    .venv/bin/python tests/grasp_fixtures.py [--out tests/data/grasp_fixtures.npz] [--outputs-only]
 """
 
 from __future__ import annotations
@@ -275,7 +275,24 @@ def record(path: Path = FIXTURE) -> None:
     print(f"{path}: {len(cases)} cases ({found} found a grasp), {path.stat().st_size / 1e6:.2f} MB")
 
 
+def rerun(path: Path = FIXTURE) -> None:
+    """Runs every case of the fixture at ``path`` on the current code and writes its outputs back,
+    keeping its clouds and cases (no cameras needed: the inputs stay as recorded)."""
+    arrays, cases = load(path)
+    arrays = {key: value for key, value in arrays.items() if not key.startswith("out/")}
+    for case in cases:
+        result, state = run_case(arrays, case)
+        case["rng_state"] = state
+        for key, value in outputs(result).items():
+            arrays[f"out/{case['name']}/{key}"] = value
+    np.savez_compressed(path, cases=np.array(json.dumps(cases)), **arrays)
+    print(f"{path}: {len(cases)} cases run again on their recorded inputs")
+
+
 if __name__ == "__main__":
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--out", type=Path, default=FIXTURE)
-    record(parser.parse_args().out)
+    parser.add_argument("--outputs-only", action="store_true",
+                        help="keep the recorded clouds and cases, record the outputs again")
+    args = parser.parse_args()
+    rerun(args.out) if args.outputs_only else record(args.out)

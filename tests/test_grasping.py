@@ -7,10 +7,14 @@ from pydrake.math import RigidTransform, RollPitchYaw
 from pydrake.perception import BaseField, Fields, PointCloud
 
 from bimanual.skills.grasping import (
+    BALANCE_SCALE,
+    COST_TERMS,
     ExtentParams,
     GraspParams,
     GraspResult,
     boxes_overlap,
+    cost_terms,
+    extent_center,
     fingers_straddle,
     gripper_boxes,
     gripper_overlaps,
@@ -98,7 +102,55 @@ def test_box_on_the_floor_is_grasped_from_above_across_its_narrow_side():
     assert result.X_WG.rotation().col(1)[2] < -0.9  # approaching from above
     assert abs(result.X_WG.rotation().col(0) @ X_WB.rotation().col(0)) > 0.95  # across the 5 cm side
     assert abs(result.width - 0.05) < 0.006
-    assert set(result.terms) == {"antipodal", "orientation", "preference", "centering", "balance"}
+    assert set(result.terms) == {"antipodal", "orientation", "preference", "centering", "balance", "lever"}
+
+
+def test_a_long_box_is_grasped_near_its_middle_not_its_end():
+    # A 5 x 24 cm box seen from above and one side, at random yaws: the lever term puts the pads
+    # within 2 cm of its centre of mass along its length; without it the grasps land anywhere.
+    def along(seed: int, params: GraspParams) -> float:
+        rng = np.random.default_rng(100 + seed)
+        size = np.array([0.05, 0.24, 0.06])
+        X_WB = RigidTransform(RollPitchYaw(0.0, 0.0, rng.uniform(-np.pi, np.pi)), [0.5, 0.1, 0.03])
+        cloud = box_surface_cloud(size, X_WB, faces=("+x", "+y", "-y", "+z"))
+        result = select_grasp(cloud, np.random.default_rng(seed), gripper=open_gripper(), params=params)
+        assert result.found, result.reason
+        return abs((result.X_WG.multiply(open_gripper().pad_center_G) - X_WB.translation()) @ X_WB.rotation().col(1))
+
+    assert max(along(seed, GraspParams()) for seed in range(4)) <= 0.02
+    assert max(along(seed, GraspParams(w_lever=0.0)) for seed in range(4)) > 0.04
+
+
+def test_a_tall_objects_low_grasp_costs_no_lever_and_an_offset_one_does():
+    # A 6 x 6 x 20 cm box standing: grasps closing across it on its vertical centre line cost no
+    # lever at any height (its centre straight above or below tips nothing), while the balance
+    # term of the nearby points' centroid grows with the height below it; 3 cm off the centre
+    # line, perpendicular to the closing axis, the lever is 3 cm.
+    size = np.array([0.06, 0.06, 0.2])
+    X_WB = RigidTransform(RollPitchYaw(0.0, 0.0, 0.4), [0.5, 0.1, 0.1])
+    cloud = box_surface_cloud(size, X_WB)
+    p_WP, n_WP = cloud.xyzs().T.astype(float), cloud.normals().T.astype(float)
+    gripper = open_gripper()
+    R_WB = X_WB.rotation().matrix()
+    R_WG = np.stack([np.column_stack([R_WB[:, 0], [0.0, 0.0, -1.0], np.cross(R_WB[:, 0], [0.0, 0.0, -1.0])])] * 3)
+    p_WC = np.array([X_WB.translation() + [0, 0, dz] for dz in (-0.07, 0.07, -0.07)])
+    p_WC[2] += 0.03 * R_WB[:, 1]
+    p_WG = p_WC - R_WG @ gripper.pad_center_G
+    closing = np.ones((3, len(p_WP)), dtype=bool)
+    terms = cost_terms(R_WG, p_WG, closing, p_WP, n_WP, gripper, None, None, 0.15)
+    lever, balance = terms[:, COST_TERMS.index("lever")] * BALANCE_SCALE, terms[:, COST_TERMS.index("balance")]
+    assert lever[0] < 0.002 and lever[1] < 0.002
+    assert abs(lever[2] - 0.03) < 0.003
+    assert balance[0] > 0.5  # the centroid of the points within 15 cm lies 2.5 cm or more above the low grasp
+
+
+def test_extent_center_is_nearer_the_centre_than_the_centroid_of_a_box_seen_from_above_and_one_side():
+    size = np.array([0.16, 0.06, 0.21])
+    X_WB = RigidTransform(RollPitchYaw(0.0, 0.0, 0.7), [0.5, 0.1, 0.105])
+    p_WP = box_surface_cloud(size, X_WB, faces=("+y", "+x", "+z")).xyzs().T.astype(float)
+    truth = X_WB.translation()[:2]
+    assert np.linalg.norm(extent_center(p_WP)[:2] - truth) < 0.002
+    assert np.linalg.norm(p_WP[:, :2].mean(axis=0) - truth) > 0.01
 
 
 def test_slides_reach_a_slim_box_standing_by_two_walls():

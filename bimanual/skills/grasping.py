@@ -13,11 +13,15 @@ feasible), and is scored by
          + w_orientation * (1 - G_y . approach_W) / 2
          + w_preference * |z_centre - z_target| / (height / 2)   (``prefer``; 0 if None)
          + w_centering * |centroid between the fingers - pad centre| / (opening / 2)
-         + w_balance * (distance of the object's centroid from the closing axis) / 5 cm
+         + w_balance * (distance of the nearby points' centroid from the closing axis) / 5 cm
+         + w_lever * |(c_W - p_WC) . (G_x x z_W)| / 5 cm
 
-(the object's centroid: of the cloud points within ``object_radius`` of the grasp centre, or
-of those in the preferred half with ``prefer``; a grasp far from it lets the object pivot
-about the closing axis when lifted)
+(balance: the centroid of the cloud points within ``object_radius`` of the grasp centre, or of
+those in the preferred half with ``prefer``. lever: the arm gravity's torque about the closing
+axis acts through, c_W the object's estimated centre of mass (``extent_center`` of the
+target's points within ``object_radius``): the horizontal offset of that centre from the
+closing axis, perpendicular to it; a vertical offset tips nothing. Lifted, an object held
+off its centre of mass turns in the pads, whose point contacts give little torsional friction.)
 
 and the cheapest wins. With ``GraspParams.extent`` set, further candidates take their closing
 axis from the object's own horizontal extent instead of a normal (``extent_candidates``): beside
@@ -56,10 +60,10 @@ from bimanual.skills.perception import points_in_boxes, subset
 from bimanual.station.builder import WSG_BODY
 from bimanual.skills.trajectories import WSG_OPEN
 
-COST_TERMS = ("antipodal", "orientation", "preference", "centering", "balance")
+COST_TERMS = ("antipodal", "orientation", "preference", "centering", "balance", "lever")
 BALANCE_SCALE = 0.05
-"""Distance (m) of the object's centroid from the closing axis that costs as much as a 90 degree
-misalignment of the normals."""
+"""Distance (m) of the object's centroid (or the lever of its centre of mass) from the closing axis
+that costs as much as a 90 degree misalignment of the normals."""
 PREFERENCES = {None: None, "upper_half": 0.75, "lower_half": 0.25, "middle": 0.5}
 """``prefer`` values: the target height of the grasp centre as a fraction of the object's."""
 
@@ -150,8 +154,10 @@ class GraspParams:
         center: Shift each feasible candidate along G_x to centre the points between the
             pads (kept if still feasible).
         object_radius: Cloud points this close to a grasp centre (m) make up "the object" for
-            the balance term.
-        w_antipodal, w_orientation, w_preference, w_centering, w_balance: Cost weights.
+            the balance and lever terms (a neighbour merged into the target's segment farther
+            away does not move its centre).
+        w_antipodal, w_orientation, w_preference, w_centering, w_balance, w_lever: Cost weights
+            (the lever replaces the balance by default: ``w_balance=0``).
         extent: Also try candidates on the object's horizontal extent (``ExtentParams``; None:
             sampled points' normals alone).
     """
@@ -171,13 +177,15 @@ class GraspParams:
     w_orientation: float = 1.0
     w_preference: float = 1.0
     w_centering: float = 1.0
-    w_balance: float = 1.0
+    w_balance: float = 0.0
+    w_lever: float = 1.0
     object_radius: float = 0.15
     extent: ExtentParams | None = None
 
     def weights(self) -> np.ndarray:
         """Returns the weights in ``COST_TERMS`` order."""
-        return np.array([self.w_antipodal, self.w_orientation, self.w_preference, self.w_centering, self.w_balance])
+        return np.array([self.w_antipodal, self.w_orientation, self.w_preference, self.w_centering, self.w_balance,
+                         self.w_lever])
 
 
 @dc.dataclass
@@ -1437,7 +1445,7 @@ def cost_terms(
     object_radius: float = 0.15,
     p_WT: np.ndarray | None = None,
 ) -> np.ndarray:
-    """Returns the unweighted cost terms of feasible poses, shape (F, 5), ``COST_TERMS`` order.
+    """Returns the unweighted cost terms of feasible poses, shape (F, 6), ``COST_TERMS`` order.
 
     Args:
         R_WG: Rotations, shape (F, 3, 3).
@@ -1448,8 +1456,8 @@ def cost_terms(
         gripper: The gripper model.
         approach_W: Preferred approach direction, or None.
         prefer: Preferred part of the object (``PREFERENCES``), or None.
-        object_radius: Radius of "the object" around a grasp centre (m), for the balance term.
-        p_WT: The target object's points, for the preference and balance terms (default: all).
+        object_radius: Radius of "the object" around a grasp centre (m), for the balance and lever terms.
+        p_WT: The target object's points, for the preference, balance and lever terms (default: all).
     """
     if len(p_WG) > 1 and len(p_WG) * len(p_WP) > 1 << 16:  # by rows: each row's terms depend on it alone
         return _by_rows(cost_terms, len(p_WG), len(p_WP), R_WG, p_WG, closing, p_WP=p_WP, n_WP=n_WP,
@@ -1466,7 +1474,8 @@ def cost_terms(
     centroid = np.stack([np.bincount(f, p_WP[n, j], minlength=len(closing)) for j in range(3)], axis=1) / count[:, None]
     centering = np.linalg.norm(centroid - p_WC, axis=1) / (0.5 * gripper.opening)
     balance = _balance(R_WG[:, :, 0], p_WC, p_WT[part], object_radius)
-    return np.stack([antipodal, orientation, preference, centering, balance], axis=1)
+    lever = _lever(R_WG[:, :, 0], p_WC, p_WT, object_radius)
+    return np.stack([antipodal, orientation, preference, centering, balance, lever], axis=1)
 
 
 def _preference(p_WC: np.ndarray, p_WP: np.ndarray, prefer: str | None) -> tuple[np.ndarray, np.ndarray]:
@@ -1508,6 +1517,74 @@ def _balance(Gx_W: np.ndarray, p_WC: np.ndarray, p_WP: np.ndarray, object_radius
     offset = np.where((count > 0)[:, None], centroid - p_WC, 0.0)
     offset -= np.sum(offset * Gx_W, axis=1, keepdims=True) * Gx_W
     return np.linalg.norm(offset, axis=1) / BALANCE_SCALE
+
+
+def extent_center(p_WP: np.ndarray) -> np.ndarray:
+    """Returns an object's estimated centre of mass from its seen points: the centre of their
+    extent along their principal axes in the floor plane (an oriented bounding box), at the
+    middle of their height.
+
+    The cameras see the top faces and the faces turned to them, so the points' centroid leans
+    towards those; the extent's middle depends only on the outermost points seen
+    (benchmarks/center_of_mass.py measures the estimates). Only its horizontal part enters
+    the lever term.
+
+    Args:
+        p_WP: The object's points, shape (N, 3), N >= 1.
+    """
+    xy = _extent_centers(p_WP[:, :2], np.ones((1, len(p_WP)), dtype=bool))[0]
+    return np.array([xy[0], xy[1], 0.5 * (p_WP[:, 2].min() + p_WP[:, 2].max())])
+
+
+def _extent_centers(xy: np.ndarray, rows: np.ndarray) -> np.ndarray:
+    """Returns, per row of a mask, the middle of the masked points' extent along their own
+    principal axes in the plane, shape (F, 2) (a row with no point: the origin).
+
+    Args:
+        xy: Points in the floor plane, shape (N, 2).
+        rows: Which points each estimate takes, shape (F, N).
+    """
+    weights = rows.astype(float)
+    count = np.maximum(weights.sum(axis=1), 1.0)
+    mean = (weights @ xy) / count[:, None]
+    second = (weights @ np.stack([xy[:, 0] ** 2, xy[:, 0] * xy[:, 1], xy[:, 1] ** 2], axis=1)) / count[:, None]
+    a = second[:, 0] - mean[:, 0] ** 2
+    b = second[:, 1] - mean[:, 0] * mean[:, 1]
+    c = second[:, 2] - mean[:, 1] ** 2
+    angle = 0.5 * np.arctan2(2.0 * b, a - c)  # the principal axes of the 2x2 covariance
+    e1 = np.stack([np.cos(angle), np.sin(angle)], axis=1)
+    e2 = np.stack([-e1[:, 1], e1[:, 0]], axis=1)
+    middle = mean.copy()
+    for e in (e1, e2):
+        u = (xy[None, :, 0] - mean[:, None, 0]) * e[:, None, 0] + (xy[None, :, 1] - mean[:, None, 1]) * e[:, None, 1]
+        lo, hi = np.where(rows, u, np.inf).min(axis=1), np.where(rows, u, -np.inf).max(axis=1)
+        middle += np.where(rows.any(axis=1), 0.5 * (lo + hi), 0.0)[:, None] * e
+    return middle
+
+
+def _lever(Gx_W: np.ndarray, p_WC: np.ndarray, p_WP: np.ndarray, object_radius: float) -> np.ndarray:
+    """Returns the lever of gravity about each closing axis / BALANCE_SCALE: the offset of the
+    object's estimated centre of mass (``extent_center`` of its points within ``object_radius`` of
+    the grasp centre, horizontally) from the grasp centre along G_x x z_W: horizontal, and
+    perpendicular to the axis.
+
+    The torque of the weight m g about the axis through p_WC along G_x is m g (c - p_WC) . (G_x x z_W):
+    an offset straight below or above the axis, or along it, costs nothing, and an axis nearer the
+    vertical has a shorter lever (|G_x x z_W| is the sine of its angle from z_W).
+
+    Args:
+        Gx_W: Closing axes, shape (F, 3).
+        p_WC: Grasp centres on them, shape (F, 3).
+        p_WP: The object's points, shape (N, 3).
+        object_radius: Points this close to a grasp centre count (m).
+    """
+    if len(p_WP) == 0 or len(p_WC) == 0:
+        return np.zeros(len(p_WC))
+    d_x, d_y = p_WP[None, :, 0] - p_WC[:, None, 0], p_WP[None, :, 1] - p_WC[:, None, 1]
+    near = d_x**2 + d_y**2 <= object_radius**2  # (F, N)
+    c_W = np.where(near.any(axis=1)[:, None], _extent_centers(p_WP[:, :2], near), p_WC[:, :2])
+    r = c_W - p_WC[:, :2]
+    return np.abs(r[:, 0] * Gx_W[:, 1] - r[:, 1] * Gx_W[:, 0]) / BALANCE_SCALE  # r . (G_x x z_W)
 
 
 def _result(

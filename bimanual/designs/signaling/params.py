@@ -46,7 +46,7 @@ class GiverPickParams:
     still_tolerance: float = 0.003  # m: until the points' centroid moved less than this between looks
     max_still_wait_s: float = 10.0  # s: or until it has waited this long
     objects_per_search: int = 3  # objects (highest first) a grasp search tries
-    grasp: GraspParams = GraspParams(w_balance=3.0)  # grasp selection: the object hangs from the pads to the hand-over
+    grasp: GraspParams = GraspParams(w_balance=3.0, w_lever=0.0)  # grasp selection: the object hangs from the pads to the hand-over
     lift_height: float = 0.1  # m: the first, slow lift from the bin
     max_attempts: int = 3  # grasps closing on nothing before "giver grasp failed"
     force_limit: float = 40.0  # N: its grip force as GIVER
