@@ -132,6 +132,17 @@ def test_the_controller_step_enters_choose_after_settling(trial):
     assert controller.events[-1] == (GeofenceParams().settle_s, "left", "choose", "objects settled")
 
 
+def test_searches_take_the_whole_fence_model_and_the_hand_with_link_6_admitted_in_turn(trial):
+    controller = trial.controllers.controllers["left"]
+    assert isinstance(controller.fence_model, FenceGripper)
+    np.testing.assert_array_equal(controller.hand_model.boxes_G, controller.fence_model.hand_G)
+    assert [controller.search_model(n) for n in range(3)] == [controller.fence_model, controller.hand_model,
+                                                              controller.fence_model]
+    assert controller.picker.admit is not None
+    assert trial.controllers.dead_band_half_width == pytest.approx(dead_band_half_width(GeofenceParams(),
+                                                                                        controller.fence_model))
+
+
 def test_each_controller_reads_only_its_own_arm_gripper_and_cameras(trial):
     scenario = trial.spawn.scenario
     for arm_name, controller in trial.controllers.controllers.items():

@@ -17,7 +17,7 @@ from bimanual.designs.base import ControllerStats
 from bimanual.designs.geofenced.modes import ACTIVITIES, TABLE, GeofencedMemory, Mode, Percepts
 from bimanual.designs.geofenced.params import GeofenceParams
 from bimanual.designs.geofenced.workspace import (ArmWorkspace, arm_workspaces, dead_band_half_width,
-                                                  dead_band_objects, fence_gripper, lean_away)
+                                                  dead_band_objects, fence_admits, fence_gripper, lean_away)
 from bimanual.planning.geofence import virtual_wall
 from bimanual.skills import state_machine
 from bimanual.skills.bin_picking import BinPicker, default_reach, seen_whole
@@ -46,7 +46,8 @@ class GeofencedArmController(SensingController):
     ``iiwa_state`` is its arm's [q, v], ``wsg_state`` its gripper's [opening, rate]; the outputs go
     to its pose controller and its gripper. ``failure`` and ``done_time`` report why and when it
     stopped; ``grasp_watch`` and ``plan_watch`` time its grasp searches and plans; ``picker`` (the
-    shared bin-picking skill) chooses its grasps and keeps their trace.
+    shared bin-picking skill) chooses its grasps and keeps their trace; ``fence_model`` is the
+    ``FenceGripper`` (hand and link 6) the fence is kept with, ``hand_model`` its hand alone.
     """
 
     def __init__(self, workspace: ArmWorkspace, controller_plant, cameras: list[CameraView],
@@ -56,10 +57,13 @@ class GeofencedArmController(SensingController):
         self.workspace, self.params = workspace, params
         self.arm = workspace.arm_name
         self.plant = controller_plant
-        obstacles = (*workspace.source.obstacles, virtual_wall(workspace.fence, params.fence.band))
+        wall = virtual_wall(workspace.fence, params.fence.band)
+        self.fence_model, self.hand_model = gripper, GripperModel(gripper.hand_G, gripper.closing_G)
         self.dead_band_half_width = dead_band_half_width(params, gripper)
         self.picker = BinPicker(self.arm, params.picking, rng, default_reach(controller_plant, params.picking.approach_distance),
-                                obstacles, gripper, approach=lambda target: lean_away(workspace.fence, params, gripper, target))
+                                (*workspace.source.obstacles, wall), self.hand_model,
+                                approach=lambda target: lean_away(workspace.fence, params, gripper, target),
+                                admit=lambda X_WG: fence_admits(X_WG, gripper, wall, params.picking.grasp))
         self.grasp_watch, self.plan_watch = Stopwatch(), Stopwatch()
         self.done_time: float | None = None
         self.emptied_at: float | None = None  # when it found its half empty (s): it idles from then on
@@ -78,6 +82,19 @@ class GeofencedArmController(SensingController):
         return Percepts(self, context, memory, context.get_time(), self.q(context, self.arm),
                         self.X_WG(context, self.arm), self.wsg(context, self.arm))
 
+    def search_model(self, searches: int) -> GripperModel:
+        """Returns the gripper model a search checks its candidates with, after ``searches``
+        fruitless ones in a row, in turn: the whole ``FenceGripper`` (hand and link 6's sweep)
+        against the bin's walls and the virtual wall, then the hand alone (gripper and flange)
+        against both, with link 6 admitted against the virtual wall alone (``fence_admits``).
+
+        The fence is the design's rule, the bin's walls are not: link 6 swings high above the pads,
+        and a grasp beside a wall that the whole model refuses for it the hand's search finds. Near
+        the fence the whole model's search goes first: it tries the rolls that keep link 6 behind
+        the fence, where the hand's search keeps the first roll its hand fits and link 6 may cross.
+        """
+        return self.hand_model if searches % 2 else self.fence_model
+
     def source_cloud(self, context: Context) -> tuple[PointCloud, np.ndarray]:
         """Returns the source bin's cloud (walls removed, its own gripper's points dropped) on the
         arm's side of its virtual wall, and which of those points are the arm's to take: those
@@ -86,7 +103,7 @@ class GeofencedArmController(SensingController):
         touch them. The cloud reaches ``picking.headroom`` above the bin: a stacked object is seen whole.
         """
         cloud = self.region_cloud(context, self.arm, seen_whole(self.workspace.source, self.params.picking.headroom))
-        cloud = remove_gripper_points(cloud, self.X_WG(context, self.arm), self.picker.gripper)
+        cloud = remove_gripper_points(cloud, self.X_WG(context, self.arm), self.fence_model)
         d = self.workspace.fence.signed_distance(cloud.xyzs().T)
         mine = d > 0.5 * self.params.fence.band
         return subset(cloud, mine), d[mine] > self.dead_band_half_width
@@ -144,7 +161,7 @@ def build(builder: DiagramBuilder, station: Diagram, scenario: Scenario, spawn, 
         The controllers, for the runner.
     """
     controllers = add_arm_controllers(builder, station, scenario, rng, params)
-    gripper = controllers["left"].picker.gripper
+    gripper = controllers["left"].fence_model
     exempt = dead_band_objects(spawn, controllers["left"].workspace.fence, params, gripper)
     return GeofencedControllers(controllers, exempt, len(spawn.object_poses), dead_band_half_width(params, gripper))
 

@@ -27,6 +27,7 @@ from bimanual.designs.geofenced.params import GeofenceParams
 from bimanual.designs.geofenced.workspace import ArmWorkspace, carry_heights, hang_below_pads, reach_from_pads
 from bimanual.skills.bin_picking import BinPicker, PickChoice, PickState, closed_on_object
 from bimanual.skills.controller import ArmMemory, Stopwatch, holds_object
+from bimanual.skills.grasping import GripperModel
 from bimanual.skills.state_machine import Activity, Transition
 from bimanual.skills.trajectories import KeyframePlan
 
@@ -85,6 +86,9 @@ class Arm(Protocol):
 
     def source_cloud(self, context: Context) -> tuple[PointCloud, np.ndarray]:
         """The source bin's cloud, and which of its points lie in the arm's half."""
+
+    def search_model(self, searches: int) -> GripperModel:
+        """The gripper model a search checks its candidates with, after ``searches`` fruitless ones."""
 
 
 @dc.dataclass
@@ -164,6 +168,7 @@ def look_for_grasp(p: Percepts) -> None:
         return
     with arm.grasp_watch:
         cloud, own = arm.source_cloud(p.context)
+        arm.picker.gripper = arm.search_model(memory.picking.searches)
         p.choice = arm.picker.choose(cloud, own, p.q, p.X_WG, p.t, memory.picking)
     memory.picking = p.choice.state
 

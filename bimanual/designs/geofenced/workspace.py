@@ -19,7 +19,8 @@ from bimanual.designs.geofenced.motions import CarryHeights
 from bimanual.designs.geofenced.params import GeofenceParams, PathParams
 from bimanual.planning.geofence import Plane, geofence_between
 from bimanual.skills.controller import RegionView, down_pose
-from bimanual.skills.grasping import GripperModel, boxes_overlap, closest_equivalent_grasp, open_gripper
+from bimanual.skills.grasping import (GraspParams, GripperModel, boxes_overlap, closest_equivalent_grasp,
+                                     open_gripper, scene_free)
 from bimanual.skills.perception import region_model_boxes
 from bimanual.station.builder import IIWA_LINK_FLANGE, WSG_BODY, base_pose, region_pose, station_plant
 from bimanual.station.geometry import Box
@@ -286,6 +287,22 @@ class FenceGripper(GripperModel):
     def hand_G(self) -> np.ndarray:
         """The hand's boxes (the gripper and flange, without link 6's sweep), shape (B, 2, 3)."""
         return self.boxes_G[: self.hand_boxes]
+
+
+def fence_admits(X_WG: np.ndarray, gripper: FenceGripper, wall: Box, params: GraspParams) -> np.ndarray:
+    """Returns which candidate poses keep the whole ``FenceGripper`` (hand and link 6's sweep,
+    swept back along the approach) off the virtual wall: the fence's own check, which the bin's
+    walls do not get (link 6 swings about joint 7 high above the pads; beside a wall the hand
+    alone is what the walls are checked with).
+
+    Args:
+        X_WG: Candidate poses, shape (M, 4, 4).
+        gripper: ``fence_gripper``'s model.
+        wall: The virtual wall (``geofence.virtual_wall``).
+        params: The grasp search's settings (its margin and approach distance).
+    """
+    X_WG = np.asarray(X_WG, dtype=float)
+    return scene_free(X_WG[:, :3, :3], X_WG[:, :3, 3], gripper, params, [wall], None)
 
 
 def fence_gripper(station: Diagram, scenario: Scenario, arm_name: str) -> FenceGripper:
