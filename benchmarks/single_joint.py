@@ -5,7 +5,8 @@ Reads every trial file of one or more ``compare``/``benchmark --out`` folders an
 move, or one arm), and for ``single_joint`` the planning time per swap (wall and CPU: median, p95, max;
 failed plans included), how often a goal was moved, which attempt gave each path (the nominal goal, a goal
 with more room, the arms taking turns), the solves per path, the validated and the executed minimum
-distances, the largest tracking error and whether every executed swap kept its bound (``designs/single_joint/executed``),
+distances, the largest tracking error and whether every executed swap kept its bound (``designs/single_joint/executed``;
+how many tracked worse than the allowance the bound subtracts), the least distance a path was accepted at,
 the swaps taken though SNOPT did not report them solved, and the held objects' boxes (longest side).
 
     .venv/bin/python benchmarks/single_joint.py DIR [DIR ...] [--json benchmarks/results/single_joint.json]
@@ -54,6 +55,9 @@ def joint_space_summary(trials: list[dict]) -> dict:
         "max_tracking_error_m": max((max(e["tracking_error_m"].values()) for e in executed), default=None),
         "executed_checked": len(executed),
         "executed_ok": sum(e["ok"] for e in executed),
+        "tracked_beyond_allowance": sum(not e.get("tracked_within_allowance", True) for e in executed),
+        "least_accepted_at_m": min((p["joint_space"]["accepted_at_m"] for p in swaps if "accepted_at_m" in p["joint_space"]),
+                                   default=None),
         "smallest_margin_over_bound_m": min((round(e["min_distance_m"] - e["bound_m"], 4) for e in executed),
                                             default=None),
     }

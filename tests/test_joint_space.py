@@ -15,9 +15,11 @@ from bimanual.planning.joint_space import (
     GoalRegion,
     HeldObject,
     JointSpaceParams,
+    JointSpacePath,
     _dips,
     clearance_profile,
     plan_joint_space,
+    plan_swap,
     validate,
     within_limits,
 )
@@ -225,7 +227,7 @@ def test_a_swap_no_together_path_solves_takes_another_goal_then_turns(side_by_si
     q_arms = side_by_side.arm_q(q0)
     step = np.array([0.2, 0.1, 0.0, 0.1, 0.0, 0.0, 0.2])
     q1 = side_by_side.full_q({arm: q + step for arm, q in q_arms.items()}, q0)
-    params = JointSpaceParams(goal_tries=1)
+    params = JointSpaceParams(goal_tries=3)
     plan = joint_space.plan_swap(side_by_side, q0, q1, params, np.random.default_rng(0))
     assert plan.solved and plan.attempt == "turns" and plan.turn_order == tuple(side_by_side.arms)
     assert calls[:2] == [(), ()]  # the nominal goal, then a goal with more room, both arms at once
@@ -253,3 +255,26 @@ def test_a_goal_an_arm_s_own_ik_missed_is_searched_around_its_pose(side_by_side)
     assert plan.moved_goal and plan.solved  # the nominal joints (the IK's best: here the start) are not the goal
     offset = side_by_side.gripper_poses(plan.q_goal)["left"].translation() - X_missed.translation()
     assert np.all(np.abs(offset) <= 0.02 + 1e-4)
+
+
+def test_the_roomier_retry_plans_to_a_goal_apart_from_the_one_that_failed(side_by_side, monkeypatch):
+    import bimanual.planning.joint_space as joint_space
+
+    q0 = side_by_side.plant.GetDefaultPositions()
+    q_arms = side_by_side.arm_q(q0)
+    q_nominal = side_by_side.full_q({"left": q_arms["left"] + np.array([0.3, 0.1, 0.0, 0.1, 0.0, 0.0, 0.2])}, q0)
+    planned = []
+
+    def fails_first(model, q_start, q_goal, params, still=()):  # the nominal goal's path fails, any other succeeds
+        planned.append(q_goal)
+        path = JointSpacePath(_rest_to_rest(q_start, q_goal, 2.0), len(planned) > 1, params.margin_m, 0.0)
+        return path
+
+    monkeypatch.setattr(joint_space, "_plan_both", fails_first)
+    params = JointSpaceParams(goal_tries=4, retry_goal_room_m=0.02)
+    assert side_by_side.distance(q_nominal) >= params.margin_m + params.retry_goal_room_m  # the nominal has the room
+    plan = plan_swap(side_by_side, q0, q_nominal, params, np.random.default_rng(0))
+    assert len(planned) == 2 and planned[0] is q_nominal
+    assert plan.attempt == "retry_goal" and plan.solved
+    assert np.abs(planned[1] - q_nominal).max() > params.retry_goal_apart_rad > 0.0
+    assert side_by_side.distance(planned[1]) >= params.margin_m + params.retry_goal_room_m - params.tolerance_m

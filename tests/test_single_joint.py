@@ -106,6 +106,16 @@ def test_a_close_start_lowers_the_margin_to_what_the_arms_have():
     assert start_margin(params, 0.0).margin_m == pytest.approx(0.005)  # the floor
 
 
+@pytest.mark.parametrize("start_m", [0.0, 0.003, 0.005, 0.006, 0.008, 0.01, 0.012, 0.015, 0.02, 0.024])
+def test_a_close_start_is_never_accepted_below_the_floor(start_m):
+    params, floor = JointSpaceParams(), 0.005
+    close = start_margin(params, start_m, floor)
+    accepted_at = close.margin_m - close.tolerance_m
+    assert accepted_at >= floor - 1e-12 and close.tolerance_m >= 0.0
+    if start_m >= floor:  # the start itself is acceptable: a path that keeps its distance is taken
+        assert accepted_at <= start_m + 1e-12
+
+
 def test_arm_plans_follow_the_path_and_hold_its_end(model, kinematics):
     q0 = {arm: np.array([0.0, 0.3, 0.0, -1.4, 0.0, 1.2, 0.0]) for arm in model.arms}
     q1 = {arm: q + np.array([0.4, 0.1, 0.0, 0.2, 0.0, -0.1, 0.3]) for arm, q in q0.items()}
@@ -147,12 +157,29 @@ def test_the_executed_check_bounds_the_distance_by_the_tracking_errors(model, ki
     entry = record["executed"]
     assert entry["samples"] == 2
     assert entry["tracking_error_m"]["right"] == 0.0 and entry["tracking_error_m"]["left"] > 0.0
-    assert entry["bound_m"] == pytest.approx(0.05 - entry["tracking_error_m"]["left"], abs=1e-4)
+    assert entry["bound_m"] == pytest.approx(0.05 - min(0.01, entry["tracking_error_m"]["left"]), abs=1e-4)
     assert entry["min_distance_m"] == pytest.approx(min(model.distance(model.full_q(q), 0.1) for q in (
         {arm: plans[arm].q_at(1.0) for arm in model.arms}, off)), abs=1e-4)
     swap = ExecutedSwap({}, model, plans, planned_min_m=0.05, until_s=1.0, min_distance_m=0.01,
-                        tracking_m={"left": 0.01, "right": 0.01})
-    assert swap.finish()["ok"] is False  # 0.01 m < 0.05 - 0.02 m
+                        tracking_m={"left": 0.004, "right": 0.004})
+    assert swap.finish()["ok"] is False  # 0.01 m < 0.05 - 0.008 m
+
+
+@pytest.mark.parametrize("planned, tracking, executed, bound, within, ok", [
+    (0.02, (0.002, 0.001), 0.0175, 0.017, True, True),    # the measured error subtracted
+    (0.02, (0.04, 0.02), 0.0105, 0.01, False, True),      # tracked badly: held to the plan less the allowance
+    (0.02, (0.04, 0.02), 0.005, 0.01, False, False),      # which a vacuous bound (-0.04 m) would have passed
+    (0.006, (0.004, 0.003), 0.001, 0.002, True, False),   # never below the floor
+])
+def test_the_executed_bound_subtracts_at_most_the_allowance_and_keeps_the_floor(planned, tracking, executed, bound,
+                                                                              within, ok):
+    swap = ExecutedSwap({}, None, {}, planned_min_m=planned, until_s=1.0, allowance_m=0.01, floor_m=0.002,
+                        min_distance_m=executed, tracking_m=dict(zip(("left", "right"), tracking)))
+    entry = swap.finish()
+    assert entry["bound_m"] == pytest.approx(bound) and entry["tracked_within_allowance"] is within
+    assert entry["ok"] is ok
+    with pytest.raises(ValueError, match="allowance_m"):
+        ExecutedCheck(settle_s=0.5, allowance_m=-0.01)
 
 
 @pytest.mark.slow

@@ -92,6 +92,8 @@ class JointSpaceParams:
         retry_goal_room_m: When no path reaches the goal (or no goal is found), another goal is
             searched in the same box with twice the tries, keeping ``margin_m`` plus this between
             the bodies: more room at the end leaves the path more room (m).
+        retry_goal_apart_rad: The retry's goal differs from the goal that failed by more than this
+            in some joint (rad): a goal that already had the room would otherwise come back.
         turns: When no path moves both arms at once, whether the arms may take turns within the
             swap (one arm moves to its goal while the other holds still, then the other).
     """
@@ -117,6 +119,7 @@ class JointSpaceParams:
     goal_lower: tuple[float, float, float] = (-0.12, -0.15, 0.0)
     goal_upper: tuple[float, float, float] = (0.12, 0.15, 0.15)
     retry_goal_room_m: float = 0.03
+    retry_goal_apart_rad: float = 0.05
     turns: bool = True
 
     def __post_init__(self):
@@ -376,7 +379,8 @@ class BimanualModel:
 
 def goal_configuration(model: BimanualModel, goals: dict[str, GoalRegion], q_seed: np.ndarray,
                        params: JointSpaceParams, rng: np.random.Generator,
-                       guesses: tuple[np.ndarray, ...] = ()) -> np.ndarray | None:
+                       guesses: tuple[np.ndarray, ...] = (), avoid: tuple[np.ndarray, ...] = (),
+                       avoid_rad: float = 0.0) -> np.ndarray | None:
     """Finds joints that put every arm's gripper in its goal region, all bodies ``margin_m`` apart.
 
     Args:
@@ -387,6 +391,9 @@ def goal_configuration(model: BimanualModel, goals: dict[str, GoalRegion], q_see
         rng: Random restarts come from it.
         guesses: Further plant positions to start from before the random restarts (the path's
             start, for one: its arms are apart already).
+        avoid: Plant positions not to return: a solution within ``avoid_rad`` of one of them in
+            every joint is passed over (a goal that failed already).
+        avoid_rad: See ``avoid`` (rad).
 
     Returns:
         Every plant position (checked with the full checker), or None when no attempt succeeded.
@@ -412,7 +419,8 @@ def goal_configuration(model: BimanualModel, goals: dict[str, GoalRegion], q_see
         result = Solve(prog)
         if result.is_success():
             q = result.GetSolution(ik.q())
-            if model.distance(q) >= params.margin_m - params.tolerance_m:
+            known = any(np.abs(q - q_avoid).max() <= avoid_rad for q_avoid in avoid)
+            if not known and model.distance(q) >= params.margin_m - params.tolerance_m:
                 return q
     return None
 
@@ -452,7 +460,8 @@ def plan_swap(model: BimanualModel, q_start: np.ndarray, q_nominal: np.ndarray, 
     closer than the margin, to joints with each gripper in a box around its nominal pose.
 
     A swap is not lost to one plan: when no path keeps the margin (or no goal does), it searches
-    another goal with more room (``retry_goal_room_m``) and plans to it, and then, with
+    another goal with more room (``retry_goal_room_m``), apart from the one that failed
+    (``retry_goal_apart_rad``), and plans to it, and then, with
     ``params.turns``, lets the arms take turns within the swap (``plan_turns``).
 
     Args:
@@ -480,7 +489,8 @@ def plan_swap(model: BimanualModel, q_start: np.ndarray, q_nominal: np.ndarray, 
         return plan
     searched = time.perf_counter()
     roomy = dc.replace(params, margin_m=params.margin_m + params.retry_goal_room_m, goal_tries=2 * params.goal_tries)
-    q_roomy = _search_goal(model, q_start, q_nominal, roomy, rng, missed)
+    failed = () if q_goal is None else (q_goal,)
+    q_roomy = _search_goal(model, q_start, q_nominal, roomy, rng, missed, failed)
     goal_s += time.perf_counter() - searched
     if q_roomy is not None:
         q_goal, path = q_roomy, _plan_both(model, q_start, q_roomy, params)
@@ -494,12 +504,14 @@ def plan_swap(model: BimanualModel, q_start: np.ndarray, q_nominal: np.ndarray, 
 
 
 def _search_goal(model: BimanualModel, q_start: np.ndarray, q_nominal: np.ndarray, params: JointSpaceParams,
-                 rng: np.random.Generator, missed: dict[str, RigidTransform]) -> np.ndarray | None:
-    """Returns goal joints with each gripper in the box around its nominal pose, or its ``missed`` pose
-    (``goal_configuration``)."""
+                 rng: np.random.Generator, missed: dict[str, RigidTransform],
+                 avoid: tuple[np.ndarray, ...] = ()) -> np.ndarray | None:
+    """Returns goal joints with each gripper in the box around its nominal pose, or its ``missed`` pose,
+    none of them within ``params.retry_goal_apart_rad`` of an ``avoid`` goal (``goal_configuration``)."""
     X_WG = {**model.gripper_poses(q_nominal), **missed}
     goals = {arm: GoalRegion(X_WG[arm], params.goal_lower, params.goal_upper) for arm in model.arms}
-    return goal_configuration(model, goals, q_nominal, params, rng, guesses=(q_start,))
+    return goal_configuration(model, goals, q_nominal, params, rng, guesses=(q_start,), avoid=avoid,
+                              avoid_rad=params.retry_goal_apart_rad)
 
 
 def _plan_both(model: BimanualModel, q_start: np.ndarray, q_goal: np.ndarray, params: JointSpaceParams,

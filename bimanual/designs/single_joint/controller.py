@@ -64,7 +64,7 @@ class SingleJointController(SingleController):
                  model: BimanualModel):
         super().__init__(layout, controller_plants, cameras, rng, params.single, clearance=None)
         self.joint_params = params
-        self.executed = ExecutedCheck(params.settle_s)
+        self.executed = ExecutedCheck(params.settle_s, params.tracking_allowance_m, params.executed_floor_m)
         self.picker = JointPicker(layout, params.single, self.senses, self.ownership, rng, self.log,
                                   padding_m=params.held_padding_m, fallback_radius_m=params.held_radius_m)
         self.placer = JointPlacer(layout, params.single, self.senses, self.ownership)

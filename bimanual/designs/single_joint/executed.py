@@ -7,7 +7,12 @@ joints at every control step and records, per swap: the smallest distance betwee
 error (the largest distance between a body origin at the measured and at the commanded joints).
 Two bodies that each stray by at most e_1 and e_2 come at most e_1 + e_2 closer, so the check is::
 
-    executed minimum distance >= planned (validated) minimum distance - (e_left + e_right)
+    executed minimum distance >= max(floor, planned minimum distance - min(e_left + e_right, allowance))
+
+The tracking error it may subtract is capped at ``allowance`` (``SingleJointParams.tracking_allowance_m``)
+and the bound never falls below ``floor`` (``SingleJointParams.executed_floor_m``), so a swap that
+tracks badly cannot make the check vacuous: it is held to its plan less the allowance (at least the
+floor), and its entry says ``tracked_within_allowance`` False.
 """
 
 from __future__ import annotations
@@ -30,6 +35,8 @@ class ExecutedSwap:
         plans: {arm: its plan}.
         planned_min_m: The validated smallest distance along the commanded path (m).
         until_s: When sampling stops: the path's end plus the settling time (s).
+        allowance_m: The most tracking error (both arms' together) the bound subtracts (m).
+        floor_m: The least bound: the executed distance it holds any swap to (m).
         min_distance_m: The smallest distance at the measured joints so far (m).
         tracking_m: {arm: its largest body-origin error so far (m)}.
         samples: Control steps sampled.
@@ -40,6 +47,8 @@ class ExecutedSwap:
     plans: dict[str, JointPathPlan]
     planned_min_m: float
     until_s: float
+    allowance_m: float = 0.01
+    floor_m: float = 0.002
     min_distance_m: float = np.inf
     tracking_m: dict[str, float] = dc.field(default_factory=dict)
     samples: int = 0
@@ -58,9 +67,10 @@ class ExecutedSwap:
     def finish(self) -> dict:
         """Writes and returns the swap's ``executed`` entry: the measurements, the bound and whether it held."""
         tracking = sum(self.tracking_m.values())
-        bound = self.planned_min_m - tracking
+        bound = max(self.floor_m, self.planned_min_m - min(tracking, self.allowance_m))
         entry = {"samples": self.samples, "min_distance_m": round(float(self.min_distance_m), 4),
                  "tracking_error_m": {arm: round(e, 4) for arm, e in self.tracking_m.items()},
+                 "tracked_within_allowance": bool(tracking <= self.allowance_m),
                  "bound_m": round(float(bound), 4), "ok": bool(self.min_distance_m >= bound)}
         self.record["executed"] = entry
         return entry
@@ -71,10 +81,17 @@ class ExecutedCheck:
 
     Attributes:
         swaps: The finished swaps' ``executed`` entries, in order.
+
+    Args:
+        settle_s: How long after a swap's end its arms are still sampled (s).
+        allowance_m: The most tracking error a swap's bound subtracts (``ExecutedSwap``) (m).
+        floor_m: The least bound of any swap (m).
     """
 
-    def __init__(self, settle_s: float):
-        self._settle_s = settle_s
+    def __init__(self, settle_s: float, allowance_m: float = 0.01, floor_m: float = 0.002):
+        if allowance_m < 0.0 or floor_m < 0.0:
+            raise ValueError(f"ExecutedCheck: allowance_m and floor_m must be >= 0, got {allowance_m}, {floor_m}")
+        self._settle_s, self._allowance_m, self._floor_m = settle_s, allowance_m, floor_m
         self._current: ExecutedSwap | None = None
         self.swaps: list[dict] = []
 
@@ -82,7 +99,8 @@ class ExecutedCheck:
         """Begins the check of a swap that starts now (finishing the previous one)."""
         self.finish()
         end = max(plan.end_time for plan in plans.values())
-        self._current = ExecutedSwap(record, model, plans, planned_min_m, end + self._settle_s)
+        self._current = ExecutedSwap(record, model, plans, planned_min_m, end + self._settle_s,
+                                     self._allowance_m, self._floor_m)
 
     def sample(self, t: float, q_measured: dict[str, np.ndarray], plans_now: dict[str, object]) -> None:
         """Samples the current swap while it runs and its plans are still the arms' (then finishes it).

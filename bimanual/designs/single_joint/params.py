@@ -26,6 +26,12 @@ class SingleJointParams:
             in the fingers, and the cloud misses its hidden faces (m).
         record_samples: Gripper poses sampled along each path for its record (abruptness, distances).
         settle_s: How long after a swap's end the executed check still samples the arms (s).
+        tracking_allowance_m: The most tracking error (both arms' together) the executed check
+            subtracts from a swap's validated distance (``executed.py``): 95% of swaps track within
+            6 mm, so 1 cm leaves the usual ones their measured error and holds the rest to 1 cm (m).
+        executed_floor_m: The least executed distance the check accepts of any swap (m).
+        start_floor_m: The least distance a path is accepted at when its start is inside the
+            margin (``scheduler.start_margin``) (m).
     """
 
     single: SingleParams = SingleParams(schedule="together")
@@ -34,6 +40,9 @@ class SingleJointParams:
     held_padding_m: float = 0.01
     record_samples: int = 41
     settle_s: float = 0.5
+    tracking_allowance_m: float = 0.01
+    executed_floor_m: float = 0.002
+    start_floor_m: float = 0.005
 
     def __post_init__(self) -> None:
         if self.single.schedule != "together":
@@ -41,5 +50,8 @@ class SingleJointParams:
                              "(every swap is planned for both arms at once)")
         if self.held_radius_m < 0.0:
             raise ValueError(f"SingleJointParams: held_radius_m must be >= 0, got {self.held_radius_m}")
+        for name in ("tracking_allowance_m", "executed_floor_m", "start_floor_m"):
+            if getattr(self, name) < 0.0:
+                raise ValueError(f"SingleJointParams: {name} must be >= 0, got {getattr(self, name)}")
         if self.held_padding_m < 0.0:
             raise ValueError(f"SingleJointParams: held_padding_m must be >= 0, got {self.held_padding_m}")

@@ -42,13 +42,14 @@ class JointPlanningError(RuntimeError):
 @dc.dataclass(frozen=True)
 class PlannedSwap:
     """A joint move planned in joint space: the plan, the model it was planned with, the openings, the
-    margin it kept and the plan's CPU time (s)."""
+    margin it kept, the least validated distance it was accepted at (m) and the plan's CPU time (s)."""
 
     swap: SwapPlan
     model: BimanualModel
     openings: dict[str, float]
     margin_m: float
     cpu_s: float
+    accepted_at_m: float = 0.0
 
 
 class JointSpaceScheduler(JointScheduler):
@@ -102,7 +103,8 @@ class JointSpaceScheduler(JointScheduler):
                     missed[arm] = self._model_pose(arm, ends[arm], reach.q)
             model = self.model
             model.hold({arm: self._held_object(memories[arm]) for arm in memories if openings[arm] == WSG_CLOSED})
-            params = start_margin(self.joint_params.joint, model.distance(model.full_q(q_now)))
+            params = start_margin(self.joint_params.joint, model.distance(model.full_q(q_now)),
+                                  self.joint_params.start_floor_m)
             cpu = time.process_time()
             swap = plan_swap(model, model.full_q(q_now), model.full_q(q_end), params, self._rng, missed)
             cpu = time.process_time() - cpu
@@ -120,7 +122,7 @@ class JointSpaceScheduler(JointScheduler):
                                 "start_distance_m": round(model.distance(model.full_q(q_now)), 4),
                                 "goal_distance_m": round(model.distance(model.full_q(q_end)), 4)})
             return None
-        return PlannedSwap(swap, model, openings, params.margin_m, cpu)
+        return PlannedSwap(swap, model, openings, params.margin_m, cpu, params.margin_m - params.tolerance_m)
 
     def _model_pose(self, arm: str, X_WG: RigidTransform, q_arm: np.ndarray) -> RigidTransform:
         """Returns the planning model's gripper body pose where the controller's gripper frame is at ``X_WG``."""
@@ -144,6 +146,7 @@ class JointSpaceScheduler(JointScheduler):
         record["together"] = False  # no whole-arm check was needed: the path keeps the arms apart
         record["rejected"] = []
         record["joint_space"] = {**swap_record(planned.swap, planned.cpu_s), "margin_m": planned.margin_m,
+                                 "accepted_at_m": round(planned.accepted_at_m, 4),
                                  "held_m": {arm: [round(v, 3) for v in held.size] for arm, held in planned.model.held.items()}}
         self._log.plans.append(record)
         self.executed.start(record, planned.model, plans, path.min_distance_m)
@@ -158,11 +161,14 @@ def start_margin(params: JointSpaceParams, start_distance_m: float, floor_m: flo
 
     The arms end a swap about ``margin_m`` apart (and follow it with an error), and a path whose
     first point barely keeps the margin leaves the solver no room: below ``margin_m`` plus
-    ``tolerance_m`` the margin is the start's distance less ``tolerance_m``, but at least ``floor_m``.
+    ``tolerance_m`` the margin is the start's distance less ``tolerance_m``, but at least ``floor_m``,
+    and the tolerance shrinks so that a path is never accepted below ``floor_m`` (a start closer
+    than that has no path to accept: the plan fails, and ``plan_swap`` tries its other goals).
     """
     if start_distance_m >= params.margin_m + params.tolerance_m:
         return params
-    return dc.replace(params, margin_m=max(floor_m, min(params.margin_m, start_distance_m - params.tolerance_m)))
+    margin = max(floor_m, min(params.margin_m, start_distance_m - params.tolerance_m))
+    return dc.replace(params, margin_m=margin, tolerance_m=min(params.tolerance_m, margin - floor_m))
 
 
 def swap_record(swap: SwapPlan, cpu_s: float) -> dict:
