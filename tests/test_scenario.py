@@ -66,7 +66,7 @@ def test_unknown_nested_key_names_its_place(tmp_path):
 
 
 def test_unknown_camera_key(tmp_path):
-    path = _variant(tmp_path, "  width: 320\n", "  widht: 320\n")
+    path = _variant(tmp_path, "  width: 175\n", "  widht: 175\n")
     with pytest.raises(ScenarioError, match=r"cameras\[0\]: unknown key 'widht'"):
         load_scenario(path)
 
@@ -138,7 +138,7 @@ def test_arm_bases_can_be_moved_in_a_copy():
      r"arms: left, centre; expected exactly left and right"),
     ("left: {iiwa: iiwa_left, wsg: wsg_left,", "left: {iiwa: iiwa_left, wsg: wsg_left, wsg_force_limit: -40,",
      r"arms\.left\.wsg_force_limit: -40\.0; expected a number > 0"),
-    ("  width: 320\n", "  width: -320\n", r"cameras\[camera_bin_left_0\]: Drake refuses it: Invalid camera configuration: Width"),
+    ("  width: 175\n", "  width: -175\n", r"cameras\[camera_bin_left_0\]: Drake refuses it: Invalid camera configuration: Width"),
     ("  fps: 10.0\n", "  fps: 0\n", r"cameras\[camera_bin_left_0\]\.fps: 0\.0; expected a number > 0"),
     ("name: handover\n", "name: handover\nname: other\n", r"line 9: key 'name' appears twice in one mapping \(first on line 8\)"),
     ("size: [0.39,", "size: [-0.39,", r"regions\.bin_left\.size: \[-0\.39, 0\.53, 0\.19\]; expected three positive lengths"),

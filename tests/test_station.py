@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import copy
+
 import numpy as np
 import pytest
 from pydrake.geometry import QueryObject
@@ -10,6 +12,7 @@ from pydrake.multibody.parsing import GetScopedFrameByName
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 
+from bimanual.station.camera_window import camera_window, full_focal
 from bimanual.station.scenario import SCENARIO_NAMES, load_scenario, region_corners
 from bimanual.station.builder import (
     connect_constant_commands,
@@ -202,3 +205,42 @@ def test_canonical_mode_loads_every_scenario(name, shared_drake_models):
     camera = scenario.cameras[0].name
     depth = station.GetOutputPort(f"{camera}.depth_image").Eval(context).data
     assert np.isfinite(depth).mean() > 0.5
+
+
+def test_each_camera_renders_the_window_of_its_regions(built):
+    """Every region camera's image is the window of its full image that holds its regions' boxes
+    (``camera_window``): the full image's focal length and pixel grid, the window the poses give."""
+    scenario, station, context = built
+    plant = station_plant(station)
+    plant_context = plant.GetMyContextFromRoot(context)
+    for camera in scenario.cameras:
+        if not any(camera.name in r.cameras for r in scenario.regions.values()):
+            continue
+        intrinsics = camera.MakeCameras()[1].core().intrinsics()
+        focal = intrinsics.focal_y()
+        assert intrinsics.focal_x() == focal, camera.name
+        full_height = round(2.0 * focal * np.tan(np.radians(22.5)))  # the files' 45 degrees
+        window = camera_window(scenario, plant, plant_context, camera.name, (full_height * 4 // 3, full_height),
+                               full_focal(full_height, 45.0))
+        assert (intrinsics.width(), intrinsics.height()) == (window.width, window.height), camera.name
+        assert (intrinsics.center_x(), intrinsics.center_y()) == (window.center_x, window.center_y), camera.name
+        assert focal == pytest.approx(window.focal, rel=1e-12), camera.name
+
+
+def test_a_window_renders_the_full_image_s_pixels():
+    """A camera's window gives the depths of the same pixels of its full image (to float32 rounding)."""
+    scenario = load_scenario("handover")
+    full = copy.deepcopy(scenario)
+    name = "camera_handover_0"
+    camera = next(c for c in full.cameras if c.name == name)
+    camera.width, camera.height, camera.center_x, camera.center_y = 640, 480, None, None
+    stations = [make_station(s) for s in (scenario, full)]
+    window, whole = (s.GetOutputPort(f"{name}.depth_image").Eval(s.CreateDefaultContext()).data[..., 0]
+                     for s in stations)
+    intrinsics = scenario.camera(name).MakeCameras()[1].core().intrinsics()
+    u0, v0 = round(319.5 - intrinsics.center_x()), round(239.5 - intrinsics.center_y())
+    part = whole[v0:v0 + window.shape[0], u0:u0 + window.shape[1]]
+    np.testing.assert_array_equal(np.isfinite(part), np.isfinite(window))
+    seen = np.isfinite(part)
+    assert seen.mean() > 0.5
+    np.testing.assert_allclose(window[seen], part[seen], atol=1e-4)

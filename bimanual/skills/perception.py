@@ -128,7 +128,8 @@ def camera_cloud(
     return subset(thinned, np.all(np.isfinite(thinned.normals()), axis=0))
 
 
-def fit_normals(cloud: PointCloud, p_WC: np.ndarray, normal_radius: float, no_normals: Sequence[Box] = ()) -> PointCloud:
+def fit_normals(cloud: PointCloud, p_WC: np.ndarray, normal_radius: float,
+                no_normals: Sequence[Box] = ()) -> PointCloud:
     """Returns a cloud with normals fit to its points' neighbourhoods, turned toward the camera.
 
     Args:

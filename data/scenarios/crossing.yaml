@@ -101,14 +101,21 @@ directives:
 - add_weld: {parent: world, child: camera_bin_right_2::base, X_PC: {translation: [0.12, -0.8, 0.9], rotation: !Rpy {deg: [-139.5, 0, -39.6]}}}
 cameras:
 # The first camera sets the shared settings (&camera); the others merge them (<<: *camera).
-# 320x240: a look renders and fuses in about a third of the CPU time 640x480 takes, and the
+# Full images of 320x240 (45 degrees vertical field of view): a look renders and fuses in about a third of the CPU time 640x480 takes, and the
 # grasps picked from the coarser clouds hold (benchmarks/RESULTS.md, "Trial speed").
+# Each camera renders a window of its full image (the full image's focal length and pixel grid,
+# the rectangle its regions' boxes project into, 2 pixels more): the clouds cropped to a region
+# are the full image's, and the renderer processes a half to two thirds of the pixels.
+# python -m bimanual.station.camera_window SCENARIO WIDTH HEIGHT prints the windows.
 - &camera
   name: camera_bin_left_0
+  # columns 75-244, rows 58-177 of 320x240
+  width: 170
+  height: 120
+  focal: !FocalLength {x: 289.7056274847714, y: 289.7056274847714}
+  center_x: 84.5
+  center_y: 61.5
   X_PB: {base_frame: camera_bin_left_0::base}
-  width: 320
-  height: 240
-  focal: !FovDegrees {y: 45}
   z_near: 0.1
   z_far: 2.5
   clipping_far: 3.0
@@ -118,18 +125,48 @@ cameras:
   renderer_class: RenderEngineVtk
 - <<: *camera
   name: camera_bin_left_1
+  # columns 57-259, rows 42-220 of 320x240
+  width: 203
+  height: 179
+  focal: !FocalLength {x: 289.7056274847714, y: 289.7056274847714}
+  center_x: 102.5
+  center_y: 77.5
   X_PB: {base_frame: camera_bin_left_1::base}
 - <<: *camera
   name: camera_bin_left_2
+  # columns 60-262, rows 42-220 of 320x240
+  width: 203
+  height: 179
+  focal: !FocalLength {x: 289.7056274847714, y: 289.7056274847714}
+  center_x: 99.5
+  center_y: 77.5
   X_PB: {base_frame: camera_bin_left_2::base}
 - <<: *camera
   name: camera_bin_right_0
+  # columns 75-244, rows 58-177 of 320x240
+  width: 170
+  height: 120
+  focal: !FocalLength {x: 289.7056274847714, y: 289.7056274847714}
+  center_x: 84.5
+  center_y: 61.5
   X_PB: {base_frame: camera_bin_right_0::base}
 - <<: *camera
   name: camera_bin_right_1
+  # columns 60-262, rows 42-220 of 320x240
+  width: 203
+  height: 179
+  focal: !FocalLength {x: 289.7056274847714, y: 289.7056274847714}
+  center_x: 99.5
+  center_y: 77.5
   X_PB: {base_frame: camera_bin_right_1::base}
 - <<: *camera
   name: camera_bin_right_2
+  # columns 57-259, rows 42-220 of 320x240
+  width: 203
+  height: 179
+  focal: !FocalLength {x: 289.7056274847714, y: 289.7056274847714}
+  center_x: 102.5
+  center_y: 77.5
   X_PB: {base_frame: camera_bin_right_2::base}
 # Named boxes for cropping point clouds: bin interiors and work zones, with their cameras.
 regions:

@@ -91,15 +91,23 @@ directives:
 - add_weld: {parent: world, child: camera_handover_2::base, X_PC: {translation: [0.739, -0.658, 0.8], rotation: !Rpy {deg: [-119.7, 0, 20]}}}
 cameras:
 # The first camera sets the shared settings (&camera); the others merge them (<<: *camera).
-# The bin cameras render 320x240: a bin look renders and fuses in about a third of the CPU time
-# 640x480 takes, and the giver's grasps hold. The zone cameras keep 640x480: the receiver's grasp
-# on the held object is chosen from their clouds (benchmarks/RESULTS.md, "Trial speed").
+# The bin cameras' full images are 320x240 (45 degrees vertical field of view): a bin look
+# renders and fuses in about a third of the CPU time 640x480 takes, and the giver's grasps hold.
+# The zone cameras' are 640x480: the receiver's grasp on the held object is chosen from their
+# clouds (benchmarks/RESULTS.md, "Trial speed").
+# Each camera renders a window of its full image (the full image's focal length and pixel grid,
+# the rectangle its regions' boxes project into, 2 pixels more): the clouds cropped to a region
+# are the full image's, and the renderer processes a half to two thirds of the pixels.
+# python -m bimanual.station.camera_window SCENARIO WIDTH HEIGHT prints the windows.
 - &camera
   name: camera_bin_left_0
+  # columns 87-261, rows 25-213 of 320x240
+  width: 175
+  height: 189
+  focal: !FocalLength {x: 289.7056274847714, y: 289.7056274847714}
+  center_x: 72.5
+  center_y: 94.5
   X_PB: {base_frame: camera_bin_left_0::base}
-  width: 320
-  height: 240
-  focal: !FovDegrees {y: 45}
   z_near: 0.1
   z_far: 2.5
   clipping_far: 3.0
@@ -109,33 +117,75 @@ cameras:
   renderer_class: RenderEngineVtk
 - <<: *camera
   name: camera_bin_left_1
+  # columns 40-264, rows 28-206 of 320x240
+  width: 225
+  height: 179
+  focal: !FocalLength {x: 289.7056274847714, y: 289.7056274847714}
+  center_x: 119.5
+  center_y: 91.5
   X_PB: {base_frame: camera_bin_left_1::base}
 - <<: *camera
   name: camera_bin_left_2
+  # columns 42-274, rows 21-222 of 320x240
+  width: 233
+  height: 202
+  focal: !FocalLength {x: 289.7056274847714, y: 289.7056274847714}
+  center_x: 117.5
+  center_y: 98.5
   X_PB: {base_frame: camera_bin_left_2::base}
 - <<: *camera
   name: camera_bin_right_0
+  # columns 58-232, rows 25-213 of 320x240
+  width: 175
+  height: 189
+  focal: !FocalLength {x: 289.7056274847714, y: 289.7056274847714}
+  center_x: 101.5
+  center_y: 94.5
   X_PB: {base_frame: camera_bin_right_0::base}
 - <<: *camera
   name: camera_bin_right_1
+  # columns 55-279, rows 28-206 of 320x240
+  width: 225
+  height: 179
+  focal: !FocalLength {x: 289.7056274847714, y: 289.7056274847714}
+  center_x: 104.5
+  center_y: 91.5
   X_PB: {base_frame: camera_bin_right_1::base}
 - <<: *camera
   name: camera_bin_right_2
+  # columns 45-277, rows 21-222 of 320x240
+  width: 233
+  height: 202
+  focal: !FocalLength {x: 289.7056274847714, y: 289.7056274847714}
+  center_x: 114.5
+  center_y: 98.5
   X_PB: {base_frame: camera_bin_right_2::base}
 - <<: *camera
   name: camera_handover_0
-  width: 640
-  height: 480
+  # columns 100-539, rows 58-436 of 640x480
+  width: 440
+  height: 379
+  focal: !FocalLength {x: 579.4112549695428, y: 579.4112549695428}
+  center_x: 219.5
+  center_y: 181.5
   X_PB: {base_frame: camera_handover_0::base}
 - <<: *camera
   name: camera_handover_1
-  width: 640
-  height: 480
+  # columns 134-568, rows 50-475 of 640x480
+  width: 435
+  height: 426
+  focal: !FocalLength {x: 579.4112549695428, y: 579.4112549695428}
+  center_x: 185.5
+  center_y: 189.5
   X_PB: {base_frame: camera_handover_1::base}
 - <<: *camera
   name: camera_handover_2
-  width: 640
-  height: 480
+  # columns 71-505, rows 50-475 of 640x480
+  width: 435
+  height: 426
+  focal: !FocalLength {x: 579.4112549695428, y: 579.4112549695428}
+  center_x: 248.5
+  center_y: 189.5
   X_PB: {base_frame: camera_handover_2::base}
 # Named boxes for cropping point clouds: bin interiors and work zones, with their cameras.
 regions:

@@ -96,12 +96,20 @@ directives:
 - add_weld: {parent: world, child: camera_bin_destination_2::base, X_PC: {translation: [-0.825, -0.476, 0.85], rotation: !Rpy {deg: [-145.5, 0, -30]}}}
 cameras:
 # The first camera sets the shared settings (&camera); the others merge them (<<: *camera).
+# Full images of 640x480 (45 degrees vertical field of view).
+# Each camera renders a window of its full image (the full image's focal length and pixel grid,
+# the rectangle its regions' boxes project into, 2 pixels more): the clouds cropped to a region
+# are the full image's, and the renderer processes a half to two thirds of the pixels.
+# python -m bimanual.station.camera_window SCENARIO WIDTH HEIGHT prints the windows.
 - &camera
   name: camera_bin_source_0
+  # columns 107-532, rows 86-360 of 640x480
+  width: 426
+  height: 275
+  focal: !FocalLength {x: 579.4112549695428, y: 579.4112549695428}
+  center_x: 212.5
+  center_y: 153.5
   X_PB: {base_frame: camera_bin_source_0::base}
-  width: 640
-  height: 480
-  focal: !FovDegrees {y: 45}
   z_near: 0.1
   z_far: 2.5
   clipping_far: 3.0
@@ -111,18 +119,48 @@ cameras:
   renderer_class: RenderEngineVtk
 - <<: *camera
   name: camera_bin_source_1
+  # columns 127-549, rows 36-448 of 640x480
+  width: 423
+  height: 413
+  focal: !FocalLength {x: 579.4112549695428, y: 579.4112549695428}
+  center_x: 192.5
+  center_y: 203.5
   X_PB: {base_frame: camera_bin_source_1::base}
 - <<: *camera
   name: camera_bin_source_2
+  # columns 90-512, rows 36-448 of 640x480
+  width: 423
+  height: 413
+  focal: !FocalLength {x: 579.4112549695428, y: 579.4112549695428}
+  center_x: 229.5
+  center_y: 203.5
   X_PB: {base_frame: camera_bin_source_2::base}
 - <<: *camera
   name: camera_bin_destination_0
+  # columns 107-532, rows 86-360 of 640x480
+  width: 426
+  height: 275
+  focal: !FocalLength {x: 579.4112549695428, y: 579.4112549695428}
+  center_x: 212.5
+  center_y: 153.5
   X_PB: {base_frame: camera_bin_destination_0::base}
 - <<: *camera
   name: camera_bin_destination_1
+  # columns 90-512, rows 36-448 of 640x480
+  width: 423
+  height: 413
+  focal: !FocalLength {x: 579.4112549695428, y: 579.4112549695428}
+  center_x: 229.5
+  center_y: 203.5
   X_PB: {base_frame: camera_bin_destination_1::base}
 - <<: *camera
   name: camera_bin_destination_2
+  # columns 127-549, rows 36-448 of 640x480
+  width: 423
+  height: 413
+  focal: !FocalLength {x: 579.4112549695428, y: 579.4112549695428}
+  center_x: 192.5
+  center_y: 203.5
   X_PB: {base_frame: camera_bin_destination_2::base}
 # Named boxes for cropping point clouds: bin interiors and work zones, with their cameras.
 regions:
