@@ -143,6 +143,27 @@ def test_searches_take_the_whole_fence_model_and_the_hand_with_link_6_admitted_i
                                                                                         controller.fence_model))
 
 
+def test_the_trial_records_objects_that_end_in_the_dead_band_and_when_each_arm_emptied_its_half(trial):
+    controllers = trial.controllers
+    plant = station_plant(trial.station)
+    context = trial.diagram.CreateDefaultContext()
+    plant_context = plant.GetMyContextFromRoot(context)
+    fence = controllers.controllers["left"].workspace.fence
+    outside = [n for n in trial.spawn.object_poses if n not in controllers.exempt]
+    moved = outside[0]
+    body = plant.get_body(plant.GetBodyIndices(plant.GetModelInstanceByName(moved))[0])
+    for name, X_WO in trial.spawn.object_poses.items():
+        plant.SetFreeBodyPose(plant_context, plant.get_body(plant.GetBodyIndices(plant.GetModelInstanceByName(name))[0]), X_WO)
+    assert set(controllers.band_check(context)) == set(controllers.exempt)  # as spawned
+    p_WO = np.array([0.55, 0.0, 0.06]) + (0.9 * controllers.dead_band_half_width) * fence.normal
+    plant.SetFreeBodyPose(plant_context, body, RigidTransform(p_WO))
+    assert moved in controllers.band_check(context)
+    controllers.finished(context)
+    notes = controllers.stats().notes
+    assert notes["moved_into_band"] == [moved]
+    assert set(notes["emptied_half"]) == {"left", "right"}
+
+
 def test_each_controller_reads_only_its_own_arm_gripper_and_cameras(trial):
     scenario = trial.spawn.scenario
     for arm_name, controller in trial.controllers.controllers.items():

@@ -9,6 +9,8 @@ along a pre-planned path on its own side. Its behaviour is the table in ``modes`
 
 from __future__ import annotations
 
+from typing import Callable
+
 import numpy as np
 from pydrake.perception import PointCloud
 from pydrake.systems.framework import Context, Diagram, DiagramBuilder
@@ -110,17 +112,28 @@ class GeofencedArmController(SensingController):
 
 
 class GeofencedControllers:
-    """The two controllers of a geofenced trial, as the runner sees them."""
+    """The two controllers of a geofenced trial, as the runner sees them.
+
+    Args:
+        controllers: {arm: its controller}.
+        exempt: The objects that start in the dead band.
+        num_objects: How many objects the trial spawned.
+        dead_band_half_width: The dead band's half-width (m).
+        band_check: Returns the objects that lie in the dead band of the source bin now, from the
+            trial's root context (the trial's bookkeeping: no controller reads it); None: not recorded.
+    """
 
     def __init__(self, controllers: dict[str, GeofencedArmController], exempt: list[str], num_objects: int,
-                 dead_band_half_width: float):
+                 dead_band_half_width: float, band_check: Callable[[Context], list[str]] | None = None):
         self.controllers = controllers
         self.exempt = exempt
         self.num_objects, self.dead_band_half_width = num_objects, dead_band_half_width
+        self.band_check, self._root = band_check, None
         self._last_time = 0.0
 
     def finished(self, root_context: Context) -> bool:
         """True once both arms are parked: in DONE with the park plan over."""
+        self._root = root_context
         self._last_time = t = root_context.get_time()
         memories = [c.memories(c.GetMyContextFromRoot(root_context))[name] for name, c in self.controllers.items()]
         return all(m.mode is Mode.DONE and m.plan_done(t) for m in memories)
@@ -131,6 +144,7 @@ class GeofencedControllers:
         idle = {name: c.params.settle_s + (end - c.done_time if c.done_time is not None else 0.0)
                 for name, c in self.controllers.items()}
         failures = [c.failure for c in self.controllers.values() if c.failure]
+        in_band = self.band_check(self._root) if self.band_check and self._root is not None else []
         return ControllerStats(
             idle_time_s=idle,
             grasp_compute_s=[d for c in self.controllers.values() for d in c.grasp_watch.durations],
@@ -141,6 +155,7 @@ class GeofencedControllers:
                    "dead_band_fraction": round(len(self.exempt) / max(1, self.num_objects), 3),
                    "dead_band_half_width_m": round(self.dead_band_half_width, 4),
                    "emptied_half": {name: c.emptied_at for name, c in self.controllers.items()},
+                   "moved_into_band": sorted(set(in_band) - set(self.exempt)),
                    "picking": [d for c in self.controllers.values() for d in c.picker.trace_records()]},
         )
 
@@ -162,8 +177,37 @@ def build(builder: DiagramBuilder, station: Diagram, scenario: Scenario, spawn, 
     """
     controllers = add_arm_controllers(builder, station, scenario, rng, params)
     gripper = controllers["left"].fence_model
-    exempt = dead_band_objects(spawn, controllers["left"].workspace.fence, params, gripper)
-    return GeofencedControllers(controllers, exempt, len(spawn.object_poses), dead_band_half_width(params, gripper))
+    fence = controllers["left"].workspace.fence
+    exempt = dead_band_objects(spawn, fence, params, gripper)
+    half_width = dead_band_half_width(params, gripper)
+    return GeofencedControllers(controllers, exempt, len(spawn.object_poses), half_width,
+                                objects_in_band(station, spawn, fence, half_width))
+
+
+def objects_in_band(station: Diagram, spawn, fence, half_width: float,
+                    source: str = "bin_source") -> Callable[[Context], list[str]]:
+    """Returns a check of which objects lie in the source bin with their centre within
+    ``half_width`` of the fence, from a trial's root context: at the end of a trial, those that did
+    not start there were moved into the dead band (by a neighbour's pick or a slip).
+
+    Args:
+        station: The station (its plant holds the objects).
+        spawn: The trial's scene (its objects' names, the source bin's frame).
+        fence: The geofence.
+        half_width: The dead band's half-width (m).
+        source: The region the objects are picked from.
+    """
+    plant = station_plant(station)
+    bodies = {name: plant.get_body(plant.GetBodyIndices(plant.GetModelInstanceByName(name))[0])
+              for name in spawn.object_poses}
+
+    def check(root: Context) -> list[str]:
+        context = plant.GetMyContextFromRoot(root)
+        p_WO = {name: body.EvalPoseInWorld(context).translation() for name, body in bodies.items()}
+        return sorted(name for name, p in p_WO.items()
+                      if spawn.inside(source, p)[0] and abs(float(fence.signed_distance(p))) <= half_width)
+
+    return check
 
 
 def add_arm_controllers(builder: DiagramBuilder, station: Diagram, scenario: Scenario, rng: np.random.Generator,
