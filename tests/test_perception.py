@@ -6,7 +6,7 @@ from pydrake.perception import BaseField, Fields, PointCloud
 
 from bimanual.skills.perception import (camera_cloud, crop_to_region, exact_normal_clearance, fuse_camera_clouds,
                                         fuse_clouds, points_in_boxes)
-from bimanual.station.geometry import Box
+from bimanual.station.geometry import Box, half_space_box
 from bimanual.station.scenario import Region, load_scenario
 from bimanual.station.builder import make_station, region_pose, station_plant
 
@@ -79,6 +79,16 @@ def test_no_normal_boxes_keep_the_normals_away_from_them():
     clear = ~points_in_boxes(fused[0].xyzs().T, [box], margin=exact_normal_clearance())
     assert clear.sum() > 100
     np.testing.assert_array_equal(fused[0].normals()[:, clear], fused[1].normals()[:, clear])
+
+
+def test_half_space_box_holds_the_far_side_of_its_plane():
+    normal, offset = np.array([0.0, -1.0, 0.0]), 0.02  # the points with y >= -0.02
+    box = half_space_box(normal, offset)
+    p_WP = np.array([[0.3, -0.01, 0.1], [-2.0, 5.0, -1.0], [0.3, -0.03, 0.1], [0.0, -0.0201, 0.0]])
+    np.testing.assert_array_equal(points_in_boxes(p_WP, [box]), [True, True, False, False])
+    tilted = half_space_box(np.array([1.0, 1.0, 0.0]), 0.0)
+    np.testing.assert_array_equal(points_in_boxes(np.array([[-1.0, 0.5, 3.0], [1.0, -0.5, 3.0]]), [tilted]),
+                                  [True, False])
 
 
 def test_fused_bin_cloud_holds_every_camera():

@@ -264,10 +264,11 @@ class SensingController(PlanFollowingController):
         """Returns the arm's measured gripper pose (forward kinematics of its joints)."""
         return gripper_pose(self.plants[arm], self._plant_contexts[arm], self.q(context, arm))
 
-    def region_cloud(self, context: Context, arm: str, view: RegionView) -> PointCloud:
-        """Returns a region's cloud, walls and floor removed, fused from the cameras the arm reads."""
+    def region_cloud(self, context: Context, arm: str, view: RegionView, no_normals: Sequence[Box] = ()) -> PointCloud:
+        """Returns a region's cloud, walls and floor removed, fused from the cameras the arm reads
+        (no normal fit in the ``no_normals`` boxes: ``fuse_camera_clouds``)."""
         views = self.cameras[arm]
-        return region_cloud_from([self._clouds[c.name].Eval(context) for c in views], views, view)
+        return region_cloud_from([self._clouds[c.name].Eval(context) for c in views], views, view, no_normals)
 
     def percepts(self, context: Context, memory: ArmMemory, arm: str) -> StepPercepts:
         """Returns the arm's percepts at this step (its measured gripper pose, its memory, now)."""

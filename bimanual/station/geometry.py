@@ -64,3 +64,23 @@ class Box:
 
     X_WB: RigidTransform
     size: np.ndarray
+
+
+def half_space_box(normal: np.ndarray, offset: float, size: float = 100.0) -> Box:
+    """Returns a cube of edge ``size`` (m) with one face on the plane n·p = offset, on its far side.
+
+    It holds the points p with ``offset - size <= n·p <= offset`` within ``size / 2`` of the
+    plane's point nearest the origin along the plane: for a station a few metres across, the
+    half-space n·p <= offset (e.g. the other arm's side of a geofence, as a ``no_normals`` box).
+
+    Args:
+        normal: The plane's unit normal n (the box lies against it).
+        offset: n·p on the plane (m).
+        size: The cube's edge (m).
+    """
+    n = np.asarray(normal, dtype=float) / np.linalg.norm(normal)
+    helper = np.array([0.0, 0.0, 1.0]) if abs(n[2]) < 0.9 else np.array([1.0, 0.0, 0.0])
+    y = np.cross(n, helper)
+    y /= np.linalg.norm(y)
+    R_WB = RotationMatrix(np.column_stack([n, y, np.cross(n, y)]))
+    return Box(RigidTransform(R_WB, n * (offset - 0.5 * size)), np.full(3, float(size)))
