@@ -63,6 +63,11 @@ def search(arm: dict, cloud: PointCloud, gripper: GripperModel):
                         approach_W=approach, gripper=gripper, target=cloud, params=arm["params"].picking.grasp)
 
 
+def wall_y(arm: dict) -> float:
+    """Where the left arm's virtual wall stands (m): the fence is the plane y = 0, the band around it."""
+    return 0.5 * arm["params"].fence.band
+
+
 def resting(size: tuple[float, float, float], x: float, y: float) -> np.ndarray:
     """The centre of a box of ``size`` resting on the bin's floor at (x, y)."""
     return np.array([x, y, FLOOR_Z + 0.5 * size[2]])
@@ -70,7 +75,7 @@ def resting(size: tuple[float, float, float], x: float, y: float) -> np.ndarray:
 
 def test_a_flat_box_beside_a_wall_has_a_grasp_for_the_hand_with_link_6_kept_off_the_fence_only(left_arm):
     # A sugar box lying flat 2.5 cm from the bin's near wall (x = 0.355), 4 cm from the virtual wall.
-    cloud = box_cloud(resting(SUGAR_FLAT, 0.355 + 0.025 + 0.5 * SUGAR_FLAT[0], 0.01 + 0.04 + 0.5 * SUGAR_FLAT[1]), SUGAR_FLAT)
+    cloud = box_cloud(resting(SUGAR_FLAT, 0.355 + 0.025 + 0.5 * SUGAR_FLAT[0], wall_y(left_arm) + 0.04 + 0.5 * SUGAR_FLAT[1]), SUGAR_FLAT)
     whole = search(left_arm, cloud, left_arm["fence"])
     assert not whole.found  # link 6's sweep meets the near wall's top at every candidate
     hand = search(left_arm, cloud, left_arm["hand"])
@@ -87,7 +92,7 @@ def test_a_flat_box_beside_a_wall_has_a_grasp_for_the_hand_with_link_6_kept_off_
 def test_near_the_fence_the_whole_model_finds_the_rolls_the_hands_search_passes_over(left_arm):
     # A sugar box standing 1 cm from the near wall, 7 cm from the virtual wall: the hand's search keeps
     # each candidate's first roll its hand fits, and at those link 6 crosses the fence.
-    cloud = box_cloud(resting(SUGAR_UP, 0.355 + 0.01 + 0.5 * SUGAR_UP[0], 0.01 + 0.07 + 0.5 * SUGAR_UP[1]), SUGAR_UP)
+    cloud = box_cloud(resting(SUGAR_UP, 0.355 + 0.01 + 0.5 * SUGAR_UP[0], wall_y(left_arm) + 0.07 + 0.5 * SUGAR_UP[1]), SUGAR_UP)
     hand = search(left_arm, cloud, left_arm["hand"])
     assert hand.found and not fence_admits(hand.candidate_X_WG, left_arm["fence"], left_arm["wall"],
                                            left_arm["params"].picking.grasp).any()
@@ -97,7 +102,7 @@ def test_near_the_fence_the_whole_model_finds_the_rolls_the_hands_search_passes_
 
 
 def test_fence_admits_agrees_with_the_search_check_of_the_whole_model(left_arm):
-    cloud = box_cloud(resting(SUGAR_UP, 0.55, 0.01 + 0.03 + 0.5 * SUGAR_UP[1]), SUGAR_UP)
+    cloud = box_cloud(resting(SUGAR_UP, 0.55, wall_y(left_arm) + 0.03 + 0.5 * SUGAR_UP[1]), SUGAR_UP)
     X = search(left_arm, cloud, left_arm["hand"]).candidate_X_WG
     params = left_arm["params"].picking.grasp
     expected = scene_free(X[:, :3, :3], X[:, :3, 3], left_arm["fence"], params, [left_arm["wall"]], None)

@@ -13,14 +13,17 @@ class FenceParams:
     """The geofence's tolerance, from which the band and the dead area follow.
 
     Each arm keeps its gripper and wrist ``tracking_error`` away from the fence's plane (its virtual
-    wall stands there), so two arms that each track their commands within that error never touch
-    across it: the band the grippers may not enter is ``2 * tracking_error`` wide. Near the fence a
+    wall stands there), so two arms whose parts each stray no farther toward the fence than that
+    from their commands never touch across it: the band the grippers may not enter is
+    ``2 * tracking_error`` wide. Near the fence a
     grasp turns the gripper's long housing along the fence and leans its approach so the housing
     and wrist swing away from it, so an object is graspable once its centre lies beyond the wall by
     what the leaning gripper still reaches toward the fence (``workspace.dead_band_half_width``).
     """
 
-    tracking_error: float = 0.01  # m: the pose controller's position error while picking (benchmarks/RESULTS.md)
+    # m: the most the fence check's boxes (``workspace.FenceGripper``) were seen to stray toward the fence from
+    # their command while picking beside it, rounded up to a millimetre (benchmarks/fence_tracking.py; RESULTS.md)
+    tracking_error: float = 0.006
 
     @property
     def band(self) -> float:
