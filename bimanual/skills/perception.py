@@ -103,7 +103,9 @@ def camera_cloud(
     inside a ``no_normals`` box get no fit (their normal points at the camera), which saves the
     fit where no consumer reads a normal (e.g. an arm's own gripper). A point farther than
     ``normal_radius`` from every such box has every neighbour of its fit outside them, so its
-    normal is the one it gets without the boxes.
+    normal is the one it gets without the boxes (but where two neighbours tie for the last of
+    the 30 nearest: the search may take the other, which turns a rare point's normal by about
+    1e-3).
 
     Args:
         cloud: The camera's ``<camera>.point_cloud`` (world frame; may hold non-finite points).
@@ -156,7 +158,8 @@ def fit_normals(cloud: PointCloud, p_WC: np.ndarray, normal_radius: float,
 
 
 def exact_normal_clearance(voxel_size: float = 0.005, normal_radius: float = 0.01) -> float:
-    """Returns how far (m) a fused point must lie from every ``no_normals`` box to keep its normal.
+    """Returns how far (m) a fused point must lie from every ``no_normals`` box to keep its normal
+    (``camera_cloud``: but for ties among a point's nearest neighbours).
 
     A fused point averages the points of its voxel (``fuse_camera_clouds``), which lie within
     the voxel's diagonal of it; each of those keeps its normal at ``normal_radius`` from the

@@ -26,8 +26,9 @@ from bimanual.skills.bin_picking import BinPicker, default_reach, seen_whole
 from bimanual.skills.controller import CameraView, SensingController, Stopwatch
 from bimanual.skills.grasping import GripperModel, remove_gripper_points
 from bimanual.skills.motion import add_pose_controller
-from bimanual.skills.perception import camera_pose, subset
+from bimanual.skills.perception import camera_pose, exact_normal_clearance, subset
 from bimanual.station.builder import station_plant
+from bimanual.station.geometry import half_space_box
 from bimanual.station.scenario import Scenario
 
 
@@ -104,10 +105,13 @@ class GeofencedArmController(SensingController):
         wall (the other half, the other arm) are left out: no grasp that keeps behind the wall can
         touch them. The cloud reaches ``picking.headroom`` above the bin: a stacked object is seen whole.
         """
-        cloud = self.region_cloud(context, self.arm, seen_whole(self.workspace.source, self.params.picking.headroom))
+        fence, keep = self.workspace.fence, 0.5 * self.params.fence.band
+        beyond = half_space_box(fence.normal, fence.offset + keep - exact_normal_clearance())  # no normals there
+        cloud = self.region_cloud(context, self.arm, seen_whole(self.workspace.source, self.params.picking.headroom),
+                                  no_normals=[beyond])
         cloud = remove_gripper_points(cloud, self.X_WG(context, self.arm), self.fence_model)
-        d = self.workspace.fence.signed_distance(cloud.xyzs().T)
-        mine = d > 0.5 * self.params.fence.band
+        d = fence.signed_distance(cloud.xyzs().T)
+        mine = d > keep
         return subset(cloud, mine), d[mine] > self.dead_band_half_width
 
 
