@@ -13,13 +13,15 @@ distance, path durations and every swap's record; ``--out`` also writes it to a 
 samples (``--major-iterations-limit 100 1000``: with each of SNOPT's iteration limits;
 ``--sample-spacing even ends``: with the samples spread evenly or denser near the ends;
 ``--free-dips off on``: without or with samples where the path without the distance constraint
-breaks the margin; several: every combination), one right after the other (the same swap, the same load), and reports each variant apart,
+breaks the margin; ``--control-points 6 5``: with each number of B-spline control points;
+``--influence 0.05 0.03``: with each distance beyond the margin that still enters the constraint;
+several: every combination), one right after the other (the same swap, the same load), and reports each variant apart,
 with its CPU time per swap (``time.process_time``) beside the wall time. ``--design`` plans with
 the ``single_joint`` design's settings (``JOINT_PLANNING``: half speed, 2 rad/s^2).
 
     .venv/bin/python benchmarks/joint_planning.py [--spots 5] [--optimality-tolerance 1e-6]
         [--collision-samples 8 16] [--major-iterations-limit 100 1000] [--sample-spacing even ends]
-        [--free-dips off on] [--design]
+        [--free-dips off on] [--control-points 6 5] [--influence 0.05 0.03] [--design]
         [--out benchmarks/results/joint_planning.json]
 """
 
@@ -165,18 +167,26 @@ def main() -> None:
                         help="how each variant spreads its collision samples (default: the settings' own)")
     parser.add_argument("--free-dips", nargs="+", choices=("off", "on"),
                         help="whether each variant's first solve adds samples at the free path's dips")
+    parser.add_argument("--control-points", type=int, nargs="+",
+                        help="B-spline control points of each variant (default: the settings' own)")
+    parser.add_argument("--influence", type=float, nargs="+",
+                        help="the distance constraint's influence distance of each variant, m (default: the settings' own)")
     parser.add_argument("--design", action="store_true", help="the single_joint design's planner settings")
     parser.add_argument("--out", type=Path, help="also write the JSON here")
     args = parser.parse_args()
     base = dc.replace(JOINT_PLANNING if args.design else JointSpaceParams(), optimality_tolerance=args.optimality_tolerance)
     variants = {f"samples_{n}_iterations_{limit}" + (f"_{spacing}" if args.sample_spacing else "")
-                + (f"_free_dips_{dips}" if args.free_dips else ""):
+                + (f"_free_dips_{dips}" if args.free_dips else "")
+                + (f"_control_points_{points}" if args.control_points else "")
+                + (f"_influence_{influence}" if args.influence else ""):
                 dc.replace(base, collision_samples=n, major_iterations_limit=limit, sample_spacing=spacing,
-                           free_dips=dips == "on")
+                           free_dips=dips == "on", control_points=points, influence_m=influence)
                 for n in (args.collision_samples or [base.collision_samples])
                 for limit in (args.major_iterations_limit or [base.major_iterations_limit])
                 for spacing in (args.sample_spacing or [base.sample_spacing])
-                for dips in (args.free_dips or ["on" if base.free_dips else "off"])}
+                for dips in (args.free_dips or ["on" if base.free_dips else "off"])
+                for points in (args.control_points or [base.control_points])
+                for influence in (args.influence or [base.influence_m])}
     layouts = {name: _swaps(name, LAYOUTS[name], args, variants) for name in args.layouts}
     report = {"params": {variant: dc.asdict(params) for variant, params in variants.items()},
               "held_radius_m": args.held_radius, "load_average": os.getloadavg()[0], "provenance": provenance(),
