@@ -1545,20 +1545,22 @@ def _extent_centers(xy: np.ndarray, rows: np.ndarray) -> np.ndarray:
         rows: Which points each estimate takes, shape (F, N).
     """
     weights = rows.astype(float)
+    x, y = xy[:, 0], xy[:, 1]
     count = np.maximum(weights.sum(axis=1), 1.0)
-    mean = (weights @ xy) / count[:, None]
-    second = (weights @ np.stack([xy[:, 0] ** 2, xy[:, 0] * xy[:, 1], xy[:, 1] ** 2], axis=1)) / count[:, None]
-    a = second[:, 0] - mean[:, 0] ** 2
-    b = second[:, 1] - mean[:, 0] * mean[:, 1]
-    c = second[:, 2] - mean[:, 1] ** 2
+    # Elementwise sums over (F, N) (a matrix product with two columns runs slower here).
+    m_x, m_y = (weights * x).sum(axis=1) / count, (weights * y).sum(axis=1) / count
+    a = (weights * (x * x)).sum(axis=1) / count - m_x**2
+    b = (weights * (x * y)).sum(axis=1) / count - m_x * m_y
+    c = (weights * (y * y)).sum(axis=1) / count - m_y**2
     angle = 0.5 * np.arctan2(2.0 * b, a - c)  # the principal axes of the 2x2 covariance
-    e1 = np.stack([np.cos(angle), np.sin(angle)], axis=1)
-    e2 = np.stack([-e1[:, 1], e1[:, 0]], axis=1)
-    middle = mean.copy()
-    for e in (e1, e2):
-        u = (xy[None, :, 0] - mean[:, None, 0]) * e[:, None, 0] + (xy[None, :, 1] - mean[:, None, 1]) * e[:, None, 1]
+    cos, sin = np.cos(angle), np.sin(angle)
+    found = rows.any(axis=1)
+    middle = np.stack([m_x, m_y], axis=1)
+    for e_x, e_y in ((cos, sin), (-sin, cos)):
+        u = x[None] * e_x[:, None] + y[None] * e_y[:, None]  # (F, N): each point along the row's axis
         lo, hi = np.where(rows, u, np.inf).min(axis=1), np.where(rows, u, -np.inf).max(axis=1)
-        middle += np.where(rows.any(axis=1), 0.5 * (lo + hi), 0.0)[:, None] * e
+        shift = np.where(found, 0.5 * (lo + hi) - (e_x * m_x + e_y * m_y), 0.0)  # from the row's mean
+        middle += shift[:, None] * np.stack([e_x, e_y], axis=1)
     return middle
 
 
