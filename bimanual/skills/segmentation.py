@@ -59,7 +59,9 @@ def crease_members(p_WP: np.ndarray, n_WP: np.ndarray, cut: CreaseCut = CreaseCu
     pairs = cKDTree(p_WP).query_pairs(spacing, output_type="ndarray")
     i, j = pairs[:, 0], pairs[:, 1]
     d = p_WP[i] - p_WP[j]
-    turn = np.einsum("ij,ij->i", n_WP[i] - n_WP[j], d) / np.linalg.norm(d, axis=1)
+    length = np.linalg.norm(d, axis=1)
+    # Coincident points (a hop of length 0) have no direction between them: no crease there.
+    turn = np.einsum("ij,ij->i", n_WP[i] - n_WP[j], d) / np.where(length > 0.0, length, np.inf)
     valley = (turn < -cut.concavity) & (np.einsum("ij,ij->i", n_WP[i], n_WP[j]) < np.cos(np.radians(cut.angle_deg)))
     on_crease = np.zeros(len(p_WP), dtype=bool)
     on_crease[i[valley]] = on_crease[j[valley]] = True
