@@ -12,7 +12,8 @@ and where it came from:
 * the exact QCQP depth-5 plan (``benchmarks/qcqp_planner.py``);
 * one look of the hand-over zone's three cameras, with colour and depth only;
 * the receiver's grasp decision on the posed hand-over scene (``decision_figures``: render the
-  zone's three cameras, fuse, drop its own gripper's points, choose the grasp; the arm's IK
+  zone's three cameras, fuse (no normal fit deep in the grippers, as in a trial, where the
+  version has it), drop its own gripper's points, choose the grasp; the arm's IK
   check is not included), and with ``--compare REV`` the same decision with the perception and
   grasping modules as of REV, the two in turn, with whether they chose the same grasp;
 * 140 hand-over trials on two workers: the sum of a sweep file's trial wall times over two
@@ -27,6 +28,7 @@ from __future__ import annotations
 import argparse
 import contextlib
 import importlib.util
+import inspect
 import io
 import json
 import os
@@ -182,6 +184,8 @@ def decision_figures(repeats: int, revision: str | None = None) -> dict:
     import numpy as np
 
     from bimanual.course.scenes import handover_scene
+    from bimanual.designs.signaling.params import PerceptionParams
+    from bimanual.designs.signaling.receiver_grasp import zone_no_normal_boxes
     from bimanual.skills import grasping, handover_grasp, perception
     from bimanual.skills.motion import gripper_pose
     from bimanual.station.builder import region_pose, station_plant
@@ -194,6 +198,8 @@ def decision_figures(repeats: int, revision: str | None = None) -> dict:
     p_WC = [perception.camera_pose(plant, plant_context, scene.scenario.camera(c)).translation() for c in region.cameras]
     walls = tuple(perception.region_model_boxes(station, scene.station_context, region))
     X_WG_own = gripper_pose(plant, plant_context, scene.scenario.arms[scene.receiver])
+    no_normals = zone_no_normal_boxes(X_WG_own, 0.1, scene.X_WG_giver, PerceptionParams().own_gripper_margin,
+                                      handover_grasp.HandoverGraspParams().split_margin)
     versions = {"now": {"perception": perception, "grasping": grasping, "handover_grasp": handover_grasp}}
     if revision:
         versions[revision] = skills_at(revision)
@@ -202,7 +208,8 @@ def decision_figures(repeats: int, revision: str | None = None) -> dict:
         P, H = modules["perception"], modules["handover_grasp"]
         context = scene.station_context.Clone()
         clouds = [station.GetOutputPort(f"{c}.depth_point_cloud").Eval(context) for c in region.cameras]
-        cloud = P.fuse_camera_clouds(clouds, p_WC, X_WR, region, walls=walls)
+        skip = {"no_normals": no_normals} if "no_normals" in inspect.signature(P.fuse_camera_clouds).parameters else {}
+        cloud = P.fuse_camera_clouds(clouds, p_WC, X_WR, region, walls=walls, **skip)
         cloud = P.subset(cloud, ~H.giver_mask(cloud.xyzs().T, X_WG_own, 0.1 - 1e-5 * k, margin=0.01))
         opening = scene.giver_opening + 0.005 + 1e-5 * k
         return H.select_handover_grasp(cloud, scene.X_WG_giver, opening, np.random.default_rng(k))

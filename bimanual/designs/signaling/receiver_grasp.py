@@ -108,20 +108,33 @@ def handover_grasp_params(p: Percepts) -> HandoverGraspParams:
 
 
 def no_normal_boxes(p: Percepts) -> list[Box]:
+    """Returns the boxes of the zone whose points need no normals (``zone_no_normal_boxes``)."""
+    return zone_no_normal_boxes(p.X_WG, p.wsg[0], p.arm.workspace.X_WG_peer_handover,
+                                p.params.perception.own_gripper_margin, handover_grasp_params(p).split_margin)
+
+
+def zone_no_normal_boxes(X_WG_own: RigidTransform, own_opening: float, X_WG_giver: RigidTransform,
+                         own_margin: float, split_margin: float) -> list[Box]:
     """Returns the boxes of the zone whose points need no normals: deep inside the two grippers.
 
     The RECEIVER drops the points of its own gripper and arm (``giver_mask`` at its pose and
-    opening, grown by ``own_gripper_margin``) and reads only the positions of the giver's
+    opening, grown by ``own_margin``) and reads only the positions of the giver's
     (``select_handover_grasp``'s split, grown by ``split_margin``; the opening estimate). Its
     boxes and the giver's palm and arm box (its fingers move with the opening, which the cloud
     estimates) are grown by those margins less ``exact_normal_clearance``, so every point whose
     normal is read keeps the normal it has without them.
+
+    Args:
+        X_WG_own: The receiver's gripper pose.
+        own_opening: Its finger opening (m).
+        X_WG_giver: The giver's (agreed) gripper pose.
+        own_margin: The growth of its own boxes when its points are dropped (m).
+        split_margin: The growth of the giver's boxes in the split (m).
     """
     clearance = exact_normal_clearance()
-    own = giver_boxes(p.X_WG, p.wsg[0])
-    giver = giver_boxes(p.arm.workspace.X_WG_peer_handover, WSG_OPEN)
-    grown = ([(b, p.params.perception.own_gripper_margin - clearance) for b in own]
-             + [(b, handover_grasp_params(p).split_margin - clearance) for b in (giver[0], giver[-1])])
+    giver = giver_boxes(X_WG_giver, WSG_OPEN)
+    grown = ([(b, own_margin - clearance) for b in giver_boxes(X_WG_own, own_opening)]
+             + [(b, split_margin - clearance) for b in (giver[0], giver[-1])])
     boxes = [Box(b.X_WB, np.asarray(b.size) + 2.0 * g) for b, g in grown]
     return [b for b in boxes if np.all(b.size > 0.0)]
 
