@@ -105,7 +105,7 @@ cameras:
 # grasps picked from the coarser clouds hold (benchmarks/RESULTS.md, "Trial speed").
 # Each camera renders a window of its full image (the full image's focal length and pixel grid,
 # the rectangle its regions' boxes project into, 2 pixels more): the clouds cropped to a region
-# are the full image's, and the renderer processes a half to two thirds of the pixels.
+# are the full image's, and the renderer processes a quarter to two thirds of the pixels.
 # python -m bimanual.station.camera_window SCENARIO WIDTH HEIGHT prints the windows.
 - &camera
   name: camera_bin_left_0

@@ -99,7 +99,7 @@ cameras:
 # Full images of 640x480 (45 degrees vertical field of view).
 # Each camera renders a window of its full image (the full image's focal length and pixel grid,
 # the rectangle its regions' boxes project into, 2 pixels more): the clouds cropped to a region
-# are the full image's, and the renderer processes a half to two thirds of the pixels.
+# are the full image's, and the renderer processes a quarter to two thirds of the pixels.
 # python -m bimanual.station.camera_window SCENARIO WIDTH HEIGHT prints the windows.
 - &camera
   name: camera_bin_source_0
