@@ -336,7 +336,7 @@ def select_grasp(
         params: Search settings and cost weights.
         gripper: The gripper's box model (default: the WSG 50 fully open).
         target: The object to grasp, when the cloud holds several (``segment_objects``):
-            candidates are sampled on it and the balance and preference terms use it; the
+            candidates are sampled on it and the preference, balance and lever terms use it; the
             whole ``cloud`` still counts for collisions. Default: the whole cloud.
 
     Returns:
