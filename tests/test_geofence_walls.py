@@ -128,6 +128,9 @@ def test_the_picker_leaves_out_what_the_design_does_not_admit(left_arm):
     assert none.why.startswith("the design admits none of the") and none.why.endswith("collision-free grasps")
     free = picker(None).choose(cloud, None, np.zeros(7), RigidTransform(), 1.0, PickState())
     cheapest = free.X_WG.translation()
-    above = lambda X: X[:, 2, 3] > cheapest[2] + 1e-3  # noqa: E731  (refuses the cheapest and all below it)
-    higher = picker(above).choose(cloud, None, np.zeros(7), RigidTransform(), 1.0, PickState())
-    assert higher.X_WG is not None and higher.X_WG.translation()[2] > cheapest[2]
+    others = lambda X: ~np.all(np.isclose(X[:, :3, 3], cheapest, atol=1e-9), axis=1)  # noqa: E731  (all but the cheapest)
+    next_one = picker(others).choose(cloud, None, np.zeros(7), RigidTransform(), 1.0, PickState())
+    assert next_one.X_WG is not None and not np.allclose(next_one.X_WG.translation(), cheapest)
+    costs = np.asarray(next_one.grasp.candidate_costs)
+    chosen = np.flatnonzero(np.all(np.isclose(next_one.grasp.candidate_X_WG[:, :3, 3], next_one.X_WG.translation()), axis=1))
+    assert costs[chosen].min() == pytest.approx(costs[others(next_one.grasp.candidate_X_WG)].min())  # the cheapest admitted
