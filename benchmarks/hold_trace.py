@@ -35,7 +35,7 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--until", type=float, required=True, help="simulated time (s) to trace to")
     parser.add_argument("--since", type=float, default=0.0, help="record from this simulated time (s)")
     parser.add_argument("--step", type=float, default=0.02, help="s between records")
-    parser.add_argument("--reach", type=float, default=0.12, help="m: an object this near the pads is traced")
+    parser.add_argument("--reach", type=float, default=0.12, help="m: the objects this near the pads are recorded")
     parser.add_argument("--object", default="", help="trace only objects whose name holds this")
     args = parser.parse_args(argv)
     logging.getLogger("drake").setLevel(logging.ERROR)
