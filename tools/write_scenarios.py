@@ -3,7 +3,9 @@
 The scenario files are the source of truth and may be edited by hand; this script is how
 they were first laid out (arm bases, bins, objects, and cameras aimed with look_at). Run it
 with the project venv (`.venv/bin/python tools/write_scenarios.py`) after changing a layout
-here, then `make test`.
+here, then `make test`. It writes each camera's full image: the files' region cameras render a
+window of it, which `python -m bimanual.station.camera_window SCENARIO WIDTH HEIGHT` prints for
+copying in (docs/station.md; tests/test_station.py fails on a stale window).
 """
 
 from pathlib import Path
