@@ -512,7 +512,9 @@ def extent_candidates(
     lo, hi = np.where(strip, u[:, None], np.inf).min(axis=2), np.where(strip, u[:, None], -np.inf).max(axis=2)
     fits = (hi - lo < gripper.opening).any(axis=1)
     Gx, across_W, w_C, lo, hi = Gx[fits], across_W[fits], w_C[fits], lo[fits], hi[fits]
-    u_mid = np.where(np.isfinite(lo + hi), 0.5 * (lo + hi), 0.5 * (lo.min(axis=1) + hi.max(axis=1))[:, None])
+    # An empty strip (lo = inf, hi = -inf) takes the middle of the object's whole extent instead.
+    with np.errstate(invalid="ignore"):  # its inf + -inf, which np.where discards
+        u_mid = np.where(np.isfinite(lo), 0.5 * (lo + hi), 0.5 * (lo.min(axis=1) + hi.max(axis=1))[:, None])
     Gx = np.concatenate([Gx, np.zeros((len(Gx), 1))], axis=1)
     a_W = np.array([0.0, 0.0, -1.0]) if approach_W is None else approach_W
     R = _rolled(Gx, _unit(a_W - (Gx @ a_W)[:, None] * Gx), params)  # (D, R, 3, 3); a_W is not horizontal
