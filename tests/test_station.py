@@ -19,6 +19,7 @@ from bimanual.station.builder import (
     default_commands,
     make_station,
     region_pose,
+    regions_outside_image,
     station_plant,
 )
 
@@ -225,6 +226,22 @@ def test_each_camera_renders_the_window_of_its_regions(built):
         assert (intrinsics.width(), intrinsics.height()) == (window.width, window.height), camera.name
         assert (intrinsics.center_x(), intrinsics.center_y()) == (window.center_x, window.center_y), camera.name
         assert focal == pytest.approx(window.focal, rel=1e-12), camera.name
+
+
+def test_every_region_lies_wholly_in_the_images_of_its_cameras(built):
+    scenario, station, context = built
+    plant = station_plant(station)
+    plant_context = plant.GetMyContextFromRoot(context)
+    assert {c.name: regions_outside_image(scenario, c, plant, plant_context) for c in scenario.cameras} == {
+        c.name: [] for c in scenario.cameras}
+
+
+def test_a_camera_whose_image_misses_part_of_its_region_warns_naming_both():
+    scenario = load_scenario("handover")
+    camera = next(c for c in scenario.cameras if c.name == "camera_bin_left_0")
+    camera.width, camera.height = 100, 100  # its window, stale: the bin's far side falls outside
+    with pytest.warns(UserWarning, match="camera 'camera_bin_left_0' sees only part of region\\(s\\) bin_left"):
+        make_station(scenario)
 
 
 def test_a_window_renders_the_full_image_s_pixels():

@@ -18,6 +18,7 @@ position inputs alone are connected simulates.
 from __future__ import annotations
 
 import copy
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -40,7 +41,7 @@ from pydrake.systems.sensors import ApplyCameraConfig, CameraConfig, PixelType, 
 from bimanual.station.iiwa_driver import DiscreteIiwaDriver
 from bimanual.station.models import make_parser, resolve_model_uri, use_canonical_models
 from bimanual.station.render_scene import add_render_scene, camera_in_world
-from bimanual.station.scenario import ArmConfig, Region, Scenario, ScenarioError, load_scenario
+from bimanual.station.scenario import ArmConfig, Region, Scenario, ScenarioError, load_scenario, region_corners
 
 IIWA_LINK_BASE = "iiwa_link_0"
 IIWA_LINK_FLANGE = "iiwa_link_7"
@@ -88,6 +89,7 @@ def make_station(
         plant_context = plant.CreateDefaultContext()
         for camera in scenario.cameras:
             add_camera(builder, camera_in_world(camera, plant, plant_context), lcm_buses, plant, render_graph)
+            _warn_if_regions_cut(scenario, camera, plant, plant_context)
 
     builder.ExportOutput(plant.get_body_poses_output_port(), "body_poses")
     builder.ExportOutput(scene_graph.get_query_output_port(), "query_object")
@@ -349,6 +351,46 @@ def connect_constant_commands(
         source = builder.AddSystem(ConstantVectorSource(np.asarray(value, dtype=float)))
         source.set_name(f"{port_name}.constant")
         builder.Connect(source.get_output_port(), station.GetInputPort(port_name))
+
+
+def regions_outside_image(scenario: Scenario, camera: CameraConfig, plant: MultibodyPlant,
+                          plant_context: Context) -> list[str]:
+    """Returns the regions watched by a camera whose box does not project wholly into its image.
+
+    A region's cloud holds only what its cameras see: a camera whose image (or window of its full
+    image, ``camera_window``) misses part of the box cuts the region's cloud short.
+
+    Args:
+        scenario: The scenario (its regions list their cameras).
+        camera: One of its cameras.
+        plant: The station's plant.
+        plant_context: A context of the plant (the cameras and the regions' frames are welded).
+    """
+    posed = camera_in_world(camera, plant, plant_context)
+    X_WC = posed.X_PB.GetDeterministicValue().multiply(posed.X_BD.GetDeterministicValue())
+    intrinsics = camera.MakeCameras()[1].core().intrinsics()
+    cut = []
+    for name, region in scenario.regions.items():
+        if camera.name not in region.cameras:
+            continue
+        p_CK = X_WC.inverse().multiply(region_pose(plant, plant_context, region).multiply(region_corners(region).T))
+        z = np.where(p_CK[2] > 0.0, p_CK[2], np.nan)  # a corner behind the camera counts as outside
+        u = intrinsics.focal_x() * p_CK[0] / z + intrinsics.center_x()
+        v = intrinsics.focal_y() * p_CK[1] / z + intrinsics.center_y()
+        inside = (u >= -0.5) & (u <= intrinsics.width() - 0.5) & (v >= -0.5) & (v <= intrinsics.height() - 0.5)
+        if not np.all(inside):
+            cut.append(name)
+    return cut
+
+
+def _warn_if_regions_cut(scenario: Scenario, camera: CameraConfig, plant: MultibodyPlant, plant_context: Context) -> None:
+    """Warns, naming the camera and regions, if the camera's image misses part of a region it watches."""
+    cut = regions_outside_image(scenario, camera, plant, plant_context)
+    if cut:
+        warnings.warn(f"scenario '{scenario.name}': camera '{camera.name}' sees only part of region(s) "
+                      f"{', '.join(cut)}, so their clouds are cut short; after moving a camera or a region, print "
+                      "its window with `python -m bimanual.station.camera_window SCENARIO WIDTH HEIGHT`",
+                      stacklevel=3)
 
 
 def region_pose(plant: MultibodyPlant, plant_context: Context, region: Region) -> RigidTransform:
