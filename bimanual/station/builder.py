@@ -366,14 +366,12 @@ def regions_outside_image(scenario: Scenario, camera: CameraConfig, plant: Multi
         plant: The station's plant.
         plant_context: A context of the plant (the cameras and the regions' frames are welded).
     """
-    posed = camera_in_world(camera, plant, plant_context)
-    X_WC = posed.X_PB.GetDeterministicValue().multiply(posed.X_BD.GetDeterministicValue())
     intrinsics = camera.MakeCameras()[1].core().intrinsics()
     cut = []
     for name, region in scenario.regions.items():
         if camera.name not in region.cameras:
             continue
-        p_CK = X_WC.inverse().multiply(region_pose(plant, plant_context, region).multiply(region_corners(region).T))
+        p_CK = region_corners_in_camera(camera, region, plant, plant_context)
         z = np.where(p_CK[2] > 0.0, p_CK[2], np.nan)  # a corner behind the camera counts as outside
         u = intrinsics.focal_x() * p_CK[0] / z + intrinsics.center_x()
         v = intrinsics.focal_y() * p_CK[1] / z + intrinsics.center_y()
@@ -381,6 +379,21 @@ def regions_outside_image(scenario: Scenario, camera: CameraConfig, plant: Multi
         if not np.all(inside):
             cut.append(name)
     return cut
+
+
+def region_corners_in_camera(camera: CameraConfig, region: Region, plant: MultibodyPlant,
+                             plant_context: Context) -> np.ndarray:
+    """Returns a region's 8 corners in a camera's optical frame (+z forward), shape (3, 8).
+
+    Args:
+        camera: The camera (welded: ``camera_in_world``).
+        region: The region.
+        plant: The station's plant.
+        plant_context: A context of the plant.
+    """
+    posed = camera_in_world(camera, plant, plant_context)
+    X_WC = posed.X_PB.GetDeterministicValue().multiply(posed.X_BD.GetDeterministicValue())
+    return X_WC.inverse().multiply(region_pose(plant, plant_context, region).multiply(region_corners(region).T))
 
 
 def _warn_if_regions_cut(scenario: Scenario, camera: CameraConfig, plant: MultibodyPlant, plant_context: Context) -> None:

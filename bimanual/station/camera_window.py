@@ -17,13 +17,11 @@ import dataclasses as dc
 import math
 
 import numpy as np
-from pydrake.math import RigidTransform
-from pydrake.multibody.parsing import GetScopedFrameByName
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.systems.framework import Context
 
-from bimanual.station.builder import region_pose
-from bimanual.station.scenario import Scenario, load_scenario, region_corners
+from bimanual.station.builder import region_corners_in_camera
+from bimanual.station.scenario import Scenario, load_scenario
 
 WINDOW_MARGIN_PX = 2
 """Pixels the window extends beyond the regions' projected corners (then clipped to the image)."""
@@ -81,14 +79,10 @@ def camera_window(scenario: Scenario, plant: MultibodyPlant, plant_context: Cont
         ValueError: no region lists the camera, or a region's corner is behind it.
     """
     camera = scenario.camera(name)
-    base = camera.X_PB.base_frame or "world"
-    X_WP = RigidTransform() if base == "world" else GetScopedFrameByName(plant, base).CalcPoseInWorld(plant_context)
-    X_WC = X_WP.multiply(camera.X_PB.GetDeterministicValue()).multiply(camera.X_BD.GetDeterministicValue())
     regions = [r for r in scenario.regions.values() if name in r.cameras]
     if not regions:
         raise ValueError(f"camera_window: no region of scenario '{scenario.name}' lists camera '{name}'")
-    p_WK = np.hstack([region_pose(plant, plant_context, r).multiply(region_corners(r).T) for r in regions])
-    p_CK = X_WC.inverse().multiply(p_WK)
+    p_CK = np.hstack([region_corners_in_camera(camera, r, plant, plant_context) for r in regions])
     if np.any(p_CK[2] <= 0.0):
         raise ValueError(f"camera_window: a corner of a region of camera '{name}' is behind it")
     width, height = full_size
