@@ -1,6 +1,8 @@
 """The exact QCQP step and Algorithm 2 return what they returned when the fixture was recorded
-(``qcqp_fixtures.py``): every step's points and cost within 1e-9, the same feasibility and
-reasons, and every plan's key frames."""
+(``qcqp_fixtures.py``): every step's cost within 1e-9, the same feasibility and reasons, its points
+within 1e-9 or, where the optimum is degenerate (a swap's mirrored optima of equal cost, which a
+last-bit difference of the inputs on another CPU can flip), other points of the same cost that meet
+the step's constraints; and every plan's key frames."""
 
 import numpy as np
 import pytest
@@ -16,14 +18,32 @@ def instances():
 
 
 def test_the_fixture_steps_are_regenerated_as_recorded(instances):
-    np.testing.assert_array_equal(np.array([i[:4] for i in instances]), RECORDED["step_points_in"])
-    np.testing.assert_array_equal(np.array([i[4] for i in instances]), RECORDED["step_d"])
-    np.testing.assert_array_equal(np.array([fence_row(i[5]) for i in instances]), RECORDED["step_fence"])
+    """The inputs to the last bits of the CPU's arithmetic (a normalised fence normal may differ by one)."""
+    np.testing.assert_allclose(np.array([i[:4] for i in instances]), RECORDED["step_points_in"], rtol=0, atol=1e-12)
+    np.testing.assert_allclose(np.array([i[4] for i in instances]), RECORDED["step_d"], rtol=0, atol=1e-12)
+    np.testing.assert_allclose(np.array([fence_row(i[5]) for i in instances]), RECORDED["step_fence"],
+                               rtol=0, atol=1e-12)
+
+
+def _meets_constraints(instance: tuple, p1: np.ndarray, p2: np.ndarray, tolerance: float = 1e-9) -> bool:
+    """Whether a step's points keep its distance d and stay on their sides of its fence."""
+    d, fence = instance[4], instance[5]
+    if np.linalg.norm(p1 - p2) < d - tolerance:
+        return False
+    if fence is None:
+        return True
+    n, c, margin = np.asarray(fence.normal), fence.offset, fence.margin
+    return bool(n @ p1 >= c + margin - tolerance and n @ p2 <= c - margin + tolerance)
 
 
 def test_steps_match_the_recording(instances):
     now = step_outputs(instances)
-    assert not differences({k: RECORDED[k] for k in now}, now)
+    assert not differences({k: RECORDED[k] for k in ("costs", "feasible", "reasons")}, now)
+    moved = np.nanmax(np.abs(now["points"] - RECORDED["points"]).reshape(len(instances), -1), axis=1,
+                      initial=0.0) > 1e-9
+    for k in np.flatnonzero(moved):  # a degenerate optimum: the same cost (checked above), still feasible
+        assert now["feasible"][k] and _meets_constraints(instances[k], *now["points"][k]), f"step {k}"
+    assert moved.sum() <= 0.1 * len(instances)  # a changed solver, not a few tie-breaks
 
 
 def test_the_fixture_holds_hard_steps_and_infeasible_ones():
