@@ -30,7 +30,7 @@ from pydrake.manipulation import (
     SimIiwaDriver,
 )
 from pydrake.math import RigidTransform
-from pydrake.multibody.parsing import GetScopedFrameByName, ModelDirectives, ProcessModelDirectives
+from pydrake.multibody.parsing import GetScopedFrameByName
 from pydrake.multibody.plant import AddMultibodyPlant, MultibodyPlant
 from pydrake.perception import BaseField, DepthImageToPointCloud
 from pydrake.systems.framework import Context, Diagram, DiagramBuilder
@@ -39,6 +39,7 @@ from pydrake.systems.primitives import ConstantVectorSource, SharedPointerSystem
 from pydrake.systems.sensors import ApplyCameraConfig, CameraConfig, PixelType, RgbdSensor
 
 from bimanual.station.iiwa_driver import DiscreteIiwaDriver
+from bimanual.station.model_loading import add_model, process_directives
 from bimanual.station.models import make_parser, resolve_model_uri, use_canonical_models
 from bimanual.station.render_scene import add_render_scene, camera_in_world
 from bimanual.station.scenario import ArmConfig, Region, Scenario, ScenarioError, load_scenario, region_corners
@@ -72,9 +73,8 @@ def make_station(
     builder = DiagramBuilder()
     plant, scene_graph = AddMultibodyPlant(scenario.plant_config, builder)
     parser = make_parser(plant, canonical=canonical, drake_models=drake_models)
-    directives = ModelDirectives(directives=_with_model_uris(scenario, canonical))
     try:
-        ProcessModelDirectives(directives, plant, parser)
+        process_directives(_with_model_uris(scenario, canonical), plant, parser)
     except Exception as e:
         raise ScenarioError(f"scenario '{scenario.name}': the directives failed to load: {e}") from e
     plant.Finalize()
@@ -228,8 +228,7 @@ def make_controller_plant(
     parser = make_parser(controller_plant, canonical=canonical, drake_models=drake_models)
     parser.SetAutoRenaming(True)
     uri = resolve_model_uri(scenario.model_files()[arm.iiwa], canonical)
-    (instance,) = parser.AddModels(url=uri)
-    controller_plant.RenameModelInstance(instance, arm.iiwa)
+    instance = add_model(parser, uri, arm.iiwa)
     controller_plant.WeldFrames(
         controller_plant.world_frame(), controller_plant.GetFrameByName(IIWA_LINK_BASE, instance), X_WB
     )

@@ -26,6 +26,7 @@ model of the other kind.
 # field types at run time and needs real types, not strings.
 import copy
 import dataclasses as dc
+import functools
 import math
 import types
 import typing
@@ -167,6 +168,21 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
             or a driver/camera/region for a model instance or camera that does not exist.
     """
     path = scenario_path(name_or_path)
+    try:
+        small = path.stat().st_size <= MAX_SCENARIO_BYTES
+        content = path.read_bytes() if small else None
+    except OSError:
+        content = None  # read_yaml names the file and the error
+    if content is None:
+        return _load_checked(path, path.resolve(), content)
+    return copy.deepcopy(_load_checked(path, path.resolve(), content))
+
+
+@functools.lru_cache(maxsize=64)
+def _load_checked(path: Path, resolved: Path, content: bytes | None) -> Scenario:
+    """Reads and checks a scenario file once per content in a process: every trial's spawn loads its
+    scenario, and reading and checking it takes about 0.1 s of CPU (``resolved``, the absolute path,
+    tells apart files of one name in different folders; their model URIs may resolve differently)."""
     raw = read_yaml(path)
     if not isinstance(raw, dict):
         raise ScenarioError(f"{path}: expected a mapping of scenario keys, got {type(raw).__name__}")

@@ -28,6 +28,7 @@ from pydrake.multibody.tree import RigidBody
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import Context, Diagram, DiagramBuilder
 
+from bimanual.station.model_loading import add_model
 from bimanual.station.models import BUNDLED_MODELS, OBJECTS, make_parser
 from bimanual.station.geometry import Box
 from bimanual.station.scenario import Region, Scenario, load_scenario
@@ -75,7 +76,7 @@ def object_bounds(object_name: str) -> np.ndarray:
     """
     builder = DiagramBuilder()
     plant, scene_graph = AddMultibodyPlantSceneGraph(builder, 0.0)
-    (instance,) = make_parser(plant, canonical=False).AddModels(url=_object_uri(object_name))
+    instance = add_model(make_parser(plant, canonical=False), _object_uri(object_name))
     plant.Finalize()
     inspector = scene_graph.model_inspector()
     body = plant.get_body(plant.GetBodyIndices(instance)[0])
