@@ -17,10 +17,13 @@ and where it came from:
   check is not included), and with ``--compare REV`` the same decision with the perception and
   grasping modules as of REV, the two in turn, with whether they chose the same grasp;
 * 140 hand-over trials on two workers: the sum of a sweep file's trial wall times over two
-  (``--sweep``, default ``benchmarks/results/signaling_handover.json``).
+  (``--sweep``, default ``benchmarks/results/signaling_handover.json``);
+* beside the figures (the issue sets no target for it), a trial's build (``runner.build_trial``)
+  after the first in a process, in CPU seconds, with the models parsed from their text and from
+  their files, read from a ``benchmarks/build_cost.py`` JSON (``--build``).
 
     .venv/bin/python benchmarks/speed.py [--profile benchmarks/results/trial_profile_after.json]
-        [--run-trials] [--repeats 20] [--sweep FILE] [--compare REV] [--json OUT]
+        [--run-trials] [--repeats 20] [--sweep FILE] [--build FILE] [--compare REV] [--json OUT]
 """
 
 from __future__ import annotations
@@ -247,6 +250,16 @@ def sweep_figure(path: Path) -> dict:
         "sum of the trials' wall times / 2", measured=report.get("measured"))}
 
 
+def build_figure(path: Path) -> dict:
+    """Returns a ``build_cost.py`` JSON's median CPU seconds per trial build, per variant."""
+    report = json.loads(path.read_text())
+    if "median_cpu_s" not in report:
+        raise ValueError(f"{path}: expected a benchmarks/build_cost.py JSON (a 'median_cpu_s' mapping)")
+    return {"cell": f"{report['design']}/{report['task']}",
+            "median_cpu_s": {v: parts["total"] for v, parts in report["median_cpu_s"].items()},
+            "source": f"{path.name} (commit {report.get('commit')}, {report.get('date')})"}
+
+
 def main(argv: list[str] | None = None) -> dict:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--profile", type=Path, default=RESULTS / "trial_profile_after.json",
@@ -254,6 +267,8 @@ def main(argv: list[str] | None = None) -> dict:
     parser.add_argument("--run-trials", action="store_true", help="run one trial per design here instead")
     parser.add_argument("--repeats", type=int, default=20, help="repeats of the planner timings")
     parser.add_argument("--sweep", type=Path, default=RESULTS / "signaling_handover.json")
+    parser.add_argument("--build", type=Path, default=RESULTS / "build_cost.json",
+                        help="a benchmarks/build_cost.py JSON (the trial build's CPU time)")
     parser.add_argument("--compare", metavar="REV",
                         help="also time the planners and the grasp decision as of this git revision")
     parser.add_argument("--json", type=Path, help="also write the JSON here")
@@ -286,6 +301,8 @@ def main(argv: list[str] | None = None) -> dict:
         "paper_handover_grasp_s": PAPER_HANDOVER_GRASP_S,
         "figures": figures,
     }
+    if args.build.is_file():
+        report["trial_build"] = build_figure(args.build)
     text = json.dumps(report, indent=1)
     print(text)
     if args.json is not None:

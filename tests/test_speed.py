@@ -162,6 +162,14 @@ def test_speed_figures_say_how_far_each_is_from_its_target(tmp_path):
     sweep.write_text('{"trials": []}')
     with pytest.raises(ValueError, match="sweep.json: expected a benchmark JSON"):
         speed.sweep_figure(sweep)
+    build = tmp_path / "build.json"
+    build.write_text('{"design": "signaling", "task": "handover", "commit": "abc", "median_cpu_s": '
+                     '{"text": {"total": 0.4, "spawn": 0.1}, "files": {"total": 2.0, "spawn": 0.2}}}')
+    row = speed.build_figure(build)
+    assert row["cell"] == "signaling/handover" and row["median_cpu_s"] == {"text": 0.4, "files": 2.0}
+    build.write_text("{}")
+    with pytest.raises(ValueError, match="build.json: expected a benchmarks/build_cost.py JSON"):
+        speed.build_figure(build)
 
 
 def test_depth_point_cloud_holds_the_point_clouds_points_without_colour(shared_bin):

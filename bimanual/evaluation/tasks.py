@@ -185,10 +185,15 @@ def _overlap(a: np.ndarray, b: np.ndarray, gap: float) -> bool:
 
 
 def inside_fixtures(box: Box, fixtures: Sequence[Box]) -> bool:
-    """True if an object's posed bounding box overlaps any of the fixture boxes."""
-    return any(boxes_overlap(box.X_WB.rotation().matrix(), box.X_WB.translation(), 0.5 * np.asarray(box.size),
-                             f.X_WB.rotation().matrix(), f.X_WB.translation(), 0.5 * np.asarray(f.size))
-               for f in fixtures)
+    """True if an object's posed bounding box overlaps any of the fixture boxes (one broadcast test:
+    a spawn tests hundreds of samples against a bin's boxes)."""
+    if not fixtures:
+        return False
+    R_WF = np.array([f.X_WB.rotation().matrix() for f in fixtures])
+    p_WF = np.array([f.X_WB.translation() for f in fixtures])
+    half_F = 0.5 * np.array([np.asarray(f.size, dtype=float) for f in fixtures])
+    return bool(np.any(boxes_overlap(box.X_WB.rotation().matrix(), box.X_WB.translation(), 0.5 * np.asarray(box.size),
+                                     R_WF, p_WF, half_F)))
 
 
 def region_frames(scenario: Scenario) -> tuple[dict[str, RigidTransform], dict[str, list[Box]]]:

@@ -111,8 +111,12 @@ def _corners() -> np.ndarray:
     return np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)], dtype=float)
 
 
-def resting_poses(object_name: str, graspable: bool = True) -> list[RestingPose]:
+@functools.lru_cache(maxsize=None)
+def resting_poses(object_name: str, graspable: bool = True) -> tuple[RestingPose, ...]:
     """Returns the ways an object rests on one of its bounding box's faces.
+
+    Computed once per object in a process (a spawn samples hundreds of poses, and each sample
+    asks again), so the poses are shared: their arrays are read-only.
 
     Args:
         object_name: One of ``OBJECTS``.
@@ -132,9 +136,11 @@ def resting_poses(object_name: str, graspable: bool = True) -> list[RestingPose]
             corners_W = R_WO.multiply((_box_corners(bounds)).T).T
             lower, upper = corners_W.min(axis=0), corners_W.max(axis=0)
             pose = RestingPose(R_WO, float(-lower[2]), 0.5 * (lower + upper), upper - lower)
+            pose.p_OC_W.setflags(write=False)
+            pose.size_W.setflags(write=False)
             if not graspable or (pose.size_W[2] <= MAX_HEIGHT and min(pose.size_W[:2]) <= MAX_GRASP_WIDTH):
                 poses.append(pose)
-    return poses
+    return tuple(poses)
 
 
 def _box_corners(bounds: np.ndarray) -> np.ndarray:
