@@ -185,3 +185,12 @@ def test_load_scenario_gives_a_fresh_copy_and_rereads_an_edited_file(tmp_path):
     assert load_scenario(path).name == "crossing"
     path.write_text(text.replace("name: crossing\n", "name: other\n"))
     assert load_scenario(path).name == "other"
+
+
+def test_a_parse_error_names_the_file(tmp_path):
+    broken = tmp_path / "broken.sdf"
+    broken.write_text('<sdf version="1.9"><model name="m"><link name="a"></model></sdf>\n')
+    builder = DiagramBuilder()
+    plant, _ = AddMultibodyPlant(MultibodyPlantConfig(time_step=0.003), builder)
+    with pytest.raises(RuntimeError, match=f"model file {broken}: .*Line number=1"):
+        add_model(make_parser(plant, canonical=False), broken.as_uri())

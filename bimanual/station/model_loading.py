@@ -7,7 +7,8 @@ and every trial builds a station, so ``add_model`` reads an SDFormat file and pa
 and ``process_directives`` does that for the directives' ``add_model`` entries (the rest
 go to ``ProcessModelDirectives`` as they are). A string has no folder to resolve relative paths
 against, so a file that names other files (``<uri>``, ``<include>``) or a deformable body is
-parsed from its file, as is every other format.
+parsed from its file, as is every other format. A parse error names the file (Drake's warnings
+about a model parsed from text name ``<literal-string>``, with the file's line numbers).
 """
 
 from __future__ import annotations
@@ -47,13 +48,17 @@ def add_model(parser: Parser, url: str, name: str | None = None) -> ModelInstanc
 
     Raises:
         ValueError: the file has more or fewer than one model, or ``name`` is taken.
+        RuntimeError: Drake's parser failed (the message names the file).
     """
     path = parser.package_map().ResolveUrl(url)
     text = model_text(path)
     if text is None:
         instances = parser.AddModels(url=url) if name is None else _add_file_named(parser, url, name)
     else:
-        instances = _add_text(parser, text, name)
+        try:
+            instances = _add_text(parser, text, name)
+        except RuntimeError as e:  # Drake names the text "<literal-string>"; its line numbers are the file's
+            raise RuntimeError(f"model file {path}: {e}") from None
     if len(instances) != 1:
         raise ValueError(f"model file '{url}': expected one model, found {len(instances)}")
     return instances[0]
