@@ -6,6 +6,8 @@ the left arm's half): no trial runs.
 
 from __future__ import annotations
 
+import dataclasses as dc
+
 import numpy as np
 import pytest
 from pydrake.math import RigidTransform, RotationMatrix
@@ -15,7 +17,8 @@ from bimanual.designs.geofenced.params import GeofenceParams
 from bimanual.designs.geofenced.workspace import arm_workspaces, fence_admits, fence_gripper, lean_away
 from bimanual.planning.geofence import virtual_wall
 from bimanual.skills.bin_picking import BinPicker, PickState
-from bimanual.skills.grasping import GripperModel, gripper_overlaps, scene_free, select_grasp
+from bimanual.skills.grasping import GripperModel, gripper_overlaps, scene_free, select_grasp, tilted_toward_approach
+from bimanual.skills.perception import subset
 from bimanual.station.builder import make_station
 from bimanual.station.scenario import load_scenario
 
@@ -134,3 +137,46 @@ def test_the_picker_leaves_out_what_the_design_does_not_admit(left_arm):
     costs = np.asarray(next_one.grasp.candidate_costs)
     chosen = np.flatnonzero(np.all(np.isclose(next_one.grasp.candidate_X_WG[:, :3, 3], next_one.X_WG.translation()), axis=1))
     assert costs[chosen].min() == pytest.approx(costs[others(next_one.grasp.candidate_X_WG)].min())  # the cheapest admitted
+
+
+def test_a_grasp_closing_across_the_fence_tilts_so_the_wrist_leans_away(left_arm):
+    # A sugar box lying flat along the fence (too long to close along it), 4 cm from the fence: a grasp
+    # closing across it must keep link 6 behind the fence, which only the approach's lean does.
+    size = (SUGAR_FLAT[1], SUGAR_FLAT[0], SUGAR_FLAT[2])
+    box = box_cloud(resting(size, 0.5, 0.04 + 0.5 * size[1]), size)
+    cloud = subset(box, box.xyzs()[1] > wall_y(left_arm))  # the design's cloud ends at the virtual wall
+    params = left_arm["params"].picking.grasp
+    assert params.max_tilt > 0.0
+
+    def admitted(grasp_params):
+        arm = dict(left_arm, params=dc.replace(left_arm["params"], picking=dc.replace(left_arm["params"].picking,
+                                                                                       grasp=grasp_params)))
+        found = [np.zeros((0, 4, 4))]
+        for model in (left_arm["fence"], left_arm["hand"]):  # the searches in turn (``search_model``)
+            result = search(arm, cloud, model)
+            if result.found:
+                X = result.candidate_X_WG
+                found.append(X[fence_admits(X, left_arm["fence"], left_arm["wall"], grasp_params)])
+        return np.concatenate(found)
+
+    assert len(admitted(dc.replace(params, max_tilt=0.0))) == 0  # closing along the normal: link 6 crosses
+    X = admitted(params)
+    assert len(X) > 0
+    for X_WG in X:
+        Gx, Gy = X_WG[:3, 0], X_WG[:3, 1]
+        assert abs(Gx[1]) > 0.8  # closing across the fence
+        assert Gy[1] < -0.1  # the approach leans toward the fence: the wrist away from it
+        assert np.degrees(np.arccos(min(1.0, abs(Gx[1])))) <= np.degrees(params.max_tilt) + 1e-6
+
+
+def test_tilted_toward_approach_turns_the_axis_square_to_the_approach_by_at_most_the_bound():
+    lean = np.deg2rad(20.0)
+    a_W = np.array([0.0, -np.sin(lean), -np.cos(lean)])
+    Gx = np.array([[0.0, 1.0, 0.0], [0.0, -1.0, 0.0], [1.0, 0.0, 0.0]])
+    full = tilted_toward_approach(Gx, a_W, np.deg2rad(30.0))
+    np.testing.assert_allclose(full @ a_W, 0.0, atol=1e-12)  # square to the approach: all of its lean kept
+    np.testing.assert_allclose(full[2], Gx[2])  # already square: unturned
+    part = tilted_toward_approach(Gx[:1], a_W, np.deg2rad(10.0))[0]
+    assert np.degrees(np.arccos(part @ Gx[0])) == pytest.approx(10.0)
+    assert abs(part @ a_W) < abs(Gx[0] @ a_W)
+    np.testing.assert_allclose(np.linalg.norm(full, axis=1), 1.0)

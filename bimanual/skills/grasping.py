@@ -160,6 +160,10 @@ class GraspParams:
             (the lever replaces the balance by default: ``w_balance=0``).
         extent: Also try candidates on the object's horizontal extent (``ExtentParams``; None:
             sampled points' normals alone).
+        max_tilt: The most (rad) a sampled point's closing axis turns from its normal toward square
+            to the preferred approach (``tilted_toward_approach``): an approach leaning across the
+            closing axis (the wrist away from the fence, a grasp closing across it) keeps up to this
+            much of its lean instead of none; 0: the closing axis along the normal.
     """
 
     num_rolls: int = 7
@@ -181,6 +185,7 @@ class GraspParams:
     w_lever: float = 1.0
     object_radius: float = 0.15
     extent: ExtentParams | None = None
+    max_tilt: float = 0.0
 
     def weights(self) -> np.ndarray:
         """Returns the weights in ``COST_TERMS`` order."""
@@ -443,6 +448,8 @@ def sample_candidates(
     index = rng.integers(len(p_WP), size=num_candidates)
     side = rng.choice([-1.0, 1.0], size=num_candidates)  # -1: the point at the left pad
     Gx = side[:, None] * n_WP[index]  # the left pad's inward direction is +G_x = -n
+    if params.max_tilt > 0.0 and approach_W is not None:
+        Gx = tilted_toward_approach(Gx, approach_W, params.max_tilt)
     R_WG = _rolled(Gx, _approach_perpendicular(Gx, approach_W, rng), params)  # (K, R, 3, 3)
     inner = gripper.closing_G[:, 0]  # the pads' inner faces along x: [left, right]
     depth = params.finger_clearance + np.asarray(params.slides, dtype=float)  # (S,)
@@ -451,6 +458,30 @@ def sample_candidates(
     p_WG = p_WP[index][:, None, None] - np.einsum("krij,ksj->ksri", R_WG, p_GS)  # (K, S, R, 3)
     S = len(depth)
     return np.tile(R_WG, (1, S, 1, 1)), p_WG.reshape(len(index), S * R_WG.shape[1], 3)
+
+
+def tilted_toward_approach(Gx: np.ndarray, approach_W: np.ndarray, max_tilt: float) -> np.ndarray:
+    """Returns closing axes turned, each in the plane of it and the approach, by at most
+    ``max_tilt`` (rad) toward square to ``approach_W``, so that the approach perpendicular to them
+    keeps more of the preferred direction.
+
+    Args:
+        Gx: Unit closing axes, shape (K, 3).
+        approach_W: The preferred approach (unit).
+        max_tilt: The largest turn (rad).
+
+    Returns:
+        Unit axes, shape (K, 3).
+    """
+    a = np.asarray(approach_W, dtype=float)
+    c = Gx @ a  # cos of the angle between each axis and the approach
+    square = a[None] - c[:, None] * Gx  # toward the approach within the plane, square to the axis
+    norm = np.linalg.norm(square, axis=1)
+    u = np.where(norm[:, None] > 1e-9, square / np.maximum(norm, 1e-9)[:, None], 0.0)
+    turn = np.minimum(max_tilt, np.abs(np.arcsin(np.clip(c, -1.0, 1.0))))  # what it takes to be square
+    # A turn by -sign(c) * turn toward u moves the axis away from the approach when c > 0, toward it when c < 0.
+    angle = -np.sign(c) * turn
+    return _unit(np.cos(angle)[:, None] * Gx + np.sin(angle)[:, None] * u)
 
 
 def _rolled(Gx: np.ndarray, Gy0: np.ndarray, params: GraspParams) -> np.ndarray:

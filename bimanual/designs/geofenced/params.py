@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import dataclasses as dc
 
+import numpy as np
+
 from bimanual.skills.bin_picking import PickingParams
 from bimanual.skills.grasping import ExtentParams, GraspParams
 
@@ -63,8 +65,12 @@ class GeofenceParams:
     """Settings of the geofenced design."""
 
     fence: FenceParams = FenceParams()
-    # Grasps beside the fence and the bin walls close along them (``grasping.ExtentParams``).
-    picking: PickingParams = PickingParams(grasp=GraspParams(extent=ExtentParams()))
+    # Grasps beside the fence and the bin walls close along them (``grasping.ExtentParams``); a grasp
+    # closing across the fence tilts its closing axis up to ``max_tilt`` so the approach keeps the lean
+    # that swings the wrist and link 6 away from it (within the pads' friction cone, mu = 1: 45 degrees);
+    # the pads go to the object's middle height, where a carry's accelerations turn it least in the grip.
+    picking: PickingParams = PickingParams(prefer="middle", grasp=GraspParams(extent=ExtentParams(),
+                                                                              max_tilt=float(np.deg2rad(23.0))))
     path: PathParams = PathParams()
     carry: CarryParams = CarryParams()
     settle_s: float = 0.5  # s: wait this long at the start for the spawned objects to settle
