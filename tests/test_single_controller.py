@@ -386,9 +386,11 @@ def test_each_arm_s_transitions_follow_the_table():
     target = lambda mode, **values: fire(ARM_TABLE, mode, _percepts(**values)).target  # noqa: E731
     assert target(Mode.START) is Mode.CHOOSE and target(Mode.START, first="right") is Mode.CLEAR
     assert fire(ARM_TABLE, Mode.START, _percepts(settled=False)) is None
-    search = lambda **v: SimpleNamespace(**{"nothing_left": False, "X_WG": None, "gave_up": 0, "waiting": False, **v})  # noqa: E731
+    search = lambda **v: SimpleNamespace(**{"nothing_left": False, "X_WG": None, "gave_up": 0, "waiting": False,  # noqa: E731
+                                            "off_wall": None, **v})
     assert target(Mode.CHOOSE, search=search(nothing_left=True)) is Mode.DONE
     assert target(Mode.CHOOSE, search=search(gave_up=2)) is Mode.RECOVER  # gives those up, pauses, goes on
+    assert fire(ARM_TABLE, Mode.CHOOSE, _percepts(search=search(off_wall="a drag"))).label.startswith("no finger room")
     assert target(Mode.CHOOSE, search=search()) is Mode.RECOVER
     assert fire(ARM_TABLE, Mode.CHOOSE, _percepts(search=search(waiting=True))) is None  # the pause is not over
     assert target(Mode.CHOOSE, search=search(X_WG="a grasp")) is Mode.PICK

@@ -12,7 +12,10 @@ objects it tried, with the reason, and goes on with the others. ``failed_grasp``
 near one spot the arm gives up on that spot. Every search leaves a ``Decision`` in ``trace``:
 what it saw, what it tried and rejected and why, and what it chose; a grip that failed is recorded there too.
 The cloud a design picks from reaches ``headroom`` above the bin (``seen_whole``): objects stacked
-above the walls keep their tops.
+above the walls keep their tops. With ``off_wall`` set, a search that would give up objects for
+lack of finger room first drags one of them off the wall it lies against (``off_wall``), if the
+design admits the motion, at most ``max_tries`` times near one spot; the choice then carries the
+move, and the next search looks again.
 
 The designs keep their own motions and state tables; this module decides *what* to pick.
 """
@@ -27,8 +30,10 @@ from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.perception import PointCloud
 
 from bimanual.skills.controller import RegionView, holds_object
-from bimanual.skills.grasping import GraspParams, GraspResult, GripperModel, closest_equivalent_grasp, open_gripper, select_grasp
+from bimanual.skills.grasping import (NO_ROOM, GraspParams, GraspResult, GripperModel, closest_equivalent_grasp,
+                                      open_gripper, select_grasp)
 from bimanual.skills.motion import check_reachable
+from bimanual.skills.off_wall import OffWallMove, OffWallParams, off_wall_move
 from bimanual.skills.perception import subset
 from bimanual.skills.segmentation import CreaseCut, segment
 from bimanual.skills.trajectories import WSG_OPEN, backed_off
@@ -59,6 +64,8 @@ class PickingParams:
         headroom: How far (m) above its region a bin's cloud reaches (``seen_whole``): an object
             standing on another rises above the bin's walls, and cut at the walls' height its top
             is unseen, so a grasp would close inside it.
+        off_wall: How an object against a wall is dragged off it before it is given up for lack
+            of finger room (None: never).
         grasp: The grasp sampler's settings.
     """
 
@@ -75,6 +82,7 @@ class PickingParams:
     cover_radius: float = 0.01
     creases: CreaseCut | None = None
     headroom: float = 0.1
+    off_wall: OffWallParams | None = None
     grasp: GraspParams = GraspParams()
 
 
@@ -88,6 +96,7 @@ class PickState:
         failed_grasps: Grasp poses that closed on nothing or slipped.
         failed_at: Where they closed (p_WC, the pads' centre), not yet given up on.
         given_up: Spots the arm no longer takes points near.
+        dragged_at: Where the arm pressed objects to drag them off a wall (``off_wall``).
     """
 
     searches: int = 0
@@ -95,6 +104,7 @@ class PickState:
     failed_grasps: tuple[RigidTransform, ...] = ()
     failed_at: tuple[np.ndarray, ...] = ()
     given_up: tuple[np.ndarray, ...] = ()
+    dragged_at: tuple[np.ndarray, ...] = ()
 
 
 @dc.dataclass(frozen=True)
@@ -111,6 +121,7 @@ class PickChoice:
             fruitless ones in a row on them.
         waiting: No search ran: the pause after a fruitless search is not over.
         state: The picking state after this call.
+        off_wall: The drag to execute before the next search (``off_wall``), or None.
     """
 
     X_WG: RigidTransform | None
@@ -121,6 +132,7 @@ class PickChoice:
     gave_up: int
     waiting: bool
     state: PickState
+    off_wall: OffWallMove | None = None
 
 
 @dc.dataclass(frozen=True)
@@ -132,7 +144,8 @@ class Decision:
         arm: Which arm.
         objects: How many objects it saw that it may take.
         tried: Per object tried, in order: its top point (m) and the outcome ("grasp" or why not).
-        outcome: "grasp", "nothing left", "no grasp" or "gave up" (on the objects tried); for a grip
+        outcome: "grasp", "nothing left", "no grasp", "off the wall" (a drag chosen instead of giving
+            up: ``grasp_at`` holds its press point) or "gave up" (on the objects tried); for a grip
             that closed on nothing or slipped (``BinPicker.failed_grasp``), "grip failed" or "spot
             given up" (``tried`` then holds the pads' centre and the attempt near it).
         grasp_at: The chosen grasp's position (m), or None.
@@ -256,16 +269,20 @@ class BinPicker:
         approach: The preferred approach direction for an object (default: straight down).
         admit: Which candidate poses X_WG, shape (M, 4, 4), the design admits (a vectorized check of
             its own bound, e.g. more of the arm against one obstacle); None: all.
+        admit_off_wall: Whether the design admits a drag off a wall: (its poses, joints q now) ->
+            bool (its reach and its own bounds, e.g. a geofence); None: no drag is made.
     """
 
     def __init__(self, arm: str, params: PickingParams, rng: np.random.Generator, reach: Reach,
                  obstacles: Sequence[Box] = (), gripper: GripperModel | None = None,
                  prefer_object: Callable[[PointCloud], float] | None = None,
                  approach: Callable[[PointCloud], np.ndarray] | None = None,
-                 admit: Callable[[np.ndarray], np.ndarray] | None = None):
+                 admit: Callable[[np.ndarray], np.ndarray] | None = None,
+                 admit_off_wall: Callable[[tuple[RigidTransform, ...], np.ndarray], bool] | None = None):
         self.arm, self.params, self._rng, self._reach = arm, params, rng, reach
         self.obstacles, self.gripper = tuple(obstacles), gripper or open_gripper()
         self.prefer_object, self.approach, self.admit = prefer_object, approach, admit
+        self.admit_off_wall = admit_off_wall
         self.trace: list[Decision] = []
 
     def takeable(self, cloud: PointCloud, state: PickState) -> np.ndarray:
@@ -311,10 +328,38 @@ class BinPicker:
         if state.searches < self.params.max_grasp_searches:
             self._record(t, len(objects), tried, "no grasp", state)
             return PickChoice(None, None, grasp, why, False, 0, False, state)
+        move, tried = self._off_wall(objects, tried, q, state)
+        if move is not None:
+            state = dc.replace(state, searches=0, dragged_at=(*state.dragged_at, move.p_WPress))
+            self._record(t, len(objects), tried, "off the wall", state, RigidTransform(move.p_WPress))
+            return PickChoice(None, None, grasp, why, False, 0, False, state, move)
         spots = tuple(spot for o in objects[: self.params.objects_per_search] for spot in self.spots(o))
         state = dc.replace(state, searches=0, given_up=(*state.given_up, *spots))
         self._record(t, len(objects), tried, "gave up", state)
         return PickChoice(None, None, grasp, why, False, len(tried), False, state)
+
+    def _off_wall(self, objects: list[PointCloud], tried: tuple, q: np.ndarray,
+                  state: PickState) -> tuple[OffWallMove | None, tuple]:
+        """Returns the first drag off a wall the design admits of an object tried that had no
+        finger room, and ``tried`` with why each other such object was not dragged."""
+        params = self.params.off_wall
+        if params is None or self.admit_off_wall is None:
+            return None, tried
+        notes = list(tried)
+        for k, (target, (top, why)) in enumerate(zip(objects, tried)):
+            if why != NO_ROOM:
+                continue
+            move, reason = off_wall_move(target, self.obstacles, params)
+            if move is not None:
+                near = sum(np.linalg.norm(p - move.p_WPress) <= params.try_radius for p in state.dragged_at)
+                reason = f"dragged {near} times near here" if near >= params.max_tries else ""
+                if not reason and not self.admit_off_wall(move.poses, q):
+                    reason = "the design does not admit the drag"
+            if not reason:
+                notes[k] = (top, f"{why}; dragged off the wall")
+                return move, tuple(notes)
+            notes[k] = (top, f"{why}; not dragged off the wall: {reason}")
+        return None, tuple(notes)
 
     def spots(self, target: PointCloud) -> tuple[np.ndarray, ...]:
         """Returns spots that cover an object's points within ``give_up_radius`` (to give it up whole)."""

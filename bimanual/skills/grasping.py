@@ -64,6 +64,9 @@ COST_TERMS = ("antipodal", "orientation", "preference", "centering", "balance", 
 BALANCE_SCALE = 0.05
 """Distance (m) of the object's centroid (or the lever of its centre of mass) from the closing axis
 that costs as much as a 90 degree misalignment of the normals."""
+NO_ROOM = "no candidate is collision-free with enough points between the fingers"
+"""``select_grasp``'s reason when no candidate leaves room for the fingers (``bin_picking`` then may
+drag the object off a wall, ``off_wall``)."""
 PREFERENCES = {None: None, "upper_half": 0.75, "lower_half": 0.25, "middle": 0.5}
 """``prefer`` values: the target height of the grasp centre as a fraction of the object's."""
 
@@ -360,7 +363,7 @@ def select_grasp(
     index, roll, closing = first_feasible_rolls(R_WG, p_WG, p_WP, gripper, params, obstacles, floor_z, checks)
     R, p = R_WG[index, roll], p_WG[index, roll]
     if len(p) == 0:
-        return GraspResult.none("no candidate is collision-free with enough points between the fingers", num_candidates)
+        return GraspResult.none(NO_ROOM, num_candidates)
     if params.deepen:
         p, closing = deepen_candidates(R, p, closing, p_WP, gripper, params, obstacles, floor_z, checks)
     if params.center:

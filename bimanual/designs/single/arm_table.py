@@ -4,7 +4,8 @@ An arm picks on its own (``choose -> pick -> lift``), then waits holding its obj
 after its carry it releases and waits at the drop-off (``wait_return``). The moves out of the
 waiting modes are joint (``scheduler``). A grasp that closes on nothing, or whose object slips out
 in the lift, is retried from a fresh look (``recover``); a search that finds no grasp is repeated
-after a pause, up to ``max_grasp_searches`` in a row.
+after a pause, up to ``max_grasp_searches`` in a row; then an object against a wall may be dragged
+off it (``recover``) and looked at again.
 """
 
 from __future__ import annotations
@@ -43,6 +44,12 @@ def give_up_objects(p: ArmPercepts) -> None:
     p.plan = p.controller.picker.pause(p.search.X_now, p.t)
     p.why = f"{p.controller.params.picking.bin.max_grasp_searches} searches found no grasp ({p.search.why}): " \
             f"gives up the {p.search.gave_up} objects it tried"
+
+
+def drag_off_wall(p: ArmPercepts) -> None:
+    p.plan = p.controller.picker.drag_off_wall(p.search, p.t)
+    p.why = f"{p.controller.params.picking.bin.max_grasp_searches} searches found no grasp ({p.search.why}): " \
+            f"drags the object at {p.search.off_wall.p_WPress.round(3)} off the wall"
 
 
 def pause(p: ArmPercepts) -> None:
@@ -99,6 +106,8 @@ ARM_TABLE = (
                "settled"),
     Transition(Mode.START, lambda p: p.settled, Mode.CLEAR, park_first, "settled; the other picks first"),
     Transition(Mode.CHOOSE, lambda p: p.search.nothing_left, Mode.DONE, finish, "no own object left"),
+    Transition(Mode.CHOOSE, lambda p: p.search.off_wall is not None, Mode.RECOVER, drag_off_wall,
+               "no finger room beside a wall: drags the object off it"),
     Transition(Mode.CHOOSE, lambda p: p.search.gave_up > 0, Mode.RECOVER, give_up_objects,
                "searches found no grasp: gives those objects up"),
     Transition(Mode.CHOOSE, lambda p: p.search.X_WG is None and not p.search.waiting, Mode.RECOVER, pause, "no grasp yet"),

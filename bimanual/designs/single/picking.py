@@ -12,7 +12,9 @@ the elbow and cannot fold the arm again on the way to the bin behind it), the ap
 arm (straight down near its base; leaning out, away from the base, for an object farther than
 ``max_reach``, by the tilt that brings the gripper body back within it: the wrist stays nearer the
 base and the elbow bent) and the pick's plans. Rolls about the closing axis of a swinging arm turn
-the approach the same way, out from the base.
+the approach the same way, out from the base. In a shared bin the skill may drag an object off a
+wall (``skills.off_wall``) before giving it up; the arm admits a drag whose poses it reaches (for
+an arm whose carries swing: within ``max_reach``, the elbow bent) and runs it as a recovery.
 """
 
 from __future__ import annotations
@@ -32,6 +34,7 @@ from bimanual.designs.single.sensing import Senses
 from bimanual.designs.single.stats import TrialLog
 from bimanual.skills.bin_picking import BinPicker, PickChoice, rolled
 from bimanual.skills.grasping import ExtentParams, open_gripper, wsg_gripper_model
+from bimanual.skills.off_wall import OffWallMove, OffWallParams, drag_plan
 from bimanual.skills.motion import check_reachable
 from bimanual.skills.trajectories import WSG_CLOSED, WSG_OPEN, KeyframePlan, Move, backed_off, plan_moves, raised
 
@@ -81,6 +84,11 @@ class GraspSearch:
         return self.choice.gave_up
 
     @property
+    def off_wall(self) -> OffWallMove | None:
+        """The drag off a wall the skill chose instead of giving an object up, or None."""
+        return self.choice.off_wall
+
+    @property
     def waiting(self) -> bool:
         """No search ran: the pause after a fruitless one is not over."""
         return self.choice.waiting
@@ -106,10 +114,14 @@ class Picker:
         # the skill itself does not wait again.
         skill = dc.replace(params.picking.bin, min_object_points=params.ownership.min_object_points, search_pause_s=0.0)
         # A shared bin holds a pile against its walls: grasps there also close along the walls
-        # (``grasping.ExtentParams``); its cloud reaches above them (``Senses``, ``headroom``).
-        piled = dc.replace(skill, grasp=dc.replace(skill.grasp, extent=skill.grasp.extent or ExtentParams()))
+        # (``grasping.ExtentParams``), objects against them are dragged off (``off_wall``); its
+        # cloud reaches above them (``Senses``, ``headroom``).
+        piled = dc.replace(skill, grasp=dc.replace(skill.grasp, extent=skill.grasp.extent or ExtentParams()),
+                           off_wall=skill.off_wall or OffWallParams())
+        self._off_wall = piled.off_wall
         self.skills = {arm: BinPicker(arm, piled if layout.shares(arm) else skill, rng, self._reach_check(arm),
-                                      layout.source[arm].obstacles, approach=self._approach(arm))
+                                      layout.source[arm].obstacles, approach=self._approach(arm),
+                                      admit_off_wall=self._admit_off_wall(arm) if layout.shares(arm) else None)
                        for arm in layout.source}
 
     def search(self, context: Context, memories: dict[str, SingleArmMemory], arm: str, t: float) -> GraspSearch:
@@ -188,6 +200,29 @@ class Picker:
                     return X_WG
             return None
         return reach
+
+    def _admit_off_wall(self, arm: str):
+        """Returns the arm's check of a drag's poses: each reached in turn by inverse kinematics;
+        an arm whose carries swing keeps them within ``max_reach`` with the elbow bent."""
+        pick = self.params.picking
+        swings = self.layout.swings(arm, self.params.layout.swing_angle)
+
+        def admit(poses: tuple[RigidTransform, ...], q: np.ndarray) -> bool:
+            for X_WG in poses:
+                if swings and np.linalg.norm((X_WG.translation() - self.layout.p_WB[arm])[:2]) > pick.max_reach:
+                    return False
+                result = check_reachable(self.senses.plants[arm], X_WG, q)
+                if not result or (swings and result.q[ELBOW] > -pick.min_elbow_bend):
+                    return False
+                q = result.q
+            return True
+        return admit
+
+    def drag_off_wall(self, search: GraspSearch, t: float) -> KeyframePlan:
+        """Returns the plan of the skill's drag off a wall (``off_wall.drag_plan``), crossing the bin
+        at the survey height."""
+        return drag_plan(search.off_wall, search.X_now, t, self.params.layout.survey_z, self._off_wall,
+                         self.params.planning.max_angular_speed)
 
     def count_failed_grasp(self, arm: str, memory: SingleArmMemory, t: float) -> int:
         """Records a failed grasp at the arm's last grasp spot (its pads' centre); after
