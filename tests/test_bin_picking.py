@@ -148,3 +148,17 @@ def test_a_box_rising_above_the_bin_walls_is_grasped_below_its_top_only_when_see
     assert _overlaps_in_G(grasps["cut"], gripper.boxes_G, box).any()  # the palm or a finger inside the box
     assert not _overlaps_in_G(grasps["whole"], gripper.boxes_G, box).any()
     assert fingers_straddle(grasps["whole"], Box(box.X_WB, size - 0.006), open_gripper())
+
+
+def test_a_slipping_grip_is_told_and_a_put_down_is_traced_as_a_failed_grasp():
+    from bimanual.skills.grip_watch import Grip, GripWatchParams, slipping
+
+    grip, params = Grip(0.084), GripWatchParams(closing_tolerance=0.004)
+    assert slipping(grip, np.array([0.0835, 0.0]), params) == "" and slipping(None, np.array([0.0, 0.0])) == ""
+    assert "closed 6 mm beyond the grip" in slipping(grip, np.array([0.078, -0.01]), params)
+    assert "closed on nothing" in slipping(grip, np.array([0.001, -0.1]), params)
+    p, spot = picker(), np.array([0.0, 0.0, 0.03])
+    state, attempts, gave_up = p.failed_grasp(PickState(), RigidTransform(spot), spot, 4.0, put_down="it slips")
+    assert (attempts, gave_up) == (1, False) and len(state.failed_grasps) == 1
+    (decision,) = p.trace_records()
+    assert decision["outcome"] == "put down" and decision["tried"][0][1] == "attempt 1 near this spot; put down: it slips"

@@ -109,6 +109,20 @@ def test_summary_per_object_counts_the_trials_that_required_each_object():
     assert table["004_sugar_box"] == {"trials": 1, "successes": 1, "required": 1, "delivered": 1}
 
 
+def test_summary_counts_drops_by_phase_and_object():
+    results = [_result(True, 0), _result(False, 1, "dropped in transfer"), _result(True, 2)]
+    results[0].details = {"carried": 6, "drops": []}
+    results[1].details = {"carried": 7, "drops": [
+        {"object_name": "object_003_cracker_box", "phase": "carry", "t": 30.0, "arm": "left"},
+        {"object_name": "object_004_sugar_box", "phase": "lift", "t": 40.0, "arm": "right"}]}
+    results[2].details = {"carried": 6, "drops": [
+        {"object_name": "object_003_cracker_box", "phase": "release", "t": 20.0, "arm": "left"}]}
+    summary = summarize(results)
+    assert summary["carried"] == 19
+    assert summary["drops"] == {"total": 3, "by_phase": {"carry": 1, "lift": 1, "release": 1},
+                                "by_object": {"003_cracker_box": {"carry": 1, "release": 1}, "004_sugar_box": {"lift": 1}}}
+
+
 def test_monitor_sees_a_commanded_arm_collision():
     """Both crossing arms (facing each other) swing to the middle and reach out into each other: the monitor must report contact and a
     negative arm distance, while objects stay in their bins and off the floor."""

@@ -376,7 +376,7 @@ def _percepts(**values):
     from types import SimpleNamespace
 
     defaults = dict(arm="left", first="left", settled=True, plan_done=True, holds=False, arrived=True,
-                    lagging=False, search=None)
+                    lagging=False, search=None, slipping="")
     return SimpleNamespace(**{**defaults, **values})
 
 
@@ -398,6 +398,10 @@ def test_each_arm_s_transitions_follow_the_table():
     assert fire(ARM_TABLE, Mode.PICK, _percepts(plan_done=False, holds=True)) is None
     assert target(Mode.LIFT, holds=True) is Mode.WAIT_CARRY and target(Mode.LIFT) is Mode.RECOVER
     assert target(Mode.LIFT, holds=True, arrived=False) is Mode.DONE  # off target: the safety stop
+    # the grip watch: a slipping object is put down, in the lift and at the hold pose
+    assert target(Mode.LIFT, holds=True, plan_done=False, slipping="closed 5 mm") is Mode.RECOVER
+    assert fire(ARM_TABLE, Mode.LIFT, _percepts(holds=True, plan_done=False)) is None
+    assert target(Mode.WAIT_CARRY, holds=True, slipping="closed 5 mm") is Mode.RECOVER
     assert target(Mode.CARRY, holds=True) is Mode.RELEASE and target(Mode.CARRY, arrived=False) is Mode.DONE
     assert target(Mode.RELEASE) is Mode.WAIT_RETURN and target(Mode.RETURN) is Mode.CHOOSE
     assert fire(ARM_TABLE, Mode.WAIT_CARRY, _percepts()) is None  # joint moves only

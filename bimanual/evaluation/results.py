@@ -208,7 +208,7 @@ def summarize(results: list[TrialResult]) -> dict:
         "median_makespan_s", "median_wall_time_s", "median_grasp_compute_s",
         "p95_grasp_compute_s", "median_plan_compute_s", "p95_plan_compute_s", "median_idle_time_s",
         "min_arm_distance_m", "arm_contacts", "failures": {reason: count}, "errors": count,
-        "per_object": see ``per_object``}.
+        "per_object": see ``per_object``, "carried": carries started, "drops": see ``drops``}.
     """
     if not results:
         raise ValueError("no trial results to summarize")
@@ -246,7 +246,27 @@ def summarize(results: list[TrialResult]) -> dict:
         "failures": failures,
         "errors": errors,
         "per_object": per_object(results),
+        "carried": sum(int(r.details.get("carried", 0)) for r in results),
+        "drops": drops(results),
     }
+
+
+def drops(results: list[TrialResult]) -> dict:
+    """Returns the trials' drops (``details["drops"]``, ``transfers``) counted by phase and by object.
+
+    Returns:
+        {"total": drops, "by_phase": {phase: drops}, "by_object": {object: {phase: drops}}}, the
+        objects named as in ``per_object``.
+    """
+    by_phase: dict[str, int] = {}
+    by_object: dict[str, dict[str, int]] = {}
+    for r in results:
+        for drop in r.details.get("drops", []):
+            name = next((o for o in OBJECTS if o in drop["object_name"]), drop["object_name"])
+            by_phase[drop["phase"]] = by_phase.get(drop["phase"], 0) + 1
+            row = by_object.setdefault(name, {})
+            row[drop["phase"]] = row.get(drop["phase"], 0) + 1
+    return {"total": sum(by_phase.values()), "by_phase": by_phase, "by_object": by_object}
 
 
 def per_object(results: list[TrialResult]) -> dict[str, dict[str, int]]:

@@ -146,8 +146,9 @@ class Decision:
         tried: Per object tried, in order: its top point (m) and the outcome ("grasp" or why not).
         outcome: "grasp", "nothing left", "no grasp", "off the wall" (a drag chosen instead of giving
             up: ``grasp_at`` holds its press point) or "gave up" (on the objects tried); for a grip
-            that closed on nothing or slipped (``BinPicker.failed_grasp``), "grip failed" or "spot
-            given up" (``tried`` then holds the pads' centre and the attempt near it).
+            that closed on nothing or slipped (``BinPicker.failed_grasp``), "grip failed", "put down"
+            (a slipping object put down) or "spot given up" (``tried`` then holds the pads' centre and
+            the attempt near it).
         grasp_at: The chosen grasp's position (m), or None.
         cost: The chosen grasp's cost, or None.
         searches: Fruitless searches in a row after this one.
@@ -410,15 +411,17 @@ class BinPicker:
         return None, f"none of the {len(order)} cheapest grasps is reachable"
 
     def failed_grasp(self, state: PickState, X_WG: RigidTransform, p_WC: np.ndarray,
-                     t: float) -> tuple[PickState, int, bool]:
-        """Counts a grip that closed on nothing or slipped, and traces it ("grip failed", or
-        "spot given up" after ``max_attempts``, with the pads' centre and the attempt).
+                     t: float, put_down: str = "") -> tuple[PickState, int, bool]:
+        """Counts a grip that closed on nothing or slipped, and traces it ("grip failed", "put down"
+        for a slipping object the design puts down, or "spot given up" after ``max_attempts``, with
+        the pads' centre and the attempt).
 
         Args:
             state: The picking state.
             X_WG: The grasp that failed.
             p_WC: Where its pads closed (the pads' centre).
             t: Now (s): when the grip failed.
+            put_down: Why the object is put down (the grip watch's reason), or "".
 
         Returns:
             (the new state, failed attempts near p_WC, True if the arm gave up on that spot).
@@ -432,8 +435,9 @@ class BinPicker:
             state = dc.replace(state, failed_at=tuple(f for f in failed if np.linalg.norm(f - p_WC) > radius),
                                given_up=(*state.given_up, np.asarray(p_WC, dtype=float)))
         at = tuple(np.round(np.asarray(p_WC, dtype=float), 3).tolist())
-        self._record(t, 0, ((at, f"attempt {attempts} near this spot"),), "spot given up" if gave_up else "grip failed",
-                     state, X_WG)
+        note = f"attempt {attempts} near this spot" + (f"; put down: {put_down}" if put_down else "")
+        outcome = "spot given up" if gave_up else "put down" if put_down else "grip failed"
+        self._record(t, 0, ((at, note),), outcome, state, X_WG)
         return state, attempts, gave_up
 
     def _record(self, t: float, objects: int, tried: tuple, outcome: str, state: PickState,

@@ -5,7 +5,9 @@ after its carry it releases and waits at the drop-off (``wait_return``). The mov
 waiting modes are joint (``scheduler``). A grasp that closes on nothing, or whose object slips out
 in the lift, is retried from a fresh look (``recover``); a search that finds no grasp is repeated
 after a pause, up to ``max_grasp_searches`` in a row; then an object against a wall may be dragged
-off it (``recover``) and looked at again.
+off it (``recover``) and looked at again. The grip is watched in the lift and at the hold pose
+(``grip_watch``): a slipping object is put down where it was grasped (``recover``) and counted as a
+failed grasp, not carried on.
 """
 
 from __future__ import annotations
@@ -13,6 +15,7 @@ from __future__ import annotations
 from bimanual.designs.single.modes import Mode, hold_plan
 from bimanual.designs.single.percepts import ArmPercepts
 from bimanual.designs.single.safety import OFF_TARGET
+from bimanual.skills.grip_watch import Grip
 from bimanual.skills.state_machine import Activity, Transition
 
 
@@ -63,6 +66,7 @@ def start_pick(p: ArmPercepts) -> None:
 
 
 def lift(p: ArmPercepts) -> None:
+    p.memory.grip = Grip(p.opening_m)
     p.plan = p.controller.picker.lift(p.context, p.arm, p.memory.plan.poses[-1], p.t)
     p.why = f"holding, opening {p.opening_m:.3f} m"
 
@@ -77,6 +81,13 @@ def slipped(p: ArmPercepts) -> None:
     attempts = p.controller.picker.count_failed_grasp(p.arm, p.memory, p.t)
     p.plan = p.controller.picker.open_after_slip(p.memory.plan.poses[-1], p.t)
     p.why = f"the object slipped out during the lift (attempt {attempts})"
+
+
+def put_down(p: ArmPercepts) -> None:
+    attempts = p.controller.picker.count_failed_grasp(p.arm, p.memory, p.t, put_down=p.slipping)
+    p.plan = p.controller.picker.put_down(p.memory, p.t)
+    p.memory.grip = None
+    p.why = f"{p.slipping}: puts the object down where it was grasped (attempt {attempts})"
 
 
 def lifted(p: ArmPercepts) -> None:
@@ -118,6 +129,8 @@ ARM_TABLE = (
     Transition(Mode.RETURN, _done, Mode.CHOOSE, because("return done"), "back over its bin"),
     OFF_TARGET[0],
     Transition(Mode.LIFT, lambda p: p.plan_done and not p.holds, Mode.RECOVER, slipped, "slipped out"),
+    Transition(Mode.LIFT, lambda p: bool(p.slipping), Mode.RECOVER, put_down, "slipping: puts it down"),
+    Transition(Mode.WAIT_CARRY, lambda p: bool(p.slipping), Mode.RECOVER, put_down, "slipping: puts it down"),
     Transition(Mode.LIFT, _done, Mode.WAIT_CARRY, lifted, "at the hold pose"),
     OFF_TARGET[1],
     Transition(Mode.CARRY, lambda p: p.plan_done and p.holds, Mode.RELEASE, release_object, "arrived"),

@@ -10,6 +10,7 @@ from pydrake.math import RigidTransform
 
 from bimanual.skills.bin_picking import PickState
 from bimanual.skills.controller import ArmMemory
+from bimanual.skills.grip_watch import Grip
 from bimanual.skills.trajectories import WSG_OPEN, KeyframePlan, Move, plan_moves
 
 
@@ -59,6 +60,7 @@ class SingleArmMemory(ArmMemory):
         grasp_at: Where the pads close on the object of the current grasp (world).
         grasp_X_WG: The current grasp's gripper pose.
         carried_colour: The colours of the object grasped (``ownership.object_colour``).
+        grip: The grip watched while the object is lifted and held (``grip_watch``), or None.
         seen: The source bin's points at the arm's last look, shape (N, 3).
         foreign: Those of them that the other arm delivered.
         seen_colours: The chromaticity of ``seen``.
@@ -72,6 +74,7 @@ class SingleArmMemory(ArmMemory):
     grasp_at: np.ndarray | None = None
     grasp_X_WG: RigidTransform | None = None
     carried_colour: np.ndarray | None = None
+    grip: Grip | None = None
     seen: np.ndarray | None = None
     foreign: np.ndarray | None = None
     seen_colours: np.ndarray | None = None

@@ -5,6 +5,7 @@ from __future__ import annotations
 import dataclasses as dc
 
 from bimanual.skills.bin_picking import PickingParams as BinPickingParams
+from bimanual.skills.grip_watch import GripWatchParams
 
 import numpy as np
 
@@ -76,6 +77,8 @@ class PickingParams:
     max_tilt: float = 0.6  # rad, farthest such a lean turns the approach from straight down
     release_hold_s: float = 1.0  # s, the arm stands still while opening at the drop-off
     release_lower: float = 0.1  # m, how far below the drop-off pose the object is lowered before opening
+    watch: GripWatchParams = GripWatchParams()  # when a grip lifted or held over the bin counts as slipping
+    put_down_above: float = 0.01  # m, a slipping object is lowered to this far above where it was grasped
 
 
 @dc.dataclass(frozen=True)

@@ -9,10 +9,15 @@ import numpy as np
 from pydrake.math import RigidTransform
 from pydrake.systems.framework import Context
 
-from bimanual.designs.single.modes import SingleArmMemory
+from bimanual.designs.single.modes import Mode, SingleArmMemory
 from bimanual.designs.single.picking import GraspSearch
 from bimanual.skills.bin_picking import closed_on_object
+from bimanual.skills.grip_watch import slipping
 from bimanual.skills.trajectories import KeyframePlan
+
+
+WATCHED = (Mode.LIFT, Mode.WAIT_CARRY)
+"""Modes in which the grip is watched: the object is lifted or held above the bin it came from."""
 
 
 @dc.dataclass
@@ -28,6 +33,7 @@ class ArmPercepts:
         X_WG: The measured gripper pose.
         holds: The fingers stopped on an object (``closed_on_object``).
         opening_m: The measured finger opening (m).
+        slipping: Why the grip lifted or held over the source bin is slipping (``grip_watch``), or "".
         arrived: It ended within ``arrival_tolerance`` of its plan's last pose, or its carries do not swing.
         arrival_error_m: Its distance from its plan's last pose (m).
         lagging: It swings and lags its commanded pose by more than ``stall_tolerance``.
@@ -45,6 +51,7 @@ class ArmPercepts:
     X_WG: RigidTransform
     holds: bool
     opening_m: float
+    slipping: str
     arrived: bool
     arrival_error_m: float
     lagging: bool
@@ -79,6 +86,7 @@ def perceive(controller: Any, context: Context, memories: dict[str, SingleArmMem
     return ArmPercepts(
         arm=arm, t=t, plan_done=memory.plan_done(t), settled=t >= params.picking.settle_s, first=first,
         X_WG=X_WG, holds=closed_on_object(wsg), opening_m=wsg[0],
+        slipping=slipping(memory.grip, wsg, params.picking.watch) if memory.mode in WATCHED else "",
         arrived=error <= params.safety.arrival_tolerance or not swings, arrival_error_m=error,
         lagging=lag is not None and lag > params.safety.stall_tolerance, lag_m=lag,
         controller=controller, context=context, memories=memories)

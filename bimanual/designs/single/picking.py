@@ -224,12 +224,12 @@ class Picker:
         return drag_plan(search.off_wall, search.X_now, t, self.params.layout.survey_z, self._off_wall,
                          self.params.planning.max_angular_speed)
 
-    def count_failed_grasp(self, arm: str, memory: SingleArmMemory, t: float) -> int:
+    def count_failed_grasp(self, arm: str, memory: SingleArmMemory, t: float, put_down: str = "") -> int:
         """Records a failed grasp at the arm's last grasp spot (its pads' centre); after
         ``max_attempts`` near one spot the arm gives up on that object. Returns the failed attempts
-        near the spot."""
+        near the spot. ``put_down``: why a slipping object is put down (the trace's reason)."""
         memory.picking, attempts, gave_up = self.skills[arm].failed_grasp(memory.picking, memory.grasp_X_WG,
-                                                                          np.asarray(memory.grasp_at), t)
+                                                                          np.asarray(memory.grasp_at), t, put_down)
         if gave_up:
             self._log.gave_up.append({"arm": arm, "at": np.round(memory.grasp_at, 3).tolist(), "t": round(t, 2)})
             self._log.fail("grasp failed")  # the spot and count are in gave_up
@@ -254,6 +254,17 @@ class Picker:
         return plan_moves(X_grasp, WSG_CLOSED, t, [
             Move("open", X_grasp, WSG_OPEN, hold=0.4),
             Move("back_off", raised(X_grasp, self.params.layout.survey_z), WSG_OPEN)])
+
+    def put_down(self, memory: SingleArmMemory, t: float) -> KeyframePlan:
+        """Returns the plan that lowers a slipping object from where the gripper is commanded now
+        to ``put_down_above`` over its grasp pose, at the lift speed, opens and rises to the survey height."""
+        pick = self.params.picking
+        X_now, X_grasp = memory.plan.pose_at(t), memory.grasp_X_WG
+        X_low = raised(X_now, X_grasp.translation()[2] + pick.put_down_above)
+        return plan_moves(X_now, WSG_CLOSED, t, [
+            Move("put_down", X_low, WSG_CLOSED),
+            Move("open", X_low, WSG_OPEN, hold=pick.slip_settle_s),
+            Move("back_off", raised(X_low, self.params.layout.survey_z), WSG_OPEN)], max_speed=pick.lift_speed)
 
     def open_after_slip(self, X_now: RigidTransform, t: float) -> KeyframePlan:
         """Returns the plan that opens where the lift ended and lets a slipped object settle."""
