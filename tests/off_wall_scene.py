@@ -78,9 +78,9 @@ def drag_then_lift(object_name: str, arm: str = "left", y: float = 0.12) -> Drag
         for X_WG in poses:
             result = check_reachable(plant, X_WG, q)
             if not result:
-                return False
+                return None, "unreachable"
             q = result.q
-        return True
+        return poses, ""
 
     params = PickingParams(max_grasp_searches=1, off_wall=OffWallParams(), grasp=GraspParams(extent=ExtentParams()))
     picker = BinPicker(arm, params, np.random.default_rng(1), default_reach(plant), walls, open_gripper(),

@@ -74,7 +74,7 @@ def test_the_skill_drags_an_object_it_would_give_up_for_lack_of_room_and_bounds_
     params = PickingParams(max_grasp_searches=1, search_pause_s=0.0, off_wall=OffWallParams(max_tries=2))
     admitted = []
     picker = BinPicker("left", params, np.random.default_rng(0), ANYWHERE, [WALL, FLOOR],
-                       admit_off_wall=lambda poses, q: admitted.append(poses) or True)
+                       admit_off_wall=lambda poses, q: (admitted.append(poses) or poses, ""))
     state, outcomes = PickState(), []
     for k in range(3):
         choice = picker.choose(target, None, np.zeros(7), RigidTransform(), float(k), state)
@@ -93,10 +93,10 @@ def test_a_design_that_refuses_the_drag_gives_the_object_up_with_the_reason():
     target = against_wall([0.09, 0.176, 0.039])
     params = PickingParams(max_grasp_searches=1, off_wall=OffWallParams())
     refusing = BinPicker("left", params, np.random.default_rng(0), ANYWHERE, [WALL, FLOOR],
-                         admit_off_wall=lambda poses, q: False)
+                         admit_off_wall=lambda poses, q: (None, "the drag crosses the fence"))
     choice = refusing.choose(target, None, np.zeros(7), RigidTransform(), 0.0, PickState())
     assert choice.off_wall is None and choice.gave_up == 1
-    assert refusing.trace_records()[0]["tried"][0][1].endswith("the design does not admit the drag")
+    assert refusing.trace_records()[0]["tried"][0][1].endswith("not dragged off the wall: the drag crosses the fence")
     without = BinPicker("left", PickingParams(max_grasp_searches=1), np.random.default_rng(0), ANYWHERE, [WALL, FLOOR])
     assert without.choose(target, None, np.zeros(7), RigidTransform(), 0.0, PickState()).gave_up == 1
 

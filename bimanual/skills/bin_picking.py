@@ -270,8 +270,9 @@ class BinPicker:
         approach: The preferred approach direction for an object (default: straight down).
         admit: Which candidate poses X_WG, shape (M, 4, 4), the design admits (a vectorized check of
             its own bound, e.g. more of the arm against one obstacle); None: all.
-        admit_off_wall: Whether the design admits a drag off a wall: (its poses, joints q now) ->
-            bool (its reach and its own bounds, e.g. a geofence); None: no drag is made.
+        admit_off_wall: The design's check of a drag off a wall: (its poses, joints q now) -> (the
+            poses it executes, e.g. turned half a turn about the approach, "") or (None, why not: its
+            reach, its own bounds such as a geofence); None: no drag is made.
     """
 
     def __init__(self, arm: str, params: PickingParams, rng: np.random.Generator, reach: Reach,
@@ -279,7 +280,8 @@ class BinPicker:
                  prefer_object: Callable[[PointCloud], float] | None = None,
                  approach: Callable[[PointCloud], np.ndarray] | None = None,
                  admit: Callable[[np.ndarray], np.ndarray] | None = None,
-                 admit_off_wall: Callable[[tuple[RigidTransform, ...], np.ndarray], bool] | None = None):
+                 admit_off_wall: Callable[[tuple[RigidTransform, ...], np.ndarray],
+                                          tuple[tuple[RigidTransform, ...] | None, str]] | None = None):
         self.arm, self.params, self._rng, self._reach = arm, params, rng, reach
         self.obstacles, self.gripper = tuple(obstacles), gripper or open_gripper()
         self.prefer_object, self.approach, self.admit = prefer_object, approach, admit
@@ -354,8 +356,9 @@ class BinPicker:
             if move is not None:
                 near = sum(np.linalg.norm(p - move.p_WPress) <= params.try_radius for p in state.dragged_at)
                 reason = f"dragged {near} times near here" if near >= params.max_tries else ""
-                if not reason and not self.admit_off_wall(move.poses, q):
-                    reason = "the design does not admit the drag"
+                if not reason:
+                    poses, refused = self.admit_off_wall(move.poses, q)
+                    move, reason = dc.replace(move, poses=poses or move.poses), refused if poses is None else ""
             if not reason:
                 notes[k] = (top, f"{why}; dragged off the wall")
                 return move, tuple(notes)

@@ -33,7 +33,7 @@ from bimanual.designs.single.params import SingleParams
 from bimanual.designs.single.sensing import Senses
 from bimanual.designs.single.stats import TrialLog
 from bimanual.skills.bin_picking import BinPicker, PickChoice, rolled
-from bimanual.skills.grasping import ExtentParams, open_gripper, wsg_gripper_model
+from bimanual.skills.grasping import ExtentParams, flipped_grasp, open_gripper, wsg_gripper_model
 from bimanual.skills.off_wall import OffWallMove, OffWallParams, drag_plan
 from bimanual.skills.motion import check_reachable
 from bimanual.skills.trajectories import WSG_CLOSED, WSG_OPEN, KeyframePlan, Move, backed_off, plan_moves, raised
@@ -202,20 +202,29 @@ class Picker:
         return reach
 
     def _admit_off_wall(self, arm: str):
-        """Returns the arm's check of a drag's poses: each reached in turn by inverse kinematics;
-        an arm whose carries swing keeps them within ``max_reach`` with the elbow bent."""
+        """Returns the arm's check of a drag's poses, as given or else turned half a turn about the
+        approach (the closed fingers press alike): each reached in turn by inverse kinematics; an arm whose carries swing keeps them within
+        ``max_reach`` with the elbow bent."""
         pick = self.params.picking
         swings = self.layout.swings(arm, self.params.layout.swing_angle)
 
-        def admit(poses: tuple[RigidTransform, ...], q: np.ndarray) -> bool:
-            for X_WG in poses:
+        def refusal(poses: tuple[RigidTransform, ...], q: np.ndarray) -> str:
+            for label, X_WG in zip(("above", "touch", "press", "drag", "rise"), poses):
                 if swings and np.linalg.norm((X_WG.translation() - self.layout.p_WB[arm])[:2]) > pick.max_reach:
-                    return False
+                    return f"its {label} pose lies beyond the arm's reach of {pick.max_reach} m"
                 result = check_reachable(self.senses.plants[arm], X_WG, q)
                 if not result or (swings and result.q[ELBOW] > -pick.min_elbow_bend):
-                    return False
+                    return f"the arm reaches its {label} pose " + ("with the elbow straight" if result else "by no joints")
                 q = result.q
-            return True
+            return ""
+
+        def admit(poses: tuple[RigidTransform, ...], q: np.ndarray):
+            why = ""
+            for candidate in (poses, tuple(flipped_grasp(X) for X in poses)):
+                why = refusal(candidate, q)
+                if not why:
+                    return candidate, ""
+            return None, why
         return admit
 
     def drag_off_wall(self, search: GraspSearch, t: float) -> KeyframePlan:
