@@ -108,3 +108,11 @@ def test_a_sugar_box_against_the_bins_wall_is_dragged_off_it_then_grasped_and_li
     assert result.first_why == NO_ROOM and result.dragged
     assert result.moved_m[0] < -0.03  # away from the far wall, in the bin
     assert result.grasp_found and result.lift.success, result.lift.reason
+
+
+def test_the_press_point_leans_toward_the_design_s_point_and_stays_on_the_top():
+    target = against_wall([0.09, 0.176, 0.039])
+    middle, _ = off_wall_move(target, [WALL, FLOOR])
+    leaning, _ = off_wall_move(target, [WALL, FLOOR], toward_W=np.array([0.0, 1.0, 0.0]))
+    shift = leaning.p_WPress - middle.p_WPress
+    assert np.linalg.norm(shift) == pytest.approx(OffWallParams().press_offset, abs=1e-3) and shift[1] > 0.025

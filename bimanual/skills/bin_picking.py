@@ -273,6 +273,8 @@ class BinPicker:
         admit_off_wall: The design's check of a drag off a wall: (its poses, joints q now) -> (the
             poses it executes, e.g. turned half a turn about the approach, "") or (None, why not: its
             reach, its own bounds such as a geofence); None: no drag is made.
+        press_toward: The point (e.g. the arm's base) a drag's press point leans toward
+            (``off_wall_move``'s ``toward_W``); None: the top's middle.
     """
 
     def __init__(self, arm: str, params: PickingParams, rng: np.random.Generator, reach: Reach,
@@ -281,11 +283,12 @@ class BinPicker:
                  approach: Callable[[PointCloud], np.ndarray] | None = None,
                  admit: Callable[[np.ndarray], np.ndarray] | None = None,
                  admit_off_wall: Callable[[tuple[RigidTransform, ...], np.ndarray],
-                                          tuple[tuple[RigidTransform, ...] | None, str]] | None = None):
+                                          tuple[tuple[RigidTransform, ...] | None, str]] | None = None,
+                 press_toward: np.ndarray | None = None):
         self.arm, self.params, self._rng, self._reach = arm, params, rng, reach
         self.obstacles, self.gripper = tuple(obstacles), gripper or open_gripper()
         self.prefer_object, self.approach, self.admit = prefer_object, approach, admit
-        self.admit_off_wall = admit_off_wall
+        self.admit_off_wall, self.press_toward = admit_off_wall, press_toward
         self.trace: list[Decision] = []
 
     def takeable(self, cloud: PointCloud, state: PickState) -> np.ndarray:
@@ -352,7 +355,7 @@ class BinPicker:
         for k, (target, (top, why)) in enumerate(zip(objects, tried)):
             if why != NO_ROOM:
                 continue
-            move, reason = off_wall_move(target, self.obstacles, params)
+            move, reason = off_wall_move(target, self.obstacles, params, toward_W=self.press_toward)
             if move is not None:
                 near = sum(np.linalg.norm(p - move.p_WPress) <= params.try_radius for p in state.dragged_at)
                 reason = f"dragged {near} times near here" if near >= params.max_tries else ""

@@ -37,6 +37,8 @@ class OffWallParams:
         palm_clearance: The press point keeps this far (m) from the wall (half the palm's narrow
             side and a margin).
         top_band: Points within this (m) of the object's highest point are its top.
+        press_offset: How far (m) the press point may move from the top's middle toward the
+            design's point (``off_wall_move``'s ``toward_W``).
         above: The fingertips first come down to this far (m) above the top.
         speed: Speed (m/s) of the press and the drag.
         press_hold_s: The press is held this long (s) before the drag.
@@ -50,6 +52,7 @@ class OffWallParams:
     max_aspect: float = 1.5
     palm_clearance: float = 0.035
     top_band: float = 0.01
+    press_offset: float = 0.03
     above: float = 0.05
     speed: float = 0.05
     press_hold_s: float = 0.5
@@ -118,7 +121,8 @@ def press_pose(p_WPress: np.ndarray, away_W: np.ndarray, fingertip: float) -> Ri
 
 
 def off_wall_move(target: PointCloud, obstacles: Sequence[Box], params: OffWallParams = OffWallParams(),
-                  gripper: GripperModel | None = None) -> tuple[OffWallMove | None, str]:
+                  gripper: GripperModel | None = None,
+                  toward_W: np.ndarray | None = None) -> tuple[OffWallMove | None, str]:
     """Plans the drag of an object off the walls it lies against (see the module doc).
 
     Args:
@@ -126,6 +130,8 @@ def off_wall_move(target: PointCloud, obstacles: Sequence[Box], params: OffWallP
         obstacles: The bin's boxes (walls, floor) and any virtual wall.
         params: The drag's settings.
         gripper: The gripper with its fingers closed (default: the WSG 50 closed).
+        toward_W: The press point moves from the top's middle up to ``press_offset`` toward this
+            point (e.g. the arm's base, for a shorter reach), staying on the top; None: the middle.
 
     Returns:
         (the move, "") or (None, why not).
@@ -145,6 +151,9 @@ def off_wall_move(target: PointCloud, obstacles: Sequence[Box], params: OffWallP
     z_top = float(p_WT[:, 2].max())
     top = p_WT[p_WT[:, 2] >= z_top - params.top_band]
     p_WPress = np.array([*top[:, :2].mean(axis=0), z_top])
+    if toward_W is not None:
+        toward = np.asarray(toward_W, dtype=float)[:2] - p_WPress[:2]
+        p_WPress[:2] += toward * min(1.0, params.press_offset / max(float(np.linalg.norm(toward)), 1e-9))
     room = min(box_distances(p_WPress[None], box)[0][0] for box in obstacles if walls_touched(p_WT, [box], params.wall_gap))
     p_WPress[:2] += max(0.0, params.palm_clearance - room) * away_W[:2]
     if np.linalg.norm(top[:, :2] - p_WPress[:2], axis=1).min() > 0.015:

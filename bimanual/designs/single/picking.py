@@ -13,8 +13,9 @@ arm (straight down near its base; leaning out, away from the base, for an object
 ``max_reach``, by the tilt that brings the gripper body back within it: the wrist stays nearer the
 base and the elbow bent) and the pick's plans. Rolls about the closing axis of a swinging arm turn
 the approach the same way, out from the base. In a shared bin the skill may drag an object off a
-wall (``skills.off_wall``) before giving it up; the arm admits a drag whose poses it reaches (for
-an arm whose carries swing: within ``max_reach``, the elbow bent) and runs it as a recovery.
+wall (``skills.off_wall``) before giving it up, pressing it nearer the arm's base than its top's
+middle; the arm admits a drag whose poses it reaches (for an arm whose carries swing: within
+``max_reach``, the elbow bent) and runs it as a recovery.
 """
 
 from __future__ import annotations
@@ -121,7 +122,8 @@ class Picker:
         self._off_wall = piled.off_wall
         self.skills = {arm: BinPicker(arm, piled if layout.shares(arm) else skill, rng, self._reach_check(arm),
                                       layout.source[arm].obstacles, approach=self._approach(arm),
-                                      admit_off_wall=self._admit_off_wall(arm) if layout.shares(arm) else None)
+                                      admit_off_wall=self._admit_off_wall(arm) if layout.shares(arm) else None,
+                                      press_toward=layout.p_WB[arm])
                        for arm in layout.source}
 
     def search(self, context: Context, memories: dict[str, SingleArmMemory], arm: str, t: float) -> GraspSearch:
