@@ -4,7 +4,10 @@ An arm picks on its own (``choose -> pick -> lift``), then waits holding its obj
 after its carry it releases and waits at the drop-off (``wait_return``). The moves out of the
 waiting modes are joint (``scheduler``). A grasp that closes on nothing, or whose object slips out
 in the lift, is retried from a fresh look (``recover``); a search that finds no grasp is repeated
-after a pause, up to ``max_grasp_searches`` in a row.
+after a pause, up to ``max_grasp_searches`` in a row; then an object against a wall may be dragged
+off it (``recover``) and looked at again. The grip is watched in the lift and at the hold pose
+(``grip_watch``): a slipping object is put down where it was grasped (``recover``) and counted as a
+failed grasp, not carried on.
 """
 
 from __future__ import annotations
@@ -12,6 +15,7 @@ from __future__ import annotations
 from bimanual.designs.single.modes import Mode, hold_plan
 from bimanual.designs.single.percepts import ArmPercepts
 from bimanual.designs.single.safety import OFF_TARGET
+from bimanual.skills.grip_watch import Grip
 from bimanual.skills.state_machine import Activity, Transition
 
 
@@ -45,6 +49,12 @@ def give_up_objects(p: ArmPercepts) -> None:
             f"gives up the {p.search.gave_up} objects it tried"
 
 
+def drag_off_wall(p: ArmPercepts) -> None:
+    p.plan = p.controller.picker.drag_off_wall(p.search, p.t)
+    p.why = f"{p.controller.params.picking.bin.max_grasp_searches} searches found no grasp ({p.search.why}): " \
+            f"drags the object at {p.search.off_wall.p_WPress.round(3)} off the wall"
+
+
 def pause(p: ArmPercepts) -> None:
     p.plan = p.controller.picker.pause(p.search.X_now, p.t)
     p.why = f"search {p.search.searches} found no grasp ({p.search.why}): looks again"
@@ -56,6 +66,7 @@ def start_pick(p: ArmPercepts) -> None:
 
 
 def lift(p: ArmPercepts) -> None:
+    p.memory.grip = Grip(p.opening_m)
     p.plan = p.controller.picker.lift(p.context, p.arm, p.memory.plan.poses[-1], p.t)
     p.why = f"holding, opening {p.opening_m:.3f} m"
 
@@ -70,6 +81,13 @@ def slipped(p: ArmPercepts) -> None:
     attempts = p.controller.picker.count_failed_grasp(p.arm, p.memory, p.t)
     p.plan = p.controller.picker.open_after_slip(p.memory.plan.poses[-1], p.t)
     p.why = f"the object slipped out during the lift (attempt {attempts})"
+
+
+def put_down(p: ArmPercepts) -> None:
+    attempts = p.controller.picker.count_failed_grasp(p.arm, p.memory, p.t, put_down=p.slipping)
+    p.plan = p.controller.picker.put_down(p.memory, p.t)
+    p.memory.grip = None
+    p.why = f"{p.slipping}: puts the object down where it was grasped (attempt {attempts})"
 
 
 def lifted(p: ArmPercepts) -> None:
@@ -99,6 +117,8 @@ ARM_TABLE = (
                "settled"),
     Transition(Mode.START, lambda p: p.settled, Mode.CLEAR, park_first, "settled; the other picks first"),
     Transition(Mode.CHOOSE, lambda p: p.search.nothing_left, Mode.DONE, finish, "no own object left"),
+    Transition(Mode.CHOOSE, lambda p: p.search.off_wall is not None, Mode.RECOVER, drag_off_wall,
+               "no finger room beside a wall: drags the object off it"),
     Transition(Mode.CHOOSE, lambda p: p.search.gave_up > 0, Mode.RECOVER, give_up_objects,
                "searches found no grasp: gives those objects up"),
     Transition(Mode.CHOOSE, lambda p: p.search.X_WG is None and not p.search.waiting, Mode.RECOVER, pause, "no grasp yet"),
@@ -109,6 +129,8 @@ ARM_TABLE = (
     Transition(Mode.RETURN, _done, Mode.CHOOSE, because("return done"), "back over its bin"),
     OFF_TARGET[0],
     Transition(Mode.LIFT, lambda p: p.plan_done and not p.holds, Mode.RECOVER, slipped, "slipped out"),
+    Transition(Mode.LIFT, lambda p: bool(p.slipping), Mode.RECOVER, put_down, "slipping: puts it down"),
+    Transition(Mode.WAIT_CARRY, lambda p: bool(p.slipping), Mode.RECOVER, put_down, "slipping: puts it down"),
     Transition(Mode.LIFT, _done, Mode.WAIT_CARRY, lifted, "at the hold pose"),
     OFF_TARGET[1],
     Transition(Mode.CARRY, lambda p: p.plan_done and p.holds, Mode.RELEASE, release_object, "arrived"),

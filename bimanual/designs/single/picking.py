@@ -12,7 +12,10 @@ the elbow and cannot fold the arm again on the way to the bin behind it), the ap
 arm (straight down near its base; leaning out, away from the base, for an object farther than
 ``max_reach``, by the tilt that brings the gripper body back within it: the wrist stays nearer the
 base and the elbow bent) and the pick's plans. Rolls about the closing axis of a swinging arm turn
-the approach the same way, out from the base.
+the approach the same way, out from the base. In a shared bin the skill may drag an object off a
+wall (``skills.off_wall``) before giving it up, pressing it nearer the arm's base than its top's
+middle; the arm admits a drag whose poses it reaches (for an arm whose carries swing: within
+``max_reach``, the elbow bent) and runs it as a recovery.
 """
 
 from __future__ import annotations
@@ -31,7 +34,8 @@ from bimanual.designs.single.params import SingleParams
 from bimanual.designs.single.sensing import Senses
 from bimanual.designs.single.stats import TrialLog
 from bimanual.skills.bin_picking import BinPicker, PickChoice, rolled
-from bimanual.skills.grasping import ExtentParams, open_gripper, wsg_gripper_model
+from bimanual.skills.grasping import ExtentParams, flipped_grasp, open_gripper, wsg_gripper_model
+from bimanual.skills.off_wall import OffWallMove, OffWallParams, drag_plan
 from bimanual.skills.motion import check_reachable
 from bimanual.skills.trajectories import WSG_CLOSED, WSG_OPEN, KeyframePlan, Move, backed_off, plan_moves, raised
 
@@ -81,6 +85,11 @@ class GraspSearch:
         return self.choice.gave_up
 
     @property
+    def off_wall(self) -> OffWallMove | None:
+        """The drag off a wall the skill chose instead of giving an object up, or None."""
+        return self.choice.off_wall
+
+    @property
     def waiting(self) -> bool:
         """No search ran: the pause after a fruitless one is not over."""
         return self.choice.waiting
@@ -106,10 +115,15 @@ class Picker:
         # the skill itself does not wait again.
         skill = dc.replace(params.picking.bin, min_object_points=params.ownership.min_object_points, search_pause_s=0.0)
         # A shared bin holds a pile against its walls: grasps there also close along the walls
-        # (``grasping.ExtentParams``); its cloud reaches above them (``Senses``, ``headroom``).
-        piled = dc.replace(skill, grasp=dc.replace(skill.grasp, extent=skill.grasp.extent or ExtentParams()))
+        # (``grasping.ExtentParams``), objects against them are dragged off (``off_wall``); its
+        # cloud reaches above them (``Senses``, ``headroom``).
+        piled = dc.replace(skill, grasp=dc.replace(skill.grasp, extent=skill.grasp.extent or ExtentParams()),
+                           off_wall=skill.off_wall or OffWallParams())
+        self._off_wall = piled.off_wall
         self.skills = {arm: BinPicker(arm, piled if layout.shares(arm) else skill, rng, self._reach_check(arm),
-                                      layout.source[arm].obstacles, approach=self._approach(arm))
+                                      layout.source[arm].obstacles, approach=self._approach(arm),
+                                      admit_off_wall=self._admit_off_wall(arm) if layout.shares(arm) else None,
+                                      press_toward=layout.p_WB[arm])
                        for arm in layout.source}
 
     def search(self, context: Context, memories: dict[str, SingleArmMemory], arm: str, t: float) -> GraspSearch:
@@ -189,12 +203,44 @@ class Picker:
             return None
         return reach
 
-    def count_failed_grasp(self, arm: str, memory: SingleArmMemory, t: float) -> int:
+    def _admit_off_wall(self, arm: str):
+        """Returns the arm's check of a drag's poses, as given or else turned half a turn about the
+        approach (the closed fingers press alike): each reached in turn by inverse kinematics; an arm whose carries swing keeps them within
+        ``max_reach`` with the elbow bent."""
+        pick = self.params.picking
+        swings = self.layout.swings(arm, self.params.layout.swing_angle)
+
+        def refusal(poses: tuple[RigidTransform, ...], q: np.ndarray) -> str:
+            for label, X_WG in zip(("above", "touch", "press", "drag", "rise"), poses):
+                if swings and np.linalg.norm((X_WG.translation() - self.layout.p_WB[arm])[:2]) > pick.max_reach:
+                    return f"its {label} pose lies beyond the arm's reach of {pick.max_reach} m"
+                result = check_reachable(self.senses.plants[arm], X_WG, q)
+                if not result or (swings and result.q[ELBOW] > -pick.min_elbow_bend):
+                    return f"the arm reaches its {label} pose " + ("with the elbow straight" if result else "by no joints")
+                q = result.q
+            return ""
+
+        def admit(poses: tuple[RigidTransform, ...], q: np.ndarray):
+            why = ""
+            for candidate in (poses, tuple(flipped_grasp(X) for X in poses)):
+                why = refusal(candidate, q)
+                if not why:
+                    return candidate, ""
+            return None, why
+        return admit
+
+    def drag_off_wall(self, search: GraspSearch, t: float) -> KeyframePlan:
+        """Returns the plan of the skill's drag off a wall (``off_wall.drag_plan``), crossing the bin
+        at the survey height."""
+        return drag_plan(search.off_wall, search.X_now, t, self.params.layout.survey_z, self._off_wall,
+                         self.params.planning.max_angular_speed)
+
+    def count_failed_grasp(self, arm: str, memory: SingleArmMemory, t: float, put_down: str = "") -> int:
         """Records a failed grasp at the arm's last grasp spot (its pads' centre); after
         ``max_attempts`` near one spot the arm gives up on that object. Returns the failed attempts
-        near the spot."""
+        near the spot. ``put_down``: why a slipping object is put down (the trace's reason)."""
         memory.picking, attempts, gave_up = self.skills[arm].failed_grasp(memory.picking, memory.grasp_X_WG,
-                                                                          np.asarray(memory.grasp_at), t)
+                                                                          np.asarray(memory.grasp_at), t, put_down)
         if gave_up:
             self._log.gave_up.append({"arm": arm, "at": np.round(memory.grasp_at, 3).tolist(), "t": round(t, 2)})
             self._log.fail("grasp failed")  # the spot and count are in gave_up
@@ -219,6 +265,17 @@ class Picker:
         return plan_moves(X_grasp, WSG_CLOSED, t, [
             Move("open", X_grasp, WSG_OPEN, hold=0.4),
             Move("back_off", raised(X_grasp, self.params.layout.survey_z), WSG_OPEN)])
+
+    def put_down(self, memory: SingleArmMemory, t: float) -> KeyframePlan:
+        """Returns the plan that lowers a slipping object from where the gripper is commanded now
+        to ``put_down_above`` over its grasp pose, at the lift speed, opens and rises to the survey height."""
+        pick = self.params.picking
+        X_now, X_grasp = memory.plan.pose_at(t), memory.grasp_X_WG
+        X_low = raised(X_now, X_grasp.translation()[2] + pick.put_down_above)
+        return plan_moves(X_now, WSG_CLOSED, t, [
+            Move("put_down", X_low, WSG_CLOSED),
+            Move("open", X_low, WSG_OPEN, hold=pick.slip_settle_s),
+            Move("back_off", raised(X_low, self.params.layout.survey_z), WSG_OPEN)], max_speed=pick.lift_speed)
 
     def open_after_slip(self, X_now: RigidTransform, t: float) -> KeyframePlan:
         """Returns the plan that opens where the lift ended and lets a slipped object settle."""
