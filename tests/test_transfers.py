@@ -67,3 +67,16 @@ def test_a_slip_back_into_the_source_bin_is_no_drop(spawn):
                                    (_centre(spawn, "bin_source", 0.25), False), (start, False)]})
     moved = transfers(spawn, log)
     assert moved.carried == 1 and moved.drops == ()
+
+
+def test_a_put_down_then_a_carry_drop_counts_one_drop(spawn):
+    """An object put back in its bin and dropped in a later carry is one drop, in the carry."""
+    a = next(iter(spawn.object_poses))
+    start = spawn.object_poses[a].translation()
+    up = _centre(spawn, "bin_source", 0.3)
+    floor = np.array([0.0, 0.9, 0.05])
+    log = scripted_log(spawn, {a: [(start, True), (up, True), (start, False), (start, False),
+                                   (start, True), (up, True), (floor + [0, 0, 0.4], False), (floor, False)]})
+    moved = transfers(spawn, log)
+    assert moved.carried == 2
+    assert [(drop.phase, drop.arm) for drop in moved.drops] == [("carry", "left")]

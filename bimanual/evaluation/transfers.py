@@ -3,8 +3,9 @@
 A *carry* starts when a gripper holds an object clear of the bin it took it from (above the
 region's top face). It ends when no gripper touches the object any more: a delivery if the object
 is then over the footprint of a bin, a drop otherwise. A drop's phase is ``carry`` (let go between
-bins), ``release`` (let go over a bin but it ends outside every bin: it bounced out) or ``lift``
-(the same, over the bin it came from). An object that ends outside every bin without ever being
+bins), ``release`` (let go over a bin but it is outside every bin when a gripper next takes it, or at
+the end: it bounced out) or ``lift`` (the same, over the bin it came from; an object put back down
+in its bin and carried again is judged by the next carry, not twice). An object that ends outside every bin without ever being
 carried was ``pushed``. Only the monitor's log is read: the controllers' view plays no part.
 """
 
@@ -68,6 +69,21 @@ def _above(spawn, region: str, p_W: np.ndarray) -> bool:
     return bool(p_R[2] > 0.5 * region_.size[2])
 
 
+def _settled(positions: np.ndarray, held: np.ndarray, k: int) -> np.ndarray:
+    """Where an object let go at sample k lies when a gripper next touches it, or at the end.
+
+    Args:
+        positions: The object's positions per sample (N, 3).
+        held: Which grippers touch it per sample (N, arms); may be empty (no contact logged).
+        k: The sample it was let go at.
+
+    Returns:
+        Its position then.
+    """
+    touched = np.flatnonzero(held[k:].any(axis=1)) if len(held) else np.array([], dtype=int)
+    return positions[k + touched[0]] if len(touched) else positions[-1]
+
+
 def transfers(spawn, log: TrialLog) -> Transfers:
     """Finds the carries and drops of a trial in its monitor log.
 
@@ -97,7 +113,7 @@ def transfers(spawn, log: TrialLog) -> Transfers:
                 over = [r for r in bins if _over(spawn, r, p)]
                 if not over:
                     drops.append(Drop(name, "carry", log.times[k], arm))
-                elif not any(spawn.inside(r, positions[-1, i])[0] for r in bins):
+                elif not any(spawn.inside(r, _settled(positions[:, i], held[:, i] if len(held) else held, k))[0] for r in bins):
                     drops.append(Drop(name, "lift" if source in over else "release", log.times[k], arm))
                 source = over[0] if over else source
         if not ever and len(positions) and not any(spawn.inside(r, positions[-1, i])[0] for r in bins):
