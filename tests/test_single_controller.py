@@ -495,6 +495,98 @@ def test_a_delivery_that_takes_an_own_objects_place_is_told_by_its_colour():
     assert not delivered_points(own_before, after4, drop, 0.03, 0.2).any()  # without its colour: nothing new near the drop
 
 
+def test_an_object_that_slipped_out_on_the_carry_is_still_found_in_the_destination():
+    """A carry that arrives empty-handed leaves a delivery not held: its object may lie in the bin
+    (it slipped out just above it), found by its colour anywhere; without a piece of that colour
+    nothing is foreign, not the largest new piece (an own object knocked about)."""
+    from types import SimpleNamespace
+
+    from pydrake.math import RigidTransform
+
+    rng = np.random.default_rng(3)
+    block = lambda lo, hi, n: rng.uniform(lo, hi, (n, 3))  # noqa: E731
+    own = block([0.60, 0.20, 0.05], [0.65, 0.25, 0.10], 400)
+    slipped = block([0.36, 0.30, 0.05], [0.41, 0.36, 0.12], 300)  # fell 0.3 m from the drop-off
+    nudged = block([0.50, 0.20, 0.05], [0.53, 0.23, 0.08], 100)  # an own object it knocked: new too
+    grey, yellow = np.array([200, 200, 210]), np.array([230, 200, 30])
+    after = np.vstack([own, slipped, nudged])
+    rgbs = np.vstack([np.tile(grey, (400, 1)), np.tile(yellow, (300, 1)), np.tile(grey, (100, 1))]).T
+    colours = chromaticity(rgbs * rng.uniform(0.7, 1.0, len(after)))
+    carried = chromaticity(np.tile(yellow, (5, 1)).T)
+    drop = np.array([0.65, 0.32, 0.3])
+    found = delivered_points(own, after, drop, 0.03, 0.2, colours, carried, held=False)
+    assert found[400:700].all() and not found[:400].any() and not found[700:].any()
+    # it fell elsewhere: nothing of its colour is new, and a not-held delivery marks nothing
+    no_yellow = np.vstack([own, nudged])
+    grey_only = chromaticity(np.tile(grey, (500, 1)).T)
+    assert not delivered_points(own, no_yellow, drop, 0.03, 0.2, grey_only, carried, held=False).any()
+    assert delivered_points(own, no_yellow, drop, 0.03, 0.2, grey_only, carried).any()  # held: the largest new
+    # the arm's table leaves such a delivery for the bin's owner to look at
+    X_drop = RigidTransform([0.65, 0.32, 0.3])
+    memory = SingleArmMemory(mode=Mode.CARRY, plan=SimpleNamespace(poses=[X_drop]), carried_colour=carried)
+    percepts = _percepts(holds=False, memories={"left": memory}, t=10.0,
+                         controller=SimpleNamespace(placer=SimpleNamespace(release=lambda X, t: "open")))
+    percepts.memory = memory
+    row = fire(ARM_TABLE, Mode.CARRY, percepts)
+    row.action(percepts)
+    assert row.target is Mode.RELEASE and memory.delivery is not None and not memory.delivery.held
+    np.testing.assert_allclose(memory.delivery.p_WDrop, X_drop.translation())
+
+
+def _grid_cloud(*parts):
+    """A cloud of boxes of points 1 cm apart, each part (lo, hi, rgb); returns it and each part's slice."""
+    from pydrake.perception import BaseField, Fields, PointCloud
+
+    points, colours, slices = [], [], []
+    for lo, hi, rgb in parts:
+        axes = [np.arange(a, b + 1e-9, 0.01) for a, b in zip(lo, hi)]
+        grid = np.stack([g.ravel() for g in np.meshgrid(*axes, indexing="ij")], axis=1)
+        start = sum(len(p) for p in points)
+        slices.append(slice(start, start + len(grid)))
+        points.append(grid)
+        colours.append(np.tile(rgb, (len(grid), 1)))
+    p_WP = np.vstack(points)
+    cloud = PointCloud(len(p_WP), Fields(BaseField.kXYZs | BaseField.kRGBs))
+    cloud.mutable_xyzs()[:] = p_WP.T
+    cloud.mutable_rgbs()[:] = np.vstack(colours).T.astype(np.uint8)
+    return cloud, slices
+
+
+def test_a_delivered_object_pushed_by_the_next_delivery_stays_foreign():
+    """The second delivery into a bin lands against the first and pushes it 12 cm: tracking point by
+    point keeps only part of the first (the rest moved beyond ``own_radius`` and ``foreign_growth``
+    of its points), so its far end would be own and the owner would carry it back. Its moved points
+    go with the part still tracked; the owner's own object, which lay still, stays own."""
+    from types import SimpleNamespace
+
+    from bimanual.designs.single.modes import Delivery
+    from bimanual.designs.single.ownership import Ownership
+    from bimanual.designs.single.params import OwnershipParams
+
+    grey, yellow, red = [200, 200, 210], [230, 200, 30], [220, 40, 30]
+    own = ([0.70, 0.20, 0.02], [0.75, 0.25, 0.08], grey)
+    before, (own_b, first_b) = _grid_cloud(own, ([0.40, 0.25, 0.02], [0.50, 0.33, 0.06], red))
+    after, (own_a, first_a, second_a) = _grid_cloud(own, ([0.52, 0.25, 0.02], [0.62, 0.33, 0.06], red),  # pushed 12 cm
+                                                    ([0.38, 0.25, 0.02], [0.45, 0.32, 0.10], yellow))
+    params = OwnershipParams()
+    p_WB = before.xyzs().T
+    owner = SingleArmMemory(seen=p_WB, foreign=p_WB[first_b], seen_colours=chromaticity(before.rgbs()))
+    carried = chromaticity(np.tile(yellow, (5, 1)).T)
+    other = SingleArmMemory(mode=Mode.CHOOSE, delivery=Delivery(np.array([0.42, 0.28, 0.3]), carried))
+    layout = SimpleNamespace(destination={"right": SimpleNamespace(name="bin_left")},
+                             owner=lambda name: "left" if name == "bin_left" else None)
+    p_WA = after.xyzs().T
+    tracked = foreign_points(p_WA, p_WB, p_WB[first_b], params.own_radius, params.foreign_growth)
+    assert 0.2 < tracked[first_a].mean() < 0.5  # point by point, most of the pushed one is lost
+    ownership = Ownership(layout, params, lambda context, memory, arm: after)
+    ownership.delivery_look(None, {"left": owner, "right": other}, "right")
+    foreign = near(p_WA, owner.foreign, 1e-6)
+    assert foreign[first_a].all() and foreign[second_a].all() and not foreign[own_a].any()
+    assert other.delivery is None
+    own_now = ownership.track_own(owner, after)
+    assert own_now[own_a].all() and not own_now[first_a].any() and not own_now[second_a].any()
+
+
 def test_an_own_object_that_a_delivery_touches_stays_own():
     """A delivered object lying against an own one makes one segment, mostly foreign: the own
     object's points that have not moved stay own; a small piece of them goes with the segment."""

@@ -9,7 +9,7 @@ after a pause, up to ``max_grasp_searches`` in a row.
 
 from __future__ import annotations
 
-from bimanual.designs.single.modes import Mode, hold_plan
+from bimanual.designs.single.modes import Delivery, Mode, hold_plan
 from bimanual.designs.single.percepts import ArmPercepts
 from bimanual.designs.single.safety import OFF_TARGET
 from bimanual.skills.state_machine import Activity, Transition
@@ -86,7 +86,11 @@ def release_object(p: ArmPercepts) -> None:
 
 
 def release_empty(p: ArmPercepts) -> None:
-    p.plan = p.controller.placer.release(p.memory.plan.poses[-1], p.t)
+    """Opens where the carry ended; the object may have slipped into the destination bin on the way,
+    so the bin's owner looks for it by its colour (a ``Delivery`` not held)."""
+    X_drop = p.memory.plan.poses[-1]
+    p.memory.delivery = Delivery(X_drop.translation(), p.memory.carried_colour, held=False)
+    p.plan = p.controller.placer.release(X_drop, p.t)
     p.why = "arrived empty-handed: the object slipped out"
 
 

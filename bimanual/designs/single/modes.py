@@ -44,10 +44,12 @@ HOLDING_MODES = frozenset({Mode.WAIT_CARRY, Mode.ASIDE})
 
 @dc.dataclass(frozen=True)
 class Delivery:
-    """A release the owner of the bin has not looked at yet: where, and the carried object's colours."""
+    """A release the owner of the bin has not looked at yet: where, the carried object's colours, and
+    whether the fingers still held it on arrival (if not, it may have fallen into the bin on the way)."""
 
     p_WDrop: np.ndarray
     colour: np.ndarray | None
+    held: bool = True
 
 
 @dc.dataclass

@@ -3,8 +3,11 @@
 In ``crossing`` each arm's source bin is the other arm's destination. Once an arm has delivered
 and left the drop-off, the controller looks at that bin again: of what is new since the owner's
 last look, the piece of the carried object's colour (else the largest) is the delivered object
-(``delivered_points``). The owner tracks those points from look to look (``foreign_points``) and
-never grasps them; an own object that has not moved stays own even when a delivery touches it
+(``delivered_points``); a carry that arrived empty-handed may have dropped its object into the bin
+on the way, found by its colour alone. The owner tracks those points from look to look
+(``foreign_points``) and never grasps them; the moved points of an object that keeps some of them
+are foreign too (``moved_with_foreign``: a later delivery or a pick pushed it further than the
+tracking follows); an own object that has not moved stays own even when a delivery touches it
 (``mostly_marked_objects``). Objects an arm gave up on are left out whole (``given_up_points``).
 """
 
@@ -18,7 +21,7 @@ from scipy.spatial import cKDTree
 from bimanual.designs.single.layout import Layout
 from bimanual.designs.single.modes import Mode, SingleArmMemory
 from bimanual.designs.single.params import OwnershipParams
-from bimanual.skills.perception import segment_objects, subset
+from bimanual.skills.perception import object_members, segment_objects, subset
 
 MIN_NEW_POINTS = 20
 """Fewest new points of a piece of the carried object's colour for ``delivered_points`` to take it."""
@@ -65,7 +68,7 @@ def of_colour(colours: np.ndarray, colour: np.ndarray, tolerance: float, share: 
 def delivered_points(p_WBefore: np.ndarray, p_WAfter: np.ndarray, p_WDrop: np.ndarray, radius: float,
                      reach: float, colours: np.ndarray | None = None, colour: np.ndarray | None = None,
                      colour_tolerance: float = 0.1, colours_before: np.ndarray | None = None,
-                     still_radius: float = 0.01) -> np.ndarray:
+                     still_radius: float = 0.01, held: bool = True) -> np.ndarray:
     """Returns which points of a bin's cloud belong to an object just released into it.
 
     Nothing else touched the bin between the two looks, so what is new is the object. With the
@@ -73,7 +76,8 @@ def delivered_points(p_WBefore: np.ndarray, p_WAfter: np.ndarray, p_WDrop: np.nd
     new points within ``reach`` of the drop-off, all of it (else the one with the most new points
     anywhere: it rolled), grown by ``EDGE_HOPS`` to its edges; points within ``still_radius`` of a
     point of the same colour before are left out (an own object of that colour it touches). Without
-    a colour, or no such piece: the largest object of the new points near the drop-off.
+    a colour, or no such piece: the largest object of the new points near the drop-off, if the
+    fingers still ``held`` the object on arrival; else nothing (it fell elsewhere, or is not in the bin).
 
     Args:
         p_WBefore: The bin's points before the delivery, shape (M, 3).
@@ -86,6 +90,8 @@ def delivered_points(p_WBefore: np.ndarray, p_WAfter: np.ndarray, p_WDrop: np.nd
         colour_tolerance: Largest colour distance (chromaticity) of a point of the object.
         colours_before: The ``chromaticity`` of p_WBefore's points, shape (M, 3), or None.
         still_radius: How near a point of the same colour before a point is unmoved (m).
+        held: The fingers still held the object when the carry arrived (else it slipped out on the
+            way and may lie anywhere in the bin, or elsewhere).
 
     Returns:
         A mask over p_WAfter.
@@ -98,6 +104,8 @@ def delivered_points(p_WBefore: np.ndarray, p_WAfter: np.ndarray, p_WDrop: np.nd
                                  still_radius, new, fresh)
         if found is not None:
             return found
+    if not held:
+        return np.zeros(len(p_WAfter), dtype=bool)
     index = np.flatnonzero(new)
     cloud = PointCloud(len(index))
     cloud.mutable_xyzs()[:] = p_WAfter[index].T
@@ -179,6 +187,40 @@ def foreign_points(p_WP: np.ndarray, p_WSeen: np.ndarray | None, p_WForeign: np.
     return (seen & was_foreign[nearest]) | (~seen & near(p_WP, p_WForeign, growth))
 
 
+def moved_points(p_WP: np.ndarray, p_WSeen: np.ndarray | None, radius: float) -> np.ndarray:
+    """Returns which points of p_WP lie farther than ``radius`` from every point of the last look
+    (all of them before the first): moved, or seen for the first time."""
+    return ~near(p_WP, p_WSeen, radius) if p_WSeen is not None and len(p_WSeen) else np.ones(len(p_WP), dtype=bool)
+
+
+def moved_with_foreign(cloud: PointCloud, foreign: np.ndarray, moved: np.ndarray, share: float,
+                       min_points: int) -> np.ndarray:
+    """Returns ``foreign`` plus the ``moved`` points of every object (``object_members``) that has
+    at least ``min_points`` foreign points making at least ``share`` of it.
+
+    A delivered object pushed (by a later delivery, or by the owner's pick) further than
+    ``foreign_points`` follows keeps only some of its tracked points; the rest of it moved too,
+    while an own object that lay still did not.
+
+    Args:
+        cloud: A bin's cloud.
+        foreign: A mask over its points: those tracked as delivered.
+        moved: A mask over its points: those not where a point of the last look was (``moved_points``).
+        share: The least share of an object's points that are foreign for its moved points to be.
+        min_points: The fewest foreign points of such an object.
+
+    Returns:
+        The grown mask.
+    """
+    grown = foreign.copy()
+    if not foreign.any():
+        return grown
+    for members in object_members(cloud):
+        if foreign[members].sum() >= min_points and foreign[members].mean() >= share:
+            grown[members[moved[members]]] = True
+    return grown
+
+
 def mostly_marked_objects(cloud: PointCloud, marked: np.ndarray, fraction: float = 0.5,
                           kept: np.ndarray | None = None, min_points: int = 40, min_share: float = 0.1) -> np.ndarray:
     """Returns ``marked`` grown to whole objects: every object (``segment_objects``) of which at
@@ -239,6 +281,8 @@ class Ownership:
         p_WP = cloud.xyzs().T
         p_WSeen, p_WForeign = memory.seen, memory.foreign
         foreign = foreign_points(p_WP, p_WSeen, p_WForeign, p.own_radius, p.foreign_growth)
+        foreign = moved_with_foreign(cloud, foreign, moved_points(p_WP, p_WSeen, p.own_radius), p.pushed_share,
+                                     p.min_object_points)
         kept = None
         if p_WSeen is not None:  # own points of the last look that are still where they were
             kept = near(p_WP, p_WSeen[~near(p_WSeen, p_WForeign, 1e-6)], p.still_radius) & ~foreign
@@ -279,8 +323,10 @@ class Ownership:
         new = delivered_points(p_WSeen, p_WP, delivery.p_WDrop, p.own_radius, p.delivery_reach, colours,
                                delivery.colour, p.colour_tolerance,
                                colours_seen if colours_seen is not None and len(colours_seen) == len(p_WSeen) else None,
-                               p.still_radius)
+                               p.still_radius, delivery.held)
         tracked = foreign_points(p_WP, p_WSeen, data.foreign, p.own_radius, p.foreign_growth)
+        moved = moved_points(p_WP, p_WSeen, p.own_radius) & ~new  # what the delivery pushed
+        tracked = moved_with_foreign(cloud, tracked, moved, p.pushed_share, p.min_object_points)
         data.seen, data.foreign = p_WP, p_WP[new | tracked]
         data.seen_colours = colours
 

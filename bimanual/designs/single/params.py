@@ -58,6 +58,7 @@ class OwnershipParams:
     foreign_growth: float = 0.05  # m, a point first seen this close to a delivered one is part of it
     colour_tolerance: float = 0.1  # chromaticity distance of a point of the delivered object's colour
     still_radius: float = 0.01  # m, an own point this close to one of the last look has not moved
+    pushed_share: float = 0.2  # an object this much tracked as delivered is delivered wherever it moved
 
 
 @dc.dataclass(frozen=True)
