@@ -231,3 +231,20 @@ def test_the_picker_keeps_the_grasped_object_s_box_in_the_gripper_frame():
     assert box.center_G == pytest.approx((0.0, 0.12, 0.0), abs=1e-9)
     assert box.size == pytest.approx((0.1, 0.14, 0.22), abs=1e-9) and not box.ball
 
+
+
+def test_a_return_s_goal_is_sought_from_where_its_carry_left_and_a_park_s_from_home():
+    """Differential IK keeps the elbow posture an arm's picks start from: a return is sought near
+    the joints its carry left from (not the drop-off's), a park near the home joints, a carry near now."""
+    from bimanual.designs.single.modes import Mode, SingleArmMemory
+    from bimanual.designs.single_joint.scheduler import JointSpaceScheduler
+
+    scheduler = JointSpaceScheduler.__new__(JointSpaceScheduler)  # only the goal seeds' state
+    scheduler._home, scheduler._carried_from = {"left": np.zeros(7), "right": np.zeros(7)}, {}
+    memories = {"left": SingleArmMemory(mode=Mode.WAIT_CARRY), "right": SingleArmMemory(mode=Mode.DONE)}
+    lifted, dropped = {"left": np.full(7, 0.3), "right": np.zeros(7)}, {"left": np.full(7, -0.8), "right": np.zeros(7)}
+    np.testing.assert_array_equal(scheduler._goal_seed("left", {"left": Mode.CARRY}, memories, lifted), lifted["left"])
+    memories["left"] = SingleArmMemory(mode=Mode.WAIT_RETURN)
+    np.testing.assert_array_equal(scheduler._goal_seed("left", {"left": Mode.RETURN}, memories, dropped), lifted["left"])
+    np.testing.assert_array_equal(scheduler._goal_seed("right", {"left": Mode.RETURN}, memories, {"right": np.ones(7)}),
+                                  np.zeros(7))  # the done arm parks: home

@@ -35,6 +35,11 @@ from bimanual.skills.motion import check_reachable
 from bimanual.skills.trajectories import WSG_CLOSED, pose_distance
 
 
+PARK_MODES = frozenset({Mode.DONE, Mode.ASIDE, Mode.CLEAR})
+"""The modes of an arm whose joint move takes it to its park or waiting pose: its goal is sought
+nearest its home joints (the scenario's)."""
+
+
 class JointPlanningError(RuntimeError):
     """A joint move with no joint-space plan: a goal out of reach, or no path that keeps the margin."""
 
@@ -76,6 +81,8 @@ class JointSpaceScheduler(JointScheduler):
         self._held_object = held_object
         self._forward = {arm: ArmKinematics(plant) for arm, plant in senses.plants.items()}
         self._indices = {arm: model.arm_indices(arm) for arm in layout.order}
+        self._home = model.arm_q(model.plant.GetDefaultPositions())
+        self._carried_from: dict[str, np.ndarray] = {}  # {arm: its joints where its last carry started}
         self.failed: list[dict] = []  # the joint-space plans that failed, as ``swap_record``s
 
     def plan_move(self, context: Context, memories: dict[str, SingleArmMemory], t: float, moves: dict[str, Mode],
@@ -97,7 +104,7 @@ class JointSpaceScheduler(JointScheduler):
                 if max(pose_distance(starts[arm], ends[arm])) < 1e-3:
                     q_end[arm] = q_now[arm]
                     continue
-                reach = check_reachable(self.senses.plants[arm], ends[arm], q_now[arm])
+                reach = check_reachable(self.senses.plants[arm], ends[arm], self._goal_seed(arm, moves, memories, q_now))
                 q_end[arm] = reach.q
                 if not reach:  # the goal search looks around the pose, both arms' joints at once
                     missed[arm] = self._model_pose(arm, ends[arm], reach.q)
@@ -123,6 +130,23 @@ class JointSpaceScheduler(JointScheduler):
                                 "goal_distance_m": round(model.distance(model.full_q(q_end)), 4)})
             return None
         return PlannedSwap(swap, model, openings, params.margin_m, cpu, params.margin_m - params.tolerance_m)
+
+    def _goal_seed(self, arm: str, moves: dict[str, Mode], memories: dict[str, SingleArmMemory],
+                   q_now: dict[str, np.ndarray]) -> np.ndarray:
+        """Returns the joints an arm's goal is sought nearest to (and remembers a carry's start).
+
+        Differential IK keeps the elbow posture an arm's picks start from, and a goal sought from
+        the drop-off's joints can leave the two elbows leaning toward each other over the bins (side
+        by side they then meet in the next picks). So a return's goal is sought nearest the joints
+        its carry left from, a park's nearest the home joints (``PARK_MODES``), a carry's nearest
+        the joints now.
+        """
+        mode = moves.get(arm, memories[arm].mode)
+        if mode is Mode.CARRY:
+            self._carried_from[arm] = q_now[arm]
+        if mode is Mode.RETURN:
+            return self._carried_from.get(arm, self._home[arm])
+        return self._home[arm] if mode in PARK_MODES else q_now[arm]
 
     def _model_pose(self, arm: str, X_WG: RigidTransform, q_arm: np.ndarray) -> RigidTransform:
         """Returns the planning model's gripper body pose where the controller's gripper frame is at ``X_WG``."""
