@@ -6,7 +6,7 @@ import dataclasses as dc
 
 import numpy as np
 import pytest
-from pydrake.math import RigidTransform
+from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.math import BsplineBasis
 from pydrake.trajectories import BsplineTrajectory, PiecewisePolynomial
 
@@ -278,3 +278,42 @@ def test_the_roomier_retry_plans_to_a_goal_apart_from_the_one_that_failed(side_b
     assert plan.attempt == "retry_goal" and plan.solved
     assert np.abs(planned[1] - q_nominal).max() > params.retry_goal_apart_rad > 0.0
     assert side_by_side.distance(planned[1]) >= params.margin_m + params.retry_goal_room_m - params.tolerance_m
+
+
+def test_a_swap_from_an_exit_passes_it_first_and_rises_straight_out(side_by_side):
+    """``plan_from_exit``: the path reaches the exit joints (the left gripper 10 cm straight up),
+    then the goal; its first leg keeps the gripper within 1 cm of the vertical through its start."""
+    from pydrake.multibody.inverse_kinematics import InverseKinematics
+    from pydrake.solvers import Solve
+
+    from bimanual.planning.joint_space import plan_from_exit
+
+    model = side_by_side
+    q0 = model.plant.GetDefaultPositions()
+    X0 = model.gripper_poses(q0)["left"]
+    ik = InverseKinematics(model.plant, with_joint_limits=True)
+    p_up = X0.translation() + [0.0, 0.0, 0.1]
+    ik.AddPositionConstraint(model.grippers["left"].body_frame(), np.zeros(3), model.plant.world_frame(), p_up, p_up)
+    ik.AddOrientationConstraint(model.grippers["left"].body_frame(), RotationMatrix(), model.plant.world_frame(),
+                                X0.rotation(), 0.01)
+    fixed = model.held_fixed() | np.isin(np.arange(q0.size), model.arm_indices("right"))
+    ik.get_mutable_prog().AddBoundingBoxConstraint(q0[fixed], q0[fixed], ik.q()[fixed])
+    ik.get_mutable_prog().AddQuadraticErrorCost(np.eye(q0.size), q0, ik.q())
+    result = Solve(ik.prog(), q0)
+    assert result.is_success()
+    q_exit = result.GetSolution(ik.q())
+    q_arms = model.arm_q(q0)
+    q_goal = model.full_q({"left": q_arms["left"] + [0.3, 0.1, 0.0, 0.1, 0.0, 0.0, 0.0], "right": q_arms["right"]}, q0)
+    params = JointSpaceParams(control_points=5, velocity_scale=0.5, max_acceleration=2.0)
+    plan = plan_from_exit(model, q0, q_exit, q_goal, params, np.random.default_rng(0))
+    assert plan.solved
+    trajectory = plan.path.trajectory
+    values = np.array([trajectory.value(t).ravel() for t in np.linspace(0.0, trajectory.end_time(), 400)])
+    passes = np.abs(values - q_exit).max(axis=1)
+    k = int(np.argmin(passes))
+    assert passes[k] < 1e-4  # the joined path stands at the exit between its legs (at rest: the samples near it)
+    np.testing.assert_allclose(values[-1], q_goal, atol=1e-6)
+    p_first = np.array([model.gripper_poses(q)["left"].translation() for q in values[:k + 1]])
+    assert np.linalg.norm(p_first[:, :2] - X0.translation()[:2], axis=1).max() < 0.01
+    assert p_first[-1, 2] - X0.translation()[2] == pytest.approx(0.1, abs=1e-3)
+    assert validate(model, trajectory, params.validate_step_rad) >= params.margin_m - params.tolerance_m

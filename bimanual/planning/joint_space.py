@@ -503,6 +503,35 @@ def plan_swap(model: BimanualModel, q_start: np.ndarray, q_nominal: np.ndarray, 
     return plan
 
 
+def plan_from_exit(model: BimanualModel, q_start: np.ndarray, q_exit: np.ndarray, q_nominal: np.ndarray,
+                   params: JointSpaceParams, rng: np.random.Generator,
+                   missed: dict[str, RigidTransform] | None = None) -> SwapPlan:
+    """Plans a swap that first takes the arms to ``q_exit`` (every plant position) and from there on
+    as ``plan_swap`` does, the two paths joined into one.
+
+    The planning model holds no loose objects: an arm that has just released one stands with its
+    open fingers around it, and a path that leaves sideways drags the fingers through it. Its exit
+    (``q_exit``: its gripper straight above, clear of the object) is reached first; the joint-space
+    line to it is short, so its shortest path seldom needs a solve with the distance constraint.
+
+    Returns:
+        The plan (``plan_swap``'s attempt and goal; its path the joined one, its times both legs'),
+        the exit leg's alone when that leg fails.
+    """
+    started = time.perf_counter()
+    exit_leg = _plan_both(model, q_start, q_exit, params)
+    if not exit_leg.solved:
+        return SwapPlan(exit_leg, None, False, 0.0, time.perf_counter() - started, "exit")
+    rest = plan_swap(model, q_exit, q_nominal, params, rng, missed)
+    if not rest.solved:
+        return dc.replace(rest, compute_s=time.perf_counter() - started)
+    joined = JointSpacePath(join_paths(exit_leg.trajectory, rest.path.trajectory), True,
+                            min(exit_leg.min_distance_m, rest.path.min_distance_m),
+                            exit_leg.compute_s + rest.path.compute_s, exit_leg.rounds + rest.path.rounds,
+                            exit_leg.solver_success and rest.path.solver_success)
+    return dc.replace(rest, path=joined, compute_s=time.perf_counter() - started)
+
+
 def _search_goal(model: BimanualModel, q_start: np.ndarray, q_nominal: np.ndarray, params: JointSpaceParams,
                  rng: np.random.Generator, missed: dict[str, RigidTransform],
                  avoid: tuple[np.ndarray, ...] = ()) -> np.ndarray | None:

@@ -8,7 +8,9 @@ arms' 14 joints to those goals (moving the goals within a box where they bring t
 with the whole arms, the grippers and, on a holding gripper, its object's box (``holding``) kept apart.
 An end pose an arm's own inverse kinematics misses is searched for in joint space around it; a
 failed path is planned again to a goal with more room, then with the arms taking turns within the
-move (``plan_swap``; each plan records which attempt it took).
+move (``plan_swap``; each plan records which attempt it took). An arm leaving its drop-off first
+rises straight out of the object it released (``plan_from_exit``): the planning model holds no
+loose objects, and open fingers dragged sideways through one push the arm off its path.
 """
 
 from __future__ import annotations
@@ -30,9 +32,10 @@ from bimanual.designs.single.stats import TrialLog, plan_record
 from bimanual.designs.single_joint.executed import ExecutedCheck
 from bimanual.designs.single_joint.params import SingleJointParams
 from bimanual.designs.single_joint.plans import ArmKinematics, arm_path_plans, gripper_plan
-from bimanual.planning.joint_space import BimanualModel, HeldObject, JointSpaceParams, SwapPlan, plan_swap
+from bimanual.planning.joint_space import (BimanualModel, HeldObject, JointSpaceParams, SwapPlan, plan_from_exit,
+                                           plan_swap)
 from bimanual.skills.motion import check_reachable
-from bimanual.skills.trajectories import WSG_CLOSED, pose_distance
+from bimanual.skills.trajectories import WSG_CLOSED, pose_distance, raised
 
 
 PARK_MODES = frozenset({Mode.DONE, Mode.ASIDE, Mode.CLEAR})
@@ -83,6 +86,7 @@ class JointSpaceScheduler(JointScheduler):
         self._indices = {arm: model.arm_indices(arm) for arm in layout.order}
         self._home = model.arm_q(model.plant.GetDefaultPositions())
         self._carried_from: dict[str, np.ndarray] = {}  # {arm: its joints where its last carry started}
+        self.rise_m = params.single.picking.release_lower  # a carry ends this far below its drop-off pose
         self.failed: list[dict] = []  # the joint-space plans that failed, as ``swap_record``s
 
     def plan_move(self, context: Context, memories: dict[str, SingleArmMemory], t: float, moves: dict[str, Mode],
@@ -113,7 +117,14 @@ class JointSpaceScheduler(JointScheduler):
             params = start_margin(self.joint_params.joint, model.distance(model.full_q(q_now)),
                                   self.joint_params.start_floor_m)
             cpu = time.process_time()
-            swap = plan_swap(model, model.full_q(q_now), model.full_q(q_end), params, self._rng, missed)
+            q_exit = self._exits(memories, moves, q_now)
+            if q_exit is None:
+                swap = plan_swap(model, model.full_q(q_now), model.full_q(q_end), params, self._rng, missed)
+            else:  # out of the released objects first; if that fails, as any other move
+                swap = plan_from_exit(model, model.full_q(q_now), model.full_q(q_exit), model.full_q(q_end), params,
+                                      self._rng, missed)
+                if not swap.solved:
+                    swap = plan_swap(model, model.full_q(q_now), model.full_q(q_end), params, self._rng, missed)
             cpu = time.process_time() - cpu
         if not swap.solved and missed and swap.q_goal is None:
             self._log.fail("unreachable")
@@ -130,6 +141,23 @@ class JointSpaceScheduler(JointScheduler):
                                 "goal_distance_m": round(model.distance(model.full_q(q_end)), 4)})
             return None
         return PlannedSwap(swap, model, openings, params.margin_m, cpu, params.margin_m - params.tolerance_m)
+
+    def _exits(self, memories: dict[str, SingleArmMemory], moves: dict[str, Mode],
+               q_now: dict[str, np.ndarray]) -> dict[str, np.ndarray] | None:
+        """Returns {arm: its joints} with each arm that leaves its drop-off (``WAIT_RETURN``) raised
+        straight up by ``release_lower`` out of the object it released (``plan_from_exit``), the
+        others where they are; None if no arm leaves a drop-off (or a raise is out of reach)."""
+        leaving = [arm for arm in moves if memories[arm].mode is Mode.WAIT_RETURN]
+        if not leaving:
+            return None
+        q_exit = dict(q_now)
+        for arm in leaving:
+            X_now = self._forward[arm](q_now[arm])
+            reach = check_reachable(self.senses.plants[arm], raised(X_now, X_now.translation()[2] + self.rise_m), q_now[arm])
+            if not reach:
+                return None
+            q_exit[arm] = reach.q
+        return q_exit
 
     def _goal_seed(self, arm: str, moves: dict[str, Mode], memories: dict[str, SingleArmMemory],
                    q_now: dict[str, np.ndarray]) -> np.ndarray:
