@@ -317,3 +317,24 @@ def test_a_swap_from_an_exit_passes_it_first_and_rises_straight_out(side_by_side
     assert np.linalg.norm(p_first[:, :2] - X0.translation()[:2], axis=1).max() < 0.01
     assert p_first[-1, 2] - X0.translation()[2] == pytest.approx(0.1, abs=1e-3)
     assert validate(model, trajectory, params.validate_step_rad) >= params.margin_m - params.tolerance_m
+
+
+def test_the_goal_search_starts_from_the_guesses_it_is_given(side_by_side, monkeypatch):
+    """``plan_swap``'s goal searches start from the nominal goal, the start, then its ``guesses``
+    (the scheduler gives the goals its earlier moves of the kind found)."""
+    import bimanual.planning.joint_space as joint_space
+
+    seen = []
+
+    def no_goal(model, goals, q_seed, params, rng, guesses=(), avoid=(), avoid_rad=0.0):
+        seen.append(guesses)
+        return None
+
+    monkeypatch.setattr(joint_space, "goal_configuration", no_goal)
+    q0 = side_by_side.plant.GetDefaultPositions()
+    earlier = q0 + 0.1
+    plan = joint_space.plan_swap(side_by_side, q0, q0, JointSpaceParams(), np.random.default_rng(0),
+                                 missed={"left": side_by_side.gripper_poses(q0)["left"]}, guesses=(earlier,))
+    assert not plan.solved and len(seen) == 2  # the goal search, then the roomier one
+    for guesses in seen:
+        assert len(guesses) == 2 and guesses[0] is q0 and guesses[1] is earlier

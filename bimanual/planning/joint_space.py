@@ -455,7 +455,8 @@ class SwapPlan:
 
 
 def plan_swap(model: BimanualModel, q_start: np.ndarray, q_nominal: np.ndarray, params: JointSpaceParams,
-              rng: np.random.Generator, missed: dict[str, RigidTransform] | None = None) -> SwapPlan:
+              rng: np.random.Generator, missed: dict[str, RigidTransform] | None = None,
+              guesses: tuple[np.ndarray, ...] = ()) -> SwapPlan:
     """Plans both arms from ``q_start`` to their nominal goal joints, or, where those put the arms
     closer than the margin, to joints with each gripper in a box around its nominal pose.
 
@@ -473,6 +474,8 @@ def plan_swap(model: BimanualModel, q_start: np.ndarray, q_nominal: np.ndarray, 
         rng: The goal search's random restarts come from it.
         missed: {arm: its goal pose} for the arms whose own inverse kinematics missed it (their
             nominal joints its best attempt): the goal is searched, their boxes around these poses.
+        guesses: Further plant positions the goal searches start from, after the nominal goal and
+            the start, before their random restarts (e.g. the goals of earlier moves of the kind).
 
     Returns:
         The plan (the last attempt's when none solved).
@@ -481,7 +484,7 @@ def plan_swap(model: BimanualModel, q_start: np.ndarray, q_nominal: np.ndarray, 
     missed = missed or {}
     q_goal, moved = q_nominal, bool(missed) or model.distance(q_nominal) < params.margin_m
     if moved:
-        q_goal = _search_goal(model, q_start, q_nominal, params, rng, missed)
+        q_goal = _search_goal(model, q_start, q_nominal, params, rng, missed, guesses=guesses)
     goal_s = time.perf_counter() - started
     path = _plan_both(model, q_start, q_goal, params) if q_goal is not None else None
     plan = SwapPlan(path, q_goal, moved, goal_s, time.perf_counter() - started)
@@ -490,7 +493,7 @@ def plan_swap(model: BimanualModel, q_start: np.ndarray, q_nominal: np.ndarray, 
     searched = time.perf_counter()
     roomy = dc.replace(params, margin_m=params.margin_m + params.retry_goal_room_m, goal_tries=2 * params.goal_tries)
     failed = () if q_goal is None else (q_goal,)
-    q_roomy = _search_goal(model, q_start, q_nominal, roomy, rng, missed, failed)
+    q_roomy = _search_goal(model, q_start, q_nominal, roomy, rng, missed, failed, guesses)
     goal_s += time.perf_counter() - searched
     if q_roomy is not None:
         q_goal, path = q_roomy, _plan_both(model, q_start, q_roomy, params)
@@ -505,7 +508,7 @@ def plan_swap(model: BimanualModel, q_start: np.ndarray, q_nominal: np.ndarray, 
 
 def plan_from_exit(model: BimanualModel, q_start: np.ndarray, q_exit: np.ndarray, q_nominal: np.ndarray,
                    params: JointSpaceParams, rng: np.random.Generator,
-                   missed: dict[str, RigidTransform] | None = None) -> SwapPlan:
+                   missed: dict[str, RigidTransform] | None = None, guesses: tuple[np.ndarray, ...] = ()) -> SwapPlan:
     """Plans a swap that first takes the arms to ``q_exit`` (every plant position) and from there on
     as ``plan_swap`` does, the two paths joined into one.
 
@@ -522,7 +525,7 @@ def plan_from_exit(model: BimanualModel, q_start: np.ndarray, q_exit: np.ndarray
     exit_leg = _plan_both(model, q_start, q_exit, params)
     if not exit_leg.solved:
         return SwapPlan(exit_leg, None, False, 0.0, time.perf_counter() - started, "exit")
-    rest = plan_swap(model, q_exit, q_nominal, params, rng, missed)
+    rest = plan_swap(model, q_exit, q_nominal, params, rng, missed, guesses)
     if not rest.solved:
         return dc.replace(rest, compute_s=time.perf_counter() - started)
     joined = JointSpacePath(join_paths(exit_leg.trajectory, rest.path.trajectory), True,
@@ -534,12 +537,12 @@ def plan_from_exit(model: BimanualModel, q_start: np.ndarray, q_exit: np.ndarray
 
 def _search_goal(model: BimanualModel, q_start: np.ndarray, q_nominal: np.ndarray, params: JointSpaceParams,
                  rng: np.random.Generator, missed: dict[str, RigidTransform],
-                 avoid: tuple[np.ndarray, ...] = ()) -> np.ndarray | None:
+                 avoid: tuple[np.ndarray, ...] = (), guesses: tuple[np.ndarray, ...] = ()) -> np.ndarray | None:
     """Returns goal joints with each gripper in the box around its nominal pose, or its ``missed`` pose,
     none of them within ``params.retry_goal_apart_rad`` of an ``avoid`` goal (``goal_configuration``)."""
     X_WG = {**model.gripper_poses(q_nominal), **missed}
     goals = {arm: GoalRegion(X_WG[arm], params.goal_lower, params.goal_upper) for arm in model.arms}
-    return goal_configuration(model, goals, q_nominal, params, rng, guesses=(q_start,), avoid=avoid,
+    return goal_configuration(model, goals, q_nominal, params, rng, guesses=(q_start, *guesses), avoid=avoid,
                               avoid_rad=params.retry_goal_apart_rad)
 
 

@@ -38,6 +38,10 @@ from bimanual.skills.motion import check_reachable
 from bimanual.skills.trajectories import WSG_CLOSED, pose_distance, raised
 
 
+GOALS_KEPT = 3
+"""How many searched goals of each move (its arms and their modes) start the next goal searches of
+that move: one found for a drop-off seldom lies far from one found for the next drop-off there."""
+
 PARK_MODES = frozenset({Mode.DONE, Mode.ASIDE, Mode.CLEAR})
 """The modes of an arm whose joint move takes it to its park or waiting pose: its goal is sought
 nearest its home joints (the scenario's)."""
@@ -86,6 +90,7 @@ class JointSpaceScheduler(JointScheduler):
         self._indices = {arm: model.arm_indices(arm) for arm in layout.order}
         self._home = model.arm_q(model.plant.GetDefaultPositions())
         self._carried_from: dict[str, np.ndarray] = {}  # {arm: its joints where its last carry started}
+        self._goals: dict[tuple, list[np.ndarray]] = {}  # {the move's arms and modes: its searched goals, latest first}
         self.rise_m = params.single.picking.release_lower  # a carry ends this far below its drop-off pose
         self.failed: list[dict] = []  # the joint-space plans that failed, as ``swap_record``s
 
@@ -118,13 +123,17 @@ class JointSpaceScheduler(JointScheduler):
                                   self.joint_params.start_floor_m)
             cpu = time.process_time()
             q_exit = self._exits(memories, moves, q_now)
+            kind = tuple(sorted((arm, mode.value) for arm, mode in moves.items()))
+            guesses = tuple(self._goals.get(kind, ()))
             if q_exit is None:
-                swap = plan_swap(model, model.full_q(q_now), model.full_q(q_end), params, self._rng, missed)
+                swap = plan_swap(model, model.full_q(q_now), model.full_q(q_end), params, self._rng, missed, guesses)
             else:  # out of the released objects first; if that fails, as any other move
                 swap = plan_from_exit(model, model.full_q(q_now), model.full_q(q_exit), model.full_q(q_end), params,
-                                      self._rng, missed)
+                                      self._rng, missed, guesses)
                 if not swap.solved:
-                    swap = plan_swap(model, model.full_q(q_now), model.full_q(q_end), params, self._rng, missed)
+                    swap = plan_swap(model, model.full_q(q_now), model.full_q(q_end), params, self._rng, missed, guesses)
+            if swap.solved and swap.moved_goal:  # a goal found by search starts the next one of this move
+                self._goals[kind] = [swap.q_goal, *self._goals.get(kind, [])][:GOALS_KEPT]
             cpu = time.process_time() - cpu
         if not swap.solved and missed and swap.q_goal is None:
             self._log.fail("unreachable")
