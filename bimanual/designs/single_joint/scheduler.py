@@ -8,7 +8,9 @@ arms' 14 joints to those goals (moving the goals within a box where they bring t
 with the whole arms, the grippers and, on a holding gripper, its object's box (``holding``) kept apart.
 An end pose an arm's own inverse kinematics misses is searched for in joint space around it; a
 failed path is planned again to a goal with more room, then with the arms taking turns within the
-move (``plan_swap``; each plan records which attempt it took).
+move (``plan_swap``; each plan records which attempt it took). An arm leaving its drop-off first
+rises straight out of the object it released (``plan_from_exit``): the planning model holds no
+loose objects, and open fingers dragged sideways through one push the arm off its path.
 """
 
 from __future__ import annotations
@@ -30,9 +32,19 @@ from bimanual.designs.single.stats import TrialLog, plan_record
 from bimanual.designs.single_joint.executed import ExecutedCheck
 from bimanual.designs.single_joint.params import SingleJointParams
 from bimanual.designs.single_joint.plans import ArmKinematics, arm_path_plans, gripper_plan
-from bimanual.planning.joint_space import BimanualModel, HeldObject, JointSpaceParams, SwapPlan, plan_swap
+from bimanual.planning.joint_space import (BimanualModel, HeldObject, JointSpaceParams, SwapPlan, plan_from_exit,
+                                           plan_swap)
 from bimanual.skills.motion import check_reachable
-from bimanual.skills.trajectories import WSG_CLOSED, pose_distance
+from bimanual.skills.trajectories import WSG_CLOSED, pose_distance, raised
+
+
+GOALS_KEPT = 3
+"""How many searched goals of each move (its arms and their modes) start the next goal searches of
+that move: one found for a drop-off seldom lies far from one found for the next drop-off there."""
+
+PARK_MODES = frozenset({Mode.DONE, Mode.ASIDE, Mode.CLEAR})
+"""The modes of an arm whose joint move takes it to its park or waiting pose: its goal is sought
+nearest its home joints (the scenario's)."""
 
 
 class JointPlanningError(RuntimeError):
@@ -76,6 +88,10 @@ class JointSpaceScheduler(JointScheduler):
         self._held_object = held_object
         self._forward = {arm: ArmKinematics(plant) for arm, plant in senses.plants.items()}
         self._indices = {arm: model.arm_indices(arm) for arm in layout.order}
+        self._home = model.arm_q(model.plant.GetDefaultPositions())
+        self._carried_from: dict[str, np.ndarray] = {}  # {arm: its joints where its last carry started}
+        self._goals: dict[tuple, list[np.ndarray]] = {}  # {the move's arms and modes: its searched goals, latest first}
+        self.rise_m = params.single.picking.release_lower  # a carry ends this far below its drop-off pose
         self.failed: list[dict] = []  # the joint-space plans that failed, as ``swap_record``s
 
     def plan_move(self, context: Context, memories: dict[str, SingleArmMemory], t: float, moves: dict[str, Mode],
@@ -97,7 +113,7 @@ class JointSpaceScheduler(JointScheduler):
                 if max(pose_distance(starts[arm], ends[arm])) < 1e-3:
                     q_end[arm] = q_now[arm]
                     continue
-                reach = check_reachable(self.senses.plants[arm], ends[arm], q_now[arm])
+                reach = check_reachable(self.senses.plants[arm], ends[arm], self._goal_seed(arm, moves, memories, q_now))
                 q_end[arm] = reach.q
                 if not reach:  # the goal search looks around the pose, both arms' joints at once
                     missed[arm] = self._model_pose(arm, ends[arm], reach.q)
@@ -106,7 +122,18 @@ class JointSpaceScheduler(JointScheduler):
             params = start_margin(self.joint_params.joint, model.distance(model.full_q(q_now)),
                                   self.joint_params.start_floor_m)
             cpu = time.process_time()
-            swap = plan_swap(model, model.full_q(q_now), model.full_q(q_end), params, self._rng, missed)
+            q_exit = self._exits(memories, moves, q_now)
+            kind = tuple(sorted((arm, mode.value) for arm, mode in moves.items()))
+            guesses = tuple(self._goals.get(kind, ()))
+            if q_exit is None:
+                swap = plan_swap(model, model.full_q(q_now), model.full_q(q_end), params, self._rng, missed, guesses)
+            else:  # out of the released objects first; if that fails, as any other move
+                swap = plan_from_exit(model, model.full_q(q_now), model.full_q(q_exit), model.full_q(q_end), params,
+                                      self._rng, missed, guesses)
+                if not swap.solved:
+                    swap = plan_swap(model, model.full_q(q_now), model.full_q(q_end), params, self._rng, missed, guesses)
+            if swap.solved and swap.moved_goal:  # a goal found by search starts the next one of this move
+                self._goals[kind] = [swap.q_goal, *self._goals.get(kind, [])][:GOALS_KEPT]
             cpu = time.process_time() - cpu
         if not swap.solved and missed and swap.q_goal is None:
             self._log.fail("unreachable")
@@ -123,6 +150,40 @@ class JointSpaceScheduler(JointScheduler):
                                 "goal_distance_m": round(model.distance(model.full_q(q_end)), 4)})
             return None
         return PlannedSwap(swap, model, openings, params.margin_m, cpu, params.margin_m - params.tolerance_m)
+
+    def _exits(self, memories: dict[str, SingleArmMemory], moves: dict[str, Mode],
+               q_now: dict[str, np.ndarray]) -> dict[str, np.ndarray] | None:
+        """Returns {arm: its joints} with each arm that leaves its drop-off (``WAIT_RETURN``) raised
+        straight up by ``release_lower`` out of the object it released (``plan_from_exit``), the
+        others where they are; None if no arm leaves a drop-off (or a raise is out of reach)."""
+        leaving = [arm for arm in moves if memories[arm].mode is Mode.WAIT_RETURN]
+        if not leaving:
+            return None
+        q_exit = dict(q_now)
+        for arm in leaving:
+            X_now = self._forward[arm](q_now[arm])
+            reach = check_reachable(self.senses.plants[arm], raised(X_now, X_now.translation()[2] + self.rise_m), q_now[arm])
+            if not reach:
+                return None
+            q_exit[arm] = reach.q
+        return q_exit
+
+    def _goal_seed(self, arm: str, moves: dict[str, Mode], memories: dict[str, SingleArmMemory],
+                   q_now: dict[str, np.ndarray]) -> np.ndarray:
+        """Returns the joints an arm's goal is sought nearest to (and remembers a carry's start).
+
+        Differential IK keeps the elbow posture an arm's picks start from, and a goal sought from
+        the drop-off's joints can leave the two elbows leaning toward each other over the bins (side
+        by side they then meet in the next picks). So a return's goal is sought nearest the joints
+        its carry left from, a park's nearest the home joints (``PARK_MODES``), a carry's nearest
+        the joints now.
+        """
+        mode = moves.get(arm, memories[arm].mode)
+        if mode is Mode.CARRY:
+            self._carried_from[arm] = q_now[arm]
+        if mode is Mode.RETURN:
+            return self._carried_from.get(arm, self._home[arm])
+        return self._home[arm] if mode in PARK_MODES else q_now[arm]
 
     def _model_pose(self, arm: str, X_WG: RigidTransform, q_arm: np.ndarray) -> RigidTransform:
         """Returns the planning model's gripper body pose where the controller's gripper frame is at ``X_WG``."""
