@@ -18,13 +18,13 @@ from __future__ import annotations
 
 import argparse
 import contextlib
-import json
 import os
 import statistics
 import subprocess
 import sys
 import time
 from pathlib import Path
+from bimanual.evaluation.store import emit_json
 
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT / "benchmarks"))
@@ -139,10 +139,7 @@ def main(argv: list[str] | None = None) -> dict:
     load.append(os.getloadavg()[0])
     result.update(commit=_commit(), date=time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
                   load_average_1min=[round(x, 2) for x in load])
-    text = json.dumps(result, indent=1)
-    print(text)
-    if args.json:
-        args.json.write_text(text + "\n")
+    emit_json(result, args.json, indent=1)
     return result
 
 

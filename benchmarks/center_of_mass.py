@@ -22,7 +22,6 @@ when it shows at least 40; the truth is the plant's centre of mass of its body. 
 from __future__ import annotations
 
 import argparse
-import json
 import logging
 import sys
 from pathlib import Path
@@ -38,6 +37,7 @@ from bimanual.evaluation.runner import build_trial  # noqa: E402
 from bimanual.evaluation.tasks import TASKS  # noqa: E402
 from bimanual.skills.grasping import extent_center  # noqa: E402
 from bimanual.station.builder import station_plant  # noqa: E402
+from bimanual.evaluation.store import emit_json  # noqa: E402
 
 ESTIMATES = ("centroid", "box", "extent")
 MIN_POINTS = 40
@@ -96,10 +96,7 @@ def main(argv: list[str] | None = None) -> dict:
               "clutter": summary([r for r in rows if r["scene"] == "clutter"]),
               "spawn": summary([r for r in rows if r["scene"] == "spawn"]), "all": summary(rows),
               "rows": rows, "measured": provenance()}
-    text = json.dumps(result, indent=2)
-    print(text)
-    if args.json:
-        args.json.write_text(text + "\n")
+    emit_json(result, args.json, indent=2)
     return result
 
 

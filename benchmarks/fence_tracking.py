@@ -16,11 +16,11 @@ the first.
 from __future__ import annotations
 
 import argparse
-import json
 
 import numpy as np
 
 from bimanual.evaluation.runner import build_trial, quiet_drake_warnings
+from bimanual.evaluation.store import emit_json
 
 LOW_Z = 0.35  # m: commanded pads below this are picking in (or just above) the source bin
 NEAR_M = 0.12  # m: commanded pads this close to the fence are picking beside it
@@ -84,11 +84,7 @@ def main() -> None:
               "every_steps": args.every, "toward_fence": {
                   "low_near_fence": percentiles(rows[near, 2]), "low": percentiles(rows[low, 2]),
                   "all": percentiles(rows[:, 2])}}
-    text = json.dumps(result, indent=1)
-    print(text)
-    if args.json:
-        with open(args.json, "w") as f:
-            f.write(text + "\n")
+    emit_json(result, args.json, indent=1)
 
 
 if __name__ == "__main__":

@@ -18,7 +18,6 @@ ablation can run in several sittings.
 from __future__ import annotations
 
 import argparse
-import json
 import logging
 import time
 from pathlib import Path
@@ -28,6 +27,7 @@ from bimanual.designs.signaling.params import HandoverParams, changed
 from bimanual.evaluation.compare import provenance
 from bimanual.evaluation.results import comparable
 from bimanual.evaluation.runner import run_benchmark
+from bimanual.evaluation.store import emit_json
 
 
 def variants(defaults: tuple[float, float, float]) -> dict[str, tuple[float, float, float]]:
@@ -89,11 +89,7 @@ def main(argv: list[str] | None = None) -> dict:
     args = parser.parse_args(argv)
     logging.getLogger("drake").setLevel(logging.ERROR)
     result = run(args.trials, args.seed, args.workers, args.store)
-    text = json.dumps(result, indent=2)
-    print(text)
-    if args.out:
-        args.out.parent.mkdir(parents=True, exist_ok=True)
-        args.out.write_text(text + "\n")
+    emit_json(result, args.out, indent=2)
     return result
 
 

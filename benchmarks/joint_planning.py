@@ -29,7 +29,6 @@ from __future__ import annotations
 
 import argparse
 import dataclasses as dc
-import json
 import os
 import statistics
 import time
@@ -41,7 +40,7 @@ import numpy as np
 from bimanual.designs.single.layout import layout_for
 from bimanual.designs.single.params import SingleParams
 from bimanual.designs.single_joint.params import JOINT_PLANNING
-from bimanual.evaluation.store import provenance
+from bimanual.evaluation.store import emit_json, provenance
 from bimanual.planning.joint_space import BimanualModel, HeldObject, JointSpaceParams, plan_swap, within_limits
 from bimanual.skills.grasping import open_gripper
 from bimanual.skills.motion import arm_controller_plant, check_reachable
@@ -192,10 +191,7 @@ def main() -> None:
               "held_radius_m": args.held_radius, "load_average": os.getloadavg()[0], "provenance": provenance(),
               "layouts": {name: {variant: _summary(records) for variant, records in by_variant.items()}
                           for name, by_variant in layouts.items()}}
-    text = json.dumps(report, indent=1)
-    print(text)
-    if args.out:
-        args.out.write_text(text + "\n")
+    emit_json(report, args.out, indent=1)
 
 
 if __name__ == "__main__":

@@ -16,7 +16,6 @@ fused points lie from the revision's nearest (median, 99th percentile, largest).
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import statistics
 import subprocess
@@ -26,6 +25,7 @@ from pathlib import Path
 
 import numpy as np
 from scipy.spatial import cKDTree
+from bimanual.evaluation.store import emit_json
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -137,10 +137,7 @@ def main(argv: list[str] | None = None) -> dict:
     parser.add_argument("--json", type=Path, help="also write the JSON here")
     args = parser.parse_args(argv)
     result = run(args.revision, args.repeats)
-    text = json.dumps(result, indent=1)
-    print(text)
-    if args.json:
-        args.json.write_text(text + "\n")
+    emit_json(result, args.json, indent=1)
     return result
 
 

@@ -19,7 +19,6 @@ from __future__ import annotations
 
 import argparse
 import dataclasses as dc
-import json
 import platform
 import statistics
 import time
@@ -37,6 +36,7 @@ from bimanual.planning.recursive_planner import JointPlan, abruptness
 from bimanual.planning.smoothing import SmoothingParams, smooth_plan
 from bimanual.station.builder import make_station
 from bimanual.station.scenario import load_scenario
+from bimanual.evaluation.store import emit_json
 
 SAMPLES = 2000  # sample times per plan for the least end-effector distance
 POSITION_JITTER = 0.03  # m, largest offset of a start or end from its layout pose, per axis
@@ -179,11 +179,7 @@ def main(argv: list[str] | None = None) -> dict:
         **({"trials": trial_summaries(args.task, args.trials, args.trial_seed)} if args.trials > 0 else {}),
         "machine": f"{platform.machine()}, {platform.python_version()}",
     }
-    text = json.dumps(result, indent=1)
-    print(text)
-    if args.json:
-        with open(args.json, "w", encoding="utf-8") as file:
-            file.write(text + "\n")
+    emit_json(result, args.json, indent=1)
     return result
 
 

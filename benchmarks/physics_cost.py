@@ -42,7 +42,7 @@ import sys
 import time
 from pathlib import Path
 
-from bimanual.evaluation.store import provenance
+from bimanual.evaluation.store import emit_json, provenance
 
 ROOT = Path(__file__).resolve().parent.parent
 VARIANTS = ("discrete", "sim_iiwa_rk3", "sim_iiwa_rk2", "sim_iiwa_euler")
@@ -295,11 +295,7 @@ def main(argv: list[str] | None = None) -> dict:
         "cpu_per_sim_s_median": {v: round(m, 4) for v, m in medians.items()},
         "runs": runs, "machine": f"{platform.machine()}, {platform.python_version()}",
     }
-    text = json.dumps(report, indent=1)
-    print(text)
-    if args.json is not None:
-        args.json.parent.mkdir(parents=True, exist_ok=True)
-        args.json.write_text(text + "\n")
+    emit_json(report, args.json, indent=1)
     return report
 
 

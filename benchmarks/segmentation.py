@@ -21,7 +21,6 @@ from __future__ import annotations
 
 import argparse
 import dataclasses as dc
-import json
 import logging
 import sys
 import time
@@ -37,6 +36,7 @@ from bimanual.evaluation.runner import build_trial  # noqa: E402
 from bimanual.skills.perception import object_members  # noqa: E402
 from bimanual.skills.segmentation import CreaseCut, crease_members  # noqa: E402
 from bimanual.station.builder import station_plant  # noqa: E402
+from bimanual.evaluation.store import emit_json  # noqa: E402
 
 MIN_SHARE_POINTS = 15
 """Points of one object a segment must hold for the object to count in it."""
@@ -110,10 +110,7 @@ def main(argv: list[str] | None = None) -> dict:
     result = {"benchmark": "segmentation", "seeds": args.seeds, "crease_cut": dc.asdict(cut),
               "visible_objects": sum(s["visible_objects"] for s in scenes), "totals": totals, "scenes": scenes,
               "measured": provenance()}
-    text = json.dumps(result, indent=2)
-    print(text)
-    if args.json:
-        args.json.write_text(text + "\n")
+    emit_json(result, args.json, indent=2)
     return result
 
 

@@ -21,6 +21,7 @@ from collections import Counter, defaultdict
 from pathlib import Path
 
 import numpy as np
+from bimanual.evaluation.store import emit_json
 
 
 def _percentiles(values: list[float]) -> dict | None:
@@ -109,10 +110,7 @@ def main() -> None:
             measured[key].add((stored["measured"]["git_commit"], stored["measured"]["measured_at"][:10]))
     report = {key: {**cell_summary(trials), "measured": sorted(f"{c} {d}" for c, d in measured[key])}
               for key, trials in sorted(cells.items())}
-    text = json.dumps(report, indent=1)
-    print(text)
-    if args.json:
-        args.json.write_text(text + "\n")
+    emit_json(report, args.json, indent=1)
 
 
 if __name__ == "__main__":

@@ -43,7 +43,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from bimanual.evaluation.store import provenance
+from bimanual.evaluation.store import emit_json, provenance
 
 ROOT = Path(__file__).resolve().parent.parent
 RESULTS = ROOT / "benchmarks" / "results"
@@ -303,10 +303,7 @@ def main(argv: list[str] | None = None) -> dict:
     }
     if args.build.is_file():
         report["trial_build"] = build_figure(args.build)
-    text = json.dumps(report, indent=1)
-    print(text)
-    if args.json is not None:
-        args.json.write_text(text + "\n")
+    emit_json(report, args.json, indent=1)
     return report
 
 

@@ -15,7 +15,6 @@ shared machine the wall figures depend on it, the CPU figures much less.
 # outside sys.modules (tests/test_benchmarks_import.py), which string annotations do not allow.
 import argparse
 import dataclasses as dc
-import json
 import os
 import platform
 import statistics
@@ -28,6 +27,7 @@ from pydrake.systems.framework import DiagramBuilder
 
 from bimanual.station.scenario import load_scenario
 from bimanual.station.builder import connect_constant_commands, default_commands, make_station
+from bimanual.evaluation.store import emit_json
 
 
 @dc.dataclass(frozen=True)
@@ -118,11 +118,7 @@ def main(argv: list[str] | None = None) -> dict:
         "cameras_rendering": False,
         "machine": f"{platform.machine()}, {platform.python_version()}",
     }
-    text = json.dumps(result, indent=1)
-    print(text)
-    if args.json is not None:
-        args.json.parent.mkdir(parents=True, exist_ok=True)
-        args.json.write_text(text + "\n")
+    emit_json(result, args.json, indent=1)
     return result
 
 

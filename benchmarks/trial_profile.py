@@ -40,6 +40,7 @@ import sys
 import time
 from collections.abc import Callable
 from pathlib import Path
+from bimanual.evaluation.store import emit_json
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -459,11 +460,7 @@ def main(argv: list[str] | None = None) -> dict:
         "machine": f"{platform.machine()}, {platform.python_version()}",
         "profiles": [dc.asdict(p) for p in profiles],
     }
-    text = json.dumps(report, indent=1)
-    print(text)
-    if args.json is not None:
-        args.json.parent.mkdir(parents=True, exist_ok=True)
-        args.json.write_text(text + "\n")
+    emit_json(report, args.json, indent=1)
     return report
 
 

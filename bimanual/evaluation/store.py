@@ -255,3 +255,23 @@ def measured_range(stored: list[dict]) -> dict:
         "git_commits": sorted({s["measured"]["git_commit"] or "unknown" for s in stored}),
         "git_dirty": any(bool(s["measured"]["git_dirty"]) for s in stored),
     }
+
+
+def emit_json(result: object, path: str | Path | None = None, indent: int = 1) -> str:
+    """Prints a benchmark's result as JSON and, given a path, writes it there too (its folder made).
+
+    Args:
+        result: Anything ``json.dumps`` takes.
+        path: Where to write it (None: print only).
+        indent: The JSON's indent.
+
+    Returns:
+        The JSON text.
+    """
+    text = json.dumps(result, indent=indent)
+    print(text)
+    if path is not None:
+        path = Path(path)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.write_text(text + "\n", encoding="utf-8")
+    return text
