@@ -150,7 +150,7 @@ def test_a_box_rising_above_the_bin_walls_is_grasped_below_its_top_only_when_see
     assert fingers_straddle(grasps["whole"], Box(box.X_WB, size - 0.006), open_gripper())
 
 
-def test_a_slipping_grip_is_told_and_a_put_down_is_traced_as_a_failed_grasp():
+def test_a_slipping_grip_is_told_and_a_put_down_counts_as_a_failed_grasp():
     from bimanual.skills.grip_watch import Grip, GripWatchParams, slipping
 
     grip, params = Grip(0.084), GripWatchParams(closing_tolerance=0.004)

@@ -69,7 +69,7 @@ def test_a_box_in_a_corner_is_dragged_out_of_it():
 
 def test_the_skill_drags_an_object_it_would_give_up_for_lack_of_room_and_bounds_the_drags():
     """The long box against the wall leaves no finger room; the search drags it instead of giving
-    it up, at most ``max_tries`` times near one spot, then gives it up with the reason traced."""
+    it up, at most ``max_tries`` times near one spot, then gives it up, naming why in the decision trace."""
     target = against_wall([0.09, 0.176, 0.039])
     params = PickingParams(max_grasp_searches=1, search_pause_s=0.0, off_wall=OffWallParams(max_tries=2))
     admitted = []
