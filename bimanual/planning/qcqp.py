@@ -296,13 +296,11 @@ def solve_step_program(
 
 def _plane_basis(u: np.ndarray) -> np.ndarray:
     """Returns a 3x2 orthonormal basis of the plane normal to the unit vector u."""
-    x, y, z = u
+    x, y, z = u.tolist()
     a = np.array([0.0, z, -y]) if abs(x) < 0.9 else np.array([-z, 0.0, x])  # u x e_x or u x e_y
     a /= math.sqrt(a @ a)
-    basis = np.empty((3, 2))  # the columns a and u x a (np.column_stack's array, without its overhead)
-    basis[:, 0] = a
-    basis[:, 1] = [y * a[2] - z * a[1], z * a[0] - x * a[2], x * a[1] - y * a[0]]
-    return basis
+    a0, a1, a2 = a.tolist()  # the columns a and u x a, from Python floats (no numpy scalars)
+    return np.array([[a0, y * a2 - z * a1], [a1, z * a0 - x * a2], [a2, x * a1 - y * a0]])
 
 
 def _complement(q: np.ndarray) -> np.ndarray:
@@ -493,36 +491,44 @@ def _sphere_candidates(Dp: np.ndarray, Mp: np.ndarray, d: float, directions: lis
     a = U.T @ Dp
     perp = Dp - U @ a
     c0 = float(perp @ perp)
+    sigma2, a2 = (sigma**2).tolist(), (a**2).tolist()
     groups: list[list[int]] = []  # indices of (numerically) equal singular values
-    for j in range(sigma.size):
-        if groups and abs(sigma[groups[-1][0]] ** 2 - sigma[j] ** 2) < 1e-9:
+    for j, s2 in enumerate(sigma2):
+        if groups and abs(sigma2[groups[-1][0]] - s2) < 1e-9:
             groups[-1].append(j)
         else:
             groups.append([j])
-    s_g = [float(sigma[g[0]] ** 2) for g in groups]
-    A_g = [float(np.sum(a[g] ** 2)) for g in groups]
+    s_g = [sigma2[g[0]] for g in groups]
+    A_g = [sum(a2[j] for j in g) for g in groups]
     regular = [i for i, A in enumerate(A_g) if A > _HARD_TOL**2]
-    reg_idx = [j for i in regular for j in groups[i]]
-    a_reg, sig_reg, V_reg, U_reg = a[reg_idx], sigma[reg_idx], V[:, reg_idx], U[:, reg_idx]
-
-    for mu in _secular_roots(c0, [s_g[i] for i in regular], [A_g[i] for i in regular], d * d):
-        yield V_reg @ (sig_reg * a_reg / (mu - sig_reg**2))
+    if regular:
+        reg_idx = [j for i in regular for j in groups[i]]
+        a_reg, sig_reg, V_reg, U_reg = a[reg_idx], sigma[reg_idx], V[:, reg_idx], U[:, reg_idx]
+        for mu in _secular_roots(c0, [s_g[i] for i in regular], [A_g[i] for i in regular], d * d):
+            yield V_reg @ (sig_reg * a_reg / (mu - sig_reg**2))
     for i, group in enumerate(groups):
         if i in regular:
             continue
         mu = s_g[i]
-        z_p = V_reg @ (sig_reg * a_reg / (mu - sig_reg**2))
-        r_p = perp + U_reg @ (a_reg * mu / (mu - sig_reg**2))
+        if regular:
+            z_p = V_reg @ (sig_reg * a_reg / (mu - sig_reg**2))
+            r_p = perp + U_reg @ (a_reg * mu / (mu - sig_reg**2))
+        else:  # no regular term: the sums above are empty, the point is the sphere's centre
+            z_p, r_p = np.zeros(V.shape[0]), perp
         rho2 = d * d - float(r_p @ r_p)
         if rho2 < 0:
             continue
         V_g = V[:, group]
         t_norm = math.sqrt(rho2 / mu)
-        for w in [V_g.T @ q for q in directions] + [np.eye(len(group))[0]]:
-            if _norm(w) > 1e-12:
-                yield z_p + V_g @ (t_norm * w / _norm(w))
+        first = np.zeros(len(group))
+        first[0] = 1.0
+        for w in [V_g.T @ q for q in directions] + [first]:
+            w_norm = _norm(w)
+            if w_norm > 1e-12:
+                t = V_g @ (t_norm * w / w_norm)
+                yield z_p + t
                 if len(group) == 1 or not directions:
-                    yield z_p - V_g @ (t_norm * w / _norm(w))
+                    yield z_p - t
 
 
 def _onto_sphere(Dp: np.ndarray, Mp: np.ndarray, z: np.ndarray, d: float) -> np.ndarray:
