@@ -600,7 +600,8 @@ def solve_step_exact(
 
 
 def _exact_points(
-    s1: np.ndarray, e1: np.ndarray, s2: np.ndarray, e2: np.ndarray, d: float, fence: tuple[np.ndarray, float, float] | None
+    s1: np.ndarray, e1: np.ndarray, s2: np.ndarray, e2: np.ndarray, d: float, fence: tuple[np.ndarray, float, float] | None,
+    m1: np.ndarray | None = None, m2: np.ndarray | None = None,
 ) -> tuple[np.ndarray, np.ndarray] | str:
     """Returns ``solve_step_exact``'s (p1, p2) of checked inputs (``_check_inputs``), or why there are none.
 
@@ -608,8 +609,10 @@ def _exact_points(
         s1, e1, s2, e2: Start and end positions, float arrays of shape (3,).
         d: Minimum distance.
         fence: The geofence's ``_fence_terms``, or None.
+        m1, m2: The midpoints 0.5 (s + e) when the caller has them (None: computed here).
     """
-    m1, m2 = 0.5 * (s1 + e1), 0.5 * (s2 + e2)
+    if m1 is None or m2 is None:
+        m1, m2 = 0.5 * (s1 + e1), 0.5 * (s2 + e2)
     if _midpoints_feasible(m1, m2, d, fence):  # the relaxation's optimum: nothing beats it
         return m1, m2
     return _sphere_optimum(s1, e1, s2, e2, d, fence) or _enumerated_points(s1, e1, s2, e2, d, fence)
@@ -884,8 +887,8 @@ def _solve_steps(
         clear &= (m1 @ n > c + margin + slack) & (m2 @ n < c - margin - slack)
     p1, p2 = m1, m2  # the midpoints, where the other steps write their points
     reasons: list[str | None] = [None] * len(m1)
-    for k in np.flatnonzero(~clear):
-        found = _exact_points(s1[k], e1[k], s2[k], e2[k], d, fence)
+    for k in np.flatnonzero(~clear).tolist():
+        found = _exact_points(s1[k], e1[k], s2[k], e2[k], d, fence, m1[k], m2[k])
         if isinstance(found, str):
             p1[k], p2[k], reasons[k] = np.nan, np.nan, found
         else:

@@ -121,7 +121,7 @@ class JointPlan:
 def _slerp(X_a: RigidTransform, X_b: RigidTransform, fractions: np.ndarray) -> list[RotationMatrix]:
     """Returns the orientations a fraction of the way along the slerp from X_a's to X_b's."""
     q_a, q_b = X_a.rotation().ToQuaternion(), X_b.rotation().ToQuaternion()
-    return [RotationMatrix(q_a.slerp(float(f), q_b)) for f in fractions]
+    return [RotationMatrix(q_a.slerp(f, q_b)) for f in np.asarray(fractions, dtype=float).tolist()]
 
 
 def _poses(X_start: RigidTransform, X_end: RigidTransform, times: np.ndarray, p: np.ndarray,
