@@ -63,8 +63,9 @@ def _load_tagged(loader: yaml.SafeLoader, suffix: str, node: yaml.Node) -> Tagge
 _TaggedLoader.add_multi_constructor("!", _load_tagged)
 
 
-class _TaggedDumper(yaml.SafeDumper):
-    """Dumps ``Tagged`` values with their tags."""
+class _TaggedDumper(getattr(yaml, "CSafeDumper", yaml.SafeDumper)):
+    """Dumps ``Tagged`` values with their tags (libyaml's emitter where PyYAML has it: the
+    pure-Python one was most of a fuzzed example's time)."""
 
 
 def _dump_tagged(dumper: yaml.SafeDumper, data: Tagged) -> yaml.Node:
