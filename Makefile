@@ -2,7 +2,9 @@
 #
 #   make            same as `make test`
 #   make .venv      create/refresh the virtualenv (also: make venv); installs the lock's
-#                   pins with uv (about 10x faster than pip here), or with pip without uv
+#                   pins with uv (about 10x faster than pip here), or with pip without uv;
+#                   uv hard-links the files from its cache (a copy where the cache is on
+#                   another file system)
 #   make test       unit tests + every notebook under notebooks/ (nbmake)
 #   make demo       a first run that fits a coffee break (about 3 minutes here): one short
 #                   trial of each design on its own task, three at once, with a progress
@@ -53,7 +55,7 @@ $(STAMP): pyproject.toml $(wildcard $(LOCK)) tools/find_python.sh
 	fi; \
 	echo "bimanual: venv python is $$($(PY) -c 'import sys; print(sys.executable, sys.version.split()[0])')"; \
 	if $(PY) -m pip install -q uv && \
-	   UV_LINK_MODE=copy $(PY) -m uv pip install -q --python $(PY) $(LOCK_ARGS) -e '.[dev]'; then :; \
+	   UV_LINK_MODE=hardlink $(PY) -m uv pip install -q --python $(PY) $(LOCK_ARGS) -e '.[dev]'; then :; \
 	else \
 	  echo "bimanual: uv unavailable; installing with pip"; \
 	  $(PY) -m pip install -q --upgrade pip; \
