@@ -127,8 +127,10 @@ def _slerp(X_a: RigidTransform, X_b: RigidTransform, fractions: np.ndarray) -> l
 def _poses(X_start: RigidTransform, X_end: RigidTransform, times: np.ndarray, p: np.ndarray,
            rotations: list[RotationMatrix] | None = None) -> list[RigidTransform]:
     """Returns the key frames at positions p, turned along the slerp (or by the given rotations)."""
-    if rotations is None:
-        rotations = _slerp(X_start, X_end, (times - times[0]) / (times[-1] - times[0]))
+    if rotations is None:  # each frame from its slerped quaternion (RigidTransform makes its rotation matrix)
+        q_a, q_b = X_start.rotation().ToQuaternion(), X_end.rotation().ToQuaternion()
+        fractions = ((times - times[0]) / (times[-1] - times[0])).tolist()
+        return [RigidTransform(q_a.slerp(f, q_b), p_i) for f, p_i in zip(fractions, p)]
     return [RigidTransform(R, p_i) for R, p_i in zip(rotations, p)]
 
 
