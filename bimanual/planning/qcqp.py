@@ -499,7 +499,7 @@ def _sphere_candidates(Dp: np.ndarray, Mp: np.ndarray, d: float, directions: lis
         else:
             groups.append([j])
     s_g = [sigma2[g[0]] for g in groups]
-    A_g = [sum(a2[j] for j in g) for g in groups]
+    A_g = [sum(a2[j] for j in g) if len(g) <= 2 else float(np.sum(a[g] ** 2)) for g in groups]  # numpy's order of 3+
     regular = [i for i, A in enumerate(A_g) if A > _HARD_TOL**2]
     if regular:
         reg_idx = [j for i in regular for j in groups[i]]
