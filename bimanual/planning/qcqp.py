@@ -491,7 +491,7 @@ def _sphere_candidates(Dp: np.ndarray, Mp: np.ndarray, d: float, directions: lis
     a = U.T @ Dp
     perp = Dp - U @ a
     c0 = float(perp @ perp)
-    sigma2, a2 = (sigma**2).tolist(), (a**2).tolist()
+    sigma2, a2 = [v**2 for v in sigma.tolist()], (a**2).tolist()  # pow (as of numpy scalars), and numpy's square
     groups: list[list[int]] = []  # indices of (numerically) equal singular values
     for j, s2 in enumerate(sigma2):
         if groups and abs(sigma2[groups[-1][0]] - s2) < 1e-9:
