@@ -39,6 +39,9 @@ class OffWallParams:
         top_band: Points within this (m) of the object's highest point are its top.
         press_offset: How far (m) the press point may move from the top's middle toward the
             design's point (``off_wall_move``'s ``toward_W``).
+        press_behind: How far (m) the press point first moves from the top's middle back toward the
+            wall(s), before the palm's clearance: the pads' friction on a low object pressed ahead
+            of its middle tips it over its leading edge instead of sliding it (0: the middle).
         above: The fingertips first come down to this far (m) above the top.
         speed: Speed (m/s) of the press and the drag.
         press_hold_s: The press is held this long (s) before the drag.
@@ -53,6 +56,7 @@ class OffWallParams:
     palm_clearance: float = 0.035
     top_band: float = 0.01
     press_offset: float = 0.03
+    press_behind: float = 0.0
     above: float = 0.05
     speed: float = 0.05
     press_hold_s: float = 0.5
@@ -150,7 +154,7 @@ def off_wall_move(target: PointCloud, obstacles: Sequence[Box], params: OffWallP
         return None, f"it stands {height:.3f} m tall on {depth:.3f} m across the wall: a drag would tip it over"
     z_top = float(p_WT[:, 2].max())
     top = p_WT[p_WT[:, 2] >= z_top - params.top_band]
-    p_WPress = np.array([*top[:, :2].mean(axis=0), z_top])
+    p_WPress = np.array([*(top[:, :2].mean(axis=0) - params.press_behind * away_W[:2]), z_top])
     if toward_W is not None:
         toward = np.asarray(toward_W, dtype=float)[:2] - p_WPress[:2]
         p_WPress[:2] += toward * min(1.0, params.press_offset / max(float(np.linalg.norm(toward)), 1e-9))

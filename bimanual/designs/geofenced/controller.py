@@ -9,6 +9,7 @@ along a pre-planned path on its own side. Its behaviour is the table in ``modes`
 
 from __future__ import annotations
 
+import dataclasses as dc
 from typing import Callable
 
 import numpy as np
@@ -17,10 +18,12 @@ from pydrake.systems.framework import Context, Diagram, DiagramBuilder
 
 from bimanual.designs.base import ControllerStats
 from bimanual.designs.geofenced.modes import ACTIVITIES, TABLE, GeofencedMemory, Mode, Percepts
+from bimanual.designs.geofenced.off_fence import OffFenceCheck, off_fence_params
 from bimanual.designs.geofenced.params import GeofenceParams
 from bimanual.designs.geofenced.workspace import (ArmWorkspace, arm_workspaces, dead_band_half_width,
-                                                  dead_band_objects, fence_admits, fence_gripper, lean_away)
-from bimanual.planning.geofence import virtual_wall
+                                                  dead_band_objects, fence_admits, fence_gripper, fence_lean,
+                                                  lean_away)
+from bimanual.planning.geofence import Plane, virtual_wall
 from bimanual.skills import state_machine
 from bimanual.skills.bin_picking import BinPicker, default_reach, seen_whole
 from bimanual.skills.controller import CameraView, SensingController, Stopwatch
@@ -50,7 +53,8 @@ class GeofencedArmController(SensingController):
     to its pose controller and its gripper. ``failure`` and ``done_time`` report why and when it
     stopped; ``grasp_watch`` and ``plan_watch`` time its grasp searches and plans; ``picker`` (the
     shared bin-picking skill) chooses its grasps and keeps their trace; ``fence_model`` is the
-    ``FenceGripper`` (hand and link 6) the fence is kept with, ``hand_model`` its hand alone.
+    ``FenceGripper`` (hand and link 6) the fence is kept with, ``hand_model`` its hand alone;
+    ``off_wall`` how it drags an object off the fence or a wall (``off_fence``), None: never.
     """
 
     def __init__(self, workspace: ArmWorkspace, controller_plant, cameras: list[CameraView],
@@ -63,10 +67,17 @@ class GeofencedArmController(SensingController):
         wall = virtual_wall(workspace.fence, params.fence.band)
         self.fence_model, self.hand_model = gripper, GripperModel(gripper.hand_G, gripper.closing_G)
         self.dead_band_half_width = dead_band_half_width(params, gripper)
-        self.picker = BinPicker(self.arm, params.picking, rng, default_reach(controller_plant, params.picking.approach_distance),
+        picking = params.picking
+        if picking.off_wall is not None:  # the cloud leaves out the dead band in front of the virtual wall
+            picking = dc.replace(picking, off_wall=off_fence_params(picking.off_wall,
+                                                                    self.dead_band_half_width - 0.5 * params.fence.band))
+        self.off_wall = picking.off_wall
+        drag_check = OffFenceCheck(controller_plant, gripper, wall, workspace.fence, picking.grasp, fence_lean(gripper))
+        self.picker = BinPicker(self.arm, picking, rng, default_reach(controller_plant, picking.approach_distance),
                                 (*workspace.source.obstacles, wall), self.hand_model,
                                 approach=lambda target: lean_away(workspace.fence, params, gripper, target),
-                                admit=lambda X_WG: fence_admits(X_WG, gripper, wall, params.picking.grasp))
+                                admit=lambda X_WG: fence_admits(X_WG, gripper, wall, picking.grasp),
+                                admit_off_wall=drag_check if picking.off_wall is not None else None)
         self.grasp_watch, self.plan_watch = Stopwatch(), Stopwatch()
         self.done_time: float | None = None
         self.emptied_at: float | None = None  # when it found its half empty (s): it idles from then on
@@ -110,9 +121,15 @@ class GeofencedArmController(SensingController):
         cloud = self.region_cloud(context, self.arm, seen_whole(self.workspace.source, self.params.picking.headroom),
                                   no_normals=[beyond])
         cloud = remove_gripper_points(cloud, self.X_WG(context, self.arm), self.fence_model)
-        d = fence.signed_distance(cloud.xyzs().T)
-        mine = d > keep
-        return subset(cloud, mine), d[mine] > self.dead_band_half_width
+        return own_side(cloud, fence, keep, self.dead_band_half_width)
+
+
+def own_side(cloud: PointCloud, fence: Plane, keep: float, half_width: float) -> tuple[PointCloud, np.ndarray]:
+    """Returns a cloud's points more than ``keep`` (m) into the arm's half (behind its virtual wall)
+    and which of them lie beyond the dead band's ``half_width`` (the arm's to take)."""
+    d = fence.signed_distance(cloud.xyzs().T)
+    mine = d > keep
+    return subset(cloud, mine), d[mine] > half_width
 
 
 class GeofencedControllers:

@@ -3,7 +3,9 @@
 An arm waits for the spawned objects to settle, then repeats: look for a grasp in its own half of
 the source bin (CHOOSE, the shared ``skills.bin_picking`` skill, which pauses between fruitless
 searches), pick (PICK), carry the object along its pre-planned path (CARRY), release it and come
-back the same way (RETURN). Fingers that close on nothing open and back off (RECOVER); after
+back the same way (RETURN). An object the skill would give up for lack of finger room beside the
+fence or a wall it drags off it first, if the design admits the drag (DRAG, ``off_fence``), then
+looks again. Fingers that close on nothing open and back off (RECOVER); after
 ``max_attempts`` such failures near one spot the arm ignores that spot. It parks at its safe
 location (DONE) once its half is empty (and idles there: the paper's uneven-split case) or if it
 misses its drop-off; objects on which ``max_grasp_searches`` searches in a row find no grasp it
@@ -28,6 +30,7 @@ from bimanual.designs.geofenced.workspace import ArmWorkspace, carry_heights, ha
 from bimanual.skills.bin_picking import BinPicker, PickChoice, PickState, closed_on_object
 from bimanual.skills.controller import ArmMemory, Stopwatch, holds_object
 from bimanual.skills.grasping import GripperModel
+from bimanual.skills.off_wall import OffWallParams, drag_plan
 from bimanual.skills.state_machine import Activity, Transition
 from bimanual.skills.trajectories import KeyframePlan
 
@@ -39,6 +42,7 @@ class Mode(Enum):
     CHOOSE = "choose"
     PICK = "pick"
     CARRY = "carry"
+    DRAG = "drag"
     RECOVER = "recover"
     RETURN = "return"
     DONE = "done"
@@ -78,6 +82,7 @@ class Arm(Protocol):
     params: GeofenceParams
     workspace: ArmWorkspace
     picker: BinPicker  # chooses its grasps in its half
+    off_wall: OffWallParams | None  # how it drags an object off the fence or a wall
     grasp_watch: Stopwatch  # times the grasp searches
     plan_watch: Stopwatch  # times the plans
     failure: str | None  # why the arm stopped short of emptying its half, if it did
@@ -210,6 +215,16 @@ def start_pick(p: Percepts) -> None:
              f"object {p.memory.hang_m:.3f} m below the pads")
 
 
+def start_drag(p: Percepts) -> None:
+    """Plans the skill's drag of an object off the fence or a wall (``off_wall.drag_plan``),
+    from the safe height; the arm looks again after it."""
+    move = p.choice.off_wall
+    with p.arm.plan_watch:
+        p.plan = drag_plan(move, p.X_WG, p.t, p.params.path.safe_height, p.arm.off_wall)
+    p.why = (f"no finger room ({p.choice.why}): drags the object at {np.round(move.p_WPress, 3)} "
+             f"{p.arm.off_wall.drag:.2f} m along {np.round(move.away_W, 2)}")
+
+
 def retry(p: Percepts) -> None:
     """Counts the failed grasp (the skill gives its spot up after ``max_attempts``), opens and backs off."""
     X_WG = p.memory.grasp_X_WG
@@ -270,11 +285,13 @@ TABLE = (
     Transition(Mode.CHOOSE,  lambda p: p.choice and p.choice.nothing_left, Mode.DONE, park_empty,         "its half is empty"),
     Transition(Mode.CHOOSE,  lambda p: p.choice and p.choice.gave_up, Mode.CHOOSE, give_up_objects,  "no grasp found, again"),
     Transition(Mode.CHOOSE,  lambda p: p.choice and p.choice.X_WG is not None, Mode.PICK, start_pick,    "reachable grasp"),
+    Transition(Mode.CHOOSE,  lambda p: p.choice and p.choice.off_wall is not None, Mode.DRAG, start_drag, "no finger room: drag"),
     Transition(Mode.PICK,    lambda p: p.plan_done and not p.closed_on_object, Mode.RECOVER, retry,    "closed on nothing"),
     Transition(Mode.PICK,    lambda p: p.plan_done,                    Mode.CARRY,   start_carry,      "holds"),
     Transition(Mode.CARRY,   lambda p: _missed_drop_off(p) and not p.memory.turned, Mode.CARRY, carry_other_way, "short: wrist the other way"),
     Transition(Mode.CARRY,   _missed_drop_off,                         Mode.DONE,    stop_unreachable, "missed the drop-off"),
     Transition(Mode.CARRY,   lambda p: p.plan_done,                    Mode.RETURN,  release,          "at the drop-off"),
+    Transition(Mode.DRAG,    lambda p: p.plan_done,                    Mode.CHOOSE,  None,             "drag done"),
     Transition(Mode.RECOVER, lambda p: p.plan_done,                    Mode.CHOOSE,  None,             "recover done"),
     Transition(Mode.RETURN,  lambda p: p.plan_done,                    Mode.CHOOSE,  None,             "return done"),
 )

@@ -8,6 +8,7 @@ import numpy as np
 
 from bimanual.skills.bin_picking import PickingParams
 from bimanual.skills.grasping import ExtentParams, GraspParams
+from bimanual.skills.off_wall import OffWallParams
 
 
 @dc.dataclass(frozen=True)
@@ -69,8 +70,12 @@ class GeofenceParams:
     # closing across the fence tilts its closing axis up to ``max_tilt`` so the approach keeps the lean
     # that swings the wrist and link 6 away from it (within the pads' friction cone, mu = 1: 45 degrees);
     # the pads go to the object's middle height, where a carry's accelerations turn it least in the grip.
+    # An object against the fence or a wall that no grasp fits beside is dragged off it into the arm's
+    # half first (``off_wall``; the design's check: ``off_fence``), pressed behind its seen top's middle:
+    # the dead band hides the part nearest the fence, and the leaned fingertips press ahead of their centre.
     picking: PickingParams = PickingParams(prefer="middle", grasp=GraspParams(extent=ExtentParams(),
-                                                                              max_tilt=float(np.deg2rad(23.0))))
+                                                                              max_tilt=float(np.deg2rad(23.0))),
+                                           off_wall=OffWallParams(press_behind=0.03))
     path: PathParams = PathParams()
     carry: CarryParams = CarryParams()
     settle_s: float = 0.5  # s: wait this long at the start for the spawned objects to settle
