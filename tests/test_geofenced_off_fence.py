@@ -5,7 +5,6 @@ the left arm and then picked."""
 
 from __future__ import annotations
 
-import dataclasses as dc
 from types import SimpleNamespace
 
 import numpy as np
@@ -55,23 +54,8 @@ def searches_until_drag(controller, cloud, own, q):
 def test_the_dead_band_hidden_from_the_cloud_widens_the_gap_of_an_object_against_the_fence(left):
     base = GeofenceParams().picking.off_wall
     hidden = left.dead_band_half_width - 0.5 * left.params.fence.band
-    assert hidden > 0.0 and left.off_wall == off_fence_params(base, left.dead_band_half_width, left.params.fence.band)
+    assert hidden > 0.0 and left.off_wall == off_fence_params(base, hidden)
     assert left.off_wall.wall_gap == pytest.approx(base.wall_gap + hidden)
-    assert left.off_wall.hidden_depth == pytest.approx(base.hidden_depth + left.dead_band_half_width)
-
-
-def test_an_object_mostly_in_the_dead_band_is_dragged_though_little_of_its_depth_is_seen(left):
-    # A sugar box lying flat along the fence, 1.5 cm of its 9 cm width beyond the dead band: what the
-    # arm sees of it is a strip 4.4 cm tall and 1.5 cm deep, which a drag would tip over if it were all.
-    center = [0.515, left.dead_band_half_width + 0.015 - 0.5 * ALONG_FENCE[1], FLOOR_Z + 0.5 * ALONG_FENCE[2]]
-    cloud, own = arm_cloud(left, center, ALONG_FENCE)
-    from bimanual.skills.perception import subset
-    seen = subset(cloud, own)
-    whole_view = dc.replace(left.off_wall, hidden_depth=0.0)
-    move, why = off_wall_move(seen, left.picker.obstacles, whole_view)
-    assert move is None and "tip it over" in why
-    move, why = off_wall_move(seen, left.picker.obstacles, left.off_wall)
-    assert why == "" and move.away_W @ left.workspace.fence.normal == pytest.approx(1.0)
 
 
 def test_a_box_lying_along_the_fence_is_dragged_into_the_arm_s_half_with_link_6_behind_the_fence(left):

@@ -42,9 +42,6 @@ class OffWallParams:
         press_behind: How far (m) the press point first moves from the top's middle back toward the
             wall(s), before the palm's clearance: the pads' friction on a low object pressed ahead
             of its middle tips it over its leading edge instead of sliding it (0: the middle).
-        hidden_depth: How far (m) an object may reach toward the wall beyond its points, unseen (a
-            design whose cloud leaves out a strip in front of a wall): added to its depth along the
-            drag in the tip-over check (0: the points show it whole).
         above: The fingertips first come down to this far (m) above the top.
         speed: Speed (m/s) of the press and the drag.
         press_hold_s: The press is held this long (s) before the drag.
@@ -60,7 +57,6 @@ class OffWallParams:
     top_band: float = 0.01
     press_offset: float = 0.03
     press_behind: float = 0.0
-    hidden_depth: float = 0.0
     above: float = 0.05
     speed: float = 0.05
     press_hold_s: float = 0.5
@@ -152,7 +148,7 @@ def off_wall_move(target: PointCloud, obstacles: Sequence[Box], params: OffWallP
     if np.linalg.norm(away_W) < 1e-6:
         return None, "it lies between two facing walls"
     away_W /= np.linalg.norm(away_W)
-    depth = float(np.ptp(p_WT @ away_W)) + params.hidden_depth
+    depth = float(np.ptp(p_WT @ away_W))
     height = float(np.ptp(p_WT[:, 2]))
     if height > params.max_aspect * depth:
         return None, f"it stands {height:.3f} m tall on {depth:.3f} m across the wall: a drag would tip it over"

@@ -69,8 +69,8 @@ class GeofencedArmController(SensingController):
         self.dead_band_half_width = dead_band_half_width(params, gripper)
         picking = params.picking
         if picking.off_wall is not None:  # the cloud leaves out the dead band in front of the virtual wall
-            picking = dc.replace(picking, off_wall=off_fence_params(picking.off_wall, self.dead_band_half_width,
-                                                                    params.fence.band))
+            picking = dc.replace(picking, off_wall=off_fence_params(picking.off_wall,
+                                                                    self.dead_band_half_width - 0.5 * params.fence.band))
         self.off_wall = picking.off_wall
         drag_check = OffFenceCheck(controller_plant, gripper, wall, workspace.fence, picking.grasp, fence_lean(gripper))
         self.picker = BinPicker(self.arm, picking, rng, default_reach(controller_plant, picking.approach_distance),

@@ -11,9 +11,8 @@ still touch the press point), and the arm reaches the poses in turn. A drag towa
 bin wall facing it) is refused: it would bring the object into the dead band.
 
 The arm's cloud ends at the dead band (``GeofencedArmController.source_cloud``): an object against
-the virtual wall shows its nearest points that much farther from it, and less of its depth, so the
-design's drag counts an object as against a wall within ``off_fence_params``'s wider gap, and one
-cut by the dead band as reaching the fence in the tip-over check.
+the virtual wall shows its nearest points that much farther from it, so the design's drag counts an
+object as against a wall within ``off_fence_params``'s wider gap.
 """
 
 from __future__ import annotations
@@ -36,20 +35,10 @@ POSE_LABELS = ("above", "touch", "press", "drag", "rise")
 """The drag's poses in order (``off_wall.OffWallMove.poses``)."""
 
 
-def off_fence_params(params: OffWallParams, dead_band_half_width: float, band: float) -> OffWallParams:
-    """Returns the drag's settings for an arm whose cloud ends at the dead band: its ``wall_gap``
-    grows by the strip hidden in front of its virtual wall (the dead band beyond the band), and the
-    depth along the drag its tip-over check counts (``hidden_depth``) by the dead band's half-width:
-    an object cut by the dead band is counted as reaching the fence (for the bin's walls too, which
-    hide nothing: there an object that much within the aspect limit is dragged as well).
-
-    Args:
-        params: The drag's settings.
-        dead_band_half_width: The dead band's half-width (m).
-        band: The band's width (m): the virtual wall stands half of it from the fence.
-    """
-    return dc.replace(params, wall_gap=params.wall_gap + dead_band_half_width - 0.5 * band,
-                      hidden_depth=params.hidden_depth + dead_band_half_width)
+def off_fence_params(params: OffWallParams, hidden: float) -> OffWallParams:
+    """Returns the drag's settings for an arm whose cloud leaves out ``hidden`` (m) in front of its
+    virtual wall (the dead band beyond the band): its ``wall_gap`` grows by that much."""
+    return dc.replace(params, wall_gap=params.wall_gap + hidden)
 
 
 def leaned(poses: Sequence[RigidTransform], lean: float, p_GT: np.ndarray) -> tuple[RigidTransform, ...]:
