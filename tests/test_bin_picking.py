@@ -162,3 +162,13 @@ def test_a_slipping_grip_is_told_and_a_put_down_counts_as_a_failed_grasp():
     assert (attempts, gave_up) == (1, False) and len(state.failed_grasps) == 1
     (decision,) = p.trace_records()
     assert decision["outcome"] == "put down" and decision["tried"][0][1] == "attempt 1 near this spot; put down: it slips"
+
+
+def test_a_carry_s_end_is_traced_with_how_far_the_fingers_closed_since_the_grip():
+    p, spot = picker(), np.array([0.5, 0.1, 0.06])
+    p.carried(PickState(), RigidTransform(spot), spot, 20.0, 0.0600, np.array([0.0588, 0.0]))
+    p.carried(PickState(), RigidTransform(spot), spot, 30.0, 0.0600, np.array([0.001, 0.0]))
+    held, empty = p.trace_records()
+    assert held["outcome"] == "carried" and held["tried"][0] == ((0.5, 0.1, 0.06), "the fingers closed 1.2 mm beyond the grip (0.0600 to 0.0588 m)")
+    assert empty["outcome"] == "arrived empty" and "closed 59.0 mm" in empty["tried"][0][1]
+    assert held["t"] == 20.0 and held["grasp_at"] == (0.5, 0.1, 0.06)

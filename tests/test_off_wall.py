@@ -116,3 +116,28 @@ def test_the_press_point_leans_toward_the_design_s_point_and_stays_on_the_top():
     leaning, _ = off_wall_move(target, [WALL, FLOOR], toward_W=np.array([0.0, 1.0, 0.0]))
     shift = leaning.p_WPress - middle.p_WPress
     assert np.linalg.norm(shift) == pytest.approx(OffWallParams().press_offset, abs=1e-3) and shift[1] > 0.025
+
+
+def test_a_swinging_arm_admits_a_drag_its_joints_reach_with_the_elbow_bent_beyond_its_grasp_radius():
+    """``single`` on ``shared_bin``: the left arm's drag of an object in the bin's middle against the
+    far wall lies beyond ``max_reach`` (0.72 m) from its base, yet its joints reach every pose with
+    the elbow bent; a drag on the bin's far side from it is refused because no joints reach it."""
+    from bimanual.evaluation.runner import build_trial
+    from bimanual.skills.off_wall import moved, press_pose
+
+    trial = build_trial("single", "shared_bin", seed=0)
+    controller = trial.controllers.controller
+    context = controller.GetMyContextFromRoot(trial.simulator.get_context())
+    q = controller.senses.q(context, "left")
+    admit, pick = controller.picker.skills["left"].admit_off_wall, controller.params.picking
+
+    def drag(p_WPress):
+        X = press_pose(np.asarray(p_WPress), np.array([-1.0, 0.0, 0.0]), 0.12)
+        return (moved(X, [0, 0, 0.05]), X, moved(X, [0, 0, -0.02]), moved(X, [-0.06, 0, -0.02]), moved(X, [-0.06, 0, 0.05]))
+
+    middle = drag([0.62, 0.0, 0.10])
+    assert np.linalg.norm(middle[0].translation()[:2] - controller.layout.p_WB["left"][:2]) > pick.max_reach
+    poses, why = admit(middle, q)
+    assert why == "" and poses is not None
+    poses, why = admit(drag([0.64, -0.2, 0.08]), q)
+    assert poses is None and "by no joints" in why

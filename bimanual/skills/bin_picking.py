@@ -148,7 +148,9 @@ class Decision:
             up: ``grasp_at`` holds its press point) or "gave up" (on the objects tried); for a grip
             that closed on nothing or slipped (``BinPicker.failed_grasp``), "grip failed", "put down"
             (a slipping object put down) or "spot given up" (``tried`` then holds the pads' centre and
-            the attempt near it).
+            the attempt near it); for an object carried to its destination (``BinPicker.carried``),
+            "carried" or "arrived empty" (``tried`` then holds the pads' centre at the grasp and how
+            far the fingers closed beyond their opening at the grip).
         grasp_at: The chosen grasp's position (m), or None.
         cost: The chosen grasp's cost, or None.
         searches: Fruitless searches in a row after this one.
@@ -445,6 +447,25 @@ class BinPicker:
         outcome = "spot given up" if gave_up else "put down" if put_down else "grip failed"
         self._record(t, 0, ((at, note),), outcome, state, X_WG)
         return state, attempts, gave_up
+
+    def carried(self, state: PickState, X_WG: RigidTransform, p_WC: np.ndarray, t: float,
+                opening_at_grip: float, wsg_state: np.ndarray) -> None:
+        """Traces a carry's end: "carried" if the fingers still hold the object, else "arrived
+        empty", with how far (mm) they closed beyond their opening at the grip over the lift, the
+        hold and the carry (the measure the grip watch's tolerance is checked against).
+
+        Args:
+            state: The picking state.
+            X_WG: The grasp of the object carried.
+            p_WC: Where its pads closed (the pads' centre).
+            t: Now (s): the carry's end.
+            opening_at_grip: The finger opening (m) when the close ended.
+            wsg_state: [opening, rate] of the gripper now.
+        """
+        opening = float(wsg_state[0])
+        at = tuple(np.round(np.asarray(p_WC, dtype=float), 3).tolist())
+        note = f"the fingers closed {1000 * (opening_at_grip - opening):.1f} mm beyond the grip ({opening_at_grip:.4f} to {opening:.4f} m)"
+        self._record(t, 0, ((at, note),), "carried" if holds_object(wsg_state) else "arrived empty", state, X_WG)
 
     def _record(self, t: float, objects: int, tried: tuple, outcome: str, state: PickState,
                 X_WG: RigidTransform | None = None, cost: float | None = None) -> None:

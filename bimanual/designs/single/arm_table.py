@@ -7,7 +7,7 @@ in the lift, is retried from a fresh look (``recover``); a search that finds no 
 after a pause, up to ``max_grasp_searches`` in a row; then an object against a wall may be dragged
 off it (``recover``) and looked at again. The grip is watched in the lift and at the hold pose
 (``grip_watch``): a slipping object is put down where it was grasped (``recover``) and counted as a
-failed grasp, not carried on.
+failed grasp, not carried on. A carry's end is traced with how far the fingers closed since the grip.
 """
 
 from __future__ import annotations
@@ -98,6 +98,7 @@ def lifted(p: ArmPercepts) -> None:
 
 def release_object(p: ArmPercepts) -> None:
     controller = p.controller
+    controller.picker.record_carry(p.arm, p.memory, p.t, controller.senses.wsg(p.context, p.arm))
     controller.placer.record_delivery(p.memory)
     p.plan = controller.placer.release(p.memory.plan.poses[-1], p.t)
     p.why = f"released over the destination (arrival error {p.arrival_error_m:.3f} m)"
@@ -107,6 +108,7 @@ def release_empty(p: ArmPercepts) -> None:
     """Opens where the carry ended; the object may have slipped into the destination bin on the way,
     so the bin's owner looks for it by its colour (a ``Delivery`` not held)."""
     X_drop = p.memory.plan.poses[-1]
+    p.controller.picker.record_carry(p.arm, p.memory, p.t, p.controller.senses.wsg(p.context, p.arm))
     p.memory.delivery = Delivery(X_drop.translation(), p.memory.carried_colour, held=False)
     p.plan = p.controller.placer.release(X_drop, p.t)
     p.why = "arrived empty-handed: the object slipped out"

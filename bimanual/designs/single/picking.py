@@ -14,8 +14,8 @@ arm (straight down near its base; leaning out, away from the base, for an object
 base and the elbow bent) and the pick's plans. Rolls about the closing axis of a swinging arm turn
 the approach the same way, out from the base. In a shared bin the skill may drag an object off a
 wall (``skills.off_wall``) before giving it up, pressing it nearer the arm's base than its top's
-middle; the arm admits a drag whose poses it reaches (for an arm whose carries swing: within
-``max_reach``, the elbow bent) and runs it as a recovery.
+middle; the arm admits a drag whose poses its joints reach (for an arm whose carries swing: with
+the elbow bent; no radius, as the drag is not carried around the base) and runs it as a recovery.
 """
 
 from __future__ import annotations
@@ -205,15 +205,15 @@ class Picker:
 
     def _admit_off_wall(self, arm: str):
         """Returns the arm's check of a drag's poses, as given or else turned half a turn about the
-        approach (the closed fingers press alike): each reached in turn by inverse kinematics; an arm whose carries swing keeps them within
-        ``max_reach`` with the elbow bent."""
+        approach (the closed fingers press alike): each reached in turn by inverse kinematics; an
+        arm whose carries swing reaches them with the elbow bent by ``min_elbow_bend``. No radius
+        limits a drag: ``max_reach`` bounds what an arm carries around its base, and a drag ends
+        with the arm rising open over the bin, so what it can do is what its joints reach."""
         pick = self.params.picking
         swings = self.layout.swings(arm, self.params.layout.swing_angle)
 
         def refusal(poses: tuple[RigidTransform, ...], q: np.ndarray) -> str:
             for label, X_WG in zip(("above", "touch", "press", "drag", "rise"), poses):
-                if swings and np.linalg.norm((X_WG.translation() - self.layout.p_WB[arm])[:2]) > pick.max_reach:
-                    return f"its {label} pose lies beyond the arm's reach of {pick.max_reach} m"
                 result = check_reachable(self.senses.plants[arm], X_WG, q)
                 if not result or (swings and result.q[ELBOW] > -pick.min_elbow_bend):
                     return f"the arm reaches its {label} pose " + ("with the elbow straight" if result else "by no joints")
@@ -245,6 +245,13 @@ class Picker:
             self._log.gave_up.append({"arm": arm, "at": np.round(memory.grasp_at, 3).tolist(), "t": round(t, 2)})
             self._log.fail("grasp failed")  # the spot and count are in gave_up
         return attempts
+
+    def record_carry(self, arm: str, memory: SingleArmMemory, t: float, wsg_state: np.ndarray) -> None:
+        """Traces the end of the arm's carry with how far its fingers closed since the grip
+        (``BinPicker.carried``); nothing if no grip was watched."""
+        if memory.grip is not None and memory.grasp_X_WG is not None:
+            self.skills[arm].carried(memory.picking, memory.grasp_X_WG, np.asarray(memory.grasp_at), t,
+                                     memory.grip.opening, wsg_state)
 
     def start_grasp(self, memory: SingleArmMemory, search: GraspSearch, t: float) -> KeyframePlan:
         """Remembers the grasp chosen and returns the plan above, down to it, and closing."""
