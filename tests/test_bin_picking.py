@@ -68,6 +68,23 @@ def test_after_a_failed_grip_the_next_grasp_differs():
     assert second.X_WG is not None and not same_grasp(second.X_WG, first.X_WG)
 
 
+def test_a_grasp_the_design_executed_rolled_is_not_chosen_again_after_its_grip_failed():
+    """A design's reach check may execute a candidate rolled about its closing axis (the pads on the
+    same points, the gripper body elsewhere): after that grip fails, the candidate itself counts as
+    the failed grasp and the next search chooses another."""
+    from bimanual.skills.bin_picking import rolled
+
+    cloud = box_surface_cloud([0.06, 0.05, 0.06], RigidTransform([0.0, 0.0, 0.03]))
+    p_GC = open_gripper().pad_center_G
+    p = picker(reach=lambda X, q, X_now: rolled(X, 0.4, p_GC))
+    first = p.choose(cloud, None, np.zeros(7), RigidTransform(), 1.0, PickState())
+    state, _, _ = p.failed_grasp(first.state, first.X_WG, first.X_WG.multiply(p_GC), t=3.0)
+    second = p.choose(cloud, None, np.zeros(7), RigidTransform(), 2.0, state)
+    assert not same_grasp(second.X_WG, first.X_WG, p_GC=p_GC)
+    assert same_grasp(first.X_WG, rolled(first.X_WG, -0.4, p_GC), p_GC=p_GC)
+    assert not same_grasp(first.X_WG, rolled(first.X_WG, -0.4, p_GC))  # the bodies lie 4 cm apart
+
+
 def test_a_spot_is_given_up_after_max_attempts_and_then_nothing_is_left():
     cloud = box_surface_cloud([0.06, 0.05, 0.06], RigidTransform([0.0, 0.0, 0.03]))
     p = picker(max_attempts=2)

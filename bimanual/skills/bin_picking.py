@@ -4,7 +4,8 @@
 the arm may take, splits them into objects, orders the objects by how free they are (uncovered
 first, then the top of a pile first, then the design's own preference), and samples grasps on one
 object at a time, each checked against the whole cloud so it does not collide with the neighbours.
-Candidates like a grasp that already failed go last; the cheapest few are checked for reach
+Candidates like a grasp that already failed (the pads' centre and closing axis, however the design
+rolled or turned it) go last; the cheapest few are checked for reach
 (inverse kinematics of the grasp and its pre-grasp, or the design's own check). A search that
 finds nothing is counted and the next one waits ``search_pause_s`` (the objects settle, the cloud
 changes) with more candidates; after ``max_grasp_searches`` in a row the arm gives up on the
@@ -202,10 +203,13 @@ def rolled(X_WG: RigidTransform, angle: float, p_GC: np.ndarray) -> RigidTransfo
     return X_WG @ X_GC @ RigidTransform(RotationMatrix.MakeXRotation(angle), np.zeros(3)) @ X_GC.inverse()
 
 
-def same_grasp(X_a: RigidTransform, X_b: RigidTransform, distance: float = 0.02, angle: float = 0.35) -> bool:
-    """True if two gripper poses grasp alike: within ``distance`` (m) of each other and their
-    closing axes G_x within ``angle`` (rad) of parallel (either way: the grip is symmetric)."""
-    if np.linalg.norm(X_a.translation() - X_b.translation()) > distance:
+def same_grasp(X_a: RigidTransform, X_b: RigidTransform, distance: float = 0.02, angle: float = 0.35,
+               p_GC: np.ndarray = np.zeros(3)) -> bool:
+    """True if two gripper poses grasp alike: their points p_GC (the pads' centre: a grasp rolled
+    about its closing axis or with its fingers swapped keeps it) within ``distance`` (m) of each
+    other and their closing axes G_x within ``angle`` (rad) of parallel (either way: the grip is
+    symmetric)."""
+    if np.linalg.norm(X_a.multiply(p_GC) - X_b.multiply(p_GC)) > distance:
         return False
     cosine = abs(float(X_a.rotation().matrix()[:, 0] @ X_b.rotation().matrix()[:, 0]))
     return cosine >= np.cos(angle)
@@ -407,7 +411,7 @@ class BinPicker:
                 return None, f"the design admits none of the {len(costs)} collision-free grasps"
         for index in range(len(costs)):
             X = RigidTransform(RotationMatrix(grasp.candidate_X_WG[index][:3, :3]), grasp.candidate_X_WG[index][:3, 3])
-            if any(same_grasp(X, failed) for failed in state.failed_grasps):
+            if any(same_grasp(X, failed, p_GC=self.gripper.pad_center_G) for failed in state.failed_grasps):
                 costs[index] += 1e6
         order = np.argsort(costs, kind="stable")[: self.params.reach_checks]
         order = order[np.isfinite(costs[order])]
