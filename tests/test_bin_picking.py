@@ -183,9 +183,42 @@ def test_a_slipping_grip_is_told_and_a_put_down_counts_as_a_failed_grasp():
 
 def test_a_carry_s_end_is_traced_with_how_far_the_fingers_closed_since_the_grip():
     p, spot = picker(), np.array([0.5, 0.1, 0.06])
-    p.carried(PickState(), RigidTransform(spot), spot, 20.0, 0.0600, np.array([0.0588, 0.0]))
-    p.carried(PickState(), RigidTransform(spot), spot, 30.0, 0.0600, np.array([0.001, 0.0]))
+    p.carried(PickState(), RigidTransform(spot), spot, 20.0, 0.0600, 0.0588, held=True)
+    p.carried(PickState(), RigidTransform(spot), spot, 30.0, 0.0600, 0.001, held=False)
     held, empty = p.trace_records()
     assert held["outcome"] == "carried" and held["tried"][0] == ((0.5, 0.1, 0.06), "the fingers closed 1.2 mm beyond the grip (0.0600 to 0.0588 m)")
     assert empty["outcome"] == "arrived empty" and "closed 59.0 mm" in empty["tried"][0][1]
     assert held["t"] == 20.0 and held["grasp_at"] == (0.5, 0.1, 0.06)
+
+
+def test_a_costly_grasp_waits_for_the_other_objects_and_is_taken_only_on_the_last_search(monkeypatch):
+    """Grasps above ``max_cost`` (off the centre of mass, few points between the pads) drop objects
+    in the carry: the search goes on to another object with a cheaper grasp, and takes a costly
+    one only on its last search, when no object tried has a cheaper one. The scene's boxes are
+    clean, so their grasps cost nearly nothing; the top box's are made to cost 2 more here."""
+    import dataclasses as dc
+
+    import bimanual.skills.bin_picking as bin_picking
+
+    select = bin_picking.select_grasp
+
+    def costlier_on_top(cloud, *args, target=None, **kwargs):
+        grasp = select(cloud, *args, target=target, **kwargs)
+        extra = 2.0 if target.xyzs()[2].max() > 0.09 else 0.0
+        return dc.replace(grasp, cost=grasp.cost + extra, candidate_costs=grasp.candidate_costs + extra)
+
+    monkeypatch.setattr(bin_picking, "select_grasp", costlier_on_top)
+    cloud = _concatenate(pile())
+    p = picker(creases=CreaseCut(), max_cost=1.0)
+    choice = p.choose(cloud, None, np.zeros(7), RigidTransform(), 1.0, PickState())
+    assert choice.X_WG is not None and choice.target.xyzs()[2].max() < 0.09  # not the top box
+    (decision,) = p.trace_records()
+    assert decision["tried"][0][1] == "its cheapest reachable grasp costs 2.00, above 1.0" and decision["cost"] < 1.0
+    p, state = picker(creases=CreaseCut(), max_cost=-1.0, max_grasp_searches=3), PickState()
+    for search in (1, 2):  # every grasp costs too much: fruitless searches, more candidates each
+        choice = p.choose(cloud, None, np.zeros(7), RigidTransform(), float(search), state)
+        state = choice.state
+        assert choice.X_WG is None and choice.gave_up == 0 and state.searches == search and "above -1.0" in choice.why
+    last = p.choose(cloud, None, np.zeros(7), RigidTransform(), 3.0, state)
+    assert last.X_WG is not None and last.state.searches == 0 and last.target.xyzs()[2].max() < 0.09
+    assert any("taken: the last search" in why for _, why in p.trace_records()[-1]["tried"])

@@ -376,7 +376,7 @@ def _percepts(**values):
     from types import SimpleNamespace
 
     defaults = dict(arm="left", first="left", settled=True, plan_done=True, holds=False, arrived=True,
-                    lagging=False, search=None, slipping="")
+                    lagging=False, search=None, slipping="", opening_m=0.0)
     return SimpleNamespace(**{**defaults, **values})
 
 
@@ -531,7 +531,8 @@ def test_an_object_that_slipped_out_on_the_carry_is_still_found_in_the_destinati
     X_drop = RigidTransform([0.65, 0.32, 0.3])
     memory = SingleArmMemory(mode=Mode.CARRY, plan=SimpleNamespace(poses=[X_drop]), carried_colour=carried)
     percepts = _percepts(holds=False, memories={"left": memory}, t=10.0,
-                         controller=SimpleNamespace(placer=SimpleNamespace(release=lambda X, t: "open")))
+                         controller=SimpleNamespace(placer=SimpleNamespace(release=lambda X, t: "open"),
+                                                    picker=SimpleNamespace(record_carry=lambda *args, **kwargs: None)))
     percepts.memory = memory
     row = fire(ARM_TABLE, Mode.CARRY, percepts)
     row.action(percepts)

@@ -67,6 +67,11 @@ class PickingParams:
             is unseen, so a grasp would close inside it.
         off_wall: How an object against a wall is dragged off it before it is given up for lack
             of finger room (None: never).
+        max_cost: A reachable grasp costing more than this (``grasping`` cost: off the centre of
+            mass, few points between the pads) is taken only on the last of ``max_grasp_searches``
+            searches, when no object tried has a cheaper one: before that the search goes on to
+            the next object, or counts as fruitless and the next one samples more candidates
+            (None: any cost is taken).
         grasp: The grasp sampler's settings.
     """
 
@@ -84,6 +89,7 @@ class PickingParams:
     creases: CreaseCut | None = None
     headroom: float = 0.1
     off_wall: OffWallParams | None = None
+    max_cost: float | None = None
     grasp: GraspParams = GraspParams()
 
 
@@ -330,10 +336,10 @@ class BinPicker:
             return PickChoice(None, None, None, why, True, 0, False, state)
         objects = free_first(segment(subset(cloud, mine), self.params.creases), self.params.cover_radius,
                              prefer or self.prefer_object) or [subset(cloud, mine)]
-        X_WG, target, grasp, tried = self._search(cloud, objects, q, X_now, state)
+        X_WG, target, grasp, tried, cost = self._search(cloud, objects, q, X_now, state)
         if X_WG is not None:
             state = dc.replace(state, searches=0)
-            self._record(t, len(objects), tried, "grasp", state, X_WG, grasp.cost)
+            self._record(t, len(objects), tried, "grasp", state, X_WG, cost)
             return PickChoice(X_WG, target, grasp, "", False, 0, False, state)
         why = tried[-1][1] if tried else "no object has enough points"
         state = dc.replace(state, searches=state.searches + 1, next_search_s=t + self.params.search_pause_s)
@@ -386,29 +392,40 @@ class BinPicker:
 
     def _search(self, cloud: PointCloud, objects: list[PointCloud], q: np.ndarray, X_now: RigidTransform,
                 state: PickState) -> tuple:
-        """Tries the objects in order; returns (X_WG, target, grasp, tried) for the first reachable
-        grasp, or (None, None, the last selection, tried)."""
-        params, tried, grasp = self.params, [], None
+        """Tries the objects in order; returns (X_WG, target, grasp, tried, cost) for the first
+        reachable grasp within ``max_cost`` (on the last search, the cheapest reachable one of any
+        cost if none is), or (None, None, the last selection, tried, None)."""
+        params, tried, grasp, costly = self.params, [], None, None
+        last = state.searches + 1 >= params.max_grasp_searches
         for target in objects[: params.objects_per_search]:
             approach_W = self.approach(target) if self.approach else (0.0, 0.0, -1.0)
             grasp = select_grasp(cloud, self._rng, params.num_candidates * (1 + state.searches),
                                  obstacles=self.obstacles, approach_W=approach_W, prefer=params.prefer,
                                  gripper=self.gripper, target=target, params=params.grasp)
-            X_WG, why = self._reachable(grasp, q, X_now, state) if grasp.found else (None, grasp.reason)
+            X_WG, why, cost = self._reachable(grasp, q, X_now, state) if grasp.found else (None, grasp.reason, None)
+            if X_WG is not None and params.max_cost is not None and cost > params.max_cost:
+                why = f"its cheapest reachable grasp costs {cost:.2f}, above {params.max_cost}"
+                if costly is None or cost < costly[-1]:
+                    costly = (X_WG, target, grasp, len(tried), cost)
+                X_WG = None
             tried.append((tuple(np.round(target.xyzs()[:, np.argmax(target.xyzs()[2])].astype(float), 3).tolist()), why or "grasp"))
             if X_WG is not None:
-                return X_WG, target, grasp, tuple(tried)
-        return None, None, grasp, tuple(tried)
+                return X_WG, target, grasp, tuple(tried), cost
+        if costly is not None and last:
+            X_WG, target, grasp, k, cost = costly
+            tried[k] = (tried[k][0], f"{tried[k][1]}; taken: the last search, no cheaper one")
+            return X_WG, target, grasp, tuple(tried), cost
+        return None, None, grasp, tuple(tried), None
 
     def _reachable(self, grasp: GraspResult, q: np.ndarray, X_now: RigidTransform,
-                   state: PickState) -> tuple[RigidTransform | None, str]:
-        """Returns (the cheapest candidate the arm reaches, "") or (None, why): candidates like a
-        failed grasp go last, those the design does not admit are left out."""
+                   state: PickState) -> tuple[RigidTransform | None, str, float | None]:
+        """Returns (the cheapest candidate the arm reaches, "", its cost) or (None, why, None):
+        candidates like a failed grasp go last, those the design does not admit are left out."""
         costs = np.asarray(grasp.candidate_costs, dtype=float).copy()
         if self.admit is not None:
             costs[~np.asarray(self.admit(grasp.candidate_X_WG), dtype=bool)] = np.inf
             if not np.isfinite(costs).any():
-                return None, f"the design admits none of the {len(costs)} collision-free grasps"
+                return None, f"the design admits none of the {len(costs)} collision-free grasps", None
         for index in range(len(costs)):
             X = RigidTransform(RotationMatrix(grasp.candidate_X_WG[index][:3, :3]), grasp.candidate_X_WG[index][:3, 3])
             if any(same_grasp(X, failed, p_GC=self.gripper.pad_center_G) for failed in state.failed_grasps):
@@ -419,8 +436,8 @@ class BinPicker:
             X = grasp.candidate_X_WG[index]
             X_WG = self._reach(RigidTransform(RotationMatrix(X[:3, :3]), X[:3, 3]), q, X_now)
             if X_WG is not None:
-                return X_WG, ""
-        return None, f"none of the {len(order)} cheapest grasps is reachable"
+                return X_WG, "", float(grasp.candidate_costs[index])
+        return None, f"none of the {len(order)} cheapest grasps is reachable", None
 
     def failed_grasp(self, state: PickState, X_WG: RigidTransform, p_WC: np.ndarray,
                      t: float, put_down: str = "") -> tuple[PickState, int, bool]:
@@ -453,7 +470,7 @@ class BinPicker:
         return state, attempts, gave_up
 
     def carried(self, state: PickState, X_WG: RigidTransform, p_WC: np.ndarray, t: float,
-                opening_at_grip: float, wsg_state: np.ndarray) -> None:
+                opening_at_grip: float, opening: float, held: bool) -> None:
         """Traces a carry's end: "carried" if the fingers still hold the object, else "arrived
         empty", with how far (mm) they closed beyond their opening at the grip over the lift, the
         hold and the carry (the measure the grip watch's tolerance is checked against).
@@ -464,12 +481,12 @@ class BinPicker:
             p_WC: Where its pads closed (the pads' centre).
             t: Now (s): the carry's end.
             opening_at_grip: The finger opening (m) when the close ended.
-            wsg_state: [opening, rate] of the gripper now.
+            opening: The finger opening (m) now.
+            held: Whether the fingers still hold the object.
         """
-        opening = float(wsg_state[0])
         at = tuple(np.round(np.asarray(p_WC, dtype=float), 3).tolist())
         note = f"the fingers closed {1000 * (opening_at_grip - opening):.1f} mm beyond the grip ({opening_at_grip:.4f} to {opening:.4f} m)"
-        self._record(t, 0, ((at, note),), "carried" if holds_object(wsg_state) else "arrived empty", state, X_WG)
+        self._record(t, 0, ((at, note),), "carried" if held else "arrived empty", state, X_WG)
 
     def _record(self, t: float, objects: int, tried: tuple, outcome: str, state: PickState,
                 X_WG: RigidTransform | None = None, cost: float | None = None) -> None:

@@ -98,7 +98,7 @@ def lifted(p: ArmPercepts) -> None:
 
 def release_object(p: ArmPercepts) -> None:
     controller = p.controller
-    controller.picker.record_carry(p.arm, p.memory, p.t, controller.senses.wsg(p.context, p.arm))
+    controller.picker.record_carry(p.arm, p.memory, p.t, p.opening_m, held=True)
     controller.placer.record_delivery(p.memory)
     p.plan = controller.placer.release(p.memory.plan.poses[-1], p.t)
     p.why = f"released over the destination (arrival error {p.arrival_error_m:.3f} m)"
@@ -108,7 +108,7 @@ def release_empty(p: ArmPercepts) -> None:
     """Opens where the carry ended; the object may have slipped into the destination bin on the way,
     so the bin's owner looks for it by its colour (a ``Delivery`` not held)."""
     X_drop = p.memory.plan.poses[-1]
-    p.controller.picker.record_carry(p.arm, p.memory, p.t, p.controller.senses.wsg(p.context, p.arm))
+    p.controller.picker.record_carry(p.arm, p.memory, p.t, p.opening_m, held=False)
     p.memory.delivery = Delivery(X_drop.translation(), p.memory.carried_colour, held=False)
     p.plan = p.controller.placer.release(X_drop, p.t)
     p.why = "arrived empty-handed: the object slipped out"

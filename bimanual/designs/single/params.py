@@ -67,7 +67,8 @@ class PickingParams:
     """The per-arm bin picking and releasing (``picking``, ``placing``)."""
 
     settle_s: float = 0.5  # s, wait at the start for the spawned objects to settle
-    bin: BinPickingParams = BinPickingParams(objects_per_search=3, reach_checks=8, prefer="middle")  # the shared skill's choice
+    bin: BinPickingParams = BinPickingParams(objects_per_search=3, reach_checks=8, prefer="middle",
+                                             max_cost=1.0)  # the shared skill's choice
     reach_rolls: tuple[float, ...] = (0.2, 0.4, 0.6)  # rad, rolls about the closing axis tried, each both ways
     slip_settle_s: float = 1.0  # s, the arm stands open this long after its object slipped out
     lift_z: float = 0.45  # m, height to which a grasped object is lifted straight up

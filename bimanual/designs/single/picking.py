@@ -246,12 +246,12 @@ class Picker:
             self._log.fail("grasp failed")  # the spot and count are in gave_up
         return attempts
 
-    def record_carry(self, arm: str, memory: SingleArmMemory, t: float, wsg_state: np.ndarray) -> None:
-        """Traces the end of the arm's carry with how far its fingers closed since the grip
-        (``BinPicker.carried``); nothing if no grip was watched."""
+    def record_carry(self, arm: str, memory: SingleArmMemory, t: float, opening: float, held: bool) -> None:
+        """Traces the end of the arm's carry (``BinPicker.carried``): the finger ``opening`` (m)
+        now and whether the fingers still hold the object; nothing if no grip was watched."""
         if memory.grip is not None and memory.grasp_X_WG is not None:
             self.skills[arm].carried(memory.picking, memory.grasp_X_WG, np.asarray(memory.grasp_at), t,
-                                     memory.grip.opening, wsg_state)
+                                     memory.grip.opening, opening, held)
 
     def start_grasp(self, memory: SingleArmMemory, search: GraspSearch, t: float) -> KeyframePlan:
         """Remembers the grasp chosen and returns the plan above, down to it, and closing."""
