@@ -5,7 +5,8 @@ the arm may take, splits them into objects, orders the objects by how free they 
 first, then the top of a pile first, then the design's own preference), and samples grasps on one
 object at a time, each checked against the whole cloud so it does not collide with the neighbours.
 Candidates like a grasp that already failed (the pads' centre and closing axis, however the design
-rolled or turned it) go last; the cheapest few are checked for reach
+rolled or turned it) go last; an object whose grasps all cost more than ``max_cost`` waits for the
+others (its grasps are taken on the last search only); the cheapest few are checked for reach
 (inverse kinematics of the grasp and its pre-grasp, or the design's own check). A search that
 finds nothing is counted and the next one waits ``search_pause_s`` (the objects settle, the cloud
 changes) with more candidates; after ``max_grasp_searches`` in a row the arm gives up on the

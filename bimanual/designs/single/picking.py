@@ -2,8 +2,9 @@
 
 The skill chooses: the arm's own objects (``Ownership``) in picking order (uncovered first, then,
 in a shared bin, the objects nearer its own base, then the top of a pile), grasps checked against
-the whole cloud, candidates like a failed grasp last, a pause between fruitless searches, and
-giving up on a spot after ``max_attempts`` failures. This module adds what is the single
+the whole cloud, candidates like a failed grasp last, objects with only costly grasps (``max_cost``:
+off their centre of mass, they turn in the pads and fall in the carry) after the others, a pause
+between fruitless searches, and giving up on a spot after ``max_attempts`` failures. This module adds what is the single
 controller's own: the reach check (the wrist turned to the middle of joint 7's range; rolls
 about the closing axis for an arm that reaches the spot but not the orientation; an arm whose
 carries swing around its base (``Layout.swings``) only takes grasps within ``max_reach`` that it
