@@ -4,7 +4,9 @@
 the arm may take, splits them into objects, orders the objects by how free they are (uncovered
 first, then the top of a pile first, then the design's own preference), and samples grasps on one
 object at a time, each checked against the whole cloud so it does not collide with the neighbours.
-Candidates like a grasp that already failed go last; the cheapest few are checked for reach
+Candidates like a grasp that already failed (the pads' centre and closing axis, however the design
+rolled or turned it) go last; an object whose grasps all cost more than ``max_cost`` waits for the
+others (its grasps are taken on the last search only); the cheapest few are checked for reach
 (inverse kinematics of the grasp and its pre-grasp, or the design's own check). A search that
 finds nothing is counted and the next one waits ``search_pause_s`` (the objects settle, the cloud
 changes) with more candidates; after ``max_grasp_searches`` in a row the arm gives up on the
@@ -66,6 +68,11 @@ class PickingParams:
             is unseen, so a grasp would close inside it.
         off_wall: How an object against a wall is dragged off it before it is given up for lack
             of finger room (None: never).
+        max_cost: A reachable grasp costing more than this (``grasping`` cost: off the centre of
+            mass, few points between the pads) is taken only on the last of ``max_grasp_searches``
+            searches, when no object tried has a cheaper one: before that the search goes on to
+            the next object, or counts as fruitless and the next one samples more candidates
+            (None: any cost is taken).
         grasp: The grasp sampler's settings.
     """
 
@@ -83,6 +90,7 @@ class PickingParams:
     creases: CreaseCut | None = None
     headroom: float = 0.1
     off_wall: OffWallParams | None = None
+    max_cost: float | None = None
     grasp: GraspParams = GraspParams()
 
 
@@ -148,7 +156,9 @@ class Decision:
             up: ``grasp_at`` holds its press point) or "gave up" (on the objects tried); for a grip
             that closed on nothing or slipped (``BinPicker.failed_grasp``), "grip failed", "put down"
             (a slipping object put down) or "spot given up" (``tried`` then holds the pads' centre and
-            the attempt near it).
+            the attempt near it); for an object carried to its destination (``BinPicker.carried``),
+            "carried" or "arrived empty" (``tried`` then holds the pads' centre at the grasp and how
+            far the fingers closed beyond their opening at the grip).
         grasp_at: The chosen grasp's position (m), or None.
         cost: The chosen grasp's cost, or None.
         searches: Fruitless searches in a row after this one.
@@ -200,10 +210,13 @@ def rolled(X_WG: RigidTransform, angle: float, p_GC: np.ndarray) -> RigidTransfo
     return X_WG @ X_GC @ RigidTransform(RotationMatrix.MakeXRotation(angle), np.zeros(3)) @ X_GC.inverse()
 
 
-def same_grasp(X_a: RigidTransform, X_b: RigidTransform, distance: float = 0.02, angle: float = 0.35) -> bool:
-    """True if two gripper poses grasp alike: within ``distance`` (m) of each other and their
-    closing axes G_x within ``angle`` (rad) of parallel (either way: the grip is symmetric)."""
-    if np.linalg.norm(X_a.translation() - X_b.translation()) > distance:
+def same_grasp(X_a: RigidTransform, X_b: RigidTransform, distance: float = 0.02, angle: float = 0.35,
+               p_GC: np.ndarray = np.zeros(3)) -> bool:
+    """True if two gripper poses grasp alike: their points p_GC (the pads' centre: a grasp rolled
+    about its closing axis or with its fingers swapped keeps it) within ``distance`` (m) of each
+    other and their closing axes G_x within ``angle`` (rad) of parallel (either way: the grip is
+    symmetric)."""
+    if np.linalg.norm(X_a.multiply(p_GC) - X_b.multiply(p_GC)) > distance:
         return False
     cosine = abs(float(X_a.rotation().matrix()[:, 0] @ X_b.rotation().matrix()[:, 0]))
     return cosine >= np.cos(angle)
@@ -324,10 +337,10 @@ class BinPicker:
             return PickChoice(None, None, None, why, True, 0, False, state)
         objects = free_first(segment(subset(cloud, mine), self.params.creases), self.params.cover_radius,
                              prefer or self.prefer_object) or [subset(cloud, mine)]
-        X_WG, target, grasp, tried = self._search(cloud, objects, q, X_now, state)
+        X_WG, target, grasp, tried, cost = self._search(cloud, objects, q, X_now, state)
         if X_WG is not None:
             state = dc.replace(state, searches=0)
-            self._record(t, len(objects), tried, "grasp", state, X_WG, grasp.cost)
+            self._record(t, len(objects), tried, "grasp", state, X_WG, cost)
             return PickChoice(X_WG, target, grasp, "", False, 0, False, state)
         why = tried[-1][1] if tried else "no object has enough points"
         state = dc.replace(state, searches=state.searches + 1, next_search_s=t + self.params.search_pause_s)
@@ -380,32 +393,43 @@ class BinPicker:
 
     def _search(self, cloud: PointCloud, objects: list[PointCloud], q: np.ndarray, X_now: RigidTransform,
                 state: PickState) -> tuple:
-        """Tries the objects in order; returns (X_WG, target, grasp, tried) for the first reachable
-        grasp, or (None, None, the last selection, tried)."""
-        params, tried, grasp = self.params, [], None
+        """Tries the objects in order; returns (X_WG, target, grasp, tried, cost) for the first
+        reachable grasp within ``max_cost`` (on the last search, the cheapest reachable one of any
+        cost if none is), or (None, None, the last selection, tried, None)."""
+        params, tried, grasp, costly = self.params, [], None, None
+        last = state.searches + 1 >= params.max_grasp_searches
         for target in objects[: params.objects_per_search]:
             approach_W = self.approach(target) if self.approach else (0.0, 0.0, -1.0)
             grasp = select_grasp(cloud, self._rng, params.num_candidates * (1 + state.searches),
                                  obstacles=self.obstacles, approach_W=approach_W, prefer=params.prefer,
                                  gripper=self.gripper, target=target, params=params.grasp)
-            X_WG, why = self._reachable(grasp, q, X_now, state) if grasp.found else (None, grasp.reason)
+            X_WG, why, cost = self._reachable(grasp, q, X_now, state) if grasp.found else (None, grasp.reason, None)
+            if X_WG is not None and params.max_cost is not None and cost > params.max_cost:
+                why = f"its cheapest reachable grasp costs {cost:.2f}, above {params.max_cost}"
+                if costly is None or cost < costly[-1]:
+                    costly = (X_WG, target, grasp, len(tried), cost)
+                X_WG = None
             tried.append((tuple(np.round(target.xyzs()[:, np.argmax(target.xyzs()[2])].astype(float), 3).tolist()), why or "grasp"))
             if X_WG is not None:
-                return X_WG, target, grasp, tuple(tried)
-        return None, None, grasp, tuple(tried)
+                return X_WG, target, grasp, tuple(tried), cost
+        if costly is not None and last:
+            X_WG, target, grasp, k, cost = costly
+            tried[k] = (tried[k][0], f"{tried[k][1]}; taken: the last search, no cheaper one")
+            return X_WG, target, grasp, tuple(tried), cost
+        return None, None, grasp, tuple(tried), None
 
     def _reachable(self, grasp: GraspResult, q: np.ndarray, X_now: RigidTransform,
-                   state: PickState) -> tuple[RigidTransform | None, str]:
-        """Returns (the cheapest candidate the arm reaches, "") or (None, why): candidates like a
-        failed grasp go last, those the design does not admit are left out."""
+                   state: PickState) -> tuple[RigidTransform | None, str, float | None]:
+        """Returns (the cheapest candidate the arm reaches, "", its cost) or (None, why, None):
+        candidates like a failed grasp go last, those the design does not admit are left out."""
         costs = np.asarray(grasp.candidate_costs, dtype=float).copy()
         if self.admit is not None:
             costs[~np.asarray(self.admit(grasp.candidate_X_WG), dtype=bool)] = np.inf
             if not np.isfinite(costs).any():
-                return None, f"the design admits none of the {len(costs)} collision-free grasps"
+                return None, f"the design admits none of the {len(costs)} collision-free grasps", None
         for index in range(len(costs)):
             X = RigidTransform(RotationMatrix(grasp.candidate_X_WG[index][:3, :3]), grasp.candidate_X_WG[index][:3, 3])
-            if any(same_grasp(X, failed) for failed in state.failed_grasps):
+            if any(same_grasp(X, failed, p_GC=self.gripper.pad_center_G) for failed in state.failed_grasps):
                 costs[index] += 1e6
         order = np.argsort(costs, kind="stable")[: self.params.reach_checks]
         order = order[np.isfinite(costs[order])]
@@ -413,8 +437,8 @@ class BinPicker:
             X = grasp.candidate_X_WG[index]
             X_WG = self._reach(RigidTransform(RotationMatrix(X[:3, :3]), X[:3, 3]), q, X_now)
             if X_WG is not None:
-                return X_WG, ""
-        return None, f"none of the {len(order)} cheapest grasps is reachable"
+                return X_WG, "", float(grasp.candidate_costs[index])
+        return None, f"none of the {len(order)} cheapest grasps is reachable", None
 
     def failed_grasp(self, state: PickState, X_WG: RigidTransform, p_WC: np.ndarray,
                      t: float, put_down: str = "") -> tuple[PickState, int, bool]:
@@ -445,6 +469,25 @@ class BinPicker:
         outcome = "spot given up" if gave_up else "put down" if put_down else "grip failed"
         self._record(t, 0, ((at, note),), outcome, state, X_WG)
         return state, attempts, gave_up
+
+    def carried(self, state: PickState, X_WG: RigidTransform, p_WC: np.ndarray, t: float,
+                opening_at_grip: float, opening: float, held: bool) -> None:
+        """Traces a carry's end: "carried" if the fingers still hold the object, else "arrived
+        empty", with how far (mm) they closed beyond their opening at the grip over the lift, the
+        hold and the carry (the measure the grip watch's tolerance is checked against).
+
+        Args:
+            state: The picking state.
+            X_WG: The grasp of the object carried.
+            p_WC: Where its pads closed (the pads' centre).
+            t: Now (s): the carry's end.
+            opening_at_grip: The finger opening (m) when the close ended.
+            opening: The finger opening (m) now.
+            held: Whether the fingers still hold the object.
+        """
+        at = tuple(np.round(np.asarray(p_WC, dtype=float), 3).tolist())
+        note = f"the fingers closed {1000 * (opening_at_grip - opening):.1f} mm beyond the grip ({opening_at_grip:.4f} to {opening:.4f} m)"
+        self._record(t, 0, ((at, note),), "carried" if held else "arrived empty", state, X_WG)
 
     def _record(self, t: float, objects: int, tried: tuple, outcome: str, state: PickState,
                 X_WG: RigidTransform | None = None, cost: float | None = None) -> None:
