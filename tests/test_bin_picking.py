@@ -181,7 +181,7 @@ def test_a_slipping_grip_is_told_and_a_put_down_counts_as_a_failed_grasp():
     assert decision["outcome"] == "put down" and decision["tried"][0][1] == "attempt 1 near this spot; put down: it slips"
 
 
-def test_a_carry_s_end_is_traced_with_how_far_the_fingers_closed_since_the_grip():
+def test_the_trace_records_a_carry_s_end_with_how_far_the_fingers_closed_since_the_grip():
     p, spot = picker(), np.array([0.5, 0.1, 0.06])
     p.carried(PickState(), RigidTransform(spot), spot, 20.0, 0.0600, 0.0588, held=True)
     p.carried(PickState(), RigidTransform(spot), spot, 30.0, 0.0600, 0.001, held=False)

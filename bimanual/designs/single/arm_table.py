@@ -7,7 +7,7 @@ in the lift, is retried from a fresh look (``recover``); a search that finds no 
 after a pause, up to ``max_grasp_searches`` in a row; then an object against a wall may be dragged
 off it (``recover``) and looked at again. The grip is watched in the lift and at the hold pose
 (``grip_watch``): a slipping object is put down where it was grasped (``recover``) and counted as a
-failed grasp, not carried on. A carry's end is traced with how far the fingers closed since the grip.
+failed grasp, not carried on. The decision trace records each carry's end with how far the fingers closed since the grip.
 """
 
 from __future__ import annotations
