@@ -7,7 +7,9 @@ failed plans included), how often a goal was moved, which attempt gave each path
 with more room, the arms taking turns), the solves per path, the validated and the executed minimum
 distances, the largest tracking error and whether every executed swap kept its bound (``designs/single_joint/executed``;
 how many tracked worse than the allowance the bound subtracts), the least distance a path was accepted at,
-the swaps taken though SNOPT did not report them solved, and the held objects' boxes (longest side).
+the swaps taken though SNOPT did not report them solved, the held objects' boxes (longest side), and
+the pick check (``designs/single_joint/pick_check``: picks checked, how each started, the waits);
+then one row per seed.
 
     .venv/bin/python benchmarks/single_joint.py DIR [DIR ...] [--json benchmarks/results/single_joint.json]
 """
@@ -61,7 +63,24 @@ def joint_space_summary(trials: list[dict]) -> dict:
                                    default=None),
         "smallest_margin_over_bound_m": min((round(e["min_distance_m"] - e["bound_m"], 4) for e in executed),
                                             default=None),
+        "picks": pick_summary([c for t in trials for c in t["details"]["joint_space"].get("pick_checks", [])]),
     }
+
+
+def pick_summary(checks: list[dict]) -> dict:
+    """Returns the pick check's summary: picks checked, how they started ("cleared", "joint path",
+    "unchecked"), how many waited and how long, and the CPU time of the picks planned in joint space."""
+    waits = [c["waited_s"] for c in checks if c["waited_s"] > 0.0]
+    return {"checked": len(checks), "outcomes": dict(sorted(Counter(c["outcome"] for c in checks).items())),
+            "waited": len(waits), "wait_s": _percentiles(waits),
+            "joint_pick_cpu_s": _percentiles([c["joint_pick_cpu_s"] for c in checks if "joint_pick_cpu_s" in c])}
+
+
+def seed_rows(trials: list[dict]) -> list[dict]:
+    """Returns one row per trial: seed, outcome, arm contacts, least arm distance, makespan."""
+    return [{"seed": t["seed"], "success": t["success"], "failure": t["failure"], "arm_contacts": t["arm_contacts"],
+             "min_arm_distance_m": t["min_arm_distance_m"], "makespan_s": t["makespan_s"]}
+            for t in sorted(trials, key=lambda t: t["seed"])]
 
 
 def _turns(plan: dict) -> bool:
@@ -91,6 +110,7 @@ def cell_summary(trials: list[dict]) -> dict:
     }
     if all("joint_space" in t["details"] for t in trials):
         summary["joint_space"] = joint_space_summary(trials)
+    summary["per_seed"] = seed_rows(trials)
     return summary
 
 

@@ -9,7 +9,7 @@ import pytest
 from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantValueSource, ConstantVectorSource
-from pydrake.math import BsplineBasis
+from pydrake.math import BsplineBasis, RigidTransform
 from pydrake.trajectories import BsplineTrajectory
 
 from bimanual.designs.registry import get_design
@@ -248,3 +248,72 @@ def test_a_return_s_goal_is_sought_from_where_its_carry_left_and_a_park_s_from_h
     np.testing.assert_array_equal(scheduler._goal_seed("left", {"left": Mode.RETURN}, memories, dropped), lifted["left"])
     np.testing.assert_array_equal(scheduler._goal_seed("right", {"left": Mode.RETURN}, memories, {"right": np.ones(7)}),
                                   np.zeros(7))  # the done arm parks: home
+
+
+def test_a_pick_that_would_drive_an_arm_into_the_other_is_not_admitted(scenario, model):
+    """The pick check predicts the joints along a gripper plan and measures them against the other
+    arm: the right gripper led onto the left arm's elbow comes into it; led outward it keeps its room."""
+    from bimanual.designs.single_joint.params import PickCheckParams
+    from bimanual.designs.single_joint.pick_check import admits, least_distance, predicted_joints
+
+    station = make_station(scenario)
+    plant = station_plant(station)
+    q = {arm: plant.GetDefaultPositions(plant.GetModelInstanceByName(scenario.arms[arm].iiwa)) for arm in scenario.arms}
+    right = arm_controller_plant(station, scenario, "right")
+    X_right = ArmKinematics(right)(q["right"])
+    params = PickCheckParams()
+    start = least_distance(model, "right", [q["right"]], "left", [q["left"]], {})
+    assert start > 0.1
+
+    def least_along(p_WG):
+        X_to = RigidTransform(X_right.rotation(), p_WG)
+        plan = plan_moves(X_right, WSG_OPEN, 0.0, [Move("above", X_to, WSG_OPEN)])
+        joints = predicted_joints(right, plan, q["right"], 0.0, params.step_s, q["right"])
+        assert len(joints) > 2 and np.abs(joints[-1] - q["right"]).max() > 0.05
+        return least_distance(model, "right", joints, "left", [q["left"]], {})
+
+    into = least_along(model.body_origins(model.full_q(q))["left"][4])  # iiwa_link_4's origin, at the elbow
+    outward = least_along(X_right.translation() + [0.05, -0.15, -0.05])
+    assert into < 0.0 and not admits(into, start, params)
+    assert outward > params.clearance_m and admits(outward, start, params)
+    assert model.held == {}  # the check leaves the model's held objects as they were
+
+
+def test_a_pick_that_starts_close_may_not_come_closer_than_its_slack():
+    from bimanual.designs.single_joint.params import PickCheckParams
+    from bimanual.designs.single_joint.pick_check import admits
+
+    params = PickCheckParams(clearance_m=0.015, start_slack_m=0.003)
+    assert admits(0.015, 0.2, params) and not admits(0.0149, 0.2, params)
+    assert admits(0.0071, 0.01, params) and not admits(0.0069, 0.01, params)
+    with pytest.raises(ValueError, match="step_s must be > 0"):
+        PickCheckParams(step_s=0.0)
+
+
+def test_a_pick_planned_in_joint_space_reaches_above_the_grasp_and_descends_onto_it(scenario, model):
+    """``plan_joint_pick``: one joint path from the joints now, through the pose above the grasp, down
+    to the grasp, the fingers closing at the end; the other arm's distance kept along it."""
+    from bimanual.designs.single.picking import grasp_plan
+    from bimanual.designs.single_joint.params import JOINT_PLANNING
+    from bimanual.designs.single_joint.pick_check import plan_joint_pick
+
+    station = make_station(scenario)
+    plant = station_plant(station)
+    q = {arm: plant.GetDefaultPositions(plant.GetModelInstanceByName(scenario.arms[arm].iiwa)) for arm in scenario.arms}
+    right = arm_controller_plant(station, scenario, "right")
+    forward = ArmKinematics(right)
+    X_now = forward(q["right"])
+    X_WG = RigidTransform(X_now.rotation(), X_now.translation() + [0.1, -0.05, -0.3])
+    pick = grasp_plan(X_now, X_WG, 1.0, SingleParams())
+    plan, why = plan_joint_pick(model, JOINT_PLANNING, right, forward, "right", q, pick, 1.0,
+                                SingleJointParams().pick_check.descent_step_s, 0.005, q["right"])
+    assert plan is not None, why
+    assert plan.labels == ["start", "above", "pre_grasp", "grasp", "close"]
+    np.testing.assert_allclose(plan.q_at(1.0), q["right"], atol=1e-9)
+    for label in ("above", "grasp"):
+        X = plan.pose_at(plan.time(label))
+        assert np.linalg.norm(X.translation() - pick.pose(label).translation()) < 5e-3, label
+    assert plan.opening_at(plan.end_time) == WSG_CLOSED and plan.opening_at(plan.time("grasp")) == WSG_OPEN
+    distances = [model.arm_distance(model.full_q({**q, "right": plan.q_at(t)}))
+                 for t in np.linspace(1.0, plan.end_time, 40)]
+    assert min(distances) >= JOINT_PLANNING.margin_m - JOINT_PLANNING.tolerance_m

@@ -32,7 +32,7 @@ import time
 
 import numpy as np
 from pydrake.geometry import Box, Sphere
-from pydrake.math import BsplineBasis, RigidTransform
+from pydrake.math import BsplineBasis, RigidTransform, RotationMatrix
 from pydrake.multibody.inverse_kinematics import (
     AngleBetweenVectorsConstraint,
     InverseKinematics,
@@ -263,6 +263,7 @@ class BimanualModel:
         self._arm_bodies = {arm: [self.plant.get_body(b) for name in (scenario.arms[arm].iiwa, scenario.arms[arm].wsg)
                                   for b in self.plant.GetBodyIndices(self.plant.GetModelInstanceByName(name))]
                             for arm in self.arms}
+        self._arm_of = {body.index(): arm for arm, bodies in self._arm_bodies.items() for body in bodies}
         self.held: dict[str, HeldObject] = {}
         self.plant.Finalize()
         self.diagram = builder.Build()
@@ -350,6 +351,18 @@ class BimanualModel:
                 nearest = pair.distance
         return float(nearest)
 
+    def arm_distance(self, q: np.ndarray, up_to: float = 0.3) -> float:
+        """Returns the smallest signed distance between the two arms at ``q`` (m): their iiwa links,
+        grippers and held objects, one arm's against the other's (the scene left out), capped at ``up_to``."""
+        self.checker.UpdateContextPositions(self._distance_context, q)
+        query = self._distance_context.GetQueryObject()
+        nearest = up_to
+        for pair in query.ComputeSignedDistancePairwiseClosestPoints(up_to):
+            a, b = (self._arm_of.get(self._body(query, g)) for g in (pair.id_A, pair.id_B))
+            if pair.distance < nearest and a is not None and b is not None and a != b:
+                nearest = pair.distance
+        return float(nearest)
+
     def _checked(self, query, id_A, id_B) -> bool:
         """True if the full checker checks the pair of geometries (a robot's, and not filtered)."""
         a, b = self._body(query, id_A), self._body(query, id_B)
@@ -421,6 +434,34 @@ def goal_configuration(model: BimanualModel, goals: dict[str, GoalRegion], q_see
             q = result.GetSolution(ik.q())
             known = any(np.abs(q - q_avoid).max() <= avoid_rad for q_avoid in avoid)
             if not known and model.distance(q) >= params.margin_m - params.tolerance_m:
+                return q
+    return None
+
+
+def arm_pose_joints(model: BimanualModel, arm: str, X_WGm: RigidTransform, q_seed: np.ndarray,
+                    params: JointSpaceParams, guesses: tuple[np.ndarray, ...] = (),
+                    tolerance: tuple[float, float] = (1e-3, 0.01)) -> np.ndarray | None:
+    """Returns every plant position with ``arm``'s gripper body at ``X_WGm`` (within ``tolerance``:
+    m, rad), every other position held at ``q_seed`` and all bodies ``margin_m`` apart; None when
+    no start (``q_seed``, then ``guesses``: the arm's 7 joints) finds one.
+    """
+    plant, frame = model.plant, model.grippers[arm].body_frame()
+    held = np.ones(plant.num_positions(), dtype=bool)
+    held[model.arm_indices(arm)] = False
+    p_WG = X_WGm.translation()
+    for guess in (q_seed, *(model.full_q({arm: q}, q_seed) for q in guesses)):
+        ik = InverseKinematics(plant, with_joint_limits=True)
+        ik.AddPositionConstraint(frame, np.zeros(3), plant.world_frame(), p_WG - tolerance[0], p_WG + tolerance[0])
+        ik.AddOrientationConstraint(frame, RotationMatrix(), plant.world_frame(), X_WGm.rotation(), tolerance[1])
+        prog = ik.get_mutable_prog()
+        prog.AddBoundingBoxConstraint(q_seed[held], q_seed[held], ik.q()[held])
+        prog.AddConstraint(model.distance_constraint(params), ik.q())
+        prog.AddQuadraticErrorCost(np.eye(q_seed.size), q_seed, ik.q())
+        prog.SetInitialGuess(ik.q(), guess)
+        result = Solve(prog)
+        if result.is_success():
+            q = result.GetSolution(ik.q())
+            if model.distance(q) >= params.margin_m - params.tolerance_m:
                 return q
     return None
 

@@ -238,7 +238,7 @@ class JointScheduler:
     def step(self, context: Context, memories: dict[str, SingleArmMemory], t: float) -> None:
         """Takes the first joint move that applies (see the module docstring)."""
         view = self.view(context, memories, t)
-        if PARK.guard(view) and self._park(context, memories, t):
+        if PARK.guard(view) and self.park(context, memories, t):
             return
         taken, tried_first = SCHEDULE_TABLES[self.params.schedule]
         fallback = first_move(taken, view)
@@ -257,7 +257,7 @@ class JointScheduler:
             return
         self._start(memories, t, kind, moves, planned, d, self._check(context, planned, t), rejected)
 
-    def _park(self, context: Context, memories: dict[str, SingleArmMemory], t: float) -> bool:
+    def park(self, context: Context, memories: dict[str, SingleArmMemory], t: float) -> bool:
         """Sends the done arms to their park poses while the others hold still; True if it started."""
         planned = self.plan_move(context, memories, t, {}, self.params.planning.d)
         if planned is None:

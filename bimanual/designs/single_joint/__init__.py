@@ -6,5 +6,7 @@ for both arms' 14 joints together with ``bimanual.planning.joint_space`` (whole 
 and held objects kept ``margin_m`` apart) and executed as a joint trajectory: ``command`` passes
 the planned joints straight to the arms' drivers while a swap runs, differential IK's otherwise.
 ``plans`` turns a planned path into each arm's plan, ``scheduler`` plans the moves, ``executed``
-checks every executed swap against its plan, ``controller`` holds the LeafSystem and ``build``.
+checks every executed swap against its plan, ``pick_check`` holds each pick (differential IK)
+against the other arm: it waits while that arm moves, or is planned in joint space when it
+stands; ``controller`` holds the LeafSystem and ``build``.
 """

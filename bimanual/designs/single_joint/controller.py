@@ -21,7 +21,7 @@ from bimanual.designs.base import ControllerStats
 from bimanual.designs.single.controller import (SingleController, SingleControllers, add_arm_wiring,
                                                 connect_controller)
 from bimanual.designs.single.layout import Layout, layout_for
-from bimanual.designs.single.modes import SingleArmMemory
+from bimanual.designs.single.modes import Mode, SingleArmMemory
 from bimanual.designs.single_joint.command import JointCommandSelector
 from bimanual.designs.single_joint.executed import ExecutedCheck
 from bimanual.designs.single_joint.holding import JointPicker
@@ -66,7 +66,9 @@ class SingleJointController(SingleController):
         self.joint_params = params
         self.executed = ExecutedCheck(params.settle_s, params.tracking_allowance_m, params.executed_floor_m)
         self.picker = JointPicker(layout, params.single, self.senses, self.ownership, rng, self.log,
-                                  padding_m=params.held_padding_m, fallback_radius_m=params.held_radius_m)
+                                  padding_m=params.held_padding_m, fallback_radius_m=params.held_radius_m,
+                                  model=model, check=params.pick_check, planning=params.joint,
+                                  floor_m=params.start_floor_m)
         self.placer = JointPlacer(layout, params.single, self.senses, self.ownership)
         self.scheduler = JointSpaceScheduler(layout, params, self.senses, self.placer, self.log, self.enter, model,
                                              self.picker.held_object, self.executed,
@@ -103,6 +105,16 @@ class SingleJointController(SingleController):
         self.executed.sample(context.get_time(), {arm: self.senses.q(context, arm) for arm in self.arms},
                              {arm: memory.plan for arm, memory in memories.items()})
         super().step(context, memories)
+        self.park_in_the_way(context, memories)
+
+    def park_in_the_way(self, context: Context, memories: dict[str, SingleArmMemory]) -> None:
+        """Parks the done arms a waiting pick asked for (``JointPicker.park_requests``) once they
+        stand still: the joint transitions wait for every arm, and a choosing arm does not wait."""
+        t = context.get_time()
+        asked = {arm for arm in self.picker.park_requests if memories[arm].mode is Mode.DONE and memories[arm].plan_done(t)}
+        if asked and all(memory.plan_done(t) for memory in memories.values()):
+            self.picker.park_requests.clear()
+            self.scheduler.park(context, memories, t)
 
 
 class SingleJointControllers(SingleControllers):
@@ -138,6 +150,7 @@ def joint_space_notes(controller: SingleJointController) -> dict:
         "max_tracking_error_m": max((max(e["tracking_error_m"].values(), default=0.0) for e in executed), default=None),
         "executed_ok": all(e["ok"] for e in executed),
         "executed_checked": len(executed),
+        "pick_checks": controller.picker.pick_checks,
     }
 
 

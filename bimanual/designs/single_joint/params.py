@@ -18,6 +18,39 @@ fewer pairs per evaluation, so a SNOPT solve costs less (``benchmarks/joint_plan
 
 
 @dc.dataclass(frozen=True)
+class PickCheckParams:
+    """Settings of the pick check.
+
+    Attributes:
+        clearance_m: The least whole-arm distance a pick may come to the other arm (m).
+        start_slack_m: A pick that starts closer than ``clearance_m`` may come this much closer than
+            its start (the arms stand still at the start, so a posture that close is a swap's end) (m).
+        floor_m: The least distance any pick is admitted at, however close it starts (m).
+        step_s: The time between two predicted postures along a plan (s).
+        descent_step_s: The time between two control points of a joint pick's descent (s): the
+            B-spline through them lags them by about this much, so the fingers close at the grasp.
+        recheck_s: How often a waiting pick is checked again (s).
+        max_wait_s: The longest a pick waits; then it starts whatever the check says (s).
+    """
+
+    clearance_m: float = 0.015
+    start_slack_m: float = 0.003
+    floor_m: float = 0.005
+    step_s: float = 0.2
+    descent_step_s: float = 0.04
+    recheck_s: float = 0.2
+    max_wait_s: float = 8.0
+
+    def __post_init__(self) -> None:
+        for name in ("clearance_m", "start_slack_m", "floor_m", "max_wait_s"):
+            if getattr(self, name) < 0.0:
+                raise ValueError(f"PickCheckParams: {name} must be >= 0, got {getattr(self, name)}")
+        for name in ("step_s", "descent_step_s", "recheck_s"):
+            if getattr(self, name) <= 0.0:
+                raise ValueError(f"PickCheckParams: {name} must be > 0, got {getattr(self, name)}")
+
+
+@dc.dataclass(frozen=True)
 class SingleJointParams:
     """Settings of the ``single_joint`` design.
 
@@ -35,6 +68,7 @@ class SingleJointParams:
         executed_floor_m: The least executed distance the check accepts of any swap (m).
         start_floor_m: The least distance a path is accepted at when its start is inside the
             margin (``scheduler.start_margin``) (m).
+        pick_check: The whole-arm check of each pick against the other arm (``pick_check``).
     """
 
     single: SingleParams = SingleParams(schedule="together")
@@ -46,6 +80,7 @@ class SingleJointParams:
     tracking_allowance_m: float = 0.01
     executed_floor_m: float = 0.002
     start_floor_m: float = 0.005
+    pick_check: PickCheckParams = PickCheckParams()
 
     def __post_init__(self) -> None:
         if self.single.schedule != "together":
