@@ -75,8 +75,22 @@ def test_a_put_down_then_a_carry_drop_counts_one_drop(spawn):
     start = spawn.object_poses[a].translation()
     up = _centre(spawn, "bin_source", 0.3)
     floor = np.array([0.0, 0.9, 0.05])
-    log = scripted_log(spawn, {a: [(start, True), (up, True), (start, False), (start, False),
+    put_down = [(start, False)] * 20  # the arm opens, backs off and looks again: a second or more
+    log = scripted_log(spawn, {a: [(start, True), (up, True), *put_down,
                                    (start, True), (up, True), (floor + [0, 0, 0.4], False), (floor, False)]})
     moved = transfers(spawn, log)
     assert moved.carried == 2
     assert [(drop.phase, drop.arm) for drop in moved.drops] == [("carry", "left")]
+
+
+def test_a_grip_that_chatters_at_the_bin_top_is_one_carry_and_no_drop(spawn):
+    """Contact lost for one sample above the source bin and back is the same hold."""
+    a = next(iter(spawn.object_poses))
+    start = spawn.object_poses[a].translation()
+    up = _centre(spawn, "bin_source", 0.3)
+    over_destination = _centre(spawn, "bin_destination", 0.3)
+    chatter = [(up, True), (up, False)] * 3
+    log = scripted_log(spawn, {a: [(start, True), *chatter, (up, True), (over_destination, True),
+                                   (_centre(spawn, "bin_destination"), False)]})
+    moved = transfers(spawn, log)
+    assert moved.carried == 1 and moved.drops == ()

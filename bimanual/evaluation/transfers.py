@@ -5,8 +5,11 @@ region's top face). It ends when no gripper touches the object any more: a deliv
 is then over the footprint of a bin, a drop otherwise. A drop's phase is ``carry`` (let go between
 bins), ``release`` (let go over a bin but it is outside every bin when a gripper next takes it, or at
 the end: it bounced out) or ``lift`` (the same, over the bin it came from; an object put back down
-in its bin and carried again is judged by the next carry, not twice). An object that ends outside every bin without ever being
-carried was ``pushed``. Only the monitor's log is read: the controllers' view plays no part.
+in its bin and carried again is judged by the next carry, not twice). An object that ends outside
+every bin without ever being carried was ``pushed``. Contact that breaks for less than
+``FLICKER_S`` and comes back is one hold, not a let-go and a new carry: a grip whose pads chatter
+at a bin's edge loses contact for a sample or two. Only the monitor's log is read: the
+controllers' view plays no part.
 """
 
 from __future__ import annotations
@@ -16,6 +19,8 @@ import dataclasses as dc
 import numpy as np
 
 from bimanual.evaluation.monitors import TrialLog
+
+FLICKER_S = 0.2  # s: a break in a gripper's contact shorter than this, contact coming back, is no let-go
 
 
 @dc.dataclass(frozen=True)
@@ -84,6 +89,25 @@ def _settled(positions: np.ndarray, held: np.ndarray, k: int) -> np.ndarray:
     return positions[k + touched[0]] if len(touched) else positions[-1]
 
 
+def _bridged(touching: np.ndarray, times: np.ndarray, gap_s: float) -> np.ndarray:
+    """Returns ``touching`` with every break shorter than ``gap_s`` between two touches filled in.
+
+    Args:
+        touching: Whether any gripper touches the object, per sample (N,).
+        times: The samples' times (s) (N,).
+        gap_s: The longest break (s) that is filled.
+
+    Returns:
+        The filled (N,) boolean array.
+    """
+    filled = touching.copy()
+    on = np.flatnonzero(touching)
+    for before, after in zip(on[:-1], on[1:]):
+        if after > before + 1 and times[after] - times[before] < gap_s:
+            filled[before + 1:after] = True
+    return filled
+
+
 def transfers(spawn, log: TrialLog) -> Transfers:
     """Finds the carries and drops of a trial in its monitor log.
 
@@ -101,10 +125,13 @@ def transfers(spawn, log: TrialLog) -> Transfers:
         if name not in spawn.sources:
             continue
         carrying, source, arm, ever = False, spawn.sources[name], "", False
+        touching = held[:, i].any(axis=1) if len(held) else np.zeros(len(log.times), dtype=bool)
+        holding = _bridged(touching, np.asarray(log.times), FLICKER_S)
         for k in range(len(log.times)):
-            p, holders = positions[k, i], held[k, i] if len(held) else np.zeros(len(log.arms), dtype=bool)
-            if holders.any():
-                arm = log.arms[int(np.flatnonzero(holders)[0])]
+            p = positions[k, i]
+            if holding[k]:
+                if touching[k]:
+                    arm = log.arms[int(np.flatnonzero(held[k, i])[0])]
                 if not carrying and _above(spawn, source, p):
                     carrying, ever, carried = True, True, carried + 1
                 continue
