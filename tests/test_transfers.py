@@ -94,3 +94,18 @@ def test_a_grip_that_chatters_at_the_bin_top_is_one_carry_and_no_drop(spawn):
                                    (_centre(spawn, "bin_destination"), False)]})
     moved = transfers(spawn, log)
     assert moved.carried == 1 and moved.drops == ()
+
+
+def test_an_object_pushed_out_of_a_bin_after_its_carry_is_a_pushed_drop(spawn):
+    """Delivered, then knocked out of the destination by a later grip: one drop, ``pushed``."""
+    a = next(iter(spawn.object_poses))
+    start = spawn.object_poses[a].translation()
+    up = _centre(spawn, "bin_source", 0.3)
+    over_destination = _centre(spawn, "bin_destination", 0.3)
+    landed = _centre(spawn, "bin_destination")
+    floor = np.array([0.0, 0.9, 0.05])
+    log = scripted_log(spawn, {a: [(start, True), (up, True), (over_destination, True), *[(landed, False)] * 10,
+                                   (landed, True), (landed, False), (floor, False)]})
+    moved = transfers(spawn, log)
+    assert moved.carried == 1
+    assert [(drop.object_name, drop.phase) for drop in moved.drops] == [(a, "pushed")]

@@ -6,7 +6,8 @@ is then over the footprint of a bin, a drop otherwise. A drop's phase is ``carry
 bins), ``release`` (let go over a bin but it is outside every bin when a gripper next takes it, or at
 the end: it bounced out) or ``lift`` (the same, over the bin it came from; an object put back down
 in its bin and carried again is judged by the next carry, not twice). An object that ends outside
-every bin without ever being carried was ``pushed``. Contact that breaks for less than
+every bin with no drop counted for its last carry (never carried, or pushed out after it landed in
+a bin) was ``pushed``. Contact that breaks for less than
 ``FLICKER_S`` and comes back is one hold, not a let-go and a new carry: a grip whose pads chatter
 at a bin's edge loses contact for a sample or two. Only the monitor's log is read: the
 controllers' view plays no part.
@@ -124,7 +125,7 @@ def transfers(spawn, log: TrialLog) -> Transfers:
     for i, name in enumerate(log.objects):
         if name not in spawn.sources:
             continue
-        carrying, source, arm, ever = False, spawn.sources[name], "", False
+        carrying, source, arm, since = False, spawn.sources[name], "", len(drops)
         touching = held[:, i].any(axis=1) if len(held) else np.zeros(len(log.times), dtype=bool)
         holding = _bridged(touching, np.asarray(log.times), FLICKER_S)
         for k in range(len(log.times)):
@@ -133,7 +134,7 @@ def transfers(spawn, log: TrialLog) -> Transfers:
                 if touching[k]:
                     arm = log.arms[int(np.flatnonzero(held[k, i])[0])]
                 if not carrying and _above(spawn, source, p):
-                    carrying, ever, carried = True, True, carried + 1
+                    carrying, since, carried = True, len(drops), carried + 1
                 continue
             if carrying:
                 carrying = False
@@ -143,6 +144,7 @@ def transfers(spawn, log: TrialLog) -> Transfers:
                 elif not any(spawn.inside(r, _settled(positions[:, i], held[:, i] if len(held) else held, k))[0] for r in bins):
                     drops.append(Drop(name, "lift" if source in over else "release", log.times[k], arm))
                 source = over[0] if over else source
-        if not ever and len(positions) and not any(spawn.inside(r, positions[-1, i])[0] for r in bins):
+        lost = len(drops) > since  # its last carry (if any) already counted a drop
+        if not carrying and not lost and len(positions) and not any(spawn.inside(r, positions[-1, i])[0] for r in bins):
             drops.append(Drop(name, "pushed", log.times[-1], ""))
     return Transfers(carried, tuple(sorted(drops, key=lambda d: d.t)))
