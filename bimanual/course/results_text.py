@@ -26,7 +26,7 @@ RESULTS_DIR = Path(__file__).resolve().parents[2] / "benchmarks" / "results"
 
 # The README's headline table: (result file, what it measures). Seeds are read from the file.
 HEADLINES: tuple[tuple[str, str], ...] = (
-    ("geofenced_shared_bin_off_fence", "two arms, one fence, one shared bin"),
+    ("geofenced_shared_bin_integrated", "two arms, one fence, one shared bin"),
     ("signaling_handover", "mid-air hand-over (Eq. 1, Algorithm 1)"),
     ("signaling_handover_heldout", "hand-over on fresh seeds"),
     ("single_crossing", "arms swap bins on jointly planned paths"),
