@@ -13,14 +13,14 @@ from pydrake.math import RigidTransform, RotationMatrix
 
 from bimanual.designs.geofenced.controller import own_side
 from bimanual.designs.geofenced.modes import TABLE, GeofencedMemory, Mode, Percepts
-from bimanual.designs.geofenced.off_fence import POSE_LABELS, off_fence_params
+from bimanual.designs.geofenced.off_fence import off_fence_params
 from bimanual.designs.geofenced.params import GeofenceParams
 from bimanual.designs.geofenced.workspace import fence_admits, fence_lean
 from bimanual.evaluation.runner import build_trial
 from bimanual.skills.bin_picking import PickChoice, PickState
 from bimanual.skills.controller import Stopwatch
 from bimanual.skills.grasping import NO_ROOM, wsg_gripper_model
-from bimanual.skills.off_wall import OffWallParams, off_wall_move
+from bimanual.skills.off_wall import DRAG_POSES, OffWallParams, off_wall_move
 from bimanual.skills.state_machine import fire, step
 from tests.test_geofence_walls import FLOOR_Z, SUGAR_FLAT, box_cloud
 
@@ -70,7 +70,7 @@ def test_a_box_lying_along_the_fence_is_dragged_into_the_arm_s_half_with_link_6_
     X = np.array([X_WG.GetAsMatrix4() for X_WG in move.poses])
     assert fence_admits(X, left.fence_model, virtual_wall_of(left), left.params.picking.grasp).all()
     tip = float(wsg_gripper_model(0.0).boxes_G[1:, 1, 1].max())
-    touch = move.poses[POSE_LABELS.index("touch")]
+    touch = move.poses[DRAG_POSES.index("touch")]
     np.testing.assert_allclose(touch.multiply([0.0, tip, 0.0]), move.p_WPress, atol=1e-9)  # fingertips on the top
     lean = np.arccos(min(1.0, -float(touch.rotation().matrix()[2, 1])))
     assert 0.0 < lean <= fence_lean(left.fence_model) + 1e-9

@@ -14,13 +14,14 @@ along the drag tips over instead of sliding (a box standing on its end), and is 
 from __future__ import annotations
 
 import dataclasses as dc
-from typing import Sequence
+from typing import Callable, Sequence
 
 import numpy as np
 from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.perception import PointCloud
 
 from bimanual.skills.grasping import GripperModel, wsg_gripper_model
+from bimanual.skills.motion import check_reachable
 from bimanual.skills.trajectories import MAX_ANGULAR_SPEED, WSG_CLOSED, WSG_OPEN, KeyframePlan, Move, plan_moves, raised
 from bimanual.station.geometry import Box
 
@@ -80,6 +81,30 @@ class OffWallMove:
     p_WPress: np.ndarray
     away_W: np.ndarray
     walls: int
+
+
+DRAG_POSES = ("above", "touch", "press", "drag", "rise")
+"""The names of ``OffWallMove.poses``, in order."""
+
+
+def reach_refusal(plant, poses: Sequence[RigidTransform], q: np.ndarray,
+                  accepts: Callable[[np.ndarray], bool] | None = None) -> str:
+    """Returns "" if the arm reaches every pose of a drag in turn, else why not.
+
+    Args:
+        plant: The arm's controller plant.
+        poses: The drag's gripper poses (``OffWallMove.poses``).
+        q: The arm's joints now: each pose's inverse kinematics starts from the joints of the one before.
+        accepts: A design's test of the joints found (e.g. the elbow bent), None: any joints.
+    """
+    for label, X_WG in zip(DRAG_POSES, poses):
+        result = check_reachable(plant, X_WG, q)
+        if not result:
+            return f"the arm reaches its {label} pose by no joints"
+        if accepts is not None and not accepts(result.q):
+            return f"the arm reaches its {label} pose with the elbow straight"
+        q = result.q
+    return ""
 
 
 def box_distances(p_WP: np.ndarray, box: Box) -> tuple[np.ndarray, np.ndarray]:

@@ -27,13 +27,8 @@ from bimanual.designs.geofenced.workspace import FenceGripper, fence_admits
 from bimanual.planning.geofence import Plane
 from bimanual.skills.bin_picking import rolled
 from bimanual.skills.grasping import GraspParams, flipped_grasp, wsg_gripper_model
-from bimanual.skills.motion import check_reachable
-from bimanual.skills.off_wall import OffWallParams
+from bimanual.skills.off_wall import DRAG_POSES, OffWallParams, reach_refusal
 from bimanual.station.geometry import Box
-
-POSE_LABELS = ("above", "touch", "press", "drag", "rise")
-"""The drag's poses in order (``off_wall.OffWallMove.poses``)."""
-
 
 def off_fence_params(params: OffWallParams, hidden: float) -> OffWallParams:
     """Returns the drag's settings for an arm whose cloud leaves out ``hidden`` (m) in front of its
@@ -70,7 +65,7 @@ class OffFenceCheck:
 
     def __call__(self, poses: tuple[RigidTransform, ...], q: np.ndarray) -> tuple[tuple[RigidTransform, ...] | None, str]:
         """Returns (the poses to execute, "") or (None, why the drag is refused)."""
-        away = poses[POSE_LABELS.index("drag")].translation() - poses[POSE_LABELS.index("press")].translation()
+        away = poses[DRAG_POSES.index("drag")].translation() - poses[DRAG_POSES.index("press")].translation()
         if float(self.fence.normal @ away) < -1e-6:
             return None, "it would drag the object toward the fence"
         admitted = self.behind_fence(poses)
@@ -78,7 +73,7 @@ class OffFenceCheck:
             return None, f"at no lean up to {np.degrees(self.leans[-1]):.0f} degrees do its poses keep behind the fence"
         why = ""
         for candidate in admitted[: self.reach_tries]:
-            why = self.refusal(candidate, q)
+            why = reach_refusal(self.plant, candidate, q)
             if not why:
                 return candidate, ""
         return None, why
@@ -91,12 +86,3 @@ class OffFenceCheck:
         X = np.array([X_WG.GetAsMatrix4() for s in sets for X_WG in s])
         ok = fence_admits(X, self.gripper, self.wall, self.grasp).reshape(len(sets), len(poses)).all(axis=1)
         return [s for s, admitted in zip(sets, ok) if admitted]
-
-    def refusal(self, poses: Sequence[RigidTransform], q: np.ndarray) -> str:
-        """Returns "" if the arm reaches every pose in turn (inverse kinematics from the last), else why not."""
-        for label, X_WG in zip(POSE_LABELS, poses):
-            result = check_reachable(self.plant, X_WG, q)
-            if not result:
-                return f"the arm reaches its {label} pose by no joints"
-            q = result.q
-        return ""

@@ -36,7 +36,7 @@ from bimanual.designs.single.sensing import Senses
 from bimanual.designs.single.stats import TrialLog
 from bimanual.skills.bin_picking import BinPicker, PickChoice, rolled
 from bimanual.skills.grasping import ExtentParams, flipped_grasp, open_gripper, wsg_gripper_model
-from bimanual.skills.off_wall import OffWallMove, OffWallParams, drag_plan
+from bimanual.skills.off_wall import OffWallMove, OffWallParams, drag_plan, reach_refusal
 from bimanual.skills.motion import check_reachable
 from bimanual.skills.trajectories import WSG_CLOSED, WSG_OPEN, KeyframePlan, Move, backed_off, plan_moves, raised
 
@@ -212,19 +212,12 @@ class Picker:
         with the arm rising open over the bin, so what it can do is what its joints reach."""
         pick = self.params.picking
         swings = self.layout.swings(arm, self.params.layout.swing_angle)
-
-        def refusal(poses: tuple[RigidTransform, ...], q: np.ndarray) -> str:
-            for label, X_WG in zip(("above", "touch", "press", "drag", "rise"), poses):
-                result = check_reachable(self.senses.plants[arm], X_WG, q)
-                if not result or (swings and result.q[ELBOW] > -pick.min_elbow_bend):
-                    return f"the arm reaches its {label} pose " + ("with the elbow straight" if result else "by no joints")
-                q = result.q
-            return ""
+        bent = (lambda q: q[ELBOW] <= -pick.min_elbow_bend) if swings else None
 
         def admit(poses: tuple[RigidTransform, ...], q: np.ndarray):
             why = ""
             for candidate in (poses, tuple(flipped_grasp(X) for X in poses)):
-                why = refusal(candidate, q)
+                why = reach_refusal(self.senses.plants[arm], candidate, q, bent)
                 if not why:
                     return candidate, ""
             return None, why

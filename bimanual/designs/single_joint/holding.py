@@ -160,7 +160,8 @@ class JointPicker(Picker):
         plan = super().start_grasp(memory, search, t)
         for arm, (X_planned, joint_plan) in list(self._joint_picks.items()):
             if X_planned.IsNearlyEqualTo(search.X_WG, 1e-9):
-                plan = self._joint_picks.pop(arm)[1]
+                plan = joint_plan
+                del self._joint_picks[arm]
         if search.target is not None and search.target.size() > 0:
             self._boxes = [*self._boxes[-7:], (search.X_WG, held_box(search.X_WG, search.target.xyzs().T,
                                                                       self._padding_m, self._p_GC))]
