@@ -254,6 +254,11 @@ def free_first(objects: Sequence[PointCloud], radius: float,
     return [objects[i] for i in sorted(range(len(objects)), key=lambda i: keys[i])]
 
 
+def _top(target: PointCloud) -> tuple[float, float, float]:
+    """Returns an object's highest point (m, rounded to a millimetre), as the trace names it."""
+    return tuple(np.round(target.xyzs()[:, np.argmax(target.xyzs()[2])].astype(float), 3).tolist())
+
+
 def default_reach(plant, approach_distance: float = 0.1) -> Reach:
     """Returns the reach check most arms use: the candidate in the finger-swapped form closest to
     the gripper now, with its pre-grasp and grasp both reachable by inverse kinematics.
@@ -288,6 +293,9 @@ class BinPicker:
             reach, its own bounds such as a geofence); None: no drag is made.
         press_toward: The point (e.g. the arm's base) a drag's press point leans toward
             (``off_wall_move``'s ``toward_W``); None: the top's middle.
+        body_of: The design's view of an object beyond the part it may take: target -> (the
+            whole object seen, "") or (it, why the arm does not take it); the grasp's lever is
+            the whole's. None: each target is its own whole.
     """
 
     def __init__(self, arm: str, params: PickingParams, rng: np.random.Generator, reach: Reach,
@@ -297,8 +305,10 @@ class BinPicker:
                  admit: Callable[[np.ndarray], np.ndarray] | None = None,
                  admit_off_wall: Callable[[tuple[RigidTransform, ...], np.ndarray],
                                           tuple[tuple[RigidTransform, ...] | None, str]] | None = None,
-                 press_toward: np.ndarray | None = None):
+                 press_toward: np.ndarray | None = None,
+                 body_of: Callable[[PointCloud], tuple[PointCloud, str]] | None = None):
         self.arm, self.params, self._rng, self._reach = arm, params, rng, reach
+        self.body_of = body_of
         self.obstacles, self.gripper = tuple(obstacles), gripper or open_gripper()
         self.prefer_object, self.approach, self.admit = prefer_object, approach, admit
         self.admit_off_wall, self.press_toward = admit_off_wall, press_toward
@@ -399,17 +409,22 @@ class BinPicker:
         params, tried, grasp, costly = self.params, [], None, None
         last = state.searches + 1 >= params.max_grasp_searches
         for target in objects[: params.objects_per_search]:
+            body, refused = self.body_of(target) if self.body_of else (target, "")
+            if refused:
+                tried.append((_top(target), refused))
+                continue
             approach_W = self.approach(target) if self.approach else (0.0, 0.0, -1.0)
             grasp = select_grasp(cloud, self._rng, params.num_candidates * (1 + state.searches),
                                  obstacles=self.obstacles, approach_W=approach_W, prefer=params.prefer,
-                                 gripper=self.gripper, target=target, params=params.grasp)
+                                 gripper=self.gripper, target=target, params=params.grasp,
+                                 body=None if body is target else body)
             X_WG, why, cost = self._reachable(grasp, q, X_now, state) if grasp.found else (None, grasp.reason, None)
             if X_WG is not None and params.max_cost is not None and cost > params.max_cost:
                 why = f"its cheapest reachable grasp costs {cost:.2f}, above {params.max_cost}"
                 if costly is None or cost < costly[-1]:
                     costly = (X_WG, target, grasp, len(tried), cost)
                 X_WG = None
-            tried.append((tuple(np.round(target.xyzs()[:, np.argmax(target.xyzs()[2])].astype(float), 3).tolist()), why or "grasp"))
+            tried.append((_top(target), why or "grasp"))
             if X_WG is not None:
                 return X_WG, target, grasp, tuple(tried), cost
         if costly is not None and last:

@@ -328,6 +328,7 @@ def select_grasp(
     params: GraspParams = GraspParams(),
     gripper: GripperModel | None = None,
     target: PointCloud | None = None,
+    body: PointCloud | None = None,
 ) -> GraspResult:
     """Selects an antipodal grasp on a cloud with normals.
 
@@ -346,6 +347,8 @@ def select_grasp(
         target: The object to grasp, when the cloud holds several (``segment_objects``):
             candidates are sampled on it and the preference, balance and lever terms use it; the
             whole ``cloud`` still counts for collisions. Default: the whole cloud.
+        body: The whole object when ``target`` is only the part of it the arm may take: the lever
+            term uses its points (positions alone). Default: the target.
 
     Returns:
         The cheapest feasible grasp, or ``GraspResult.none(reason)``.
@@ -373,7 +376,9 @@ def select_grasp(
         p, closing = deepen_candidates(R, p, closing, p_WP, gripper, params, obstacles, floor_z, checks)
     if params.center:
         p, closing = center_candidates(R, p, closing, p_WP, gripper, params, obstacles, floor_z, checks)
-    terms = cost_terms(R, p, closing, p_WP, n_WP, gripper, a_W, prefer, params.object_radius, p_WT)
+    p_WB = None if body is None else body.xyzs().T.astype(float)
+    p_WB = None if p_WB is None else p_WB[np.isfinite(p_WB).all(axis=1)]
+    terms = cost_terms(R, p, closing, p_WP, n_WP, gripper, a_W, prefer, params.object_radius, p_WT, p_WB)
     return _result(R, p, closing, terms, params, num_candidates, p_WP)
 
 
@@ -1480,6 +1485,7 @@ def cost_terms(
     prefer: str | None,
     object_radius: float = 0.15,
     p_WT: np.ndarray | None = None,
+    p_WB: np.ndarray | None = None,
 ) -> np.ndarray:
     """Returns the unweighted cost terms of feasible poses, shape (F, 6), ``COST_TERMS`` order.
 
@@ -1494,11 +1500,12 @@ def cost_terms(
         prefer: Preferred part of the object (``PREFERENCES``), or None.
         object_radius: Radius of "the object" around a grasp centre (m), for the balance and lever terms.
         p_WT: The target object's points, for the preference, balance and lever terms (default: all).
+        p_WB: The whole object's points when the target is part of it, for the lever term (default: p_WT).
     """
     if len(p_WG) > 1 and len(p_WG) * len(p_WP) > 1 << 16:  # by rows: each row's terms depend on it alone
         return _by_rows(cost_terms, len(p_WG), len(p_WP), R_WG, p_WG, closing, p_WP=p_WP, n_WP=n_WP,
                         gripper=gripper, approach_W=approach_W, prefer=prefer, object_radius=object_radius,
-                        p_WT=p_WT, block=1 << 15)
+                        p_WT=p_WT, p_WB=p_WB, block=1 << 15)
     f, n = nonzero_pairs(closing)  # the sums below run over the points between the pads only
     count = np.bincount(f, minlength=len(closing)).astype(float)
     n_x = _along(R_WG[:, :, 0], np.zeros((len(R_WG), 3)), n_WP, f, n)
@@ -1510,7 +1517,7 @@ def cost_terms(
     centroid = np.stack([np.bincount(f, p_WP[n, j], minlength=len(closing)) for j in range(3)], axis=1) / count[:, None]
     centering = np.linalg.norm(centroid - p_WC, axis=1) / (0.5 * gripper.opening)
     balance = _balance(R_WG[:, :, 0], p_WC, p_WT[part], object_radius)
-    lever = _lever(R_WG[:, :, 0], p_WC, p_WT, object_radius)
+    lever = _lever(R_WG[:, :, 0], p_WC, p_WT if p_WB is None else p_WB, object_radius)
     return np.stack([antipodal, orientation, preference, centering, balance, lever], axis=1)
 
 

@@ -17,6 +17,7 @@ from pydrake.perception import PointCloud
 from pydrake.systems.framework import Context, Diagram, DiagramBuilder
 
 from bimanual.designs.base import ControllerStats
+from bimanual.designs.geofenced.crossing import CrossingCheck
 from bimanual.designs.geofenced.modes import ACTIVITIES, TABLE, GeofencedMemory, Mode, Percepts
 from bimanual.designs.geofenced.off_fence import OffFenceCheck, off_fence_params
 from bimanual.designs.geofenced.params import GeofenceParams
@@ -72,12 +73,15 @@ class GeofencedArmController(SensingController):
             picking = dc.replace(picking, off_wall=off_fence_params(picking.off_wall,
                                                                     self.dead_band_half_width - 0.5 * params.fence.band))
         self.off_wall = picking.off_wall
+        self.crossing = CrossingCheck(workspace.fence, self.dead_band_half_width, params.crossing) \
+            if params.crossing is not None else None
         drag_check = OffFenceCheck(controller_plant, gripper, wall, workspace.fence, picking.grasp, fence_lean(gripper))
         self.picker = BinPicker(self.arm, picking, rng, default_reach(controller_plant, picking.approach_distance),
                                 (*workspace.source.obstacles, wall), self.hand_model,
                                 approach=lambda target: lean_away(workspace.fence, params, gripper, target),
                                 admit=lambda X_WG: fence_admits(X_WG, gripper, wall, picking.grasp),
-                                admit_off_wall=drag_check if picking.off_wall is not None else None)
+                                admit_off_wall=drag_check if picking.off_wall is not None else None,
+                                body_of=self.crossing)
         self.grasp_watch, self.plan_watch = Stopwatch(), Stopwatch()
         self.done_time: float | None = None
         self.emptied_at: float | None = None  # when it found its half empty (s): it idles from then on
@@ -115,12 +119,15 @@ class GeofencedArmController(SensingController):
         beyond the dead band, where the housing turned along the fence still fits. Points beyond the
         wall (the other half, the other arm) are left out: no grasp that keeps behind the wall can
         touch them. The cloud reaches ``picking.headroom`` above the bin: a stacked object is seen whole.
+        The whole bin's cloud goes to the ``crossing`` check, which judges an object the dead band cuts.
         """
         fence, keep = self.workspace.fence, 0.5 * self.params.fence.band
         beyond = half_space_box(fence.normal, fence.offset + keep - exact_normal_clearance())  # no normals there
         cloud = self.region_cloud(context, self.arm, seen_whole(self.workspace.source, self.params.picking.headroom),
                                   no_normals=[beyond])
         cloud = remove_gripper_points(cloud, self.X_WG(context, self.arm), self.fence_model)
+        if self.crossing is not None:
+            self.crossing.look(cloud)  # the whole bin: an object cut by the dead band is judged whole
         return own_side(cloud, fence, keep, self.dead_band_half_width)
 
 

@@ -6,6 +6,7 @@ import dataclasses as dc
 
 import numpy as np
 
+from bimanual.designs.geofenced.crossing import CrossingParams
 from bimanual.skills.bin_picking import PickingParams
 from bimanual.skills.grasping import ExtentParams, GraspParams
 from bimanual.skills.off_wall import OffWallParams
@@ -76,6 +77,10 @@ class GeofenceParams:
     picking: PickingParams = PickingParams(prefer="middle", grasp=GraspParams(extent=ExtentParams(),
                                                                               max_tilt=float(np.deg2rad(23.0))),
                                            off_wall=OffWallParams(press_behind=0.03))
+    # An object the dead band cuts is judged by all of it the cameras see (``crossing``): taken
+    # only if its middle lies beyond the dead band on the arm's side, the grasp's lever the whole's.
+    # None: by the part the arm may take.
+    crossing: CrossingParams | None = CrossingParams()
     path: PathParams = PathParams()
     carry: CarryParams = CarryParams()
     settle_s: float = 0.5  # s: wait this long at the start for the spawned objects to settle

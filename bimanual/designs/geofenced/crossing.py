@@ -1,0 +1,98 @@
+"""Objects that cross the fence: judged by the whole of them the arm's cameras see.
+
+An arm takes points beyond the dead band only, so an object lying across the fence reaches it
+cut: the part it may take is one end of the object, and a centre of mass estimated from that end
+lies off the true one by up to half the hidden length. A grasp centred on the end then holds the
+object far from its centre of mass: it swings in the grip as it is lifted and falls in the carry.
+The cameras see the bin whole, so the arm judges such an object by all of it that they see: it
+takes it only if the object's middle lies beyond the dead band on its own side (otherwise it is
+the other arm's, or in the dead band: nobody's), and the grasp's lever is that of the whole object.
+"""
+
+from __future__ import annotations
+
+import dataclasses as dc
+
+import numpy as np
+from pydrake.perception import PointCloud
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import connected_components
+from scipy.spatial import cKDTree
+
+from bimanual.planning.geofence import Plane
+from bimanual.skills.perception import subset
+
+
+@dc.dataclass(frozen=True)
+class CrossingParams:
+    """When a target counts as cut by the dead band, and how its whole is found.
+
+    Attributes:
+        reach: A target with a point this close (m) to the dead band's edge may go on beyond it.
+        spacing: Largest hop (m) within one object (as the skill segments).
+        corridor: Beyond the edge the object is followed this far (m) inside its span along the
+            fence (its side faces, and a neighbour's face against them, left out) and below its top.
+    """
+
+    reach: float = 0.005
+    spacing: float = 0.012
+    corridor: float = 0.004
+
+
+class CrossingCheck:
+    """Finds the whole of a target cut by the dead band in the cloud the arm's cameras see, and
+    says whether the arm may take it (``BinPicker``'s ``body_of``).
+
+    Args:
+        fence: The geofence, normal into the arm's half.
+        half_width: The dead band's half-width (m): an object whose middle lies within it is nobody's.
+        params: See ``CrossingParams``.
+    """
+
+    def __init__(self, fence: Plane, half_width: float, params: CrossingParams = CrossingParams()):
+        self.fence, self.half_width, self.params = fence, half_width, params
+        self._seen: PointCloud | None = None
+
+    def look(self, seen: PointCloud) -> None:
+        """Takes the cloud of this search: every point the cameras see in the bin, both halves."""
+        self._seen = seen
+
+    def __call__(self, target: PointCloud) -> tuple[PointCloud, str]:
+        """Returns (the target's whole object, "") if the arm may take it, or (it, why not).
+
+        A target that does not reach the dead band's edge is its own whole.
+        """
+        d = self.fence.signed_distance(target.xyzs().T)
+        if self._seen is None or d.min() > self.half_width + self.params.reach:
+            return target, ""
+        body = self._body(target)
+        d_B = self.fence.signed_distance(body.xyzs().T)
+        middle = 0.5 * (float(d_B.min()) + float(d_B.max()))
+        if middle <= self.half_width:
+            where = "in the other half" if middle < -self.half_width else "in the dead band"
+            return body, f"it crosses the fence: its middle lies {middle:+.3f} m from it, {where}"
+        return body, ""
+
+    def _body(self, target: PointCloud) -> PointCloud:
+        """Returns the target with the points beyond the dead band's edge that continue it: those
+        hop-linked to it strictly inside its span along the fence and no higher than its top
+        (``corridor``), so that an object whose face touches its side there is not counted with it."""
+        p_WT, p_WS = target.xyzs().T, self._seen.xyzs().T
+        along = np.cross(self.fence.normal, [0.0, 0.0, 1.0])
+        s_T, s_S = p_WT @ along, p_WS @ along
+        margin = self.params.corridor
+        beyond = (self.fence.signed_distance(p_WS) <= self.half_width) & (s_S > s_T.min() + margin) & \
+            (s_S < s_T.max() - margin) & (p_WS[:, 2] <= p_WT[:, 2].max() + margin)
+        points = np.concatenate([p_WT, p_WS[beyond]])
+        linked = _linked(points, len(p_WT), self.params.spacing)
+        joined = PointCloud(len(points))
+        joined.mutable_xyzs()[:] = points.T
+        return subset(joined, linked) if linked.sum() > len(p_WT) else target
+
+
+def _linked(points: np.ndarray, seeds: int, spacing: float) -> np.ndarray:
+    """Returns which points a chain of hops no longer than ``spacing`` joins to the first ``seeds``."""
+    pairs = cKDTree(points).query_pairs(spacing, output_type="ndarray")
+    graph = coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(len(points), len(points)))
+    _, labels = connected_components(graph, directed=False)
+    return np.isin(labels, np.unique(labels[:seeds]))
