@@ -37,8 +37,8 @@ def check(seen: PointCloud) -> CrossingCheck:
     return crossing
 
 
-@pytest.mark.parametrize("center_y, taken", [(-0.05, False), (0.07, True), (0.0, False)])
-def test_an_object_across_the_fence_is_taken_only_with_its_middle_beyond_the_dead_band(center_y, taken):
+@pytest.mark.parametrize("center_y, taken", [(-0.05, False), (0.07, True), (0.0, True)])
+def test_an_object_across_the_fence_is_left_to_the_other_arm_with_its_middle_beyond_the_dead_band(center_y, taken):
     box = box_cloud(np.array([0.55, center_y, FLOOR_Z + 0.08]), CRACKER_STANDING)
     target = mine(box)
     body, why = check(box)(target)

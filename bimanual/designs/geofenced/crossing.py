@@ -5,8 +5,9 @@ cut: the part it may take is one end of the object, and a centre of mass estimat
 lies off the true one by up to half the hidden length. A grasp centred on the end then holds the
 object far from its centre of mass: it swings in the grip as it is lifted and falls in the carry.
 The cameras see the bin whole, so the arm judges such an object by all of it that they see: it
-takes it only if the object's middle lies beyond the dead band on its own side (otherwise it is
-the other arm's, or in the dead band: nobody's), and the grasp's lever is that of the whole object.
+leaves it to the other arm when the object's middle lies beyond the dead band on the other side,
+and the grasp's lever is that of the whole object. An object whose middle lies in the dead band
+it still tries from its side, as it tries any object it sees part of there.
 """
 
 from __future__ import annotations
@@ -58,7 +59,8 @@ class CrossingCheck:
         self._seen = seen
 
     def __call__(self, target: PointCloud) -> tuple[PointCloud, str]:
-        """Returns (the target's whole object, "") if the arm may take it, or (it, why not).
+        """Returns (the target's whole object, "") if the arm may take it, or (it, why not: the
+        object's middle lies in the other half, beyond the dead band).
 
         A target that does not reach the dead band's edge is its own whole.
         """
@@ -68,9 +70,8 @@ class CrossingCheck:
         body = self._body(target)
         d_B = self.fence.signed_distance(body.xyzs().T)
         middle = 0.5 * (float(d_B.min()) + float(d_B.max()))
-        if middle <= self.half_width:
-            where = "in the other half" if middle < -self.half_width else "in the dead band"
-            return body, f"it crosses the fence: its middle lies {middle:+.3f} m from it, {where}"
+        if middle < -self.half_width:
+            return body, f"it crosses the fence: its middle lies {middle:+.3f} m from it, in the other half"
         return body, ""
 
     def _body(self, target: PointCloud) -> PointCloud:

@@ -77,8 +77,8 @@ class GeofenceParams:
     picking: PickingParams = PickingParams(prefer="middle", grasp=GraspParams(extent=ExtentParams(),
                                                                               max_tilt=float(np.deg2rad(23.0))),
                                            off_wall=OffWallParams(press_behind=0.03))
-    # An object the dead band cuts is judged by all of it the cameras see (``crossing``): taken
-    # only if its middle lies beyond the dead band on the arm's side, the grasp's lever the whole's.
+    # An object the dead band cuts is judged by all of it the cameras see (``crossing``): left to
+    # the other arm if its middle lies beyond the dead band on that side, the grasp's lever the whole's.
     # None: by the part the arm may take.
     crossing: CrossingParams | None = CrossingParams()
     path: PathParams = PathParams()
