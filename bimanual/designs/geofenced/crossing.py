@@ -46,7 +46,8 @@ class CrossingCheck:
 
     Args:
         fence: The geofence, normal into the arm's half.
-        half_width: The dead band's half-width (m): an object whose middle lies within it is nobody's.
+        half_width: The dead band's half-width (m): an object whose middle lies beyond it on the
+            other side is the other arm's.
         params: See ``CrossingParams``.
     """
 

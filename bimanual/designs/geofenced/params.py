@@ -77,10 +77,11 @@ class GeofenceParams:
     picking: PickingParams = PickingParams(prefer="middle", grasp=GraspParams(extent=ExtentParams(),
                                                                               max_tilt=float(np.deg2rad(23.0))),
                                            off_wall=OffWallParams(press_behind=0.03))
-    # An object the dead band cuts is judged by all of it the cameras see (``crossing``): left to
-    # the other arm if its middle lies beyond the dead band on that side, the grasp's lever the whole's.
-    # None: by the part the arm may take.
-    crossing: CrossingParams | None = CrossingParams()
+    # An object the dead band cuts judged by all of it the cameras see (``crossing``: left to the
+    # other arm if its middle lies beyond the dead band on that side, the grasp's lever the whole's),
+    # or None, the default: by the part the arm may take. Off until a target merged there with a
+    # neighbour no longer makes both arms leave it (benchmarks/RESULTS.md, "geofenced on shared_bin").
+    crossing: CrossingParams | None = None
     path: PathParams = PathParams()
     carry: CarryParams = CarryParams()
     settle_s: float = 0.5  # s: wait this long at the start for the spawned objects to settle
