@@ -170,6 +170,8 @@ def main() -> None:
                         help="B-spline control points of each variant (default: the settings' own)")
     parser.add_argument("--influence", type=float, nargs="+",
                         help="the distance constraint's influence distance of each variant, m (default: the settings' own)")
+    parser.add_argument("--feasibility-tolerance", type=float, nargs="+",
+                        help="SNOPT's major feasibility tolerance of each variant (default: the settings' own)")
     parser.add_argument("--design", action="store_true", help="the single_joint design's planner settings")
     parser.add_argument("--out", type=Path, help="also write the JSON here")
     args = parser.parse_args()
@@ -177,15 +179,18 @@ def main() -> None:
     variants = {f"samples_{n}_iterations_{limit}" + (f"_{spacing}" if args.sample_spacing else "")
                 + (f"_free_dips_{dips}" if args.free_dips else "")
                 + (f"_control_points_{points}" if args.control_points else "")
-                + (f"_influence_{influence}" if args.influence else ""):
+                + (f"_influence_{influence}" if args.influence else "")
+                + (f"_feasibility_{feasibility}" if args.feasibility_tolerance else ""):
                 dc.replace(base, collision_samples=n, major_iterations_limit=limit, sample_spacing=spacing,
-                           free_dips=dips == "on", control_points=points, influence_m=influence)
+                           free_dips=dips == "on", control_points=points, influence_m=influence,
+                           feasibility_tolerance=feasibility)
                 for n in (args.collision_samples or [base.collision_samples])
                 for limit in (args.major_iterations_limit or [base.major_iterations_limit])
                 for spacing in (args.sample_spacing or [base.sample_spacing])
                 for dips in (args.free_dips or ["on" if base.free_dips else "off"])
                 for points in (args.control_points or [base.control_points])
-                for influence in (args.influence or [base.influence_m])}
+                for influence in (args.influence or [base.influence_m])
+                for feasibility in (args.feasibility_tolerance or [base.feasibility_tolerance])}
     layouts = {name: _swaps(name, LAYOUTS[name], args, variants) for name in args.layouts}
     report = {"params": {variant: dc.asdict(params) for variant, params in variants.items()},
               "held_radius_m": args.held_radius, "load_average": os.getloadavg()[0], "provenance": provenance(),

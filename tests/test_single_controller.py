@@ -594,6 +594,39 @@ def test_a_delivered_object_pushed_by_the_next_delivery_stays_foreign():
     assert own_now[own_a].all() and not own_now[first_a].any() and not own_now[second_a].any()
 
 
+def test_a_delivered_object_rolled_beyond_the_tracking_is_found_by_the_colours_that_vanished():
+    """The second delivery rolls the first 20 cm: none of its points is near where it lay, so no
+    point is tracked. With ``vanished_share`` its moved points, in the colours of the delivered
+    points that vanished, stay foreign; an own object pushed as well, in the own colours that
+    vanished, stays own. Without it the rolled one reads as own."""
+    import dataclasses as dc
+    from types import SimpleNamespace
+
+    from bimanual.designs.single.modes import Delivery
+    from bimanual.designs.single.ownership import Ownership
+    from bimanual.designs.single.params import OwnershipParams
+
+    grey, yellow, red = [200, 200, 210], [230, 200, 30], [220, 40, 30]
+    before, (own_b, first_b) = _grid_cloud(([0.70, 0.20, 0.02], [0.75, 0.25, 0.08], grey),
+                                           ([0.40, 0.25, 0.02], [0.50, 0.33, 0.06], red))
+    after, (own_a, first_a, second_a) = _grid_cloud(([0.70, 0.10, 0.02], [0.75, 0.15, 0.08], grey),  # pushed 10 cm
+                                                    ([0.42, 0.45, 0.02], [0.52, 0.53, 0.06], red),  # rolled 20 cm
+                                                    ([0.40, 0.25, 0.02], [0.47, 0.32, 0.10], yellow))
+    layout = SimpleNamespace(destination={"right": SimpleNamespace(name="bin_left")},
+                             owner=lambda name: "left" if name == "bin_left" else None)
+    p_WB, p_WA = before.xyzs().T, after.xyzs().T
+    carried = chromaticity(np.tile(yellow, (5, 1)).T)
+    for share, rolled_foreign in ((None, False), (0.5, True)):
+        params = dc.replace(OwnershipParams(), vanished_share=share)
+        owner = SingleArmMemory(seen=p_WB, foreign=p_WB[first_b], seen_colours=chromaticity(before.rgbs()))
+        other = SingleArmMemory(mode=Mode.CHOOSE, delivery=Delivery(np.array([0.42, 0.28, 0.3]), carried))
+        ownership = Ownership(layout, params, lambda context, memory, arm: after)
+        ownership.delivery_look(None, {"left": owner, "right": other}, "right")
+        own_now = ownership.track_own(owner, after)
+        assert own_now[own_a].all() and not own_now[second_a].any()
+        assert (not own_now[first_a].any()) if rolled_foreign else own_now[first_a].all()
+
+
 def test_an_own_object_that_a_delivery_touches_stays_own():
     """A delivered object lying against an own one makes one segment, mostly foreign: the own
     object's points that have not moved stay own; a small piece of them goes with the segment."""

@@ -85,6 +85,9 @@ class JointSpaceParams:
             a bound on a solve that wanders; one stopped there still gives a path, taken when
             validation passes (``plan_joint_space``). The swaps of ``benchmarks/joint_planning.py``
             converge well within it.
+        feasibility_tolerance: SNOPT's major feasibility tolerance (None: its default, 1e-6): the
+            distance bound's violation in m and the ends' in rad a solve stops at; validation, not
+            this, decides the margin (``tolerance_m``), and ``within_limits`` the ends (1e-3).
         fallback_control_points, fallback_collision_samples: The finer spline and denser bound
             tried once more, from the straight line, when the first plan fails.
         goal_lower, goal_upper: The goal box around a gripper's nominal position, in world axes,
@@ -114,6 +117,7 @@ class JointSpaceParams:
     goal_cone_rad: float = 0.3
     optimality_tolerance: float | None = 1e-3
     major_iterations_limit: int | None = 150
+    feasibility_tolerance: float | None = None
     fallback_control_points: int = 10
     fallback_collision_samples: int = 40
     goal_lower: tuple[float, float, float] = (-0.12, -0.15, 0.0)
@@ -764,6 +768,8 @@ def _snopt_options(params: JointSpaceParams) -> SolverOptions:
         options.SetOption(SnoptSolver.id(), "Major optimality tolerance", params.optimality_tolerance)
     if params.major_iterations_limit is not None:
         options.SetOption(SnoptSolver.id(), "Major iterations limit", params.major_iterations_limit)
+    if params.feasibility_tolerance is not None:
+        options.SetOption(SnoptSolver.id(), "Major feasibility tolerance", params.feasibility_tolerance)
     return options
 
 

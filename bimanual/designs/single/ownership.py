@@ -7,8 +7,10 @@ last look, the piece of the carried object's colour (else the largest) is the de
 on the way, found by its colour alone. The owner tracks those points from look to look
 (``foreign_points``) and never grasps them; the moved points of an object that keeps some of them
 are foreign too (``moved_with_foreign``: a later delivery or a pick pushed it further than the
-tracking follows); an own object that has not moved stays own even when a delivery touches it
-(``mostly_marked_objects``). Objects an arm gave up on are left out whole (``given_up_points``).
+tracking follows); an object that moved away from where a delivered object's points vanished,
+in that object's colours, is that object (``moved_like_vanished``: a can rolled off by the next
+delivery keeps none of its tracked points); an own object that has not moved stays own even when
+a delivery touches it (``mostly_marked_objects``). Objects an arm gave up on are left out whole (``given_up_points``).
 """
 
 from __future__ import annotations
@@ -221,6 +223,48 @@ def moved_with_foreign(cloud: PointCloud, foreign: np.ndarray, moved: np.ndarray
     return grown
 
 
+def moved_like_vanished(cloud: PointCloud, moved: np.ndarray, p_WSeen: np.ndarray, seen_colours: np.ndarray,
+                        seen_foreign: np.ndarray, radius: float, tolerance: float, share: float,
+                        min_points: int, samples: int = 200) -> np.ndarray:
+    """Returns which ``moved`` points belong to a delivered object that moved beyond the tracking:
+    the moved points of each object (``object_members``) of which at least ``share`` have the
+    colours of the delivered points that vanished since the last look (near no point now), and
+    more of them than have the colours of the own points that vanished.
+
+    Args:
+        cloud: A bin's cloud, with RGBs.
+        moved: A mask over its points: not where a point of the last look was (``moved_points``).
+        p_WSeen: The points of the last look, shape (M, 3).
+        seen_colours: Their ``chromaticity``, shape (M, 3).
+        seen_foreign: A mask over them: the delivered ones.
+        radius: How near a point now a point of the last look is still there (m).
+        tolerance: Largest colour distance (chromaticity) of a point of an object's colours.
+        share: The least share of an object's moved points in the vanished delivered colours.
+        min_points: The fewest vanished delivered points, and moved points of an object, that count.
+        samples: Vanished points sampled for their colours (``object_colour``).
+
+    Returns:
+        A mask over the cloud's points.
+    """
+    found = np.zeros(cloud.size(), dtype=bool)
+    vanished = ~near(p_WSeen, cloud.xyzs().T, radius)
+    if (vanished & seen_foreign).sum() < min_points or not cloud.has_rgbs():
+        return found
+    rng = np.random.default_rng(0)
+    gone = {kind: seen_colours[rng.permutation(np.flatnonzero(vanished & mask))[:samples]]
+            for kind, mask in (("foreign", seen_foreign), ("own", ~seen_foreign))}
+    colours = chromaticity(cloud.rgbs())
+    for members in object_members(cloud):
+        piece = members[moved[members]]
+        if len(piece) < min_points:
+            continue
+        alike = {kind: of_colour(colours[piece], c, tolerance).mean() if len(c) >= min_points else 0.0
+                 for kind, c in gone.items()}
+        if alike["foreign"] >= share and alike["foreign"] > alike["own"]:
+            found[piece] = True
+    return found
+
+
 def mostly_marked_objects(cloud: PointCloud, marked: np.ndarray, fraction: float = 0.5,
                           kept: np.ndarray | None = None, min_points: int = 40, min_share: float = 0.1) -> np.ndarray:
     """Returns ``marked`` grown to whole objects: every object (``segment_objects``) of which at
@@ -281,8 +325,9 @@ class Ownership:
         p_WP = cloud.xyzs().T
         p_WSeen, p_WForeign = memory.seen, memory.foreign
         foreign = foreign_points(p_WP, p_WSeen, p_WForeign, p.own_radius, p.foreign_growth)
-        foreign = moved_with_foreign(cloud, foreign, moved_points(p_WP, p_WSeen, p.own_radius), p.pushed_share,
-                                     p.min_object_points)
+        moved = moved_points(p_WP, p_WSeen, p.own_radius)
+        foreign = moved_with_foreign(cloud, foreign, moved, p.pushed_share, p.min_object_points)
+        foreign |= self._moved_like_vanished(cloud, moved, memory)
         kept = None
         if p_WSeen is not None:  # own points of the last look that are still where they were
             kept = near(p_WP, p_WSeen[~near(p_WSeen, p_WForeign, 1e-6)], p.still_radius) & ~foreign
@@ -290,6 +335,17 @@ class Ownership:
         memory.seen, memory.foreign = p_WP, p_WP[foreign]
         memory.seen_colours = chromaticity(cloud.rgbs()) if cloud.has_rgbs() else None
         return ~foreign
+
+    def _moved_like_vanished(self, cloud: PointCloud, moved: np.ndarray, memory: SingleArmMemory) -> np.ndarray:
+        """``moved_like_vanished`` against the arm's last look (none without one, its colours, or
+        ``vanished_share``)."""
+        p = self.params
+        seen, colours = memory.seen, memory.seen_colours
+        if (p.vanished_share is None or seen is None or colours is None or len(colours) != len(seen)
+                or memory.foreign is None or len(memory.foreign) == 0):
+            return np.zeros(cloud.size(), dtype=bool)
+        return moved_like_vanished(cloud, moved, seen, colours, near(seen, memory.foreign, 1e-6), p.own_radius,
+                                   p.colour_tolerance, p.vanished_share, p.min_object_points)
 
     def look_before_choosing(self, context: Context, memories: dict[str, SingleArmMemory], owner: str) -> None:
         """Looks at each delivery into the owner's source bin by an arm that has left the drop-off."""
@@ -327,6 +383,7 @@ class Ownership:
         tracked = foreign_points(p_WP, p_WSeen, data.foreign, p.own_radius, p.foreign_growth)
         moved = moved_points(p_WP, p_WSeen, p.own_radius) & ~new  # what the delivery pushed
         tracked = moved_with_foreign(cloud, tracked, moved, p.pushed_share, p.min_object_points)
+        tracked |= self._moved_like_vanished(cloud, moved, data)
         data.seen, data.foreign = p_WP, p_WP[new | tracked]
         data.seen_colours = colours
 

@@ -60,6 +60,7 @@ class OwnershipParams:
     colour_tolerance: float = 0.1  # chromaticity distance of a point of the delivered object's colour
     still_radius: float = 0.01  # m, an own point this close to one of the last look has not moved
     pushed_share: float = 0.2  # an object this much tracked as delivered is delivered wherever it moved
+    vanished_share: float | None = None  # a moved object this much of a vanished delivered one's colours is it (None: off)
 
 
 @dc.dataclass(frozen=True)

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import dataclasses as dc
 
-from bimanual.designs.single.params import SingleParams
+from bimanual.designs.single.params import OwnershipParams, SingleParams
 from bimanual.planning.joint_space import JointSpaceParams
 
 JOINT_PLANNING = JointSpaceParams(velocity_scale=0.5, max_acceleration=2.0, control_points=5, influence_m=0.03,
@@ -55,7 +55,9 @@ class SingleJointParams:
     """Settings of the ``single_joint`` design.
 
     Attributes:
-        single: The single controller's settings (its schedule ``together``: no turns).
+        single: The single controller's settings (its schedule ``together``: no turns; a delivered
+            object pushed beyond the tracking found by the colours of what vanished, ``vanished_share``:
+            side by side, each drop-off lies near the last one, and a landing object rolls the one before).
         joint: The joint-space planner's settings.
         held_radius_m: The ball at the pads that stands for a held object whose grasp left no points (m).
         held_padding_m: Added on every side of a held object's box (``JointPicker``): it may shift
@@ -71,7 +73,7 @@ class SingleJointParams:
         pick_check: The whole-arm check of each pick against the other arm (``pick_check``).
     """
 
-    single: SingleParams = SingleParams(schedule="together")
+    single: SingleParams = SingleParams(schedule="together", ownership=OwnershipParams(vanished_share=0.5))
     joint: JointSpaceParams = JOINT_PLANNING
     held_radius_m: float = 0.05
     held_padding_m: float = 0.01
