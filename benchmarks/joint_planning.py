@@ -15,6 +15,7 @@ samples (``--major-iterations-limit 100 1000``: with each of SNOPT's iteration l
 ``--free-dips off on``: without or with samples where the path without the distance constraint
 breaks the margin; ``--control-points 6 5``: with each number of B-spline control points;
 ``--influence 0.05 0.03``: with each distance beyond the margin that still enters the constraint;
+``--prior off on``: each swap's solve without or with the last path planned that way (out or back) as its ``prior``;
 several: every combination), one right after the other (the same swap, the same load), and reports each variant apart,
 with its CPU time per swap (``time.process_time``) beside the wall time. ``--design`` plans with
 the ``single_joint`` design's settings (``JOINT_PLANNING``: half speed, 2 rad/s^2).
@@ -85,10 +86,10 @@ def _arm_joints(scenario, spots: int):
     return arms, survey, drops
 
 
-def _timed(model, q_start, q_goal, params, rng):
+def _timed(model, q_start, q_goal, params, rng, prior=None):
     """Returns (the plan, its CPU time in s)."""
     started = time.process_time()
-    plan = plan_swap(model, q_start, q_goal, params, rng)
+    plan = plan_swap(model, q_start, q_goal, params, rng, prior=prior)
     return plan, time.process_time() - started
 
 
@@ -101,6 +102,7 @@ def _swaps(name: str, bases: dict, args: argparse.Namespace,
     held = HeldObject.sphere(open_gripper().pad_center_G, args.held_radius)
     model = BimanualModel(scenario)
     records = {variant: [] for variant in variants}
+    priors = {(variant, holding): None for variant in variants for holding in (True, False)}  # the last path each way
     for i in range(len(drops[arms[0]])):
         for j in range(len(drops[arms[1]])):
             q_drop = {arms[0]: drops[arms[0]][i], arms[1]: drops[arms[1]][j]}
@@ -108,12 +110,17 @@ def _swaps(name: str, bases: dict, args: argparse.Namespace,
                 rng = np.random.default_rng([args.seed, i, j])  # each variant's goal search draws the same restarts
                 model.hold({arm: held for arm in arms})
                 q_start = model.full_q(survey)
-                out, cpu = _timed(model, q_start, model.full_q(q_drop), params, rng)
+                reuse = variant.endswith("_prior")
+                out, cpu = _timed(model, q_start, model.full_q(q_drop), params, rng, priors[variant, True])
                 records[variant].append(_record((i, j), True, out, cpu, model, q_start, params))
+                if reuse and out.solved:
+                    priors[variant, True] = out.path.trajectory
                 if out.q_goal is not None:
                     model.hold({})
-                    back, cpu = _timed(model, out.q_goal, q_start, params, rng)
+                    back, cpu = _timed(model, out.q_goal, q_start, params, rng, priors[variant, False])
                     records[variant].append(_record((i, j), False, back, cpu, model, out.q_goal, params))
+                    if reuse and back.solved:
+                        priors[variant, False] = back.path.trajectory
                 print(f"{name} {variant} {i},{j}: " + ", ".join(
                     f"{r.cpu_s:.2f} s CPU {r.solved} ({r.rounds} solves)" for r in records[variant][-2:]), flush=True)
     return records
@@ -172,6 +179,8 @@ def main() -> None:
                         help="the distance constraint's influence distance of each variant, m (default: the settings' own)")
     parser.add_argument("--feasibility-tolerance", type=float, nargs="+",
                         help="SNOPT's major feasibility tolerance of each variant (default: the settings' own)")
+    parser.add_argument("--prior", nargs="+", choices=("off", "on"),
+                        help="whether each variant starts a swap's solve from the last path planned that way")
     parser.add_argument("--design", action="store_true", help="the single_joint design's planner settings")
     parser.add_argument("--out", type=Path, help="also write the JSON here")
     args = parser.parse_args()
@@ -180,7 +189,8 @@ def main() -> None:
                 + (f"_free_dips_{dips}" if args.free_dips else "")
                 + (f"_control_points_{points}" if args.control_points else "")
                 + (f"_influence_{influence}" if args.influence else "")
-                + (f"_feasibility_{feasibility}" if args.feasibility_tolerance else ""):
+                + (f"_feasibility_{feasibility}" if args.feasibility_tolerance else "")
+                + ("_prior" if prior == "on" else ""):
                 dc.replace(base, collision_samples=n, major_iterations_limit=limit, sample_spacing=spacing,
                            free_dips=dips == "on", control_points=points, influence_m=influence,
                            feasibility_tolerance=feasibility)
@@ -190,7 +200,8 @@ def main() -> None:
                 for dips in (args.free_dips or ["on" if base.free_dips else "off"])
                 for points in (args.control_points or [base.control_points])
                 for influence in (args.influence or [base.influence_m])
-                for feasibility in (args.feasibility_tolerance or [base.feasibility_tolerance])}
+                for feasibility in (args.feasibility_tolerance or [base.feasibility_tolerance])
+                for prior in (args.prior or ["off"])}
     layouts = {name: _swaps(name, LAYOUTS[name], args, variants) for name in args.layouts}
     report = {"params": {variant: dc.asdict(params) for variant, params in variants.items()},
               "held_radius_m": args.held_radius, "load_average": os.getloadavg()[0], "provenance": provenance(),

@@ -217,7 +217,7 @@ def test_a_swap_no_together_path_solves_takes_another_goal_then_turns(side_by_si
     calls = []
     plan_both = joint_space._plan_both
 
-    def together_fails(model, q_start, q_goal, params, still=()):  # a path moving both arms at once never keeps the margin
+    def together_fails(model, q_start, q_goal, params, still=(), prior=None):  # a path moving both arms at once never keeps the margin
         calls.append(still)
         path = plan_both(model, q_start, q_goal, params, still)
         return path if still else dc.replace(path, solved=False)
@@ -265,7 +265,7 @@ def test_the_roomier_retry_plans_to_a_goal_apart_from_the_one_that_failed(side_b
     q_nominal = side_by_side.full_q({"left": q_arms["left"] + np.array([0.3, 0.1, 0.0, 0.1, 0.0, 0.0, 0.2])}, q0)
     planned = []
 
-    def fails_first(model, q_start, q_goal, params, still=()):  # the nominal goal's path fails, any other succeeds
+    def fails_first(model, q_start, q_goal, params, still=(), prior=None):  # the nominal goal's path fails, any other succeeds
         planned.append(q_goal)
         path = JointSpacePath(_rest_to_rest(q_start, q_goal, 2.0), len(planned) > 1, params.margin_m, 0.0)
         return path
@@ -338,3 +338,52 @@ def test_the_goal_search_starts_from_the_guesses_it_is_given(side_by_side, monke
     assert not plan.solved and len(seen) == 2  # the goal search, then the roomier one
     for guesses in seen:
         assert len(guesses) == 2 and guesses[0] is q0 and guesses[1] is earlier
+
+
+def test_a_path_moved_to_new_ends_starts_and_ends_there_at_rest():
+    from bimanual.planning.joint_space import moved_to
+
+    basis = BsplineBasis(4, 5, initial_parameter_value=0.0, final_parameter_value=2.0)
+    points = [np.array([[0.0], [0.0]]), np.array([[0.0], [0.0]]), np.array([[0.5], [1.0]]),
+              np.array([[1.0], [1.0]]), np.array([[1.0], [1.0]])]
+    path = BsplineTrajectory(basis, points)
+    q_start, q_goal = np.array([0.1, -0.1]), np.array([1.2, 0.9])
+    moved = moved_to(path, q_start, q_goal)
+    assert moved.end_time() == path.end_time()
+    np.testing.assert_allclose(moved.value(0.0).ravel(), q_start, atol=1e-12)
+    np.testing.assert_allclose(moved.value(2.0).ravel(), q_goal, atol=1e-12)
+    for t in (0.0, 2.0):
+        np.testing.assert_allclose(moved.EvalDerivative(t, 1).ravel(), 0.0, atol=1e-12)
+    np.testing.assert_allclose(moved.control_points()[2].ravel(), [0.5 + 0.5 * 0.1 + 0.5 * 0.2, 1.0 - 0.05 - 0.05])
+
+
+def test_a_swap_near_an_earlier_one_starts_from_its_path(side_by_side):
+    """The survey-to-drop-off swap side by side (each arm's own IK drives the links together),
+    planned once; its path, moved to the ends of a swap from a start beside it, starts that swap's
+    solve: the path keeps the margin in fewer solves than from the shortest free path."""
+    from bimanual.designs.single.layout import layout_for
+    from bimanual.designs.single.params import SingleParams
+    from bimanual.planning.joint_space import plan_joint_space, plan_swap
+    from bimanual.skills.motion import arm_controller_plant, check_reachable
+    from bimanual.station.builder import make_station, station_plant
+
+    scenario = with_arm_bases(load_scenario("crossing"), SIDE_BY_SIDE)
+    station = make_station(scenario)
+    layout, plant = layout_for(station, scenario, SingleParams()), station_plant(station)
+    joints = {}
+    for arm in layout.order:
+        arm_plant = arm_controller_plant(station, scenario, arm)
+        q_default = plant.GetDefaultPositions(plant.GetModelInstanceByName(scenario.arms[arm].iiwa))
+        joints[arm] = [check_reachable(arm_plant, X, q_default).q for X in (layout.survey[arm], layout.drop[arm])]
+    q_start = side_by_side.full_q({arm: q[0] for arm, q in joints.items()})
+    params = JointSpaceParams(control_points=5)
+    first = plan_swap(side_by_side, q_start, side_by_side.full_q({arm: q[1] for arm, q in joints.items()}), params,
+                      np.random.default_rng(0))
+    assert first.solved and first.path.rounds >= 1
+    nudge = np.array([0.05, -0.03, 0.0, 0.04, 0.0, -0.03, 0.0])
+    q_next = side_by_side.full_q({arm: q[0] + nudge for arm, q in joints.items()})
+    alone = plan_joint_space(side_by_side, q_next, first.q_goal, params)
+    guided = plan_joint_space(side_by_side, q_next, first.q_goal, params, prior=first.path.trajectory)
+    assert guided.solved and guided.min_distance_m >= params.margin_m - params.tolerance_m
+    assert guided.rounds < alone.rounds
+    np.testing.assert_allclose(guided.trajectory.value(0.0).ravel(), q_next, atol=1e-3)

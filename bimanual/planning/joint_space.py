@@ -483,6 +483,8 @@ class SwapPlan:
         attempt: Which of ``plan_swap``'s attempts gave it: "nominal" (the nominal goal, or one
             searched near it), "retry_goal" (a goal with more room) or "turns".
         turn_order: With turns, the arms in the order they move; otherwise empty (both at once).
+        leg: The path planned to the goal when ``path`` joins another before it (``plan_from_exit``),
+            else None: the path an earlier plan of the kind hands the next as its ``prior``.
     """
 
     path: JointSpacePath | None
@@ -492,6 +494,7 @@ class SwapPlan:
     compute_s: float
     attempt: str = "nominal"
     turn_order: tuple[str, ...] = ()
+    leg: JointSpacePath | None = None
 
     @property
     def solved(self) -> bool:
@@ -501,7 +504,7 @@ class SwapPlan:
 
 def plan_swap(model: BimanualModel, q_start: np.ndarray, q_nominal: np.ndarray, params: JointSpaceParams,
               rng: np.random.Generator, missed: dict[str, RigidTransform] | None = None,
-              guesses: tuple[np.ndarray, ...] = ()) -> SwapPlan:
+              guesses: tuple[np.ndarray, ...] = (), prior: BsplineTrajectory | None = None) -> SwapPlan:
     """Plans both arms from ``q_start`` to their nominal goal joints, or, where those put the arms
     closer than the margin, to joints with each gripper in a box around its nominal pose.
 
@@ -521,6 +524,8 @@ def plan_swap(model: BimanualModel, q_start: np.ndarray, q_nominal: np.ndarray, 
             nominal joints its best attempt): the goal is searched, their boxes around these poses.
         guesses: Further plant positions the goal searches start from, after the nominal goal and
             the start, before their random restarts (e.g. the goals of earlier moves of the kind).
+        prior: The path of an earlier move of the kind: the first path's solve may start from it
+            (``plan_joint_space``).
 
     Returns:
         The plan (the last attempt's when none solved).
@@ -531,7 +536,7 @@ def plan_swap(model: BimanualModel, q_start: np.ndarray, q_nominal: np.ndarray, 
     if moved:
         q_goal = _search_goal(model, q_start, q_nominal, params, rng, missed, guesses=guesses)
     goal_s = time.perf_counter() - started
-    path = _plan_both(model, q_start, q_goal, params) if q_goal is not None else None
+    path = _plan_both(model, q_start, q_goal, params, prior=prior) if q_goal is not None else None
     plan = SwapPlan(path, q_goal, moved, goal_s, time.perf_counter() - started)
     if plan.solved:
         return plan
@@ -553,7 +558,8 @@ def plan_swap(model: BimanualModel, q_start: np.ndarray, q_nominal: np.ndarray, 
 
 def plan_from_exit(model: BimanualModel, q_start: np.ndarray, q_exit: np.ndarray, q_nominal: np.ndarray,
                    params: JointSpaceParams, rng: np.random.Generator,
-                   missed: dict[str, RigidTransform] | None = None, guesses: tuple[np.ndarray, ...] = ()) -> SwapPlan:
+                   missed: dict[str, RigidTransform] | None = None, guesses: tuple[np.ndarray, ...] = (),
+                   prior: BsplineTrajectory | None = None) -> SwapPlan:
     """Plans a swap that first takes the arms to ``q_exit`` (every plant position) and from there on
     as ``plan_swap`` does, the two paths joined into one.
 
@@ -563,21 +569,21 @@ def plan_from_exit(model: BimanualModel, q_start: np.ndarray, q_exit: np.ndarray
     line to it is short, so its shortest path seldom needs a solve with the distance constraint.
 
     Returns:
-        The plan (``plan_swap``'s attempt and goal; its path the joined one, its times both legs'),
-        the exit leg's alone when that leg fails.
+        The plan (``plan_swap``'s attempt and goal; its path the joined one, its ``leg`` the path
+        from the exit, its times both legs'), the exit leg's alone when that leg fails.
     """
     started = time.perf_counter()
     exit_leg = _plan_both(model, q_start, q_exit, params)
     if not exit_leg.solved:
         return SwapPlan(exit_leg, None, False, 0.0, time.perf_counter() - started, "exit")
-    rest = plan_swap(model, q_exit, q_nominal, params, rng, missed, guesses)
+    rest = plan_swap(model, q_exit, q_nominal, params, rng, missed, guesses, prior)
     if not rest.solved:
         return dc.replace(rest, compute_s=time.perf_counter() - started)
     joined = JointSpacePath(join_paths(exit_leg.trajectory, rest.path.trajectory), True,
                             min(exit_leg.min_distance_m, rest.path.min_distance_m),
                             exit_leg.compute_s + rest.path.compute_s, exit_leg.rounds + rest.path.rounds,
                             exit_leg.solver_success and rest.path.solver_success)
-    return dc.replace(rest, path=joined, compute_s=time.perf_counter() - started)
+    return dc.replace(rest, path=joined, compute_s=time.perf_counter() - started, leg=rest.path)
 
 
 def _search_goal(model: BimanualModel, q_start: np.ndarray, q_nominal: np.ndarray, params: JointSpaceParams,
@@ -592,9 +598,10 @@ def _search_goal(model: BimanualModel, q_start: np.ndarray, q_nominal: np.ndarra
 
 
 def _plan_both(model: BimanualModel, q_start: np.ndarray, q_goal: np.ndarray, params: JointSpaceParams,
-               still: tuple[str, ...] = ()) -> JointSpacePath:
-    """Plans a path (``plan_joint_space``), and once more on the finer spline and denser bound when it fails."""
-    path = plan_joint_space(model, q_start, q_goal, params, still=still)
+               still: tuple[str, ...] = (), prior: BsplineTrajectory | None = None) -> JointSpacePath:
+    """Plans a path (``plan_joint_space``, from ``prior`` if given), and once more on the finer spline
+    and denser bound when it fails."""
+    path = plan_joint_space(model, q_start, q_goal, params, still=still, prior=prior)
     if not path.solved:
         finer = dc.replace(params, control_points=params.fallback_control_points,
                            collision_samples=params.fallback_collision_samples)
@@ -684,7 +691,8 @@ def _trajectory_program(model: BimanualModel, q_start: np.ndarray, q_goal: np.nd
 
 def plan_joint_space(model: BimanualModel, q_start: np.ndarray, q_goal: np.ndarray, params: JointSpaceParams,
                      guess: BsplineTrajectory | None = None,
-                     goals: dict[str, GoalRegion] | None = None, still: tuple[str, ...] = ()) -> JointSpacePath:
+                     goals: dict[str, GoalRegion] | None = None, still: tuple[str, ...] = (),
+                     prior: BsplineTrajectory | None = None) -> JointSpacePath:
     """Plans both arms from ``q_start`` to ``q_goal`` (every plant position), whole arms apart.
 
     Args:
@@ -696,6 +704,9 @@ def plan_joint_space(model: BimanualModel, q_start: np.ndarray, q_goal: np.ndarr
         goals: {arm: its goal region}: the path ends anywhere in them (``q_goal`` only the guess of
             its end), which spares a separate inverse kinematics for the goal.
         still: The arms held at their start joints (``plan_turns``).
+        prior: A path of an earlier move of the kind (``params.control_points``, fixed ends): moved
+            to this move's ends (``moved_to``), it starts the first solve with the distance
+            constraint instead of the shortest free path when it comes closer to keeping the margin.
 
     Returns:
         The path, validated (``solved`` is False when the margin is still broken after the
@@ -717,6 +728,11 @@ def plan_joint_space(model: BimanualModel, q_start: np.ndarray, q_goal: np.ndarr
         if (solved and goals is None and nearest >= params.margin_m - params.tolerance_m
                 and within_limits(model, guess, q_start, q_goal, params)):
             return JointSpacePath(guess, True, nearest, time.perf_counter() - started, 0, True)
+        if goals is None and prior is not None and prior.num_control_points() == params.control_points:
+            moved = moved_to(prior, q_start, q_goal)
+            moved_times, moved_distances = clearance_profile(model, moved, params.validate_step_rad)
+            if moved_distances.min() > nearest:
+                guess, times, distances = moved, moved_times, moved_distances
         if params.free_dips:
             dips = _dips(times / guess.end_time(), distances, params.margin_m)
     kto.SetInitialGuess(guess)
@@ -753,6 +769,18 @@ def _free_path(kto: KinematicTrajectoryOptimization, model: BimanualModel, q_sta
     free = Solve(kto.get_mutable_prog())
     path = kto.ReconstructTrajectory(free)
     return path, free.is_success(), clearance_profile(model, path, params.validate_step_rad)
+
+
+def moved_to(path: BsplineTrajectory, q_start: np.ndarray, q_goal: np.ndarray) -> BsplineTrajectory:
+    """Returns ``path`` (its basis and duration) with its ends moved to ``q_start`` and ``q_goal``:
+    each control point shifted by the start's change and the goal's, blended along the path; the
+    first two and last two move with their end, so it still starts and ends at rest."""
+    points = [np.asarray(c, dtype=float).ravel() for c in path.control_points()]
+    n = len(points)
+    weights = np.clip((np.arange(n) - 1) / max(n - 3, 1), 0.0, 1.0)
+    d_start, d_goal = q_start - points[0], q_goal - points[-1]
+    return BsplineTrajectory(path.basis(), [(c + (1 - w) * d_start + w * d_goal).reshape(-1, 1)
+                                            for c, w in zip(points, weights)])
 
 
 def collision_samples(params: JointSpaceParams) -> np.ndarray:

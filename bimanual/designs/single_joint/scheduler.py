@@ -8,7 +8,9 @@ arms' 14 joints to those goals (moving the goals within a box where they bring t
 with the whole arms, the grippers and, on a holding gripper, its object's box (``holding``) kept apart.
 An end pose an arm's own inverse kinematics misses is searched for in joint space around it; a
 failed path is planned again to a goal with more room, then with the arms taking turns within the
-move (``plan_swap``; each plan records which attempt it took). An arm leaving its drop-off first
+move (``plan_swap``; each plan records which attempt it took). Each move's first solve may start
+from the last path of its kind moved to its ends (``prior``): the swaps of a trial repeat between
+nearby survey and drop-off joints, and that path mostly keeps the arms apart already. An arm leaving its drop-off first
 rises straight out of the object it released (``plan_from_exit``): the planning model holds no
 loose objects, and open fingers dragged sideways through one push the arm off its path.
 """
@@ -22,6 +24,7 @@ from typing import Callable
 import numpy as np
 from pydrake.math import RigidTransform
 from pydrake.systems.framework import Context
+from pydrake.trajectories import BsplineTrajectory
 
 from bimanual.designs.single.layout import Layout
 from bimanual.designs.single.modes import Mode, SingleArmMemory
@@ -91,6 +94,7 @@ class JointSpaceScheduler(JointScheduler):
         self._home = model.arm_q(model.plant.GetDefaultPositions())
         self._carried_from: dict[str, np.ndarray] = {}  # {arm: its joints where its last carry started}
         self._goals: dict[tuple, list[np.ndarray]] = {}  # {the move's arms and modes: its searched goals, latest first}
+        self._paths: dict[tuple, BsplineTrajectory] = {}  # {the move's arms and modes: its last path to its goal}
         self.rise_m = params.single.picking.release_lower  # a carry ends this far below its drop-off pose
         self.failed: list[dict] = []  # the joint-space plans that failed, as ``swap_record``s
 
@@ -124,16 +128,19 @@ class JointSpaceScheduler(JointScheduler):
             cpu = time.process_time()
             q_exit = self._exits(memories, moves, q_now)
             kind = tuple(sorted((arm, mode.value) for arm, mode in moves.items()))
-            guesses = tuple(self._goals.get(kind, ()))
+            guesses, prior = tuple(self._goals.get(kind, ())), self._paths.get(kind)
             if q_exit is None:
-                swap = plan_swap(model, model.full_q(q_now), model.full_q(q_end), params, self._rng, missed, guesses)
+                swap = plan_swap(model, model.full_q(q_now), model.full_q(q_end), params, self._rng, missed, guesses, prior)
             else:  # out of the released objects first; if that fails, as any other move
                 swap = plan_from_exit(model, model.full_q(q_now), model.full_q(q_exit), model.full_q(q_end), params,
-                                      self._rng, missed, guesses)
+                                      self._rng, missed, guesses, prior)
                 if not swap.solved:
-                    swap = plan_swap(model, model.full_q(q_now), model.full_q(q_end), params, self._rng, missed, guesses)
+                    swap = plan_swap(model, model.full_q(q_now), model.full_q(q_end), params, self._rng, missed, guesses,
+                                     prior)
             if swap.solved and swap.moved_goal:  # a goal found by search starts the next one of this move
                 self._goals[kind] = [swap.q_goal, *self._goals.get(kind, [])][:GOALS_KEPT]
+            if swap.solved:  # its path to the goal may start the next one's solve (``plan_joint_space``)
+                self._paths[kind] = (swap.leg or swap.path).trajectory
             cpu = time.process_time() - cpu
         if not swap.solved and missed and swap.q_goal is None:
             self._log.fail("unreachable")
