@@ -69,11 +69,15 @@ def joint_space_summary(trials: list[dict]) -> dict:
 
 def pick_summary(checks: list[dict]) -> dict:
     """Returns the pick check's summary: picks checked, how they started ("cleared", "joint path",
-    "unchecked"), how many waited and how long, and the CPU time of the picks planned in joint space."""
+    "unchecked"), how many waited and how long, the CPU time of the picks planned in joint space and
+    their executed checks (``executed``, arms only): how many, how many kept their bound, the least distance."""
     waits = [c["waited_s"] for c in checks if c["waited_s"] > 0.0]
+    executed = [c["executed"] for c in checks if "executed" in c]
     return {"checked": len(checks), "outcomes": dict(sorted(Counter(c["outcome"] for c in checks).items())),
             "waited": len(waits), "wait_s": _percentiles(waits),
-            "joint_pick_cpu_s": _percentiles([c["joint_pick_cpu_s"] for c in checks if "joint_pick_cpu_s" in c])}
+            "joint_pick_cpu_s": _percentiles([c["joint_pick_cpu_s"] for c in checks if "joint_pick_cpu_s" in c]),
+            "joint_picks_executed_checked": len(executed), "joint_picks_executed_ok": sum(e["ok"] for e in executed),
+            "joint_picks_executed_min_distance_m": min((e["min_distance_m"] for e in executed), default=None)}
 
 
 def seed_rows(trials: list[dict]) -> list[dict]:

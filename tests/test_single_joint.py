@@ -317,3 +317,40 @@ def test_a_pick_planned_in_joint_space_reaches_above_the_grasp_and_descends_onto
     distances = [model.arm_distance(model.full_q({**q, "right": plan.q_at(t)}))
                  for t in np.linspace(1.0, plan.end_time, 40)]
     assert min(distances) >= JOINT_PLANNING.margin_m - JOINT_PLANNING.tolerance_m
+
+
+def test_a_joint_space_pick_is_checked_as_executed_on_the_arms_alone(scenario, model):
+    """A joint-space pick's executed check: the arms' distance at the measured joints against the
+    pick's validated distance, the standing arm's error measured from where it stood."""
+    from bimanual.designs.single.picking import grasp_plan
+    from bimanual.designs.single_joint.params import JOINT_PLANNING
+    from bimanual.designs.single_joint.pick_check import plan_joint_pick
+
+    station = make_station(scenario)
+    plant = station_plant(station)
+    q = {arm: plant.GetDefaultPositions(plant.GetModelInstanceByName(scenario.arms[arm].iiwa)) for arm in scenario.arms}
+    right = arm_controller_plant(station, scenario, "right")
+    forward = ArmKinematics(right)
+    X_now = forward(q["right"])
+    pick = grasp_plan(X_now, RigidTransform(X_now.rotation(), X_now.translation() + [0.1, -0.05, -0.3]), 1.0,
+                      SingleParams())
+    plan, why = plan_joint_pick(model, JOINT_PLANNING, right, forward, "right", q, pick, 1.0,
+                                SingleJointParams().pick_check.descent_step_s, 0.005, q["right"])
+    assert plan is not None, why
+    times = np.linspace(1.0, plan.end_time, 30)
+    distances = [model.arm_distance(model.full_q({**q, "right": plan.q_at(t)}), up_to=0.1) for t in times]
+    assert JOINT_PLANNING.margin_m - JOINT_PLANNING.tolerance_m <= plan.validated_m <= min(distances) + 1e-3
+    for stray, ok in ((0.0, True), (0.3, None)):
+        check, record = ExecutedCheck(settle_s=0.5), {"arm": "right"}
+        check.start(record, model, {"right": plan}, plan.validated_m, arms_only=True, standing=("left",))
+        for k, t in enumerate(times):
+            left = q["left"] + (np.r_[stray, np.zeros(6)] if k > 0 else 0.0)
+            check.sample(t, {"right": plan.q_at(t), "left": left}, {"right": plan, "left": None})
+        check.finish()
+        entry = record["executed"]
+        assert entry is check.swaps[-1] and entry["samples"] == len(times)
+        if ok:
+            assert entry["ok"] and entry["tracking_error_m"] == {"right": 0.0, "left": 0.0}
+            assert entry["min_distance_m"] == pytest.approx(min(distances), abs=1e-4)
+        else:
+            assert entry["tracking_error_m"]["left"] > 0.05

@@ -67,7 +67,7 @@ class SingleJointController(SingleController):
         self.executed = ExecutedCheck(params.settle_s, params.tracking_allowance_m, params.executed_floor_m)
         self.picker = JointPicker(layout, params.single, self.senses, self.ownership, rng, self.log,
                                   padding_m=params.held_padding_m, fallback_radius_m=params.held_radius_m,
-                                  model=model, check=params.pick_check, planning=params.joint,
+                                  model=model, check=params.pick_check, planning=params.joint, executed=self.executed,
                                   floor_m=params.start_floor_m)
         self.placer = JointPlacer(layout, params.single, self.senses, self.ownership)
         self.scheduler = JointSpaceScheduler(layout, params, self.senses, self.placer, self.log, self.enter, model,

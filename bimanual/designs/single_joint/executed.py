@@ -9,6 +9,11 @@ Two bodies that each stray by at most e_1 and e_2 come at most e_1 + e_2 closer,
 
     executed minimum distance >= max(floor, planned minimum distance - min(e_left + e_right, allowance))
 
+A joint-space pick (``pick_check.plan_joint_pick``: one arm's path while the other stands) is
+checked the same way on the arms alone (``arms_only``: ``BimanualModel.arm_distance``, since the
+fingers go into the bin among objects the model does not hold), the standing arm's commanded
+joints those it stood at when the pick started.
+
 The tracking error it may subtract is capped at ``allowance`` (``SingleJointParams.tracking_allowance_m``)
 and the bound never falls below ``floor`` (``SingleJointParams.executed_floor_m``), so a swap that
 tracks badly cannot make the check vacuous: it is held to its plan less the allowance (at least the
@@ -37,6 +42,9 @@ class ExecutedSwap:
         until_s: When sampling stops: the path's end plus the settling time (s).
         allowance_m: The most tracking error (both arms' together) the bound subtracts (m).
         floor_m: The least bound: the executed distance it holds any swap to (m).
+        arms_only: Whether the distance is the arms' alone (a pick), not against the scene too.
+        standing: {arm: its joints}: arms that stand still, not in ``plans`` (their first measured
+            joints once sampled).
         min_distance_m: The smallest distance at the measured joints so far (m).
         tracking_m: {arm: its largest body-origin error so far (m)}.
         samples: Control steps sampled.
@@ -49,17 +57,23 @@ class ExecutedSwap:
     until_s: float
     allowance_m: float = 0.01
     floor_m: float = 0.002
+    arms_only: bool = False
+    standing: dict[str, np.ndarray | None] = dc.field(default_factory=dict)
     min_distance_m: float = np.inf
     tracking_m: dict[str, float] = dc.field(default_factory=dict)
     samples: int = 0
 
     def sample(self, t: float, q_measured: dict[str, np.ndarray]) -> None:
         """Measures the distance and the tracking error at the arms' measured joints at time t."""
+        for arm in self.standing:
+            if self.standing[arm] is None:
+                self.standing[arm] = np.array(q_measured[arm], dtype=float)
         q_meas = self.model.full_q(q_measured)
-        q_cmd = self.model.full_q({arm: plan.q_at(t) for arm, plan in self.plans.items()})
-        self.min_distance_m = min(self.min_distance_m, self.model.distance(q_meas, up_to=0.1))
+        q_cmd = self.model.full_q({**self.standing, **{arm: plan.q_at(t) for arm, plan in self.plans.items()}})
+        distance = self.model.arm_distance if self.arms_only else self.model.distance
+        self.min_distance_m = min(self.min_distance_m, distance(q_meas, up_to=0.1))
         measured, commanded = self.model.body_origins(q_meas), self.model.body_origins(q_cmd)
-        for arm in self.plans:
+        for arm in (*self.plans, *self.standing):
             error = float(np.linalg.norm(measured[arm] - commanded[arm], axis=1).max())
             self.tracking_m[arm] = max(self.tracking_m.get(arm, 0.0), error)
         self.samples += 1
@@ -95,12 +109,14 @@ class ExecutedCheck:
         self._current: ExecutedSwap | None = None
         self.swaps: list[dict] = []
 
-    def start(self, record: dict, model: BimanualModel, plans: dict[str, JointPathPlan], planned_min_m: float) -> None:
-        """Begins the check of a swap that starts now (finishing the previous one)."""
+    def start(self, record: dict, model: BimanualModel, plans: dict[str, JointPathPlan], planned_min_m: float,
+              arms_only: bool = False, standing: tuple[str, ...] = ()) -> None:
+        """Begins the check of a swap that starts now (finishing the previous one); a pick's with
+        ``arms_only`` and the ``standing`` arm (``ExecutedSwap``)."""
         self.finish()
         end = max(plan.end_time for plan in plans.values())
         self._current = ExecutedSwap(record, model, plans, planned_min_m, end + self._settle_s,
-                                     self._allowance_m, self._floor_m)
+                                     self._allowance_m, self._floor_m, arms_only, {arm: None for arm in standing})
 
     def sample(self, t: float, q_measured: dict[str, np.ndarray], plans_now: dict[str, object]) -> None:
         """Samples the current swap while it runs and its plans are still the arms' (then finishes it).

@@ -22,6 +22,7 @@ from pydrake.systems.framework import Context
 
 from bimanual.designs.single.modes import Mode, SingleArmMemory
 from bimanual.designs.single.picking import GraspSearch, Picker, grasp_plan
+from bimanual.designs.single_joint.executed import ExecutedCheck
 from bimanual.designs.single_joint.params import PickCheckParams
 from bimanual.designs.single_joint.pick_check import admits, least_distance, plan_joint_pick, predicted_joints
 from bimanual.designs.single_joint.plans import ArmKinematics, JointPathPlan
@@ -39,6 +40,7 @@ class JointPicker(Picker):
         fallback_radius_m: The ball at the pads that stands for an object whose grasp is unknown (m).
         model: The planning model the pick check measures on (None: no check).
         check: The pick check's settings.
+        executed: Where a joint-space pick's executed check runs (``executed``; None: unchecked).
         planning: The joint-space planner's settings for a pick planned in joint space.
         floor_m: The least distance such a path from a close start is accepted at (m).
 
@@ -56,12 +58,13 @@ class JointPicker(Picker):
 
     def __init__(self, *args, padding_m: float = 0.01, fallback_radius_m: float = 0.05,
                  model: BimanualModel | None = None, check: PickCheckParams = PickCheckParams(),
+                 executed: ExecutedCheck | None = None,
                  planning: JointSpaceParams = JointSpaceParams(), floor_m: float = 0.005):
         super().__init__(*args)
         self._padding_m, self._fallback_radius_m = padding_m, fallback_radius_m
         self._p_GC = np.asarray(open_gripper().pad_center_G, dtype=float)
         self._boxes: list[tuple[RigidTransform, HeldObject]] = []
-        self._model, self._check = model, check
+        self._model, self._check, self._executed = model, check, executed
         self._planning, self._floor_m = planning, floor_m
         self._forward = {arm: ArmKinematics(plant) for arm, plant in self.senses.plants.items()}
         self._home = {} if model is None else model.arm_q(model.plant.GetDefaultPositions())  # diff IK's pull
@@ -162,10 +165,21 @@ class JointPicker(Picker):
             if X_planned.IsNearlyEqualTo(search.X_WG, 1e-9):
                 plan = joint_plan
                 del self._joint_picks[arm]
+                self._check_executed(arm, plan)
         if search.target is not None and search.target.size() > 0:
             self._boxes = [*self._boxes[-7:], (search.X_WG, held_box(search.X_WG, search.target.xyzs().T,
                                                                       self._padding_m, self._p_GC))]
         return plan
+
+    def _check_executed(self, arm: str, plan: JointPathPlan) -> None:
+        """Starts the executed check of a joint-space pick (arms only, the other arm standing),
+        its entry written into the pick's ``pick_checks`` record."""
+        if self._executed is None:
+            return
+        record = next((r for r in reversed(self.pick_checks) if r["arm"] == arm and r["outcome"] == "joint path"), None)
+        record = record if record is not None else {"arm": arm}
+        standing = tuple(other for other in self._home if other != arm)
+        self._executed.start(record, self._model, {arm: plan}, plan.validated_m, arms_only=True, standing=standing)
 
     def held_object(self, memory: SingleArmMemory) -> HeldObject:
         """Returns the box of the object of the memory's grasp, or the fallback ball when no box was recorded."""

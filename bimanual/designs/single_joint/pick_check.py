@@ -152,4 +152,5 @@ def plan_joint_pick(model: BimanualModel, params: JointSpaceParams, plant: Multi
     indices = model.arm_indices(arm)
     poses = [forward(joined.value(s - t).ravel()[indices]) for s in key_times]
     return JointPathPlan(key_times, poses, np.concatenate([pick.openings[:1], pick.openings[pre:]]),
-                         ["start", *pick.labels[pre:]], path=joined, indices=indices, t0=t, forward=forward), ""
+                         ["start", *pick.labels[pre:]], path=joined, indices=indices, t0=t, forward=forward,
+                         validated_m=min(path.min_distance_m, nearest)), ""

@@ -48,12 +48,15 @@ class JointPathPlan(KeyframePlan):
         indices: Where the arm's joints sit in those positions.
         t0: When the path starts (s).
         forward: The arm's forward kinematics.
+        validated_m: The least distance its commanded joints were validated at, when it is checked
+            on its own (a joint-space pick's, ``executed``) (m).
     """
 
     path: BsplineTrajectory | None = None
     indices: np.ndarray | None = None
     t0: float = 0.0
     forward: ArmKinematics | None = None
+    validated_m: float | None = None
 
     def q_at(self, t: float) -> np.ndarray:
         """Returns the arm's commanded joints at time t (held before the start and after the end)."""
