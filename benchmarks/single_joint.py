@@ -50,6 +50,7 @@ def joint_space_summary(trials: list[dict]) -> dict:
         "attempts": dict(sorted(Counter(p["joint_space"].get("attempt", "nominal") for p in swaps).items())),
         "turns": sum(bool(p["joint_space"].get("turn_order")) for p in swaps),
         "solves_per_path": dict(sorted(Counter(p["joint_space"]["rounds"] for p in swaps).items())),
+        "from_prior": sum(bool(p["joint_space"].get("from_prior")) for p in swaps),
         "taken_though_snopt_did_not_solve": sum(p["joint_space"].get("solver_success") is False for p in swaps),
         "held_object_box_m": _percentiles([max(size) for p in swaps for size in p["joint_space"].get("held_m", {}).values()]),
         "path_duration_s": _percentiles([p["duration_s"] for p in swaps]),

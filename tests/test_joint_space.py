@@ -357,6 +357,15 @@ def test_a_path_moved_to_new_ends_starts_and_ends_there_at_rest():
     np.testing.assert_allclose(moved.control_points()[2].ravel(), [0.5 + 0.5 * 0.1 + 0.5 * 0.2, 1.0 - 0.05 - 0.05])
 
 
+def test_shortfall_is_the_mean_depth_below_the_margin():
+    from bimanual.planning.joint_space import shortfall
+
+    t = np.array([0.0, 1.0, 2.0, 3.0, 4.0])
+    assert shortfall(t, np.full(5, 0.03), 0.02) == 0.0
+    assert shortfall(t, np.array([0.01, 0.02, 0.02, 0.02, 0.01]), 0.02) == pytest.approx(0.01 / 4)  # the trapezoids at the ends
+    assert shortfall(t, np.array([0.01, 0.0, 0.02, 0.02, 0.01]), 0.02) > shortfall(t, np.array([0.01, 0.02, 0.02, 0.02, 0.01]), 0.02)
+
+
 def test_a_swap_near_an_earlier_one_starts_from_its_path(side_by_side):
     """The survey-to-drop-off swap side by side (each arm's own IK drives the links together),
     planned once; its path, moved to the ends of a swap from a start beside it, starts that swap's
@@ -385,5 +394,5 @@ def test_a_swap_near_an_earlier_one_starts_from_its_path(side_by_side):
     alone = plan_joint_space(side_by_side, q_next, first.q_goal, params)
     guided = plan_joint_space(side_by_side, q_next, first.q_goal, params, prior=first.path.trajectory)
     assert guided.solved and guided.min_distance_m >= params.margin_m - params.tolerance_m
-    assert guided.rounds < alone.rounds
+    assert guided.from_prior and not alone.from_prior and guided.rounds < alone.rounds
     np.testing.assert_allclose(guided.trajectory.value(0.0).ravel(), q_next, atol=1e-3)

@@ -164,6 +164,7 @@ class JointSpacePath:
         rounds: The solves with the distance constraint (1 plus the refinements; 0 when the
             shortest path without it keeps the margin).
         solver_success: Whether SNOPT reported the last solve solved.
+        from_prior: Whether the first solve started from an earlier path (``plan_joint_space``'s ``prior``).
     """
 
     trajectory: BsplineTrajectory
@@ -172,6 +173,7 @@ class JointSpacePath:
     compute_s: float
     rounds: int = 1
     solver_success: bool = True
+    from_prior: bool = False
 
     @property
     def duration_s(self) -> float:
@@ -582,7 +584,7 @@ def plan_from_exit(model: BimanualModel, q_start: np.ndarray, q_exit: np.ndarray
     joined = JointSpacePath(join_paths(exit_leg.trajectory, rest.path.trajectory), True,
                             min(exit_leg.min_distance_m, rest.path.min_distance_m),
                             exit_leg.compute_s + rest.path.compute_s, exit_leg.rounds + rest.path.rounds,
-                            exit_leg.solver_success and rest.path.solver_success)
+                            exit_leg.solver_success and rest.path.solver_success, rest.path.from_prior)
     return dc.replace(rest, path=joined, compute_s=time.perf_counter() - started, leg=rest.path)
 
 
@@ -706,7 +708,8 @@ def plan_joint_space(model: BimanualModel, q_start: np.ndarray, q_goal: np.ndarr
         still: The arms held at their start joints (``plan_turns``).
         prior: A path of an earlier move of the kind (``params.control_points``, fixed ends): moved
             to this move's ends (``moved_to``), it starts the first solve with the distance
-            constraint instead of the shortest free path when it comes closer to keeping the margin.
+            constraint instead of the shortest free path when it breaks the margin by less
+            (``shortfall``; both share their ends, where the arms often stand closest).
 
     Returns:
         The path, validated (``solved`` is False when the margin is still broken after the
@@ -721,6 +724,7 @@ def plan_joint_space(model: BimanualModel, q_start: np.ndarray, q_goal: np.ndarr
     kto = _trajectory_program(model, q_start, q_goal, params, goals, still)
     prog = kto.get_mutable_prog()
     dips: list[float] = []
+    from_prior = False
     if guess is None:
         guess, solved, (times, distances) = _free_path(kto, model, q_start, q_goal, params)
         nearest = float(distances.min())
@@ -731,8 +735,8 @@ def plan_joint_space(model: BimanualModel, q_start: np.ndarray, q_goal: np.ndarr
         if goals is None and prior is not None and prior.num_control_points() == params.control_points:
             moved = moved_to(prior, q_start, q_goal)
             moved_times, moved_distances = clearance_profile(model, moved, params.validate_step_rad)
-            if moved_distances.min() > nearest:
-                guess, times, distances = moved, moved_times, moved_distances
+            if shortfall(moved_times, moved_distances, params.margin_m) < shortfall(times, distances, params.margin_m):
+                guess, times, distances, from_prior = moved, moved_times, moved_distances, True
         if params.free_dips:
             dips = _dips(times / guess.end_time(), distances, params.margin_m)
     kto.SetInitialGuess(guess)
@@ -757,7 +761,8 @@ def plan_joint_space(model: BimanualModel, q_start: np.ndarray, q_goal: np.ndarr
         for s in _dips(times / trajectory.end_time(), distances, params.margin_m):
             kto.AddPathPositionConstraint(constraint, s)
         kto.SetInitialGuess(trajectory)
-    return JointSpacePath(trajectory, ok, nearest, time.perf_counter() - started, rounds, result.is_success())
+    return JointSpacePath(trajectory, ok, nearest, time.perf_counter() - started, rounds, result.is_success(),
+                          from_prior)
 
 
 def _free_path(kto: KinematicTrajectoryOptimization, model: BimanualModel, q_start: np.ndarray,
@@ -781,6 +786,14 @@ def moved_to(path: BsplineTrajectory, q_start: np.ndarray, q_goal: np.ndarray) -
     d_start, d_goal = q_start - points[0], q_goal - points[-1]
     return BsplineTrajectory(path.basis(), [(c + (1 - w) * d_start + w * d_goal).reshape(-1, 1)
                                             for c, w in zip(points, weights)])
+
+
+def shortfall(times: np.ndarray, distances: np.ndarray, margin: float) -> float:
+    """Returns how far a clearance profile (``clearance_profile``) falls below ``margin`` on average
+    over its duration (m): 0 where it keeps it."""
+    below = np.maximum(0.0, margin - distances)
+    span = times[-1] - times[0]
+    return float(np.sum(0.5 * (below[1:] + below[:-1]) * np.diff(times)) / span) if span > 0 else float(below.max())
 
 
 def collision_samples(params: JointSpaceParams) -> np.ndarray:

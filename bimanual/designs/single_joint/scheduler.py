@@ -248,4 +248,5 @@ def swap_record(swap: SwapPlan, cpu_s: float) -> dict:
             "min_distance_m": None if path is None else round(path.min_distance_m, 4),
             "duration_s": None if path is None else round(path.duration_s, 3),
             "rounds": None if path is None else path.rounds,
-            "solver_success": None if path is None else path.solver_success}
+            "solver_success": None if path is None else path.solver_success,
+            "from_prior": None if path is None else path.from_prior}
