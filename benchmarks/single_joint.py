@@ -50,6 +50,7 @@ def joint_space_summary(trials: list[dict]) -> dict:
         "attempts": dict(sorted(Counter(p["joint_space"].get("attempt", "nominal") for p in swaps).items())),
         "turns": sum(bool(p["joint_space"].get("turn_order")) for p in swaps),
         "solves_per_path": dict(sorted(Counter(p["joint_space"]["rounds"] for p in swaps).items())),
+        "from_prior": sum(bool(p["joint_space"].get("from_prior")) for p in swaps),
         "taken_though_snopt_did_not_solve": sum(p["joint_space"].get("solver_success") is False for p in swaps),
         "held_object_box_m": _percentiles([max(size) for p in swaps for size in p["joint_space"].get("held_m", {}).values()]),
         "path_duration_s": _percentiles([p["duration_s"] for p in swaps]),
@@ -69,11 +70,15 @@ def joint_space_summary(trials: list[dict]) -> dict:
 
 def pick_summary(checks: list[dict]) -> dict:
     """Returns the pick check's summary: picks checked, how they started ("cleared", "joint path",
-    "unchecked"), how many waited and how long, and the CPU time of the picks planned in joint space."""
+    "unchecked"), how many waited and how long, the CPU time of the picks planned in joint space and
+    their executed checks (``executed``, arms only): how many, how many kept their bound, the least distance."""
     waits = [c["waited_s"] for c in checks if c["waited_s"] > 0.0]
+    executed = [c["executed"] for c in checks if "executed" in c]
     return {"checked": len(checks), "outcomes": dict(sorted(Counter(c["outcome"] for c in checks).items())),
             "waited": len(waits), "wait_s": _percentiles(waits),
-            "joint_pick_cpu_s": _percentiles([c["joint_pick_cpu_s"] for c in checks if "joint_pick_cpu_s" in c])}
+            "joint_pick_cpu_s": _percentiles([c["joint_pick_cpu_s"] for c in checks if "joint_pick_cpu_s" in c]),
+            "joint_picks_executed_checked": len(executed), "joint_picks_executed_ok": sum(e["ok"] for e in executed),
+            "joint_picks_executed_min_distance_m": min((e["min_distance_m"] for e in executed), default=None)}
 
 
 def seed_rows(trials: list[dict]) -> list[dict]:

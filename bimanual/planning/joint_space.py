@@ -85,6 +85,9 @@ class JointSpaceParams:
             a bound on a solve that wanders; one stopped there still gives a path, taken when
             validation passes (``plan_joint_space``). The swaps of ``benchmarks/joint_planning.py``
             converge well within it.
+        feasibility_tolerance: SNOPT's major feasibility tolerance (None: its default, 1e-6): the
+            distance bound's violation in m and the ends' in rad a solve stops at; validation, not
+            this, decides the margin (``tolerance_m``), and ``within_limits`` the ends (1e-3).
         fallback_control_points, fallback_collision_samples: The finer spline and denser bound
             tried once more, from the straight line, when the first plan fails.
         goal_lower, goal_upper: The goal box around a gripper's nominal position, in world axes,
@@ -114,6 +117,7 @@ class JointSpaceParams:
     goal_cone_rad: float = 0.3
     optimality_tolerance: float | None = 1e-3
     major_iterations_limit: int | None = 150
+    feasibility_tolerance: float | None = None
     fallback_control_points: int = 10
     fallback_collision_samples: int = 40
     goal_lower: tuple[float, float, float] = (-0.12, -0.15, 0.0)
@@ -160,6 +164,7 @@ class JointSpacePath:
         rounds: The solves with the distance constraint (1 plus the refinements; 0 when the
             shortest path without it keeps the margin).
         solver_success: Whether SNOPT reported the last solve solved.
+        from_prior: Whether the first solve started from an earlier path (``plan_joint_space``'s ``prior``).
     """
 
     trajectory: BsplineTrajectory
@@ -168,6 +173,7 @@ class JointSpacePath:
     compute_s: float
     rounds: int = 1
     solver_success: bool = True
+    from_prior: bool = False
 
     @property
     def duration_s(self) -> float:
@@ -479,6 +485,8 @@ class SwapPlan:
         attempt: Which of ``plan_swap``'s attempts gave it: "nominal" (the nominal goal, or one
             searched near it), "retry_goal" (a goal with more room) or "turns".
         turn_order: With turns, the arms in the order they move; otherwise empty (both at once).
+        leg: The path planned to the goal when ``path`` joins another before it (``plan_from_exit``),
+            else None: the path an earlier plan of the kind hands the next as its ``prior``.
     """
 
     path: JointSpacePath | None
@@ -488,6 +496,7 @@ class SwapPlan:
     compute_s: float
     attempt: str = "nominal"
     turn_order: tuple[str, ...] = ()
+    leg: JointSpacePath | None = None
 
     @property
     def solved(self) -> bool:
@@ -497,7 +506,7 @@ class SwapPlan:
 
 def plan_swap(model: BimanualModel, q_start: np.ndarray, q_nominal: np.ndarray, params: JointSpaceParams,
               rng: np.random.Generator, missed: dict[str, RigidTransform] | None = None,
-              guesses: tuple[np.ndarray, ...] = ()) -> SwapPlan:
+              guesses: tuple[np.ndarray, ...] = (), prior: BsplineTrajectory | None = None) -> SwapPlan:
     """Plans both arms from ``q_start`` to their nominal goal joints, or, where those put the arms
     closer than the margin, to joints with each gripper in a box around its nominal pose.
 
@@ -517,6 +526,8 @@ def plan_swap(model: BimanualModel, q_start: np.ndarray, q_nominal: np.ndarray, 
             nominal joints its best attempt): the goal is searched, their boxes around these poses.
         guesses: Further plant positions the goal searches start from, after the nominal goal and
             the start, before their random restarts (e.g. the goals of earlier moves of the kind).
+        prior: The path of an earlier move of the kind: the first path's solve may start from it
+            (``plan_joint_space``).
 
     Returns:
         The plan (the last attempt's when none solved).
@@ -527,7 +538,7 @@ def plan_swap(model: BimanualModel, q_start: np.ndarray, q_nominal: np.ndarray, 
     if moved:
         q_goal = _search_goal(model, q_start, q_nominal, params, rng, missed, guesses=guesses)
     goal_s = time.perf_counter() - started
-    path = _plan_both(model, q_start, q_goal, params) if q_goal is not None else None
+    path = _plan_both(model, q_start, q_goal, params, prior=prior) if q_goal is not None else None
     plan = SwapPlan(path, q_goal, moved, goal_s, time.perf_counter() - started)
     if plan.solved:
         return plan
@@ -549,7 +560,8 @@ def plan_swap(model: BimanualModel, q_start: np.ndarray, q_nominal: np.ndarray, 
 
 def plan_from_exit(model: BimanualModel, q_start: np.ndarray, q_exit: np.ndarray, q_nominal: np.ndarray,
                    params: JointSpaceParams, rng: np.random.Generator,
-                   missed: dict[str, RigidTransform] | None = None, guesses: tuple[np.ndarray, ...] = ()) -> SwapPlan:
+                   missed: dict[str, RigidTransform] | None = None, guesses: tuple[np.ndarray, ...] = (),
+                   prior: BsplineTrajectory | None = None) -> SwapPlan:
     """Plans a swap that first takes the arms to ``q_exit`` (every plant position) and from there on
     as ``plan_swap`` does, the two paths joined into one.
 
@@ -559,21 +571,21 @@ def plan_from_exit(model: BimanualModel, q_start: np.ndarray, q_exit: np.ndarray
     line to it is short, so its shortest path seldom needs a solve with the distance constraint.
 
     Returns:
-        The plan (``plan_swap``'s attempt and goal; its path the joined one, its times both legs'),
-        the exit leg's alone when that leg fails.
+        The plan (``plan_swap``'s attempt and goal; its path the joined one, its ``leg`` the path
+        from the exit, its times both legs'), the exit leg's alone when that leg fails.
     """
     started = time.perf_counter()
     exit_leg = _plan_both(model, q_start, q_exit, params)
     if not exit_leg.solved:
         return SwapPlan(exit_leg, None, False, 0.0, time.perf_counter() - started, "exit")
-    rest = plan_swap(model, q_exit, q_nominal, params, rng, missed, guesses)
+    rest = plan_swap(model, q_exit, q_nominal, params, rng, missed, guesses, prior)
     if not rest.solved:
         return dc.replace(rest, compute_s=time.perf_counter() - started)
     joined = JointSpacePath(join_paths(exit_leg.trajectory, rest.path.trajectory), True,
                             min(exit_leg.min_distance_m, rest.path.min_distance_m),
                             exit_leg.compute_s + rest.path.compute_s, exit_leg.rounds + rest.path.rounds,
-                            exit_leg.solver_success and rest.path.solver_success)
-    return dc.replace(rest, path=joined, compute_s=time.perf_counter() - started)
+                            exit_leg.solver_success and rest.path.solver_success, rest.path.from_prior)
+    return dc.replace(rest, path=joined, compute_s=time.perf_counter() - started, leg=rest.path)
 
 
 def _search_goal(model: BimanualModel, q_start: np.ndarray, q_nominal: np.ndarray, params: JointSpaceParams,
@@ -588,9 +600,10 @@ def _search_goal(model: BimanualModel, q_start: np.ndarray, q_nominal: np.ndarra
 
 
 def _plan_both(model: BimanualModel, q_start: np.ndarray, q_goal: np.ndarray, params: JointSpaceParams,
-               still: tuple[str, ...] = ()) -> JointSpacePath:
-    """Plans a path (``plan_joint_space``), and once more on the finer spline and denser bound when it fails."""
-    path = plan_joint_space(model, q_start, q_goal, params, still=still)
+               still: tuple[str, ...] = (), prior: BsplineTrajectory | None = None) -> JointSpacePath:
+    """Plans a path (``plan_joint_space``, from ``prior`` if given), and once more on the finer spline
+    and denser bound when it fails."""
+    path = plan_joint_space(model, q_start, q_goal, params, still=still, prior=prior)
     if not path.solved:
         finer = dc.replace(params, control_points=params.fallback_control_points,
                            collision_samples=params.fallback_collision_samples)
@@ -680,7 +693,8 @@ def _trajectory_program(model: BimanualModel, q_start: np.ndarray, q_goal: np.nd
 
 def plan_joint_space(model: BimanualModel, q_start: np.ndarray, q_goal: np.ndarray, params: JointSpaceParams,
                      guess: BsplineTrajectory | None = None,
-                     goals: dict[str, GoalRegion] | None = None, still: tuple[str, ...] = ()) -> JointSpacePath:
+                     goals: dict[str, GoalRegion] | None = None, still: tuple[str, ...] = (),
+                     prior: BsplineTrajectory | None = None) -> JointSpacePath:
     """Plans both arms from ``q_start`` to ``q_goal`` (every plant position), whole arms apart.
 
     Args:
@@ -692,6 +706,10 @@ def plan_joint_space(model: BimanualModel, q_start: np.ndarray, q_goal: np.ndarr
         goals: {arm: its goal region}: the path ends anywhere in them (``q_goal`` only the guess of
             its end), which spares a separate inverse kinematics for the goal.
         still: The arms held at their start joints (``plan_turns``).
+        prior: A path of an earlier move of the kind (``params.control_points``, fixed ends): moved
+            to this move's ends (``moved_to``), it starts the first solve with the distance
+            constraint instead of the shortest free path when it breaks the margin by less
+            (``shortfall``; both share their ends, where the arms often stand closest).
 
     Returns:
         The path, validated (``solved`` is False when the margin is still broken after the
@@ -706,6 +724,7 @@ def plan_joint_space(model: BimanualModel, q_start: np.ndarray, q_goal: np.ndarr
     kto = _trajectory_program(model, q_start, q_goal, params, goals, still)
     prog = kto.get_mutable_prog()
     dips: list[float] = []
+    from_prior = False
     if guess is None:
         guess, solved, (times, distances) = _free_path(kto, model, q_start, q_goal, params)
         nearest = float(distances.min())
@@ -713,6 +732,11 @@ def plan_joint_space(model: BimanualModel, q_start: np.ndarray, q_goal: np.ndarr
         if (solved and goals is None and nearest >= params.margin_m - params.tolerance_m
                 and within_limits(model, guess, q_start, q_goal, params)):
             return JointSpacePath(guess, True, nearest, time.perf_counter() - started, 0, True)
+        if goals is None and prior is not None and prior.num_control_points() == params.control_points:
+            moved = moved_to(prior, q_start, q_goal)
+            moved_times, moved_distances = clearance_profile(model, moved, params.validate_step_rad)
+            if shortfall(moved_times, moved_distances, params.margin_m) < shortfall(times, distances, params.margin_m):
+                guess, times, distances, from_prior = moved, moved_times, moved_distances, True
         if params.free_dips:
             dips = _dips(times / guess.end_time(), distances, params.margin_m)
     kto.SetInitialGuess(guess)
@@ -737,7 +761,8 @@ def plan_joint_space(model: BimanualModel, q_start: np.ndarray, q_goal: np.ndarr
         for s in _dips(times / trajectory.end_time(), distances, params.margin_m):
             kto.AddPathPositionConstraint(constraint, s)
         kto.SetInitialGuess(trajectory)
-    return JointSpacePath(trajectory, ok, nearest, time.perf_counter() - started, rounds, result.is_success())
+    return JointSpacePath(trajectory, ok, nearest, time.perf_counter() - started, rounds, result.is_success(),
+                          from_prior)
 
 
 def _free_path(kto: KinematicTrajectoryOptimization, model: BimanualModel, q_start: np.ndarray,
@@ -749,6 +774,26 @@ def _free_path(kto: KinematicTrajectoryOptimization, model: BimanualModel, q_sta
     free = Solve(kto.get_mutable_prog())
     path = kto.ReconstructTrajectory(free)
     return path, free.is_success(), clearance_profile(model, path, params.validate_step_rad)
+
+
+def moved_to(path: BsplineTrajectory, q_start: np.ndarray, q_goal: np.ndarray) -> BsplineTrajectory:
+    """Returns ``path`` (its basis and duration) with its ends moved to ``q_start`` and ``q_goal``:
+    each control point shifted by the start's change and the goal's, blended along the path; the
+    first two and last two move with their end, so it still starts and ends at rest."""
+    points = [np.asarray(c, dtype=float).ravel() for c in path.control_points()]
+    n = len(points)
+    weights = np.clip((np.arange(n) - 1) / max(n - 3, 1), 0.0, 1.0)
+    d_start, d_goal = q_start - points[0], q_goal - points[-1]
+    return BsplineTrajectory(path.basis(), [(c + (1 - w) * d_start + w * d_goal).reshape(-1, 1)
+                                            for c, w in zip(points, weights)])
+
+
+def shortfall(times: np.ndarray, distances: np.ndarray, margin: float) -> float:
+    """Returns how far a clearance profile (``clearance_profile``) falls below ``margin`` on average
+    over its duration (m): 0 where it keeps it."""
+    below = np.maximum(0.0, margin - distances)
+    span = times[-1] - times[0]
+    return float(np.sum(0.5 * (below[1:] + below[:-1]) * np.diff(times)) / span) if span > 0 else float(below.max())
 
 
 def collision_samples(params: JointSpaceParams) -> np.ndarray:
@@ -764,6 +809,8 @@ def _snopt_options(params: JointSpaceParams) -> SolverOptions:
         options.SetOption(SnoptSolver.id(), "Major optimality tolerance", params.optimality_tolerance)
     if params.major_iterations_limit is not None:
         options.SetOption(SnoptSolver.id(), "Major iterations limit", params.major_iterations_limit)
+    if params.feasibility_tolerance is not None:
+        options.SetOption(SnoptSolver.id(), "Major feasibility tolerance", params.feasibility_tolerance)
     return options
 
 
