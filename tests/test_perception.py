@@ -4,8 +4,8 @@ import numpy as np
 from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.perception import BaseField, Fields, PointCloud
 
-from bimanual.skills.perception import (camera_cloud, crop_to_region, exact_normal_clearance, fuse_camera_clouds,
-                                        fuse_clouds, points_in_boxes)
+from bimanual.skills.perception import (_crop, _off_walls, camera_cloud, crop_to_region, exact_normal_clearance,
+                                        fuse_camera_clouds, fuse_clouds, points_in_boxes)
 from bimanual.station.geometry import Box, half_space_box
 from bimanual.station.scenario import Region, load_scenario
 from bimanual.station.builder import make_station, region_pose, station_plant
@@ -102,3 +102,43 @@ def test_fused_bin_cloud_holds_every_camera():
     inside = [crop_to_region(fuse_clouds([c]), X_WR, region).size() for c in per_camera]
     fused = crop_to_region(fuse_clouds(per_camera), X_WR, region)
     assert min(inside) > 2000 and fused.size() == sum(inside)
+
+
+def test_camera_crop_keeps_what_the_region_and_wall_tests_keep():
+    # _crop's one pass keeps the points crop_to_region, then the bin's wall margin and the wall
+    # boxes keep, in order, also points exactly on the region's faces and in a rotated frame.
+    rng = np.random.default_rng(7)
+    region = Region(frame="world", center=[0.05, -0.02, 0.1], size=[0.3, 0.2, 0.15])
+    X_WR = RigidTransform(RotationMatrix.MakeZRotation(0.4) @ RotationMatrix.MakeXRotation(0.1), [0.5, 0.2, 0.3])
+    center, half = np.asarray(region.center), 0.5 * np.asarray(region.size)
+    p_R = center + rng.uniform(-1.2, 1.2, (4000, 3)) * half
+    on = rng.random(4000) < 0.3
+    face = rng.integers(0, 3, 4000)
+    p_R[on, face[on]] = center[face[on]] + rng.choice([-1.0, 1.0], on.sum()) * half[face[on]]
+    p_R[::50] = np.nan  # pixels that saw nothing
+    cloud = _cloud(X_WR.multiply(p_R.T).T)
+    walls = [Box(X_WR.multiply(RigidTransform(center + [0.1, 0, 0])), np.array([0.05, 0.3, 0.3]))]
+    for margin in (0.0, 0.01):
+        cropped = _crop(cloud, X_WR, region, walls, margin)
+        expected = crop_to_region(fuse_clouds([cloud]), X_WR, region)
+        p_RP = X_WR.inverse().multiply(expected.xyzs()).T
+        keep = _off_walls(p_RP, region, margin) & ~points_in_boxes(expected.xyzs().T, walls, margin)
+        assert 500 < keep.sum() < expected.size()
+        np.testing.assert_array_equal(cropped.xyzs(), expected.xyzs()[:, keep])
+        np.testing.assert_array_equal(cropped.rgbs(), expected.rgbs()[:, keep])
+    np.testing.assert_array_equal(_crop(cloud, X_WR, region, None, 0.01).xyzs(), expected.xyzs())
+
+
+def test_a_coarser_thinning_fits_fewer_points_of_the_same_surface():
+    region = Region(frame="world", center=[0, 0, 0.03], size=[0.2, 0.2, 0.1])
+    raw, p_WC = _bent_sheet(np.random.default_rng(3)), np.array([0.0, 0.0, 1.0])
+    half = camera_cloud(raw, RigidTransform(), region, p_WC, 0.005, 0.01)
+    np.testing.assert_array_equal(camera_cloud(raw, RigidTransform(), region, p_WC, 0.005, 0.01,
+                                               thin_size=0.0025).xyzs(), half.xyzs())
+    whole = camera_cloud(raw, RigidTransform(), region, p_WC, 0.005, 0.01, thin_size=0.005)
+    assert whole.size() < 0.5 * half.size()
+    # the sheet's normals (its slope is 0.3 either side of x = 0) come out the same away from the crease
+    p = whole.xyzs().T
+    away = np.abs(p[:, 0]) > 0.02
+    expected = np.c_[0.3 * np.sign(p[away, 0]), np.zeros(away.sum()), np.ones(away.sum())] / np.hypot(0.3, 1.0)
+    np.testing.assert_allclose(whole.normals()[:, away].T, expected, atol=0.02)

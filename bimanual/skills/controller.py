@@ -51,11 +51,12 @@ class RegionView:
 
 
 def region_cloud_from(clouds: list[PointCloud], cameras: list[CameraView], view: RegionView,
-                      no_normals: Sequence[Box] = ()) -> PointCloud:
+                      no_normals: Sequence[Box] = (), thin_size: float | None = None) -> PointCloud:
     """Returns a region's fused cloud, bin walls and floor removed, from cameras' raw clouds (the
-    points in ``no_normals`` boxes get no normal fit: ``fuse_camera_clouds``)."""
+    points in ``no_normals`` boxes get no normal fit; ``thin_size``: each camera's thinning voxel
+    before the fit if not the default: ``fuse_camera_clouds``)."""
     return fuse_camera_clouds(clouds, [c.p_WC for c in cameras], view.X_WR, view.region, walls=view.obstacles,
-                              no_normals=no_normals)
+                              no_normals=no_normals, thin_size=thin_size)
 
 
 def gripper_pose(controller_plant: MultibodyPlant, plant_context: Context, q: np.ndarray) -> RigidTransform:
@@ -264,11 +265,13 @@ class SensingController(PlanFollowingController):
         """Returns the arm's measured gripper pose (forward kinematics of its joints)."""
         return gripper_pose(self.plants[arm], self._plant_contexts[arm], self.q(context, arm))
 
-    def region_cloud(self, context: Context, arm: str, view: RegionView, no_normals: Sequence[Box] = ()) -> PointCloud:
+    def region_cloud(self, context: Context, arm: str, view: RegionView, no_normals: Sequence[Box] = (),
+                     thin_size: float | None = None) -> PointCloud:
         """Returns a region's cloud, walls and floor removed, fused from the cameras the arm reads
-        (no normal fit in the ``no_normals`` boxes: ``fuse_camera_clouds``)."""
+        (no normal fit in the ``no_normals`` boxes, ``thin_size``: ``fuse_camera_clouds``)."""
         views = self.cameras[arm]
-        return region_cloud_from([self._clouds[c.name].Eval(context) for c in views], views, view, no_normals)
+        return region_cloud_from([self._clouds[c.name].Eval(context) for c in views], views, view, no_normals,
+                                 thin_size)
 
     def percepts(self, context: Context, memory: ArmMemory, arm: str) -> StepPercepts:
         """Returns the arm's percepts at this step (its measured gripper pose, its memory, now)."""

@@ -95,6 +95,7 @@ def camera_cloud(
     walls: Sequence[Box] | None = None,
     wall_margin: float = 0.01,
     no_normals: Sequence[Box] = (),
+    thin_size: float | None = None,
 ) -> PointCloud:
     """Crops one camera's world-frame cloud to a region and gives it outward normals.
 
@@ -112,12 +113,15 @@ def camera_cloud(
         X_WR: The region frame's pose in world.
         region: The region to crop to.
         p_WC: The camera's position in world.
-        voxel_size: The cloud is thinned to voxels of half this size before fitting normals.
+        voxel_size: The cloud is thinned to voxels of half this size before fitting normals
+            (unless ``thin_size`` says otherwise).
         normal_radius: Neighbourhood radius of the plane fit (m).
         walls: If given, the bin's walls and floor (and these boxes) are removed first
             (``remove_bin_walls``): they are most of the points, so the normal fit gets cheaper.
         wall_margin: How far (m) kept points stay from the walls and floor.
         no_normals: Boxes whose points get no plane fit (see above).
+        thin_size: Edge (m) of the thinning voxels, if not half of ``voxel_size``: the fit's cost
+            grows with the thinned points (a third as many at the whole voxel as at half of it).
 
     Returns:
         The cropped cloud with unit normals (points outside the ``no_normals`` boxes whose
@@ -126,7 +130,8 @@ def camera_cloud(
     cropped = _crop(cloud, X_WR, region, walls, wall_margin)
     if cropped.size() == 0:
         return _with_normals(cropped)
-    thinned = fit_normals(cropped.VoxelizedDownSample(0.5 * voxel_size), p_WC, normal_radius, no_normals)
+    thin = 0.5 * voxel_size if thin_size is None else thin_size
+    thinned = fit_normals(cropped.VoxelizedDownSample(thin), p_WC, normal_radius, no_normals)
     return subset(thinned, np.all(np.isfinite(thinned.normals()), axis=0))
 
 
@@ -179,12 +184,11 @@ def _crop(cloud: PointCloud, X_WR: RigidTransform, region: Region, walls: Sequen
     """
     xyz = cloud.xyzs()
     near = _near_region(xyz, X_WR, region)
-    p_RP = X_WR.inverse().multiply(xyz[:, near]).T
-    inside = box_contains(p_RP, region.center, region.size)
-    keep, p_RP = near[inside], p_RP[inside]
+    p_RP = X_WR.inverse().multiply(xyz[:, near])  # (3, N)
+    inside = _rows_in_box(p_RP, np.asarray(region.center, dtype=float), 0.5 * np.asarray(region.size, dtype=float))
+    keep, p_RP = near[inside], p_RP[:, inside]
     if walls is not None:
-        away = _off_walls(p_RP, region, wall_margin)
-        keep, p_RP = keep[away], p_RP[away]
+        keep = keep[_rows_between(p_RP, *_wall_bounds(region, wall_margin))]
         clear = ~points_in_boxes(xyz[:, keep].T, walls, wall_margin)
         keep = keep[clear]
     mask = np.zeros(cloud.size(), dtype=bool)
@@ -224,11 +228,32 @@ def _near_region(xyz: np.ndarray, X_WR: RigidTransform, region: Region) -> np.nd
 
 def _off_walls(p_RP: np.ndarray, region: Region, margin: float) -> np.ndarray:
     """Returns which points (region frame, (N, 3)) keep ``margin`` from a bin region's side faces and bottom."""
+    lower, upper = _wall_bounds(region, margin)
+    return np.all((p_RP >= lower) & (p_RP <= upper), axis=1)
+
+
+def _wall_bounds(region: Region, margin: float) -> tuple[np.ndarray, np.ndarray]:
+    """Returns the corners (region frame) of the part of a bin region ``margin`` from its side faces and bottom."""
     center = np.asarray(region.center, dtype=float)
     size = np.asarray(region.size, dtype=float)
-    lower = center - 0.5 * size + margin
-    upper = center + 0.5 * size - np.array([margin, margin, 0.0])
-    return np.all((p_RP >= lower) & (p_RP <= upper), axis=1)
+    return center - 0.5 * size + margin, center + 0.5 * size - np.array([margin, margin, 0.0])
+
+
+def _rows_in_box(p_RP: np.ndarray, center: np.ndarray, half: np.ndarray) -> np.ndarray:
+    """``box_contains`` (``|p - center| <= half``) on points as columns, shape (3, N), axis by axis
+    on the rows: the same comparisons, faster than ``all()`` over rows of three."""
+    ok = np.abs(p_RP[0] - center[0]) <= half[0]
+    for axis in (1, 2):
+        ok &= np.abs(p_RP[axis] - center[axis]) <= half[axis]
+    return ok
+
+
+def _rows_between(p_RP: np.ndarray, lower: np.ndarray, upper: np.ndarray) -> np.ndarray:
+    """``_off_walls``'s test (``lower <= p <= upper``) on points as columns, shape (3, N), axis by axis."""
+    ok = (p_RP[0] >= lower[0]) & (p_RP[0] <= upper[0])
+    for axis in (1, 2):
+        ok &= (p_RP[axis] >= lower[axis]) & (p_RP[axis] <= upper[axis])
+    return ok
 
 
 def fuse_camera_clouds(
@@ -241,6 +266,7 @@ def fuse_camera_clouds(
     walls: Sequence[Box] | None = None,
     wall_margin: float = 0.01,
     no_normals: Sequence[Box] = (),
+    thin_size: float | None = None,
 ) -> PointCloud:
     """Returns a region's fused cloud with outward normals, from its cameras' raw clouds.
 
@@ -259,11 +285,13 @@ def fuse_camera_clouds(
         wall_margin: How far (m) kept points stay from the walls and floor.
         no_normals: Boxes whose points get no plane fit (``camera_cloud``): the fused points
             ``exact_normal_clearance`` or farther from them have the normals they have without.
+        thin_size: Each camera's thinning voxel (m) before the fit, if not half of ``voxel_size``.
 
     Returns:
         A world-frame cloud with XYZs, unit normals and, when the cameras' clouds have them, RGBs.
     """
-    per_camera = [camera_cloud(c, X_WR, region, p, voxel_size, normal_radius, walls, wall_margin, no_normals)
+    per_camera = [camera_cloud(c, X_WR, region, p, voxel_size, normal_radius, walls, wall_margin, no_normals,
+                               thin_size)
                   for c, p in zip(clouds, p_WC)]
     fused = Concatenate(per_camera).VoxelizedDownSample(voxel_size) if per_camera else _with_normals(PointCloud(0))
     _normalize_normals(fused)
