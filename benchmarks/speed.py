@@ -3,10 +3,11 @@
 Prints one JSON object with, per figure, the measured value, the target, the ratio to the target
 and where it came from:
 
-* trials: real-time factor (simulated / wall seconds) and median in-trial grasp decision
-  (``grasp_compute_s``: look, fuse, choose) of geofenced/shared_bin, signaling/handover and
-  single/crossing, read from a ``benchmarks/trial_profile.py`` JSON (``--profile``), or run
-  here without cProfile (``--run-trials``, one trial per design, a few minutes);
+* trials: real-time factor (simulated / wall seconds: host-bound, with the CPU one beside it)
+  and median in-trial grasp decision (``grasp_compute_s``: look, fuse, choose; wall, with its CPU
+  median beside it where the profile has it) of geofenced/shared_bin, signaling/handover,
+  single/crossing and single/shared_bin, read from a ``benchmarks/trial_profile.py`` JSON
+  (``--profile``), or run here without cProfile (``--run-trials``, one trial per cell, minutes);
 * the hand-over grasp (Eq. 1, 100 candidates) and the bin grasp, stand-alone
   (``benchmarks/grasp_selection.py``), beside the paper's 2.5 s for the hand-over grasp;
 * the exact QCQP depth-5 plan (``benchmarks/qcqp_planner.py``);
@@ -51,7 +52,8 @@ RESULTS = ROOT / "benchmarks" / "results"
 PAPER_HANDOVER_GRASP_S = 2.5
 """The paper's hand-over grasp computation time (s)."""
 
-TRIAL_TARGETS = {"signaling/handover": 2.5, "single/crossing": 2.0, "geofenced/shared_bin": 2.0}
+TRIAL_TARGETS = {"signaling/handover": 2.5, "single/crossing": 2.0, "geofenced/shared_bin": 2.0,
+                 "single/shared_bin": 2.0}
 """Real-time factor each trial is to reach (issue: trials at least 2.5x faster than real time)."""
 GRASP_DECISION_TARGET_S = 0.100
 HANDOVER_GRASP_TARGET_S = 0.010
@@ -88,6 +90,7 @@ def trial_figures(profiles: list[dict], source: str) -> dict:
         if p.get("grasp_compute_median_s") is not None:
             out[f"{cell} grasp decision median (s)"] = figure(
                 round(p["grasp_compute_median_s"], 4), GRASP_DECISION_TARGET_S, False, source,
+                cpu_median_s=p.get("grasp_compute_cpu_median_s"),
                 paper_handover_grasp_s=PAPER_HANDOVER_GRASP_S,
                 paper_ratio=round(PAPER_HANDOVER_GRASP_S / p["grasp_compute_median_s"], 1))
     return out

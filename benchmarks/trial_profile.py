@@ -21,8 +21,10 @@ writes it to a file too.
 ``grasp_compute_s``: look, fuse, choose) into rendering, fusing and cropping, the own-gripper and
 opening estimates, segmentation, candidate selection and the IK checks.
 
-With no ``--design`` it profiles geofenced/shared_bin, signaling/handover and single/crossing,
-one after another in this process.
+With no ``--design`` it profiles geofenced/shared_bin, signaling/handover, single/crossing and
+single/shared_bin, one after another in this process. Each trial's grasp decisions are timed in
+wall time (``grasp_compute_median_s``, as the trial JSON records them) and in CPU time
+(``grasp_compute_cpu_median_s``: what they cost, whatever else runs on the host).
 """
 
 
@@ -44,7 +46,7 @@ from bimanual.evaluation.store import emit_json
 
 ROOT = Path(__file__).resolve().parent.parent
 
-DEFAULT_CELLS = (("geofenced", "shared_bin"), ("signaling", "handover"), ("single", "crossing"))
+DEFAULT_CELLS = (("geofenced", "shared_bin"), ("signaling", "handover"), ("single", "crossing"), ("single", "shared_bin"))
 
 CATEGORIES = {
     "rendering": (
@@ -238,6 +240,7 @@ class Profile:
     split_s: dict[str, float]
     calls: dict[str, int]
     grasp_compute_median_s: float | None
+    grasp_compute_cpu_median_s: float | None
     untimed_python_in_simulator_s: float | None
     simulator_steps: int
     derivative_evaluations: int
@@ -288,6 +291,8 @@ def profile_trial(design: str, task: str, seed: int, top: int = 25, use_cprofile
     _import_designs()
     clock = CategoryClock()
     undo, missing = install_timers(clock)
+    cpu_of = {}
+    undo.append(_cpu_beside_stopwatches(cpu_of))
     profiler = cProfile.Profile() if use_cprofile else None
     try:
         if profiler is not None:
@@ -322,6 +327,7 @@ def profile_trial(design: str, task: str, seed: int, top: int = 25, use_cprofile
         cpu_time_s=round(cpu_end - cpu_start, 3), cpu_real_time_factor=round(result.sim_time_s / (cpu_end - cpu_start), 3),
         split_s={k: round(v, 3) for k, v in split.items()}, calls=dict(clock.calls),
         grasp_compute_median_s=float(np.median(grasp)) if grasp else None,
+        grasp_compute_cpu_median_s=round(float(np.median([cpu_of[t] for t in grasp])), 4) if grasp else None,
         untimed_python_in_simulator_s=None if profiler is None else round(
             _python_inside(profiler, "runner.py", "simulate") - during_sim, 3),
         simulator_steps=trial.simulator.get_num_steps_taken(),
@@ -362,6 +368,29 @@ def _cpu_stopwatches() -> Callable[[], None]:
         watch.durations.append(time.process_time() - watch._start)
 
     Stopwatch.__enter__, Stopwatch.__exit__ = cpu_enter, cpu_exit
+
+    def undo() -> None:
+        Stopwatch.__enter__, Stopwatch.__exit__ = enter, leave
+
+    return undo
+
+
+def _cpu_beside_stopwatches(cpu_of: dict[float, float]) -> Callable[[], None]:
+    """Makes every ``Stopwatch`` also time CPU: ``cpu_of[wall duration] = CPU duration`` (the wall
+    durations it records are unchanged); returns the undo callback."""
+    from bimanual.skills.controller import Stopwatch
+
+    enter, leave = Stopwatch.__enter__, Stopwatch.__exit__
+
+    def both_enter(watch):
+        watch._cpu_start = time.process_time()
+        return enter(watch)
+
+    def both_exit(watch, *exc):
+        leave(watch, *exc)
+        cpu_of[watch.durations[-1]] = time.process_time() - watch._cpu_start
+
+    Stopwatch.__enter__, Stopwatch.__exit__ = both_enter, both_exit
 
     def undo() -> None:
         Stopwatch.__enter__, Stopwatch.__exit__ = enter, leave
@@ -431,7 +460,7 @@ def main(argv: list[str] | None = None) -> dict:
     if args.design is None:
         cells = list(DEFAULT_CELLS)
     else:
-        defaults = dict(DEFAULT_CELLS)
+        defaults = dict(reversed(DEFAULT_CELLS))  # a design's first cell is its default task
         task = args.task or defaults.get(args.design)
         if task is None:
             parser.error(f"--task is needed for design '{args.design}' (defaults exist for {', '.join(defaults)})")

@@ -123,6 +123,27 @@ def test_decision_split_stopwatches_time_cpu_and_are_restored():
     assert wall.durations[0] >= 0.05
 
 
+def test_trial_profile_stopwatches_keep_wall_time_and_give_cpu_beside_it():
+    from bimanual.skills.controller import Stopwatch
+
+    cpu_of = {}
+    undo = _trial_profile()._cpu_beside_stopwatches(cpu_of)
+    try:
+        watch = Stopwatch()
+        with watch:
+            time.sleep(0.05)  # wall time passes, hardly any CPU time
+        with watch:
+            sum(range(200_000))
+    finally:
+        undo()
+    assert watch.durations[0] >= 0.05 and cpu_of[watch.durations[0]] < 0.02
+    assert 0 < cpu_of[watch.durations[1]] <= watch.durations[1] + 0.01
+    after = Stopwatch()
+    with after:
+        pass
+    assert after.durations[0] not in cpu_of  # restored
+
+
 def test_physics_cost_plant_override_sets_the_trials_time_step_and_contact_approximation(monkeypatch):
     import bimanual.evaluation.runner as runner
 
