@@ -119,7 +119,7 @@ class GeofencedArmController(SensingController):
         fence, keep = self.workspace.fence, 0.5 * self.params.fence.band
         beyond = half_space_box(fence.normal, fence.offset + keep - exact_normal_clearance())  # no normals there
         cloud = self.region_cloud(context, self.arm, seen_whole(self.workspace.source, self.params.picking.headroom),
-                                  no_normals=[beyond])
+                                  no_normals=[beyond], thin_size=self.params.look_thin_size)
         cloud = remove_gripper_points(cloud, self.X_WG(context, self.arm), self.fence_model)
         return own_side(cloud, fence, keep, self.dead_band_half_width)
 
