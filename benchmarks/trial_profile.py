@@ -327,7 +327,7 @@ def profile_trial(design: str, task: str, seed: int, top: int = 25, use_cprofile
         cpu_time_s=round(cpu_end - cpu_start, 3), cpu_real_time_factor=round(result.sim_time_s / (cpu_end - cpu_start), 3),
         split_s={k: round(v, 3) for k, v in split.items()}, calls=dict(clock.calls),
         grasp_compute_median_s=float(np.median(grasp)) if grasp else None,
-        grasp_compute_cpu_median_s=round(float(np.median([cpu_of[t] for t in grasp])), 4) if grasp else None,
+        grasp_compute_cpu_median_s=round(float(np.median([cpu_of[t].pop(0) for t in grasp])), 4) if grasp else None,
         untimed_python_in_simulator_s=None if profiler is None else round(
             _python_inside(profiler, "runner.py", "simulate") - during_sim, 3),
         simulator_steps=trial.simulator.get_num_steps_taken(),
@@ -375,9 +375,14 @@ def _cpu_stopwatches() -> Callable[[], None]:
     return undo
 
 
-def _cpu_beside_stopwatches(cpu_of: dict[float, float]) -> Callable[[], None]:
-    """Makes every ``Stopwatch`` also time CPU: ``cpu_of[wall duration] = CPU duration`` (the wall
-    durations it records are unchanged); returns the undo callback."""
+GRASP_COMPUTE_DIGITS = 5
+"""The decimals of the trial record's ``grasp_compute_s`` (``runner``'s result rounds them)."""
+
+
+def _cpu_beside_stopwatches(cpu_of: dict[float, list[float]]) -> Callable[[], None]:
+    """Makes every ``Stopwatch`` also time CPU: ``cpu_of[wall duration rounded as the trial's
+    record rounds it]`` lists the CPU durations of the calls with that wall duration, in order (the
+    wall durations it records are unchanged); returns the undo callback."""
     from bimanual.skills.controller import Stopwatch
 
     enter, leave = Stopwatch.__enter__, Stopwatch.__exit__
@@ -388,7 +393,8 @@ def _cpu_beside_stopwatches(cpu_of: dict[float, float]) -> Callable[[], None]:
 
     def both_exit(watch, *exc):
         leave(watch, *exc)
-        cpu_of[watch.durations[-1]] = time.process_time() - watch._cpu_start
+        cpu_of.setdefault(round(watch.durations[-1], GRASP_COMPUTE_DIGITS), []).append(
+            time.process_time() - watch._cpu_start)
 
     Stopwatch.__enter__, Stopwatch.__exit__ = both_enter, both_exit
 

@@ -136,12 +136,13 @@ def test_trial_profile_stopwatches_keep_wall_time_and_give_cpu_beside_it():
             sum(range(200_000))
     finally:
         undo()
-    assert watch.durations[0] >= 0.05 and cpu_of[watch.durations[0]] < 0.02
-    assert 0 < cpu_of[watch.durations[1]] <= watch.durations[1] + 0.01
-    after = Stopwatch()
-    with after:
+    slept, summed = (round(d, 5) for d in watch.durations)
+    assert watch.durations[0] >= 0.05 and cpu_of[slept] == [pytest.approx(0.0, abs=0.02)]
+    assert 0 < cpu_of[summed][0] <= watch.durations[1] + 0.01
+    calls = sum(len(v) for v in cpu_of.values())
+    with Stopwatch():
         pass
-    assert after.durations[0] not in cpu_of  # restored
+    assert sum(len(v) for v in cpu_of.values()) == calls  # restored
 
 
 def test_physics_cost_plant_override_sets_the_trials_time_step_and_contact_approximation(monkeypatch):
