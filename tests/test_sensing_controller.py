@@ -71,7 +71,7 @@ def test_region_cloud_fuses_only_the_cameras_the_arm_reads(plants, monkeypatch):
     import bimanual.skills.controller as module
 
     seen = {}
-    def fuse(clouds, cameras, view, no_normals=()):
+    def fuse(clouds, cameras, view, no_normals=(), thin_size=None):
         seen.update(n=len(clouds), names=[c.name for c in cameras])
         return PointCloud()
 
