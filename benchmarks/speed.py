@@ -23,7 +23,7 @@ and where it came from:
   after the first in a process, in CPU seconds, with the models parsed from their text and from
   their files, read from a ``benchmarks/build_cost.py`` JSON (``--build``).
 
-    .venv/bin/python benchmarks/speed.py [--profile benchmarks/results/trial_profile_build.json]
+    .venv/bin/python benchmarks/speed.py [--profile benchmarks/results/trial_profile_look.json]
         [--run-trials] [--repeats 20] [--sweep FILE] [--build FILE] [--compare REV] [--json OUT]
 """
 
@@ -265,7 +265,7 @@ def build_figure(path: Path) -> dict:
 
 def main(argv: list[str] | None = None) -> dict:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--profile", type=Path, default=RESULTS / "trial_profile_build.json",
+    parser.add_argument("--profile", type=Path, default=RESULTS / "trial_profile_look.json",
                         help="a benchmarks/trial_profile.py JSON to read the trials from")
     parser.add_argument("--run-trials", action="store_true", help="run one trial per design here instead")
     parser.add_argument("--repeats", type=int, default=20, help="repeats of the planner timings")
