@@ -78,6 +78,6 @@ class GeofenceParams:
                                            off_wall=OffWallParams(press_behind=0.03))
     path: PathParams = PathParams()
     carry: CarryParams = CarryParams()
-    look_thin_size: float = 0.005  # m: each source camera's thinning voxel before the normal fit (the fused voxel, not half: a third of the points)
+    look_thin_size: float = 0.005  # m: source cameras' thinning before the normal fit (the fused voxel, not half)
     settle_s: float = 0.5  # s: wait this long at the start for the spawned objects to settle
     period_s: float = 0.05  # s: controller update period
