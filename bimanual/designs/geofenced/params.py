@@ -84,5 +84,6 @@ class GeofenceParams:
     crossing: CrossingParams | None = None
     path: PathParams = PathParams()
     carry: CarryParams = CarryParams()
+    look_thin_size: float = 0.005  # m: source cameras' thinning before the normal fit (the fused voxel, not half)
     settle_s: float = 0.5  # s: wait this long at the start for the spawned objects to settle
     period_s: float = 0.05  # s: controller update period
