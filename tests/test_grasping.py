@@ -667,3 +667,54 @@ def test_a_box_lying_flat_wider_than_the_opening_has_no_grasp_from_above():
     result = select_grasp(cloud, np.random.default_rng(0), obstacles=floor, gripper=open_gripper(),
                           params=GraspParams(extent=ExtentParams()))
     assert not result.found and "collision-free with enough points" in result.reason
+
+
+def _pads_inside(X_WG: np.ndarray, X_WB: RigidTransform, size: np.ndarray, gripper) -> bool:
+    """True if either pad's middle lies inside the box (5 mm in from its faces)."""
+    for x in (gripper.closing_G[0, 0] - 0.005, gripper.closing_G[1, 0] + 0.005):
+        p_WP = X_WG[:3, :3] @ np.array([x, gripper.pad_center_G[1], gripper.pad_center_G[2]]) + X_WG[:3, 3]
+        if np.all(np.abs(X_WB.inverse().multiply(p_WP)) < 0.5 * size - 0.005):
+            return True
+    return False
+
+
+def test_a_pad_under_a_lying_bottles_top_past_its_end_face_is_rejected():
+    # A 6 x 19 x 7 cm box lying along y, seen on its end (+y) and top faces: a pose straddling
+    # the end face with the closing axis along the box, the fingers reaching the pads through
+    # unseen faces (as at a far bottle's sparse near side), puts one pad in the box, under its top;
+    # across the box in its middle both pads are beside it. A box 4 cm long leaves that pad out.
+    from bimanual.skills.grasping import _cloud_arrays, pads_outside
+
+    gripper, params = open_gripper(), GraspParams()
+
+    def pose(Gx, center) -> tuple[np.ndarray, np.ndarray]:
+        R = np.column_stack([Gx, [0.0, 0.0, -1.0], np.cross(Gx, [0.0, 0.0, -1.0])])
+        return R, np.asarray(center) - R @ gripper.pad_center_G
+
+    end, middle = pose([0.0, 1.0, 0.0], [0.6, 0.005, 0.035]), pose([1.0, 0.0, 0.0], [0.6, -0.09, 0.035])
+    R, p = np.array([end[0], middle[0]]), np.array([end[1], middle[1]])
+    long_box = box_surface_cloud([0.06, 0.19, 0.07], RigidTransform([0.6, -0.09, 0.035]), faces=("+y", "+z"))
+    assert pads_outside(R, p, _cloud_arrays(long_box)[0], gripper, params).tolist() == [False, True]
+    short_box = box_surface_cloud([0.06, 0.04, 0.07], RigidTransform([0.6, -0.015, 0.035]), faces=("+y", "+z"))
+    assert pads_outside(R[:1], p[:1], _cloud_arrays(short_box)[0], gripper, params).tolist() == [True]
+    assert GraspParams(pad_cover=None).pad_cover is None  # the check can be turned off
+
+
+def test_no_chosen_grasp_puts_a_pad_inside_a_box_seen_on_three_faces():
+    # select_grasp on the long box seen on its end, top and near side, leaning approach: no
+    # candidate left has a pad inside the box (without the check some do, on these seeds).
+    gripper, size = open_gripper(), np.array([0.06, 0.19, 0.07])
+    X_WB = RigidTransform([0.6, -0.09, 0.035])
+    cloud = box_surface_cloud(size, X_WB, faces=("+y", "+z", "-x"))
+
+    def inside(params: GraspParams) -> int:
+        count = 0
+        for seed in range(6):
+            result = select_grasp(cloud, np.random.default_rng(seed), approach_W=(0.5, 0.0, -0.85), gripper=gripper,
+                                  params=params)
+            assert result.found, result.reason
+            count += sum(_pads_inside(X, X_WB, size, gripper) for X in result.candidate_X_WG)
+        return count
+
+    assert inside(GraspParams()) == 0
+    assert inside(GraspParams(pad_cover=None)) > 0

@@ -47,6 +47,7 @@ import functools
 from collections.abc import Callable, Sequence
 
 import numpy as np
+from scipy.spatial import cKDTree
 from pydrake.geometry import Box as BoxShape
 from pydrake.geometry import SceneGraphInspector, Sphere
 from pydrake.math import RigidTransform, RotationMatrix
@@ -65,6 +66,8 @@ BALANCE_SCALE = 0.05
 """Distance (m) of the object's centroid (or the lever of its centre of mass) from the closing axis
 that costs as much as a 90 degree misalignment of the normals."""
 NO_ROOM = "no candidate is collision-free with enough points between the fingers"
+PAD_INSIDE = "every collision-free candidate puts a pad under the object's surface, inside it"
+"""``select_grasp``'s reason when every candidate left has a pad behind the surface nearest it (``pads_outside``)."""
 """``select_grasp``'s reason when no candidate leaves room for the fingers (``bin_picking`` then may
 drag the object off a wall, ``off_wall``)."""
 PREFERENCES = {None: None, "upper_half": 0.75, "lower_half": 0.25, "middle": 0.5}
@@ -163,6 +166,9 @@ class GraspParams:
             (the lever replaces the balance by default: ``w_balance=0``).
         extent: Also try candidates on the object's horizontal extent (``ExtentParams``; None:
             sampled points' normals alone).
+        pad_cover: A pad with a cloud point within this distance (m, horizontally) of its middle
+            and more than this above it lies under a surface, inside the object: such a pose is
+            left out (``pads_outside``); None: no such check.
         max_tilt: The most (rad) a sampled point's closing axis turns from its normal toward square
             to the preferred approach (``tilted_toward_approach``): an approach leaning across the
             closing axis (the wrist away from the fence, a grasp closing across it) keeps up to this
@@ -188,6 +194,7 @@ class GraspParams:
     w_lever: float = 1.0
     object_radius: float = 0.15
     extent: ExtentParams | None = None
+    pad_cover: float | None = 0.01
     max_tilt: float = 0.0
 
     def weights(self) -> np.ndarray:
@@ -373,6 +380,11 @@ def select_grasp(
         p, closing = deepen_candidates(R, p, closing, p_WP, gripper, params, obstacles, floor_z, checks)
     if params.center:
         p, closing = center_candidates(R, p, closing, p_WP, gripper, params, obstacles, floor_z, checks)
+    if params.pad_cover is not None:
+        outside = pads_outside(R, p, p_WP, gripper, params)
+        if not outside.any():
+            return GraspResult.none(PAD_INSIDE, num_candidates)
+        R, p, closing = R[outside], p[outside], closing[outside]
     terms = cost_terms(R, p, closing, p_WP, n_WP, gripper, a_W, prefer, params.object_radius, p_WT)
     return _result(R, p, closing, terms, params, num_candidates, p_WP)
 
@@ -1435,6 +1447,38 @@ def _along(axis_W: np.ndarray, p_WG: np.ndarray, p_WP: np.ndarray, m: np.ndarray
     """
     d = [p_WP[:, j][n] - p_WG[:, j][m] for j in range(3)]
     return (axis_W[:, 0][m] * d[0] + axis_W[:, 1][m] * d[1]) + axis_W[:, 2][m] * d[2]
+
+
+def pads_outside(R_WG: np.ndarray, p_WG: np.ndarray, p_WP: np.ndarray, gripper: GripperModel,
+                 params: GraspParams) -> np.ndarray:
+    """Returns which poses keep both pads out from under the cloud's surfaces: no point lies
+    within ``pad_cover`` (horizontally) of a pad's middle and more than ``pad_cover`` above it.
+
+    A pad under a surface is inside the object (or under an overhang): e.g. a lying bottle's
+    end face between the pads and the other pad in the bottle, below its top. The cloud holds
+    surfaces only, and a finger that reaches such a pad through a face the cameras see sparsely
+    or not at all (the near side of a far object, under a leaning approach) touches no point.
+
+    Args:
+        R_WG: Rotations, shape (F, 3, 3).
+        p_WG: Positions, shape (F, 3).
+        p_WP: Cloud points, shape (N, 3).
+        gripper: The gripper model.
+        params: ``pad_cover``.
+
+    Returns:
+        Shape (F,), True where neither pad lies under the cloud.
+    """
+    (x_lo, y_lo, z_lo), (x_hi, y_hi, z_hi) = gripper.closing_G
+    middle_G = np.array([[x_lo - 0.5 * params.pad_cover, 0.5 * (y_lo + y_hi), 0.5 * (z_lo + z_hi)],
+                         [x_hi + 0.5 * params.pad_cover, 0.5 * (y_lo + y_hi), 0.5 * (z_lo + z_hi)]])
+    p_WM = (np.einsum("fij,kj->fki", R_WG, middle_G) + p_WG[:, None]).reshape(-1, 3)  # (2F, 3): both pads
+    if len(p_WP) == 0 or len(p_WM) == 0:
+        return np.ones(len(R_WG), dtype=bool)
+    pairs = cKDTree(p_WM[:, :2]).sparse_distance_matrix(cKDTree(p_WP[:, :2]), params.pad_cover, output_type="ndarray")
+    top = np.full(len(p_WM), -np.inf)
+    np.maximum.at(top, pairs["i"], p_WP[pairs["j"], 2])  # the highest point over each pad
+    return ~(top > p_WM[:, 2] + params.pad_cover).reshape(-1, 2).any(axis=1)
 
 
 def center_candidates(
