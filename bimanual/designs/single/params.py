@@ -78,7 +78,8 @@ class PickingParams:
     reach_margin: float = 0.02  # m, such an arm leans its approach out for objects beyond max_reach less this
     max_tilt: float = 0.6  # rad, farthest such a lean turns the approach from straight down
     release_hold_s: float = 1.0  # s, the arm stands still while opening at the drop-off
-    release_lower: float = 0.1  # m, how far below the drop-off pose the object is lowered before opening
+    release_lower: float = 0.1  # m, how far below the drop-off pose the object is lowered before opening, at least
+    release_clearance: float = 0.05  # m, and further, to this far above the destination floor, for what hung below the pads at the grasp
     watch: GripWatchParams = GripWatchParams()  # when a grip lifted or held over the bin counts as slipping
     put_down_above: float = 0.01  # m, a slipping object is lowered to this far above where it was grasped
 

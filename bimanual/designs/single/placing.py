@@ -2,7 +2,10 @@
 
 Each delivery goes to the candidate drop-off (``Layout.drop_spots``) farthest from what lies in the
 bin already, so the object neither lands on another nor knocks the owner's objects about; it is
-lowered by ``release_lower`` before the fingers open, so a short fall does not topple it.
+lowered before the fingers open, by ``release_lower`` at least and further, as far as the arm
+reaches, until the object's lowest point (as far below the pads as the pads were above the source
+bin's floor at the grasp) is ``release_clearance`` above the destination's floor: an object let go
+from high up bounces on the floor or on what lies there and can leave the bin.
 """
 
 from __future__ import annotations
@@ -17,6 +20,8 @@ from bimanual.designs.single.modes import Delivery, SingleArmMemory
 from bimanual.designs.single.ownership import Ownership
 from bimanual.designs.single.params import SingleParams
 from bimanual.designs.single.sensing import Senses
+from bimanual.skills.controller import RegionView
+from bimanual.skills.grasping import wsg_gripper_model
 from bimanual.skills.motion import check_reachable
 from bimanual.skills.trajectories import WSG_CLOSED, WSG_OPEN, KeyframePlan, Move, plan_moves, raised
 
@@ -58,16 +63,47 @@ class Placer:
         memory.delivery = Delivery(p_WDrop, memory.carried_colour)
         memory.dropped_at = (*memory.dropped_at, p_WDrop)
 
-    def release(self, X_drop: RigidTransform, t: float) -> KeyframePlan:
-        """Returns the plan that lowers the object, opens and stands still while it falls, and rises again."""
-        return release_plan(X_drop, t, self.params)
+    def release(self, X_drop: RigidTransform, t: float, grasp_at: np.ndarray | None = None,
+                q: np.ndarray | None = None, arm: str = "") -> KeyframePlan:
+        """Returns the plan that lowers the object, opens and stands still while it falls, and rises again.
+
+        Args:
+            X_drop: The drop-off pose (the carry's end).
+            t: Now (s).
+            grasp_at: Where the pads closed on the object (world), or None: lowered by ``release_lower``.
+            q: The arm's joints now (the reach check of the lowered pose), with ``grasp_at``.
+            arm: The arm, with ``grasp_at``.
+        """
+        if grasp_at is None or q is None:
+            return release_plan(X_drop, t, self.params)
+        z_low = self.release_height(X_drop, np.asarray(grasp_at, dtype=float), arm)
+        if not check_reachable(self.senses.plants[arm], raised(X_drop, z_low), q):
+            return release_plan(X_drop, t, self.params)
+        return release_plan(X_drop, t, self.params, X_drop.translation()[2] - z_low)
+
+    def release_height(self, X_drop: RigidTransform, grasp_at: np.ndarray, arm: str) -> float:
+        """Returns the gripper's height (world z) at which the object carried to X_drop opens: its
+        lowest point ``release_clearance`` above the destination's floor, the pads as high above
+        that point as they were above the source's floor at the grasp; ``release_lower`` below
+        X_drop at most."""
+        pick = self.params.picking
+        below = max(0.0, float(grasp_at[2]) - floor_z(self.layout.source[arm]))  # of the object, below the pads
+        pads_above_body = float(X_drop.multiply(wsg_gripper_model(0.0).pad_center_G)[2] - X_drop.translation()[2])
+        z_pads = floor_z(self.layout.destination[arm]) + pick.release_clearance + below
+        return min(X_drop.translation()[2] - pick.release_lower, z_pads - pads_above_body)
 
 
-def release_plan(X_drop: RigidTransform, t: float, params: SingleParams) -> KeyframePlan:
-    """Returns the plan that lowers the object from X_drop by ``release_lower``, opens and stands
-    still while it falls, and rises back to X_drop, at the lift speed."""
+def floor_z(view: RegionView) -> float:
+    """Returns the world height of a bin region's floor (its region's bottom face)."""
+    bottom = np.asarray(view.region.center, dtype=float) - [0.0, 0.0, 0.5 * float(view.region.size[2])]
+    return float(view.X_WR.multiply(bottom)[2])
+
+
+def release_plan(X_drop: RigidTransform, t: float, params: SingleParams, lower: float | None = None) -> KeyframePlan:
+    """Returns the plan that lowers the object from X_drop by ``lower`` (m; default
+    ``release_lower``), opens and stands still while it falls, and rises back to X_drop, at the lift speed."""
     pick = params.picking
-    X_low = raised(X_drop, X_drop.translation()[2] - pick.release_lower)
+    X_low = raised(X_drop, X_drop.translation()[2] - (pick.release_lower if lower is None else lower))
     return plan_moves(X_drop, WSG_CLOSED, t, [Move("lower", X_low, WSG_CLOSED),
                                               Move("open", X_low, WSG_OPEN, hold=pick.release_hold_s),
                                               Move("raise", X_drop, WSG_OPEN)], max_speed=pick.lift_speed)
