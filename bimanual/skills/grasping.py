@@ -167,8 +167,8 @@ class GraspParams:
         extent: Also try candidates on the object's horizontal extent (``ExtentParams``; None:
             sampled points' normals alone).
         pad_cover: A pad with a cloud point within this distance (m, horizontally) of its middle
-            and more than this above it lies under a surface, inside the object: such a pose is
-            left out (``pads_outside``); None: no such check.
+            and above it lies under a surface, inside the object: such a pose is left out
+            (``pads_outside``); None: no such check.
         max_tilt: The most (rad) a sampled point's closing axis turns from its normal toward square
             to the preferred approach (``tilted_toward_approach``): an approach leaning across the
             closing axis (the wrist away from the fence, a grasp closing across it) keeps up to this
@@ -194,7 +194,7 @@ class GraspParams:
     w_lever: float = 1.0
     object_radius: float = 0.15
     extent: ExtentParams | None = None
-    pad_cover: float | None = 0.01
+    pad_cover: float | None = 0.006
     max_tilt: float = 0.0
 
     def weights(self) -> np.ndarray:
@@ -1452,12 +1452,15 @@ def _along(axis_W: np.ndarray, p_WG: np.ndarray, p_WP: np.ndarray, m: np.ndarray
 def pads_outside(R_WG: np.ndarray, p_WG: np.ndarray, p_WP: np.ndarray, gripper: GripperModel,
                  params: GraspParams) -> np.ndarray:
     """Returns which poses keep both pads out from under the cloud's surfaces: no point lies
-    within ``pad_cover`` (horizontally) of a pad's middle and more than ``pad_cover`` above it.
+    within ``pad_cover`` (horizontally) of a pad's middle and above the pad (higher than its
+    middle by half the pad's length).
 
     A pad under a surface is inside the object (or under an overhang): e.g. a lying bottle's
     end face between the pads and the other pad in the bottle, below its top. The cloud holds
     surfaces only, and a finger that reaches such a pad through a face the cameras see sparsely
     or not at all (the near side of a far object, under a leaning approach) touches no point.
+    ``pad_cover`` is less than half a finger's thickness: a pad touching an object's side keeps
+    the edge of its top that far away.
 
     Args:
         R_WG: Rotations, shape (F, 3, 3).
@@ -1470,15 +1473,15 @@ def pads_outside(R_WG: np.ndarray, p_WG: np.ndarray, p_WP: np.ndarray, gripper: 
         Shape (F,), True where neither pad lies under the cloud.
     """
     (x_lo, y_lo, z_lo), (x_hi, y_hi, z_hi) = gripper.closing_G
-    middle_G = np.array([[x_lo - 0.5 * params.pad_cover, 0.5 * (y_lo + y_hi), 0.5 * (z_lo + z_hi)],
-                         [x_hi + 0.5 * params.pad_cover, 0.5 * (y_lo + y_hi), 0.5 * (z_lo + z_hi)]])
+    fingers = sorted(gripper.boxes_G[1:], key=lambda box: box[0, 0])  # the palm first, then the fingers
+    middle_G = np.array([[0.5 * (box[0, 0] + box[1, 0]), 0.5 * (y_lo + y_hi), 0.5 * (z_lo + z_hi)] for box in fingers])
     p_WM = (np.einsum("fij,kj->fki", R_WG, middle_G) + p_WG[:, None]).reshape(-1, 3)  # (2F, 3): both pads
     if len(p_WP) == 0 or len(p_WM) == 0:
         return np.ones(len(R_WG), dtype=bool)
     pairs = cKDTree(p_WM[:, :2]).sparse_distance_matrix(cKDTree(p_WP[:, :2]), params.pad_cover, output_type="ndarray")
     top = np.full(len(p_WM), -np.inf)
     np.maximum.at(top, pairs["i"], p_WP[pairs["j"], 2])  # the highest point over each pad
-    return ~(top > p_WM[:, 2] + params.pad_cover).reshape(-1, 2).any(axis=1)
+    return ~(top > p_WM[:, 2] + 0.5 * (y_hi - y_lo)).reshape(-1, 2).any(axis=1)
 
 
 def center_candidates(
