@@ -376,17 +376,26 @@ def select_grasp(
     R, p = R_WG[index, roll], p_WG[index, roll]
     if len(p) == 0:
         return GraspResult.none(NO_ROOM, num_candidates)
+    R, p, closing = _settled(R, p, closing, p_WP, gripper, params, obstacles, floor_z, checks)
+    if len(p) == 0:
+        return GraspResult.none(PAD_INSIDE, num_candidates)
+    terms = cost_terms(R, p, closing, p_WP, n_WP, gripper, a_W, prefer, params.object_radius, p_WT)
+    return _result(R, p, closing, terms, params, num_candidates, p_WP)
+
+
+def _settled(R: np.ndarray, p: np.ndarray, closing: np.ndarray, p_WP: np.ndarray, gripper: GripperModel,
+             params: GraspParams, obstacles: Sequence[Box], floor_z: float | None,
+             checks: CloudChecks) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Returns the feasible poses deepened and centred (as ``params`` asks), without those with a
+    pad under the cloud (``pads_outside``, unless ``pad_cover`` is None): (R, p, closing)."""
     if params.deepen:
         p, closing = deepen_candidates(R, p, closing, p_WP, gripper, params, obstacles, floor_z, checks)
     if params.center:
         p, closing = center_candidates(R, p, closing, p_WP, gripper, params, obstacles, floor_z, checks)
-    if params.pad_cover is not None:
-        outside = pads_outside(R, p, p_WP, gripper, params)
-        if not outside.any():
-            return GraspResult.none(PAD_INSIDE, num_candidates)
-        R, p, closing = R[outside], p[outside], closing[outside]
-    terms = cost_terms(R, p, closing, p_WP, n_WP, gripper, a_W, prefer, params.object_radius, p_WT)
-    return _result(R, p, closing, terms, params, num_candidates, p_WP)
+    if params.pad_cover is None:
+        return R, p, closing
+    outside = pads_outside(R, p, p_WP, gripper, params)
+    return R[outside], p[outside], closing[outside]
 
 
 def _joined(R_a: np.ndarray, p_a: np.ndarray, R_b: np.ndarray, p_b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
