@@ -697,7 +697,11 @@ def test_a_pad_under_a_lying_bottles_top_past_its_end_face_is_rejected():
     assert pads_outside(R, p, _cloud_arrays(long_box)[0], gripper, params).tolist() == [False, True]
     short_box = box_surface_cloud([0.06, 0.04, 0.07], RigidTransform([0.6, -0.015, 0.035]), faces=("+y", "+z"))
     assert pads_outside(R[:1], p[:1], _cloud_arrays(short_box)[0], gripper, params).tolist() == [True]
-    assert GraspParams(pad_cover=None).pad_cover is None  # the check can be turned off
+    # a gripper model with more boxes (the geofenced design's hand with its wrist) finds the same pads
+    from bimanual.skills.grasping import GripperModel
+    wrist = np.array([[[-0.04, -0.1, -0.04], [0.04, -0.036, 0.04]]])
+    more = GripperModel(np.concatenate([wrist, gripper.boxes_G]), gripper.closing_G)
+    assert pads_outside(R, p, _cloud_arrays(long_box)[0], more, params).tolist() == [False, True]
 
 
 def test_no_chosen_grasp_puts_a_pad_inside_a_box_seen_on_three_faces():

@@ -1482,7 +1482,8 @@ def pads_outside(R_WG: np.ndarray, p_WG: np.ndarray, p_WP: np.ndarray, gripper: 
         Shape (F,), True where neither pad lies under the cloud.
     """
     (x_lo, y_lo, z_lo), (x_hi, y_hi, z_hi) = gripper.closing_G
-    fingers = sorted(gripper.boxes_G[1:], key=lambda box: box[0, 0])  # the palm first, then the fingers
+    boxes = gripper.boxes_G
+    fingers = (boxes[np.argmin(np.abs(boxes[:, 1, 0] - x_lo))], boxes[np.argmin(np.abs(boxes[:, 0, 0] - x_hi))])  # beside the pads
     middle_G = np.array([[0.5 * (box[0, 0] + box[1, 0]), 0.5 * (y_lo + y_hi), 0.5 * (z_lo + z_hi)] for box in fingers])
     p_WM = (np.einsum("fij,kj->fki", R_WG, middle_G) + p_WG[:, None]).reshape(-1, 3)  # (2F, 3): both pads
     if len(p_WP) == 0 or len(p_WM) == 0:
