@@ -100,8 +100,8 @@ def release_object(p: ArmPercepts) -> None:
     controller = p.controller
     controller.picker.record_carry(p.arm, p.memory, p.t, p.opening_m, held=True)
     controller.placer.record_delivery(p.memory)
-    p.plan = controller.placer.release(p.memory.plan.poses[-1], p.t, p.memory.grasp_at,
-                                       controller.senses.q(p.context, p.arm), p.arm)
+    p.plan = controller.placer.release_held(p.memory.plan.poses[-1], p.t, p.memory.grasp_at,
+                                            controller.senses.q(p.context, p.arm), p.arm)
     p.why = f"released over the destination (arrival error {p.arrival_error_m:.3f} m)"
 
 

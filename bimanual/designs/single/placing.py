@@ -63,19 +63,25 @@ class Placer:
         memory.delivery = Delivery(p_WDrop, memory.carried_colour)
         memory.dropped_at = (*memory.dropped_at, p_WDrop)
 
-    def release(self, X_drop: RigidTransform, t: float, grasp_at: np.ndarray | None = None,
-                q: np.ndarray | None = None, arm: str = "") -> KeyframePlan:
-        """Returns the plan that lowers the object, opens and stands still while it falls, and rises again.
+    def release(self, X_drop: RigidTransform, t: float) -> KeyframePlan:
+        """Returns the plan that lowers the object by ``release_lower``, opens and stands still while it falls, and rises again."""
+        return release_plan(X_drop, t, self.params)
+
+    def release_held(self, X_drop: RigidTransform, t: float, grasp_at: np.ndarray, q: np.ndarray,
+                     arm: str) -> KeyframePlan:
+        """Returns the release of an object held at X_drop: lowered to ``release_height`` if the
+        arm reaches it there, else as ``release``. A subclass with its own ``release`` (one whose
+        carries end where it opens) releases its own way.
 
         Args:
             X_drop: The drop-off pose (the carry's end).
             t: Now (s).
-            grasp_at: Where the pads closed on the object (world), or None: lowered by ``release_lower``.
-            q: The arm's joints now (the reach check of the lowered pose), with ``grasp_at``.
-            arm: The arm, with ``grasp_at``.
+            grasp_at: Where the pads closed on the object (world).
+            q: The arm's joints now (the reach check of the lowered pose).
+            arm: The arm.
         """
-        if grasp_at is None or q is None:
-            return release_plan(X_drop, t, self.params)
+        if type(self).release is not Placer.release:
+            return self.release(X_drop, t)
         z_low = self.release_height(X_drop, np.asarray(grasp_at, dtype=float), arm)
         if not check_reachable(self.senses.plants[arm], raised(X_drop, z_low), q):
             return release_plan(X_drop, t, self.params)
