@@ -717,28 +717,15 @@ def plan_joint_space(model: BimanualModel, q_start: np.ndarray, q_goal: np.ndarr
         solved leaves the path off its ends or limits).
     """
     started = time.perf_counter()
-    for name, q in (("q_start", q_start), ("q_goal", q_goal)):
-        if np.shape(q) != (model.plant.num_positions(),):
-            raise ValueError(f"plan_joint_space: {name} has {np.size(q)} positions; the planning model has "
-                             f"{model.plant.num_positions()}")
+    _check_positions(model, q_start=q_start, q_goal=q_goal)
     kto = _trajectory_program(model, q_start, q_goal, params, goals, still)
     prog = kto.get_mutable_prog()
     dips: list[float] = []
     from_prior = False
     if guess is None:
-        guess, solved, (times, distances) = _free_path(kto, model, q_start, q_goal, params)
-        nearest = float(distances.min())
-        # The cheap first check: a shortest path that keeps the margin needs no solve with the distance.
-        if (solved and goals is None and nearest >= params.margin_m - params.tolerance_m
-                and within_limits(model, guess, q_start, q_goal, params)):
-            return JointSpacePath(guess, True, nearest, time.perf_counter() - started, 0, True)
-        if goals is None and prior is not None and prior.num_control_points() == params.control_points:
-            moved = moved_to(prior, q_start, q_goal)
-            moved_times, moved_distances = clearance_profile(model, moved, params.validate_step_rad)
-            if shortfall(moved_times, moved_distances, params.margin_m) < shortfall(times, distances, params.margin_m):
-                guess, times, distances, from_prior = moved, moved_times, moved_distances, True
-        if params.free_dips:
-            dips = _dips(times / guess.end_time(), distances, params.margin_m)
+        guess, free_nearest, dips, from_prior = _first_guess(kto, model, q_start, q_goal, params, goals, prior)
+        if free_nearest is not None:  # the shortest path keeps the margin: no solve with the distance
+            return JointSpacePath(guess, True, free_nearest, time.perf_counter() - started, 0, True)
     kto.SetInitialGuess(guess)
     constraint = model.distance_constraint(params)
     for s in sorted(set(collision_samples(params)) | set(dips)):
@@ -763,6 +750,38 @@ def plan_joint_space(model: BimanualModel, q_start: np.ndarray, q_goal: np.ndarr
         kto.SetInitialGuess(trajectory)
     return JointSpacePath(trajectory, ok, nearest, time.perf_counter() - started, rounds, result.is_success(),
                           from_prior)
+
+
+def _check_positions(model: BimanualModel, **positions: np.ndarray) -> None:
+    """Raises ValueError naming any of ``positions`` that is not one value per plant position."""
+    for name, q in positions.items():
+        if np.shape(q) != (model.plant.num_positions(),):
+            raise ValueError(f"plan_joint_space: {name} has {np.size(q)} positions; the planning model has "
+                             f"{model.plant.num_positions()}")
+
+
+def _first_guess(kto: KinematicTrajectoryOptimization, model: BimanualModel, q_start: np.ndarray,
+                 q_goal: np.ndarray, params: JointSpaceParams, goals: dict[str, GoalRegion] | None,
+                 prior: BsplineTrajectory | None) -> tuple[BsplineTrajectory, float | None, list[float], bool]:
+    """The first solve's start: the shortest free path, or ``prior`` moved to this move's ends.
+
+    Returns:
+        (guess, the free path's least distance when it already keeps the margin (else None), the
+        path fractions where the guess dips under the margin (``params.free_dips``), from prior).
+    """
+    guess, solved, (times, distances) = _free_path(kto, model, q_start, q_goal, params)
+    nearest = float(distances.min())
+    if (solved and goals is None and nearest >= params.margin_m - params.tolerance_m
+            and within_limits(model, guess, q_start, q_goal, params)):
+        return guess, nearest, [], False
+    from_prior = False
+    if goals is None and prior is not None and prior.num_control_points() == params.control_points:
+        moved = moved_to(prior, q_start, q_goal)
+        moved_times, moved_distances = clearance_profile(model, moved, params.validate_step_rad)
+        if shortfall(moved_times, moved_distances, params.margin_m) < shortfall(times, distances, params.margin_m):
+            guess, times, distances, from_prior = moved, moved_times, moved_distances, True
+    dips = _dips(times / guess.end_time(), distances, params.margin_m) if params.free_dips else []
+    return guess, None, dips, from_prior
 
 
 def _free_path(kto: KinematicTrajectoryOptimization, model: BimanualModel, q_start: np.ndarray,

@@ -47,6 +47,7 @@ import functools
 from collections.abc import Callable, Sequence
 
 import numpy as np
+from scipy.spatial import cKDTree
 from pydrake.geometry import Box as BoxShape
 from pydrake.geometry import SceneGraphInspector, Sphere
 from pydrake.math import RigidTransform, RotationMatrix
@@ -65,6 +66,8 @@ BALANCE_SCALE = 0.05
 """Distance (m) of the object's centroid (or the lever of its centre of mass) from the closing axis
 that costs as much as a 90 degree misalignment of the normals."""
 NO_ROOM = "no candidate is collision-free with enough points between the fingers"
+PAD_INSIDE = "every collision-free candidate puts a pad under the object's surface, inside it"
+"""``select_grasp``'s reason when every candidate left has a pad behind the surface nearest it (``pads_outside``)."""
 """``select_grasp``'s reason when no candidate leaves room for the fingers (``bin_picking`` then may
 drag the object off a wall, ``off_wall``)."""
 PREFERENCES = {None: None, "upper_half": 0.75, "lower_half": 0.25, "middle": 0.5}
@@ -163,6 +166,9 @@ class GraspParams:
             (the lever replaces the balance by default: ``w_balance=0``).
         extent: Also try candidates on the object's horizontal extent (``ExtentParams``; None:
             sampled points' normals alone).
+        pad_cover: A pad with a cloud point within this distance (m, horizontally) of its middle
+            and above it lies under a surface, inside the object: such a pose is left out
+            (``pads_outside``); None: no such check.
         max_tilt: The most (rad) a sampled point's closing axis turns from its normal toward square
             to the preferred approach (``tilted_toward_approach``): an approach leaning across the
             closing axis (the wrist away from the fence, a grasp closing across it) keeps up to this
@@ -188,6 +194,7 @@ class GraspParams:
     w_lever: float = 1.0
     object_radius: float = 0.15
     extent: ExtentParams | None = None
+    pad_cover: float | None = 0.006
     max_tilt: float = 0.0
 
     def weights(self) -> np.ndarray:
@@ -372,14 +379,27 @@ def select_grasp(
     R, p = R_WG[index, roll], p_WG[index, roll]
     if len(p) == 0:
         return GraspResult.none(NO_ROOM, num_candidates)
+    R, p, closing = _settled(R, p, closing, p_WP, gripper, params, obstacles, floor_z, checks)
+    if len(p) == 0:
+        return GraspResult.none(PAD_INSIDE, num_candidates)
+    terms = cost_terms(R, p, closing, p_WP, n_WP, gripper, a_W, prefer, params.object_radius, p_WT,
+                       None if body is None else _finite_points(body))
+    return _result(R, p, closing, terms, params, num_candidates, p_WP)
+
+
+def _settled(R: np.ndarray, p: np.ndarray, closing: np.ndarray, p_WP: np.ndarray, gripper: GripperModel,
+             params: GraspParams, obstacles: Sequence[Box], floor_z: float | None,
+             checks: CloudChecks) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Returns the feasible poses deepened and centred (as ``params`` asks), without those with a
+    pad under the cloud (``pads_outside``, unless ``pad_cover`` is None): (R, p, closing)."""
     if params.deepen:
         p, closing = deepen_candidates(R, p, closing, p_WP, gripper, params, obstacles, floor_z, checks)
     if params.center:
         p, closing = center_candidates(R, p, closing, p_WP, gripper, params, obstacles, floor_z, checks)
-    p_WB = None if body is None else body.xyzs().T.astype(float)
-    p_WB = None if p_WB is None else p_WB[np.isfinite(p_WB).all(axis=1)]
-    terms = cost_terms(R, p, closing, p_WP, n_WP, gripper, a_W, prefer, params.object_radius, p_WT, p_WB)
-    return _result(R, p, closing, terms, params, num_candidates, p_WP)
+    if params.pad_cover is None:
+        return R, p, closing
+    outside = pads_outside(R, p, p_WP, gripper, params)
+    return R[outside], p[outside], closing[outside]
 
 
 def _joined(R_a: np.ndarray, p_a: np.ndarray, R_b: np.ndarray, p_b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -399,6 +419,12 @@ def _joined(R_a: np.ndarray, p_a: np.ndarray, R_b: np.ndarray, p_b: np.ndarray) 
 
     (R_a, p_a), (R_b, p_b) = padded(R_a, p_a), padded(R_b, p_b)
     return np.concatenate([R_a, R_b]), np.concatenate([p_a, p_b])
+
+
+def _finite_points(cloud: PointCloud) -> np.ndarray:
+    """Returns the cloud's finite points (positions alone), shape (N, 3)."""
+    p_WP = cloud.xyzs().T.astype(float)
+    return p_WP[np.isfinite(p_WP).all(axis=1)]
 
 
 def _cloud_arrays(cloud: PointCloud, rows: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
@@ -1440,6 +1466,42 @@ def _along(axis_W: np.ndarray, p_WG: np.ndarray, p_WP: np.ndarray, m: np.ndarray
     """
     d = [p_WP[:, j][n] - p_WG[:, j][m] for j in range(3)]
     return (axis_W[:, 0][m] * d[0] + axis_W[:, 1][m] * d[1]) + axis_W[:, 2][m] * d[2]
+
+
+def pads_outside(R_WG: np.ndarray, p_WG: np.ndarray, p_WP: np.ndarray, gripper: GripperModel,
+                 params: GraspParams) -> np.ndarray:
+    """Returns which poses keep both pads out from under the cloud's surfaces: no point lies
+    within ``pad_cover`` (horizontally) of a pad's middle and above the pad (higher than its
+    middle by half the pad's length).
+
+    A pad under a surface is inside the object (or under an overhang): e.g. a lying bottle's
+    end face between the pads and the other pad in the bottle, below its top. The cloud holds
+    surfaces only, and a finger that reaches such a pad through a face the cameras see sparsely
+    or not at all (the near side of a far object, under a leaning approach) touches no point.
+    ``pad_cover`` is less than half a finger's thickness: a pad touching an object's side keeps
+    the edge of its top that far away.
+
+    Args:
+        R_WG: Rotations, shape (F, 3, 3).
+        p_WG: Positions, shape (F, 3).
+        p_WP: Cloud points, shape (N, 3).
+        gripper: The gripper model.
+        params: ``pad_cover``.
+
+    Returns:
+        Shape (F,), True where neither pad lies under the cloud.
+    """
+    (x_lo, y_lo, z_lo), (x_hi, y_hi, z_hi) = gripper.closing_G
+    boxes = gripper.boxes_G
+    fingers = (boxes[np.argmin(np.abs(boxes[:, 1, 0] - x_lo))], boxes[np.argmin(np.abs(boxes[:, 0, 0] - x_hi))])  # beside the pads
+    middle_G = np.array([[0.5 * (box[0, 0] + box[1, 0]), 0.5 * (y_lo + y_hi), 0.5 * (z_lo + z_hi)] for box in fingers])
+    p_WM = (np.einsum("fij,kj->fki", R_WG, middle_G) + p_WG[:, None]).reshape(-1, 3)  # (2F, 3): both pads
+    if len(p_WP) == 0 or len(p_WM) == 0:
+        return np.ones(len(R_WG), dtype=bool)
+    pairs = cKDTree(p_WM[:, :2]).sparse_distance_matrix(cKDTree(p_WP[:, :2]), params.pad_cover, output_type="ndarray")
+    top = np.full(len(p_WM), -np.inf)
+    np.maximum.at(top, pairs["i"], p_WP[pairs["j"], 2])  # the highest point over each pad
+    return ~(top > p_WM[:, 2] + 0.5 * (y_hi - y_lo)).reshape(-1, 2).any(axis=1)
 
 
 def center_candidates(
