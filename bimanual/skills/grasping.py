@@ -354,8 +354,7 @@ def select_grasp(
         target: The object to grasp, when the cloud holds several (``segment_objects``):
             candidates are sampled on it and the preference, balance and lever terms use it; the
             whole ``cloud`` still counts for collisions. Default: the whole cloud.
-        body: The whole object when ``target`` is only the part of it the arm may take: the lever
-            term uses its points (positions alone). Default: the target.
+        body: The whole object when ``target`` is the part the arm may take, for the lever term.
 
     Returns:
         The cheapest feasible grasp, or ``GraspResult.none(reason)``.
