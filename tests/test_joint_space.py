@@ -133,11 +133,10 @@ def test_goal_region_rejects_an_empty_box():
         GoalRegion(RigidTransform(), (0.1, 0.0, 0.0), (0.0, 0.0, 0.0))
 
 
-@pytest.mark.slow
-def test_side_by_side_swap_is_planned_with_the_arms_kept_apart(side_by_side):
+def _survey_and_drop_joints() -> dict[str, list[np.ndarray]]:
+    """{arm: [its joints at the survey pose, at its drop-off]} side by side, each arm's own IK."""
     from bimanual.designs.single.layout import layout_for
     from bimanual.designs.single.params import SingleParams
-    from bimanual.planning.joint_space import plan_swap
     from bimanual.skills.motion import arm_controller_plant, check_reachable
     from bimanual.station.builder import make_station, station_plant
 
@@ -149,6 +148,14 @@ def test_side_by_side_swap_is_planned_with_the_arms_kept_apart(side_by_side):
         arm_plant = arm_controller_plant(station, scenario, arm)
         q_default = plant.GetDefaultPositions(plant.GetModelInstanceByName(scenario.arms[arm].iiwa))
         joints[arm] = [check_reachable(arm_plant, X, q_default).q for X in (layout.survey[arm], layout.drop[arm])]
+    return joints
+
+
+@pytest.mark.slow
+def test_side_by_side_swap_is_planned_with_the_arms_kept_apart(side_by_side):
+    from bimanual.planning.joint_space import plan_swap
+
+    joints = _survey_and_drop_joints()
     q_start = side_by_side.full_q({arm: q[0] for arm, q in joints.items()})
     q_nominal = side_by_side.full_q({arm: q[1] for arm, q in joints.items()})
     params = JointSpaceParams()
@@ -370,20 +377,9 @@ def test_a_swap_near_an_earlier_one_starts_from_its_path(side_by_side):
     """The survey-to-drop-off swap side by side (each arm's own IK drives the links together),
     planned once; its path, moved to the ends of a swap from a start beside it, starts that swap's
     solve: the path keeps the margin in fewer solves than from the shortest free path."""
-    from bimanual.designs.single.layout import layout_for
-    from bimanual.designs.single.params import SingleParams
     from bimanual.planning.joint_space import plan_joint_space, plan_swap
-    from bimanual.skills.motion import arm_controller_plant, check_reachable
-    from bimanual.station.builder import make_station, station_plant
 
-    scenario = with_arm_bases(load_scenario("crossing"), SIDE_BY_SIDE)
-    station = make_station(scenario)
-    layout, plant = layout_for(station, scenario, SingleParams()), station_plant(station)
-    joints = {}
-    for arm in layout.order:
-        arm_plant = arm_controller_plant(station, scenario, arm)
-        q_default = plant.GetDefaultPositions(plant.GetModelInstanceByName(scenario.arms[arm].iiwa))
-        joints[arm] = [check_reachable(arm_plant, X, q_default).q for X in (layout.survey[arm], layout.drop[arm])]
+    joints = _survey_and_drop_joints()
     q_start = side_by_side.full_q({arm: q[0] for arm, q in joints.items()})
     params = JointSpaceParams(control_points=5)
     first = plan_swap(side_by_side, q_start, side_by_side.full_q({arm: q[1] for arm, q in joints.items()}), params,

@@ -290,38 +290,9 @@ def test_a_pick_that_starts_close_may_not_come_closer_than_its_slack():
         PickCheckParams(step_s=0.0)
 
 
-def test_a_pick_planned_in_joint_space_reaches_above_the_grasp_and_descends_onto_it(scenario, model):
-    """``plan_joint_pick``: one joint path from the joints now, through the pose above the grasp, down
-    to the grasp, the fingers closing at the end; the other arm's distance kept along it."""
-    from bimanual.designs.single.picking import grasp_plan
-    from bimanual.designs.single_joint.params import JOINT_PLANNING
-    from bimanual.designs.single_joint.pick_check import plan_joint_pick
-
-    station = make_station(scenario)
-    plant = station_plant(station)
-    q = {arm: plant.GetDefaultPositions(plant.GetModelInstanceByName(scenario.arms[arm].iiwa)) for arm in scenario.arms}
-    right = arm_controller_plant(station, scenario, "right")
-    forward = ArmKinematics(right)
-    X_now = forward(q["right"])
-    X_WG = RigidTransform(X_now.rotation(), X_now.translation() + [0.1, -0.05, -0.3])
-    pick = grasp_plan(X_now, X_WG, 1.0, SingleParams())
-    plan, why = plan_joint_pick(model, JOINT_PLANNING, right, forward, "right", q, pick, 1.0,
-                                SingleJointParams().pick_check.descent_step_s, 0.005, q["right"])
-    assert plan is not None, why
-    assert plan.labels == ["start", "above", "pre_grasp", "grasp", "close"]
-    np.testing.assert_allclose(plan.q_at(1.0), q["right"], atol=1e-9)
-    for label in ("above", "grasp"):
-        X = plan.pose_at(plan.time(label))
-        assert np.linalg.norm(X.translation() - pick.pose(label).translation()) < 5e-3, label
-    assert plan.opening_at(plan.end_time) == WSG_CLOSED and plan.opening_at(plan.time("grasp")) == WSG_OPEN
-    distances = [model.arm_distance(model.full_q({**q, "right": plan.q_at(t)}))
-                 for t in np.linspace(1.0, plan.end_time, 40)]
-    assert min(distances) >= JOINT_PLANNING.margin_m - JOINT_PLANNING.tolerance_m
-
-
-def test_a_joint_space_pick_is_checked_as_executed_on_the_arms_alone(scenario, model):
-    """A joint-space pick's executed check: the arms' distance at the measured joints against the
-    pick's validated distance, the standing arm's error measured from where it stood."""
+def _joint_pick_below_the_right_gripper(scenario, model):
+    """Both arms at their default joints; the right arm's pick of a grasp 30 cm below and beside its
+    gripper, planned in joint space. Returns ({arm: joints}, the pick's key frames, the plan)."""
     from bimanual.designs.single.picking import grasp_plan
     from bimanual.designs.single_joint.params import JOINT_PLANNING
     from bimanual.designs.single_joint.pick_check import plan_joint_pick
@@ -337,6 +308,32 @@ def test_a_joint_space_pick_is_checked_as_executed_on_the_arms_alone(scenario, m
     plan, why = plan_joint_pick(model, JOINT_PLANNING, right, forward, "right", q, pick, 1.0,
                                 SingleJointParams().pick_check.descent_step_s, 0.005, q["right"])
     assert plan is not None, why
+    return q, pick, plan
+
+
+def test_a_pick_planned_in_joint_space_reaches_above_the_grasp_and_descends_onto_it(scenario, model):
+    """``plan_joint_pick``: one joint path from the joints now, through the pose above the grasp, down
+    to the grasp, the fingers closing at the end; the other arm's distance kept along it."""
+    from bimanual.designs.single_joint.params import JOINT_PLANNING
+
+    q, pick, plan = _joint_pick_below_the_right_gripper(scenario, model)
+    assert plan.labels == ["start", "above", "pre_grasp", "grasp", "close"]
+    np.testing.assert_allclose(plan.q_at(1.0), q["right"], atol=1e-9)
+    for label in ("above", "grasp"):
+        X = plan.pose_at(plan.time(label))
+        assert np.linalg.norm(X.translation() - pick.pose(label).translation()) < 5e-3, label
+    assert plan.opening_at(plan.end_time) == WSG_CLOSED and plan.opening_at(plan.time("grasp")) == WSG_OPEN
+    distances = [model.arm_distance(model.full_q({**q, "right": plan.q_at(t)}))
+                 for t in np.linspace(1.0, plan.end_time, 40)]
+    assert min(distances) >= JOINT_PLANNING.margin_m - JOINT_PLANNING.tolerance_m
+
+
+def test_a_joint_space_pick_is_checked_as_executed_on_the_arms_alone(scenario, model):
+    """A joint-space pick's executed check: the arms' distance at the measured joints against the
+    pick's validated distance, the standing arm's error measured from where it stood."""
+    from bimanual.designs.single_joint.params import JOINT_PLANNING
+
+    q, pick, plan = _joint_pick_below_the_right_gripper(scenario, model)
     times = np.linspace(1.0, plan.end_time, 30)
     distances = [model.arm_distance(model.full_q({**q, "right": plan.q_at(t)}), up_to=0.1) for t in times]
     assert JOINT_PLANNING.margin_m - JOINT_PLANNING.tolerance_m <= plan.validated_m <= min(distances) + 1e-3
