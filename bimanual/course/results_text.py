@@ -33,6 +33,7 @@ HEADLINES: tuple[tuple[str, str], ...] = (
     ("single_crossing_heldout", "crossing on fresh seeds"),
     ("single_clearance_crossing", "crossing with the clearance-point planner"),
     ("single_shared_bin_pick", "one controller on the shared bin, no dead band"),
+    ("single_joint_crossing_side_by_side", "beyond the paper: both arms planned in joint space, bases side by side"),
 )
 
 

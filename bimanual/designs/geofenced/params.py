@@ -84,6 +84,8 @@ class GeofenceParams:
     crossing: CrossingParams | None = None
     path: PathParams = PathParams()
     carry: CarryParams = CarryParams()
-    look_thin_size: float = 0.005  # m: source cameras' thinning before the normal fit (the fused voxel, not half)
+    # m: source cameras' thinning before the normal fit (None: half the fused voxel). The fused voxel (0.005)
+    # makes the decision about 40% cheaper but picks worse (benchmarks/RESULTS.md, "geofenced on shared_bin").
+    look_thin_size: float | None = None
     settle_s: float = 0.5  # s: wait this long at the start for the spawned objects to settle
     period_s: float = 0.05  # s: controller update period
