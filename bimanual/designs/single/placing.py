@@ -70,8 +70,7 @@ class Placer:
     def release_held(self, X_drop: RigidTransform, t: float, grasp_at: np.ndarray, q: np.ndarray,
                      arm: str) -> KeyframePlan:
         """Returns the release of an object held at X_drop: lowered to ``release_height`` if the
-        arm reaches it there, else as ``release``. A subclass with its own ``release`` (one whose
-        carries end where it opens) releases its own way.
+        arm reaches it there, else as ``release``.
 
         Args:
             X_drop: The drop-off pose (the carry's end).
@@ -80,8 +79,6 @@ class Placer:
             q: The arm's joints now (the reach check of the lowered pose).
             arm: The arm.
         """
-        if type(self).release is not Placer.release:
-            return self.release(X_drop, t)
         z_low = self.release_height(X_drop, np.asarray(grasp_at, dtype=float), arm)
         if not check_reachable(self.senses.plants[arm], raised(X_drop, z_low), q):
             return release_plan(X_drop, t, self.params)

@@ -9,6 +9,7 @@ without moving (the controller holds the path's last joints while the fingers op
 
 from __future__ import annotations
 
+import numpy as np
 from pydrake.math import RigidTransform
 from pydrake.systems.framework import Context
 
@@ -28,3 +29,8 @@ class JointPlacer(Placer):
     def release(self, X_drop: RigidTransform, t: float) -> KeyframePlan:
         """Returns the plan that opens at the carry's end and stands still while the object falls."""
         return plan_moves(X_drop, WSG_CLOSED, t, [Move("open", X_drop, WSG_OPEN, hold=self.params.picking.release_hold_s)])
+
+    def release_held(self, X_drop: RigidTransform, t: float, grasp_at: np.ndarray, q: np.ndarray,
+                     arm: str) -> KeyframePlan:
+        """Returns ``release``: the carry ended where the object opens, on the validated path."""
+        return self.release(X_drop, t)
