@@ -16,12 +16,9 @@ import dataclasses as dc
 
 import numpy as np
 from pydrake.perception import PointCloud
-from scipy.sparse import coo_matrix
-from scipy.sparse.csgraph import connected_components
-from scipy.spatial import cKDTree
 
 from bimanual.planning.geofence import Plane
-from bimanual.skills.perception import subset
+from bimanual.skills.perception import object_members, subset
 
 
 @dc.dataclass(frozen=True)
@@ -86,15 +83,17 @@ class CrossingCheck:
         beyond = (self.fence.signed_distance(p_WS) <= self.half_width) & (s_S > s_T.min() + margin) & \
             (s_S < s_T.max() - margin) & (p_WS[:, 2] <= p_WT[:, 2].max() + margin)
         points = np.concatenate([p_WT, p_WS[beyond]])
-        linked = _linked(points, len(p_WT), self.params.spacing)
         joined = PointCloud(len(points))
         joined.mutable_xyzs()[:] = points.T
+        linked = _linked(joined, len(p_WT), self.params.spacing)
         return subset(joined, linked) if linked.sum() > len(p_WT) else target
 
 
-def _linked(points: np.ndarray, seeds: int, spacing: float) -> np.ndarray:
-    """Returns which points a chain of hops no longer than ``spacing`` joins to the first ``seeds``."""
-    pairs = cKDTree(points).query_pairs(spacing, output_type="ndarray")
-    graph = coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(len(points), len(points)))
-    _, labels = connected_components(graph, directed=False)
-    return np.isin(labels, np.unique(labels[:seeds]))
+def _linked(cloud: PointCloud, seeds: int, spacing: float) -> np.ndarray:
+    """Returns which points of ``cloud`` a chain of hops no longer than ``spacing`` joins to its
+    first ``seeds`` (the objects of ``object_members`` that hold any of them)."""
+    linked = np.zeros(cloud.size(), dtype=bool)
+    for members in object_members(cloud, spacing, min_points=1):
+        if members.min() < seeds:
+            linked[members] = True
+    return linked
