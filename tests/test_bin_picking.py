@@ -222,3 +222,47 @@ def test_a_costly_grasp_waits_for_the_other_objects_and_is_taken_only_on_the_las
     last = p.choose(cloud, None, np.zeros(7), RigidTransform(), 3.0, state)
     assert last.X_WG is not None and last.state.searches == 0 and last.target.xyzs()[2].max() < 0.09
     assert any("taken: the last search" in why for _, why in p.trace_records()[-1]["tried"])
+
+
+def test_grips_failing_at_one_spot_after_another_give_the_object_up():
+    """Failed grips on one long object, each at a spot of its own (no spot reaches ``max_attempts``),
+    add up to ``max_object_attempts`` on the object chosen last: then the whole object is given up."""
+    cloud = box_surface_cloud([0.30, 0.05, 0.06], RigidTransform([0.0, 0.0, 0.03]))
+    p = picker(max_attempts=3, max_object_attempts=4)
+    state = p.choose(cloud, None, np.zeros(7), RigidTransform(), 0.0, PickState()).state
+    for k, x in enumerate((-0.12, -0.04, 0.04, 0.12)):
+        spot = np.array([x, 0.0, 0.03])
+        state, attempts, gave_up = p.failed_grasp(state, RigidTransform(spot), spot, t=1.0 + k)
+        assert attempts == 1 and gave_up == (k == 3)
+        assert p.takeable(cloud, state).any() == (k < 3)
+    assert [d["outcome"] for d in p.trace_records()[1:]] == ["grip failed"] * 3 + ["object given up"]
+    assert p.trace_records()[-1]["tried"][0][1] == "attempt 1 near this spot, 4 on its object"
+    # grips that failed elsewhere (not near the object chosen) do not count toward it
+    other = p.choose(cloud, None, np.zeros(7), RigidTransform(), 0.0, PickState()).state
+    for k in range(5):
+        far = np.array([0.0, 0.3 + 0.1 * k, 0.03])
+        other, _, gave_up = p.failed_grasp(other, RigidTransform(far), far, t=10.0 + k)
+        assert not gave_up
+    assert p.takeable(cloud, other).all()
+
+
+def test_the_last_search_takes_an_earlier_searchs_costly_grasp_if_it_still_holds(monkeypatch):
+    """A grasp above ``max_cost`` found by a fruitless search is remembered: the last search, whose
+    own sampling finds nothing, takes it if it is still collision-free in the new cloud."""
+    from bimanual.skills import bin_picking
+    from bimanual.skills.grasping import NO_ROOM, GraspResult
+
+    cloud = box_surface_cloud([0.06, 0.05, 0.06], RigidTransform([0.0, 0.0, 0.03]))
+    p = picker(max_cost=0.0, max_grasp_searches=2)
+    first = p.choose(cloud, None, np.zeros(7), RigidTransform(), 0.0, PickState())
+    assert first.X_WG is None and first.state.costly is not None and first.state.searches == 1
+    monkeypatch.setattr(bin_picking, "select_grasp", lambda *args, **kwargs: GraspResult.none(NO_ROOM))
+    last = p.choose(cloud, None, np.zeros(7), RigidTransform(), 1.0, first.state)
+    assert last.X_WG is not None and last.state.costly is None and last.state.searches == 0
+    assert same_grasp(last.X_WG, first.state.costly.X_WG)
+    assert "an earlier search's grasp" in p.trace_records()[-1]["tried"][-1][1]
+    # a box now standing where the remembered gripper would go: the grasp no longer holds
+    X_WG = first.state.costly.X_WG
+    blocker = box_surface_cloud([0.03, 0.03, 0.03], RigidTransform(X_WG.translation() + [0.0, 0.0, 0.02]))
+    blocked = p.choose(_concatenate([cloud, blocker]), None, np.zeros(7), RigidTransform(), 2.0, first.state)
+    assert blocked.X_WG is None and blocked.gave_up

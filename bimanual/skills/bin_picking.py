@@ -10,8 +10,12 @@ others (its grasps are taken on the last search only); the cheapest few are chec
 (inverse kinematics of the grasp and its pre-grasp, or the design's own check). A search that
 finds nothing is counted and the next one waits ``search_pause_s`` (the objects settle, the cloud
 changes) with more candidates; after ``max_grasp_searches`` in a row the arm gives up on the
-objects it tried, with the reason, and goes on with the others. ``failed_grasp`` counts a grip that closed on nothing or slipped: after ``max_attempts``
-near one spot the arm gives up on that spot. Every search leaves a ``Decision`` in ``trace``:
+objects it tried, with the reason, and goes on with the others. A reachable grasp above ``max_cost``
+that a fruitless search found is remembered: the last search takes it if it finds none of its own
+and the pose is still collision-free in the new cloud. ``failed_grasp`` counts a grip that closed on
+nothing or slipped: after ``max_attempts`` near one spot the arm gives up on that spot, and after
+``max_object_attempts`` on the object chosen last (a grip near any of its points counts, so grips
+failing at one spot after another on a large object end too) on that whole object. Every search leaves a ``Decision`` in ``trace``:
 what it saw, what it tried and rejected and why, and what it chose; a grip that failed is recorded there too.
 The cloud a design picks from reaches ``headroom`` above the bin (``seen_whole``): objects stacked
 above the walls keep their tops. With ``off_wall`` set, a search that would give up objects for
@@ -30,10 +34,11 @@ from typing import Callable, Sequence
 import numpy as np
 from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.perception import PointCloud
+from scipy.spatial import cKDTree
 
 from bimanual.skills.controller import RegionView, holds_object
 from bimanual.skills.grasping import (NO_ROOM, GraspParams, GraspResult, GripperModel, closest_equivalent_grasp,
-                                      open_gripper, select_grasp)
+                                      open_gripper, select_grasp, still_feasible)
 from bimanual.skills.motion import check_reachable
 from bimanual.skills.off_wall import OffWallMove, OffWallParams, off_wall_move
 from bimanual.skills.perception import subset
@@ -55,6 +60,8 @@ class PickingParams:
         max_grasp_searches: Fruitless searches in a row before the arm gives up.
         search_pause_s: Simulated time (s) between two searches that found nothing.
         max_attempts: Failed grips near one spot before the arm gives up on that spot.
+        max_object_attempts: Failed grips near the points of the object chosen last (within
+            ``give_up_radius`` of any of them) before the arm gives up on that whole object.
         give_up_radius: Points this close (m) to a given-up spot are no longer the arm's to take.
         approach_distance: The pre-grasp lies this far back along -G_y (m).
         prefer: Where on the object to grasp (``grasping.PREFERENCES``).
@@ -83,6 +90,7 @@ class PickingParams:
     max_grasp_searches: int = 3
     search_pause_s: float = 0.5
     max_attempts: int = 3
+    max_object_attempts: int = 6
     give_up_radius: float = 0.06
     approach_distance: float = 0.1
     prefer: str | None = None
@@ -105,6 +113,10 @@ class PickState:
         failed_at: Where they closed (p_WC, the pads' centre), not yet given up on.
         given_up: Spots the arm no longer takes points near.
         dragged_at: Where the arm pressed objects to drag them off a wall (``off_wall``).
+        failed_on: Where every failed grip closed (the pads' centre), never forgotten.
+        chosen: The points of the object the last grasp was chosen on, shape (N, 3).
+        costly: The cheapest reachable grasp above ``max_cost`` the fruitless searches in a row
+            found (``Costly``), or None.
     """
 
     searches: int = 0
@@ -113,6 +125,26 @@ class PickState:
     failed_at: tuple[np.ndarray, ...] = ()
     given_up: tuple[np.ndarray, ...] = ()
     dragged_at: tuple[np.ndarray, ...] = ()
+    failed_on: tuple[np.ndarray, ...] = ()
+    chosen: np.ndarray = dc.field(default_factory=lambda: np.zeros((0, 3)))
+    costly: Costly | None = None
+
+
+@dc.dataclass(frozen=True)
+class Costly:
+    """A reachable grasp above ``max_cost`` that a search found but did not take.
+
+    Attributes:
+        X_WG: The candidate pose (before the design's reach check turned it).
+        cost: Its cost.
+        target: The object it was chosen on.
+        grasp: That object's grasp selection.
+    """
+
+    X_WG: RigidTransform
+    cost: float
+    target: PointCloud
+    grasp: GraspResult
 
 
 @dc.dataclass(frozen=True)
@@ -155,8 +187,8 @@ class Decision:
         outcome: "grasp", "nothing left", "no grasp", "off the wall" (a drag chosen instead of giving
             up: ``grasp_at`` holds its press point) or "gave up" (on the objects tried); for a grip
             that closed on nothing or slipped (``BinPicker.failed_grasp``), "grip failed", "put down"
-            (a slipping object put down) or "spot given up" (``tried`` then holds the pads' centre and
-            the attempt near it); for an object carried to its destination (``BinPicker.carried``),
+            (a slipping object put down), "spot given up" or "object given up" (``tried`` then holds
+            the pads' centre and the attempts near it and on its object); for an object carried to its destination (``BinPicker.carried``),
             "carried" or "arrived empty" (``tried`` then holds the pads' centre at the grasp and how
             far the fingers closed beyond their opening at the grip).
         grasp_at: The chosen grasp's position (m), or None.
@@ -254,6 +286,32 @@ def free_first(objects: Sequence[PointCloud], radius: float,
     return [objects[i] for i in sorted(range(len(objects)), key=lambda i: keys[i])]
 
 
+def cover_spots(p_WP: np.ndarray, radius: float) -> tuple[np.ndarray, ...]:
+    """Returns spots such that every point of ``p_WP`` (N, 3) lies within ``radius`` (m) of one."""
+    p_WP, spots = np.asarray(p_WP, dtype=float), []
+    left = np.ones(len(p_WP), dtype=bool)
+    while left.any():
+        spot = p_WP[np.flatnonzero(left)[0]]
+        spots.append(spot)
+        left &= np.linalg.norm(p_WP - spot, axis=1) > radius
+    return tuple(spots)
+
+
+def failures_near(p_WF: np.ndarray, p_WO: np.ndarray, radius: float) -> int:
+    """Returns how many failed grips' pads' centres p_WF (K, 3) lie within ``radius`` (m) of an
+    object's points p_WO (N, 3) (0 for an object with no points)."""
+    if len(p_WO) == 0 or len(p_WF) == 0:
+        return 0
+    return int((cKDTree(p_WO).query(p_WF, distance_upper_bound=radius)[0] <= radius).sum())
+
+
+def _sparse_points(target: PointCloud, most: int = 500) -> np.ndarray:
+    """Returns at most ``most`` of an object's points (every k-th), shape (N, 3): what the
+    failed-grip count per object needs of it."""
+    p_WP = target.xyzs().T.astype(float)
+    return p_WP[:: max(1, -(-len(p_WP) // most))].copy()
+
+
 def _top(target: PointCloud) -> tuple[float, float, float]:
     """Returns an object's highest point (m, rounded to a millimetre), as the trace names it."""
     return tuple(np.round(target.xyzs()[:, np.argmax(target.xyzs()[2])].astype(float), 3).tolist())
@@ -347,23 +405,24 @@ class BinPicker:
             return PickChoice(None, None, None, why, True, 0, False, state)
         objects = free_first(segment(subset(cloud, mine), self.params.creases), self.params.cover_radius,
                              prefer or self.prefer_object) or [subset(cloud, mine)]
-        X_WG, target, grasp, tried, cost = self._search(cloud, objects, q, X_now, state)
+        X_WG, target, grasp, tried, cost, costly = self._search(cloud, objects, q, X_now, state)
         if X_WG is not None:
-            state = dc.replace(state, searches=0)
+            state = dc.replace(state, searches=0, costly=None, chosen=_sparse_points(target))
             self._record(t, len(objects), tried, "grasp", state, X_WG, cost)
             return PickChoice(X_WG, target, grasp, "", False, 0, False, state)
         why = tried[-1][1] if tried else "no object has enough points"
-        state = dc.replace(state, searches=state.searches + 1, next_search_s=t + self.params.search_pause_s)
+        state = dc.replace(state, searches=state.searches + 1, next_search_s=t + self.params.search_pause_s,
+                           costly=costly)
         if state.searches < self.params.max_grasp_searches:
             self._record(t, len(objects), tried, "no grasp", state)
             return PickChoice(None, None, grasp, why, False, 0, False, state)
         move, tried = self._off_wall(objects, tried, q, state)
         if move is not None:
-            state = dc.replace(state, searches=0, dragged_at=(*state.dragged_at, move.p_WPress))
+            state = dc.replace(state, searches=0, costly=None, dragged_at=(*state.dragged_at, move.p_WPress))
             self._record(t, len(objects), tried, "off the wall", state, RigidTransform(move.p_WPress))
             return PickChoice(None, None, grasp, why, False, 0, False, state, move)
         spots = tuple(spot for o in objects[: self.params.objects_per_search] for spot in self.spots(o))
-        state = dc.replace(state, searches=0, given_up=(*state.given_up, *spots))
+        state = dc.replace(state, searches=0, costly=None, given_up=(*state.given_up, *spots))
         self._record(t, len(objects), tried, "gave up", state)
         return PickChoice(None, None, grasp, why, False, len(tried), False, state)
 
@@ -393,19 +452,14 @@ class BinPicker:
 
     def spots(self, target: PointCloud) -> tuple[np.ndarray, ...]:
         """Returns spots that cover an object's points within ``give_up_radius`` (to give it up whole)."""
-        p_WP, spots = target.xyzs().T.astype(float), []
-        left = np.ones(len(p_WP), dtype=bool)
-        while left.any():
-            spot = p_WP[np.flatnonzero(left)[0]]
-            spots.append(spot)
-            left &= np.linalg.norm(p_WP - spot, axis=1) > self.params.give_up_radius
-        return tuple(spots)
+        return cover_spots(target.xyzs().T, self.params.give_up_radius)
 
     def _search(self, cloud: PointCloud, objects: list[PointCloud], q: np.ndarray, X_now: RigidTransform,
                 state: PickState) -> tuple:
-        """Tries the objects in order; returns (X_WG, target, grasp, tried, cost) for the first
+        """Tries the objects in order; returns (X_WG, target, grasp, tried, cost, None) for the first
         reachable grasp within ``max_cost`` (on the last search, the cheapest reachable one of any
-        cost if none is), or (None, None, the last selection, tried, None)."""
+        cost if none is, or else ``state.costly`` if it still holds: ``_costly_taken``), or (None,
+        None, the last selection, tried, None, the cheapest costly grasp found so far or None)."""
         params, tried, grasp, costly = self.params, [], None, None
         last = state.searches + 1 >= params.max_grasp_searches
         for target in objects[: params.objects_per_search]:
@@ -418,30 +472,40 @@ class BinPicker:
                                  obstacles=self.obstacles, approach_W=approach_W, prefer=params.prefer,
                                  gripper=self.gripper, target=target, params=params.grasp,
                                  body=None if body is target else body)
-            X_WG, why, cost = self._reachable(grasp, q, X_now, state) if grasp.found else (None, grasp.reason, None)
+            X_WG, why, cost, X_candidate = (self._reachable(grasp, q, X_now, state) if grasp.found
+                                            else (None, grasp.reason, None, None))
             if X_WG is not None and params.max_cost is not None and cost > params.max_cost:
                 why = f"its cheapest reachable grasp costs {cost:.2f}, above {params.max_cost}"
                 if costly is None or cost < costly[-1]:
-                    costly = (X_WG, target, grasp, len(tried), cost)
+                    costly = (X_WG, target, grasp, len(tried), X_candidate, cost)
                 X_WG = None
             tried.append((_top(target), why or "grasp"))
             if X_WG is not None:
-                return X_WG, target, grasp, tuple(tried), cost
+                return X_WG, target, grasp, tuple(tried), cost, None
+        earlier = state.costly if last and (costly is None or state.costly is not None
+                                            and state.costly.cost < costly[-1]) else None
+        if earlier is not None and (X_WG := costly_taken(self, earlier, cloud, q, X_now, state)) is not None:
+            tried.append((_top(earlier.target), f"taken: the last search, an earlier search's grasp of cost "
+                                                f"{earlier.cost:.2f}, still collision-free"))
+            return X_WG, earlier.target, earlier.grasp, tuple(tried), earlier.cost, None
         if costly is not None and last:
-            X_WG, target, grasp, k, cost = costly
+            X_WG, target, grasp, k, _, cost = costly
             tried[k] = (tried[k][0], f"{tried[k][1]}; taken: the last search, no cheaper one")
-            return X_WG, target, grasp, tuple(tried), cost
-        return None, None, grasp, tuple(tried), None
+            return X_WG, target, grasp, tuple(tried), cost, None
+        found = None if costly is None else Costly(costly[4], costly[5], costly[1], costly[2])
+        keep = state.costly if found is None or (state.costly is not None and state.costly.cost <= found.cost) else found
+        return None, None, grasp, tuple(tried), None, keep
 
     def _reachable(self, grasp: GraspResult, q: np.ndarray, X_now: RigidTransform,
-                   state: PickState) -> tuple[RigidTransform | None, str, float | None]:
-        """Returns (the cheapest candidate the arm reaches, "", its cost) or (None, why, None):
-        candidates like a failed grasp go last, those the design does not admit are left out."""
+                   state: PickState) -> tuple[RigidTransform | None, str, float | None, RigidTransform | None]:
+        """Returns (the cheapest candidate the arm reaches as it executes it, "", its cost, the
+        candidate) or (None, why, None, None): candidates like a failed grasp go last, those the
+        design does not admit are left out."""
         costs = np.asarray(grasp.candidate_costs, dtype=float).copy()
         if self.admit is not None:
             costs[~np.asarray(self.admit(grasp.candidate_X_WG), dtype=bool)] = np.inf
             if not np.isfinite(costs).any():
-                return None, f"the design admits none of the {len(costs)} collision-free grasps", None
+                return None, f"the design admits none of the {len(costs)} collision-free grasps", None, None
         for index in range(len(costs)):
             X = RigidTransform(RotationMatrix(grasp.candidate_X_WG[index][:3, :3]), grasp.candidate_X_WG[index][:3, 3])
             if any(same_grasp(X, failed, p_GC=self.gripper.pad_center_G) for failed in state.failed_grasps):
@@ -450,16 +514,18 @@ class BinPicker:
         order = order[np.isfinite(costs[order])]
         for index in order:
             X = grasp.candidate_X_WG[index]
-            X_WG = self._reach(RigidTransform(RotationMatrix(X[:3, :3]), X[:3, 3]), q, X_now)
+            X_candidate = RigidTransform(RotationMatrix(X[:3, :3]), X[:3, 3])
+            X_WG = self._reach(X_candidate, q, X_now)
             if X_WG is not None:
-                return X_WG, "", float(grasp.candidate_costs[index])
-        return None, f"none of the {len(order)} cheapest grasps is reachable", None
+                return X_WG, "", float(grasp.candidate_costs[index]), X_candidate
+        return None, f"none of the {len(order)} cheapest grasps is reachable", None, None
 
     def failed_grasp(self, state: PickState, X_WG: RigidTransform, p_WC: np.ndarray,
                      t: float, put_down: str = "") -> tuple[PickState, int, bool]:
         """Counts a grip that closed on nothing or slipped, and traces it ("grip failed", "put down"
-        for a slipping object the design puts down, or "spot given up" after ``max_attempts``, with
-        the pads' centre and the attempt).
+        for a slipping object the design puts down, "spot given up" after ``max_attempts`` near
+        the spot, or "object given up" after ``max_object_attempts`` on the object chosen last,
+        with the pads' centre and the attempts).
 
         Args:
             state: The picking state.
@@ -469,21 +535,17 @@ class BinPicker:
             put_down: Why the object is put down (the grip watch's reason), or "".
 
         Returns:
-            (the new state, failed attempts near p_WC, True if the arm gave up on that spot).
+            (the new state, failed attempts near p_WC, True if the arm gave up on that spot or object).
         """
-        radius = self.params.give_up_radius
-        failed = (*state.failed_at, np.asarray(p_WC, dtype=float))
-        attempts = int(sum(np.linalg.norm(f - p_WC) <= radius for f in failed))
-        state = dc.replace(state, failed_grasps=(*state.failed_grasps, X_WG), failed_at=failed)
-        gave_up = attempts >= self.params.max_attempts
-        if gave_up:
-            state = dc.replace(state, failed_at=tuple(f for f in failed if np.linalg.norm(f - p_WC) > radius),
-                               given_up=(*state.given_up, np.asarray(p_WC, dtype=float)))
-        at = tuple(np.round(np.asarray(p_WC, dtype=float), 3).tolist())
-        note = f"attempt {attempts} near this spot" + (f"; put down: {put_down}" if put_down else "")
-        outcome = "spot given up" if gave_up else "put down" if put_down else "grip failed"
+        p_WC = np.asarray(p_WC, dtype=float)
+        state, attempts, on_object, spot, whole = counted_failure(state, X_WG, p_WC, self.params)
+        at = tuple(np.round(p_WC, 3).tolist())
+        note = (f"attempt {attempts} near this spot" + (f", {on_object} on its object" if len(state.chosen) else "")
+                + (f"; put down: {put_down}" if put_down else ""))
+        outcome = ("object given up" if whole else "spot given up" if spot else "put down" if put_down
+                   else "grip failed")
         self._record(t, 0, ((at, note),), outcome, state, X_WG)
-        return state, attempts, gave_up
+        return state, attempts, spot or whole
 
     def carried(self, state: PickState, X_WG: RigidTransform, p_WC: np.ndarray, t: float,
                 opening_at_grip: float, opening: float, held: bool) -> None:
@@ -514,3 +576,46 @@ class BinPicker:
     def trace_records(self) -> list[dict]:
         """Returns the trace as plain dicts (for the trial's JSON record)."""
         return [dc.asdict(d) for d in self.trace]
+
+
+def counted_failure(state: PickState, X_WG: RigidTransform, p_WC: np.ndarray,
+                    params: PickingParams) -> tuple[PickState, int, int, bool, bool]:
+    """Counts one failed grip in the picking state (``BinPicker.failed_grasp``).
+
+    Args:
+        state: The picking state.
+        X_WG: The grasp that failed.
+        p_WC: Where its pads closed (the pads' centre).
+        params: ``max_attempts``, ``max_object_attempts``, ``give_up_radius``.
+
+    Returns:
+        (the new state, failed grips near p_WC, failed grips on the object chosen last, True if
+        the spot is given up, True if the whole object is given up).
+    """
+    radius = params.give_up_radius
+    failed = (*state.failed_at, p_WC)
+    attempts = int(sum(np.linalg.norm(f - p_WC) <= radius for f in failed))
+    on_object = failures_near(np.array([*state.failed_on, p_WC]), state.chosen, radius)
+    state = dc.replace(state, failed_grasps=(*state.failed_grasps, X_WG), failed_at=failed,
+                       failed_on=(*state.failed_on, p_WC))
+    spot, whole = attempts >= params.max_attempts, on_object >= params.max_object_attempts
+    if spot or whole:
+        spots = (*cover_spots(state.chosen, radius), p_WC) if whole else (p_WC,)
+        state = dc.replace(state, failed_at=tuple(f for f in failed if np.linalg.norm(f - p_WC) > radius),
+                           given_up=(*state.given_up, *spots))
+    return state, attempts, on_object, spot, whole
+
+
+def costly_taken(picker: BinPicker, costly: Costly, cloud: PointCloud, q: np.ndarray, X_now: RigidTransform,
+                 state: PickState) -> RigidTransform | None:
+    """Returns an earlier search's costly grasp as the arm executes it, if it is still collision-free
+    with its pads outside the new ``cloud`` (``still_feasible``), admitted by the design, unlike
+    every failed grasp and reachable (the picker's own checks); else None."""
+    X = costly.X_WG
+    if not still_feasible(X, cloud, picker.gripper, picker.params.grasp, picker.obstacles):
+        return None
+    if picker.admit is not None and not bool(np.asarray(picker.admit(X.GetAsMatrix4()[None]))[0]):
+        return None
+    if any(same_grasp(X, failed, p_GC=picker.gripper.pad_center_G) for failed in state.failed_grasps):
+        return None
+    return picker._reach(X, q, X_now)

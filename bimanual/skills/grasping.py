@@ -817,6 +817,18 @@ def check_candidates(
     return feasible, closing
 
 
+def still_feasible(X_WG: RigidTransform, cloud: PointCloud, gripper: GripperModel, params: GraspParams,
+                   obstacles: Sequence[Box] = (), floor_z: float | None = 0.0) -> bool:
+    """Returns whether one pose chosen on an earlier cloud still passes ``select_grasp``'s checks
+    on ``cloud``: the swept gripper clear of the scene and the cloud, enough points between the
+    pads, and (unless ``pad_cover`` is None) neither pad under the cloud (``pads_outside``)."""
+    R, p, p_WP = X_WG.rotation().matrix()[None], X_WG.translation()[None], _cloud_arrays(cloud)[0]
+    feasible, _ = check_candidates(R, p, p_WP, gripper, params, obstacles, floor_z, sample=False)
+    if not feasible[0] or params.pad_cover is None:
+        return bool(feasible[0])
+    return bool(pads_outside(R, p, p_WP, gripper, params)[0])
+
+
 def cloud_feasible(
     R_WG: np.ndarray, p_WG: np.ndarray, p_WP: np.ndarray, gripper: GripperModel, params: GraspParams
 ) -> tuple[np.ndarray, np.ndarray]:
