@@ -66,10 +66,10 @@ BALANCE_SCALE = 0.05
 """Distance (m) of the object's centroid (or the lever of its centre of mass) from the closing axis
 that costs as much as a 90 degree misalignment of the normals."""
 NO_ROOM = "no candidate is collision-free with enough points between the fingers"
-PAD_INSIDE = "every collision-free candidate puts a pad under the object's surface, inside it"
-"""``select_grasp``'s reason when every candidate left has a pad behind the surface nearest it (``pads_outside``)."""
 """``select_grasp``'s reason when no candidate leaves room for the fingers (``bin_picking`` then may
 drag the object off a wall, ``off_wall``)."""
+PAD_INSIDE = "every collision-free candidate puts a pad under the object's surface, inside it"
+"""``select_grasp``'s reason when every candidate left has a pad behind the surface nearest it (``pads_outside``)."""
 PREFERENCES = {None: None, "upper_half": 0.75, "lower_half": 0.25, "middle": 0.5}
 """``prefer`` values: the target height of the grasp centre as a fraction of the object's."""
 
