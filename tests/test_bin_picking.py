@@ -246,6 +246,26 @@ def test_grips_failing_at_one_spot_after_another_give_the_object_up():
     assert p.takeable(cloud, other).all()
 
 
+def test_an_objects_failed_grips_still_count_after_one_of_its_spots_is_given_up():
+    """The next choice's target lacks the points near a given-up spot; the grips that failed
+    there still count toward the object."""
+    cloud = box_surface_cloud([0.30, 0.05, 0.06], RigidTransform([0.0, 0.0, 0.03]))
+    p = picker(max_attempts=2, max_object_attempts=4)
+    state = p.choose(cloud, None, np.zeros(7), RigidTransform(), 0.0, PickState()).state
+    end = np.array([-0.12, 0.0, 0.03])
+    for k in range(2):
+        state, _, gave_up = p.failed_grasp(state, RigidTransform(end), end, t=1.0 + k)
+    assert gave_up and p.trace_records()[-1]["outcome"] == "spot given up"
+    choice = p.choose(cloud, None, np.zeros(7), RigidTransform(), 3.0, state)
+    assert choice.target.xyzs()[0].min() > end[0] + 0.04  # the given-up end is no longer in it
+    state = choice.state
+    for k, x in enumerate((0.0, 0.12)):
+        spot = np.array([x, 0.0, 0.03])
+        state, _, gave_up = p.failed_grasp(state, RigidTransform(spot), spot, t=4.0 + k)
+        assert gave_up == (k == 1)
+    assert p.trace_records()[-1]["outcome"] == "object given up" and not p.takeable(cloud, state).any()
+
+
 def test_the_last_search_takes_an_earlier_searchs_costly_grasp_if_it_still_holds(monkeypatch):
     """A grasp above ``max_cost`` found by a fruitless search is remembered: the last search, whose
     own sampling finds nothing, takes it if it is still collision-free in the new cloud."""

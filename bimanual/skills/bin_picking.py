@@ -114,7 +114,7 @@ class PickState:
         given_up: Spots the arm no longer takes points near.
         dragged_at: Where the arm pressed objects to drag them off a wall (``off_wall``).
         failed_on: Where every failed grip closed (the pads' centre), never forgotten.
-        chosen: The points of the object the last grasp was chosen on, shape (N, 3).
+        chosen: The object the last grasp was chosen on (``object_points``), shape (N, 3).
         costly: The cheapest reachable grasp above ``max_cost`` the fruitless searches in a row
             found (``Costly``), or None.
     """
@@ -305,11 +305,17 @@ def failures_near(p_WF: np.ndarray, p_WO: np.ndarray, radius: float) -> int:
     return int((cKDTree(p_WO).query(p_WF, distance_upper_bound=radius)[0] <= radius).sum())
 
 
-def _sparse_points(target: PointCloud, most: int = 500) -> np.ndarray:
-    """Returns at most ``most`` of an object's points (every k-th), shape (N, 3): what the
-    failed-grip count per object needs of it."""
+def object_points(target: PointCloud, given_up: Sequence[np.ndarray], radius: float, most: int = 500) -> np.ndarray:
+    """Returns what the failed-grip count per object keeps of a chosen object, shape (N, 3): at
+    most ``most`` of its points (every k-th) and the given-up spots within twice ``radius`` (the
+    give-up radius) of them: the target lacks the points within ``radius`` of those spots, where
+    earlier grips on it failed."""
     p_WP = target.xyzs().T.astype(float)
-    return p_WP[:: max(1, -(-len(p_WP) // most))].copy()
+    p_WP = p_WP[:: max(1, -(-len(p_WP) // most))]
+    spots = np.array(given_up, dtype=float).reshape(-1, 3)
+    if len(spots):
+        spots = spots[cKDTree(p_WP).query(spots, distance_upper_bound=2 * radius)[0] <= 2 * radius]
+    return np.concatenate([p_WP, spots])
 
 
 def _top(target: PointCloud) -> tuple[float, float, float]:
@@ -407,7 +413,8 @@ class BinPicker:
                              prefer or self.prefer_object) or [subset(cloud, mine)]
         X_WG, target, grasp, tried, cost, costly = self._search(cloud, objects, q, X_now, state)
         if X_WG is not None:
-            state = dc.replace(state, searches=0, costly=None, chosen=_sparse_points(target))
+            chosen = object_points(target, state.given_up, self.params.give_up_radius)
+            state = dc.replace(state, searches=0, costly=None, chosen=chosen)
             self._record(t, len(objects), tried, "grasp", state, X_WG, cost)
             return PickChoice(X_WG, target, grasp, "", False, 0, False, state)
         why = tried[-1][1] if tried else "no object has enough points"
