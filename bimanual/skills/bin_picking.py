@@ -11,12 +11,13 @@ others (its grasps are taken on the last search only); the cheapest few are chec
 finds nothing is counted and the next one waits ``search_pause_s`` (the objects settle, the cloud
 changes) with more candidates; after ``max_grasp_searches`` in a row the arm gives up on the
 objects it tried, with the reason, and goes on with the others. A reachable grasp above ``max_cost``
-that a fruitless search found is remembered: the last search takes it if it finds none of its own
-and the pose is still collision-free in the new cloud. ``failed_grasp`` counts a grip that closed on
-nothing or slipped: after ``max_attempts`` near one spot the arm gives up on that spot, and after
-``max_object_attempts`` on the object chosen last (a grip near any of its points counts, so grips
-failing at one spot after another on a large object end too) on that whole object. Every search leaves a ``Decision`` in ``trace``:
-what it saw, what it tried and rejected and why, and what it chose; a grip that failed is recorded there too.
+that a fruitless search found is remembered: the last search takes it if it finds no cheaper one of
+its own and the pose still passes the selection's checks in the new cloud. ``failed_grasp`` counts a
+grip that closed on nothing or slipped: after ``max_attempts`` near one spot the arm gives up on that
+spot, and after ``max_object_attempts`` on the object chosen last (a grip near any of its points
+counts, so grips failing at one spot after another on a large object end too) on that whole object.
+Every search leaves a ``Decision`` in ``trace``: what it saw, what it tried and rejected and why, and
+what it chose; a grip that failed is recorded there too.
 The cloud a design picks from reaches ``headroom`` above the bin (``seen_whole``): objects stacked
 above the walls keep their tops. With ``off_wall`` set, a search that would give up objects for
 lack of finger room first drags one of them off the wall it lies against (``off_wall``), if the
@@ -188,9 +189,10 @@ class Decision:
             up: ``grasp_at`` holds its press point) or "gave up" (on the objects tried); for a grip
             that closed on nothing or slipped (``BinPicker.failed_grasp``), "grip failed", "put down"
             (a slipping object put down), "spot given up" or "object given up" (``tried`` then holds
-            the pads' centre and the attempts near it and on its object); for an object carried to its destination (``BinPicker.carried``),
-            "carried" or "arrived empty" (``tried`` then holds the pads' centre at the grasp and how
-            far the fingers closed beyond their opening at the grip).
+            the pads' centre and the attempts near it and on its object); for an object carried to
+            its destination (``BinPicker.carried``), "carried" or "arrived empty" (``tried`` then
+            holds the pads' centre at the grasp and how far the fingers closed beyond their opening
+            at the grip).
         grasp_at: The chosen grasp's position (m), or None.
         cost: The chosen grasp's cost, or None.
         searches: Fruitless searches in a row after this one.
@@ -465,7 +467,7 @@ class BinPicker:
                 state: PickState) -> tuple:
         """Tries the objects in order; returns (X_WG, target, grasp, tried, cost, None) for the first
         reachable grasp within ``max_cost`` (on the last search, the cheapest reachable one of any
-        cost if none is, or else ``state.costly`` if it still holds: ``_costly_taken``), or (None,
+        cost if none is, or ``state.costly`` if cheaper and it still holds: ``costly_taken``), or (None,
         None, the last selection, tried, None, the cheapest costly grasp found so far or None)."""
         params, tried, grasp, costly = self.params, [], None, None
         last = state.searches + 1 >= params.max_grasp_searches
