@@ -86,6 +86,19 @@ def test_separating_axis_test_agrees_with_an_exact_intersection():
         assert bool(boxes_overlap(R[0], p[0], halves[0], R[1], p[1], halves[1])) == exact
 
 
+def test_separating_axis_test_broadcasts_as_pair_by_pair():
+    # Leading dimensions of every shape (B's half sizes shared): each pair decided as on its own.
+    rng = np.random.default_rng(5)
+    R_A, R_B = (np.array([RollPitchYaw(rng.uniform(-3, 3, 3)).ToRotationMatrix().matrix()
+                          for _ in range(35)]).reshape(7, 5, 3, 3) for _ in range(2))
+    p_A, p_B = rng.uniform(-0.1, 0.1, (7, 5, 3)), rng.uniform(-0.1, 0.1, (7, 5, 3))
+    half_A, half_B = rng.uniform(0.01, 0.08, (7, 5, 3)), rng.uniform(0.01, 0.08, 3)
+    batch = boxes_overlap(R_A, p_A, half_A, R_B, p_B, half_B)
+    assert batch.shape == (7, 5) and 0 < batch.sum() < 35
+    for i, j in np.ndindex(7, 5):
+        assert batch[i, j] == boxes_overlap(R_A[i, j], p_A[i, j], half_A[i, j], R_B[i, j], p_B[i, j], half_B)
+
+
 def _posed_box(X_WB: RigidTransform, half: np.ndarray) -> HPolyhedron:
     """An HPolyhedron of a box with half sizes ``half`` at pose X_WB."""
     box = HPolyhedron.MakeBox(-half, half)

@@ -1238,17 +1238,20 @@ def boxes_overlap(
     separated = np.any(np.abs(t) > half_A + np.einsum("...ij,...j->...i", absR, half_B), axis=-1)
     t_B = np.einsum("...ij,...i->...j", R, t)
     separated |= np.any(np.abs(t_B) > np.einsum("...ij,...i->...j", absR, half_A) + half_B, axis=-1)
-    for i in range(3):
-        i1, i2 = (i + 1) % 3, (i + 2) % 3
-        for j in range(3):
-            j1, j2 = (j + 1) % 3, (j + 2) % 3
-            distance = np.abs(t[..., i2] * R[..., i1, j] - t[..., i1] * R[..., i2, j])
-            radius = (
-                half_A[..., i1] * absR[..., i2, j] + half_A[..., i2] * absR[..., i1, j]
-                + half_B[..., j1] * absR[..., i, j2] + half_B[..., j2] * absR[..., i, j1]
-            )
-            separated |= distance > radius
+    # The nine cross axes A_i x B_j at once (the same products and sums per axis as one by one).
+    i, i1, i2, j, j1, j2 = _CROSS_AXES
+    distance = np.abs(t[..., i2] * R[..., i1, j] - t[..., i1] * R[..., i2, j])
+    radius = (
+        half_A[..., i1] * absR[..., i2, j] + half_A[..., i2] * absR[..., i1, j]
+        + half_B[..., j1] * absR[..., i, j2] + half_B[..., j2] * absR[..., i, j1]
+    )
+    separated |= np.any(distance > radius, axis=-1)
     return ~separated
+
+
+_CROSS_AXES = tuple(np.array(axes) for axes in zip(*[(i, (i + 1) % 3, (i + 2) % 3, j, (j + 1) % 3, (j + 2) % 3)
+                                                      for i in range(3) for j in range(3)]))
+"""(i, i + 1, i + 2, j, j + 1, j + 2) mod 3 of the separating-axis test's nine cross axes A_i x B_j."""
 
 
 def _cloud_masks(
