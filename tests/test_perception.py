@@ -4,8 +4,8 @@ import numpy as np
 from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.perception import BaseField, Fields, PointCloud
 
-from bimanual.skills.perception import (_crop, _off_walls, camera_cloud, crop_to_region, exact_normal_clearance,
-                                        fuse_camera_clouds, fuse_clouds, points_in_boxes)
+from bimanual.skills.perception import (LookReuse, _crop, _off_walls, camera_cloud, crop_to_region,
+                                        exact_normal_clearance, fuse_camera_clouds, fuse_clouds, points_in_boxes)
 from bimanual.station.geometry import Box, half_space_box
 from bimanual.station.scenario import Region, load_scenario
 from bimanual.station.builder import make_station, region_pose, station_plant
@@ -142,3 +142,43 @@ def test_a_coarser_thinning_fits_fewer_points_of_the_same_surface():
     away = np.abs(p[:, 0]) > 0.02
     expected = np.c_[0.3 * np.sign(p[away, 0]), np.zeros(away.sum()), np.ones(away.sum())] / np.hypot(0.3, 1.0)
     np.testing.assert_allclose(whole.normals()[:, away].T, expected, atol=0.02)
+
+
+def _jittered(cloud: PointCloud, shift: float, colour: int | None = None) -> PointCloud:
+    """A copy of a cloud with every point moved by ``shift`` along z (and, if given, one colour changed)."""
+    copy = PointCloud(cloud.size(), cloud.fields())
+    copy.mutable_xyzs()[:] = cloud.xyzs() + np.float32(shift) * np.array([[0], [0], [1]], dtype=np.float32)
+    if cloud.has_rgbs():
+        copy.mutable_rgbs()[:] = cloud.rgbs()
+        if colour is not None:
+            copy.mutable_rgbs()[0, 0] = colour
+    return copy
+
+
+def test_a_look_at_the_same_points_reuses_the_last_fitted_cloud():
+    # A camera whose cropped points all lie within the tolerance of the last fitted look's (the same
+    # colours) gets that look's cloud back; points moved farther, another colour, other settings or
+    # other no_normals boxes are fitted anew; every look is compared with the fitted one, not the last.
+    region = Region(frame="world", center=[0, 0, 0.03], size=[0.2, 0.2, 0.1])
+    sheet, p_WC = _bent_sheet(np.random.default_rng(3)), np.array([0.0, 0.0, 1.0])
+    raw = _cloud(sheet.xyzs().T)
+    reuse = LookReuse(tolerance=1e-5)
+    first = camera_cloud(raw, RigidTransform(), region, p_WC, 0.005, 0.01, reuse=reuse)
+    plain = camera_cloud(raw, RigidTransform(), region, p_WC, 0.005, 0.01)
+    np.testing.assert_array_equal(first.normals(), plain.normals())
+    assert camera_cloud(_jittered(raw, 4e-6), RigidTransform(), region, p_WC, 0.005, 0.01, reuse=reuse) is first
+    assert (reuse.hits, reuse.misses) == (1, 1)
+    assert camera_cloud(_jittered(raw, 8e-6), RigidTransform(), region, p_WC, 0.005, 0.01, reuse=reuse) is first
+    moved = camera_cloud(_jittered(raw, 2e-5), RigidTransform(), region, p_WC, 0.005, 0.01, reuse=reuse)
+    assert moved is not first and (reuse.hits, reuse.misses) == (2, 2)
+    assert camera_cloud(_jittered(raw, 2e-5), RigidTransform(), region, p_WC, 0.005, 0.01, reuse=reuse) is moved
+    recoloured = _jittered(raw, 2e-5, colour=int(raw.rgbs()[0, 0]) ^ 1)
+    assert camera_cloud(recoloured, RigidTransform(), region, p_WC, 0.005, 0.01, reuse=reuse) is not moved
+    assert camera_cloud(raw, RigidTransform(), region, p_WC, 0.005, 0.01, thin_size=0.005, reuse=reuse) is not first
+    box = Box(RigidTransform([0.02, 0.0, 0.04]), np.array([0.06, 0.3, 0.1]))
+    boxed = camera_cloud(raw, RigidTransform(), region, p_WC, 0.005, 0.01, no_normals=[box], reuse=reuse)
+    assert boxed is not first
+    assert camera_cloud(raw, RigidTransform(), region, p_WC, 0.005, 0.01, no_normals=[box], reuse=reuse) is boxed
+    moved_box = Box(RigidTransform([0.03, 0.0, 0.04]), box.size)
+    other = camera_cloud(raw, RigidTransform(), region, p_WC, 0.005, 0.01, no_normals=[moved_box], reuse=reuse)
+    assert other is not boxed

@@ -21,7 +21,7 @@ from pydrake.systems.framework import Context, LeafSystem
 
 from bimanual.skills.motion import gripper_frame
 from bimanual.station.geometry import Box
-from bimanual.skills.perception import fuse_camera_clouds
+from bimanual.skills.perception import LookReuse, fuse_camera_clouds
 from bimanual.station.scenario import Region
 from bimanual.skills.trajectories import WSG_OPEN, KeyframePlan
 
@@ -51,12 +51,14 @@ class RegionView:
 
 
 def region_cloud_from(clouds: list[PointCloud], cameras: list[CameraView], view: RegionView,
-                      no_normals: Sequence[Box] = (), thin_size: float | None = None) -> PointCloud:
+                      no_normals: Sequence[Box] = (), thin_size: float | None = None,
+                      reuse: LookReuse | None = None) -> PointCloud:
     """Returns a region's fused cloud, bin walls and floor removed, from cameras' raw clouds (the
     points in ``no_normals`` boxes get no normal fit; ``thin_size``: each camera's thinning voxel
-    before the fit if not the default: ``fuse_camera_clouds``)."""
+    before the fit if not the default; ``reuse``: a camera seeing the points of its last fitted
+    look gets that look's cloud: ``fuse_camera_clouds``)."""
     return fuse_camera_clouds(clouds, [c.p_WC for c in cameras], view.X_WR, view.region, walls=view.obstacles,
-                              no_normals=no_normals, thin_size=thin_size)
+                              no_normals=no_normals, thin_size=thin_size, reuse=reuse)
 
 
 def gripper_pose(controller_plant: MultibodyPlant, plant_context: Context, q: np.ndarray) -> RigidTransform:

@@ -7,6 +7,7 @@ the surfaces (toward the camera that saw them), fused, down-sampled and without 
 
 from __future__ import annotations
 
+import dataclasses as dc
 from collections.abc import Sequence
 
 import numpy as np
@@ -96,6 +97,7 @@ def camera_cloud(
     wall_margin: float = 0.01,
     no_normals: Sequence[Box] = (),
     thin_size: float | None = None,
+    reuse: LookReuse | None = None,
 ) -> PointCloud:
     """Crops one camera's world-frame cloud to a region and gives it outward normals.
 
@@ -122,6 +124,8 @@ def camera_cloud(
         no_normals: Boxes whose points get no plane fit (see above).
         thin_size: Edge (m) of the thinning voxels, if not half of ``voxel_size``: the fit's cost
             grows with the thinned points (a third as many at the whole voxel as at half of it).
+        reuse: If given, a look showing the points of the last fitted look of this camera with
+            these settings (``no_normals`` boxes included) gets that look's cloud (``LookReuse``).
 
     Returns:
         The cropped cloud with unit normals (points outside the ``no_normals`` boxes whose
@@ -131,8 +135,63 @@ def camera_cloud(
     if cropped.size() == 0:
         return _with_normals(cropped)
     thin = 0.5 * voxel_size if thin_size is None else thin_size
+    key = None if reuse is None else _look_key(p_WC, X_WR, region, (voxel_size, normal_radius, thin, walls is None,
+                                                                    wall_margin), no_normals)
+    seen = None if key is None else reuse.seen(key, cropped)
+    if seen is not None:
+        return seen
     thinned = fit_normals(cropped.VoxelizedDownSample(thin), p_WC, normal_radius, no_normals)
-    return subset(thinned, np.all(np.isfinite(thinned.normals()), axis=0))
+    fitted = subset(thinned, np.all(np.isfinite(thinned.normals()), axis=0))
+    if key is not None:
+        reuse.keep(key, cropped, fitted)
+    return fitted
+
+
+def _look_key(p_WC: np.ndarray, X_WR: RigidTransform, region: Region, settings: tuple,
+              no_normals: Sequence[Box]) -> tuple:
+    """Returns what a camera's look is reused under (``LookReuse``): the camera, the region and
+    its pose, the thinning and fit settings, the ``no_normals`` boxes."""
+    boxes = tuple((box.X_WB.GetAsMatrix34().tobytes(), np.asarray(box.size, float).tobytes()) for box in no_normals)
+    return (np.asarray(p_WC, float).tobytes(), X_WR.GetAsMatrix34().tobytes(), tuple(region.center),
+            tuple(region.size), settings, boxes)
+
+
+@dc.dataclass
+class LookReuse:
+    """Gives a camera's last fitted cloud back while the camera sees the same points (``camera_cloud``).
+
+    A pile at rest renders its points about a micrometre apart from one look to the next (the
+    contact solver's creep), so a look whose cropped points (the same count, in the same order,
+    colours equal) all lie within ``tolerance`` of those of the look last thinned and fitted gets
+    that look's cloud back instead of a new thinning and normal fit. Compared with the fitted
+    look, not the one before, so slow drift still refits once it adds up to ``tolerance``.
+
+    Attributes:
+        tolerance: Largest coordinate difference (m) of a point seen again.
+        hits: Looks given back.
+        misses: Looks thinned and fitted.
+    """
+
+    tolerance: float
+    hits: int = 0
+    misses: int = 0
+    _last: dict = dc.field(default_factory=dict, repr=False)  # key -> (xyzs, rgbs or None, fitted cloud)
+
+    def seen(self, key: tuple, cropped: PointCloud) -> PointCloud | None:
+        """Returns the fitted cloud of the look kept under ``key`` if ``cropped`` shows the same points, else None."""
+        last = self._last.get(key)
+        xyz = cropped.xyzs()
+        same = (last is not None and last[0].shape == xyz.shape
+                and (last[1] is None) == (not cropped.has_rgbs())
+                and (last[1] is None or np.array_equal(last[1], cropped.rgbs()))
+                and float(np.max(np.abs(last[0] - xyz), initial=0.0)) <= self.tolerance)
+        self.hits += same
+        return last[2] if same else None
+
+    def keep(self, key: tuple, cropped: PointCloud, fitted: PointCloud) -> None:
+        """Keeps a look just thinned and fitted, as the one later looks under ``key`` are compared with."""
+        self.misses += 1
+        self._last[key] = (cropped.xyzs().copy(), cropped.rgbs().copy() if cropped.has_rgbs() else None, fitted)
 
 
 def fit_normals(cloud: PointCloud, p_WC: np.ndarray, normal_radius: float,
@@ -267,6 +326,7 @@ def fuse_camera_clouds(
     wall_margin: float = 0.01,
     no_normals: Sequence[Box] = (),
     thin_size: float | None = None,
+    reuse: LookReuse | None = None,
 ) -> PointCloud:
     """Returns a region's fused cloud with outward normals, from its cameras' raw clouds.
 
@@ -286,12 +346,13 @@ def fuse_camera_clouds(
         no_normals: Boxes whose points get no plane fit (``camera_cloud``): the fused points
             ``exact_normal_clearance`` or farther from them have the normals they have without.
         thin_size: Each camera's thinning voxel (m) before the fit, if not half of ``voxel_size``.
+        reuse: Gives back a camera's last fitted cloud while it sees the same points (``LookReuse``).
 
     Returns:
         A world-frame cloud with XYZs, unit normals and, when the cameras' clouds have them, RGBs.
     """
     per_camera = [camera_cloud(c, X_WR, region, p, voxel_size, normal_radius, walls, wall_margin, no_normals,
-                               thin_size)
+                               thin_size, reuse)
                   for c, p in zip(clouds, p_WC)]
     fused = Concatenate(per_camera).VoxelizedDownSample(voxel_size) if per_camera else _with_normals(PointCloud(0))
     _normalize_normals(fused)

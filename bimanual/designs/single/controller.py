@@ -78,7 +78,7 @@ class SingleController(PlanFollowingController):
             self.DeclareAbstractInputPort(f"{camera.name}.point_cloud", AbstractValue.Make(PointCloud()))
         self.log = TrialLog(max_tracking_error={arm: 0.0 for arm in arms})
         self.senses = Senses(self, controller_plants, cameras, layout, params.picking.bin.give_up_radius,
-                             params.picking.bin.headroom)
+                             params.picking.bin.headroom, params.picking.look_reuse_tolerance)
         self.ownership = Ownership(layout, params.ownership, self.senses.source_cloud)
         self.picker = Picker(layout, params, self.senses, self.ownership, rng, self.log)
         self.placer = Placer(layout, params, self.senses, self.ownership)

@@ -83,6 +83,7 @@ class PickingParams:
     release_clearance: float = 0.05  # m, and further, to this far above the destination floor, for what hung below the pads at the grasp
     watch: GripWatchParams = GripWatchParams()  # when a grip lifted or held over the bin counts as slipping
     put_down_above: float = 0.01  # m, a slipping object is lowered to this far above where it was grasped
+    look_reuse_tolerance: float | None = 1e-5  # m, a shared bin's look this close to the last fitted one reuses it (None: off)
 
 
 @dc.dataclass(frozen=True)

@@ -15,7 +15,7 @@ from bimanual.designs.single.ownership import given_up_points
 from bimanual.skills.bin_picking import seen_whole
 from bimanual.skills.controller import CameraView, gripper_pose, region_cloud_from
 from bimanual.skills.grasping import flipped_grasp
-from bimanual.skills.perception import subset
+from bimanual.skills.perception import LookReuse, subset
 
 
 class Senses:
@@ -29,12 +29,16 @@ class Senses:
         give_up_radius: Points this close to a given-up spot leave the cloud with their object (m).
         headroom: How far above a shared source bin its cloud reaches (m, ``bin_picking.seen_whole``):
             objects piled in it rise above its walls.
+        reuse_tolerance: A shared source bin's camera whose points all lie this close (m) to its
+            last fitted look's gives that look's cloud back (``perception.LookReuse``); None: off.
     """
 
     def __init__(self, system: LeafSystem, plants: dict[str, MultibodyPlant], cameras: dict[str, list[CameraView]],
-                 layout: Layout, give_up_radius: float, headroom: float = 0.0):
+                 layout: Layout, give_up_radius: float, headroom: float = 0.0,
+                 reuse_tolerance: float | None = None):
         self._system, self.plants, self._cameras = system, plants, cameras
         self._layout, self._give_up_radius = layout, give_up_radius
+        self.reuse = None if reuse_tolerance is None else LookReuse(reuse_tolerance)
         self._source = {arm: seen_whole(view, headroom) if layout.shares(arm) else view for arm, view in layout.source.items()}
         self._plant_contexts = {arm: plant.CreateDefaultContext() for arm, plant in plants.items()}
         self._q7_sign = {arm: wrist_sign(plant, self._plant_contexts[arm]) for arm, plant in plants.items()}
@@ -65,7 +69,8 @@ class Senses:
         """The arm's source bin's cloud, walls removed, minus the objects it gave up on."""
         cameras = self._cameras[arm]
         clouds = [self._system.GetInputPort(f"{c.name}.point_cloud").Eval(context) for c in cameras]
-        cloud = region_cloud_from(clouds, cameras, self._source[arm])
+        reuse = self.reuse if self._layout.shares(arm) else None
+        cloud = region_cloud_from(clouds, cameras, self._source[arm], reuse=reuse)
         if not memory.picking.given_up:
             return cloud
         return subset(cloud, ~given_up_points(cloud, np.array(memory.picking.given_up), self._give_up_radius))
