@@ -163,8 +163,9 @@ class LookReuse:
     A pile at rest renders its points about a micrometre apart from one look to the next (the
     contact solver's creep), so a look whose cropped points (the same count, in the same order,
     colours equal) all lie within ``tolerance`` of those of the look last thinned and fitted gets
-    that look's cloud back instead of a new thinning and normal fit. Compared with the fitted
-    look, not the one before, so slow drift still refits once it adds up to ``tolerance``.
+    that look's cloud back (the same object: ``fuse_camera_clouds`` copies it, nothing changes
+    it) instead of a new thinning and normal fit. Compared with the fitted look, not the one
+    before, so slow drift still refits once it adds up to ``tolerance``.
 
     Attributes:
         tolerance: Largest coordinate difference (m) of a point seen again.
