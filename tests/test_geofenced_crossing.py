@@ -49,6 +49,32 @@ def test_an_object_across_the_fence_is_left_to_the_other_arm_with_its_middle_bey
         assert "crosses the fence" in why
 
 
+def test_an_object_whose_middle_lies_just_past_the_dead_band_is_still_taken():
+    """Within ``margin`` of the band's edge both arms may try it: neither leaves it for the other."""
+    box = box_cloud(np.array([0.55, -0.025, FLOOR_Z + 0.08]), CRACKER_STANDING)
+    body, why = check(box)(mine(box))
+    assert body.size() > mine(box).size()
+    assert why == ""
+
+
+def test_an_object_both_arms_see_merged_with_a_neighbour_beyond_its_far_end_is_not_left_by_either():
+    """Each arm's whole takes in the low box against the object's far end: the left arm sees its
+    middle in the right half and the right arm in the left; the views disagree, so neither leaves it."""
+    box = box_cloud(np.array([0.55, 0.01, FLOOR_Z + 0.08]), CRACKER_STANDING)  # y from -0.095 to 0.115
+    right_end = box_cloud(np.array([0.55, -0.145, FLOOR_Z + 0.025]), (0.05, 0.1, 0.05))  # against y = -0.095
+    left_end = box_cloud(np.array([0.55, 0.165, FLOOR_Z + 0.025]), (0.05, 0.1, 0.05))  # against y = 0.115
+    seen = joined(box, right_end, left_end)
+    body, why = check(seen)(mine(box))
+    assert body.xyzs()[1].min() == pytest.approx(-0.195, abs=0.002)  # its whole takes in the right end's box
+    assert why == ""
+    other = CrossingCheck(FENCE.flipped(), HALF_WIDTH)
+    other.look(seen)
+    theirs = subset(joined(box, right_end), FENCE.signed_distance(joined(box, right_end).xyzs().T) < -HALF_WIDTH)
+    body, why = other(theirs)
+    assert body.xyzs()[1].max() == pytest.approx(0.215, abs=0.002)  # the right arm's takes in the left end's
+    assert why == ""
+
+
 def test_an_object_clear_of_the_dead_band_is_its_own_whole():
     box = box_cloud(np.array([0.55, 0.12, FLOOR_Z + 0.08]), (0.06, 0.1, 0.16))
     target = mine(box)

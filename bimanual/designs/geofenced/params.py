@@ -78,10 +78,9 @@ class GeofenceParams:
                                                                               max_tilt=float(np.deg2rad(23.0))),
                                            off_wall=OffWallParams(press_behind=0.03))
     # An object the dead band cuts judged by all of it the cameras see (``crossing``: left to the
-    # other arm if its middle lies beyond the dead band on that side, the grasp's lever the whole's),
-    # or None, the default: by the part the arm may take. Off until a target merged there with a
-    # neighbour no longer makes both arms leave it (benchmarks/RESULTS.md, "geofenced on shared_bin").
-    crossing: CrossingParams | None = None
+    # other arm if its middle lies beyond the dead band on that side, seen from both sides, the
+    # grasp's lever the whole's), or None: by the part the arm may take.
+    crossing: CrossingParams | None = CrossingParams()
     path: PathParams = PathParams()
     carry: CarryParams = CarryParams()
     # m: source cameras' thinning before the normal fit (None: half the fused voxel). The fused voxel (0.005)
