@@ -379,7 +379,7 @@ def test_a_carry_turned_the_other_way_holds_alike_with_the_wrist_half_a_turn_rou
         assert max(steps) < 0.5 * np.pi + 0.2  # no half turn between two key frames: its way is never in doubt
 
 
-def test_deliveries_take_the_drop_offs_in_turn_inside_the_arms_half_of_the_destination():
+def test_the_drop_offs_lie_apart_inside_the_arms_half_of_the_destination():
     scenario = load_scenario("shared_bin")
     params = GeofenceParams()
     for workspace in arm_workspaces(make_station(scenario), scenario, params).values():

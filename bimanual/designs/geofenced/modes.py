@@ -26,7 +26,10 @@ from pydrake.systems.framework import Context
 
 from bimanual.designs.geofenced.motions import carry_plan, park_plan, pick_plan, recover_plan, return_plan
 from bimanual.designs.geofenced.params import GeofenceParams
-from bimanual.designs.geofenced.workspace import ArmWorkspace, carry_heights, hang_below_pads, reach_from_pads
+from bimanual.designs.geofenced.releases import (Released, choose_drop_off, lowest_above_released, object_radius,
+                                                 released_here)
+from bimanual.designs.geofenced.workspace import (ArmWorkspace, carry_heights, floor_height, hang_below_pads,
+                                                  reach_from_pads)
 from bimanual.skills.bin_picking import BinPicker, PickChoice, PickState, closed_on_object
 from bimanual.skills.controller import ArmMemory, Stopwatch, holds_object
 from bimanual.skills.grasping import GripperModel
@@ -59,7 +62,10 @@ class GeofencedMemory(ArmMemory):
         hang_m: How far the current pick's object reaches below the pads (m, from its cloud).
         reach_m: How far it, or the gripper, reaches from the pads' centre horizontally, [along the
             closing axis, across it] (m, from its cloud).
+        radius_m: How far the current pick's object reaches horizontally from the pads (m).
+        height_m: Its height (m) as it lies in the source bin (its top above the floor).
         delivered: Objects it released over the destination.
+        released: What it remembers of them (``releases``).
         turned: The current carry is already re-planned with the wrist turned the other way.
     """
 
@@ -68,7 +74,10 @@ class GeofencedMemory(ArmMemory):
     grasp_X_WG: RigidTransform | None = None
     hang_m: float = 0.0
     reach_m: np.ndarray | None = None
+    radius_m: float = 0.0
+    height_m: float = 0.0
     delivered: int = 0
+    released: tuple[Released, ...] = ()
     turned: bool = False
 
     def copy(self) -> GeofencedMemory:
@@ -211,6 +220,8 @@ def start_pick(p: Percepts) -> None:
     p.memory.grasp_X_WG = X_WG
     p.memory.hang_m = hang_below_pads(p.choice.target, X_WG, p.arm.picker.gripper)
     p.memory.reach_m = reach_from_pads(p.choice.target, X_WG, p.arm.picker.gripper)
+    p.memory.radius_m = object_radius(p.choice.target, X_WG, p.arm.picker.gripper)
+    p.memory.height_m = max(0.0, float(p.choice.target.xyzs()[2].max()) - floor_height(p.arm.workspace.source))
     p.why = (f"grasp at {np.round(X_WG.translation(), 3)}, cost {p.choice.grasp.cost:.2f}, "
              f"object {p.memory.hang_m:.3f} m below the pads")
 
@@ -252,9 +263,14 @@ def carry_other_way(p: Percepts) -> None:
 
 
 def _plan_carry(p: Percepts, turn: float = 0.0) -> None:
-    """Plans this delivery's carry from the gripper's pose now (``carry_plan``)."""
-    path = p.arm.workspace.path_to(p.memory.delivered)
-    heights = carry_heights(p.arm.workspace, p.params.path, p.memory.hang_m, p.memory.reach_m, path[-1])
+    """Plans this delivery's carry from the gripper's pose now (``carry_plan``): to the drop-off
+    farthest from the arm's earlier releases, the object lowered no nearer to them than
+    ``drop_clearance`` (``releases``)."""
+    workspace, memory = p.arm.workspace, p.memory
+    path = workspace.path_to(choose_drop_off(workspace.drop_offs, memory.released))
+    reach = float(np.max(memory.reach_m)) if memory.reach_m is not None else memory.radius_m
+    above = lowest_above_released(memory.released, path[-1].translation(), reach, p.params.path.drop_clearance)
+    heights = carry_heights(workspace, p.params.path, memory.hang_m, memory.reach_m, path[-1], above)
     with p.arm.plan_watch:
         p.plan = carry_plan(p.X_WG, path, p.t, p.params.path.safe_height, p.params.carry, heights, turn)
     p.memory.turned = bool(turn)
@@ -270,6 +286,8 @@ def release(p: Percepts) -> None:
     p.plan = return_plan(p.X_WG, p.memory.plan, p.t)
     if p.holding:
         p.memory.delivered += 1
+        p.memory.released = (*p.memory.released, released_here(
+            p.X_WG, p.arm.picker.gripper, p.memory.radius_m, p.memory.height_m, floor_height(p.arm.workspace.destination)))
     p.why = "released over the destination" if p.holding else "arrived empty-handed: the object slipped out"
 
 

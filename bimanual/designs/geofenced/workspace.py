@@ -38,8 +38,8 @@ class ArmWorkspace:
         destination: The destination bin.
         path: The pre-planned path, way points from the safe location (first) to the drop-off (last).
         rim_z: The height (m) of the highest bin wall a carried object passes over.
-        drop_offs: Where successive deliveries are released, in turn (the path's last pose first),
-            spread along the destination bin so the objects do not pile up on one spot.
+        drop_offs: Where deliveries are released (the path's last pose first), spread along the
+            destination bin so the objects do not pile up on one spot (``releases.choose_drop_off``).
     """
 
     arm_name: str
@@ -50,11 +50,11 @@ class ArmWorkspace:
     rim_z: float
     drop_offs: tuple[RigidTransform, ...] = ()
 
-    def path_to(self, delivery: int) -> tuple[RigidTransform, ...]:
-        """Returns the path whose drop-off is the one for the ``delivery``-th delivery (from 0)."""
+    def path_to(self, drop_off: int) -> tuple[RigidTransform, ...]:
+        """Returns the path whose last pose is drop-off ``drop_off`` (modulo their number)."""
         if not self.drop_offs:
             return self.path
-        return (*self.path[:-1], self.drop_offs[delivery % len(self.drop_offs)])
+        return (*self.path[:-1], self.drop_offs[drop_off % len(self.drop_offs)])
 
 
 def safe_path(p_WB: np.ndarray, fence: Plane, source: RegionView, destination: RegionView,
@@ -206,7 +206,7 @@ def lowest_clear_bottom(view: RegionView, X_drop: RigidTransform, reach_m: np.nd
 
 
 def carry_heights(workspace: ArmWorkspace, path: PathParams, hang_m: float, reach_m: np.ndarray | None = None,
-                  X_drop: RigidTransform | None = None) -> CarryHeights:
+                  X_drop: RigidTransform | None = None, above_z: float = -np.inf) -> CarryHeights:
     """Returns the heights of a carry whose object reaches ``hang_m`` below the pads: its lowest
     point stays ``drop_clearance`` above every bin wall on the way, and at the release above the
     rim or, lowered between the destination's walls, above as low a point as they leave room for
@@ -219,15 +219,18 @@ def carry_heights(workspace: ArmWorkspace, path: PathParams, hang_m: float, reac
         reach_m: The held object's horizontal reach (``reach_from_pads``); None: the release
             stays above the rim.
         X_drop: This carry's drop-off (default: the path's last pose).
+        above_z: The lowest the object's bottom may go there for what lies below it
+            (``releases.lowest_above_released``); above the rim at most.
     """
     hang = min(hang_m, path.max_hang)
     pad = open_gripper().pad_center_G[1]
     pads_z = workspace.rim_z + path.drop_clearance + hang + pad
     X_drop = X_drop or workspace.path[-1]
-    release_z = max(float(X_drop.translation()[2]), pads_z)  # every drop-off lies as high
+    above_rim = max(float(X_drop.translation()[2]), pads_z)  # every drop-off lies as high
+    release_z = above_rim
     if path.release_inside and reach_m is not None and hang_m <= path.max_hang:
         bottom = lowest_clear_bottom(workspace.destination, X_drop, reach_m, path.wall_margin)
-        release_z = min(release_z, bottom + path.drop_clearance + hang + pad)
+        release_z = min(above_rim, max(bottom + path.drop_clearance, above_z) + hang + pad)
     return CarryHeights(float(max(path.safe_height, pads_z)), float(release_z))
 
 
