@@ -79,8 +79,10 @@ class GeofenceParams:
                                            off_wall=OffWallParams(press_behind=0.03))
     # An object the dead band cuts judged by all of it the cameras see (``crossing``: left to the
     # other arm if its middle lies beyond the dead band on that side, seen from both sides, the
-    # grasp's lever the whole's), or None: by the part the arm may take.
-    crossing: CrossingParams | None = CrossingParams()
+    # grasp's lever the whole's), or None, the default: by the part the arm may take. Off while an
+    # object left to the other arm may be one that arm finds no grasp on (benchmarks/RESULTS.md,
+    # "geofenced on shared_bin").
+    crossing: CrossingParams | None = None
     path: PathParams = PathParams()
     carry: CarryParams = CarryParams()
     # m: source cameras' thinning before the normal fit (None: half the fused voxel). The fused voxel (0.005)
