@@ -8,8 +8,8 @@ import pytest
 from pydrake.math import RigidTransform
 
 from bimanual.designs.geofenced.params import GeofenceParams
-from bimanual.designs.geofenced.releases import (Released, choose_drop_off, lowest_above_released, object_radius,
-                                                 released_here)
+from bimanual.designs.geofenced.releases import (Released, choose_drop_off, largest_extent, lowest_above_released,
+                                                 object_radius, released_here)
 from bimanual.designs.geofenced.workspace import (arm_workspaces, carry_heights, floor_height, hang_below_pads,
                                                   reach_from_pads)
 from bimanual.skills.grasping import open_gripper
@@ -29,13 +29,27 @@ def at_pads(X_drop: RigidTransform) -> np.ndarray:
 
 
 def test_each_release_goes_to_the_drop_off_farthest_from_the_earlier_ones(workspace):
-    spots = workspace.drop_offs
-    assert choose_drop_off(spots, ()) == 0
-    first = Released(tuple(at_pads(spots[0])[:2]), 0.05, 0.1)
-    second = choose_drop_off(spots, (first,))
+    spots, reach = workspace.drop_offs, 0.02
+    assert choose_drop_off(spots, (), reach) == 0
+    first = Released(tuple(at_pads(spots[0])[:2]), 0.02, 0.1)
+    second = choose_drop_off(spots, (first,), reach)
     assert second != 0
-    third = Released(tuple(at_pads(spots[second])[:2]), 0.05, 0.1)
-    assert choose_drop_off(spots, (first, third)) not in (0, second)
+    third = Released(tuple(at_pads(spots[second])[:2]), 0.02, 0.1)
+    assert choose_drop_off(spots, (first, third), reach) not in (0, second)
+
+
+def test_with_every_drop_off_covered_the_next_goes_where_the_lowest_object_lies(workspace):
+    spots = workspace.drop_offs
+    tops = (0.05, 0.2, 0.08)  # a box standing on its end at the second drop-off
+    released = tuple(Released(tuple(at_pads(X)[:2]), 0.05, top) for X, top in zip(spots, tops))
+    far = int(np.argmax([np.linalg.norm(X.translation() - spots[1].translation()) for X in spots]))
+    assert choose_drop_off(spots, released, 0.07) == far  # beyond the standing box's reach, over the low ones
+
+
+def test_an_objects_largest_extent_is_its_height_or_its_span():
+    lying = cylinder_points(np.array([0.5, 0.1, 0.1]), radius=0.033, height=0.085)  # top 0.085 above a floor at 0.015
+    assert largest_extent(lying, 0.015) == pytest.approx(0.085, abs=1e-3)
+    assert largest_extent(lying, 0.09) == pytest.approx(0.066, abs=1e-3)  # wider than it stands above that floor
 
 
 def test_a_held_object_is_lowered_no_nearer_than_the_clearance_to_an_object_it_overlaps(workspace):

@@ -26,8 +26,8 @@ from pydrake.systems.framework import Context
 
 from bimanual.designs.geofenced.motions import carry_plan, park_plan, pick_plan, recover_plan, return_plan
 from bimanual.designs.geofenced.params import GeofenceParams
-from bimanual.designs.geofenced.releases import (Released, choose_drop_off, lowest_above_released, object_radius,
-                                                 released_here)
+from bimanual.designs.geofenced.releases import (Released, choose_drop_off, largest_extent, lowest_above_released,
+                                                 object_radius, released_here)
 from bimanual.designs.geofenced.workspace import (ArmWorkspace, carry_heights, floor_height, hang_below_pads,
                                                   reach_from_pads)
 from bimanual.skills.bin_picking import BinPicker, PickChoice, PickState, closed_on_object
@@ -63,7 +63,7 @@ class GeofencedMemory(ArmMemory):
         reach_m: How far it, or the gripper, reaches from the pads' centre horizontally, [along the
             closing axis, across it] (m, from its cloud).
         radius_m: How far the current pick's object reaches horizontally from the pads (m).
-        height_m: Its height (m) as it lies in the source bin (its top above the floor).
+        height_m: How high (m) it may stand once let go (``releases.largest_extent``).
         delivered: Objects it released over the destination.
         released: What it remembers of them (``releases``).
         turned: The current carry is already re-planned with the wrist turned the other way.
@@ -221,7 +221,7 @@ def start_pick(p: Percepts) -> None:
     p.memory.hang_m = hang_below_pads(p.choice.target, X_WG, p.arm.picker.gripper)
     p.memory.reach_m = reach_from_pads(p.choice.target, X_WG, p.arm.picker.gripper)
     p.memory.radius_m = object_radius(p.choice.target, X_WG, p.arm.picker.gripper)
-    p.memory.height_m = max(0.0, float(p.choice.target.xyzs()[2].max()) - floor_height(p.arm.workspace.source))
+    p.memory.height_m = largest_extent(p.choice.target, floor_height(p.arm.workspace.source))
     p.why = (f"grasp at {np.round(X_WG.translation(), 3)}, cost {p.choice.grasp.cost:.2f}, "
              f"object {p.memory.hang_m:.3f} m below the pads")
 
@@ -264,11 +264,11 @@ def carry_other_way(p: Percepts) -> None:
 
 def _plan_carry(p: Percepts, turn: float = 0.0) -> None:
     """Plans this delivery's carry from the gripper's pose now (``carry_plan``): to the drop-off
-    farthest from the arm's earlier releases, the object lowered no nearer to them than
+    least covered by the arm's earlier releases, the object lowered no nearer to them than
     ``drop_clearance`` (``releases``)."""
     workspace, memory = p.arm.workspace, p.memory
-    path = workspace.path_to(choose_drop_off(workspace.drop_offs, memory.released))
     reach = float(np.max(memory.reach_m)) if memory.reach_m is not None else memory.radius_m
+    path = workspace.path_to(choose_drop_off(workspace.drop_offs, memory.released, reach))
     above = lowest_above_released(memory.released, path[-1].translation(), reach, p.params.path.drop_clearance)
     heights = carry_heights(workspace, p.params.path, memory.hang_m, memory.reach_m, path[-1], above)
     with p.arm.plan_watch:
