@@ -16,13 +16,14 @@ samples (``--major-iterations-limit 100 1000``: with each of SNOPT's iteration l
 breaks the margin; ``--control-points 6 5``: with each number of B-spline control points;
 ``--influence 0.05 0.03``: with each distance beyond the margin that still enters the constraint;
 ``--prior off on``: each swap's solve without or with the last path planned that way (out or back) as its ``prior``;
+``--path-cost length energy none``: with each cost beside the duration (``JointSpaceParams.path_cost``);
 several: every combination), one right after the other (the same swap, the same load), and reports each variant apart,
 with its CPU time per swap (``time.process_time``) beside the wall time. ``--design`` plans with
 the ``single_joint`` design's settings (``JOINT_PLANNING``: half speed, 2 rad/s^2).
 
     .venv/bin/python benchmarks/joint_planning.py [--spots 5] [--optimality-tolerance 1e-6]
         [--collision-samples 8 16] [--major-iterations-limit 100 1000] [--sample-spacing even ends]
-        [--free-dips off on] [--control-points 6 5] [--influence 0.05 0.03] [--design]
+        [--free-dips off on] [--control-points 6 5] [--influence 0.05 0.03] [--path-cost length none] [--design]
         [--out benchmarks/results/joint_planning.json]
 """
 
@@ -42,7 +43,8 @@ from bimanual.designs.single.layout import layout_for
 from bimanual.designs.single.params import SingleParams
 from bimanual.designs.single_joint.params import JOINT_PLANNING
 from bimanual.evaluation.store import emit_json, provenance
-from bimanual.planning.joint_space import BimanualModel, HeldObject, JointSpaceParams, plan_swap, within_limits
+from bimanual.planning.joint_space import (PATH_COSTS, BimanualModel, HeldObject, JointSpaceParams, plan_swap,
+                                           within_limits)
 from bimanual.skills.grasping import open_gripper
 from bimanual.skills.motion import arm_controller_plant, check_reachable
 from bimanual.station.builder import make_station, station_plant
@@ -181,6 +183,8 @@ def main() -> None:
                         help="SNOPT's major feasibility tolerance of each variant (default: the settings' own)")
     parser.add_argument("--prior", nargs="+", choices=("off", "on"),
                         help="whether each variant starts a swap's solve from the last path planned that way")
+    parser.add_argument("--path-cost", nargs="+", choices=PATH_COSTS,
+                        help="what each variant minimizes beside the duration (default: the settings' own)")
     parser.add_argument("--design", action="store_true", help="the single_joint design's planner settings")
     parser.add_argument("--out", type=Path, help="also write the JSON here")
     args = parser.parse_args()
@@ -190,10 +194,11 @@ def main() -> None:
                 + (f"_control_points_{points}" if args.control_points else "")
                 + (f"_influence_{influence}" if args.influence else "")
                 + (f"_feasibility_{feasibility}" if args.feasibility_tolerance else "")
+                + (f"_path_cost_{cost}" if args.path_cost else "")
                 + ("_prior" if prior == "on" else ""):
                 dc.replace(base, collision_samples=n, major_iterations_limit=limit, sample_spacing=spacing,
                            free_dips=dips == "on", control_points=points, influence_m=influence,
-                           feasibility_tolerance=feasibility)
+                           feasibility_tolerance=feasibility, path_cost=cost)
                 for n in (args.collision_samples or [base.collision_samples])
                 for limit in (args.major_iterations_limit or [base.major_iterations_limit])
                 for spacing in (args.sample_spacing or [base.sample_spacing])
@@ -201,6 +206,7 @@ def main() -> None:
                 for points in (args.control_points or [base.control_points])
                 for influence in (args.influence or [base.influence_m])
                 for feasibility in (args.feasibility_tolerance or [base.feasibility_tolerance])
+                for cost in (args.path_cost or [base.path_cost])
                 for prior in (args.prior or ["off"])}
     layouts = {name: _swaps(name, LAYOUTS[name], args, variants) for name in args.layouts}
     report = {"params": {variant: dc.asdict(params) for variant, params in variants.items()},

@@ -17,6 +17,7 @@ from bimanual.planning.joint_space import (
     JointSpaceParams,
     JointSpacePath,
     _dips,
+    _trajectory_program,
     clearance_profile,
     plan_joint_space,
     plan_swap,
@@ -126,6 +127,31 @@ def test_plan_rejects_positions_of_the_wrong_size(side_by_side):
     q = side_by_side.plant.GetDefaultPositions()
     with pytest.raises(ValueError, match="q_start has 7 positions"):
         plan_joint_space(side_by_side, q[:7], q, JointSpaceParams())
+
+
+def test_path_cost_rejects_an_unknown_cost():
+    with pytest.raises(ValueError, match="path_cost must be one of .* got 'jerk'"):
+        JointSpaceParams(path_cost="jerk")
+
+
+@pytest.mark.parametrize("cost, extra", [("none", 0), ("length", 4), ("energy", 4)])
+def test_the_program_minimizes_the_duration_and_the_path_cost_asked_for(side_by_side, cost, extra):
+    q = side_by_side.plant.GetDefaultPositions()
+    params = JointSpaceParams(control_points=5, path_cost=cost)
+    prog = _trajectory_program(side_by_side, q, q, params).get_mutable_prog()
+    assert len(prog.GetAllCosts()) == 1 + extra  # the duration, and one term per control-point difference
+
+
+def test_a_side_by_side_swap_minimizing_the_duration_alone_keeps_the_margin_and_the_limits(side_by_side):
+    joints = _survey_and_drop_joints()
+    q_start = side_by_side.full_q({arm: q[0] for arm, q in joints.items()})
+    q_nominal = side_by_side.full_q({arm: q[1] for arm, q in joints.items()})
+    params = JointSpaceParams(control_points=5, velocity_scale=0.5, max_acceleration=2.0, influence_m=0.03,
+                              path_cost="none")
+    plan = plan_swap(side_by_side, q_start, q_nominal, params, np.random.default_rng(0))
+    assert plan.solved and plan.path.rounds >= 1  # the arms cross: the distance constraint was needed
+    assert validate(side_by_side, plan.path.trajectory, params.validate_step_rad) >= params.margin_m - params.tolerance_m
+    assert within_limits(side_by_side, plan.path.trajectory, q_start, plan.q_goal, params)
 
 
 def test_goal_region_rejects_an_empty_box():

@@ -53,6 +53,10 @@ BASE_LINKS = ("iiwa_link_0", "iiwa_link_1", "iiwa_link_2")
 """The iiwa links that stay near the base whatever the joints: not checked against the scene in planning."""
 
 
+PATH_COSTS = ("length", "energy", "none")
+"""The costs ``JointSpaceParams.path_cost`` may add to the duration's."""
+
+
 @dc.dataclass(frozen=True)
 class JointSpaceParams:
     """Settings of the joint-space planner.
@@ -99,6 +103,10 @@ class JointSpaceParams:
             in some joint (rad): a goal that already had the room would otherwise come back.
         turns: When no path moves both arms at once, whether the arms may take turns within the
             swap (one arm moves to its goal while the other holds still, then the other).
+        path_cost: What the program minimizes beside the duration: "length" (the path's length in
+            joint space, a sum of norms of the control points' differences), "energy" (their
+            squared differences: a convex quadratic, smooth where the length's norms are not) or
+            "none" (the duration alone); ``benchmarks/joint_planning.py --path-cost``.
     """
 
     margin_m: float = 0.02
@@ -125,8 +133,11 @@ class JointSpaceParams:
     retry_goal_room_m: float = 0.03
     retry_goal_apart_rad: float = 0.05
     turns: bool = True
+    path_cost: str = "length"
 
     def __post_init__(self):
+        if self.path_cost not in PATH_COSTS:
+            raise ValueError(f"JointSpaceParams: path_cost must be one of {PATH_COSTS}, got {self.path_cost!r}")
         if self.sample_spacing not in ("even", "ends"):
             raise ValueError(f"JointSpaceParams: sample_spacing must be 'even' or 'ends', got {self.sample_spacing!r}")
         if not 0.0 < self.velocity_scale <= 1.0:
@@ -667,7 +678,10 @@ def _trajectory_program(model: BimanualModel, q_start: np.ndarray, q_goal: np.nd
     plant, nq = model.plant, q_start.size
     kto = KinematicTrajectoryOptimization(nq, params.control_points, 4)
     kto.AddDurationCost(1.0)
-    kto.AddPathLengthCost(1.0)
+    if params.path_cost == "length":
+        kto.AddPathLengthCost(1.0)
+    elif params.path_cost == "energy":
+        kto.AddPathEnergyCost(1.0)
     fixed = model.held_fixed()
     for arm in still:
         fixed[model.arm_indices(arm)] = True

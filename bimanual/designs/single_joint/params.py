@@ -8,13 +8,15 @@ from bimanual.designs.single.params import OwnershipParams, SingleParams
 from bimanual.planning.joint_space import JointSpaceParams
 
 JOINT_PLANNING = JointSpaceParams(velocity_scale=0.5, max_acceleration=2.0, control_points=5, influence_m=0.03,
-                                  goal_lower=(-0.06, -0.1, 0.0), goal_upper=(0.06, 0.1, 0.2))
+                                  goal_lower=(-0.06, -0.1, 0.0), goal_upper=(0.06, 0.1, 0.2), path_cost="none")
 """The planner's settings here: half the iiwa's joint speed and 2 rad/s^2, so a held object stays
 in the fingers, and goals searched within 6 cm of a drop-off along x and 10 cm along y (the bins'
 long side in both crossing layouts), up to 20 cm higher, so a moved drop-off stays over the bin.
 Five control points and pairs up to 3 cm beyond the margin in the constraint: fewer variables and
 fewer pairs per evaluation, so a SNOPT solve costs less (``benchmarks/joint_planning.py
---control-points 6 5 --influence 0.05 0.03``); validation is as strict."""
+--control-points 6 5 --influence 0.05 0.03``); validation is as strict. The duration alone is
+minimized (``path_cost="none"``): SNOPT converges in fewer iterations without the path length's
+sum of norms, and the paths come out no longer (``benchmarks/joint_planning.py --path-cost``)."""
 
 
 @dc.dataclass(frozen=True)
