@@ -15,7 +15,7 @@ from pydrake.trajectories import BsplineTrajectory
 from bimanual.designs.registry import get_design
 from bimanual.designs.single_joint.command import JointCommandSelector
 from bimanual.designs.single_joint.executed import ExecutedCheck, ExecutedSwap
-from bimanual.designs.single_joint.params import SingleJointParams
+from bimanual.designs.single_joint.params import EMPTY_PLANNING, JOINT_PLANNING, SingleJointParams
 from bimanual.designs.single_joint.plans import ArmKinematics, JointPathPlan, arm_path_plans, hold_joints, standing_still
 from bimanual.designs.single_joint.scheduler import start_margin
 from bimanual.designs.single.params import SingleParams
@@ -80,6 +80,14 @@ def test_params_keep_the_together_schedule():
         SingleJointParams(single=SingleParams())
     with pytest.raises(ValueError, match="velocity_scale must be in \\(0, 1\\], got 0.0"):
         JointSpaceParams(velocity_scale=0.0)
+
+
+def test_a_move_with_nothing_in_the_grippers_is_planned_at_full_speed():
+    params = SingleJointParams()
+    assert params.planning(holding=True) is params.joint and params.joint.velocity_scale == 0.5
+    empty = params.planning(holding=False)
+    assert empty is params.joint_empty and empty.velocity_scale == 1.0 and empty.max_acceleration > params.joint.max_acceleration
+    assert dc.replace(EMPTY_PLANNING, velocity_scale=0.5, max_acceleration=2.0) == JOINT_PLANNING  # only the rates differ
 
 
 @pytest.mark.parametrize("use_planned, expected", [(True, 2.0), (False, 1.0)])

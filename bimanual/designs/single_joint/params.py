@@ -18,6 +18,11 @@ fewer pairs per evaluation, so a SNOPT solve costs less (``benchmarks/joint_plan
 minimized (``path_cost="none"``): SNOPT converges in fewer iterations without the path length's
 sum of norms, and the paths come out no longer (``benchmarks/joint_planning.py --path-cost``)."""
 
+EMPTY_PLANNING = dc.replace(JOINT_PLANNING, velocity_scale=1.0, max_acceleration=4.0)
+"""The planner's settings for a move in which no gripper holds an object (the returns, the parks):
+the iiwa's full joint speed and 4 rad/s^2, since nothing can slip out of empty fingers; the rest as
+``JOINT_PLANNING``."""
+
 
 @dc.dataclass(frozen=True)
 class PickCheckParams:
@@ -60,7 +65,8 @@ class SingleJointParams:
         single: The single controller's settings (its schedule ``together``: no turns; a delivered
             object pushed beyond the tracking found by the colours of what vanished, ``vanished_share``:
             side by side, each drop-off lies near the last one, and a landing object rolls the one before).
-        joint: The joint-space planner's settings.
+        joint: The joint-space planner's settings for a move in which a gripper holds an object.
+        joint_empty: Its settings for a move in which no gripper holds one (faster: ``EMPTY_PLANNING``).
         held_radius_m: The ball at the pads that stands for a held object whose grasp left no points (m).
         held_padding_m: Added on every side of a held object's box (``JointPicker``): it may shift
             in the fingers, and the cloud misses its hidden faces (m).
@@ -77,6 +83,7 @@ class SingleJointParams:
 
     single: SingleParams = SingleParams(schedule="together", ownership=OwnershipParams(vanished_share=0.5))
     joint: JointSpaceParams = JOINT_PLANNING
+    joint_empty: JointSpaceParams = EMPTY_PLANNING
     held_radius_m: float = 0.05
     held_padding_m: float = 0.01
     record_samples: int = 41
@@ -97,3 +104,8 @@ class SingleJointParams:
                 raise ValueError(f"SingleJointParams: {name} must be >= 0, got {getattr(self, name)}")
         if self.held_padding_m < 0.0:
             raise ValueError(f"SingleJointParams: held_padding_m must be >= 0, got {self.held_padding_m}")
+
+    def planning(self, holding: bool) -> JointSpaceParams:
+        """Returns the planner's settings for a move in which some gripper holds an object
+        (``holding``: ``joint``) or none does (``joint_empty``)."""
+        return self.joint if holding else self.joint_empty

@@ -123,7 +123,7 @@ class JointSpaceScheduler(JointScheduler):
                     missed[arm] = self._model_pose(arm, ends[arm], reach.q)
             model = self.model
             model.hold({arm: self._held_object(memories[arm]) for arm in memories if openings[arm] == WSG_CLOSED})
-            params = start_margin(self.joint_params.joint, model.distance(model.full_q(q_now)),
+            params = start_margin(self.joint_params.planning(bool(model.held)), model.distance(model.full_q(q_now)),
                                   self.joint_params.start_floor_m)
             cpu = time.process_time()
             q_exit = self._exits(memories, moves, q_now)
