@@ -5,7 +5,8 @@ arms carry at once and return at once; a done arm parks alone) and replaces how 
 and started: each arm's end pose (the drop-off spot, the survey pose, the park pose or where it
 stands) becomes its own inverse kinematics from its measured joints, and ``plan_swap`` plans both
 arms' 14 joints to those goals (moving the goals within a box where they bring the arms too close)
-with the whole arms, the grippers and, on a holding gripper, its object's box (``holding``) kept apart.
+with the whole arms, the grippers and, on a holding gripper, its object's box (``holding``) kept apart;
+a move in which no gripper holds an object runs at the iiwa's full speed (``SingleJointParams.planning``).
 An end pose an arm's own inverse kinematics misses is searched for in joint space around it; a
 failed path is planned again to a goal with more room, then with the arms taking turns within the
 move (``plan_swap``; each plan records which attempt it took). Each move's first solve may start
