@@ -275,6 +275,7 @@ def score(spawn: Spawn, log: TrialLog, exempt: set[str] = frozenset(), failure: 
 
     Success: every object (except ``exempt`` ones, which the design declared out of its reach at
     the start) ends in its destination, nothing ends outside every bin, and the arms never touched.
+    An object that ends outside every bin counts as dropped unless a gripper still holds it.
 
     Args:
         spawn: The trial's scene.
@@ -289,6 +290,7 @@ def score(spawn: Spawn, log: TrialLog, exempt: set[str] = frozenset(), failure: 
     positions = log.object_positions()
     names = list(log.objects)
     final = positions[-1] if len(positions) else np.zeros((0, 3))
+    held = held_at_end(log)
     delivered, dropped, delivery_times = [], [], []
     for i, name in enumerate(names):
         if name not in spawn.destinations:
@@ -298,8 +300,9 @@ def score(spawn: Spawn, log: TrialLog, exempt: set[str] = frozenset(), failure: 
             inside = np.array([spawn.inside(spawn.destinations[name], p[i])[0] for p in positions])
             outside = np.flatnonzero(~inside)
             delivery_times.append(log.times[outside[-1] + 1] if len(outside) else log.times[0])
-        elif not any(spawn.inside(region, final[i])[0] for region in spawn.scenario.regions if region.startswith("bin")):
-            dropped.append(name)
+        elif not held[i] and not any(spawn.inside(region, final[i])[0]
+                                     for region in spawn.scenario.regions if region.startswith("bin")):
+            dropped.append(name)  # an object still in a gripper is not dropped: it is short of its bin
     required = [n for n in spawn.destinations if n not in exempt]
     contacts = log.arm_contacts()
     all_delivered = all(n in delivered for n in required)
@@ -328,6 +331,13 @@ def score(spawn: Spawn, log: TrialLog, exempt: set[str] = frozenset(), failure: 
         details={"exempt": sorted(exempt), "required": required, "carried": moved.carried,
                  "drops": [dc.asdict(d) for d in moved.drops], "drops_by_phase": moved.by_phase()},
     )
+
+
+def held_at_end(log: TrialLog) -> np.ndarray:
+    """Returns, per object, whether a gripper touches it at the log's last sample (bool array)."""
+    if not log.gripper_contact:
+        return np.zeros(len(log.objects), dtype=bool)
+    return np.asarray(log.gripper_contact[-1], dtype=bool).reshape(len(log.objects), -1).any(axis=1)
 
 
 HANDOVER_HOLD_S = 0.25  # s: the receiver must hold the object alone this long for a hand-over to count
