@@ -6,7 +6,8 @@ searches), pick (PICK), carry the object along its pre-planned path (CARRY), rel
 back the same way (RETURN). An object the skill would give up for lack of finger room beside the
 fence or a wall it drags off it first, if the design admits the drag (DRAG, ``off_fence``), then
 looks again. Fingers that close on nothing open and back off (RECOVER); after
-``max_attempts`` such failures near one spot the arm ignores that spot. It parks at its safe
+``max_attempts`` such failures near one spot the arm ignores that spot, and after
+``max_object_attempts`` on one object that whole object. It parks at its safe
 location (DONE) once its half is empty (and idles there: the paper's uneven-split case) or if it
 misses its drop-off; objects on which ``max_grasp_searches`` searches in a row find no grasp it
 gives up (a failure) and goes on with the rest. ``TABLE`` is the whole of it; ``state_machine.draw(TABLE,
@@ -237,7 +238,8 @@ def start_drag(p: Percepts) -> None:
 
 
 def retry(p: Percepts) -> None:
-    """Counts the failed grasp (the skill gives its spot up after ``max_attempts``), opens and backs off."""
+    """Counts the failed grasp (the skill gives its spot up after ``max_attempts``, its object after
+    ``max_object_attempts``), opens and backs off."""
     X_WG = p.memory.grasp_X_WG
     p.memory.picking, attempts, gave_up = p.arm.picker.failed_grasp(p.memory.picking, X_WG,
                                                                    X_WG.multiply(p.arm.picker.gripper.pad_center_G), p.t)

@@ -4,7 +4,8 @@ The skill chooses: the arm's own objects (``Ownership``) in picking order (uncov
 in a shared bin, the objects nearer its own base, then the top of a pile), grasps checked against
 the whole cloud, candidates like a failed grasp last, objects with only costly grasps (``max_cost``:
 off their centre of mass, they turn in the pads and fall in the carry) after the others, a pause
-between fruitless searches, and giving up on a spot after ``max_attempts`` failures. This module adds what is the single
+between fruitless searches, and giving up on a spot after ``max_attempts`` failures and on the
+object after ``max_object_attempts``. This module adds what is the single
 controller's own: the reach check (the wrist turned to the middle of joint 7's range; rolls
 about the closing axis for an arm that reaches the spot but not the orientation; an arm whose
 carries swing around its base (``Layout.swings``) only takes grasps within ``max_reach`` that it
@@ -231,7 +232,8 @@ class Picker:
 
     def count_failed_grasp(self, arm: str, memory: SingleArmMemory, t: float, put_down: str = "") -> int:
         """Records a failed grasp at the arm's last grasp spot (its pads' centre); after
-        ``max_attempts`` near one spot the arm gives up on that object. Returns the failed attempts
+        ``max_attempts`` near one spot (or ``max_object_attempts`` on the object) the arm gives up on
+        that spot (or object). Returns the failed attempts
         near the spot. ``put_down``: why a slipping object is put down (the trace's reason)."""
         memory.picking, attempts, gave_up = self.skills[arm].failed_grasp(memory.picking, memory.grasp_X_WG,
                                                                           np.asarray(memory.grasp_at), t, put_down)
