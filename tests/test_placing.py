@@ -48,3 +48,35 @@ def test_an_object_grasped_high_is_lowered_by_release_lower_at_least():
     X_drop = RigidTransform(RotationMatrix.MakeXRotation(-np.pi / 2), [-0.5, 0.0, 0.45])
     z = placer.release_height(X_drop, np.array([0.5, 0.0, 0.4]), "left")  # stacked high: hangs far below the pads
     assert z == pytest.approx(0.45 - pick.release_lower)
+
+
+def _spots_placer(reaches_below_x: float) -> Placer:
+    """A placer with three drop-offs along x (0, 0.1, 0.2 m), an object lying at x = 0 in the bin
+    and an arm that reaches the spots with x below ``reaches_below_x``."""
+    spots = [RigidTransform([x, 0.0, 0.4]) for x in (0.0, 0.1, 0.2)]
+    layout = SimpleNamespace(drop_spots=lambda arm: spots, destination={"left": SimpleNamespace(name="bin")})
+    ownership = SimpleNamespace(bin_contents=lambda memories, name: np.array([[0.0, 0.0, 0.1]]))
+    placer = Placer(layout, SingleParams(), senses=SimpleNamespace(q=lambda context, arm: np.zeros(7)),
+                    ownership=ownership)
+    placer._reaches = lambda arm, X, q: X.translation()[0] < reaches_below_x
+    return placer
+
+
+def test_drop_spots_rank_the_reachable_ones_farthest_from_the_bins_contents_first():
+    placer = _spots_placer(reaches_below_x=0.15)
+    ranked = placer.ranked_drop_spots(None, {}, "left")
+    assert [X.translation()[0] for X in ranked] == pytest.approx([0.1, 0.0])
+    assert placer.drop_spot(None, {}, "left").translation()[0] == pytest.approx(0.1)
+
+
+def test_other_pairs_of_drop_offs_lie_farthest_apart_first_and_skip_the_tried_one():
+    from bimanual.designs.single_joint.placing import other_pairs
+
+    spots = {"left": [RigidTransform([0.0, y, 0.4]) for y in (0.1, 0.2)],
+             "right": [RigidTransform([0.0, -y, 0.4]) for y in (0.1, 0.2)]}
+    tried = {"left": spots["left"][0], "right": spots["right"][0]}
+    pairs = other_pairs(spots, tried, count=2)
+    gaps = [pair["left"].translation()[1] - pair["right"].translation()[1] for pair in pairs]
+    assert gaps == pytest.approx([0.4, 0.3])
+    assert other_pairs(spots, tried, count=0) == []
+    assert len(other_pairs(spots, tried, count=10)) == 3  # every pair but the tried one

@@ -274,8 +274,8 @@ def score(spawn: Spawn, log: TrialLog, exempt: set[str] = frozenset(), failure: 
     """Scores a trial from the monitor's log.
 
     Success: every object (except ``exempt`` ones, which the design declared out of its reach at
-    the start) ends in its destination, nothing ends outside every bin, and the arms never touched.
-    An object that ends outside every bin counts as dropped unless a gripper still holds it.
+    the start) ends in its destination, nothing ends outside every bin (but in a gripper), and the
+    arms never touched.
 
     Args:
         spawn: The trial's scene.
@@ -289,8 +289,7 @@ def score(spawn: Spawn, log: TrialLog, exempt: set[str] = frozenset(), failure: 
     """
     positions = log.object_positions()
     names = list(log.objects)
-    final = positions[-1] if len(positions) else np.zeros((0, 3))
-    held = held_at_end(log)
+    final, held = (positions[-1] if len(positions) else np.zeros((0, 3))), held_at_end(log)
     delivered, dropped, delivery_times = [], [], []
     for i, name in enumerate(names):
         if name not in spawn.destinations:
@@ -300,8 +299,7 @@ def score(spawn: Spawn, log: TrialLog, exempt: set[str] = frozenset(), failure: 
             inside = np.array([spawn.inside(spawn.destinations[name], p[i])[0] for p in positions])
             outside = np.flatnonzero(~inside)
             delivery_times.append(log.times[outside[-1] + 1] if len(outside) else log.times[0])
-        elif not held[i] and not any(spawn.inside(region, final[i])[0]
-                                     for region in spawn.scenario.regions if region.startswith("bin")):
+        elif not held[i] and not any(spawn.inside(r, final[i])[0] for r in spawn.scenario.regions if r.startswith("bin")):
             dropped.append(name)  # an object still in a gripper is not dropped: it is short of its bin
     required = [n for n in spawn.destinations if n not in exempt]
     contacts = log.arm_contacts()

@@ -43,19 +43,35 @@ class Placer:
         """Returns the arm's reachable drop-off spot farthest (in the floor plane) from what lies in
         its destination bin (``Ownership.bin_contents``). Reachable: inverse kinematics reaches the
         spot and the spot lowered by ``release_lower``; if none is, the first spot."""
+        spots, order = self._by_clearance(memories, arm)
+        if order is None:
+            return spots[0]
+        q = self.senses.q(context, arm)
+        return next((spots[i] for i in order if self._reaches(arm, spots[i], q)), spots[0])
+
+    def ranked_drop_spots(self, context: Context, memories: dict[str, SingleArmMemory], arm: str
+                          ) -> list[RigidTransform]:
+        """Returns every drop-off spot the arm reaches (``drop_spot``'s check), farthest from what
+        lies in its destination bin first (in the layout's order while it is empty)."""
+        spots, order = self._by_clearance(memories, arm)
+        q = self.senses.q(context, arm)
+        return [spots[i] for i in (range(len(spots)) if order is None else order) if self._reaches(arm, spots[i], q)]
+
+    def _by_clearance(self, memories: dict[str, SingleArmMemory], arm: str
+                      ) -> tuple[list[RigidTransform], np.ndarray | None]:
+        """Returns (the arm's drop-off spots, their indices farthest in the floor plane from the
+        bin's contents first), the order None while the destination bin is empty."""
         p_WP = self.ownership.bin_contents(memories, self.layout.destination[arm].name)
         spots = self.layout.drop_spots(arm)
         if len(p_WP) == 0:
-            return spots[0]
-        p_WS = np.array([X.translation() for X in spots])
-        clearance, _ = cKDTree(p_WP[:, :2]).query(p_WS[:, :2])
-        q = self.senses.q(context, arm)
-        for index in np.argsort(-clearance, kind="stable"):
-            X = spots[index]
-            X_low = raised(X, X.translation()[2] - self.params.picking.release_lower)
-            if all(check_reachable(self.senses.plants[arm], Y, q) for Y in (X, X_low)):
-                return X
-        return spots[0]
+            return spots, None
+        clearance, _ = cKDTree(p_WP[:, :2]).query(np.array([X.translation()[:2] for X in spots]))
+        return spots, np.argsort(-clearance, kind="stable")
+
+    def _reaches(self, arm: str, X: RigidTransform, q: np.ndarray) -> bool:
+        """True if inverse kinematics from ``q`` reaches the spot and the spot lowered by ``release_lower``."""
+        X_low = raised(X, X.translation()[2] - self.params.picking.release_lower)
+        return all(check_reachable(self.senses.plants[arm], Y, q) for Y in (X, X_low))
 
     def record_delivery(self, memory: SingleArmMemory) -> None:
         """Remembers a release of the carried object at the end of the arm's carry plan."""

@@ -79,6 +79,8 @@ class SingleJointParams:
         start_floor_m: The least distance a path is accepted at when its start is inside the
             margin (``scheduler.start_margin``) (m).
         pick_check: The whole-arm check of each pick against the other arm (``pick_check``).
+        drop_pair_retries: Other pairs of drop-offs a carry of both arms is planned to when its
+            plan fails (``placing.other_pairs``).
     """
 
     single: SingleParams = SingleParams(schedule="together", ownership=OwnershipParams(vanished_share=0.5))
@@ -92,6 +94,7 @@ class SingleJointParams:
     executed_floor_m: float = 0.002
     start_floor_m: float = 0.005
     pick_check: PickCheckParams = PickCheckParams()
+    drop_pair_retries: int = 2
 
     def __post_init__(self) -> None:
         if self.single.schedule != "together":
@@ -104,6 +107,8 @@ class SingleJointParams:
                 raise ValueError(f"SingleJointParams: {name} must be >= 0, got {getattr(self, name)}")
         if self.held_padding_m < 0.0:
             raise ValueError(f"SingleJointParams: held_padding_m must be >= 0, got {self.held_padding_m}")
+        if self.drop_pair_retries < 0:
+            raise ValueError(f"SingleJointParams: drop_pair_retries must be >= 0, got {self.drop_pair_retries}")
 
     def planning(self, holding: bool) -> JointSpaceParams:
         """Returns the planner's settings for a move in which some gripper holds an object

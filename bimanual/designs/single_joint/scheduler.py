@@ -35,6 +35,7 @@ from bimanual.designs.single.sensing import Senses
 from bimanual.designs.single.stats import TrialLog, plan_record
 from bimanual.designs.single_joint.executed import ExecutedCheck
 from bimanual.designs.single_joint.params import SingleJointParams
+from bimanual.designs.single_joint.placing import other_pairs
 from bimanual.designs.single_joint.plans import ArmKinematics, arm_path_plans, gripper_plan
 from bimanual.planning.joint_space import (BimanualModel, HeldObject, JointSpaceParams, SwapPlan, plan_from_exit,
                                            plan_swap)
@@ -66,6 +67,18 @@ class PlannedSwap:
     margin_m: float
     cpu_s: float
     accepted_at_m: float = 0.0
+
+
+@dc.dataclass(frozen=True)
+class _Attempt:
+    """One joint-space plan of a move: the plan, the planner's settings, the end poses an arm's own
+    inverse kinematics missed, both arms' goal joints and the plan's CPU time (s)."""
+
+    swap: SwapPlan
+    params: JointSpaceParams
+    missed: dict[str, RigidTransform]
+    q_end: dict[str, np.ndarray]
+    cpu_s: float
 
 
 class JointSpaceScheduler(JointScheduler):
@@ -101,7 +114,9 @@ class JointSpaceScheduler(JointScheduler):
 
     def plan_move(self, context: Context, memories: dict[str, SingleArmMemory], t: float, moves: dict[str, Mode],
                   d: float) -> PlannedSwap | None:
-        """Plans a joint move for both arms' joints; None if a goal is out of reach or no path keeps the margin.
+        """Plans a joint move for both arms' joints; None if a goal is out of reach or no path keeps
+        the margin. A carry of both arms whose plan fails is planned again to other pairs of
+        drop-offs (``other_pairs``, at most ``drop_pair_retries``).
 
         Args:
             context: The controller's context.
@@ -112,52 +127,72 @@ class JointSpaceScheduler(JointScheduler):
         """
         starts, ends, openings = self.move_ends(context, memories, t, moves)
         q_now = {arm: self.senses.q(context, arm) for arm in memories}
-        q_end, missed = {}, {}
         with self._log.plan_watch:
-            for arm in memories:
-                if max(pose_distance(starts[arm], ends[arm])) < 1e-3:
-                    q_end[arm] = q_now[arm]
-                    continue
-                reach = check_reachable(self.senses.plants[arm], ends[arm], self._goal_seed(arm, moves, memories, q_now))
-                q_end[arm] = reach.q
-                if not reach:  # the goal search looks around the pose, both arms' joints at once
-                    missed[arm] = self._model_pose(arm, ends[arm], reach.q)
-            model = self.model
-            model.hold({arm: self._held_object(memories[arm]) for arm in memories if openings[arm] == WSG_CLOSED})
-            params = start_margin(self.joint_params.planning(bool(model.held)), model.distance(model.full_q(q_now)),
-                                  self.joint_params.start_floor_m)
-            cpu = time.process_time()
-            q_exit = self._exits(memories, moves, q_now)
-            kind = tuple(sorted((arm, mode.value) for arm, mode in moves.items()))
-            guesses, prior = tuple(self._goals.get(kind, ())), self._paths.get(kind)
-            if q_exit is None:
-                swap = plan_swap(model, model.full_q(q_now), model.full_q(q_end), params, self._rng, missed, guesses, prior)
-            else:  # out of the released objects first; if that fails, as any other move
-                swap = plan_from_exit(model, model.full_q(q_now), model.full_q(q_exit), model.full_q(q_end), params,
-                                      self._rng, missed, guesses, prior)
-                if not swap.solved:
-                    swap = plan_swap(model, model.full_q(q_now), model.full_q(q_end), params, self._rng, missed, guesses,
-                                     prior)
-            if swap.solved and swap.moved_goal:  # a goal found by search starts the next one of this move
-                self._goals[kind] = [swap.q_goal, *self._goals.get(kind, [])][:GOALS_KEPT]
-            if swap.solved:  # its path to the goal may start the next one's solve (``plan_joint_space``)
-                self._paths[kind] = (swap.leg or swap.path).trajectory
-            cpu = time.process_time() - cpu
-        if not swap.solved and missed and swap.q_goal is None:
+            attempt = self._plan_to(memories, moves, starts, ends, openings, q_now)
+            if not attempt.swap.solved and len(moves) == 2 and all(m is Mode.CARRY for m in moves.values()):
+                spots = {arm: self.placer.ranked_drop_spots(context, memories, arm) for arm in moves}
+                for pair in other_pairs(spots, ends, self.joint_params.drop_pair_retries):
+                    ends = {arm: self.senses.wrist_centered(arm, X, starts[arm], q_now[arm][-1]) for arm, X in pair.items()}
+                    attempt = self._plan_to(memories, moves, starts, ends, openings, q_now)
+                    if attempt.swap.solved:
+                        break
+        return self._accepted(attempt, t, q_now, openings)
+
+    def _plan_to(self, memories: dict[str, SingleArmMemory], moves: dict[str, Mode], starts: dict[str, RigidTransform],
+                 ends: dict[str, RigidTransform], openings: dict[str, float], q_now: dict[str, np.ndarray]) -> "_Attempt":
+        """Plans both arms' joints from ``q_now`` to the end poses (``plan_swap``, or ``plan_from_exit``
+        for an arm leaving its drop-off) and remembers a solved path's goal and path for this move."""
+        q_end, missed = {}, {}
+        for arm in memories:
+            if max(pose_distance(starts[arm], ends[arm])) < 1e-3:
+                q_end[arm] = q_now[arm]
+                continue
+            reach = check_reachable(self.senses.plants[arm], ends[arm], self._goal_seed(arm, moves, memories, q_now))
+            q_end[arm] = reach.q
+            if not reach:  # the goal search looks around the pose, both arms' joints at once
+                missed[arm] = self._model_pose(arm, ends[arm], reach.q)
+        model = self.model
+        model.hold({arm: self._held_object(memories[arm]) for arm in memories if openings[arm] == WSG_CLOSED})
+        params = start_margin(self.joint_params.planning(bool(model.held)), model.distance(model.full_q(q_now)),
+                              self.joint_params.start_floor_m)
+        cpu = time.process_time()
+        q_exit = self._exits(memories, moves, q_now)
+        kind = tuple(sorted((arm, mode.value) for arm, mode in moves.items()))
+        guesses, prior = tuple(self._goals.get(kind, ())), self._paths.get(kind)
+        plan = lambda: plan_swap(model, model.full_q(q_now), model.full_q(q_end), params, self._rng, missed, guesses, prior)
+        if q_exit is None:
+            swap = plan()
+        else:  # out of the released objects first; if that fails, as any other move
+            swap = plan_from_exit(model, model.full_q(q_now), model.full_q(q_exit), model.full_q(q_end), params,
+                                  self._rng, missed, guesses, prior)
+            swap = swap if swap.solved else plan()
+        if swap.solved and swap.moved_goal:  # a goal found by search starts the next one of this move
+            self._goals[kind] = [swap.q_goal, *self._goals.get(kind, [])][:GOALS_KEPT]
+        if swap.solved:  # its path to the goal may start the next one's solve (``plan_joint_space``)
+            self._paths[kind] = (swap.leg or swap.path).trajectory
+        return _Attempt(swap, params, missed, q_end, time.process_time() - cpu)
+
+    def _accepted(self, attempt: "_Attempt", t: float, q_now: dict[str, np.ndarray],
+                  openings: dict[str, float]) -> PlannedSwap | None:
+        """Returns the solved attempt as a ``PlannedSwap``; records a failed one ("unreachable" or
+        "planning failed") and returns None."""
+        swap, params, model = attempt.swap, attempt.params, self.model
+        if not swap.solved and attempt.missed and swap.q_goal is None:
             self._log.fail("unreachable")
             self._planning_error = JointPlanningError("; ".join(
-                f"{arm}: no joints near {np.round(X.translation(), 3).tolist()} keep the margin" for arm, X in missed.items()))
+                f"{arm}: no joints near {np.round(X.translation(), 3).tolist()} keep the margin"
+                for arm, X in attempt.missed.items()))
             return None
         if not swap.solved:
             self._log.fail("planning failed")  # no path within the joints' reach keeps the margin
             found = "no goal keeps the margin" if swap.path is None else (
                 f"the best path comes {swap.path.min_distance_m:.3f} m close")
             self._planning_error = JointPlanningError(f"joint-space plan failed: {found}")
-            self.failed.append({"kind": "failed", "t_start": round(t, 3), **swap_record(swap, cpu),
+            self.failed.append({"kind": "failed", "t_start": round(t, 3), **swap_record(swap, attempt.cpu_s),
                                 "start_distance_m": round(model.distance(model.full_q(q_now)), 4),
-                                "goal_distance_m": round(model.distance(model.full_q(q_end)), 4)})
+                                "goal_distance_m": round(model.distance(model.full_q(attempt.q_end)), 4)})
             return None
-        return PlannedSwap(swap, model, openings, params.margin_m, cpu, params.margin_m - params.tolerance_m)
+        return PlannedSwap(swap, model, openings, params.margin_m, attempt.cpu_s, params.margin_m - params.tolerance_m)
 
     def _exits(self, memories: dict[str, SingleArmMemory], moves: dict[str, Mode],
                q_now: dict[str, np.ndarray]) -> dict[str, np.ndarray] | None:
