@@ -41,7 +41,8 @@ def joint_space_summary(trials: list[dict]) -> dict:
     planning = [p["joint_space"]["planning_s"] for p in swaps] + [f["planning_s"] for f in failed]
     return {
         "swaps": len(swaps),
-        "failed_plans": len(failed),
+        "failed_plans": sum(f.get("kind", "failed") == "failed" for f in failed),
+        "retried_plans": sum(f.get("kind") == "retried" for f in failed),  # planned again to other drop-offs
         "planning_s": _percentiles(planning),
         "planning_cpu_s": _percentiles([r["planning_cpu_s"] for r in [p["joint_space"] for p in swaps] + failed
                                         if "planning_cpu_s" in r]),

@@ -110,7 +110,7 @@ class JointSpaceScheduler(JointScheduler):
         self._goals: dict[tuple, list[np.ndarray]] = {}  # {the move's arms and modes: its searched goals, latest first}
         self._paths: dict[tuple, BsplineTrajectory] = {}  # {the move's arms and modes: its last path to its goal}
         self.rise_m = params.single.picking.release_lower  # a carry ends this far below its drop-off pose
-        self.failed: list[dict] = []  # the joint-space plans that failed, as ``swap_record``s
+        self.failed: list[dict] = []  # the joint-space plans that failed (``_failed_record``)
 
     def plan_move(self, context: Context, memories: dict[str, SingleArmMemory], t: float, moves: dict[str, Mode],
                   d: float) -> PlannedSwap | None:
@@ -132,6 +132,7 @@ class JointSpaceScheduler(JointScheduler):
             if not attempt.swap.solved and len(moves) == 2 and all(m is Mode.CARRY for m in moves.values()):
                 spots = {arm: self.placer.ranked_drop_spots(context, memories, arm) for arm in moves}
                 for pair in other_pairs(spots, ends, self.joint_params.drop_pair_retries):
+                    self.failed.append(self._failed_record(attempt, "retried", t, q_now))
                     ends = {arm: self.senses.wrist_centered(arm, X, starts[arm], q_now[arm][-1]) for arm, X in pair.items()}
                     attempt = self._plan_to(memories, moves, starts, ends, openings, q_now)
                     if attempt.swap.solved:
@@ -188,11 +189,17 @@ class JointSpaceScheduler(JointScheduler):
             found = "no goal keeps the margin" if swap.path is None else (
                 f"the best path comes {swap.path.min_distance_m:.3f} m close")
             self._planning_error = JointPlanningError(f"joint-space plan failed: {found}")
-            self.failed.append({"kind": "failed", "t_start": round(t, 3), **swap_record(swap, attempt.cpu_s),
-                                "start_distance_m": round(model.distance(model.full_q(q_now)), 4),
-                                "goal_distance_m": round(model.distance(model.full_q(attempt.q_end)), 4)})
+            self.failed.append(self._failed_record(attempt, "failed", t, q_now))
             return None
         return PlannedSwap(swap, model, openings, params.margin_m, attempt.cpu_s, params.margin_m - params.tolerance_m)
+
+    def _failed_record(self, attempt: "_Attempt", kind: str, t: float, q_now: dict[str, np.ndarray]) -> dict:
+        """Returns the trace of a failed plan: ``kind`` "failed" (the move failed) or "retried" (it
+        is planned again to other drop-offs), with its distances at the start and at the goal."""
+        model = self.model
+        return {"kind": kind, "t_start": round(t, 3), **swap_record(attempt.swap, attempt.cpu_s),
+                "start_distance_m": round(model.distance(model.full_q(q_now)), 4),
+                "goal_distance_m": round(model.distance(model.full_q(attempt.q_end)), 4)}
 
     def _exits(self, memories: dict[str, SingleArmMemory], moves: dict[str, Mode],
                q_now: dict[str, np.ndarray]) -> dict[str, np.ndarray] | None:
