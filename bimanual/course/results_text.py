@@ -27,6 +27,7 @@ RESULTS_DIR = Path(__file__).resolve().parents[2] / "benchmarks" / "results"
 # The README's headline table: (result file, what it measures). Seeds are read from the file.
 HEADLINES: tuple[tuple[str, str], ...] = (
     ("geofenced_shared_bin_integrated", "two arms, one fence, one shared bin"),
+    ("geofenced_shared_bin_integrated_fresh", "the shared bin on fresh seeds"),
     ("signaling_handover", "mid-air hand-over (Eq. 1, Algorithm 1)"),
     ("signaling_handover_heldout", "hand-over on fresh seeds"),
     ("single_crossing", "arms swap bins on jointly planned paths"),
@@ -34,6 +35,7 @@ HEADLINES: tuple[tuple[str, str], ...] = (
     ("single_clearance_crossing", "crossing with the clearance-point planner"),
     ("single_shared_bin_pick", "one controller on the shared bin, no dead band"),
     ("single_joint_crossing_side_by_side", "beyond the paper: both arms planned in joint space, bases side by side"),
+    ("single_joint_crossing", "both arms planned in joint space, bases facing"),
 )
 
 
