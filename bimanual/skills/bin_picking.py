@@ -469,7 +469,8 @@ class BinPicker:
         reachable grasp within ``max_cost`` (on the last search, the cheapest reachable one of any
         cost if none is, or ``state.costly`` if cheaper and it still holds: ``costly_taken``), or (None,
         None, the last selection, tried, None, the cheapest costly grasp found so far or None)."""
-        params, tried, grasp, costly = self.params, [], None, None
+        params, tried, grasp = self.params, [], None
+        own, own_at = None, None  # this search's cheapest costly grasp; (its pose as executed, its index in tried)
         last = state.searches + 1 >= params.max_grasp_searches
         for target in objects[: params.objects_per_search]:
             body, refused = self.body_of(target) if self.body_of else (target, "")
@@ -485,24 +486,23 @@ class BinPicker:
                                             else (None, grasp.reason, None, None))
             if X_WG is not None and params.max_cost is not None and cost > params.max_cost:
                 why = f"its cheapest reachable grasp costs {cost:.2f}, above {params.max_cost}"
-                if costly is None or cost < costly[-1]:
-                    costly = (X_WG, target, grasp, len(tried), X_candidate, cost)
+                if own is None or cost < own.cost:
+                    own, own_at = Costly(X_candidate, cost, target, grasp), (X_WG, len(tried))
                 X_WG = None
             tried.append((_top(target), why or "grasp"))
             if X_WG is not None:
                 return X_WG, target, grasp, tuple(tried), cost, None
-        earlier = state.costly if last and (costly is None or state.costly is not None
-                                            and state.costly.cost < costly[-1]) else None
-        if earlier is not None and (X_WG := costly_taken(self, earlier, cloud, q, X_now, state)) is not None:
-            tried.append((_top(earlier.target), f"taken: the last search, an earlier search's grasp of cost "
-                                                f"{earlier.cost:.2f}, still collision-free"))
-            return X_WG, earlier.target, earlier.grasp, tuple(tried), earlier.cost, None
-        if costly is not None and last:
-            X_WG, target, grasp, k, _, cost = costly
+        earlier = state.costly
+        if last and earlier is not None and (own is None or earlier.cost < own.cost):
+            if (X_WG := costly_taken(self, earlier, cloud, q, X_now, state)) is not None:
+                tried.append((_top(earlier.target), f"taken: the last search, an earlier search's grasp of cost "
+                                                    f"{earlier.cost:.2f}, still collision-free"))
+                return X_WG, earlier.target, earlier.grasp, tuple(tried), earlier.cost, None
+        if last and own is not None:
+            X_WG, k = own_at
             tried[k] = (tried[k][0], f"{tried[k][1]}; taken: the last search, no cheaper one")
-            return X_WG, target, grasp, tuple(tried), cost, None
-        found = None if costly is None else Costly(costly[4], costly[5], costly[1], costly[2])
-        keep = state.costly if found is None or (state.costly is not None and state.costly.cost <= found.cost) else found
+            return X_WG, own.target, own.grasp, tuple(tried), own.cost, None
+        keep = earlier if own is None or (earlier is not None and earlier.cost <= own.cost) else own
         return None, None, grasp, tuple(tried), None, keep
 
     def _reachable(self, grasp: GraspResult, q: np.ndarray, X_now: RigidTransform,
